@@ -1,0 +1,27 @@
+//! sherd-raster: image formation. Camera models (COLMAP conventions), poses and similarity
+//! transforms, triangle meshes and their I/O, BVH ray casting into per-pixel buffers.
+
+pub mod camera;
+pub mod mesh;
+pub mod pose;
+
+pub use camera::{Camera, CameraModelId};
+pub use mesh::{Mesh, Texture};
+pub use pose::{Rigid3, Sim3};
+
+/// Errors of the raster crate. I/O errors carry the path they concern.
+#[derive(Debug, thiserror::Error)]
+pub enum RasterError {
+    #[error("invalid camera: {0}")]
+    InvalidCamera(String),
+    #[error("invalid mesh: {0}")]
+    InvalidMesh(String),
+    #[error("{path}: {message}")]
+    File { path: String, message: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}

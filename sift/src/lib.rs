@@ -1,0 +1,1 @@
+//! sherd-sift

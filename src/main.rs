@@ -1,0 +1,64 @@
+//! The `sherd` command line. Each subcommand group lives in its own module under `cli/`.
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// sherd: photographs and a hyperspectral capture in, an enriched 3D model out.
+#[derive(Parser)]
+#[command(name = "sherd", version, about, long_about = None)]
+struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    /// More logging (-v info, -vv debug, -vvv trace).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Ray-cast per-pixel buffers (depth, mask, face ids) of a mesh seen by cameras.
+    #[command(subcommand)]
+    Raster(cli::raster::RasterCommand),
+    /// Inspect, convert and compare reconstruction models (COLMAP text/binary, ground truth).
+    #[command(subcommand)]
+    Model(cli::model::ModelCommand),
+    /// Detect SIFT features in a folder of images and store them in a database.
+    Features(cli::features::FeaturesArgs),
+    /// Match the features of a database (exhaustive, sequential or from a pair list).
+    Match(cli::features::MatchArgs),
+    /// Hyperspectral cubes: header info, pseudo-RGB, clustering.
+    #[command(subcommand)]
+    Hsi(cli::hsi::HsiCommand),
+    /// Build a synthetic scene, run every stage on it and report how close each is to the truth.
+    Demo(cli::demo::DemoArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    cli::init_logging(cli.verbose);
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+            eprintln!("error: cannot set up {n} threads: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    }
+    let result = match cli.command {
+        Command::Raster(c) => cli::raster::run(c),
+        Command::Model(c) => cli::model::run(c),
+        Command::Features(a) => cli::features::run_features(a),
+        Command::Match(a) => cli::features::run_match(a),
+        Command::Hsi(c) => cli::hsi::run(c),
+        Command::Demo(a) => cli::demo::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

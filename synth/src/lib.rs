@@ -1,0 +1,1 @@
+//! sherd-synth: deterministic synthetic scenes (textured meshes, turntable cameras, rendered images, ground truth).
