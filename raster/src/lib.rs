@@ -2,8 +2,10 @@
 //! transforms, triangle meshes and their I/O, BVH ray casting into per-pixel buffers.
 
 pub mod camera;
+pub mod io;
 pub mod mesh;
 pub mod pose;
+pub mod raycast;
 
 pub use camera::{Camera, CameraModelId};
 pub use mesh::{Mesh, Texture};

@@ -1,0 +1,1 @@
+//! Mesh file formats: PLY, OBJ (+MTL), glTF/GLB.

@@ -1,0 +1,1 @@
+//! Bundle adjustment (Levenberg-Marquardt, Schur complement, faer).

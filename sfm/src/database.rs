@@ -1,0 +1,1 @@
+//! COLMAP database.db (SQLite) reading and writing.

@@ -1,0 +1,1 @@
+//! Minimal solvers and robust estimation (RANSAC).

@@ -1,0 +1,1 @@
+//! Multi-view geometry: two-view relations, triangulation.

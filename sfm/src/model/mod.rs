@@ -1,0 +1,1 @@
+//! Reconstruction model (cameras, images, points) and COLMAP text/binary I/O.
