@@ -33,6 +33,13 @@ enum Command {
     /// Hyperspectral cubes: header info, pseudo-RGB, clustering.
     #[command(subcommand)]
     Hsi(cli::hsi::HsiCommand),
+    /// Dense point cloud from a COLMAP model by PatchMatch stereo and fusion.
+    Densify(cli::mvs::DensifyArgs),
+    /// Evaluate results against references (point clouds).
+    #[command(subcommand)]
+    Eval(cli::mvs::EvalCommand),
+    /// Select pXRF and Raman targets on a mesh seen by the HSI camera.
+    Targets(cli::targets::TargetsArgs),
     /// Build a synthetic scene, run every stage on it and report how close each is to the truth.
     Demo(cli::demo::DemoArgs),
 }
@@ -52,6 +59,9 @@ fn main() -> std::process::ExitCode {
         Command::Features(a) => cli::features::run_features(a),
         Command::Match(a) => cli::features::run_match(a),
         Command::Hsi(c) => cli::hsi::run(c),
+        Command::Densify(a) => cli::mvs::run_densify(a),
+        Command::Eval(c) => cli::mvs::run_eval(c),
+        Command::Targets(a) => cli::targets::run(a),
         Command::Demo(a) => cli::demo::run(a),
     };
     match result {

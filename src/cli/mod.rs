@@ -4,7 +4,9 @@ pub mod demo;
 pub mod features;
 pub mod hsi;
 pub mod model;
+pub mod mvs;
 pub mod raster;
+pub mod targets;
 
 /// Sets up `tracing` to stderr; `RUST_LOG` overrides the level chosen by `-v`.
 pub fn init_logging(verbose: u8) {
