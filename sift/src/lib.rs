@@ -1,4 +1,22 @@
 //! sherd-sift: SIFT detection and description with COLMAP/VLFeat semantics, descriptor matching.
+//!
+//! Extraction follows COLMAP 3.8's CPU extractor, which runs VLFeat's SIFT: see
+//! [`extract_file`] / [`extract_grey`] and [`SiftExtractionOptions`].
+
+mod blur;
+mod describe;
+mod detect;
+mod error;
+mod extract;
+pub mod grey;
+mod options;
+pub mod oracle;
+mod scale_space;
+
+pub use error::SiftError;
+pub use extract::{apply_mask, extract_file, extract_grey, MIN_IMAGE_SIDE};
+pub use grey::GreyImage;
+pub use options::{SiftExtractionOptions, SiftMatchingOptions};
 
 /// A keypoint in COLMAP's convention: position (pixel centre of the top-left pixel at 0.5, 0.5)
 /// and the affine shape `[a11 a12; a21 a22]` (scale times rotation), as COLMAP stores in the

@@ -1,0 +1,246 @@
+//! DoG extrema (VLFeat's `vl_sift_detect`): strict extrema over the 26 neighbours with
+//! |v| >= 0.8 peak_threshold, quadratic refinement with up to 5 one-pixel moves, then the
+//! peak (|DoG| > peak_threshold), edge (tr^2/det < (r+1)^2/r) and offset tests.
+
+use rayon::prelude::*;
+
+use crate::scale_space::{Octave, ScaleSpaceParams};
+
+/// A refined keypoint of one octave, VLFeat's `VlSiftKeypoint`: x, y, sigma in image pixels
+/// with the centre of the top-left pixel at (0, 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawKeypoint {
+    pub o: i32,
+    pub ix: i32,
+    pub iy: i32,
+    /// Integer DoG level of detection.
+    pub is: i32,
+    /// Refined level.
+    pub s: f64,
+    pub x: f64,
+    pub y: f64,
+    pub sigma: f64,
+}
+
+/// DoG levels s_min..=s_max-1 (index s - s_min): level s is gauss(s+1) - gauss(s).
+pub fn difference_of_gaussians(oct: &Octave) -> Vec<Vec<f32>> {
+    oct.gauss
+        .windows(2)
+        .map(|pair| pair[1].iter().zip(&pair[0]).map(|(b, a)| b - a).collect())
+        .collect()
+}
+
+/// Candidate extrema (x, y, s) in scan order (s, then y, then x).
+fn scan(
+    dog: &[Vec<f32>],
+    w: usize,
+    h: usize,
+    params: &ScaleSpaceParams,
+    peak: f32,
+) -> Vec<(i32, i32, i32)> {
+    let tp = 0.8 * peak;
+    let levels: Vec<i32> = (params.s_min + 1..=params.s_max - 2).collect();
+    let rows: Vec<(i32, usize)> = levels
+        .iter()
+        .flat_map(|&s| (1..h.saturating_sub(1)).map(move |y| (s, y)))
+        .collect();
+    rows.par_iter()
+        .map(|&(s, y)| {
+            let li = (s - params.s_min) as usize;
+            let (below, cur, above) = (&dog[li - 1], &dog[li], &dog[li + 1]);
+            let mut found = Vec::new();
+            for x in 1..w - 1 {
+                let c = y * w + x;
+                let v = cur[c];
+                let is_max = v >= tp;
+                let is_min = v <= -tp;
+                if !is_max && !is_min {
+                    continue;
+                }
+                let mut ok_max = is_max;
+                let mut ok_min = is_min;
+                'n: for plane in [below, cur, above] {
+                    for dy in [-(w as isize), 0, w as isize] {
+                        for dx in [-1isize, 0, 1] {
+                            let idx = (c as isize + dy + dx) as usize;
+                            if std::ptr::eq(plane, cur) && idx == c {
+                                continue;
+                            }
+                            let n = plane[idx];
+                            ok_max &= v > n;
+                            ok_min &= v < n;
+                            if !ok_max && !ok_min {
+                                break 'n;
+                            }
+                        }
+                    }
+                }
+                if ok_max || ok_min {
+                    found.push((x as i32, y as i32, s));
+                }
+            }
+            found
+        })
+        .flatten_iter()
+        .collect()
+}
+
+/// Solves the 3x3 system A b = rhs by Gauss elimination with partial pivoting exactly as
+/// VLFeat does (a pivot below 1e-10 zeroes the solution).
+fn solve3(mut a: [[f64; 3]; 3], mut b: [f64; 3]) -> [f64; 3] {
+    for j in 0..3 {
+        let mut maxa = 0.0;
+        let mut maxabsa = 0.0;
+        let mut maxi = j;
+        for (i, row) in a.iter().enumerate().skip(j) {
+            let v = row[j];
+            if v.abs() > maxabsa {
+                maxa = v;
+                maxabsa = v.abs();
+                maxi = i;
+            }
+        }
+        if maxabsa < 1e-10 {
+            b = [0.0; 3];
+            break;
+        }
+        let i = maxi;
+        for jj in j..3 {
+            let t = a[i][jj];
+            a[i][jj] = a[j][jj];
+            a[j][jj] = t;
+            a[j][jj] /= maxa;
+        }
+        b.swap(i, j);
+        b[j] /= maxa;
+        for ii in j + 1..3 {
+            let x = a[ii][j];
+            for jj in j..3 {
+                a[ii][jj] -= x * a[j][jj];
+            }
+            b[ii] -= x * b[j];
+        }
+    }
+    for i in (1..3).rev() {
+        let x = b[i];
+        for ii in (0..i).rev() {
+            b[ii] -= x * a[ii][i];
+        }
+    }
+    b
+}
+
+/// Detects and refines keypoints of one octave.
+pub fn detect(
+    oct: &Octave,
+    dog: &[Vec<f32>],
+    params: &ScaleSpaceParams,
+    peak_threshold: f64,
+    edge_threshold: f64,
+) -> Vec<RawKeypoint> {
+    let (w, h) = (oct.w, oct.h);
+    if w < 3 || h < 3 {
+        return Vec::new();
+    }
+    let candidates = scan(dog, w, h, params, peak_threshold as f32);
+    let xper = 2f64.powi(oct.o);
+    let edge_limit = (edge_threshold + 1.0) * (edge_threshold + 1.0) / edge_threshold;
+    candidates
+        .par_iter()
+        .filter_map(|&(x0, y0, s)| {
+            let li = (s - params.s_min) as usize;
+            let at = |x: i32, y: i32, ds: i32| -> f64 {
+                dog[(li as i32 + ds) as usize][y as usize * w + x as usize] as f64
+            };
+            let (mut x, mut y) = (x0, y0);
+            let (mut dx, mut dy) = (0, 0);
+            let mut b = [0.0; 3];
+            let mut grad = [0.0; 3];
+            let (mut dxx, mut dyy, mut dxy) = (0.0, 0.0, 0.0);
+            for _ in 0..5 {
+                x += dx;
+                y += dy;
+                let c = at(x, y, 0);
+                let gx = 0.5 * (at(x + 1, y, 0) - at(x - 1, y, 0));
+                let gy = 0.5 * (at(x, y + 1, 0) - at(x, y - 1, 0));
+                let gs = 0.5 * (at(x, y, 1) - at(x, y, -1));
+                dxx = at(x + 1, y, 0) + at(x - 1, y, 0) - 2.0 * c;
+                dyy = at(x, y + 1, 0) + at(x, y - 1, 0) - 2.0 * c;
+                let dss = at(x, y, 1) + at(x, y, -1) - 2.0 * c;
+                dxy = 0.25
+                    * (at(x + 1, y + 1, 0) + at(x - 1, y - 1, 0)
+                        - at(x - 1, y + 1, 0)
+                        - at(x + 1, y - 1, 0));
+                let dxs = 0.25
+                    * (at(x + 1, y, 1) + at(x - 1, y, -1) - at(x - 1, y, 1) - at(x + 1, y, -1));
+                let dys = 0.25
+                    * (at(x, y + 1, 1) + at(x, y - 1, -1) - at(x, y - 1, 1) - at(x, y + 1, -1));
+                grad = [gx, gy, gs];
+                b = solve3(
+                    [[dxx, dxy, dxs], [dxy, dyy, dys], [dxs, dys, dss]],
+                    [-gx, -gy, -gs],
+                );
+                dx = (if b[0] > 0.6 && (x as usize) < w - 2 {
+                    1
+                } else {
+                    0
+                }) + (if b[0] < -0.6 && x > 1 { -1 } else { 0 });
+                dy = (if b[1] > 0.6 && (y as usize) < h - 2 {
+                    1
+                } else {
+                    0
+                }) + (if b[1] < -0.6 && y > 1 { -1 } else { 0 });
+                if dx == 0 && dy == 0 {
+                    break;
+                }
+            }
+            let val = at(x, y, 0) + 0.5 * (grad[0] * b[0] + grad[1] * b[1] + grad[2] * b[2]);
+            let score = (dxx + dyy) * (dxx + dyy) / (dxx * dyy - dxy * dxy);
+            let xn = x as f64 + b[0];
+            let yn = y as f64 + b[1];
+            let sn = s as f64 + b[2];
+            let good = val.abs() > peak_threshold
+                && score < edge_limit
+                && score >= 0.0
+                && b[0].abs() < 1.5
+                && b[1].abs() < 1.5
+                && b[2].abs() < 1.5
+                && xn >= 0.0
+                && xn <= (w - 1) as f64
+                && yn >= 0.0
+                && yn <= (h - 1) as f64
+                && sn >= params.s_min as f64
+                && sn <= params.s_max as f64;
+            good.then(|| RawKeypoint {
+                o: oct.o,
+                ix: x,
+                iy: y,
+                is: s,
+                s: sn,
+                x: xn * xper,
+                y: yn * xper,
+                sigma: params.sigma0 * 2f64.powf(sn / params.levels as f64) * xper,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solve3_matches_direct_solution() {
+        let a = [[4.0, 1.0, 0.5], [1.0, -3.0, 0.2], [0.5, 0.2, 2.0]];
+        let x = [0.3, -0.7, 1.1];
+        let rhs = [
+            a[0][0] * x[0] + a[0][1] * x[1] + a[0][2] * x[2],
+            a[1][0] * x[0] + a[1][1] * x[1] + a[1][2] * x[2],
+            a[2][0] * x[0] + a[2][1] * x[1] + a[2][2] * x[2],
+        ];
+        let got = solve3(a, rhs);
+        for i in 0..3 {
+            assert!((got[i] - x[i]).abs() < 1e-12);
+        }
+    }
+}

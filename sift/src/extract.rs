@@ -1,0 +1,241 @@
+//! The COLMAP CPU extractor (`ExtractSiftFeaturesCPU`) on top of the VLFeat pipeline: octave
+//! by octave detection, up to `max_num_orientations` orientations per keypoint, L1-root u8
+//! descriptors, whole DoG levels kept coarsest first up to `max_num_features`.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::describe::{
+    accumulate_descriptor, gradients, l1_root_to_u8, orientations, vlfeat_normalize,
+};
+use crate::detect::{detect, difference_of_gaussians};
+use crate::grey::{downscale, read_grey, GreyImage};
+use crate::options::SiftExtractionOptions;
+use crate::scale_space::{first_octave, next_octave, octave_size, ScaleSpaceParams};
+use crate::{Descriptor, Features, Keypoint, SiftError};
+
+/// Smallest image side accepted (the first octave's filters need a few pixels).
+pub const MIN_IMAGE_SIDE: u32 = 16;
+/// Octaves smaller than this are not built ("as many octaves as fit").
+const MIN_OCTAVE_SIDE: usize = 8;
+
+/// Keypoints of one DoG level (octave o, level s) with their descriptors.
+struct Level {
+    /// Keypoints before orientation assignment (COLMAP counts these against the budget).
+    num_detected: usize,
+    features: Vec<(Keypoint, Descriptor)>,
+}
+
+/// COLMAP's `FeatureKeypoint(x, y, scale, orientation)` from a VLFeat keypoint.
+fn colmap_keypoint(x: f64, y: f64, sigma: f64, angle: f64) -> Keypoint {
+    let (x, y, scale, angle) = (x as f32 + 0.5, y as f32 + 0.5, sigma as f32, angle as f32);
+    let (s, c) = angle.sin_cos();
+    Keypoint {
+        x,
+        y,
+        a11: scale * c,
+        a12: -scale * s,
+        a21: scale * s,
+        a22: scale * c,
+    }
+}
+
+/// Extracts SIFT features of an 8-bit grey image, keypoints in the pixel frame of `grey`.
+pub fn extract_grey(grey: &GreyImage, opts: &SiftExtractionOptions) -> Result<Features, SiftError> {
+    opts.validate()?;
+    let (img, scale_x, scale_y) = downscale(grey.clone(), opts.max_image_size);
+    let mut features = extract_unscaled(&img, opts);
+    if scale_x != 1.0 || scale_y != 1.0 {
+        let (sx, sy) = ((1.0 / scale_x) as f32, (1.0 / scale_y) as f32);
+        for k in &mut features.keypoints {
+            k.x *= sx;
+            k.y *= sy;
+            k.a11 *= sx;
+            k.a12 *= sy;
+            k.a21 *= sx;
+            k.a22 *= sy;
+        }
+    }
+    Ok(features)
+}
+
+fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
+    let params = ScaleSpaceParams::new(opts.octave_resolution, opts.first_octave);
+    let (width, height) = (img.width, img.height);
+    let pixels: Vec<f32> = img.data.iter().map(|&v| v as f32 / 255.0).collect();
+    let dsp_scales: Vec<f64> = if opts.domain_size_pooling {
+        let n = opts.dsp_num_scales;
+        (0..n)
+            .map(|i| {
+                if n == 1 {
+                    opts.dsp_min_scale
+                } else {
+                    opts.dsp_min_scale
+                        + (opts.dsp_max_scale - opts.dsp_min_scale) * i as f64 / (n - 1) as f64
+                }
+            })
+            .collect()
+    } else {
+        vec![1.0]
+    };
+
+    let mut levels: Vec<Level> = Vec::new();
+    let (w0, h0) = octave_size(width, height, opts.first_octave);
+    if w0 < MIN_OCTAVE_SIDE || h0 < MIN_OCTAVE_SIDE {
+        return Features::default();
+    }
+    let mut octave = Some(first_octave(&params, &pixels, width, height));
+    drop(pixels);
+    let mut built = 0;
+    while let Some(oct) = octave.take() {
+        built += 1;
+        let dog = difference_of_gaussians(&oct);
+        let keypoints = detect(
+            &oct,
+            &dog,
+            &params,
+            opts.peak_threshold,
+            opts.edge_threshold,
+        );
+        drop(dog);
+        let grad = gradients(&oct, &params);
+        if built < opts.num_octaves {
+            octave = next_octave(&params, &oct, width, height, MIN_OCTAVE_SIDE);
+        }
+        drop(oct);
+
+        let per_keypoint: Vec<Vec<(Keypoint, Descriptor)>> = keypoints
+            .par_iter()
+            .map_init(
+                || [0f32; 128],
+                |acc, k| {
+                    let mut angles = [0f64; 4];
+                    let n = if opts.upright {
+                        1
+                    } else {
+                        orientations(&grad, &params, k, &mut angles)
+                    };
+                    angles[..n.min(opts.max_num_orientations)]
+                        .iter()
+                        .map(|&angle| {
+                            let mut sum = [0f32; 128];
+                            for &f in &dsp_scales {
+                                accumulate_descriptor(&grad, &params, k, angle, f, acc);
+                                for (s, a) in sum.iter_mut().zip(acc.iter()) {
+                                    *s += *a;
+                                }
+                            }
+                            vlfeat_normalize(&mut sum);
+                            (
+                                colmap_keypoint(k.x, k.y, k.sigma, angle),
+                                l1_root_to_u8(&sum),
+                            )
+                        })
+                        .collect()
+                },
+            )
+            .collect();
+        // Keypoints arrive in scan order, so each DoG level is one contiguous run.
+        let mut prev_level = None;
+        for (k, feats) in keypoints.iter().zip(per_keypoint) {
+            if prev_level != Some(k.is) {
+                levels.push(Level {
+                    num_detected: 0,
+                    features: Vec::new(),
+                });
+                prev_level = Some(k.is);
+            }
+            if let Some(level) = levels.last_mut() {
+                level.num_detected += 1;
+                level.features.extend(feats);
+            }
+        }
+    }
+
+    // Keep whole levels from the coarsest down until the budget is exceeded (COLMAP).
+    let mut first_kept = 0;
+    let mut count = 0;
+    for (i, level) in levels.iter().enumerate().rev() {
+        count += level.num_detected;
+        if count > opts.max_num_features {
+            first_kept = i;
+            break;
+        }
+    }
+    let mut out = Features::default();
+    for level in &levels[first_kept..] {
+        for (k, d) in &level.features {
+            out.keypoints.push(*k);
+            out.descriptors.push(*d);
+        }
+    }
+    out
+}
+
+/// Keeps the features whose keypoint lies on a mask pixel > 0 (COLMAP's `MaskKeypoints`:
+/// pixel (floor x, floor y) in the 0.5-centred convention).
+pub fn apply_mask(features: &mut Features, mask: &GreyImage) {
+    let keep: Vec<bool> = features
+        .keypoints
+        .iter()
+        .map(|k| {
+            let (x, y) = (k.x as i64, k.y as i64);
+            x >= 0
+                && y >= 0
+                && (x as usize) < mask.width
+                && (y as usize) < mask.height
+                && mask.data[y as usize * mask.width + x as usize] > 0
+        })
+        .collect();
+    let mut i = 0;
+    features.keypoints.retain(|_| {
+        i += 1;
+        keep[i - 1]
+    });
+    let mut j = 0;
+    features.descriptors.retain(|_| {
+        j += 1;
+        keep[j - 1]
+    });
+}
+
+/// Reads an image (and optionally its mask, same size, features kept where mask > 0) and
+/// extracts its features. Errors name the file.
+pub fn extract_file(
+    path: &Path,
+    mask_path: Option<&Path>,
+    opts: &SiftExtractionOptions,
+) -> Result<Features, SiftError> {
+    let grey = read_grey(path)?;
+    let name = path.display().to_string();
+    if grey.width < MIN_IMAGE_SIDE as usize || grey.height < MIN_IMAGE_SIDE as usize {
+        return Err(SiftError::TooSmall {
+            path: name,
+            width: grey.width as u32,
+            height: grey.height as u32,
+            min: MIN_IMAGE_SIDE,
+        });
+    }
+    let mask = match mask_path {
+        Some(p) => {
+            let m = read_grey(p)?;
+            if m.width != grey.width || m.height != grey.height {
+                return Err(SiftError::MaskSize {
+                    path: p.display().to_string(),
+                    mask_width: m.width as u32,
+                    mask_height: m.height as u32,
+                    width: grey.width as u32,
+                    height: grey.height as u32,
+                });
+            }
+            Some(m)
+        }
+        None => None,
+    };
+    let mut features = extract_grey(&grey, opts)?;
+    if let Some(m) = &mask {
+        apply_mask(&mut features, m);
+    }
+    Ok(features)
+}

@@ -1,0 +1,139 @@
+//! Options mirroring COLMAP's `SiftExtractionOptions` and `SiftMatchingOptions` (CPU paths).
+
+use crate::SiftError;
+
+/// SIFT extraction options; defaults are COLMAP 3.8's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SiftExtractionOptions {
+    /// Images whose larger side exceeds this are downscaled (bilinear) before extraction and
+    /// keypoints are rescaled back to the original pixel frame. Default 3200.
+    pub max_image_size: u32,
+    /// Keep whole DoG levels, coarsest first, until more than this many keypoints are kept
+    /// (counted before orientation assignment, as COLMAP does). Default 8192.
+    pub max_num_features: usize,
+    /// First octave; -1 doubles the image. Default -1.
+    pub first_octave: i32,
+    /// Number of octaves (fewer when the image is too small). Default 4.
+    pub num_octaves: usize,
+    /// Scales per octave. Default 3.
+    pub octave_resolution: usize,
+    /// Threshold on |DoG| after refinement. Default 0.02 / 3.
+    pub peak_threshold: f64,
+    /// Edge threshold r of the test tr^2/det < (r+1)^2/r. Default 10.
+    pub edge_threshold: f64,
+    /// Orientations kept per keypoint (the first local maxima, as COLMAP's CPU path). Default 2.
+    pub max_num_orientations: usize,
+    /// Single orientation 0 for every keypoint. Default false.
+    pub upright: bool,
+    /// Domain-size pooling (Dong & Soatto): average descriptors over a range of scales.
+    /// Default false.
+    pub domain_size_pooling: bool,
+    /// DSP smallest scale factor. Default 1/6.
+    pub dsp_min_scale: f64,
+    /// DSP largest scale factor. Default 3.
+    pub dsp_max_scale: f64,
+    /// DSP number of scales. Default 10.
+    pub dsp_num_scales: usize,
+}
+
+impl Default for SiftExtractionOptions {
+    fn default() -> Self {
+        Self {
+            max_image_size: 3200,
+            max_num_features: 8192,
+            first_octave: -1,
+            num_octaves: 4,
+            octave_resolution: 3,
+            peak_threshold: 0.02 / 3.0,
+            edge_threshold: 10.0,
+            max_num_orientations: 2,
+            upright: false,
+            domain_size_pooling: false,
+            dsp_min_scale: 1.0 / 6.0,
+            dsp_max_scale: 3.0,
+            dsp_num_scales: 10,
+        }
+    }
+}
+
+impl SiftExtractionOptions {
+    /// Checks the ranges COLMAP checks.
+    pub fn validate(&self) -> Result<(), SiftError> {
+        let bad = |m: &str| Err(SiftError::InvalidOptions(m.to_string()));
+        if self.max_image_size == 0 {
+            return bad("max_image_size must be > 0");
+        }
+        if self.max_num_features == 0 {
+            return bad("max_num_features must be > 0");
+        }
+        if !(-1..=8).contains(&self.first_octave) {
+            return bad("first_octave must be in -1..=8");
+        }
+        if self.num_octaves == 0 || self.num_octaves > 16 {
+            return bad("num_octaves must be in 1..=16");
+        }
+        if self.octave_resolution == 0 || self.octave_resolution > 16 {
+            return bad("octave_resolution must be in 1..=16");
+        }
+        if !(self.peak_threshold > 0.0) || !self.peak_threshold.is_finite() {
+            return bad("peak_threshold must be > 0");
+        }
+        if !(self.edge_threshold > 0.0) || !self.edge_threshold.is_finite() {
+            return bad("edge_threshold must be > 0");
+        }
+        if self.max_num_orientations == 0 || self.max_num_orientations > 4 {
+            return bad("max_num_orientations must be in 1..=4");
+        }
+        if self.domain_size_pooling
+            && (!(self.dsp_min_scale > 0.0)
+                || !(self.dsp_max_scale >= self.dsp_min_scale)
+                || self.dsp_num_scales == 0)
+        {
+            return bad("dsp scales must satisfy 0 < min <= max and num_scales > 0");
+        }
+        Ok(())
+    }
+}
+
+/// Descriptor matching options; defaults are COLMAP 3.8's `SiftMatchingOptions`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SiftMatchingOptions {
+    /// Lowe's ratio test on angular distances. Default 0.8.
+    pub max_ratio: f32,
+    /// Maximum angular distance (radians) of a match. Default 0.7.
+    pub max_distance: f32,
+    /// Keep only mutual best matches. Default true.
+    pub cross_check: bool,
+    /// Keep at most this many matches per pair (COLMAP drops the pair's excess). Default 32768.
+    pub max_num_matches: usize,
+}
+
+impl Default for SiftMatchingOptions {
+    fn default() -> Self {
+        Self {
+            max_ratio: 0.8,
+            max_distance: 0.7,
+            cross_check: true,
+            max_num_matches: 32768,
+        }
+    }
+}
+
+impl SiftMatchingOptions {
+    pub fn validate(&self) -> Result<(), SiftError> {
+        if !(self.max_ratio > 0.0 && self.max_ratio <= 1.0) {
+            return Err(SiftError::InvalidOptions(
+                "max_ratio must be in (0, 1]".into(),
+            ));
+        }
+        if !(self.max_distance > 0.0 && self.max_distance.is_finite()) {
+            return Err(SiftError::InvalidOptions("max_distance must be > 0".into()));
+        }
+        if self.max_num_matches == 0 {
+            return Err(SiftError::InvalidOptions(
+                "max_num_matches must be > 0".into(),
+            ));
+        }
+        Ok(())
+    }
+}
