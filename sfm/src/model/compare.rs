@@ -1,0 +1,1 @@
+//! Comparison of two reconstructions by image name, after a similarity alignment.

@@ -1,0 +1,51 @@
+//! Errors of model I/O and comparison. Every error names the file it concerns.
+
+use std::path::Path;
+
+/// Errors of reading, writing and comparing reconstruction models.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A text file with a malformed line (1-based line number).
+    #[error("{path}:{line}: {message}")]
+    Parse {
+        path: String,
+        line: usize,
+        message: String,
+    },
+    /// A malformed binary file, a missing file or an inconsistent model.
+    #[error("{path}: {message}")]
+    Format { path: String, message: String },
+    /// A problem that concerns no single file (for example, too few common images to compare).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl ModelError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+
+    pub(crate) fn parse(path: &Path, line: usize, message: impl Into<String>) -> Self {
+        Self::Parse {
+            path: path.display().to_string(),
+            line,
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn format(path: &Path, message: impl Into<String>) -> Self {
+        Self::Format {
+            path: path.display().to_string(),
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Ground-truth camera readers: Middlebury `*_par.txt` and Strecha `.camera` folders.
