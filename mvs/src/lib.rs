@@ -1,1 +1,28 @@
-//! sherd-mvs
+//! sherd-mvs: multi-view stereo on CPU. View selection from sparse points, PatchMatch stereo
+//! (bilateral NCC, red-black propagation, random refinement, top-k view aggregation,
+//! geometric consistency), fusion of depth maps into a cloud with normals, colours and
+//! visibility, and cloud-to-cloud evaluation (accuracy, completeness, F-score).
+
+pub mod camera;
+pub mod cloud;
+pub mod dense;
+pub mod error;
+pub mod eval;
+pub mod fusion;
+pub mod images;
+pub mod maps_io;
+pub mod patchmatch;
+pub mod scene;
+pub mod select;
+
+pub use camera::{Pinhole, View};
+pub use cloud::{read_ply, write_ply, PointCloud};
+pub use dense::{densify, densify_images, load_images, DenseResult, DensifyOptions};
+pub use error::MvsError;
+pub use eval::{evaluate_clouds, nearest_distances, CloudScore};
+pub use fusion::{fuse, FusionOptions};
+pub use images::{load_view_image, working_size, ViewImage};
+pub use maps_io::write_depth_map;
+pub use patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput};
+pub use scene::{read_scene, Scene, SparsePoint};
+pub use select::{depth_range_from_points, select_sources, ViewSelectionOptions};

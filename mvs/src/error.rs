@@ -1,0 +1,41 @@
+//! Errors of the MVS crate. Every error that concerns a file names it.
+
+/// Errors of densification, fusion, cloud I/O and evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum MvsError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file was read but its content is wrong (parse error, bad size, unsupported format).
+    #[error("{path}: {message}")]
+    BadFile { path: String, message: String },
+    /// The scene (cameras, poses, points) cannot be densified as given.
+    #[error("invalid scene: {0}")]
+    InvalidScene(String),
+    /// The COLMAP model could not be read.
+    #[error(transparent)]
+    Model(#[from] sherd_sfm::model::ModelError),
+    /// An option is out of its documented range.
+    #[error("invalid option: {0}")]
+    InvalidOption(String),
+}
+
+impl MvsError {
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+
+    pub(crate) fn bad_file(path: &std::path::Path, message: impl Into<String>) -> Self {
+        Self::BadFile {
+            path: path.display().to_string(),
+            message: message.into(),
+        }
+    }
+}

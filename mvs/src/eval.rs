@@ -1,0 +1,125 @@
+//! Cloud-to-cloud evaluation: accuracy (share of A within tau of B), completeness (share of B
+//! within tau of A) and their harmonic mean, the F-score (as in Tanks and Temples / ETH3D).
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+use crate::MvsError;
+
+/// Scores at one distance threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CloudScore {
+    pub tau: f64,
+    /// Share of the evaluated cloud's points within `tau` of the reference.
+    pub accuracy: f64,
+    /// Share of the reference's points within `tau` of the evaluated cloud.
+    pub completeness: f64,
+    pub f_score: f64,
+}
+
+/// Distance from each point of `queries` to its nearest neighbour in `reference`.
+pub fn nearest_distances(queries: &[[f32; 3]], reference: &[[f32; 3]]) -> Result<Vec<f64>, MvsError> {
+    if reference.is_empty() {
+        return Err(MvsError::InvalidOption("nearest distances to an empty cloud".into()));
+    }
+    let points: Vec<[f64; 3]> = reference
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .collect();
+    let tree = ImmutableKdTree::<f64, 3>::new_from_slice(&points)
+        .map_err(|e| MvsError::InvalidOption(format!("k-d tree construction failed: {e:?}")))?;
+    let query: Vec<[f64; 3]> = queries
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .collect();
+    Ok(query
+        .iter()
+        .map(|q| {
+            tree.query(q)
+                .nearest_one::<SquaredEuclidean<f64>>()
+                .execute()
+                .distance
+                .sqrt()
+        })
+        .collect())
+}
+
+/// Accuracy, completeness and F-score of `evaluated` against `reference` at each `tau`.
+pub fn evaluate_clouds(
+    evaluated: &[[f32; 3]],
+    reference: &[[f32; 3]],
+    taus: &[f64],
+) -> Result<Vec<CloudScore>, MvsError> {
+    if evaluated.is_empty() || reference.is_empty() {
+        return Err(MvsError::InvalidOption(format!(
+            "cannot evaluate clouds of {} and {} points",
+            evaluated.len(),
+            reference.len()
+        )));
+    }
+    if let Some(t) = taus.iter().find(|t| !(t.is_finite() && **t > 0.0)) {
+        return Err(MvsError::InvalidOption(format!("tau {t} must be positive")));
+    }
+    let a_to_b = nearest_distances(evaluated, reference)?;
+    let b_to_a = nearest_distances(reference, evaluated)?;
+    let share = |d: &[f64], tau: f64| d.iter().filter(|&&x| x <= tau).count() as f64 / d.len() as f64;
+    Ok(taus
+        .iter()
+        .map(|&tau| {
+            let accuracy = share(&a_to_b, tau);
+            let completeness = share(&b_to_a, tau);
+            let f_score = if accuracy + completeness > 0.0 {
+                2.0 * accuracy * completeness / (accuracy + completeness)
+            } else {
+                0.0
+            };
+            CloudScore { tau, accuracy, completeness, f_score }
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg_points(n: usize, seed: u64, scale: f32) -> Vec<[f32; 3]> {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * scale
+        };
+        (0..n).map(|_| [next(), next(), next()]).collect()
+    }
+
+    #[test]
+    fn matches_brute_force() {
+        let a = lcg_points(400, 1, 1.0);
+        let b = lcg_points(300, 2, 1.0);
+        let taus = [0.03, 0.08];
+        let scores = evaluate_clouds(&a, &b, &taus).unwrap();
+        let dist = |p: &[f32; 3], q: &[f32; 3]| {
+            ((p[0] - q[0]) as f64).hypot((p[1] - q[1]) as f64).hypot((p[2] - q[2]) as f64)
+        };
+        for (s, &tau) in scores.iter().zip(&taus) {
+            let acc = a
+                .iter()
+                .filter(|p| b.iter().any(|q| dist(p, q) <= tau))
+                .count() as f64
+                / a.len() as f64;
+            let comp = b
+                .iter()
+                .filter(|q| a.iter().any(|p| dist(p, q) <= tau))
+                .count() as f64
+                / b.len() as f64;
+            assert!((s.accuracy - acc).abs() < 1e-12, "{} vs {acc}", s.accuracy);
+            assert!((s.completeness - comp).abs() < 1e-12);
+            assert!((s.f_score - 2.0 * acc * comp / (acc + comp)).abs() < 1e-12);
+            assert!(acc > 0.0 && acc < 1.0, "test should be non-trivial: {acc}");
+        }
+    }
+
+    #[test]
+    fn empty_cloud_is_an_error() {
+        assert!(evaluate_clouds(&[], &[[0.0; 3]], &[0.1]).is_err());
+        assert!(evaluate_clouds(&[[0.0; 3]], &[[0.0; 3]], &[0.0]).is_err());
+    }
+}

@@ -1,0 +1,104 @@
+//! Images at the working resolution: grey levels for matching, colours for the cloud, masks.
+
+use std::path::Path;
+
+use image::imageops::FilterType;
+
+use crate::MvsError;
+
+/// One view's image resampled to the working size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewImage {
+    pub width: u32,
+    pub height: u32,
+    /// Grey levels in 0..255, row-major.
+    pub gray: Vec<f32>,
+    pub rgb: Vec<[u8; 3]>,
+    /// `true` where pixels take part; `None` means every pixel does.
+    pub mask: Option<Vec<bool>>,
+}
+
+impl ViewImage {
+    /// Builds a view image from an RGB buffer of `width * height` pixels.
+    pub fn from_rgb(width: u32, height: u32, rgb: Vec<[u8; 3]>) -> Self {
+        let gray = rgb.iter().map(|c| luma(*c)).collect();
+        Self { width, height, gray, rgb, mask: None }
+    }
+}
+
+fn luma(c: [u8; 3]) -> f32 {
+    0.299 * c[0] as f32 + 0.587 * c[1] as f32 + 0.114 * c[2] as f32
+}
+
+/// The working size of an image: halved `level` times, then scaled down so that its larger
+/// side is at most `max_resolution`, but not below `min_resolution` (OpenMVS's semantics of
+/// `--resolution-level`, `--max-resolution`, `--min-resolution`).
+pub fn working_size(width: u32, height: u32, level: u32, max_resolution: u32, min_resolution: u32) -> (u32, u32) {
+    let larger = width.max(height) as f64;
+    let mut scale = 1.0 / f64::from(1u32 << level.min(16));
+    if larger * scale > max_resolution as f64 {
+        scale = max_resolution as f64 / larger;
+    }
+    if larger * scale < min_resolution as f64 {
+        scale = (min_resolution as f64 / larger).min(1.0);
+    }
+    let w = ((width as f64 * scale).round() as u32).max(1);
+    let h = ((height as f64 * scale).round() as u32).max(1);
+    (w, h)
+}
+
+/// Reads an image, checks it has the size its camera claims, and resamples it to `size`.
+/// A mask (non-zero = keep), if given, must have the image's full size.
+pub fn load_view_image(
+    path: &Path,
+    expected_size: (u32, u32),
+    size: (u32, u32),
+    mask_path: Option<&Path>,
+) -> Result<ViewImage, MvsError> {
+    let img = image::open(path)
+        .map_err(|e| MvsError::bad_file(path, format!("cannot read image: {e}")))?
+        .to_rgb8();
+    if img.dimensions() != expected_size {
+        return Err(MvsError::bad_file(
+            path,
+            format!(
+                "image is {}x{} but its camera is {}x{}",
+                img.width(),
+                img.height(),
+                expected_size.0,
+                expected_size.1
+            ),
+        ));
+    }
+    let img = if img.dimensions() == size {
+        img
+    } else {
+        image::imageops::resize(&img, size.0, size.1, FilterType::Triangle)
+    };
+    let rgb: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    let mut view = ViewImage::from_rgb(size.0, size.1, rgb);
+    if let Some(mask_path) = mask_path {
+        let m = image::open(mask_path)
+            .map_err(|e| MvsError::bad_file(mask_path, format!("cannot read mask: {e}")))?
+            .to_luma8();
+        if m.dimensions() != expected_size {
+            return Err(MvsError::bad_file(
+                mask_path,
+                format!(
+                    "mask is {}x{} but its image is {}x{}",
+                    m.width(),
+                    m.height(),
+                    expected_size.0,
+                    expected_size.1
+                ),
+            ));
+        }
+        let m = if m.dimensions() == size {
+            m
+        } else {
+            image::imageops::resize(&m, size.0, size.1, FilterType::Nearest)
+        };
+        view.mask = Some(m.pixels().map(|p| p.0[0] > 0).collect());
+    }
+    Ok(view)
+}

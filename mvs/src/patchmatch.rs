@@ -1,0 +1,597 @@
+//! PatchMatch stereo for one reference view: per-pixel depth and normal (a local plane),
+//! scored by bilateral-weighted NCC over a sparse window against each source view through the
+//! plane-induced homography, aggregated over the best views per pixel (top-k, as ACMH's view
+//! selection in its simplest form), improved by red-black checkerboard propagation (Gipuma)
+//! and random refinement; optionally with a geometric-consistency term against the source
+//! views' depth maps (forward-backward reprojection error, as ACMM / COLMAP).
+
+use crate::{ViewImage, View};
+
+/// Options of PatchMatch; defaults follow OpenMVS / ACMH where they have one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchMatchOptions {
+    /// Half size of the matching window in pixels (OpenMVS: 4, i.e. a 9x9 window).
+    pub window_radius: u32,
+    /// Sample every `window_step` pixels inside the window (OpenMVS / Gipuma: 2).
+    pub window_step: u32,
+    /// Bilateral weight: exp(-r / (2 sigma_spatial^2) - |dI| / (2 sigma_color^2)), grey 0..255
+    /// (ACMH: 5 and 3).
+    pub sigma_spatial: f32,
+    pub sigma_color: f32,
+    /// Number of best source views whose costs are averaged per pixel.
+    pub num_best_views: usize,
+    /// Photometric iterations (each a red and a black sweep).
+    pub iterations: u32,
+    /// Iterations with the geometric-consistency term (0 disables the pass).
+    pub geometric_iterations: u32,
+    /// Weight of the forward-backward reprojection error (pixels) added to each view's cost.
+    pub geometric_weight: f32,
+    /// The reprojection error is clamped to this many pixels.
+    pub geometric_max_error: f32,
+    /// Far propagation candidates are searched up to this distance along each axis.
+    pub far_reach: u32,
+    /// Seed of the random initialisation and refinement.
+    pub seed: u64,
+}
+
+impl Default for PatchMatchOptions {
+    fn default() -> Self {
+        Self {
+            window_radius: 4,
+            window_step: 2,
+            sigma_spatial: 5.0,
+            sigma_color: 3.0,
+            num_best_views: 3,
+            iterations: 4,
+            geometric_iterations: 1,
+            geometric_weight: 0.2,
+            geometric_max_error: 3.0,
+            far_reach: 11,
+            seed: 0,
+        }
+    }
+}
+
+impl PatchMatchOptions {
+    pub fn validate(&self) -> Result<(), crate::MvsError> {
+        let bad = |m: &str| Err(crate::MvsError::InvalidOption(m.to_string()));
+        if self.window_radius == 0 || self.window_radius > 10 {
+            return bad("window_radius must be in 1..=10");
+        }
+        if self.window_step == 0 || self.window_step > self.window_radius {
+            return bad("window_step must be in 1..=window_radius");
+        }
+        if self.sigma_spatial <= 0.0 || self.sigma_color <= 0.0 {
+            return bad("bilateral sigmas must be positive");
+        }
+        if self.num_best_views == 0 {
+            return bad("num_best_views must be at least 1");
+        }
+        if self.geometric_weight < 0.0 || self.geometric_max_error <= 0.0 {
+            return bad("geometric weight must be >= 0 and its max error > 0");
+        }
+        Ok(())
+    }
+}
+
+/// Largest cost (NCC of -1, or no valid projection).
+pub const MAX_COST: f32 = 2.0;
+const MAX_SOURCES: usize = 16;
+
+/// A depth map with per-pixel normals (in the reference camera frame) and costs.
+/// Depth 0 marks pixels without an estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthMap {
+    pub width: u32,
+    pub height: u32,
+    pub depth: Vec<f32>,
+    pub normal: Vec<[f32; 3]>,
+    pub cost: Vec<f32>,
+}
+
+/// What one PatchMatch run needs; all views at the working size of their images.
+pub struct StereoInput<'a> {
+    pub reference: &'a View,
+    pub reference_image: &'a ViewImage,
+    /// Source views, their images and (for the geometric pass) their depth maps.
+    pub sources: Vec<(&'a View, &'a ViewImage, Option<&'a DepthMap>)>,
+    pub depth_range: (f64, f64),
+    /// A previous estimate (any size, e.g. a coarser level) to start from instead of random.
+    pub init: Option<&'a DepthMap>,
+}
+
+/// Per-source constants for one reference view.
+struct Source<'a> {
+    /// K_s R K_r^-1, row-major.
+    a: [f32; 9],
+    /// K_s t.
+    b: [f32; 3],
+    /// src_from_ref rotation (row-major) and translation.
+    r: [f32; 9],
+    t: [f32; 3],
+    k: [f32; 4],
+    gray: &'a [f32],
+    width: usize,
+    x_limit: f32,
+    y_limit: f32,
+    depth: Option<&'a DepthMap>,
+}
+
+struct Rng(u64);
+
+impl Rng {
+    /// SplitMix64: fast, and enough for sampling hypotheses.
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn uniform(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    fn symmetric(&mut self) -> f32 {
+        2.0 * self.uniform() - 1.0
+    }
+}
+
+fn normalize(v: [f32; 3]) -> [f32; 3] {
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if n > 0.0 {
+        [v[0] / n, v[1] / n, v[2] / n]
+    } else {
+        [0.0, 0.0, -1.0]
+    }
+}
+
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// The matcher for one reference view: constants and scratch-free cost evaluation.
+struct Matcher<'a> {
+    width: usize,
+    height: usize,
+    ref_k: [f32; 4],
+    ref_gray: &'a [f32],
+    mask: Option<&'a [bool]>,
+    sources: Vec<Source<'a>>,
+    offsets: Vec<(i32, i32)>,
+    spatial_weight: Vec<f32>,
+    inv_two_sigma_color_sq: f32,
+    num_best: usize,
+    geometric: Option<(f32, f32)>,
+    depth_min: f32,
+    depth_max: f32,
+}
+
+/// The reference window of one pixel: normalised weights and weighted, centred grey levels.
+struct RefPatch {
+    weight: Vec<f32>,
+    centred: Vec<f32>,
+    variance: f32,
+}
+
+impl<'a> Matcher<'a> {
+    fn new(input: &StereoInput<'a>, options: &PatchMatchOptions, geometric: bool) -> Self {
+        let rv = input.reference;
+        let k_r_inv = rv.camera.k_inv();
+        let sources = input
+            .sources
+            .iter()
+            .take(MAX_SOURCES)
+            .map(|(view, image, depth)| {
+                let r = view.rotation_cam_from_world * rv.rotation_cam_from_world.transpose();
+                let t = view.translation_cam_from_world - r * rv.translation_cam_from_world;
+                let k_s = view.camera.k();
+                let a = k_s * r * k_r_inv;
+                let b = k_s * t;
+                let m9 = |m: nalgebra::Matrix3<f64>| {
+                    let mut o = [0f32; 9];
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            o[3 * i + j] = m[(i, j)] as f32;
+                        }
+                    }
+                    o
+                };
+                Source {
+                    a: m9(a),
+                    b: [b.x as f32, b.y as f32, b.z as f32],
+                    r: m9(r),
+                    t: [t.x as f32, t.y as f32, t.z as f32],
+                    k: [
+                        view.camera.fx as f32,
+                        view.camera.fy as f32,
+                        view.camera.cx as f32,
+                        view.camera.cy as f32,
+                    ],
+                    gray: &image.gray,
+                    width: image.width as usize,
+                    x_limit: image.width as f32 - 1.0,
+                    y_limit: image.height as f32 - 1.0,
+                    depth: if geometric { *depth } else { None },
+                }
+            })
+            .collect();
+        let rad = options.window_radius as i32;
+        let step = options.window_step as i32;
+        let mut offsets = Vec::new();
+        let mut spatial_weight = Vec::new();
+        let mut dy = -rad;
+        while dy <= rad {
+            let mut dx = -rad;
+            while dx <= rad {
+                offsets.push((dx, dy));
+                let r = ((dx * dx + dy * dy) as f32).sqrt();
+                spatial_weight.push(
+                    (-r / (2.0 * options.sigma_spatial * options.sigma_spatial)).exp(),
+                );
+                dx += step;
+            }
+            dy += step;
+        }
+        let c = &rv.camera;
+        Self {
+            width: input.reference_image.width as usize,
+            height: input.reference_image.height as usize,
+            ref_k: [c.fx as f32, c.fy as f32, c.cx as f32, c.cy as f32],
+            ref_gray: &input.reference_image.gray,
+            mask: input.reference_image.mask.as_deref(),
+            sources,
+            offsets,
+            spatial_weight,
+            inv_two_sigma_color_sq: 1.0 / (2.0 * options.sigma_color * options.sigma_color),
+            num_best: options.num_best_views,
+            geometric: geometric.then_some((options.geometric_weight, options.geometric_max_error)),
+            depth_min: input.depth_range.0 as f32,
+            depth_max: input.depth_range.1 as f32,
+        }
+    }
+
+    fn ray(&self, x: usize, y: usize) -> [f32; 3] {
+        let k = self.ref_k;
+        [
+            (x as f32 + 0.5 - k[2]) / k[0],
+            (y as f32 + 0.5 - k[3]) / k[1],
+            1.0,
+        ]
+    }
+
+    fn ref_patch(&self, x: usize, y: usize, patch: &mut RefPatch) {
+        let w = self.width as i32;
+        let h = self.height as i32;
+        let centre = self.ref_gray[y * self.width + x];
+        let mut sum_w = 0.0;
+        let mut sum_wr = 0.0;
+        for (i, &(dx, dy)) in self.offsets.iter().enumerate() {
+            let xi = (x as i32 + dx).clamp(0, w - 1) as usize;
+            let yi = (y as i32 + dy).clamp(0, h - 1) as usize;
+            let g = self.ref_gray[yi * self.width + xi];
+            let wt = self.spatial_weight[i] * (-(g - centre).abs() * self.inv_two_sigma_color_sq).exp();
+            patch.weight[i] = wt;
+            patch.centred[i] = g;
+            sum_w += wt;
+            sum_wr += wt * g;
+        }
+        let mean = sum_wr / sum_w;
+        let mut var = 0.0;
+        for i in 0..self.offsets.len() {
+            patch.weight[i] /= sum_w;
+            let c = patch.centred[i] - mean;
+            var += patch.weight[i] * c * c;
+            // Pre-multiplied by the weight: the covariance is then a plain dot product.
+            patch.centred[i] = patch.weight[i] * c;
+        }
+        patch.variance = var;
+    }
+
+    /// Aggregated cost of the plane (depth, normal) at pixel (x, y).
+    fn cost(&self, x: usize, y: usize, depth: f32, normal: [f32; 3], patch: &RefPatch) -> f32 {
+        if patch.variance < 1.0 || depth <= 0.0 {
+            return MAX_COST;
+        }
+        let ray = self.ray(x, y);
+        let point = [ray[0] * depth, ray[1] * depth, depth];
+        let c = dot(normal, point);
+        if c >= -1e-6 * depth {
+            return MAX_COST;
+        }
+        let k = self.ref_k;
+        // n' = K_r^-T n / c, so that H = A + b n'^T.
+        let np = [
+            normal[0] / k[0] / c,
+            normal[1] / k[1] / c,
+            (normal[2] - normal[0] * k[2] / k[0] - normal[1] * k[3] / k[1]) / c,
+        ];
+        let u = x as f32 + 0.5;
+        let v = y as f32 + 0.5;
+        let mut costs = [MAX_COST; MAX_SOURCES];
+        for (si, s) in self.sources.iter().enumerate() {
+            let mut h = s.a;
+            for r in 0..3 {
+                for col in 0..3 {
+                    h[3 * r + col] += s.b[r] * np[col];
+                }
+            }
+            let mut s1 = 0.0f32;
+            let mut s2 = 0.0f32;
+            let mut sc = 0.0f32;
+            let mut inside = true;
+            for (i, &(dx, dy)) in self.offsets.iter().enumerate() {
+                let px = u + dx as f32;
+                let py = v + dy as f32;
+                let hz = h[6] * px + h[7] * py + h[8];
+                let iz = 1.0 / hz;
+                let sx = (h[0] * px + h[1] * py + h[2]) * iz - 0.5;
+                let sy = (h[3] * px + h[4] * py + h[5]) * iz - 0.5;
+                if !(hz > 0.0 && sx >= 0.0 && sy >= 0.0 && sx < s.x_limit && sy < s.y_limit) {
+                    inside = false;
+                    break;
+                }
+                let ix = sx as usize;
+                let iy = sy as usize;
+                let fx = sx - ix as f32;
+                let fy = sy - iy as f32;
+                let o = iy * s.width + ix;
+                let g00 = s.gray[o];
+                let g01 = s.gray[o + 1];
+                let g10 = s.gray[o + s.width];
+                let g11 = s.gray[o + s.width + 1];
+                let top = g00 + fx * (g01 - g00);
+                let bottom = g10 + fx * (g11 - g10);
+                let g = top + fy * (bottom - top);
+                s1 += patch.weight[i] * g;
+                s2 += patch.weight[i] * g * g;
+                sc += patch.centred[i] * g;
+            }
+            if !inside {
+                continue;
+            }
+            let var_s = s2 - s1 * s1;
+            if var_s < 1.0 {
+                continue;
+            }
+            let ncc = sc / (patch.variance * var_s).sqrt();
+            let mut cost = (1.0 - ncc).clamp(0.0, MAX_COST);
+            if let (Some((weight, max_error)), Some(dm)) = (self.geometric, s.depth) {
+                cost += weight * self.reprojection_error(s, dm, point, u, v).min(max_error);
+            }
+            costs[si] = cost;
+        }
+        let n = self.sources.len();
+        let costs = &mut costs[..n];
+        // Top-k mean: insertion sort of a handful of values.
+        for i in 1..n {
+            let mut j = i;
+            while j > 0 && costs[j - 1] > costs[j] {
+                costs.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        let k = self.num_best.min(n).max(1);
+        costs[..k].iter().sum::<f32>() / k as f32
+    }
+
+    /// Forward-backward reprojection error in reference pixels (infinite without an estimate).
+    fn reprojection_error(&self, s: &Source, dm: &DepthMap, p: [f32; 3], u: f32, v: f32) -> f32 {
+        let r = &s.r;
+        let q = [
+            r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + s.t[0],
+            r[3] * p[0] + r[4] * p[1] + r[5] * p[2] + s.t[1],
+            r[6] * p[0] + r[7] * p[1] + r[8] * p[2] + s.t[2],
+        ];
+        if q[2] <= 0.0 {
+            return f32::INFINITY;
+        }
+        let qx = s.k[0] * q[0] / q[2] + s.k[2];
+        let qy = s.k[1] * q[1] / q[2] + s.k[3];
+        if !(qx >= 0.0 && qy >= 0.0 && qx < dm.width as f32 && qy < dm.height as f32) {
+            return f32::INFINITY;
+        }
+        let (ix, iy) = (qx as usize, qy as usize);
+        let d = dm.depth[iy * dm.width as usize + ix];
+        if d <= 0.0 {
+            return f32::INFINITY;
+        }
+        let xs = [
+            (ix as f32 + 0.5 - s.k[2]) / s.k[0] * d,
+            (iy as f32 + 0.5 - s.k[3]) / s.k[1] * d,
+            d,
+        ];
+        let diff = [xs[0] - s.t[0], xs[1] - s.t[1], xs[2] - s.t[2]];
+        // ref = R^T (xs - t)
+        let back = [
+            r[0] * diff[0] + r[3] * diff[1] + r[6] * diff[2],
+            r[1] * diff[0] + r[4] * diff[1] + r[7] * diff[2],
+            r[2] * diff[0] + r[5] * diff[1] + r[8] * diff[2],
+        ];
+        if back[2] <= 0.0 {
+            return f32::INFINITY;
+        }
+        let k = self.ref_k;
+        let bu = k[0] * back[0] / back[2] + k[2];
+        let bv = k[1] * back[1] / back[2] + k[3];
+        ((bu - u) * (bu - u) + (bv - v) * (bv - v)).sqrt()
+    }
+
+    fn random_normal(&self, rng: &mut Rng, ray: [f32; 3]) -> [f32; 3] {
+        loop {
+            let v = [rng.symmetric(), rng.symmetric(), rng.symmetric()];
+            let n2 = dot(v, v);
+            if n2 > 1e-4 && n2 <= 1.0 {
+                let n = normalize(v);
+                return if dot(n, ray) > 0.0 { [-n[0], -n[1], -n[2]] } else { n };
+            }
+        }
+    }
+
+    fn random_depth(&self, rng: &mut Rng) -> f32 {
+        self.depth_min + rng.uniform() * (self.depth_max - self.depth_min)
+    }
+
+    fn active(&self, idx: usize) -> bool {
+        self.mask.is_none_or(|m| m[idx])
+    }
+}
+
+/// Runs PatchMatch for one reference view. `geometric` adds the consistency term against the
+/// sources' depth maps given in `input.sources`.
+pub fn patch_match(
+    input: &StereoInput,
+    options: &PatchMatchOptions,
+    iterations: u32,
+    geometric: bool,
+    seed: u64,
+) -> DepthMap {
+    let m = Matcher::new(input, options, geometric);
+    let (w, h) = (m.width, m.height);
+    let mut rng = Rng(seed ^ options.seed.wrapping_mul(0x2545_F491_4F6C_DD1D));
+    let mut depth = vec![0f32; w * h];
+    let mut normal = vec![[0f32, 0.0, -1.0]; w * h];
+    let mut cost = vec![MAX_COST; w * h];
+    let mut patch = RefPatch {
+        weight: vec![0.0; m.offsets.len()],
+        centred: vec![0.0; m.offsets.len()],
+        variance: 0.0,
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let idx = y * w + x;
+            if !m.active(idx) {
+                continue;
+            }
+            let ray = m.ray(x, y);
+            let (d, n) = match input.init {
+                Some(prior) => {
+                    let px = ((x * prior.width as usize) / w).min(prior.width as usize - 1);
+                    let py = ((y * prior.height as usize) / h).min(prior.height as usize - 1);
+                    let pi = py * prior.width as usize + px;
+                    if prior.depth[pi] > 0.0 {
+                        (prior.depth[pi], prior.normal[pi])
+                    } else {
+                        (m.random_depth(&mut rng), m.random_normal(&mut rng, ray))
+                    }
+                }
+                None => (m.random_depth(&mut rng), m.random_normal(&mut rng, ray)),
+            };
+            depth[idx] = d;
+            normal[idx] = n;
+            m.ref_patch(x, y, &mut patch);
+            cost[idx] = m.cost(x, y, d, n, &patch);
+        }
+    }
+    let reach = options.far_reach as usize;
+    // A warm start continues with small perturbations.
+    let first = if input.init.is_some() { 2 } else { 0 };
+    for it in first..first + iterations {
+        let scale = 0.5f32.powi(it as i32);
+        let depth_sigma = 0.1 * scale;
+        let normal_sigma = 0.4 * scale;
+        for parity in 0..2 {
+            for y in 0..h {
+                let mut x = (y + parity) % 2;
+                while x < w {
+                    let idx = y * w + x;
+                    if m.active(idx) {
+                        m.ref_patch(x, y, &mut patch);
+                        let ray = m.ray(x, y);
+                        let mut best = (depth[idx], normal[idx], cost[idx]);
+                        let mut candidates = [usize::MAX; 8];
+                        if x > 0 {
+                            candidates[0] = idx - 1;
+                        }
+                        if x + 1 < w {
+                            candidates[1] = idx + 1;
+                        }
+                        if y > 0 {
+                            candidates[2] = idx - w;
+                        }
+                        if y + 1 < h {
+                            candidates[3] = idx + w;
+                        }
+                        // Far candidates: the cheapest hypothesis along each axis direction.
+                        let dirs: [(isize, isize); 4] = [(-1, 0), (1, 0), (0, -1), (0, 1)];
+                        for (di, (ddx, ddy)) in dirs.iter().enumerate() {
+                            let mut best_far = (MAX_COST, usize::MAX);
+                            let mut k = 3;
+                            while k <= reach {
+                                let xx = x as isize + ddx * k as isize;
+                                let yy = y as isize + ddy * k as isize;
+                                if xx < 0 || yy < 0 || xx >= w as isize || yy >= h as isize {
+                                    break;
+                                }
+                                let j = yy as usize * w + xx as usize;
+                                if cost[j] < best_far.0 {
+                                    best_far = (cost[j], j);
+                                }
+                                k += 2;
+                            }
+                            candidates[4 + di] = best_far.1;
+                        }
+                        for &j in &candidates {
+                            if j == usize::MAX || depth[j] <= 0.0 {
+                                continue;
+                            }
+                            let (d, n) = (depth[j], normal[j]);
+                            if d == best.0 && n == best.1 {
+                                continue;
+                            }
+                            if dot(n, ray) >= 0.0 {
+                                continue;
+                            }
+                            let c = m.cost(x, y, d, n, &patch);
+                            if c < best.2 {
+                                best = (d, n, c);
+                            }
+                        }
+                        // Random refinement around the current best.
+                        let (d0, n0) = (best.0, best.1);
+                        let perturbed_depth =
+                            (d0 * (1.0 + depth_sigma * rng.symmetric())).clamp(m.depth_min, m.depth_max);
+                        let perturbed_normal = {
+                            let p = normalize([
+                                n0[0] + normal_sigma * rng.symmetric(),
+                                n0[1] + normal_sigma * rng.symmetric(),
+                                n0[2] + normal_sigma * rng.symmetric(),
+                            ]);
+                            if dot(p, ray) < 0.0 { p } else { n0 }
+                        };
+                        let mut trials = [(perturbed_depth, n0), (d0, perturbed_normal), (perturbed_depth, perturbed_normal), (0.0, n0)];
+                        let num_trials = if it < 2 {
+                            trials[3] = (m.random_depth(&mut rng), m.random_normal(&mut rng, ray));
+                            4
+                        } else {
+                            3
+                        };
+                        for &(d, n) in &trials[..num_trials] {
+                            let c = m.cost(x, y, d, n, &patch);
+                            if c < best.2 {
+                                best = (d, n, c);
+                            }
+                        }
+                        depth[idx] = best.0;
+                        normal[idx] = best.1;
+                        cost[idx] = best.2;
+                    }
+                    x += 2;
+                }
+            }
+        }
+    }
+    for idx in 0..w * h {
+        if !m.active(idx) {
+            depth[idx] = 0.0;
+        }
+    }
+    DepthMap {
+        width: w as u32,
+        height: h as u32,
+        depth,
+        normal,
+        cost,
+    }
+}
