@@ -1,1 +1,11 @@
-//! sherd-segment
+//! sherd-segment: hyperspectral cubes and their segmentation.
+//!
+//! ENVI cubes (read/write, memory-mapped), Specim IQ capture folders, pseudo-RGB, masks,
+//! specular exclusion, SNV, smoothing, PCA, HDBSCAN with the semantics of the Python
+//! `hdbscan` 0.8.x package, cluster post-processing, label images and summaries.
+
+pub mod envi;
+pub mod error;
+pub mod io_util;
+
+pub use error::{Result, SegmentError};

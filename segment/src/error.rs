@@ -1,0 +1,42 @@
+//! Errors of the segment crate. File errors carry the path they concern.
+
+/// Everything that can go wrong reading cubes, preparing features or clustering.
+#[derive(Debug, thiserror::Error)]
+pub enum SegmentError {
+    /// An I/O error on a named file.
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file exists but its content is wrong (bad header, truncated data, ...).
+    #[error("{path}: {message}")]
+    File { path: String, message: String },
+    /// Input data that cannot be processed (NaN features, too few pixels, ...).
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
+    /// Options that are out of range.
+    #[error("invalid options: {0}")]
+    InvalidOptions(String),
+    /// A PNG could not be read or written.
+    #[error("{path}: {message}")]
+    Image { path: String, message: String },
+}
+
+impl SegmentError {
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        SegmentError::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+    pub(crate) fn file(path: &std::path::Path, message: impl Into<String>) -> Self {
+        SegmentError::File {
+            path: path.display().to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, SegmentError>;
