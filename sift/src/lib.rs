@@ -6,9 +6,11 @@
 mod blur;
 mod describe;
 mod detect;
+mod dot;
 mod error;
 mod extract;
 pub mod grey;
+mod matching;
 mod options;
 pub mod oracle;
 mod scale_space;
@@ -16,6 +18,7 @@ mod scale_space;
 pub use error::SiftError;
 pub use extract::{apply_mask, extract_file, extract_grey, MIN_IMAGE_SIDE};
 pub use grey::GreyImage;
+pub use matching::match_descriptors;
 pub use options::{SiftExtractionOptions, SiftMatchingOptions};
 
 /// A keypoint in COLMAP's convention: position (pixel centre of the top-left pixel at 0.5, 0.5)
