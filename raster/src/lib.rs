@@ -7,7 +7,7 @@ pub mod mesh;
 pub mod pose;
 pub mod raycast;
 
-pub use camera::{Camera, CameraModelId};
+pub use camera::{Camera, CameraModelId, OrthoCamera, ProjectionJacobians};
 pub use mesh::{Mesh, Texture};
 pub use pose::{Rigid3, Sim3};
 
