@@ -50,12 +50,38 @@ pub fn read_text(dir: &Path) -> Result<Reconstruction, ModelError> {
     Ok(rec)
 }
 
-/// Writes a COLMAP text model into a folder (created if needed), each file atomically.
-/// `rigs.txt` and `frames.txt` are written only when the model has rigs (a COLMAP 4.x model).
+/// Which COLMAP version's text conventions to follow. They differ only in the `POINTS2D` line
+/// of `images.txt`: COLMAP 3.8 drops its trailing space, COLMAP 4.x keeps it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TextDialect {
+    Colmap38,
+    Colmap4,
+}
+
+/// Writes a COLMAP text model into a folder (created if needed), each file atomically, in
+/// COLMAP 4.x conventions when the model has rigs and COLMAP 3.8 conventions otherwise.
+/// `rigs.txt` and `frames.txt` are written only when the model has rigs.
 pub fn write_text(rec: &Reconstruction, dir: &Path) -> Result<(), ModelError> {
+    let dialect = if rec.rigs.is_empty() {
+        TextDialect::Colmap38
+    } else {
+        TextDialect::Colmap4
+    };
+    write_text_dialect(rec, dir, dialect)
+}
+
+/// [`write_text`] with an explicit dialect.
+pub fn write_text_dialect(
+    rec: &Reconstruction,
+    dir: &Path,
+    dialect: TextDialect,
+) -> Result<(), ModelError> {
     std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
     write_atomic(&dir.join("cameras.txt"), cameras_text(rec).as_bytes())?;
-    write_atomic(&dir.join("images.txt"), images_text(rec).as_bytes())?;
+    write_atomic(
+        &dir.join("images.txt"),
+        images_text(rec, dialect).as_bytes(),
+    )?;
     write_atomic(&dir.join("points3D.txt"), points_text(rec).as_bytes())?;
     if !rec.rigs.is_empty() {
         write_atomic(&dir.join("rigs.txt"), rigs_text(rec).as_bytes())?;
@@ -370,7 +396,7 @@ fn cameras_text(rec: &Reconstruction) -> String {
     s
 }
 
-fn images_text(rec: &Reconstruction) -> String {
+fn images_text(rec: &Reconstruction, dialect: TextDialect) -> String {
     let mut s = String::new();
     s.push_str("# Image list with two lines of data per image:\n");
     s.push_str("#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n");
@@ -402,8 +428,10 @@ fn images_text(rec: &Reconstruction) -> String {
                 None => line.push_str("-1 "),
             }
         }
-        // COLMAP drops the trailing space of each line.
-        s.push_str(line.trim_end_matches(' '));
+        match dialect {
+            TextDialect::Colmap38 => s.push_str(line.trim_end_matches(' ')),
+            TextDialect::Colmap4 => s.push_str(&line),
+        }
         s.push('\n');
     }
     s

@@ -1,0 +1,310 @@
+//! COLMAP model I/O against the oracle models in /work/shared/oracles.
+
+use std::path::{Path, PathBuf};
+
+use sherd_sfm::model::{
+    detect_format, read_binary, read_model, read_text, write_binary, write_text,
+    write_text_dialect, ModelFormat, Reconstruction, TextDialect,
+};
+
+fn shared() -> Option<PathBuf> {
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent", p.display());
+        None
+    }
+}
+
+/// Data lines of a COLMAP text file as records (an image record is its two lines), sorted, so
+/// files written in different entry orders compare equal exactly when every record is equal.
+fn sorted_records(path: &Path, lines_per_record: usize) -> (Vec<String>, Vec<String>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut header = Vec::new();
+    let mut records = Vec::new();
+    let mut lines = text.split('\n').peekable();
+    while let Some(l) = lines.peek() {
+        if l.starts_with('#') {
+            header.push(lines.next().unwrap().to_string());
+        } else {
+            break;
+        }
+    }
+    let body: Vec<&str> = lines.collect();
+    // split('\n') gives a final empty piece after the last newline.
+    assert_eq!(
+        body.last(),
+        Some(&""),
+        "{} must end with a newline",
+        path.display()
+    );
+    for chunk in body[..body.len() - 1].chunks(lines_per_record) {
+        records.push(chunk.join("\n"));
+    }
+    records.sort();
+    (header, records)
+}
+
+#[test]
+fn colmap38_text_reads_with_oracle_counts() {
+    let Some(shared) = shared() else { return };
+    let rec = read_text(&shared.join("oracles/sceaux_castle/colmap-3.8")).unwrap();
+    // Counts from oracles/README.md: 11/11 registered, 7,633 points, track 4.77, 0.39 px.
+    assert_eq!(rec.cameras.len(), 1);
+    assert_eq!(rec.num_registered_images(), 11);
+    assert_eq!(rec.points3d.len(), 7633);
+    assert!((rec.mean_track_length() - 4.7695532556006812).abs() < 1e-12);
+    assert!((rec.mean_observations_per_registered_image() - 3309.6363636363635).abs() < 1e-9);
+    let stored = rec.mean_stored_reprojection_error();
+    assert!(
+        (stored - 0.39).abs() < 0.01,
+        "stored reprojection error {stored}"
+    );
+    // Recomputed with our camera model: close to the stored errors (COLMAP stores per-point
+    // means after the last bundle adjustment).
+    let recomputed = rec.reprojection_stats();
+    assert_eq!(recomputed.num_observations, rec.num_observations());
+    assert!(
+        (recomputed.mean - stored).abs() < 0.05,
+        "recomputed {} vs stored {stored}",
+        recomputed.mean
+    );
+    let camera = &rec.cameras.values().next().unwrap().camera;
+    assert_eq!(camera.model.name(), "SIMPLE_RADIAL");
+    assert_eq!(camera.params[0], 1486.5275404204451);
+}
+
+#[test]
+fn text_written_by_us_matches_colmap38_record_for_record() {
+    let Some(shared) = shared() else { return };
+    for dataset in [
+        "sceaux_castle/colmap-3.8",
+        "temple_sparse_ring/colmap-3.8",
+        "fountain_p11/colmap-3.8",
+    ] {
+        let src = shared.join("oracles").join(dataset);
+        let rec = read_text(&src).unwrap();
+        let out = tempfile::tempdir().unwrap();
+        write_text(&rec, out.path()).unwrap();
+        for (file, lines) in [("cameras.txt", 1), ("images.txt", 2), ("points3D.txt", 1)] {
+            let theirs = sorted_records(&src.join(file), lines);
+            let ours = sorted_records(&out.path().join(file), lines);
+            assert_eq!(ours.0, theirs.0, "{dataset}/{file} header");
+            assert_eq!(ours.1.len(), theirs.1.len(), "{dataset}/{file} records");
+            for (a, b) in ours.1.iter().zip(&theirs.1) {
+                assert_eq!(a, b, "{dataset}/{file}");
+            }
+        }
+        // Our own output is sorted by id, so a second round trip is byte-identical.
+        let again = read_text(out.path()).unwrap();
+        assert_eq!(again, rec);
+        let out2 = tempfile::tempdir().unwrap();
+        write_text(&again, out2.path()).unwrap();
+        for file in ["cameras.txt", "images.txt", "points3D.txt"] {
+            assert_eq!(
+                std::fs::read(out.path().join(file)).unwrap(),
+                std::fs::read(out2.path().join(file)).unwrap()
+            );
+        }
+    }
+}
+
+#[test]
+fn binary_round_trip_is_byte_identical_and_lossless() {
+    let Some(shared) = shared() else { return };
+    let rec = read_text(&shared.join("oracles/sceaux_castle/colmap-3.8")).unwrap();
+    let a = tempfile::tempdir().unwrap();
+    write_binary(&rec, a.path()).unwrap();
+    assert_eq!(detect_format(a.path()).unwrap(), ModelFormat::Binary);
+    let back = read_binary(a.path()).unwrap();
+    assert_eq!(back, rec, "binary must hold every value exactly");
+    let b = tempfile::tempdir().unwrap();
+    write_binary(&back, b.path()).unwrap();
+    for file in ["cameras.bin", "images.bin", "points3D.bin"] {
+        let x = std::fs::read(a.path().join(file)).unwrap();
+        let y = std::fs::read(b.path().join(file)).unwrap();
+        assert_eq!(x, y, "{file} differs after a round trip");
+    }
+    // Layout check against the format: header count, then the first camera record.
+    let cams = std::fs::read(a.path().join("cameras.bin")).unwrap();
+    assert_eq!(cams.len(), 8 + 4 + 4 + 8 + 8 + 4 * 8);
+    assert_eq!(u64::from_le_bytes(cams[0..8].try_into().unwrap()), 1);
+    assert_eq!(i32::from_le_bytes(cams[12..16].try_into().unwrap()), 2); // SIMPLE_RADIAL
+    assert_eq!(u64::from_le_bytes(cams[16..24].try_into().unwrap()), 1416);
+}
+
+#[test]
+fn pycolmap42_text_with_rigs_and_frames_reads_and_round_trips() {
+    let Some(shared) = shared() else { return };
+    for dataset in ["pycolmap-4.2.1", "pycolmap-4.2.1-global"] {
+        let src = shared.join("oracles/sceaux_castle").join(dataset);
+        let rec = read_model(&src).unwrap();
+        assert_eq!(rec.num_registered_images(), 11);
+        assert_eq!(rec.rigs.len(), 1);
+        assert_eq!(rec.frames.len(), 11);
+        // Each frame's pose (single-camera rig) is its image's pose.
+        for frame in rec.frames.values() {
+            let (_, data_id) = &frame.data_ids[0];
+            let image = &rec.images[&sherd_sfm::model::ImageId(*data_id as u32)];
+            let d = (image.cam_from_world.translation - frame.rig_from_world.translation).norm();
+            assert!(d < 1e-12, "{dataset} frame {}", frame.id);
+        }
+        let out = tempfile::tempdir().unwrap();
+        // A model with rigs is written in COLMAP 4.x conventions.
+        write_text(&rec, out.path()).unwrap();
+        for (file, lines) in [
+            ("cameras.txt", 1),
+            ("images.txt", 2),
+            ("points3D.txt", 1),
+            ("rigs.txt", 1),
+            ("frames.txt", 1),
+        ] {
+            let theirs = sorted_records(&src.join(file), lines);
+            let ours = sorted_records(&out.path().join(file), lines);
+            assert_eq!(ours.0, theirs.0, "{dataset}/{file} header");
+            assert_eq!(ours.1.len(), theirs.1.len(), "{dataset}/{file} records");
+            for (a, b) in ours.1.iter().zip(&theirs.1) {
+                assert!(a == b, "{dataset}/{file}: records differ");
+            }
+        }
+        if dataset == "pycolmap-4.2.1" {
+            assert_eq!(rec.points3d.len(), 7561);
+        }
+    }
+}
+
+#[test]
+fn pycolmap42_text_without_rigs_matches_in_colmap4_dialect() {
+    let Some(shared) = shared() else { return };
+    for dataset in [
+        "temple_sparse_ring/pycolmap-4.2.1",
+        "fountain_p11/pycolmap-4.2.1",
+    ] {
+        let src = shared.join("oracles").join(dataset);
+        let rec = read_text(&src).unwrap();
+        let out = tempfile::tempdir().unwrap();
+        write_text_dialect(&rec, out.path(), TextDialect::Colmap4).unwrap();
+        for (file, lines) in [("cameras.txt", 1), ("images.txt", 2), ("points3D.txt", 1)] {
+            let theirs = sorted_records(&src.join(file), lines);
+            let ours = sorted_records(&out.path().join(file), lines);
+            assert_eq!(ours.0, theirs.0, "{dataset}/{file} header");
+            assert!(ours.1 == theirs.1, "{dataset}/{file}: records differ");
+        }
+    }
+}
+
+#[test]
+fn corrupt_models_give_errors_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let err = read_model(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("no COLMAP model"), "{err}");
+
+    let rec = synthetic_model();
+    write_binary(&rec, dir.path()).unwrap();
+    let images = dir.path().join("images.bin");
+    let bytes = std::fs::read(&images).unwrap();
+    std::fs::write(&images, &bytes[..bytes.len() - 5]).unwrap();
+    let err = read_binary(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("images.bin") && err.contains("truncated"),
+        "{err}"
+    );
+    // A count far beyond the file size is refused before allocating.
+    let mut huge = bytes.clone();
+    huge[..8].copy_from_slice(&u64::MAX.to_le_bytes());
+    std::fs::write(&images, &huge).unwrap();
+    let err = read_binary(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("images.bin"), "{err}");
+
+    let t = tempfile::tempdir().unwrap();
+    write_text(&rec, t.path()).unwrap();
+    std::fs::write(
+        t.path().join("cameras.txt"),
+        "# x\n1 SIMPLE_RADIAL 100 100 1 2 3\n",
+    )
+    .unwrap();
+    let err = read_text(t.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("cameras.txt:2") && err.contains("parameters"),
+        "{err}"
+    );
+    std::fs::write(t.path().join("cameras.txt"), "1 NOPE 100 100 1 2 3\n").unwrap();
+    let err = read_text(t.path()).unwrap_err().to_string();
+    assert!(err.contains("unknown camera model"), "{err}");
+}
+
+/// A small model with every kind of entry, including a camera model we cannot project.
+fn synthetic_model() -> Reconstruction {
+    use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
+    use sherd_raster::{Camera, CameraModelId, Rigid3};
+    use sherd_sfm::model::*;
+    let mut rec = Reconstruction::new();
+    rec.cameras.insert(
+        CameraId(3),
+        CameraRecord {
+            id: CameraId(3),
+            camera: Camera {
+                model: CameraModelId::Fov,
+                width: 640,
+                height: 480,
+                params: vec![500.0, 501.0, 320.0, 240.0, 0.9],
+            },
+        },
+    );
+    for i in 1..=2u32 {
+        rec.images.insert(
+            ImageId(i),
+            Image {
+                id: ImageId(i),
+                name: format!("img {i}.png"),
+                camera_id: CameraId(3),
+                cam_from_world: Rigid3::new(
+                    UnitQuaternion::from_euler_angles(0.1 * i as f64, 0.2, 0.3),
+                    Vector3::new(1.0, -2.0, 0.5 * i as f64),
+                ),
+                registered: true,
+                points2d: vec![
+                    Point2d {
+                        xy: Point2::new(1.5, 2.25),
+                        point3d_id: Some(Point3dId(7)),
+                    },
+                    Point2d {
+                        xy: Point2::new(1e-7, 3e6),
+                        point3d_id: None,
+                    },
+                ],
+            },
+        );
+    }
+    rec.points3d.insert(
+        Point3dId(7),
+        Point3d {
+            xyz: Point3::new(0.1, 0.2, 0.3),
+            color: [1, 2, 255],
+            error: 0.5,
+            track: vec![
+                TrackElement {
+                    image_id: ImageId(1),
+                    point2d_idx: 0,
+                },
+                TrackElement {
+                    image_id: ImageId(2),
+                    point2d_idx: 0,
+                },
+            ],
+        },
+    );
+    rec
+}
+
+#[test]
+fn synthetic_model_round_trips_in_both_formats() {
+    let rec = synthetic_model();
+    for format in [ModelFormat::Text, ModelFormat::Binary] {
+        let dir = tempfile::tempdir().unwrap();
+        sherd_sfm::model::write_model(&rec, dir.path(), format).unwrap();
+        assert_eq!(detect_format(dir.path()).unwrap(), format);
+        assert_eq!(read_model(dir.path()).unwrap(), rec, "{format:?}");
+    }
+}
