@@ -1,20 +1,61 @@
 //! `sherd densify` and `sherd eval`.
 
 use std::path::PathBuf;
+use std::time::Instant;
 
+use anyhow::Context;
 use clap::{Args, Subcommand};
 
 #[derive(Args)]
 pub struct DensifyArgs {
-    /// COLMAP model folder (undistorted PINHOLE model).
+    /// COLMAP model folder (undistorted PINHOLE model, text or binary).
     #[arg(long)]
     pub model: PathBuf,
     /// Folder of the model's images.
     #[arg(long)]
     pub images: PathBuf,
-    /// Output PLY cloud.
+    /// Output PLY cloud (xyz, normals, colours, view lists).
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Optional masks: `<DIR>/<image name>.png`, non-zero = densify; the image's full size.
+    #[arg(long)]
+    pub masks: Option<PathBuf>,
+    /// Also write depth, normal and cost maps (.npy) and depth previews (.png) here.
+    #[arg(long)]
+    pub depth_maps: Option<PathBuf>,
+    /// Depth maps at 1/2^LEVEL of the image size (OpenMVS default 1).
+    #[arg(long, default_value_t = 1)]
+    pub resolution_level: u32,
+    /// Larger side of the depth maps at most this many pixels.
+    #[arg(long, default_value_t = 3200)]
+    pub max_resolution: u32,
+    /// ... and at least this many (unless the image is smaller).
+    #[arg(long, default_value_t = 640)]
+    pub min_resolution: u32,
+    /// Source views per reference view.
+    #[arg(long, default_value_t = 5)]
+    pub num_views: usize,
+    /// Photometric PatchMatch iterations at the working size.
+    #[arg(long, default_value_t = 2)]
+    pub iterations: u32,
+    /// Photometric iterations at half the working size first (0: none).
+    #[arg(long, default_value_t = 4)]
+    pub coarse_iterations: u32,
+    /// Iterations with geometric consistency (0: none).
+    #[arg(long, default_value_t = 1)]
+    pub geometric_iterations: u32,
+    /// Depth range MIN,MAX for every view (default: from the sparse points).
+    #[arg(long, value_delimiter = ',', num_args = 2)]
+    pub depth_range: Option<Vec<f64>>,
+    /// Fusion: views that must agree, reference included.
+    #[arg(long, default_value_t = 3)]
+    pub min_views: usize,
+    /// Random seed of PatchMatch.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Subcommand)]
@@ -23,13 +64,92 @@ pub enum EvalCommand {
     Cloud {
         a: PathBuf,
         b: PathBuf,
+        /// Distance thresholds, in scene units.
+        #[arg(long, value_delimiter = ',', default_value = "0.02,0.05")]
+        tau: Vec<f64>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
 }
 
-pub fn run_densify(_args: DensifyArgs) -> anyhow::Result<()> {
-    anyhow::bail!("sherd densify is not available yet in this build")
+pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let scene = sherd_mvs::read_scene(&args.model)?;
+    let mut options = sherd_mvs::DensifyOptions {
+        resolution_level: args.resolution_level,
+        max_resolution: args.max_resolution,
+        min_resolution: args.min_resolution,
+        coarse_iterations: args.coarse_iterations,
+        depth_range: args.depth_range.as_ref().map(|r| (r[0], r[1])),
+        ..Default::default()
+    };
+    options.view_selection.num_sources = args.num_views;
+    options.patch_match.iterations = args.iterations;
+    options.patch_match.geometric_iterations = args.geometric_iterations;
+    options.patch_match.seed = args.seed;
+    options.fusion.min_views = args.min_views;
+    if let Some(dir) = &args.depth_maps {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let dense = sherd_mvs::densify(&scene, &args.images, args.masks.as_deref(), &options)?;
+    if let Some(dir) = &args.depth_maps {
+        for (view, map) in dense.views.iter().zip(&dense.depth_maps) {
+            // Image names may contain folders; keep the maps flat.
+            let stem = view.name.replace(['/', '\\'], "_");
+            sherd_mvs::write_depth_map(dir, &stem, map)?;
+        }
+    }
+    sherd_mvs::write_ply(&args.output, &dense.cloud)?;
+    let seconds = start.elapsed().as_secs_f64();
+    if args.json {
+        let summary = serde_json::json!({
+            "points": dense.cloud.len(),
+            "views": dense.views.len(),
+            "seconds": seconds,
+            "output": args.output.display().to_string(),
+        });
+        println!("{summary}");
+    } else {
+        println!(
+            "{} points from {} views in {seconds:.1} s -> {}",
+            dense.cloud.len(),
+            dense.views.len(),
+            args.output.display()
+        );
+    }
+    Ok(())
 }
 
-pub fn run_eval(_cmd: EvalCommand) -> anyhow::Result<()> {
-    anyhow::bail!("sherd eval is not available yet in this build")
+pub fn run_eval(cmd: EvalCommand) -> anyhow::Result<()> {
+    match cmd {
+        EvalCommand::Cloud { a, b, tau, json } => {
+            let cloud_a = sherd_mvs::read_ply(&a)?;
+            let cloud_b = sherd_mvs::read_ply(&b)?;
+            let scores = sherd_mvs::evaluate_clouds(&cloud_a.positions, &cloud_b.positions, &tau)?;
+            if json {
+                let rows: Vec<_> = scores
+                    .iter()
+                    .map(|s| {
+                        serde_json::json!({"tau": s.tau, "accuracy": s.accuracy,
+                            "completeness": s.completeness, "f_score": s.f_score})
+                    })
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::json!({"a_points": cloud_a.len(), "b_points": cloud_b.len(), "scores": rows})
+                );
+            } else {
+                println!("A: {} points, B: {} points", cloud_a.len(), cloud_b.len());
+                println!("{:>8} {:>9} {:>12} {:>8}", "tau", "accuracy", "completeness", "F");
+                for s in scores {
+                    println!(
+                        "{:>8} {:>9.4} {:>12.4} {:>8.4}",
+                        s.tau, s.accuracy, s.completeness, s.f_score
+                    );
+                }
+            }
+            Ok(())
+        }
+    }
 }

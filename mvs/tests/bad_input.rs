@@ -1,0 +1,100 @@
+//! Bad input gives clear errors naming the problem (and the file where there is one).
+
+use std::path::Path;
+
+use sherd_mvs::{densify, read_scene, DensifyOptions};
+
+fn write_model(dir: &Path, focal: f64, with_points: bool) {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(
+        dir.join("cameras.txt"),
+        format!("# Camera list\n1 PINHOLE 32 24 {focal} {focal} 16 12\n"),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("images.txt"),
+        "# Image list\n1 1 0 0 0 0 0 0 1 a.png\n\n2 1 0 0 0 -0.5 0 0 1 b.png\n\n",
+    )
+    .unwrap();
+    let points = if with_points {
+        "1 0 0 5 128 128 128 0.5 1 0 2 0\n2 0.2 0.1 5 128 128 128 0.5 1 1 2 1\n3 -0.2 0.1 6 128 128 128 0.5 1 2 2 2\n"
+    } else {
+        ""
+    };
+    std::fs::write(dir.join("points3D.txt"), format!("# 3D point list\n{points}")).unwrap();
+}
+
+fn write_image(path: &Path, w: u32, h: u32) {
+    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 11 % 256) as u8, 90]));
+    img.save(path).unwrap();
+}
+
+fn options() -> DensifyOptions {
+    DensifyOptions { resolution_level: 0, min_resolution: 8, ..Default::default() }
+}
+
+#[test]
+fn missing_image_names_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("sparse");
+    write_model(&model, 30.0, true);
+    let images = tmp.path().join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    write_image(&images.join("a.png"), 32, 24);
+    let scene = read_scene(&model).unwrap();
+    let err = densify(&scene, &images, None, &options()).unwrap_err().to_string();
+    assert!(err.contains("b.png") && err.contains("missing"), "{err}");
+}
+
+#[test]
+fn zero_focal_length_is_rejected() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("sparse");
+    write_model(&model, 0.0, true);
+    let images = tmp.path().join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    write_image(&images.join("a.png"), 32, 24);
+    write_image(&images.join("b.png"), 32, 24);
+    // The model reader may reject it already; otherwise densification must.
+    let err = match read_scene(&model) {
+        Err(e) => e.to_string(),
+        Ok(scene) => densify(&scene, &images, None, &options()).unwrap_err().to_string(),
+    };
+    assert!(err.to_lowercase().contains("focal"), "{err}");
+}
+
+#[test]
+fn model_without_points_needs_a_depth_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("sparse");
+    write_model(&model, 30.0, false);
+    let images = tmp.path().join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    write_image(&images.join("a.png"), 32, 24);
+    write_image(&images.join("b.png"), 32, 24);
+    let scene = read_scene(&model).unwrap();
+    let err = densify(&scene, &images, None, &options()).unwrap_err().to_string();
+    assert!(err.contains("no sparse points"), "{err}");
+}
+
+#[test]
+fn wrong_size_mask_and_image_are_rejected() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("sparse");
+    write_model(&model, 30.0, true);
+    let images = tmp.path().join("images");
+    let masks = tmp.path().join("masks");
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::create_dir_all(&masks).unwrap();
+    write_image(&images.join("a.png"), 32, 24);
+    write_image(&images.join("b.png"), 32, 24);
+    write_image(&masks.join("a.png.png"), 32, 24);
+    write_image(&masks.join("b.png.png"), 16, 12);
+    let scene = read_scene(&model).unwrap();
+    let err = densify(&scene, &images, Some(&masks), &options()).unwrap_err().to_string();
+    assert!(err.contains("b.png.png") && err.contains("16x12"), "{err}");
+
+    write_image(&images.join("b.png"), 30, 24);
+    let err = densify(&scene, &images, None, &options()).unwrap_err().to_string();
+    assert!(err.contains("b.png") && err.contains("30x24"), "{err}");
+}
