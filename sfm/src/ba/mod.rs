@@ -1,1 +1,16 @@
-//! Bundle adjustment (Levenberg-Marquardt, Schur complement, faer).
+//! Bundle adjustment: Levenberg-Marquardt with analytic Jacobians, robust losses, the Schur
+//! complement on points and the reduced camera system solved with faer (dense Cholesky, sparse
+//! Cholesky with a reused symbolic factorisation, or block-Jacobi PCG). BAL file I/O.
+
+pub mod bal;
+pub mod camera_model;
+pub mod error;
+pub mod linear;
+pub mod loss;
+pub mod problem;
+pub mod solver;
+
+pub use error::BaError;
+pub use loss::LossFunction;
+pub use problem::{BundleObservation, BundleOptions, BundleProblem, LinearSolverKind};
+pub use solver::{solve_bundle, BundleSummary, IterationSummary, PhaseTimes, Termination};

@@ -1,1 +1,13 @@
-//! Minimal solvers and robust estimation (RANSAC).
+//! Minimal solvers wrapped as RANSAC estimators, robust estimation (RANSAC, LO-RANSAC) and
+//! absolute pose (P3P, EPnP, non-linear refinement).
+
+pub mod absolute_pose;
+pub mod epnp;
+pub mod p3p;
+pub mod pose_refinement;
+pub mod ransac;
+pub mod two_view;
+
+pub use absolute_pose::{estimate_absolute_pose, AbsolutePoseOptions, AbsolutePoseResult};
+pub use pose_refinement::{refine_absolute_pose, PoseRefinementOptions, PoseRefinementResult};
+pub use ransac::{lo_ransac, ransac, Estimator, RansacOptions, RansacReport};

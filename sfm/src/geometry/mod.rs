@@ -1,1 +1,22 @@
-//! Multi-view geometry: two-view relations, triangulation.
+//! Multi-view geometry: two-view relations (essential, fundamental, homography), relative pose,
+//! triangulation and COLMAP's two-view geometry classification.
+//!
+//! Image points are normalised camera coordinates (`x / z`, `y / z`) unless a name says `pixel`.
+
+pub mod essential;
+pub mod fundamental;
+pub mod homography;
+pub mod normalize;
+pub mod poly;
+pub mod relative_pose;
+pub mod triangulation;
+pub mod two_view;
+
+pub use essential::essential_five_point;
+pub use fundamental::{fundamental_eight_point, fundamental_seven_point};
+pub use homography::homography_dlt;
+pub use relative_pose::{decompose_essential, pose_from_essential};
+pub use triangulation::{triangulate_multi_view, triangulate_two_view, triangulation_angle};
+pub use two_view::{
+    estimate_two_view_geometry, TwoViewConfig, TwoViewGeometry, TwoViewGeometryOptions,
+};

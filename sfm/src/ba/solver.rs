@@ -1,0 +1,754 @@
+//! Levenberg-Marquardt bundle adjustment with analytic Jacobians and the Schur complement on
+//! points. Jacobians are evaluated once per accepted step; a rejected step only re-damps and
+//! re-eliminates.
+
+use super::camera_model::{extra_indices, focal_indices, principal_point_indices, project};
+use super::error::BaError;
+use super::linear::{solve_dense, solve_pcg, BlockMatrix, SparseCholesky};
+use super::problem::{BundleOptions, BundleProblem, LinearSolverKind};
+use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector2, Vector3};
+use std::time::{Duration, Instant};
+
+/// Wall-clock time spent in each phase, summed over iterations.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Residuals, Jacobians and the normal equations.
+    pub jacobian: Duration,
+    /// Damping and point elimination (the reduced camera system).
+    pub schur: Duration,
+    /// Solving the reduced system and back-substituting the points.
+    pub solve: Duration,
+    /// Applying the step and evaluating the new cost.
+    pub update: Duration,
+}
+
+/// One LM iteration (one linear solve).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationSummary {
+    pub iteration: usize,
+    /// Cost after the iteration (unchanged if the step was rejected).
+    pub cost: f64,
+    pub damping: f64,
+    pub step_accepted: bool,
+    pub linear_iterations: usize,
+    pub time: Duration,
+}
+
+/// Why the solver stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Termination {
+    FunctionTolerance,
+    GradientTolerance,
+    ParameterTolerance,
+    MaxIterations,
+    /// The damping grew without bound: no step decreases the cost.
+    NoProgress,
+    /// Nothing to optimise.
+    NoParameters,
+}
+
+/// Result of a bundle adjustment.
+#[derive(Debug, Clone)]
+pub struct BundleSummary {
+    /// `0.5 * sum rho(|r|^2)` before and after.
+    pub initial_cost: f64,
+    pub final_cost: f64,
+    pub num_residuals: usize,
+    /// Free scalar parameters (cameras, poses and points).
+    pub num_parameters: usize,
+    /// Dimension of the reduced camera system.
+    pub reduced_size: usize,
+    pub linear_solver: LinearSolverKind,
+    pub iterations: Vec<IterationSummary>,
+    pub num_successful_steps: usize,
+    pub termination: Termination,
+    pub times: PhaseTimes,
+    pub total_time: Duration,
+}
+
+/// Parameter layout: which blocks are free and where they sit in the reduced system.
+struct Layout {
+    pose_block: Vec<Option<usize>>,
+    camera_block: Vec<Option<usize>>,
+    camera_free: Vec<Vec<usize>>,
+    /// Per pose block, the translation coordinates held fixed.
+    pose_fixed_coords: Vec<[bool; 3]>,
+    point_free: Vec<bool>,
+    /// Observations grouped by point (CSR).
+    point_obs_ptr: Vec<usize>,
+    point_obs: Vec<usize>,
+}
+
+fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
+    let mut pose_constant = vec![false; problem.poses.len()];
+    for &p in &options.constant_poses {
+        if let Some(c) = pose_constant.get_mut(p) {
+            *c = true;
+        }
+    }
+    let mut camera_constant = vec![false; problem.cameras.len()];
+    for &c in &options.constant_cameras {
+        if let Some(v) = camera_constant.get_mut(c) {
+            *v = true;
+        }
+    }
+    let mut point_free = vec![true; problem.points.len()];
+    for &p in &options.constant_points {
+        if let Some(v) = point_free.get_mut(p) {
+            *v = false;
+        }
+    }
+    // Only parameters that some observation touches are free.
+    let mut pose_used = vec![false; problem.poses.len()];
+    let mut camera_used = vec![false; problem.cameras.len()];
+    let mut point_count = vec![0usize; problem.points.len()];
+    for obs in &problem.observations {
+        pose_used[obs.pose] = true;
+        camera_used[obs.camera] = true;
+        point_count[obs.point] += 1;
+    }
+    for (free, &count) in point_free.iter_mut().zip(&point_count) {
+        *free &= count > 0;
+    }
+    let mut next = 0;
+    let mut pose_block = vec![None; problem.poses.len()];
+    let mut pose_fixed_coords = Vec::new();
+    for p in 0..problem.poses.len() {
+        if pose_used[p] && !pose_constant[p] {
+            pose_block[p] = Some(next);
+            next += 1;
+            let mut fixed = [false; 3];
+            for &(q, k) in &options.constant_pose_coordinates {
+                if q == p && k < 3 {
+                    fixed[k] = true;
+                }
+            }
+            pose_fixed_coords.push(fixed);
+        }
+    }
+    let mut camera_block = vec![None; problem.cameras.len()];
+    let mut camera_free = vec![Vec::new(); problem.cameras.len()];
+    for (c, camera) in problem.cameras.iter().enumerate() {
+        if !camera_used[c] || camera_constant[c] {
+            continue;
+        }
+        let mut free = Vec::new();
+        if options.refine_focal_length {
+            free.extend_from_slice(focal_indices(camera.model));
+        }
+        if options.refine_principal_point {
+            free.extend_from_slice(principal_point_indices(camera.model));
+        }
+        if options.refine_extra_params {
+            free.extend_from_slice(extra_indices(camera.model));
+        }
+        free.sort_unstable();
+        if !free.is_empty() {
+            camera_block[c] = Some(next);
+            next += 1;
+            camera_free[c] = free;
+        }
+    }
+    let mut point_obs_ptr = vec![0usize; problem.points.len() + 1];
+    for obs in &problem.observations {
+        point_obs_ptr[obs.point + 1] += 1;
+    }
+    for i in 0..problem.points.len() {
+        point_obs_ptr[i + 1] += point_obs_ptr[i];
+    }
+    let mut fill = point_obs_ptr.clone();
+    let mut point_obs = vec![0usize; problem.observations.len()];
+    for (k, obs) in problem.observations.iter().enumerate() {
+        point_obs[fill[obs.point]] = k;
+        fill[obs.point] += 1;
+    }
+    Layout {
+        pose_block,
+        camera_block,
+        camera_free,
+        pose_fixed_coords,
+        point_free,
+        point_obs_ptr,
+        point_obs,
+    }
+}
+
+/// Weighted residual and Jacobians of one observation.
+#[derive(Clone, Copy)]
+struct ObsJacobian {
+    residual: Vector2<f64>,
+    pose: SMatrix<f64, 2, 6>,
+    camera: SMatrix<f64, 2, 5>,
+    point: SMatrix<f64, 2, 3>,
+}
+
+impl Default for ObsJacobian {
+    fn default() -> Self {
+        Self {
+            residual: Vector2::zeros(),
+            pose: SMatrix::zeros(),
+            camera: SMatrix::zeros(),
+            point: SMatrix::zeros(),
+        }
+    }
+}
+
+fn cost(problem: &BundleProblem, options: &BundleOptions) -> f64 {
+    let mut total = 0.0;
+    for obs in &problem.observations {
+        let camera = &problem.cameras[obs.camera];
+        let pose = &problem.poses[obs.pose];
+        let p = pose.rotation * problem.points[obs.point] + pose.translation;
+        let s = match project(camera.model, &camera.params, &p) {
+            Some(proj) => (proj.pixel - obs.pixel).norm_squared(),
+            // At the camera centre: a large finite penalty keeps the cost comparable.
+            None => 1e12,
+        };
+        total += options.loss.evaluate(s).0;
+    }
+    0.5 * total
+}
+
+struct Normal {
+    u: BlockMatrix,
+    g_c: Vec<f64>,
+    v: Vec<Matrix3<f64>>,
+    g_p: Vec<Vector3<f64>>,
+    jac: Vec<ObsJacobian>,
+}
+
+fn block_sizes(layout: &Layout) -> Vec<usize> {
+    let mut sizes = Vec::new();
+    for b in layout.pose_block.iter().flatten() {
+        debug_assert_eq!(*b, sizes.len());
+        sizes.push(6);
+    }
+    for (c, b) in layout.camera_block.iter().enumerate() {
+        if b.is_some() {
+            sizes.push(layout.camera_free[c].len());
+        }
+    }
+    sizes
+}
+
+fn block_pattern(problem: &BundleProblem, layout: &Layout) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    let mut blocks = Vec::new();
+    for point in 0..problem.points.len() {
+        let obs_range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
+        blocks.clear();
+        for &k in &layout.point_obs[obs_range] {
+            let obs = &problem.observations[k];
+            let local: Vec<usize> = [layout.pose_block[obs.pose], layout.camera_block[obs.camera]]
+                .into_iter()
+                .flatten()
+                .collect();
+            // Direct coupling of one observation's blocks.
+            for &a in &local {
+                for &b in &local {
+                    pairs.push((a, b));
+                }
+            }
+            blocks.extend(local);
+        }
+        if layout.point_free[point] {
+            blocks.sort_unstable();
+            blocks.dedup();
+            for (x, &a) in blocks.iter().enumerate() {
+                for &b in &blocks[x + 1..] {
+                    pairs.push((a, b));
+                }
+            }
+        }
+    }
+    pairs
+}
+
+fn add_block(m: &mut BlockMatrix, i: usize, j: usize, block: &[f64], rows: usize, cols: usize) {
+    // Stores block (i, j) (rows x cols, row-major); transposes if i > j.
+    let (a, b, transpose) = if i <= j { (i, j, false) } else { (j, i, true) };
+    let Some(slot) = m.slot(a, b) else {
+        return;
+    };
+    let sb = m.block_size[b];
+    if !transpose {
+        for r in 0..rows {
+            for c in 0..cols {
+                m.values[slot + r * sb + c] += block[r * cols + c];
+            }
+        }
+    } else {
+        for r in 0..rows {
+            for c in 0..cols {
+                m.values[slot + c * sb + r] += block[r * cols + c];
+            }
+        }
+    }
+}
+
+fn linearize(
+    problem: &BundleProblem,
+    options: &BundleOptions,
+    layout: &Layout,
+    normal: &mut Normal,
+) {
+    normal.u.values.iter_mut().for_each(|v| *v = 0.0);
+    normal.g_c.iter_mut().for_each(|v| *v = 0.0);
+    normal.v.iter_mut().for_each(|v| *v = Matrix3::zeros());
+    normal.g_p.iter_mut().for_each(|v| *v = Vector3::zeros());
+    for (k, obs) in problem.observations.iter().enumerate() {
+        let camera = &problem.cameras[obs.camera];
+        let pose = &problem.poses[obs.pose];
+        let rotated = pose.rotation * problem.points[obs.point];
+        let p = rotated + pose.translation;
+        let Some(proj) = project(camera.model, &camera.params, &p) else {
+            normal.jac[k] = ObsJacobian::default();
+            continue;
+        };
+        let r = proj.pixel - obs.pixel;
+        let (_, d_rho) = options.loss.evaluate(r.norm_squared());
+        let w = d_rho.max(0.0).sqrt();
+        let d_point = proj.d_point * w;
+        let mut jac = ObsJacobian {
+            residual: r * w,
+            ..Default::default()
+        };
+        if let Some(b) = layout.pose_block[obs.pose] {
+            // Left perturbation: d(exp(w) R X + t)/dw = -[R X]x, d/dt = I.
+            let skew = -crate::geometry::essential::cross_matrix(&rotated);
+            let d_rot = d_point * skew;
+            jac.pose.fixed_view_mut::<2, 3>(0, 0).copy_from(&d_rot);
+            jac.pose.fixed_view_mut::<2, 3>(0, 3).copy_from(&d_point);
+            for (c, fixed) in layout.pose_fixed_coords[b].iter().enumerate() {
+                if *fixed {
+                    jac.pose.column_mut(3 + c).fill(0.0);
+                }
+            }
+        }
+        if layout.camera_block[obs.camera].is_some() {
+            for (c, &param) in layout.camera_free[obs.camera].iter().enumerate() {
+                jac.camera
+                    .set_column(c, &(proj.d_params.column(param) * w));
+            }
+        }
+        if layout.point_free[obs.point] {
+            let rot = pose.rotation.to_rotation_matrix().into_inner();
+            jac.point = d_point * rot;
+            normal.v[obs.point] += jac.point.transpose() * jac.point;
+            normal.g_p[obs.point] += jac.point.transpose() * jac.residual;
+        }
+        let pose_blk = layout.pose_block[obs.pose];
+        let cam_blk = layout.camera_block[obs.camera];
+        let nc = layout.camera_free[obs.camera].len();
+        if let Some(b) = pose_blk {
+            let jtj = jac.pose.transpose() * jac.pose;
+            add_block(&mut normal.u, b, b, jtj.transpose().as_slice(), 6, 6);
+            let g = jac.pose.transpose() * jac.residual;
+            let o = normal.u.block_offset[b];
+            for i in 0..6 {
+                normal.g_c[o + i] += g[i];
+            }
+        }
+        if let Some(c) = cam_blk {
+            let jc = jac.camera.columns(0, nc);
+            let jtj = jc.transpose() * jc;
+            let rows: Vec<f64> = (0..nc)
+                .flat_map(|r| (0..nc).map(move |q| (r, q)))
+                .map(|(r, q)| jtj[(r, q)])
+                .collect();
+            add_block(&mut normal.u, c, c, &rows, nc, nc);
+            let g = jc.transpose() * jac.residual;
+            let o = normal.u.block_offset[c];
+            for i in 0..nc {
+                normal.g_c[o + i] += g[i];
+            }
+            if let Some(b) = pose_blk {
+                let cross = jac.pose.transpose() * jc; // 6 x nc
+                let rows: Vec<f64> = (0..6)
+                    .flat_map(|r| (0..nc).map(move |q| (r, q)))
+                    .map(|(r, q)| cross[(r, q)])
+                    .collect();
+                add_block(&mut normal.u, b, c, &rows, 6, nc);
+            }
+        }
+        normal.jac[k] = jac;
+    }
+}
+
+/// One point's contribution to the Schur complement: `(block, W^T rows)` per observation part.
+struct Part {
+    block: usize,
+    size: usize,
+    /// `W_x = J_x^T J_point` (size x 3), stored column-major in a 6x3 matrix.
+    w: SMatrix<f64, 6, 3>,
+}
+
+struct Step {
+    delta_c: Vec<f64>,
+    delta_p: Vec<Vector3<f64>>,
+    /// `0.5 * (-g^T d + lambda d^T D d)`.
+    predicted_reduction: f64,
+    linear_iterations: usize,
+}
+
+enum Solver {
+    Dense,
+    Sparse(Box<SparseCholesky>),
+    Pcg,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn compute_step(
+    problem: &BundleProblem,
+    options: &BundleOptions,
+    layout: &Layout,
+    normal: &Normal,
+    lambda: f64,
+    s: &mut BlockMatrix,
+    solver: &mut Solver,
+    times: &mut PhaseTimes,
+) -> Result<Step, String> {
+    let start = Instant::now();
+    s.values.copy_from_slice(&normal.u.values);
+    let n = s.dim;
+    let mut rhs: Vec<f64> = normal.g_c.iter().map(|g| -g).collect();
+    let mut diag_c = vec![0.0; n];
+    // Damping of the camera blocks; fixed pose coordinates get a unit diagonal.
+    for i in 0..s.num_blocks() {
+        let (o, size) = (s.block_offset[i], s.block_size[i]);
+        let Some(slot) = s.slot(i, i) else { continue };
+        for a in 0..size {
+            let idx = slot + a * size + a;
+            let d = s.values[idx].max(1e-6);
+            if s.values[idx] == 0.0 {
+                s.values[idx] = 1.0;
+                diag_c[o + a] = 0.0;
+            } else {
+                s.values[idx] += lambda * d;
+                diag_c[o + a] = d;
+            }
+        }
+    }
+    let mut v_inv = vec![Matrix3::zeros(); problem.points.len()];
+    let mut parts: Vec<Part> = Vec::new();
+    for point in 0..problem.points.len() {
+        if !layout.point_free[point] {
+            continue;
+        }
+        let mut v = normal.v[point];
+        for a in 0..3 {
+            v[(a, a)] += lambda * v[(a, a)].max(1e-6);
+        }
+        let Some(inv) = v.try_inverse() else {
+            continue;
+        };
+        v_inv[point] = inv;
+        parts.clear();
+        let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
+        for &k in &layout.point_obs[range] {
+            let obs = &problem.observations[k];
+            let jac = &normal.jac[k];
+            if let Some(b) = layout.pose_block[obs.pose] {
+                let mut w = SMatrix::<f64, 6, 3>::zeros();
+                w.copy_from(&(jac.pose.transpose() * jac.point));
+                parts.push(Part { block: b, size: 6, w });
+            }
+            if let Some(c) = layout.camera_block[obs.camera] {
+                let nc = layout.camera_free[obs.camera].len();
+                let mut w = SMatrix::<f64, 6, 3>::zeros();
+                let wc = jac.camera.columns(0, nc).transpose() * jac.point;
+                w.rows_mut(0, nc).copy_from(&wc);
+                parts.push(Part { block: c, size: nc, w });
+            }
+        }
+        let g_p = normal.g_p[point];
+        let v_inv_g = inv * g_p;
+        for x in &parts {
+            let y = x.w * inv; // (size x 3), W_x V^-1
+            let o = s.block_offset[x.block];
+            // rhs_c += W_x V^-1 g_p.
+            let wg = x.w * v_inv_g;
+            for a in 0..x.size {
+                rhs[o + a] += wg[a];
+            }
+            for z in &parts {
+                if x.block > z.block {
+                    continue;
+                }
+                let Some(slot) = s.slot(x.block, z.block) else {
+                    continue;
+                };
+                let prod = y * z.w.transpose(); // 6 x 6, valid (x.size x z.size)
+                let sz = s.block_size[z.block];
+                for a in 0..x.size {
+                    for b in 0..z.size {
+                        s.values[slot + a * sz + b] -= prod[(a, b)];
+                    }
+                }
+            }
+        }
+    }
+    times.schur += start.elapsed();
+    let start = Instant::now();
+    let mut delta_c = vec![0.0; n];
+    let mut linear_iterations = 1;
+    if n > 0 {
+        match solver {
+            Solver::Dense => {
+                delta_c.copy_from_slice(&rhs);
+                solve_dense(s, &mut delta_c)?;
+            }
+            Solver::Sparse(sparse) => {
+                delta_c.copy_from_slice(&rhs);
+                sparse.solve(s, &mut delta_c)?;
+            }
+            Solver::Pcg => {
+                linear_iterations = solve_pcg(
+                    s,
+                    &rhs,
+                    &mut delta_c,
+                    options.pcg_max_iterations,
+                    options.pcg_tolerance,
+                )?;
+            }
+        }
+    }
+    // Back-substitution: d_p = V^-1 (-g_p - sum W_x^T d_c).
+    let mut delta_p = vec![Vector3::zeros(); problem.points.len()];
+    let mut predicted = 0.0;
+    for point in 0..problem.points.len() {
+        if !layout.point_free[point] {
+            continue;
+        }
+        let mut b = -normal.g_p[point];
+        let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
+        for &k in &layout.point_obs[range] {
+            let obs = &problem.observations[k];
+            let jac = &normal.jac[k];
+            if let Some(blk) = layout.pose_block[obs.pose] {
+                let o = s.block_offset[blk];
+                let d = SMatrix::<f64, 6, 1>::from_column_slice(&delta_c[o..o + 6]);
+                b -= jac.point.transpose() * (jac.pose * d);
+            }
+            if let Some(blk) = layout.camera_block[obs.camera] {
+                let nc = layout.camera_free[obs.camera].len();
+                let o = s.block_offset[blk];
+                let mut d = SMatrix::<f64, 5, 1>::zeros();
+                for a in 0..nc {
+                    d[a] = delta_c[o + a];
+                }
+                b -= jac.point.transpose() * (jac.camera * d);
+            }
+        }
+        let dp = v_inv[point] * b;
+        let v = &normal.v[point];
+        for a in 0..3 {
+            predicted += -normal.g_p[point][a] * dp[a] + lambda * v[(a, a)].max(1e-6) * dp[a] * dp[a];
+        }
+        delta_p[point] = dp;
+    }
+    for i in 0..n {
+        predicted += -normal.g_c[i] * delta_c[i] + lambda * diag_c[i] * delta_c[i] * delta_c[i];
+    }
+    times.solve += start.elapsed();
+    Ok(Step {
+        delta_c,
+        delta_p,
+        predicted_reduction: 0.5 * predicted,
+        linear_iterations,
+    })
+}
+
+fn apply_step(problem: &mut BundleProblem, layout: &Layout, offsets: &[usize], step: &Step) {
+    for (p, blk) in layout.pose_block.iter().enumerate() {
+        let Some(b) = blk else { continue };
+        let o = offsets[*b];
+        let d = &step.delta_c[o..o + 6];
+        let pose = &mut problem.poses[p];
+        pose.rotation = UnitQuaternion::from_scaled_axis(Vector3::new(d[0], d[1], d[2])) * pose.rotation;
+        pose.translation += Vector3::new(d[3], d[4], d[5]);
+    }
+    for (c, blk) in layout.camera_block.iter().enumerate() {
+        let Some(b) = blk else { continue };
+        let o = offsets[*b];
+        for (k, &param) in layout.camera_free[c].iter().enumerate() {
+            problem.cameras[c].params[param] += step.delta_c[o + k];
+        }
+    }
+    for (point, free) in layout.point_free.iter().enumerate() {
+        if *free {
+            problem.points[point] += step.delta_p[point];
+        }
+    }
+}
+
+/// Runs Levenberg-Marquardt bundle adjustment in place.
+pub fn solve_bundle(
+    problem: &mut BundleProblem,
+    options: &BundleOptions,
+) -> Result<BundleSummary, BaError> {
+    let total_start = Instant::now();
+    problem.validate()?;
+    options.validate()?;
+    let mut times = PhaseTimes::default();
+    let start = Instant::now();
+    let layout = build_layout(problem, options);
+    let sizes = block_sizes(&layout);
+    let pairs = block_pattern(problem, &layout);
+    let u = BlockMatrix::new(sizes, pairs);
+    let n = u.dim;
+    let num_pose_blocks = layout.pose_block.iter().flatten().count();
+    let num_free_points = layout.point_free.iter().filter(|f| **f).count();
+    let linear_solver = match options.linear_solver {
+        LinearSolverKind::Auto => {
+            if num_pose_blocks <= 50 {
+                LinearSolverKind::DenseCholesky
+            } else if num_pose_blocks <= 1000 {
+                LinearSolverKind::SparseCholesky
+            } else {
+                LinearSolverKind::ConjugateGradients
+            }
+        }
+        other => other,
+    };
+    let mut solver = match linear_solver {
+        LinearSolverKind::SparseCholesky => Solver::Sparse(Box::new(
+            SparseCholesky::new(&u).map_err(BaError::LinearSolver)?,
+        )),
+        LinearSolverKind::ConjugateGradients => Solver::Pcg,
+        _ => Solver::Dense,
+    };
+    let mut s = u.clone();
+    let offsets = u.block_offset.clone();
+    let mut normal = Normal {
+        u,
+        g_c: vec![0.0; n],
+        v: vec![Matrix3::zeros(); problem.points.len()],
+        g_p: vec![Vector3::zeros(); problem.points.len()],
+        jac: vec![ObsJacobian::default(); problem.observations.len()],
+    };
+    let initial_cost = cost(problem, options);
+    times.jacobian += start.elapsed();
+    let mut summary = BundleSummary {
+        initial_cost,
+        final_cost: initial_cost,
+        num_residuals: 2 * problem.observations.len(),
+        num_parameters: n + 3 * num_free_points,
+        reduced_size: n,
+        linear_solver,
+        iterations: Vec::new(),
+        num_successful_steps: 0,
+        termination: Termination::MaxIterations,
+        times,
+        total_time: Duration::ZERO,
+    };
+    if summary.num_parameters == 0 {
+        summary.termination = Termination::NoParameters;
+        summary.total_time = total_start.elapsed();
+        return Ok(summary);
+    }
+    let mut current_cost = initial_cost;
+    let mut lambda = options.initial_damping;
+    let mut nu = 2.0;
+    let mut need_linearize = true;
+    let mut trial = problem.clone();
+    for iteration in 1..=options.max_iterations {
+        let iteration_start = Instant::now();
+        if need_linearize {
+            let start = Instant::now();
+            linearize(problem, options, &layout, &mut normal);
+            times.jacobian += start.elapsed();
+            let max_gradient = normal
+                .g_c
+                .iter()
+                .copied()
+                .chain(normal.g_p.iter().flat_map(|g| g.iter().copied()))
+                .fold(0.0f64, |m, g| m.max(g.abs()));
+            if max_gradient <= options.gradient_tolerance {
+                summary.termination = Termination::GradientTolerance;
+                break;
+            }
+            need_linearize = false;
+        }
+        let step = compute_step(
+            problem, options, &layout, &normal, lambda, &mut s, &mut solver, &mut times,
+        );
+        let start = Instant::now();
+        let mut accepted = false;
+        let mut linear_iterations = 0;
+        let mut converged = None;
+        if let Ok(step) = step {
+            linear_iterations = step.linear_iterations;
+            let step_norm = step
+                .delta_c
+                .iter()
+                .map(|v| v * v)
+                .chain(step.delta_p.iter().map(|v| v.norm_squared()))
+                .sum::<f64>()
+                .sqrt();
+            trial.poses.copy_from_slice(&problem.poses);
+            trial.points.copy_from_slice(&problem.points);
+            for (t, c) in trial.cameras.iter_mut().zip(&problem.cameras) {
+                t.params.copy_from_slice(&c.params);
+            }
+            apply_step(&mut trial, &layout, &offsets, &step);
+            let new_cost = cost(&trial, options);
+            let actual = current_cost - new_cost;
+            let rho = if step.predicted_reduction > 0.0 {
+                actual / step.predicted_reduction
+            } else {
+                -1.0
+            };
+            let param_norm = problem
+                .points
+                .iter()
+                .map(|p| p.norm_squared())
+                .chain(problem.poses.iter().map(|p| p.translation.norm_squared()))
+                .sum::<f64>()
+                .sqrt();
+            if step_norm <= options.parameter_tolerance * (param_norm + options.parameter_tolerance)
+            {
+                converged = Some(Termination::ParameterTolerance);
+            }
+            if rho > 1e-3 && new_cost.is_finite() {
+                accepted = true;
+                std::mem::swap(problem, &mut trial);
+                let relative = actual / current_cost.max(f64::MIN_POSITIVE);
+                current_cost = new_cost;
+                summary.num_successful_steps += 1;
+                lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                lambda = lambda.max(1e-12);
+                nu = 2.0;
+                need_linearize = true;
+                if relative <= options.function_tolerance {
+                    converged = Some(Termination::FunctionTolerance);
+                }
+            }
+        }
+        if !accepted {
+            lambda *= nu;
+            nu *= 2.0;
+        }
+        times.update += start.elapsed();
+        summary.iterations.push(IterationSummary {
+            iteration,
+            cost: current_cost,
+            damping: lambda,
+            step_accepted: accepted,
+            linear_iterations,
+            time: iteration_start.elapsed(),
+        });
+        if let Some(reason) = converged {
+            summary.termination = reason;
+            break;
+        }
+        if lambda > 1e16 {
+            summary.termination = Termination::NoProgress;
+            break;
+        }
+    }
+    summary.final_cost = current_cost;
+    summary.times = times;
+    summary.total_time = total_start.elapsed();
+    Ok(summary)
+}

@@ -1,0 +1,371 @@
+//! Two-view geometry estimation with COLMAP's classification (`TwoViewGeometry` config codes)
+//! and decision rules.
+
+use super::relative_pose::{pose_from_essential, pose_from_homography};
+use super::triangulation::triangulation_angle;
+use crate::ba::camera_model::{check_model, focal_indices, principal_point_indices, unproject};
+use crate::ba::BaError;
+use crate::estimators::ransac::{lo_ransac, RansacOptions, RansacReport};
+use crate::estimators::two_view::{
+    EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt,
+    Translation2d,
+};
+use nalgebra::{Matrix3, Vector2, Vector3};
+use sherd_raster::{Camera, Rigid3};
+
+/// COLMAP's `TwoViewGeometry::ConfigurationType` (the integers stored in `database.db`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TwoViewConfig {
+    Undefined = 0,
+    Degenerate = 1,
+    Calibrated = 2,
+    Uncalibrated = 3,
+    Planar = 4,
+    Panoramic = 5,
+    PlanarOrPanoramic = 6,
+    Watermark = 7,
+    Multiple = 8,
+}
+
+impl TwoViewConfig {
+    pub fn code(self) -> i32 {
+        self as i32
+    }
+
+    pub fn from_code(code: i32) -> Option<Self> {
+        use TwoViewConfig::*;
+        [
+            Undefined,
+            Degenerate,
+            Calibrated,
+            Uncalibrated,
+            Planar,
+            Panoramic,
+            PlanarOrPanoramic,
+            Watermark,
+            Multiple,
+        ]
+        .into_iter()
+        .find(|c| *c as i32 == code)
+    }
+}
+
+/// COLMAP's `TwoViewGeometryOptions` (defaults are COLMAP's).
+#[derive(Debug, Clone)]
+pub struct TwoViewGeometryOptions {
+    pub min_num_inliers: usize,
+    pub min_e_f_inlier_ratio: f64,
+    pub max_h_inlier_ratio: f64,
+    pub watermark_min_inlier_ratio: f64,
+    /// Fraction of the image diagonal that counts as the border for the watermark test.
+    pub watermark_border_size: f64,
+    pub detect_watermark: bool,
+    /// Decompose E or H into a relative pose (refines PLANAR_OR_PANORAMIC into PLANAR or
+    /// PANORAMIC).
+    pub compute_relative_pose: bool,
+    /// `max_error` in pixels.
+    pub ransac: RansacOptions,
+}
+
+impl Default for TwoViewGeometryOptions {
+    fn default() -> Self {
+        Self {
+            min_num_inliers: 15,
+            min_e_f_inlier_ratio: 0.95,
+            max_h_inlier_ratio: 0.8,
+            watermark_min_inlier_ratio: 0.7,
+            watermark_border_size: 0.1,
+            detect_watermark: true,
+            compute_relative_pose: false,
+            ransac: RansacOptions {
+                max_error: 4.0,
+                min_inlier_ratio: 0.25,
+                confidence: 0.999,
+                dyn_num_trials_multiplier: 3.0,
+                min_num_trials: 100,
+                max_num_trials: 10_000,
+                seed: 0,
+            },
+        }
+    }
+}
+
+/// The verified geometry of an image pair.
+#[derive(Debug, Clone)]
+pub struct TwoViewGeometry {
+    pub config: TwoViewConfig,
+    pub essential: Option<Matrix3<f64>>,
+    /// In pixel coordinates.
+    pub fundamental: Option<Matrix3<f64>>,
+    /// In pixel coordinates.
+    pub homography: Option<Matrix3<f64>>,
+    /// Inliers of the chosen model, one flag per input match.
+    pub inlier_mask: Vec<bool>,
+    pub num_inliers: usize,
+    /// Set when `compute_relative_pose` is on (unit baseline; zero for PANORAMIC).
+    pub cam2_from_cam1: Option<Rigid3>,
+    /// Median triangulation angle (radians) of the inliers, with the relative pose.
+    pub tri_angle: f64,
+}
+
+impl TwoViewGeometry {
+    fn degenerate(n: usize) -> Self {
+        Self {
+            config: TwoViewConfig::Degenerate,
+            essential: None,
+            fundamental: None,
+            homography: None,
+            inlier_mask: vec![false; n],
+            num_inliers: 0,
+            cam2_from_cam1: None,
+            tri_angle: 0.0,
+        }
+    }
+}
+
+fn mean_focal(camera: &Camera) -> f64 {
+    let ids = focal_indices(camera.model);
+    ids.iter().map(|&i| camera.params[i]).sum::<f64>() / ids.len() as f64
+}
+
+fn calibration(camera: &Camera) -> Matrix3<f64> {
+    let f = focal_indices(camera.model);
+    let c = principal_point_indices(camera.model);
+    let fx = camera.params[f[0]];
+    let fy = camera.params[*f.last().unwrap_or(&f[0])];
+    Matrix3::new(
+        fx,
+        0.0,
+        camera.params[c[0]],
+        0.0,
+        fy,
+        camera.params[c[1]],
+        0.0,
+        0.0,
+        1.0,
+    )
+}
+
+fn count(mask: &[bool]) -> usize {
+    mask.iter().filter(|m| **m).count()
+}
+
+/// COLMAP's watermark test: do the inliers near the border of both images follow one 2D
+/// translation?
+fn is_watermark(
+    options: &TwoViewGeometryOptions,
+    camera1: &Camera,
+    pixels1: &[Vector2<f64>],
+    camera2: &Camera,
+    pixels2: &[Vector2<f64>],
+    inlier_mask: &[bool],
+) -> bool {
+    let num_inliers = count(inlier_mask);
+    if num_inliers == 0 {
+        return false;
+    }
+    let border = |camera: &Camera, p: &Vector2<f64>| -> bool {
+        let (w, h) = (camera.width as f64, camera.height as f64);
+        let m = options.watermark_border_size * (w * w + h * h).sqrt();
+        p.x < m || p.y < m || p.x > w - m || p.y > h - m
+    };
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    for i in 0..inlier_mask.len() {
+        if inlier_mask[i] && border(camera1, &pixels1[i]) && border(camera2, &pixels2[i]) {
+            a.push(pixels1[i]);
+            b.push(pixels2[i]);
+        }
+    }
+    if a.is_empty() {
+        return false;
+    }
+    let report = lo_ransac::<_, Translation2d>(&Translation2d, None, &a, &b, &options.ransac);
+    report.num_inliers as f64 / num_inliers as f64 >= options.watermark_min_inlier_ratio
+}
+
+/// Estimates and classifies the geometry of matched pixels `pixels1[i] <-> pixels2[i]`.
+/// `calibrated`: the focal lengths are known (COLMAP: both cameras have a prior focal length),
+/// so E is estimated besides F and H.
+pub fn estimate_two_view_geometry(
+    camera1: &Camera,
+    pixels1: &[Vector2<f64>],
+    camera2: &Camera,
+    pixels2: &[Vector2<f64>],
+    calibrated: bool,
+    options: &TwoViewGeometryOptions,
+) -> Result<TwoViewGeometry, BaError> {
+    check_model(camera1.model, &camera1.params)?;
+    check_model(camera2.model, &camera2.params)?;
+    options.ransac.validate().map_err(BaError::InvalidOptions)?;
+    if pixels1.len() != pixels2.len() {
+        return Err(BaError::InvalidProblem(format!(
+            "{} and {} matched points",
+            pixels1.len(),
+            pixels2.len()
+        )));
+    }
+    let n = pixels1.len();
+    if n < options.min_num_inliers {
+        return Ok(TwoViewGeometry::degenerate(n));
+    }
+    let normalized1: Vec<Vector2<f64>> = pixels1
+        .iter()
+        .map(|p| unproject(camera1.model, &camera1.params, p))
+        .collect();
+    let normalized2: Vec<Vector2<f64>> = pixels2
+        .iter()
+        .map(|p| unproject(camera2.model, &camera2.params, p))
+        .collect();
+    let f_report = lo_ransac(
+        &FundamentalSevenPoint,
+        Some(&FundamentalEightPoint),
+        pixels1,
+        pixels2,
+        &options.ransac,
+    );
+    let h_report = lo_ransac(
+        &HomographyDlt,
+        Some(&HomographyDlt),
+        pixels1,
+        pixels2,
+        &options.ransac,
+    );
+    let e_report: Option<RansacReport<Matrix3<f64>>> = calibrated.then(|| {
+        let mut ransac = options.ransac.clone();
+        ransac.max_error = 0.5
+            * (options.ransac.max_error / mean_focal(camera1)
+                + options.ransac.max_error / mean_focal(camera2));
+        lo_ransac(
+            &EssentialFivePoint,
+            Some(&EssentialFivePoint),
+            &normalized1,
+            &normalized2,
+            &ransac,
+        )
+    });
+    let f_inliers = f_report.num_inliers;
+    let h_inliers = h_report.num_inliers;
+    let mut geometry = TwoViewGeometry::degenerate(n);
+    geometry.fundamental = f_report.model.filter(|_| f_report.success);
+    geometry.homography = h_report.model.filter(|_| h_report.success);
+    let min = options.min_num_inliers;
+    let ratio = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+    let mut best_mask: &[bool];
+    let e_inliers = e_report.as_ref().map_or(0, |r| r.num_inliers);
+    let e_success = e_report.as_ref().is_some_and(|r| r.success);
+    if e_success && ratio(e_inliers, f_inliers) > options.min_e_f_inlier_ratio && e_inliers >= min
+    {
+        let e_report = e_report.as_ref().unwrap_or(&f_report);
+        geometry.essential = e_report.model;
+        best_mask = if e_inliers >= f_inliers {
+            &e_report.inlier_mask
+        } else {
+            &f_report.inlier_mask
+        };
+        if ratio(h_inliers, e_inliers) > options.max_h_inlier_ratio {
+            geometry.config = TwoViewConfig::PlanarOrPanoramic;
+            if h_inliers > count(best_mask) {
+                best_mask = &h_report.inlier_mask;
+            }
+        } else {
+            geometry.config = TwoViewConfig::Calibrated;
+        }
+    } else if f_report.success && f_inliers >= min {
+        best_mask = &f_report.inlier_mask;
+        if ratio(h_inliers, f_inliers) > options.max_h_inlier_ratio {
+            geometry.config = TwoViewConfig::PlanarOrPanoramic;
+            if h_inliers > f_inliers {
+                best_mask = &h_report.inlier_mask;
+            }
+        } else {
+            geometry.config = TwoViewConfig::Uncalibrated;
+        }
+    } else if h_report.success && h_inliers >= min {
+        best_mask = &h_report.inlier_mask;
+        geometry.config = TwoViewConfig::PlanarOrPanoramic;
+    } else {
+        return Ok(TwoViewGeometry::degenerate(n));
+    }
+    geometry.inlier_mask = best_mask.to_vec();
+    geometry.num_inliers = count(&geometry.inlier_mask);
+    if options.detect_watermark
+        && is_watermark(
+            options,
+            camera1,
+            pixels1,
+            camera2,
+            pixels2,
+            &geometry.inlier_mask,
+        )
+    {
+        geometry.config = TwoViewConfig::Watermark;
+        return Ok(geometry);
+    }
+    if options.compute_relative_pose {
+        estimate_relative_pose(
+            &mut geometry,
+            camera1,
+            camera2,
+            &normalized1,
+            &normalized2,
+        );
+    }
+    Ok(geometry)
+}
+
+fn estimate_relative_pose(
+    geometry: &mut TwoViewGeometry,
+    camera1: &Camera,
+    camera2: &Camera,
+    normalized1: &[Vector2<f64>],
+    normalized2: &[Vector2<f64>],
+) {
+    let (x1, x2): (Vec<_>, Vec<_>) = geometry
+        .inlier_mask
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| **m)
+        .map(|(i, _)| (normalized1[i], normalized2[i]))
+        .unzip();
+    let k1 = calibration(camera1);
+    let k2 = calibration(camera2);
+    let pose = match geometry.config {
+        TwoViewConfig::Calibrated | TwoViewConfig::Uncalibrated => {
+            let e = match (geometry.essential, geometry.fundamental) {
+                (Some(e), _) if geometry.config == TwoViewConfig::Calibrated => Some(e),
+                (_, Some(f)) => Some(k2.transpose() * f * k1),
+                _ => None,
+            };
+            e.and_then(|e| pose_from_essential(&e, &x1, &x2))
+        }
+        TwoViewConfig::Planar | TwoViewConfig::Panoramic | TwoViewConfig::PlanarOrPanoramic => {
+            let h = geometry.homography.and_then(|h| {
+                let k2_inv = k2.try_inverse()?;
+                Some(k2_inv * h * k1)
+            });
+            let pose = h.and_then(|h| pose_from_homography(&h, &x1, &x2));
+            if let Some(p) = &pose {
+                geometry.config = if p.cam2_from_cam1.translation.norm() == 0.0 {
+                    TwoViewConfig::Panoramic
+                } else {
+                    TwoViewConfig::Planar
+                };
+            }
+            pose
+        }
+        _ => None,
+    };
+    if let Some(pose) = pose {
+        let center1 = Vector3::zeros();
+        let center2 = super::triangulation::camera_center(&pose.cam2_from_cam1);
+        let mut angles: Vec<f64> = pose
+            .points_in_cam1
+            .iter()
+            .map(|p| triangulation_angle(&center1, &center2, p))
+            .collect();
+        angles.sort_by(|a, b| a.total_cmp(b));
+        geometry.tri_angle = angles.get(angles.len() / 2).copied().unwrap_or(0.0);
+        geometry.cam2_from_cam1 = Some(pose.cam2_from_cam1);
+    }
+}
