@@ -1,1 +1,24 @@
-//! sherd-targets
+//! sherd-targets: pXRF and Raman target selection on a mesh seen by the HSI camera (the
+//! reference is the automata_crosshair step 3, spec `reference_targets.md` §3-8).
+//!
+//! Flow: [`MeshDescriptors::compute`] (cm) → HSI camera (given, or [`registration`] from
+//! silhouettes) → [`facebuffer::rasterize`] → [`RimMap`] → [`xrf::select_xrf`] →
+//! [`raman::RamanContext::select`] → [`report`] / [`export`]. [`select_targets`] runs it all.
+
+pub mod camera;
+pub mod descriptors;
+mod error;
+pub mod facebuffer;
+pub mod labels;
+mod pipeline;
+pub mod raman;
+pub mod rim;
+pub mod xrf;
+
+pub use camera::HsiCamera;
+pub use descriptors::MeshDescriptors;
+pub use error::TargetsError;
+pub use facebuffer::FaceBuffer;
+pub use labels::LabelImage;
+pub use pipeline::{select_targets, Selection, TargetOptions};
+pub use rim::RimMap;

@@ -1,0 +1,121 @@
+//! The whole selection on a mesh seen by a known HSI camera: descriptors, face buffer, visible
+//! surface, rim map, pXRF squares, Raman points.
+
+use crate::camera::HsiCamera;
+use crate::descriptors::MeshDescriptors;
+use crate::facebuffer::{rasterize, FaceBuffer};
+use crate::labels::LabelImage;
+use crate::raman::{RamanCluster, RamanContext, RamanOptions};
+use crate::rim::{RimMap, RimOptions};
+use crate::xrf::{candidates, select_xrf, vertex_tree, XrfOptions, XrfTarget};
+use crate::TargetsError;
+
+/// All options of the selection.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TargetOptions {
+    pub rim: RimOptions,
+    pub xrf: XrfOptions,
+    pub raman: RamanOptions,
+}
+
+impl TargetOptions {
+    pub fn validate(&self) -> Result<(), TargetsError> {
+        let bad = |m: &str| Err(TargetsError::InvalidOptions(m.to_string()));
+        if self.xrf.scales.is_empty() || self.xrf.scales.iter().any(|s| !(*s > 0.0)) {
+            return bad("pXRF scales must be positive");
+        }
+        if !(self.xrf.min_rim_dist_cm > 0.0) || !(self.raman.min_rim_dist_cm > 0.0) {
+            return bad("rim distance must be positive");
+        }
+        if !(self.rim.rim_angle_deg > 0.0 && self.rim.rim_angle_deg < 180.0) {
+            return bad("rim angle must be in (0, 180) degrees");
+        }
+        if self.raman.max_pixels_per_blob < 2 || self.xrf.max_candidates == 0 {
+            return bad("candidate limits must be at least 2");
+        }
+        Ok(())
+    }
+}
+
+/// Result of a selection.
+pub struct Selection {
+    pub descriptors: MeshDescriptors,
+    pub buffer: FaceBuffer,
+    pub visible_face: Vec<bool>,
+    pub num_visible_faces: usize,
+    pub rim: RimMap,
+    pub xrf: Vec<XrfTarget>,
+    /// Empty when no label image was given.
+    pub raman: Vec<RamanCluster>,
+}
+
+/// Runs the selection. `camera` is in the cm frame of `descriptors`; `buffer` may be supplied by
+/// another producer (it must match the camera's size), otherwise it is rasterised here.
+pub fn select_targets(
+    descriptors: MeshDescriptors,
+    camera: &HsiCamera,
+    labels: Option<&LabelImage>,
+    buffer: Option<FaceBuffer>,
+    options: &TargetOptions,
+) -> Result<Selection, TargetsError> {
+    options.validate()?;
+    camera.validate()?;
+    if let Some(l) = labels {
+        if (l.width, l.height) != (camera.width, camera.height) {
+            return Err(TargetsError::InvalidLabels(format!(
+                "label image is {}x{} but the HSI camera is {}x{}",
+                l.width, l.height, camera.width, camera.height
+            )));
+        }
+    }
+    let buffer = match buffer {
+        Some(b) if (b.width, b.height) == (camera.width, camera.height) => b,
+        Some(b) => {
+            return Err(TargetsError::InvalidOptions(format!(
+                "face buffer is {}x{} but the camera is {}x{}",
+                b.width, b.height, camera.width, camera.height
+            )))
+        }
+        None => rasterize(camera, &descriptors.positions_cm, &descriptors.faces),
+    };
+    let visible_face = buffer.visible_faces(descriptors.faces.len());
+    let num_visible_faces = visible_face.iter().filter(|&&v| v).count();
+    if num_visible_faces == 0 {
+        return Err(TargetsError::NothingVisible(format!(
+            "camera centre at {:?} cm, {} faces",
+            camera.centre_in_world().coords.as_slice(),
+            descriptors.faces.len()
+        )));
+    }
+    let rim = RimMap::build(
+        &descriptors,
+        &visible_face,
+        &camera.centre_in_world(),
+        &options.rim,
+    );
+    let tree = vertex_tree(&descriptors)
+        .ok_or_else(|| TargetsError::InvalidMesh("cannot index the vertices".into()))?;
+    let cands = candidates(&descriptors, &visible_face, options.xrf.max_candidates);
+    let xrf = select_xrf(&descriptors, &tree, &cands, &rim, &[], &options.xrf);
+    let raman = match labels {
+        Some(labels) => RamanContext {
+            desc: &descriptors,
+            camera,
+            buffer: &buffer,
+            labels,
+            rim: &rim,
+            options: &options.raman,
+        }
+        .select(&xrf),
+        None => Vec::new(),
+    };
+    Ok(Selection {
+        descriptors,
+        buffer,
+        visible_face,
+        num_visible_faces,
+        rim,
+        xrf,
+        raman,
+    })
+}

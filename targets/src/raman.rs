@@ -1,0 +1,609 @@
+//! Raman target selection per spectral cluster (reference spec §7), from a label image of cluster
+//! ids. Pixel constants of the reference (defined on a 512-px cube) are scaled to the label
+//! image's size, and every pixel quantity is in the label image's own frame (spec §11.9).
+
+use nalgebra::{Point3, Vector3};
+
+use crate::camera::HsiCamera;
+use crate::descriptors::MeshDescriptors;
+use crate::facebuffer::{interpolate_scalar, interpolate_vector, FaceBuffer};
+use crate::labels::{chamfer_distance, components, Component, LabelImage, Mask};
+use crate::rim::RimMap;
+use crate::xrf::XrfTarget;
+
+/// Raman options; pixel values are for a 512-px image and are scaled with the label image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RamanOptions {
+    pub max_per_cluster: usize,
+    pub min_per_cluster: usize,
+    pub min_blob_px: usize,
+    pub half_size_cm: f64,
+    pub gap_cm: f64,
+    pub min_rim_dist_cm: f64,
+    pub weight_rim: f64,
+    pub weight_other: f64,
+    pub other_gap_px: f64,
+    pub centre_pull_per_px: f64,
+    pub max_pixels_per_blob: usize,
+    pub interior_fraction: f64,
+    pub xrf_close_px: usize,
+    pub other_close_px: usize,
+    pub blob_close_px: usize,
+}
+
+impl Default for RamanOptions {
+    fn default() -> Self {
+        Self {
+            max_per_cluster: 3,
+            min_per_cluster: 2,
+            min_blob_px: 10,
+            half_size_cm: 0.35,
+            gap_cm: 0.8,
+            min_rim_dist_cm: 1.0,
+            weight_rim: 2.0,
+            weight_other: 1.0,
+            other_gap_px: 16.0,
+            centre_pull_per_px: 0.03,
+            max_pixels_per_blob: 80,
+            interior_fraction: 0.4,
+            xrf_close_px: 15,
+            other_close_px: 7,
+            blob_close_px: 5,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RamanSource {
+    Xrf,
+    Auto,
+}
+
+/// One Raman target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RamanTarget {
+    pub rank: usize,
+    pub source: RamanSource,
+    pub xrf_rank: Option<usize>,
+    pub point_cm: Point3<f64>,
+    pub normal: Vector3<f64>,
+    /// Pixel (x = column, y = row, continuous) in the label image.
+    pub pixel: Option<[f64; 2]>,
+    /// Pixel count of the blob or sub-blob it came from.
+    pub n_px: Option<usize>,
+    pub face: Option<u32>,
+    pub rim_dist_cm: Option<f64>,
+    pub score: Option<f64>,
+}
+
+impl RamanTarget {
+    pub fn label(&self) -> String {
+        match self.source {
+            RamanSource::Xrf => format!("Rank {} (XRF)", self.rank),
+            RamanSource::Auto => format!("Rank {} (auto)", self.rank),
+        }
+    }
+}
+
+/// One cluster's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RamanCluster {
+    /// Position in the extracted list (largest first).
+    pub cluster: usize,
+    /// The id in the label image.
+    pub label_id: u16,
+    pub color: [u8; 3],
+    pub n_px: usize,
+    pub skipped: bool,
+    pub reason: Option<String>,
+    pub detail: Option<String>,
+    pub n_faces: Option<usize>,
+    pub n_verts: Option<usize>,
+    pub targets: Vec<RamanTarget>,
+    /// Faces mapped by the cluster's pixels (for PLY painting).
+    pub faces: Vec<u32>,
+    pub mask: Mask,
+}
+
+/// The tab10 palette (matplotlib), for cluster colours in reports and images.
+pub fn palette(i: usize) -> [u8; 3] {
+    const TAB10: [[u8; 3]; 10] = [
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [214, 39, 40],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [127, 127, 127],
+        [188, 189, 34],
+        [23, 190, 207],
+    ];
+    TAB10[i % 10]
+}
+
+/// Extracted cluster masks, largest first (ties by id); components under `min_blob_px` dropped.
+pub fn extract_clusters(labels: &LabelImage, min_blob_px: usize) -> Vec<(u16, Mask)> {
+    let (w, h) = (labels.width as usize, labels.height as usize);
+    let mut ids: Vec<u16> = labels.labels.iter().cloned().filter(|&l| l != 0).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut out = Vec::new();
+    for id in ids {
+        let mut m = Mask::new(w, h);
+        for (d, &l) in m.data.iter_mut().zip(&labels.labels) {
+            *d = l == id;
+        }
+        let mut kept = Mask::new(w, h);
+        for comp in components(&m)
+            .iter()
+            .filter(|c| c.pixels.len() >= min_blob_px)
+        {
+            for &(r, c) in &comp.pixels {
+                kept.data[r as usize * w + c as usize] = true;
+            }
+        }
+        if kept.any() {
+            out.push((id, kept));
+        }
+    }
+    out.sort_by(|a, b| b.1.count().cmp(&a.1.count()).then(a.0.cmp(&b.0)));
+    out
+}
+
+fn scaled_odd(k: usize, f: f64) -> usize {
+    let s = (k as f64 * f).round().max(1.0) as usize;
+    if s % 2 == 0 {
+        s + 1
+    } else {
+        s
+    }
+}
+
+/// Everything the per-cluster search needs.
+pub struct RamanContext<'a> {
+    pub desc: &'a MeshDescriptors,
+    pub camera: &'a HsiCamera,
+    pub buffer: &'a FaceBuffer,
+    pub labels: &'a LabelImage,
+    pub rim: &'a RimMap,
+    pub options: &'a RamanOptions,
+}
+
+struct Candidate {
+    pixels: Vec<(u32, u32)>,
+    centroid: (f64, f64),
+}
+
+impl RamanContext<'_> {
+    fn scale(&self) -> f64 {
+        self.labels.width.max(self.labels.height) as f64 / 512.0
+    }
+
+    /// Surface point through a pixel, accepted only if its face belongs to the cluster's face
+    /// set and the face's centre projects into the cluster (face-buffer consistency).
+    fn pixel_hit(
+        &self,
+        col: u32,
+        row: u32,
+        face_in_cluster: &[bool],
+        label_id: u16,
+    ) -> Option<(Point3<f64>, u32, [f64; 3])> {
+        let hit = self.buffer.hit(
+            self.camera,
+            &self.desc.positions_cm,
+            &self.desc.faces,
+            col,
+            row,
+        )?;
+        if !face_in_cluster[hit.face as usize] {
+            return None;
+        }
+        let f = self.desc.faces[hit.face as usize];
+        let centre = Point3::from(
+            f.iter().fold(Vector3::zeros(), |a, &v| {
+                a + self.desc.positions_cm[v as usize].coords
+            }) / 3.0,
+        );
+        let (u, v) = self.camera.project(&centre)?;
+        let (cu, cv) = (u.floor(), v.floor());
+        if cu < 0.0 || cv < 0.0 || cu >= self.labels.width as f64 || cv >= self.labels.height as f64
+        {
+            return None;
+        }
+        if self.labels.get(cu as u32, cv as u32) != label_id {
+            return None;
+        }
+        Some((hit.point_in_world, hit.face, hit.bary))
+    }
+
+    fn normal_at(&self, face: u32, bary: &[f64; 3]) -> Vector3<f64> {
+        let n = interpolate_vector(&self.desc.normals, &self.desc.faces[face as usize], bary);
+        n / (n.norm() + 1e-20)
+    }
+
+    /// Runs the whole Raman stage: XRF reuse, then the per-cluster search, largest cluster first.
+    pub fn select(&self, xrf: &[XrfTarget]) -> Vec<RamanCluster> {
+        let opts = self.options;
+        let f = self.scale();
+        let (w, h) = (self.labels.width as usize, self.labels.height as usize);
+        let clusters = extract_clusters(self.labels, opts.min_blob_px);
+        let reuse = self.assign_xrf(&clusters, xrf, scaled_odd(opts.xrf_close_px, f));
+        let mut placed: Vec<Point3<f64>> = Vec::new();
+        let mut out = Vec::new();
+        let nf = self.desc.faces.len();
+        for (ci, (id, mask)) in clusters.iter().enumerate() {
+            let mut face_in = vec![false; nf];
+            for (p, _) in mask.data.iter().enumerate().filter(|(_, m)| **m) {
+                let fi = self.buffer.face[p];
+                if fi >= 0 && (fi as usize) < nf {
+                    face_in[fi as usize] = true;
+                }
+            }
+            let faces: Vec<u32> = (0..nf as u32).filter(|&f| face_in[f as usize]).collect();
+            let mut rec = RamanCluster {
+                cluster: ci,
+                label_id: *id,
+                color: palette(ci),
+                n_px: mask.count(),
+                skipped: true,
+                reason: None,
+                detail: None,
+                n_faces: None,
+                n_verts: None,
+                targets: Vec::new(),
+                faces: faces.clone(),
+                mask: mask.clone(),
+            };
+            if faces.is_empty() {
+                rec.reason = Some("no 3d faces".into());
+                rec.detail = Some("no pixel of the cluster sees the mesh".into());
+                out.push(rec);
+                continue;
+            }
+            let mut verts: Vec<u32> = faces
+                .iter()
+                .flat_map(|&f| self.desc.faces[f as usize])
+                .collect();
+            verts.sort_unstable();
+            verts.dedup();
+            rec.n_faces = Some(faces.len());
+            rec.n_verts = Some(verts.len());
+            let reused: Vec<RamanTarget> = reuse[ci].clone();
+            let n_remaining = opts.max_per_cluster.saturating_sub(reused.len());
+            let mut auto = Vec::new();
+            if n_remaining > 0 {
+                let mut other = Mask::new(w, h);
+                for (cj, (_, m)) in clusters.iter().enumerate() {
+                    if cj != ci {
+                        for (o, &b) in other.data.iter_mut().zip(&m.data) {
+                            *o |= b;
+                        }
+                    }
+                }
+                let d_other = other
+                    .any()
+                    .then(|| chamfer_distance(&other.close(scaled_odd(opts.other_close_px, f))));
+                let mut avoid = placed.clone();
+                avoid.extend(reused.iter().map(|t| t.point_cm));
+                auto =
+                    self.find_targets(mask, *id, &face_in, d_other.as_deref(), &avoid, n_remaining);
+            }
+            let mut targets: Vec<RamanTarget> = reused.into_iter().chain(auto).collect();
+            targets.truncate(opts.max_per_cluster);
+            if targets.len() < opts.min_per_cluster {
+                rec.reason = Some("insufficient components".into());
+                rec.detail = Some(format!(
+                    "{} safe target(s) found, {} needed: no other pixel maps to a consistent surface point {} cm from the targets",
+                    targets.len(),
+                    opts.min_per_cluster,
+                    opts.gap_cm
+                ));
+                out.push(rec);
+                continue;
+            }
+            for (i, t) in targets.iter_mut().enumerate() {
+                t.rank = i + 1;
+            }
+            placed.extend(targets.iter().map(|t| t.point_cm));
+            rec.skipped = false;
+            rec.targets = targets;
+            out.push(rec);
+        }
+        out
+    }
+
+    /// XRF targets that project into a cluster (closed mask, nearest painted pixel wins).
+    fn assign_xrf(
+        &self,
+        clusters: &[(u16, Mask)],
+        xrf: &[XrfTarget],
+        close_px: usize,
+    ) -> Vec<Vec<RamanTarget>> {
+        let mut out = vec![Vec::new(); clusters.len()];
+        if xrf.is_empty() {
+            return out;
+        }
+        let prepared: Vec<(Mask, Vec<f32>)> = clusters
+            .iter()
+            .map(|(_, m)| (m.close(close_px), chamfer_distance(m)))
+            .collect();
+        let w = self.labels.width as usize;
+        for t in xrf {
+            let Some((u, v)) = self.camera.project(&t.point_cm) else {
+                continue;
+            };
+            let (c, r) = (u.floor(), v.floor());
+            if c < 0.0 || r < 0.0 || c >= self.labels.width as f64 || r >= self.labels.height as f64
+            {
+                continue;
+            }
+            let idx = r as usize * w + c as usize;
+            let mut best: Option<(usize, f32)> = None;
+            for (ci, (closed, dt)) in prepared.iter().enumerate() {
+                if closed.data[idx] && best.is_none_or(|(_, d)| dt[idx] < d) {
+                    best = Some((ci, dt[idx]));
+                }
+            }
+            if let Some((ci, _)) = best {
+                out[ci].push(RamanTarget {
+                    rank: 0,
+                    source: RamanSource::Xrf,
+                    xrf_rank: Some(t.rank),
+                    point_cm: t.point_cm,
+                    normal: t.normal,
+                    pixel: Some([u, v]),
+                    n_px: None,
+                    face: None,
+                    rim_dist_cm: t.rim_dist_cm,
+                    score: None,
+                });
+            }
+        }
+        out
+    }
+
+    /// Blob candidates: 8-connected components, largest first; the largest split along its main
+    /// axis when there are fewer blobs than targets needed.
+    fn candidates(&self, mask: &Mask, n_points: usize) -> Vec<Candidate> {
+        let mut blobs: Vec<Component> = components(mask);
+        blobs.sort_by(|a, b| b.pixels.len().cmp(&a.pixels.len()));
+        if blobs.is_empty() {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        if blobs.len() < n_points {
+            let need = n_points - blobs.len() + 1;
+            let big = blobs.remove(0);
+            out.extend(split_along_axis(&big, need));
+        }
+        out.extend(blobs.into_iter().map(|b| Candidate {
+            centroid: b.centroid,
+            pixels: b.pixels,
+        }));
+        out
+    }
+
+    fn find_targets(
+        &self,
+        mask: &Mask,
+        label_id: u16,
+        face_in: &[bool],
+        d_other: Option<&[f32]>,
+        excluded: &[Point3<f64>],
+        n_points: usize,
+    ) -> Vec<RamanTarget> {
+        let opts = self.options;
+        let f = self.scale();
+        let gap = opts.gap_cm.max(2.1 * opts.half_size_cm);
+        let (w, h) = (mask.width, mask.height);
+        let mut chosen: Vec<RamanTarget> = Vec::new();
+        for cand in self.candidates(mask, n_points) {
+            if chosen.len() >= n_points {
+                break;
+            }
+            // Interior filter: keep pixels deep inside the (closed) candidate.
+            let mut img = Mask::new(w, h);
+            for &(r, c) in &cand.pixels {
+                img.data[r as usize * w + c as usize] = true;
+            }
+            let closed = img.close(scaled_odd(opts.blob_close_px, f));
+            let outside = Mask {
+                width: w,
+                height: h,
+                data: closed.data.iter().map(|b| !b).collect(),
+            };
+            let depth = chamfer_distance(&outside);
+            let depths: Vec<f32> = cand
+                .pixels
+                .iter()
+                .map(|&(r, c)| depth[r as usize * w + c as usize])
+                .collect();
+            let max_depth = depths
+                .iter()
+                .cloned()
+                .filter(|d| d.is_finite())
+                .fold(0.0f32, f32::max) as f64;
+            let thr = max_depth.min((1.0f64).max(opts.interior_fraction * max_depth));
+            let mut core: Vec<(u32, u32)> = cand
+                .pixels
+                .iter()
+                .zip(&depths)
+                .filter(|(_, &d)| d as f64 >= thr)
+                .map(|(p, _)| *p)
+                .collect();
+            if core.is_empty() {
+                core = cand.pixels.clone();
+            }
+            if core.len() > opts.max_pixels_per_blob {
+                let m = opts.max_pixels_per_blob;
+                core = (0..m)
+                    .map(|i| core[(i as f64 * (core.len() - 1) as f64 / (m - 1) as f64) as usize])
+                    .collect();
+            }
+            struct Scored {
+                flat: f64,
+                rim_def: f64,
+                oth_def: f64,
+                point: Point3<f64>,
+                face: u32,
+                bary: [f64; 3],
+                pixel: (u32, u32),
+            }
+            let mut scored: Vec<Scored> = Vec::new();
+            for &(r, c) in &core {
+                let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) else {
+                    continue;
+                };
+                let hl = interpolate_scalar(
+                    &self.desc.curvature_local,
+                    &self.desc.faces[face as usize],
+                    &bary,
+                );
+                let pull = (opts.centre_pull_per_px / f)
+                    * ((r as f64 - cand.centroid.0).hypot(c as f64 - cand.centroid.1));
+                let rim_def = self.rim.deficit(&point, opts.min_rim_dist_cm);
+                let oth_def = d_other.map_or(0.0, |d| {
+                    (1.0 - d[r as usize * w + c as usize] as f64 / (opts.other_gap_px * f)).max(0.0)
+                });
+                scored.push(Scored {
+                    flat: hl + pull,
+                    rim_def,
+                    oth_def,
+                    point,
+                    face,
+                    bary,
+                    pixel: (r, c),
+                });
+            }
+            let avoid_ok = |p: &Point3<f64>, chosen: &[RamanTarget]| {
+                chosen.iter().all(|t| (t.point_cm - p).norm() >= gap)
+                    && excluded.iter().all(|e| (e - p).norm() >= gap)
+            };
+            let mut pick: Option<(Point3<f64>, u32, [f64; 3], (f64, f64), Option<f64>)> = None;
+            if !scored.is_empty() {
+                let lo = scored.iter().map(|s| s.flat).fold(f64::INFINITY, f64::min);
+                let hi = scored
+                    .iter()
+                    .map(|s| s.flat)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let rng = (hi - lo).max(1e-9);
+                let mut order: Vec<(f64, usize)> = scored
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| {
+                        (
+                            (s.flat - lo) / rng
+                                + opts.weight_rim * s.rim_def
+                                + opts.weight_other * s.oth_def,
+                            i,
+                        )
+                    })
+                    .collect();
+                order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                for (score, i) in order {
+                    let s = &scored[i];
+                    if avoid_ok(&s.point, &chosen) {
+                        pick = Some((
+                            s.point,
+                            s.face,
+                            s.bary,
+                            (s.pixel.1 as f64 + 0.5, s.pixel.0 as f64 + 0.5),
+                            Some(score),
+                        ));
+                        break;
+                    }
+                }
+            }
+            if pick.is_none() {
+                // Fallback of the reference: the centroid, then pixels nearest to it.
+                let (cy, cx) = cand.centroid;
+                let mut order: Vec<(f64, (u32, u32))> = cand
+                    .pixels
+                    .iter()
+                    .map(|&(r, c)| ((r as f64 - cy).powi(2) + (c as f64 - cx).powi(2), (r, c)))
+                    .collect();
+                order.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let first =
+                    std::iter::once((cy.floor().max(0.0) as u32, cx.floor().max(0.0) as u32));
+                for (r, c) in first.chain(order.into_iter().map(|o| o.1)) {
+                    if r as usize >= h || c as usize >= w || !mask.at(c as usize, r as usize) {
+                        continue;
+                    }
+                    if let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) {
+                        if avoid_ok(&point, &chosen) {
+                            pick =
+                                Some((point, face, bary, (c as f64 + 0.5, r as f64 + 0.5), None));
+                        }
+                        break;
+                    }
+                }
+            }
+            let Some((point, face, bary, pixel, score)) = pick else {
+                continue;
+            };
+            chosen.push(RamanTarget {
+                rank: chosen.len() + 1,
+                source: RamanSource::Auto,
+                xrf_rank: None,
+                point_cm: point,
+                normal: self.normal_at(face, &bary),
+                pixel: Some([pixel.0, pixel.1]),
+                n_px: Some(cand.pixels.len()),
+                face: Some(face),
+                rim_dist_cm: self.rim.distance(&point),
+                score,
+            });
+        }
+        chosen
+    }
+}
+
+/// Splits a blob into `need` pieces along its principal axis (equal projection ranges). Unlike
+/// the reference, the last piece is closed so no pixel is dropped (spec §11.15).
+fn split_along_axis(blob: &Component, need: usize) -> Vec<Candidate> {
+    let n = blob.pixels.len() as f64;
+    let (my, mx) = blob.centroid;
+    let (mut syy, mut sxx, mut sxy) = (0.0, 0.0, 0.0);
+    for &(r, c) in &blob.pixels {
+        let (dy, dx) = (r as f64 - my, c as f64 - mx);
+        syy += dy * dy;
+        sxx += dx * dx;
+        sxy += dx * dy;
+    }
+    let (syy, sxx, sxy) = (syy / n, sxx / n, sxy / n);
+    // Major axis of the 2x2 covariance [[syy, sxy], [sxy, sxx]] in (row, col).
+    let theta = 0.5 * (2.0 * sxy).atan2(syy - sxx);
+    let axis = (theta.cos(), theta.sin());
+    let proj: Vec<f64> = blob
+        .pixels
+        .iter()
+        .map(|&(r, c)| r as f64 * axis.0 + c as f64 * axis.1)
+        .collect();
+    let lo = proj.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = proj.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let step = (hi - lo) / need as f64;
+    let mut pieces: Vec<Vec<(u32, u32)>> = vec![Vec::new(); need];
+    for (p, &x) in blob.pixels.iter().zip(&proj) {
+        let k = if step > 0.0 {
+            (((x - lo) / step) as usize).min(need - 1)
+        } else {
+            0
+        };
+        pieces[k].push(*p);
+    }
+    pieces
+        .into_iter()
+        .filter(|p| !p.is_empty())
+        .map(|pixels| {
+            let k = pixels.len() as f64;
+            let (sr, sc) = pixels
+                .iter()
+                .fold((0.0, 0.0), |(a, b), &(r, c)| (a + r as f64, b + c as f64));
+            Candidate {
+                centroid: (sr / k, sc / k),
+                pixels,
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,136 @@
+//! The rim and steep-surface map (reference spec §5): camera-visible vertices whose smoothed
+//! normal turns more than 55° away from the direction to the camera (but not more than 120°,
+//! which is the back side), kept in a k-d tree for distance queries in centimetres.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Point3, Vector3};
+
+use crate::descriptors::MeshDescriptors;
+
+/// Options of the rim map, defaults of the reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RimOptions {
+    /// Steep when the smoothed normal is more than this far from the view direction (degrees).
+    pub rim_angle_deg: f64,
+    /// Back-facing cut: vertices with dot below this are the hidden side, not rim.
+    pub back_face_dot: f64,
+    /// Use the direction from each vertex to the camera centre (true) or the reference's single
+    /// object-to-camera direction (false).
+    pub perspective_view: bool,
+    /// Also count open mesh boundaries next to visible faces as rim (a surface ends there).
+    pub boundary_is_rim: bool,
+}
+
+impl Default for RimOptions {
+    fn default() -> Self {
+        Self {
+            rim_angle_deg: 55.0,
+            back_face_dot: -0.5,
+            perspective_view: true,
+            boundary_is_rim: true,
+        }
+    }
+}
+
+/// Steep vertices and their k-d tree.
+pub struct RimMap {
+    pub steep_vertices: Vec<u32>,
+    tree: Option<ImmutableKdTree<f64, 3>>,
+}
+
+impl RimMap {
+    /// `visible_face[f]` marks the faces seen in the face buffer; `camera_centre` is in cm.
+    pub fn build(
+        desc: &MeshDescriptors,
+        visible_face: &[bool],
+        camera_centre: &Point3<f64>,
+        options: &RimOptions,
+    ) -> Self {
+        let n = desc.num_vertices();
+        // Vertices of visible faces and their one-ring: the steep flank next to a visible top
+        // surface is often seen at grazing angles and hit by few rays.
+        let mut near_visible = vec![false; n];
+        for (f, _) in desc.faces.iter().zip(visible_face).filter(|(_, v)| **v) {
+            for &v in f {
+                near_visible[v as usize] = true;
+            }
+        }
+        let seed = near_visible.clone();
+        for (v, _) in seed.iter().enumerate().filter(|(_, s)| **s) {
+            let adj = &desc.adjacency;
+            for &j in &adj.neighbours[adj.offsets[v] as usize..adj.offsets[v + 1] as usize] {
+                near_visible[j as usize] = true;
+            }
+        }
+        let mean = desc
+            .positions_cm
+            .iter()
+            .fold(Vector3::zeros(), |a, p| a + p.coords)
+            / n.max(1) as f64;
+        let object_dir = (camera_centre.coords - mean).normalize();
+        let cos_rim = options.rim_angle_deg.to_radians().cos();
+        let mut steep = vec![false; n];
+        for v in 0..n {
+            if !seed[v] && !near_visible[v] {
+                continue;
+            }
+            let dir = if options.perspective_view {
+                (camera_centre - desc.positions_cm[v]).normalize()
+            } else {
+                object_dir
+            };
+            let d = desc.smoothed_normals[v].dot(&dir);
+            if d < cos_rim && d > options.back_face_dot {
+                steep[v] = true;
+            }
+        }
+        if options.boundary_is_rim {
+            let adj = &desc.adjacency;
+            for v in 0..n {
+                if !seed[v] {
+                    continue;
+                }
+                let (a, b) = (adj.offsets[v] as usize, adj.offsets[v + 1] as usize);
+                // An edge used by a single face is on the open boundary.
+                if adj.weights[a..b].iter().any(|&w| w == 1.0) {
+                    steep[v] = true;
+                }
+            }
+        }
+        let steep_vertices: Vec<u32> = (0..n as u32).filter(|&v| steep[v as usize]).collect();
+        let pts: Vec<[f64; 3]> = steep_vertices
+            .iter()
+            .map(|&v| {
+                let p = desc.positions_cm[v as usize];
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        let tree = if pts.is_empty() {
+            None
+        } else {
+            ImmutableKdTree::new_from_slice(&pts).ok()
+        };
+        Self {
+            steep_vertices,
+            tree,
+        }
+    }
+
+    /// Distance in cm to the nearest steep vertex; `None` when there is no rim at all.
+    pub fn distance(&self, p: &Point3<f64>) -> Option<f64> {
+        let tree = self.tree.as_ref()?;
+        let r = tree
+            .query(&[p.x, p.y, p.z])
+            .nearest_one::<SquaredEuclidean<f64>>()
+            .execute();
+        Some(r.distance.sqrt())
+    }
+
+    /// The reference's graded rim deficit: 1 on the rim, 0 at or beyond `min_rim_dist`.
+    pub fn deficit(&self, p: &Point3<f64>, min_rim_dist: f64) -> f64 {
+        match self.distance(p) {
+            Some(d) => (1.0 - d / min_rim_dist).max(0.0),
+            None => 0.0,
+        }
+    }
+}
