@@ -4,6 +4,7 @@
 //! [`extract_file`] / [`extract_grey`] and [`SiftExtractionOptions`].
 
 mod blur;
+pub mod colmap_db;
 mod describe;
 mod detect;
 mod dot;
@@ -13,6 +14,7 @@ pub mod grey;
 mod matching;
 mod options;
 pub mod oracle;
+pub mod pairs;
 mod scale_space;
 
 pub use error::SiftError;

@@ -1,0 +1,256 @@
+//! Which image pairs to match: exhaustive, sequential (each image with the next k, plus loop
+//! closure), a pair list file, or retrieval by global image descriptors (a small visual
+//! vocabulary learnt from the images themselves; tf-idf bag of words; top-k by cosine).
+
+use std::collections::{BTreeSet, HashMap};
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::{Descriptor, Features, Keypoint, SiftError};
+
+/// All pairs (i, j), i < j, of `n` images.
+pub fn exhaustive_pairs(n: usize) -> Vec<(usize, usize)> {
+    (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .collect()
+}
+
+/// Each image with the next `overlap` images (in the given order); with `loop_closure`, the
+/// last `overlap` images also with the first ones (wrapping around, as a turntable ring).
+pub fn sequential_pairs(n: usize, overlap: usize, loop_closure: bool) -> Vec<(usize, usize)> {
+    let mut set = BTreeSet::new();
+    for i in 0..n {
+        for d in 1..=overlap {
+            let j = i + d;
+            if j < n {
+                set.insert((i, j));
+            } else if loop_closure && n > 2 {
+                let j = j % n;
+                if j != i {
+                    set.insert((i.min(j), i.max(j)));
+                }
+            }
+        }
+    }
+    set.into_iter().collect()
+}
+
+/// Reads a pair list: one pair per line, two image names separated by whitespace; `#` starts
+/// a comment. Names are resolved with `index_of`; unknown names are an error naming the line.
+pub fn read_pair_list(
+    path: &Path,
+    index_of: &HashMap<String, usize>,
+) -> Result<Vec<(usize, usize)>, SiftError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| SiftError::Io {
+        path: name.clone(),
+        source: e,
+    })?;
+    let mut set = BTreeSet::new();
+    for (ln, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let parts: Vec<&str> = line.split_whitespace().collect();
+        if parts.len() != 2 {
+            return Err(SiftError::PairList {
+                path: name,
+                message: format!("line {}: expected two image names", ln + 1),
+            });
+        }
+        let find = |s: &str| {
+            index_of.get(s).copied().ok_or_else(|| SiftError::PairList {
+                path: name.clone(),
+                message: format!("line {}: unknown image {s:?}", ln + 1),
+            })
+        };
+        let (a, b) = (find(parts[0])?, find(parts[1])?);
+        if a != b {
+            set.insert((a.min(b), a.max(b)));
+        }
+    }
+    Ok(set.into_iter().collect())
+}
+
+/// Options of retrieval-based pair selection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RetrievalOptions {
+    /// Neighbours per image by global-descriptor similarity. Default 10.
+    pub num_neighbors: usize,
+    /// Sequential overlap added to the retrieved pairs (0: none). Default 2.
+    pub sequential_overlap: usize,
+    /// Visual words. Default 256.
+    pub num_words: usize,
+    /// Descriptors per image used, the largest-scale ones. Default 1000.
+    pub descriptors_per_image: usize,
+    /// Lloyd iterations of k-means. Default 6.
+    pub kmeans_iterations: usize,
+}
+
+impl Default for RetrievalOptions {
+    fn default() -> Self {
+        Self {
+            num_neighbors: 10,
+            sequential_overlap: 2,
+            num_words: 256,
+            descriptors_per_image: 1000,
+            kmeans_iterations: 6,
+        }
+    }
+}
+
+fn largest_scale(keypoints: &[Keypoint], descriptors: &[Descriptor], k: usize) -> Vec<[f32; 128]> {
+    let mut order: Vec<usize> = (0..keypoints.len()).collect();
+    order.sort_by(|&a, &b| keypoints[b].scale().total_cmp(&keypoints[a].scale()));
+    order.truncate(k);
+    order
+        .iter()
+        .map(|&i| descriptors[i].map(|v| v as f32 / 512.0))
+        .collect()
+}
+
+fn nearest(word_vecs: &[[f32; 128]], d: &[f32; 128]) -> usize {
+    let mut best = (f32::MIN, 0);
+    for (w, c) in word_vecs.iter().enumerate() {
+        // Descriptors are unit length: nearest centre = largest dot minus half its norm.
+        let mut dot = 0f32;
+        for k in 0..128 {
+            dot += c[k] * d[k];
+        }
+        let n2: f32 = 0.5 * c.iter().map(|v| v * v).sum::<f32>();
+        let score = dot - n2;
+        if score > best.0 {
+            best = (score, w);
+        }
+    }
+    best.1
+}
+
+/// Global descriptor of each image: L2-normalised tf-idf histogram over a vocabulary learnt
+/// by k-means on the images' largest-scale descriptors (deterministic initialisation).
+pub fn global_descriptors(features: &[Features], opts: &RetrievalOptions) -> Vec<Vec<f32>> {
+    let samples: Vec<Vec<[f32; 128]>> = features
+        .par_iter()
+        .map(|f| largest_scale(&f.keypoints, &f.descriptors, opts.descriptors_per_image))
+        .collect();
+    let all: Vec<&[f32; 128]> = samples.iter().flatten().collect();
+    if all.is_empty() {
+        return vec![Vec::new(); features.len()];
+    }
+    let k = opts.num_words.min(all.len()).max(1);
+    // Evenly spaced initial centres over the pooled samples.
+    let mut centres: Vec<[f32; 128]> = (0..k).map(|i| *all[i * all.len() / k]).collect();
+    for _ in 0..opts.kmeans_iterations {
+        let assign: Vec<usize> = all.par_iter().map(|d| nearest(&centres, d)).collect();
+        let mut sums = vec![[0f64; 128]; k];
+        let mut counts = vec![0usize; k];
+        for (d, &a) in all.iter().zip(&assign) {
+            counts[a] += 1;
+            for t in 0..128 {
+                sums[a][t] += d[t] as f64;
+            }
+        }
+        for c in 0..k {
+            if counts[c] > 0 {
+                centres[c] = std::array::from_fn(|t| (sums[c][t] / counts[c] as f64) as f32);
+            }
+        }
+    }
+    let hists: Vec<Vec<f32>> = samples
+        .par_iter()
+        .map(|s| {
+            let mut h = vec![0f32; k];
+            for d in s {
+                h[nearest(&centres, d)] += 1.0;
+            }
+            h
+        })
+        .collect();
+    let n = hists.len() as f32;
+    let idf: Vec<f32> = (0..k)
+        .map(|w| {
+            let df = hists.iter().filter(|h| h[w] > 0.0).count() as f32;
+            (n / df.max(1.0)).ln()
+        })
+        .collect();
+    hists
+        .into_iter()
+        .map(|mut h| {
+            for (v, i) in h.iter_mut().zip(&idf) {
+                *v *= i;
+            }
+            let norm = h.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+            h.iter_mut().for_each(|v| *v /= norm);
+            h
+        })
+        .collect()
+}
+
+/// Pairs by retrieval: each image with its `num_neighbors` most similar images, plus
+/// `sequential_overlap` sequential pairs (with loop closure).
+pub fn retrieval_pairs(features: &[Features], opts: &RetrievalOptions) -> Vec<(usize, usize)> {
+    let g = global_descriptors(features, opts);
+    let n = g.len();
+    let mut set: BTreeSet<(usize, usize)> = sequential_pairs(n, opts.sequential_overlap, true)
+        .into_iter()
+        .collect();
+    for i in 0..n {
+        let mut sims: Vec<(f32, usize)> = (0..n)
+            .filter(|&j| j != i)
+            .map(|j| (g[i].iter().zip(&g[j]).map(|(a, b)| a * b).sum::<f32>(), j))
+            .collect();
+        sims.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for &(_, j) in sims.iter().take(opts.num_neighbors) {
+            set.insert((i.min(j), i.max(j)));
+        }
+    }
+    set.into_iter().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sequential_with_loop_closure_wraps() {
+        let p = sequential_pairs(5, 2, true);
+        let want = vec![
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (0, 4),
+            (1, 2),
+            (1, 3),
+            (1, 4),
+            (2, 3),
+            (2, 4),
+            (3, 4),
+        ];
+        assert_eq!(p, want);
+        let p = sequential_pairs(6, 1, false);
+        assert_eq!(p, vec![(0, 1), (1, 2), (2, 3), (3, 4), (4, 5)]);
+        assert_eq!(exhaustive_pairs(4).len(), 6);
+    }
+
+    #[test]
+    fn pair_list_names_unknown_images() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("pairs.txt");
+        std::fs::write(&path, "# comment\na.jpg b.jpg\nb.jpg a.jpg\nc.jpg a.jpg\n").unwrap();
+        let idx: HashMap<String, usize> = [
+            ("a.jpg".to_string(), 0),
+            ("b.jpg".to_string(), 1),
+            ("c.jpg".to_string(), 2),
+        ]
+        .into();
+        assert_eq!(read_pair_list(&path, &idx).unwrap(), vec![(0, 1), (0, 2)]);
+        std::fs::write(&path, "a.jpg zz.jpg\n").unwrap();
+        let e = read_pair_list(&path, &idx).unwrap_err().to_string();
+        assert!(
+            e.contains("pairs.txt") && e.contains("line 1") && e.contains("zz.jpg"),
+            "{e}"
+        );
+    }
+}
