@@ -19,8 +19,14 @@ fn sample_mesh() -> Mesh {
         for i in 0..nx {
             let (x, y) = (i as f32 * 0.37 - 0.5, j as f32 * 0.29 + 0.1);
             m.positions.push(Point3::new(x, y, 0.1 * x * y - 0.3));
-            m.normals.push(Vector3::new(-0.1 * y, -0.1 * x, 1.0).normalize());
-            m.colors.push([(i * 60) as u8, (j * 90) as u8, 17, if i == 2 { 128 } else { 255 }]);
+            m.normals
+                .push(Vector3::new(-0.1 * y, -0.1 * x, 1.0).normalize());
+            m.colors.push([
+                (i * 60) as u8,
+                (j * 90) as u8,
+                17,
+                if i == 2 { 128 } else { 255 },
+            ]);
             m.uvs.push(Vector2::new(i as f32 / 3.0, j as f32 / 2.0));
         }
     }
@@ -35,9 +41,20 @@ fn sample_mesh() -> Mesh {
     m.face_attributes.push(("face_id".into(), labels));
     let (w, h) = (16u32, 8u32);
     let rgba = (0..w * h)
-        .flat_map(|p| [(p * 13 % 256) as u8, (p * 7 % 256) as u8, (p % 256) as u8, 255])
+        .flat_map(|p| {
+            [
+                (p * 13 % 256) as u8,
+                (p * 7 % 256) as u8,
+                (p % 256) as u8,
+                255,
+            ]
+        })
         .collect();
-    m.texture = Some(Texture { width: w, height: h, rgba });
+    m.texture = Some(Texture {
+        width: w,
+        height: h,
+        rgba,
+    });
     m
 }
 
@@ -48,7 +65,10 @@ fn assert_same_corners(a: &Mesh, b: &Mesh, check: (bool, bool, bool)) {
     for (fa, fb) in a.faces.iter().zip(&b.faces) {
         for k in 0..3 {
             let (va, vb) = (fa[k] as usize, fb[k] as usize);
-            assert!((a.positions[va] - b.positions[vb]).norm() < 1e-6, "position of face corner");
+            assert!(
+                (a.positions[va] - b.positions[vb]).norm() < 1e-6,
+                "position of face corner"
+            );
             if normals {
                 assert!((a.normals[va] - b.normals[vb]).norm() < 1e-5, "normal");
             }
@@ -56,7 +76,12 @@ fn assert_same_corners(a: &Mesh, b: &Mesh, check: (bool, bool, bool)) {
                 assert_eq!(a.colors[va], b.colors[vb], "colour");
             }
             if uvs {
-                assert!((a.uvs[va] - b.uvs[vb]).norm() < 1e-6, "uv {:?} {:?}", a.uvs[va], b.uvs[vb]);
+                assert!(
+                    (a.uvs[va] - b.uvs[vb]).norm() < 1e-6,
+                    "uv {:?} {:?}",
+                    a.uvs[va],
+                    b.uvs[vb]
+                );
             }
         }
     }
@@ -66,7 +91,11 @@ fn assert_same_corners(a: &Mesh, b: &Mesh, check: (bool, bool, bool)) {
 fn ply_round_trip_all_encodings() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = sample_mesh();
-    for format in [PlyFormat::Ascii, PlyFormat::BinaryLittleEndian, PlyFormat::BinaryBigEndian] {
+    for format in [
+        PlyFormat::Ascii,
+        PlyFormat::BinaryLittleEndian,
+        PlyFormat::BinaryBigEndian,
+    ] {
         let path = dir.path().join(format!("m_{format:?}.ply"));
         write_ply(&path, &mesh, format).unwrap();
         let back = read_ply(&path).unwrap();
@@ -77,7 +106,10 @@ fn ply_round_trip_all_encodings() {
         assert_eq!(back.faces, mesh.faces);
         assert_eq!(back.face_attributes, mesh.face_attributes);
         assert_same_corners(&mesh, &back, (true, true, true));
-        assert_eq!(back.texture, mesh.texture, "texture written beside and reloaded");
+        assert_eq!(
+            back.texture, mesh.texture,
+            "texture written beside and reloaded"
+        );
         assert!(!dir.path().join(format!("m_{format:?}.ply.tmp")).exists());
     }
 }
@@ -86,7 +118,10 @@ fn ply_round_trip_all_encodings() {
 fn point_cloud_round_trip_with_views() {
     let dir = tempfile::tempdir().unwrap();
     let n = 50;
-    let mut views = PointViews { offsets: vec![0], ..Default::default() };
+    let mut views = PointViews {
+        offsets: vec![0],
+        ..Default::default()
+    };
     for i in 0..n {
         for k in 0..(i % 4) {
             views.indices.push((i * 3 + k) as u32 % 11);
@@ -95,12 +130,22 @@ fn point_cloud_round_trip_with_views() {
         views.offsets.push(views.indices.len() as u32);
     }
     let cloud = PointCloud {
-        positions: (0..n).map(|i| Point3::new(i as f32 * 0.1, -(i as f32), 1e-3 * i as f32)).collect(),
-        normals: (0..n).map(|i| Vector3::new(0.0, (i as f32).sin(), (i as f32).cos())).collect(),
-        colors: (0..n).map(|i| [i as u8, 200, (255 - i) as u8, 255]).collect(),
+        positions: (0..n)
+            .map(|i| Point3::new(i as f32 * 0.1, -(i as f32), 1e-3 * i as f32))
+            .collect(),
+        normals: (0..n)
+            .map(|i| Vector3::new(0.0, (i as f32).sin(), (i as f32).cos()))
+            .collect(),
+        colors: (0..n)
+            .map(|i| [i as u8, 200, (255 - i) as u8, 255])
+            .collect(),
         views: Some(views),
     };
-    for format in [PlyFormat::Ascii, PlyFormat::BinaryLittleEndian, PlyFormat::BinaryBigEndian] {
+    for format in [
+        PlyFormat::Ascii,
+        PlyFormat::BinaryLittleEndian,
+        PlyFormat::BinaryBigEndian,
+    ] {
         let path = dir.path().join("c.ply");
         write_point_cloud_ply(&path, &cloud, format).unwrap();
         assert_eq!(read_point_cloud(&path).unwrap(), cloud, "{format:?}");
@@ -119,8 +164,15 @@ fn obj_round_trip() {
     write_obj(&path, &mesh).unwrap();
     let back = read_obj(&path).unwrap();
     // OBJ keeps colours as 0-1 floats: exact for u8 values; alpha is not stored.
-    let opaque: Vec<[u8; 4]> = mesh.colors.iter().map(|c| [c[0], c[1], c[2], 255]).collect();
-    let expected = Mesh { colors: opaque, ..mesh.clone() };
+    let opaque: Vec<[u8; 4]> = mesh
+        .colors
+        .iter()
+        .map(|c| [c[0], c[1], c[2], 255])
+        .collect();
+    let expected = Mesh {
+        colors: opaque,
+        ..mesh.clone()
+    };
     assert_same_corners(&expected, &back, (true, true, true));
     assert_eq!(back.texture, mesh.texture);
     // Dispatch by extension gives the same.
@@ -132,7 +184,11 @@ fn obj_parses_all_corner_forms_negative_indices_and_polygons() {
     let dir = tempfile::tempdir().unwrap();
     let tex = image::RgbImage::from_fn(4, 2, |x, y| image::Rgb([x as u8 * 50, y as u8 * 100, 7]));
     tex.save(dir.path().join("t.png")).unwrap();
-    std::fs::write(dir.path().join("m.mtl"), "newmtl a\nKd 1 1 1\nmap_Kd -s 1 1 1 t.png\nnewmtl b\n").unwrap();
+    std::fs::write(
+        dir.path().join("m.mtl"),
+        "newmtl a\nKd 1 1 1\nmap_Kd -s 1 1 1 t.png\nnewmtl b\n",
+    )
+    .unwrap();
     let obj = "mtllib m.mtl\n\
         v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0 # comment\nv 0.5 0.5 1\n\
         vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nvn 0 0 -1\n\
@@ -144,7 +200,10 @@ fn obj_parses_all_corner_forms_negative_indices_and_polygons() {
     assert_eq!(m.faces.len(), 5);
     // Distinct (v, vt, vn): 4 (quad) + 3 (v//vn) + 3 (plain) + 3 (v/vt) = 13.
     assert_eq!(m.positions.len(), 13);
-    assert_eq!(m.face_attributes, vec![("material".to_string(), vec![0, 0, 1, 1, 1])]);
+    assert_eq!(
+        m.face_attributes,
+        vec![("material".to_string(), vec![0, 0, 1, 1, 1])]
+    );
     // Face 2 is "-1//-2 -4//-2 -3//-2" = vertices 5, 2, 3 with normal 1.
     let f = m.faces[2];
     assert_eq!(m.positions[f[0] as usize], Point3::new(0.5, 0.5, 1.0));
@@ -172,7 +231,10 @@ fn glb_round_trip_through_gltf_reader() {
     assert_eq!(back.texture, mesh.texture);
 
     // Without face attributes the mesh stays indexed and identical.
-    let plain = Mesh { face_attributes: vec![], ..mesh.clone() };
+    let plain = Mesh {
+        face_attributes: vec![],
+        ..mesh.clone()
+    };
     write_mesh(dir.path().join("p.glb"), &plain).unwrap();
     let back = read_mesh(dir.path().join("p.glb")).unwrap();
     assert_eq!(back.positions, plain.positions);
@@ -189,8 +251,16 @@ fn glb_extras_and_extra_nodes_are_stored() {
     let options = GlbOptions {
         extras: Some(extras.clone()),
         extra_nodes: vec![
-            ExtraNode { name: "pxrf_0".into(), translation: [0.1, 0.2, 0.3], extras: Some(serde_json::json!({"score": 0.9})) },
-            ExtraNode { name: "raman_0".into(), translation: [-1.0, 0.0, 2.0], extras: None },
+            ExtraNode {
+                name: "pxrf_0".into(),
+                translation: [0.1, 0.2, 0.3],
+                extras: Some(serde_json::json!({"score": 0.9})),
+            },
+            ExtraNode {
+                name: "raman_0".into(),
+                translation: [-1.0, 0.0, 2.0],
+                extras: None,
+            },
         ],
         texture_encoding: TextureEncoding::Jpeg(90),
     };
@@ -198,7 +268,8 @@ fn glb_extras_and_extra_nodes_are_stored() {
     let gltf = gltf::Gltf::open(&path).unwrap();
     let nodes: Vec<_> = gltf.nodes().collect();
     assert_eq!(nodes.len(), 3);
-    let node_extras: serde_json::Value = serde_json::from_str(nodes[0].extras().as_ref().unwrap().get()).unwrap();
+    let node_extras: serde_json::Value =
+        serde_json::from_str(nodes[0].extras().as_ref().unwrap().get()).unwrap();
     assert_eq!(node_extras, extras);
     assert_eq!(nodes[1].name(), Some("pxrf_0"));
     assert_eq!(nodes[1].transform().decomposed().0, [0.1, 0.2, 0.3]);
@@ -245,19 +316,32 @@ fn gltf_node_transforms_and_external_buffers() {
 /// Runs the Khronos validator on `path`; `None` when node or the package is missing.
 fn validate(path: &Path) -> Option<serde_json::Value> {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    if !Path::new(root).join(".ci/node/node_modules/gltf-validator").exists() {
-        eprintln!("skipping glTF validation: run `bash .ci/install-oracles` to install gltf-validator");
+    if !Path::new(root)
+        .join(".ci/node/node_modules/gltf-validator")
+        .exists()
+    {
+        eprintln!(
+            "skipping glTF validation: run `bash .ci/install-oracles` to install gltf-validator"
+        );
         return None;
     }
     let script = Path::new(root).join("raster/tests/validate_gltf.mjs");
-    let out = match std::process::Command::new("node").arg(script).arg(path).output() {
+    let out = match std::process::Command::new("node")
+        .arg(script)
+        .arg(path)
+        .output()
+    {
         Ok(o) => o,
         Err(e) => {
             eprintln!("skipping glTF validation: cannot run node ({e})");
             return None;
         }
     };
-    assert!(out.status.success(), "validator failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "validator failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     Some(serde_json::from_slice(&out.stdout).unwrap())
 }
 
@@ -265,15 +349,33 @@ fn validate(path: &Path) -> Option<serde_json::Value> {
 fn khronos_validator_reports_no_errors() {
     let dir = tempfile::tempdir().unwrap();
     let full = sample_mesh();
-    let bare = Mesh { positions: full.positions.clone(), faces: full.faces.clone(), ..Mesh::default() };
-    let coloured = Mesh { colors: full.colors.clone(), normals: full.normals.clone(), ..bare.clone() };
-    let textured = Mesh { face_attributes: vec![], ..full.clone() };
+    let bare = Mesh {
+        positions: full.positions.clone(),
+        faces: full.faces.clone(),
+        ..Mesh::default()
+    };
+    let coloured = Mesh {
+        colors: full.colors.clone(),
+        normals: full.normals.clone(),
+        ..bare.clone()
+    };
+    let textured = Mesh {
+        face_attributes: vec![],
+        ..full.clone()
+    };
     let with_extras = GlbOptions {
         extras: Some(serde_json::json!({"k": [1, 2, 3]})),
-        extra_nodes: vec![ExtraNode { name: "target".into(), translation: [0.0, 1.0, 2.0], extras: Some(serde_json::json!({"rank": 1})) }],
+        extra_nodes: vec![ExtraNode {
+            name: "target".into(),
+            translation: [0.0, 1.0, 2.0],
+            extras: Some(serde_json::json!({"rank": 1})),
+        }],
         texture_encoding: TextureEncoding::Png,
     };
-    let jpeg = GlbOptions { texture_encoding: TextureEncoding::Jpeg(85), ..GlbOptions::default() };
+    let jpeg = GlbOptions {
+        texture_encoding: TextureEncoding::Jpeg(85),
+        ..GlbOptions::default()
+    };
     let cases = [
         ("plain", &bare, GlbOptions::default()),
         ("coloured", &coloured, GlbOptions::default()),
@@ -284,7 +386,9 @@ fn khronos_validator_reports_no_errors() {
     for (name, mesh, options) in cases {
         let path = dir.path().join(format!("{name}.glb"));
         write_glb(&path, mesh, &options).unwrap();
-        let Some(report) = validate(&path) else { return };
+        let Some(report) = validate(&path) else {
+            return;
+        };
         let errors = report["issues"]["numErrors"].as_i64().unwrap();
         assert_eq!(errors, 0, "{name}: {}", report["issues"]["messages"]);
     }

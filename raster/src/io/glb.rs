@@ -60,7 +60,7 @@ struct Builder {
 
 impl Builder {
     fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let mut v = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
@@ -72,8 +72,16 @@ impl Builder {
         self.views.len() - 1
     }
 
-    fn accessor(&mut self, view: usize, component: u32, count: usize, ty: &str, extra: Value) -> usize {
-        let mut a = json!({"bufferView": view, "componentType": component, "count": count, "type": ty});
+    fn accessor(
+        &mut self,
+        view: usize,
+        component: u32,
+        count: usize,
+        ty: &str,
+        extra: Value,
+    ) -> usize {
+        let mut a =
+            json!({"bufferView": view, "componentType": component, "count": count, "type": ty});
         if let (Some(obj), Value::Object(more)) = (a.as_object_mut(), extra) {
             obj.extend(more);
         }
@@ -115,9 +123,14 @@ fn vertex_order(mesh: &Mesh) -> (Vec<u32>, Vec<u32>) {
 }
 
 /// Writes `mesh` as a GLB file that the Khronos glTF validator accepts.
-pub fn write_glb(path: impl AsRef<Path>, mesh: &Mesh, options: &GlbOptions) -> Result<(), RasterError> {
+pub fn write_glb(
+    path: impl AsRef<Path>,
+    mesh: &Mesh,
+    options: &GlbOptions,
+) -> Result<(), RasterError> {
     let path = path.as_ref();
-    let bytes = encode_glb(mesh, options).map_err(|m| file_error(path, format!("cannot write GLB: {m}")))?;
+    let bytes = encode_glb(mesh, options)
+        .map_err(|m| file_error(path, format!("cannot write GLB: {m}")))?;
     write_atomic(path, &bytes)
 }
 
@@ -131,7 +144,10 @@ pub fn encode_glb(mesh: &Mesh, options: &GlbOptions) -> Result<Vec<u8>, String> 
     let mut b = Builder::default();
     let mut attributes = serde_json::Map::new();
 
-    let pos: Vec<f32> = order.iter().flat_map(|&v| mesh.positions[v as usize].coords.data.0[0]).collect();
+    let pos: Vec<f32> = order
+        .iter()
+        .flat_map(|&v| mesh.positions[v as usize].coords.data.0[0])
+        .collect();
     attributes.insert("POSITION".into(), json!(b.floats(&pos, "VEC3", 3, true)));
     if !mesh.normals.is_empty() {
         let nrm: Vec<f32> = order
@@ -139,26 +155,48 @@ pub fn encode_glb(mesh: &Mesh, options: &GlbOptions) -> Result<Vec<u8>, String> 
             .flat_map(|&v| {
                 let n = mesh.normals[v as usize];
                 let len = n.norm();
-                let unit = if len.is_finite() && len > 1e-12 { n / len } else { Vector3::z() };
+                let unit = if len.is_finite() && len > 1e-12 {
+                    n / len
+                } else {
+                    Vector3::z()
+                };
                 [unit.x, unit.y, unit.z]
             })
             .collect();
         attributes.insert("NORMAL".into(), json!(b.floats(&nrm, "VEC3", 3, false)));
     }
     if !mesh.uvs.is_empty() {
-        let uv: Vec<f32> = order.iter().flat_map(|&v| mesh.uvs[v as usize].data.0[0]).collect();
+        let uv: Vec<f32> = order
+            .iter()
+            .flat_map(|&v| mesh.uvs[v as usize].data.0[0])
+            .collect();
         attributes.insert("TEXCOORD_0".into(), json!(b.floats(&uv, "VEC2", 2, false)));
     }
     if !mesh.colors.is_empty() {
-        let col: Vec<u8> = order.iter().flat_map(|&v| mesh.colors[v as usize]).collect();
+        let col: Vec<u8> = order
+            .iter()
+            .flat_map(|&v| mesh.colors[v as usize])
+            .collect();
         let view = b.view(&col, Some(ARRAY_BUFFER));
-        let acc = b.accessor(view, UNSIGNED_BYTE, order.len(), "VEC4", json!({"normalized": true}));
+        let acc = b.accessor(
+            view,
+            UNSIGNED_BYTE,
+            order.len(),
+            "VEC4",
+            json!({"normalized": true}),
+        );
         attributes.insert("COLOR_0".into(), json!(acc));
     }
     for (name, values) in &mesh.face_attributes {
         let semantic = format!("_{}", name.to_uppercase());
-        if semantic.len() < 2 || !semantic[1..].chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(format!("face attribute name '{name}' is not a valid glTF attribute name"));
+        if semantic.len() < 2
+            || !semantic[1..]
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(format!(
+                "face attribute name '{name}' is not a valid glTF attribute name"
+            ));
         }
         let per_corner: Vec<f32> = values.iter().flat_map(|&v| [v as f32; 3]).collect();
         attributes.insert(semantic, json!(b.floats(&per_corner, "SCALAR", 1, false)));
@@ -194,7 +232,8 @@ pub fn encode_glb(mesh: &Mesh, options: &GlbOptions) -> Result<Vec<u8>, String> 
         };
         let view = b.view(&data, None);
         doc["images"] = json!([{"bufferView": view, "mimeType": mime}]);
-        doc["samplers"] = json!([{"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}]);
+        doc["samplers"] =
+            json!([{"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}]);
         doc["textures"] = json!([{"source": 0, "sampler": 0}]);
         doc["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0});
     }
@@ -205,7 +244,10 @@ pub fn encode_glb(mesh: &Mesh, options: &GlbOptions) -> Result<Vec<u8>, String> 
     let mut nodes = vec![mesh_node];
     for extra in &options.extra_nodes {
         if !extra.translation.iter().all(|t| t.is_finite()) {
-            return Err(format!("extra node '{}' has a non-finite translation", extra.name));
+            return Err(format!(
+                "extra node '{}' has a non-finite translation",
+                extra.name
+            ));
         }
         let mut node = json!({"name": extra.name, "translation": extra.translation});
         if let Some(e) = &extra.extras {
@@ -215,7 +257,7 @@ pub fn encode_glb(mesh: &Mesh, options: &GlbOptions) -> Result<Vec<u8>, String> 
     }
     doc["scenes"] = json!([{"nodes": (0..nodes.len()).collect::<Vec<_>>()}]);
     doc["nodes"] = Value::Array(nodes);
-    while b.bin.len() % 4 != 0 {
+    while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
     doc["buffers"] = json!([{"byteLength": b.bin.len()}]);
@@ -223,7 +265,7 @@ pub fn encode_glb(mesh: &Mesh, options: &GlbOptions) -> Result<Vec<u8>, String> 
     doc["accessors"] = Value::Array(std::mem::take(&mut b.accessors));
 
     let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| e.to_string())?;
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let total = 12 + 8 + json_bytes.len() + 8 + b.bin.len();

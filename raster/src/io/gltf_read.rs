@@ -28,8 +28,14 @@ fn image_to_texture(img: &gltf::image::Data) -> Result<Texture, String> {
     let px = &img.pixels;
     let rgba: Vec<u8> = match img.format {
         Format::R8G8B8A8 => px.clone(),
-        Format::R8G8B8 => px.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect(),
-        Format::R8G8 => px.chunks_exact(2).flat_map(|p| [p[0], p[0], p[0], p[1]]).collect(),
+        Format::R8G8B8 => px
+            .chunks_exact(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        Format::R8G8 => px
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0], p[1]])
+            .collect(),
         Format::R8 => px.iter().flat_map(|&p| [p, p, p, 255]).collect(),
         other => return Err(format!("unsupported texture pixel format {other:?}")),
     };
@@ -56,7 +62,9 @@ fn triangles(mode: gltf::mesh::Mode, idx: &[u32]) -> Option<Vec<[u32; 3]>> {
                 }
             })
             .collect(),
-        Mode::TriangleFan => (2..idx.len()).map(|i| [idx[0], idx[i - 1], idx[i]]).collect(),
+        Mode::TriangleFan => (2..idx.len())
+            .map(|i| [idx[0], idx[i - 1], idx[i]])
+            .collect(),
         _ => return None,
     })
 }
@@ -69,7 +77,12 @@ struct Reader<'d> {
 }
 
 impl Reader<'_> {
-    fn visit(&mut self, node: gltf::Node<'_>, parent: &Matrix4<f32>, depth: usize) -> Result<(), String> {
+    fn visit(
+        &mut self,
+        node: gltf::Node<'_>,
+        parent: &Matrix4<f32>,
+        depth: usize,
+    ) -> Result<(), String> {
         if depth > 64 {
             return Err("node hierarchy deeper than 64 (cycle?)".into());
         }
@@ -86,7 +99,11 @@ impl Reader<'_> {
         Ok(())
     }
 
-    fn primitive(&mut self, prim: &gltf::Primitive<'_>, world: &Matrix4<f32>) -> Result<(), String> {
+    fn primitive(
+        &mut self,
+        prim: &gltf::Primitive<'_>,
+        world: &Matrix4<f32>,
+    ) -> Result<(), String> {
         let buffers = self.buffers;
         let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d.0[..]);
         let reader = prim.reader(get);
@@ -128,7 +145,11 @@ impl Reader<'_> {
             .read_tex_coords(0)
             .map(|t| t.into_f32().map(|uv| Vector2::new(uv[0], uv[1])).collect())
             .unwrap_or_default();
-        for (what, len) in [("NORMAL", normals.len()), ("COLOR_0", colors.len()), ("TEXCOORD_0", uvs.len())] {
+        for (what, len) in [
+            ("NORMAL", normals.len()),
+            ("COLOR_0", colors.len()),
+            ("TEXCOORD_0", uvs.len()),
+        ] {
             if len != 0 && len != n {
                 return Err(format!("{what} has {len} entries for {n} positions"));
             }
@@ -140,14 +161,24 @@ impl Reader<'_> {
                     .ok_or_else(|| format!("cannot read attribute _{name} as floats"))?
                     .collect();
                 if values.len() != n {
-                    return Err(format!("attribute _{name} has {} entries for {n} positions", values.len()));
+                    return Err(format!(
+                        "attribute _{name} has {} entries for {n} positions",
+                        values.len()
+                    ));
                 }
-                let per_face = faces.iter().map(|f| values[f[0] as usize].round() as i32).collect();
+                let per_face = faces
+                    .iter()
+                    .map(|f| values[f[0] as usize].round() as i32)
+                    .collect();
                 face_attributes.push((name.to_lowercase(), per_face));
             }
         }
         if self.texture.is_none() {
-            if let Some(info) = prim.material().pbr_metallic_roughness().base_color_texture() {
+            if let Some(info) = prim
+                .material()
+                .pbr_metallic_roughness()
+                .base_color_texture()
+            {
                 let source = info.texture().source().index();
                 let img = self
                     .images
@@ -182,14 +213,18 @@ fn merge(parts: Vec<Part>) -> Mesh {
         }
     }
     let mut mesh = Mesh::default();
-    let mut attrs: Vec<Vec<i32>> = attr_names.iter().map(|_| Vec::with_capacity(num_faces)).collect();
+    let mut attrs: Vec<Vec<i32>> = attr_names
+        .iter()
+        .map(|_| Vec::with_capacity(num_faces))
+        .collect();
     for p in parts {
         let offset = mesh.positions.len() as u32;
         let n = p.positions.len();
         mesh.positions.extend(p.positions);
         if any_normals {
             if p.normals.is_empty() {
-                mesh.normals.extend(std::iter::repeat_n(Vector3::zeros(), n));
+                mesh.normals
+                    .extend(std::iter::repeat_n(Vector3::zeros(), n));
             }
             mesh.normals.extend(p.normals);
         }
@@ -240,7 +275,11 @@ pub fn read_gltf(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
     }
     let texture = reader.texture.take();
     let mut mesh = merge(reader.parts);
-    if let Some(i) = mesh.positions.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+    if let Some(i) = mesh
+        .positions
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
         return Err(file_error(path, format!("vertex {i} is not finite")));
     }
     mesh.texture = texture;

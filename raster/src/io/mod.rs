@@ -16,8 +16,7 @@ pub use glb::{write_glb, ExtraNode, GlbOptions, TextureEncoding};
 pub use gltf_read::read_gltf;
 pub use obj::{read_obj, write_obj};
 pub use ply::{
-    read_ply, read_point_cloud, write_ply, write_point_cloud_ply, PlyFormat, PointCloud,
-    PointViews,
+    read_ply, read_point_cloud, write_ply, write_point_cloud_ply, PlyFormat, PointCloud, PointViews,
 };
 pub use texture::load_texture;
 
@@ -81,6 +80,9 @@ pub fn write_mesh(path: impl AsRef<Path>, mesh: &Mesh) -> Result<(), RasterError
         "ply" => write_ply(path, mesh, PlyFormat::BinaryLittleEndian),
         "obj" => write_obj(path, mesh),
         "glb" => write_glb(path, mesh, &GlbOptions::default()),
-        other => Err(file_error(path, format!("cannot write mesh format '.{other}'"))),
+        other => Err(file_error(
+            path,
+            format!("cannot write mesh format '.{other}'"),
+        )),
     }
 }

@@ -32,7 +32,13 @@ fn parse_floats<'a>(
 }
 
 /// Resolves a 1-based (or negative, relative) OBJ index against `len` items read so far.
-fn resolve(token: &str, len: usize, what: &str, path: &Path, line_no: usize) -> Result<usize, RasterError> {
+fn resolve(
+    token: &str,
+    len: usize,
+    what: &str,
+    path: &Path,
+    line_no: usize,
+) -> Result<usize, RasterError> {
     let i: i64 = token
         .parse()
         .map_err(|_| file_error(path, format!("line {line_no}: bad {what} index '{token}'")))?;
@@ -92,15 +98,23 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
         let line_no = line_idx + 1;
         let line = raw.split('#').next().unwrap_or("").trim();
         let mut words = line.split_ascii_whitespace();
-        let Some(keyword) = words.next() else { continue };
+        let Some(keyword) = words.next() else {
+            continue;
+        };
         match keyword {
             "v" => {
                 let vals = parse_floats(words, path, line_no)?;
                 if vals.len() < 3 {
-                    return Err(file_error(path, format!("line {line_no}: vertex with {} coordinates", vals.len())));
+                    return Err(file_error(
+                        path,
+                        format!("line {line_no}: vertex with {} coordinates", vals.len()),
+                    ));
                 }
                 if !vals.iter().all(|v| v.is_finite()) {
-                    return Err(file_error(path, format!("line {line_no}: non-finite vertex coordinate")));
+                    return Err(file_error(
+                        path,
+                        format!("line {line_no}: non-finite vertex coordinate"),
+                    ));
                 }
                 positions.push(Point3::new(vals[0], vals[1], vals[2]));
                 if vals.len() >= 6 {
@@ -117,7 +131,10 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
             "vn" => {
                 let vals = parse_floats(words, path, line_no)?;
                 if vals.len() < 3 {
-                    return Err(file_error(path, format!("line {line_no}: normal with {} components", vals.len())));
+                    return Err(file_error(
+                        path,
+                        format!("line {line_no}: normal with {} components", vals.len()),
+                    ));
                 }
                 normals.push(Vector3::new(vals[0], vals[1], vals[2]));
             }
@@ -125,13 +142,23 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
                 polygon.clear();
                 for corner in words {
                     let mut parts = corner.split('/');
-                    let v = resolve(parts.next().unwrap_or(""), positions.len(), "vertex", path, line_no)?;
+                    let v = resolve(
+                        parts.next().unwrap_or(""),
+                        positions.len(),
+                        "vertex",
+                        path,
+                        line_no,
+                    )?;
                     let vt = match parts.next() {
-                        Some(t) if !t.is_empty() => Some(resolve(t, tex.len(), "texture", path, line_no)?),
+                        Some(t) if !t.is_empty() => {
+                            Some(resolve(t, tex.len(), "texture", path, line_no)?)
+                        }
                         _ => None,
                     };
                     let vn = match parts.next() {
-                        Some(t) if !t.is_empty() => Some(resolve(t, normals.len(), "normal", path, line_no)?),
+                        Some(t) if !t.is_empty() => {
+                            Some(resolve(t, normals.len(), "normal", path, line_no)?)
+                        }
                         _ => None,
                     };
                     let key = (v, vt, vn);
@@ -142,7 +169,10 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
                     polygon.push(idx);
                 }
                 if polygon.len() < 3 {
-                    return Err(file_error(path, format!("line {line_no}: face with {} corners", polygon.len())));
+                    return Err(file_error(
+                        path,
+                        format!("line {line_no}: face with {} corners", polygon.len()),
+                    ));
                 }
                 for k in 1..polygon.len() - 1 {
                     mesh.faces.push([polygon[0], polygon[k], polygon[k + 1]]);
@@ -151,7 +181,9 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
             }
             "mtllib" => {
                 for name in words {
-                    materials.extend(parse_mtl(&dir.join(name))?);
+                    materials.extend(parse_mtl(&dir.join(name)).map_err(|e| {
+                        file_error(path, format!("line {line_no}: material library: {e}"))
+                    })?);
                 }
             }
             "usemtl" => {
@@ -185,7 +217,8 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
             mesh.uvs.push(vt.map_or(Vector2::zeros(), |t| tex[t]));
         }
         if any_vn {
-            mesh.normals.push(vn.map_or(Vector3::zeros(), |n| normals[n]));
+            mesh.normals
+                .push(vn.map_or(Vector3::zeros(), |n| normals[n]));
         }
     }
     if mesh.faces.is_empty() && mesh.positions.is_empty() {
@@ -194,10 +227,12 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
         mesh.colors = colors;
     }
     if used_materials.len() > 1 {
-        mesh.face_attributes.push(("material".to_string(), face_material));
+        mesh.face_attributes
+            .push(("material".to_string(), face_material));
     }
     if let Some(tex_path) = used_materials.iter().find_map(|m| materials.get(m)) {
-        mesh.texture = Some(load_texture(tex_path)?);
+        mesh.texture =
+            Some(load_texture(tex_path).map_err(|e| file_error(path, format!("texture: {e}")))?);
     }
     Ok(mesh)
 }
@@ -213,7 +248,11 @@ pub fn write_obj(path: impl AsRef<Path>, mesh: &Mesh) -> Result<(), RasterError>
             return Err(file_error(path, format!("cannot write: {e}")));
         }
     }
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string();
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("mesh")
+        .to_string();
     let mut out = String::from("# written by sherd\n");
     if let Some(texture) = &mesh.texture {
         let tex_name = format!("{stem}_texture.png");

@@ -7,7 +7,8 @@ use crate::{RasterError, Texture};
 
 /// Loads an image file as an RGBA texture.
 pub fn load_texture(path: &Path) -> Result<Texture, RasterError> {
-    let img = image::open(path).map_err(|e| file_error(path, format!("cannot load texture: {e}")))?;
+    let img =
+        image::open(path).map_err(|e| file_error(path, format!("cannot load texture: {e}")))?;
     Ok(texture_from_image(img))
 }
 
@@ -21,7 +22,9 @@ pub(crate) fn texture_from_image(img: image::DynamicImage) -> Texture {
 }
 
 fn check(texture: &Texture) -> Result<(), String> {
-    if texture.rgba.len() != texture.width as usize * texture.height as usize * 4 || texture.width == 0 {
+    if texture.rgba.len() != texture.width as usize * texture.height as usize * 4
+        || texture.width == 0
+    {
         return Err(format!(
             "texture is {}x{} but has {} bytes",
             texture.width,
@@ -38,7 +41,11 @@ pub(crate) fn encode_png(texture: &Texture) -> Result<Vec<u8>, String> {
     let mut out = std::io::Cursor::new(Vec::new());
     let opaque = texture.rgba.chunks_exact(4).all(|p| p[3] == 255);
     let result = if opaque {
-        let rgb: Vec<u8> = texture.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let rgb: Vec<u8> = texture
+            .rgba
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
         image::RgbImage::from_raw(texture.width, texture.height, rgb)
             .ok_or("bad texture size")?
             .write_to(&mut out, image::ImageFormat::Png)
@@ -54,8 +61,13 @@ pub(crate) fn encode_png(texture: &Texture) -> Result<Vec<u8>, String> {
 /// Encodes a texture as JPEG (alpha dropped).
 pub(crate) fn encode_jpeg(texture: &Texture, quality: u8) -> Result<Vec<u8>, String> {
     check(texture)?;
-    let rgb: Vec<u8> = texture.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-    let img = image::RgbImage::from_raw(texture.width, texture.height, rgb).ok_or("bad texture size")?;
+    let rgb: Vec<u8> = texture
+        .rgba
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    let img =
+        image::RgbImage::from_raw(texture.width, texture.height, rgb).ok_or("bad texture size")?;
     let mut out = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
         .encode_image(&img)

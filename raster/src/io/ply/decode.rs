@@ -86,7 +86,8 @@ pub(crate) fn decode(data: &[u8], header: &Header, want: Want) -> Result<PlyData
         .ok_or("header runs past the end of the file")?;
     match header.format {
         PlyFormat::Ascii => {
-            let text = std::str::from_utf8(body).map_err(|_| "ASCII body is not text".to_string())?;
+            let text =
+                std::str::from_utf8(body).map_err(|_| "ASCII body is not text".to_string())?;
             decode_with(&mut AsciiSource::new(text), header, want, text.len())
         }
         PlyFormat::BinaryLittleEndian | PlyFormat::BinaryBigEndian => {
@@ -233,8 +234,11 @@ fn decode_vertices<S: Source>(
             };
             r.map_err(|e| format!("record {i}: {e}"))?;
         }
-        out.positions
-            .push(Point3::new(slots[X] as f32, slots[X + 1] as f32, slots[X + 2] as f32));
+        out.positions.push(Point3::new(
+            slots[X] as f32,
+            slots[X + 1] as f32,
+            slots[X + 2] as f32,
+        ));
         if has_normals {
             out.normals.push(Vector3::new(
                 slots[NX] as f32,
@@ -276,7 +280,9 @@ fn decode_faces<S: Source>(
         .props
         .iter()
         .map(|p| match (p.name.as_str(), p.kind) {
-            ("vertex_indices" | "vertex_index", PropKind::List { item, .. }) if !item.is_float() => {
+            ("vertex_indices" | "vertex_index", PropKind::List { item, .. })
+                if !item.is_float() =>
+            {
                 FaceRole::Indices
             }
             ("texcoord" | "texcoords", PropKind::List { .. }) => FaceRole::TexCoords,
@@ -327,8 +333,9 @@ fn decode_faces<S: Source>(
                     Ok(())
                 }
                 (FaceRole::Attribute(a), PropKind::Scalar(t)) => src.value(t).and_then(|v| {
-                    attr_values[a] = i32::try_from(v as i64)
-                        .map_err(|_| format!("face {i}: {} = {v} does not fit i32", attr_names[a]))?;
+                    attr_values[a] = i32::try_from(v as i64).map_err(|_| {
+                        format!("face {i}: {} = {v} does not fit i32", attr_names[a])
+                    })?;
                     Ok(())
                 }),
                 (_, kind) => skip_property(src, kind),
@@ -336,7 +343,10 @@ fn decode_faces<S: Source>(
             r.map_err(|e| format!("record {i}: {e}"))?;
         }
         if polygon.len() < 3 {
-            return Err(format!("face {i} has {} vertices (need at least 3)", polygon.len()));
+            return Err(format!(
+                "face {i} has {} vertices (need at least 3)",
+                polygon.len()
+            ));
         }
         if has_tex && poly_uvs.len() != polygon.len() {
             return Err(format!(
@@ -349,7 +359,8 @@ fn decode_faces<S: Source>(
         for k in 1..polygon.len() - 1 {
             out.triangles.push([polygon[0], polygon[k], polygon[k + 1]]);
             if has_tex {
-                out.corner_uvs.push([poly_uvs[0], poly_uvs[k], poly_uvs[k + 1]]);
+                out.corner_uvs
+                    .push([poly_uvs[0], poly_uvs[k], poly_uvs[k + 1]]);
             }
             for (col, &v) in attrs.iter_mut().zip(&attr_values) {
                 col.push(v);

@@ -114,7 +114,9 @@ pub(crate) fn parse_header(data: &[u8]) -> Result<Header, String> {
             .map_err(|_| format!("header line {line_no} is not text"))?
             .trim_end_matches('\r');
         let mut words = line.split_ascii_whitespace();
-        let Some(keyword) = words.next() else { continue };
+        let Some(keyword) = words.next() else {
+            continue;
+        };
         match keyword {
             "ply" if line_no == 1 => {}
             "format" => {
@@ -135,7 +137,9 @@ pub(crate) fn parse_header(data: &[u8]) -> Result<Header, String> {
                 let count = words
                     .next()
                     .and_then(|c| c.parse::<usize>().ok())
-                    .ok_or_else(|| format!("header line {line_no}: element {name} has no valid count"))?;
+                    .ok_or_else(|| {
+                        format!("header line {line_no}: element {name} has no valid count")
+                    })?;
                 elements.push(Element {
                     name: name.to_string(),
                     count,
@@ -152,7 +156,9 @@ pub(crate) fn parse_header(data: &[u8]) -> Result<Header, String> {
                     let count = words.next().and_then(ScalarType::parse).ok_or_else(bad)?;
                     let item = words.next().and_then(ScalarType::parse).ok_or_else(bad)?;
                     if count.is_float() {
-                        return Err(format!("header line {line_no}: list count type must be an integer"));
+                        return Err(format!(
+                            "header line {line_no}: list count type must be an integer"
+                        ));
                     }
                     PropKind::List { count, item }
                 } else {

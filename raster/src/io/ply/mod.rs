@@ -76,7 +76,10 @@ fn decode_file(path: &Path, want: Want) -> Result<(PlyData, Vec<String>), Raster
         .iter()
         .position(|p| !p.coords.iter().all(|c| c.is_finite()))
     {
-        return Err(file_error(path, format!("vertex {i} has a non-finite coordinate")));
+        return Err(file_error(
+            path,
+            format!("vertex {i} has a non-finite coordinate"),
+        ));
     }
     Ok((ply, header.comments))
 }
@@ -91,7 +94,7 @@ pub fn read_point_cloud(path: impl AsRef<Path>) -> Result<PointCloud, RasterErro
             views: true,
         },
     )?;
-    let views = (!ply.view_offsets.is_empty()).then(|| PointViews {
+    let views = (!ply.view_offsets.is_empty()).then_some(PointViews {
         offsets: ply.view_offsets,
         indices: ply.view_indices,
         weights: ply.view_weights,
@@ -141,7 +144,11 @@ pub fn read_ply(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
         faces: ply.triangles,
         normals: ply.normals,
         colors: ply.colors,
-        uvs: ply.uvs.iter().map(|uv| Vector2::new(uv.x, 1.0 - uv.y)).collect(),
+        uvs: ply
+            .uvs
+            .iter()
+            .map(|uv| Vector2::new(uv.x, 1.0 - uv.y))
+            .collect(),
         texture: None,
         face_attributes: ply.face_attributes,
     };

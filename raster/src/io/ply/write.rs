@@ -44,7 +44,10 @@ fn vertex_columns<'a>(
 fn check_lengths(path: &Path, n: usize, lens: &[(&str, usize)]) -> Result<(), RasterError> {
     for (name, len) in lens {
         if *len != 0 && *len != n {
-            return Err(file_error(path, format!("cannot write: {name} has {len} entries for {n} vertices")));
+            return Err(file_error(
+                path,
+                format!("cannot write: {name} has {len} entries for {n} vertices"),
+            ));
         }
     }
     Ok(())
@@ -146,7 +149,11 @@ fn finish(path: &Path, header: String, body: Body) -> Result<(), RasterError> {
 /// Writes a mesh as PLY with normals, colours, UVs (`s t`) and integer face attributes when
 /// present. A texture is written as `<stem>_texture.png` beside the file and referenced by a
 /// `comment TextureFile` line (the MeshLab / OpenMVS convention).
-pub fn write_ply(path: impl AsRef<Path>, mesh: &Mesh, format: PlyFormat) -> Result<(), RasterError> {
+pub fn write_ply(
+    path: impl AsRef<Path>,
+    mesh: &Mesh,
+    format: PlyFormat,
+) -> Result<(), RasterError> {
     let path = path.as_ref();
     let n = mesh.positions.len();
     check_lengths(
@@ -164,14 +171,24 @@ pub fn write_ply(path: impl AsRef<Path>, mesh: &Mesh, format: PlyFormat) -> Resu
         .enumerate()
         .find(|(_, f)| f.iter().any(|&v| v as usize >= n))
     {
-        return Err(file_error(path, format!("cannot write: face {fi} refers to a vertex out of range")));
+        return Err(file_error(
+            path,
+            format!("cannot write: face {fi} refers to a vertex out of range"),
+        ));
     }
     for (name, values) in &mesh.face_attributes {
-        if values.len() != mesh.faces.len() || name.is_empty() || name.contains(char::is_whitespace) {
-            return Err(file_error(path, format!("cannot write: bad face attribute '{name}'")));
+        if values.len() != mesh.faces.len() || name.is_empty() || name.contains(char::is_whitespace)
+        {
+            return Err(file_error(
+                path,
+                format!("cannot write: bad face attribute '{name}'"),
+            ));
         }
     }
-    let mut header = format!("ply\nformat {} 1.0\ncomment written by sherd\n", format_name(format));
+    let mut header = format!(
+        "ply\nformat {} 1.0\ncomment written by sherd\n",
+        format_name(format)
+    );
     if let Some(texture) = &mesh.texture {
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
         let name = format!("{stem}_texture.png");
@@ -219,22 +236,33 @@ pub fn write_point_cloud_ply(
     check_lengths(
         path,
         n,
-        &[("normals", cloud.normals.len()), ("colors", cloud.colors.len())],
+        &[
+            ("normals", cloud.normals.len()),
+            ("colors", cloud.colors.len()),
+        ],
     )?;
     let views = match &cloud.views {
         Some(v) => {
             let ok = v.offsets.len() == n + 1
-                && v.offsets.windows(2).all(|w| w[0] <= w[1] && w[1] - w[0] <= 255)
+                && v.offsets
+                    .windows(2)
+                    .all(|w| w[0] <= w[1] && w[1] - w[0] <= 255)
                 && v.offsets.last().map(|&l| l as usize) == Some(v.indices.len())
                 && (v.weights.is_empty() || v.weights.len() == v.indices.len());
             if !ok {
-                return Err(file_error(path, "cannot write: inconsistent view lists (or more than 255 views for a point)"));
+                return Err(file_error(
+                    path,
+                    "cannot write: inconsistent view lists (or more than 255 views for a point)",
+                ));
             }
             Some(v)
         }
         None => None,
     };
-    let mut header = format!("ply\nformat {} 1.0\ncomment written by sherd\n", format_name(format));
+    let mut header = format!(
+        "ply\nformat {} 1.0\ncomment written by sherd\n",
+        format_name(format)
+    );
     let cols = vertex_columns(&cloud.positions, &cloud.normals, &cloud.colors, &[]);
     vertex_header(&mut header, &cols, n);
     if let Some(v) = views {
