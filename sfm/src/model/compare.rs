@@ -4,7 +4,11 @@
 //! registered in both (matched by NAME: tools number images differently). Errors are then
 //! measured per image: centre distance (absolute, in reference units, and relative to the
 //! reference extent = the largest distance between two reference camera centres, the
-//! definition behind the oracles' `centre_error_rel_extent`) and rotation angle.
+//! definition behind the oracles' `centre_error_rel_extent` in `metrics.json`) and rotation
+//! angle. Errors are also given relative to the reference radius (the largest distance of a
+//! reference centre to their centroid): the figure quoted in `oracles/README.md` for COLMAP 3.8
+//! vs pycolmap 4.2.1 on Sceaux ("7.6e-4 of extent, 0.049 deg") is the MAX centre error over that
+//! radius and the MAX rotation error.
 
 use std::collections::BTreeMap;
 
@@ -119,12 +123,16 @@ pub struct Comparison {
     pub extra: Vec<String>,
     /// Largest distance between two registered reference centres.
     pub reference_extent: f64,
+    /// Largest distance of a registered reference centre to their centroid.
+    pub reference_radius: f64,
     /// `reference_from_other`, the similarity applied to the other model.
     pub alignment: Sim3,
     /// RMS of the centre errors of the images used by the fit (reference units).
     pub residual_rms: f64,
     pub centre_error: ErrorSummary,
     pub centre_error_rel_extent: ErrorSummary,
+    /// Centre errors divided by `reference_radius`.
+    pub centre_error_rel_radius: ErrorSummary,
     pub rotation_error_deg: ErrorSummary,
     /// Per common image, sorted by name.
     pub per_image: Vec<ImageError>,
@@ -170,7 +178,9 @@ pub fn compare(
             common.len()
         )));
     }
-    let reference_extent = max_pairwise_distance(&reference.registered_centres());
+    let reference_centres = reference.registered_centres();
+    let reference_extent = max_pairwise_distance(&reference_centres);
+    let reference_radius = max_distance_to_centroid(&reference_centres);
     let dst: Vec<Point3<f64>> = common.iter().map(|(_, a, _)| a.centre()).collect();
     let src: Vec<Point3<f64>> = common.iter().map(|(_, _, b)| b.centre()).collect();
     let degenerate = || {
@@ -226,10 +236,17 @@ pub fn compare(
         missing,
         extra,
         reference_extent,
+        reference_radius,
         alignment,
         residual_rms: (sum_sq / num_fit.max(1) as f64).sqrt(),
         centre_error: ErrorSummary::of(&pick(|e| e.centre_error)),
         centre_error_rel_extent: ErrorSummary::of(&pick(|e| e.centre_error_rel_extent)),
+        centre_error_rel_radius: ErrorSummary::of(
+            &per_image
+                .iter()
+                .map(|e| e.centre_error / reference_radius)
+                .collect::<Vec<_>>(),
+        ),
         rotation_error_deg: ErrorSummary::of(&pick(|e| e.rotation_error_deg)),
         per_image,
         mean_stored_reprojection_error_reference: reference.mean_stored_reprojection_error(),
@@ -237,6 +254,21 @@ pub fn compare(
         reprojection_reference: reference.reprojection_stats(),
         reprojection_other: other.reprojection_stats(),
     })
+}
+
+/// The largest distance of a point to the centroid of all (0 when empty).
+pub fn max_distance_to_centroid(points: &[Point3<f64>]) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let centroid = points
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |acc, p| acc + p.coords)
+        / points.len() as f64;
+    points
+        .iter()
+        .map(|p| (p.coords - centroid).norm())
+        .fold(0.0, f64::max)
 }
 
 /// LO-RANSAC over centre correspondences: minimal samples of 3, the model with most inliers

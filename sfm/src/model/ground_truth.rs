@@ -6,6 +6,7 @@
 use std::path::Path;
 
 use nalgebra::{Matrix3, Matrix3x4, Vector3};
+use sherd_raster::pose::rotation_from_matrix;
 use sherd_raster::{CameraModelId, Rigid3};
 
 use super::io::read_to_string;
@@ -116,12 +117,11 @@ pub fn read_strecha(dir: &Path) -> Result<Reconstruction, ModelError> {
                 format!("invalid image size {width} x {height}"),
             ));
         }
-        let r = world_from_cam_r.transpose();
-        let mut m = Matrix3x4::zeros();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&(-(r * centre)));
-        let cam_from_world = Rigid3::from_matrix3x4(&m)
+        // The translation is built from the orthonormalised rotation so that the camera
+        // centre stays exactly the C of the file.
+        let rotation = rotation_from_matrix(&world_from_cam_r.transpose())
             .ok_or_else(|| ModelError::format(&file, "R is not a rotation"))?;
+        let cam_from_world = Rigid3::new(rotation, -(rotation * centre));
         let name = file
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
