@@ -6,6 +6,8 @@
 
 pub mod envi;
 pub mod error;
+pub mod hdbscan;
 pub mod io_util;
+pub mod metrics;
 
 pub use error::{Result, SegmentError};

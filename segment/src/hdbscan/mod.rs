@@ -1,0 +1,137 @@
+//! HDBSCAN with the semantics of the Python `hdbscan` package 0.8.x (Euclidean metric):
+//! `min_samples` excludes the point itself, mutual reachability, single linkage over an
+//! exact MST, condensed tree, EOM or leaf selection, `cluster_selection_epsilon`,
+//! `allow_single_cluster`. The package's default Boruvka tree is approximate
+//! (`approx_min_span_tree=True`); ours is exact, i.e. it matches
+//! `approx_min_span_tree=False`, which equals the default whenever the default is minimal.
+
+pub mod kdtree;
+pub mod mst;
+mod pyset;
+pub mod tree;
+
+pub use tree::Selection;
+
+use crate::error::{Result, SegmentError};
+
+/// Parameters, named as in `hdbscan.HDBSCAN`.
+#[derive(Debug, Clone)]
+pub struct HdbscanParams {
+    pub min_cluster_size: usize,
+    /// `None`: equal to `min_cluster_size` (as the package).
+    pub min_samples: Option<usize>,
+    pub selection: Selection,
+    pub cluster_selection_epsilon: f64,
+    pub allow_single_cluster: bool,
+}
+
+impl Default for HdbscanParams {
+    /// The package defaults: min_cluster_size 5, EOM, epsilon 0, no single cluster.
+    fn default() -> Self {
+        HdbscanParams {
+            min_cluster_size: 5,
+            min_samples: None,
+            selection: Selection::Eom,
+            cluster_selection_epsilon: 0.0,
+            allow_single_cluster: false,
+        }
+    }
+}
+
+impl HdbscanParams {
+    pub fn validate(&self) -> Result<()> {
+        if self.min_cluster_size < 2 {
+            return Err(SegmentError::InvalidOptions(
+                "min_cluster_size must be at least 2".into(),
+            ));
+        }
+        if self.min_samples == Some(0) {
+            return Err(SegmentError::InvalidOptions(
+                "min_samples must be at least 1".into(),
+            ));
+        }
+        if !(self.cluster_selection_epsilon >= 0.0) || !self.cluster_selection_epsilon.is_finite() {
+            return Err(SegmentError::InvalidOptions(
+                "cluster_selection_epsilon must be finite and >= 0".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Timings of the phases (seconds), for benchmarks.
+#[derive(Debug, Clone, Default)]
+pub struct HdbscanTimings {
+    pub tree: f64,
+    pub core: f64,
+    pub mst: f64,
+    pub hierarchy: f64,
+}
+
+/// Labels of n points (`points` is n x dim, row-major): -1 noise, else 0..k-1 numbered by
+/// ascending condensed-tree cluster id, as the package numbers them.
+pub fn hdbscan(points: &[f64], dim: usize, params: &HdbscanParams) -> Result<Vec<i32>> {
+    hdbscan_timed(points, dim, params).map(|(l, _)| l)
+}
+
+/// [`hdbscan`] plus per-phase timings.
+pub fn hdbscan_timed(
+    points: &[f64],
+    dim: usize,
+    params: &HdbscanParams,
+) -> Result<(Vec<i32>, HdbscanTimings)> {
+    params.validate()?;
+    if dim == 0 || points.len() % dim != 0 {
+        return Err(SegmentError::InvalidInput(format!(
+            "{} values are not a whole number of {dim}-dimensional points",
+            points.len()
+        )));
+    }
+    let n = points.len() / dim;
+    if n < 2 {
+        return Err(SegmentError::InvalidInput(format!(
+            "HDBSCAN needs at least 2 points, got {n}"
+        )));
+    }
+    if n > u32::MAX as usize / 2 {
+        return Err(SegmentError::InvalidInput(format!("too many points: {n}")));
+    }
+    if let Some(i) = points.iter().position(|v| !v.is_finite()) {
+        return Err(SegmentError::InvalidInput(format!(
+            "point {} has a non-finite coordinate",
+            i / dim
+        )));
+    }
+    let min_samples = params
+        .min_samples
+        .unwrap_or(params.min_cluster_size)
+        .min(n - 1)
+        .max(1);
+    let mut timings = HdbscanTimings::default();
+    let t0 = std::time::Instant::now();
+    let tree = kdtree::KdTree::build(points, dim);
+    timings.tree = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let cd = mst::core_distances(&tree, min_samples);
+    timings.core = t1.elapsed().as_secs_f64();
+    let t2 = std::time::Instant::now();
+    let mut edges = mst::mutual_reachability_mst(&tree, &cd);
+    timings.mst = t2.elapsed().as_secs_f64();
+    let t3 = std::time::Instant::now();
+    edges.sort_unstable_by(|x, y| {
+        x.weight
+            .total_cmp(&y.weight)
+            .then((x.a.min(x.b), x.a.max(x.b)).cmp(&(y.a.min(y.b), y.a.max(y.b))))
+    });
+    let hier = tree::single_linkage(n, &edges);
+    let rows = tree::condense(&hier, n, params.min_cluster_size);
+    let labels = tree::extract_labels(
+        &rows,
+        n,
+        params.selection,
+        params.allow_single_cluster,
+        params.cluster_selection_epsilon,
+    );
+    timings.hierarchy = t3.elapsed().as_secs_f64();
+    Ok((labels, timings))
+}

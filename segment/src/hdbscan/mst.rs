@@ -1,0 +1,290 @@
+//! Exact minimum spanning tree of the mutual-reachability graph, without O(n^2) work:
+//! core distances from k-NN queries on a k-d tree, then Boruvka rounds in which every
+//! component finds its lightest outgoing edge with pruned k-d tree queries.
+//!
+//! Ties are broken by the total order (weight, lower index, higher index), so the tree is
+//! deterministic whatever the thread count. Weights mimic the Python package's arithmetic:
+//! core distances are square roots of squared k-NN distances, squared again for the
+//! comparison, and the final weight is the square root of the largest squared term.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rayon::prelude::*;
+
+use super::kdtree::{dist2, KdTree};
+
+/// An MST edge between input indices `a` and `b`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MstEdge {
+    pub a: u32,
+    pub b: u32,
+    pub weight: f64,
+}
+
+/// Core distances (distance to the `min_samples`-th nearest other point) in tree order,
+/// plus the k-NN lists (k = min_samples + 1, self included) used to seed Boruvka.
+pub struct CoreDistances {
+    pub core: Vec<f64>,
+    pub knn: Vec<u32>,
+    pub knn_d2: Vec<f64>,
+    pub k: usize,
+}
+
+pub fn core_distances(tree: &KdTree, min_samples: usize) -> CoreDistances {
+    let n = tree.order.len();
+    let k = (min_samples + 1).min(n);
+    let mut knn = vec![0u32; n * k];
+    let mut knn_d2 = vec![0f64; n * k];
+    let mut core = vec![0f64; n];
+    knn.par_chunks_mut(k)
+        .zip(knn_d2.par_chunks_mut(k))
+        .zip(core.par_iter_mut())
+        .enumerate()
+        .for_each_init(
+            || (Vec::with_capacity(k + 1), Vec::with_capacity(k + 1)),
+            |(bd, bi), (t, ((ki, kd), c))| {
+                tree.knn(t, k, bd, bi);
+                ki.copy_from_slice(bi);
+                kd.copy_from_slice(bd);
+                *c = bd[k - 1].sqrt();
+            },
+        );
+    CoreDistances {
+        core,
+        knn,
+        knn_d2,
+        k,
+    }
+}
+
+struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        UnionFind {
+            parent: (0..n as u32).collect(),
+            size: vec![1; n],
+        }
+    }
+    fn find(&mut self, mut x: u32) -> u32 {
+        while self.parent[x as usize] != x {
+            let p = self.parent[x as usize];
+            self.parent[x as usize] = self.parent[p as usize];
+            x = p;
+        }
+        x
+    }
+    fn union(&mut self, a: u32, b: u32) -> bool {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return false;
+        }
+        let (big, small) = if self.size[ra as usize] >= self.size[rb as usize] {
+            (ra, rb)
+        } else {
+            (rb, ra)
+        };
+        self.parent[small as usize] = big;
+        self.size[big as usize] += self.size[small as usize];
+        true
+    }
+}
+
+type Key = (f64, u32, u32);
+
+#[inline]
+fn key_less(a: &Key, b: &Key) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && (a.1, a.2) < (b.1, b.2))
+}
+
+struct Search<'a> {
+    tree: &'a KdTree,
+    core2: &'a [f64],
+    comp: &'a [u32],
+    node_comp: &'a [u32],
+    node_min_core2: &'a [f64],
+    bounds: &'a [AtomicU64],
+}
+
+impl Search<'_> {
+    fn query(&self, t: usize) -> Option<Key> {
+        let c = self.comp[t];
+        let bound = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
+        let core2q = self.core2[t];
+        if core2q > bound {
+            return None;
+        }
+        let mut best: Key = (bound, u32::MAX, u32::MAX);
+        self.rec(0, t, c, core2q, &mut best);
+        if best.1 == u32::MAX {
+            return None;
+        }
+        self.bounds[c as usize].fetch_min(best.0.to_bits(), Ordering::Relaxed);
+        Some(best)
+    }
+
+    fn rec(&self, node: usize, t: usize, c: u32, core2q: f64, best: &mut Key) {
+        if self.node_comp[node] == c {
+            return;
+        }
+        // Another point of the component may have found a lighter edge meanwhile.
+        let shared = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
+        if shared < best.0 {
+            *best = (shared, u32::MAX, u32::MAX);
+        }
+        let lb0 = core2q.max(self.node_min_core2[node]);
+        if lb0 > best.0 {
+            return;
+        }
+        let q = self.tree.point(t);
+        let nd = self.tree.nodes[node];
+        if nd.is_leaf() {
+            for p in nd.start as usize..nd.end as usize {
+                if self.comp[p] == c {
+                    continue;
+                }
+                let w0 = core2q.max(self.core2[p]);
+                if w0 > best.0 {
+                    continue;
+                }
+                let w = w0.max(dist2(q, self.tree.point(p)));
+                let key = (w, (t as u32).min(p as u32), (t as u32).max(p as u32));
+                if w < best.0 || (w == best.0 && (best.1 == u32::MAX || key_less(&key, best))) {
+                    *best = key;
+                }
+            }
+            return;
+        }
+        let (l, r) = (nd.left as usize, nd.right as usize);
+        let dl = self.tree.box_dist2(l, q);
+        let dr = self.tree.box_dist2(r, q);
+        let (first, df, second, ds) = if dl <= dr { (l, dl, r, dr) } else { (r, dr, l, dl) };
+        if df.max(lb0) <= best.0 {
+            self.rec(first, t, c, core2q, best);
+        }
+        if ds.max(lb0) <= best.0 {
+            self.rec(second, t, c, core2q, best);
+        }
+    }
+}
+
+/// The exact MST of the mutual-reachability graph; edge endpoints are input indices.
+/// Returned in the order the edges were found (the caller sorts them).
+pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge> {
+    let n = tree.order.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let core2: Vec<f64> = cd.core.iter().map(|c| c * c).collect();
+    let nn = tree.nodes.len();
+    let mut node_min_core2 = vec![f64::INFINITY; nn];
+    for id in (0..nn).rev() {
+        let nd = tree.nodes[id];
+        node_min_core2[id] = if nd.is_leaf() {
+            core2[nd.start as usize..nd.end as usize]
+                .iter()
+                .fold(f64::INFINITY, |a, &b| a.min(b))
+        } else {
+            node_min_core2[nd.left as usize].min(node_min_core2[nd.right as usize])
+        };
+    }
+    let mut uf = UnionFind::new(n);
+    let mut comp: Vec<u32> = (0..n as u32).collect();
+    let mut node_comp = vec![u32::MAX; nn];
+    let bounds: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(f64::INFINITY.to_bits())).collect();
+    let mut edges: Vec<MstEdge> = Vec::with_capacity(n - 1);
+    let mut tree_edges: Vec<(u32, u32, f64)> = Vec::with_capacity(n - 1);
+    let mut best_of: Vec<Key> = vec![(f64::INFINITY, u32::MAX, u32::MAX); n];
+    while tree_edges.len() < n - 1 {
+        // Components per node (uniform or MAX), bottom-up: children have larger ids.
+        for id in (0..nn).rev() {
+            let nd = tree.nodes[id];
+            node_comp[id] = if nd.is_leaf() {
+                let c0 = comp[nd.start as usize];
+                if comp[nd.start as usize..nd.end as usize].iter().all(|&c| c == c0) {
+                    c0
+                } else {
+                    u32::MAX
+                }
+            } else {
+                let (a, b) = (node_comp[nd.left as usize], node_comp[nd.right as usize]);
+                if a == b {
+                    a
+                } else {
+                    u32::MAX
+                }
+            };
+        }
+        bounds
+            .par_iter()
+            .for_each(|b| b.store(f64::INFINITY.to_bits(), Ordering::Relaxed));
+        // Seed each component's bound with its k-NN edges that leave it.
+        (0..n).into_par_iter().for_each(|t| {
+            let c = comp[t];
+            let mut w_min = f64::INFINITY;
+            for j in 0..cd.k {
+                let p = cd.knn[t * cd.k + j] as usize;
+                if comp[p] != c {
+                    let w = core2[t].max(core2[p]).max(cd.knn_d2[t * cd.k + j]);
+                    w_min = w_min.min(w);
+                }
+            }
+            if w_min < f64::INFINITY {
+                bounds[c as usize].fetch_min(w_min.to_bits(), Ordering::Relaxed);
+            }
+        });
+        let search = Search {
+            tree,
+            core2: &core2,
+            comp: &comp,
+            node_comp: &node_comp,
+            node_min_core2: &node_min_core2,
+            bounds: &bounds,
+        };
+        let found: Vec<Option<Key>> = (0..n)
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|t| search.query(t))
+            .collect();
+        for b in best_of.iter_mut() {
+            *b = (f64::INFINITY, u32::MAX, u32::MAX);
+        }
+        for (t, f) in found.iter().enumerate() {
+            if let Some(key) = f {
+                let c = comp[t] as usize;
+                if best_of[c].1 == u32::MAX || key_less(key, &best_of[c]) {
+                    best_of[c] = *key;
+                }
+            }
+        }
+        let mut added = 0;
+        for c in 0..n {
+            let (w, a, b) = best_of[c];
+            if a == u32::MAX {
+                continue;
+            }
+            if uf.union(a, b) {
+                tree_edges.push((a, b, w));
+                added += 1;
+            }
+        }
+        if added == 0 {
+            // Cannot happen for finite points; guard against an endless loop.
+            break;
+        }
+        for t in 0..n {
+            comp[t] = uf.find(t as u32);
+        }
+    }
+    for (a, b, w2) in tree_edges {
+        edges.push(MstEdge {
+            a: tree.order[a as usize],
+            b: tree.order[b as usize],
+            weight: w2.sqrt(),
+        });
+    }
+    edges
+}

@@ -1,0 +1,69 @@
+//! Helpers shared by the oracle tests: locating /work/shared, running the Python oracles.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn shared() -> Option<PathBuf> {
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
+    if p.join("data/hsi").is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} not found", p.display());
+        None
+    }
+}
+
+pub fn python_has(module: &str) -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        eprintln!("skipping: python3 module `{module}` is not available (bash .ci/install-oracles)");
+    }
+    ok
+}
+
+/// Parameters passed to tests/hdbscan_oracle.py.
+pub struct OracleParams<'a> {
+    pub mcs: usize,
+    pub ms: usize,
+    pub method: &'a str,
+    pub eps: f64,
+    pub single: bool,
+    pub approx: bool,
+}
+
+/// Runs the Python `hdbscan` package; returns (labels, seconds).
+pub fn python_hdbscan(points: &[f64], dim: usize, p: &OracleParams, tmp: &Path) -> (Vec<i32>, f64) {
+    let n = points.len() / dim;
+    let pts = tmp.join("points.f64");
+    let out = tmp.join("labels.i64");
+    let bytes: Vec<u8> = points.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(&pts, bytes).unwrap();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/hdbscan_oracle.py");
+    let o = Command::new("python3")
+        .arg(script)
+        .arg(&pts)
+        .arg(n.to_string())
+        .arg(dim.to_string())
+        .arg(&out)
+        .arg(p.mcs.to_string())
+        .arg(p.ms.to_string())
+        .arg(p.method)
+        .arg(p.eps.to_string())
+        .arg(if p.single { "1" } else { "0" })
+        .arg(if p.approx { "1" } else { "0" })
+        .output()
+        .expect("python3");
+    assert!(o.status.success(), "hdbscan oracle failed: {}", String::from_utf8_lossy(&o.stderr));
+    let secs: f64 = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap_or(f64::NAN);
+    let labels = std::fs::read(&out)
+        .unwrap()
+        .chunks_exact(8)
+        .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as i32)
+        .collect();
+    (labels, secs)
+}
