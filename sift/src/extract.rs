@@ -207,6 +207,15 @@ pub fn extract_file(
     mask_path: Option<&Path>,
     opts: &SiftExtractionOptions,
 ) -> Result<Features, SiftError> {
+    extract_file_sized(path, mask_path, opts).map(|(f, _, _)| f)
+}
+
+/// As [`extract_file`], also returning the image's width and height.
+pub fn extract_file_sized(
+    path: &Path,
+    mask_path: Option<&Path>,
+    opts: &SiftExtractionOptions,
+) -> Result<(Features, u32, u32), SiftError> {
     let grey = read_grey(path)?;
     let name = path.display().to_string();
     if grey.width < MIN_IMAGE_SIDE as usize || grey.height < MIN_IMAGE_SIDE as usize {
@@ -237,5 +246,5 @@ pub fn extract_file(
     if let Some(m) = &mask {
         apply_mask(&mut features, m);
     }
-    Ok(features)
+    Ok((features, grey.width as u32, grey.height as u32))
 }

@@ -18,7 +18,7 @@ pub mod pairs;
 mod scale_space;
 
 pub use error::SiftError;
-pub use extract::{apply_mask, extract_file, extract_grey, MIN_IMAGE_SIDE};
+pub use extract::{apply_mask, extract_file, extract_file_sized, extract_grey, MIN_IMAGE_SIDE};
 pub use grey::GreyImage;
 pub use matching::match_descriptors;
 pub use options::{SiftExtractionOptions, SiftMatchingOptions};

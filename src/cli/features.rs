@@ -1,17 +1,65 @@
-//! `sherd features` and `sherd match`.
+//! `sherd features` and `sherd match`: COLMAP-compatible SIFT features and matches in a
+//! COLMAP database.db.
 
-use std::path::PathBuf;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use clap::Args;
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use rayon::prelude::*;
+use sherd_sift::colmap_db::FeatureDb;
+use sherd_sift::pairs::{
+    exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, RetrievalOptions,
+};
+use sherd_sift::{
+    extract_file_sized, match_descriptors, Features, SiftExtractionOptions, SiftMatchingOptions,
+};
 
 #[derive(Args)]
 pub struct FeaturesArgs {
-    /// Folder of images.
+    /// Folder of images (jpg, jpeg, png, tif, tiff; sorted by name).
     #[arg(long)]
     pub images: PathBuf,
-    /// Database to write (COLMAP database.db layout).
+    /// Database to write (COLMAP database.db layout); created if absent, else added to.
     #[arg(long)]
     pub database: PathBuf,
+    /// Downscale images whose larger side exceeds this (keypoints are rescaled back).
+    #[arg(long, default_value_t = 3200)]
+    pub max_image_size: u32,
+    /// Keep whole DoG levels, coarsest first, until more than this many keypoints.
+    #[arg(long, default_value_t = 8192)]
+    pub max_features: usize,
+    /// Masks: `<DIR>/<image name>.png` (or `<DIR>/<image name>`), features where mask > 0.
+    #[arg(long)]
+    pub mask: Option<PathBuf>,
+    /// First octave (-1 doubles the image).
+    #[arg(long, default_value_t = -1, allow_negative_numbers = true)]
+    pub first_octave: i32,
+    /// DoG peak threshold.
+    #[arg(long, default_value_t = 0.02 / 3.0)]
+    pub peak_threshold: f64,
+    /// Edge threshold.
+    #[arg(long, default_value_t = 10.0)]
+    pub edge_threshold: f64,
+    /// Domain-size pooling of descriptors.
+    #[arg(long)]
+    pub domain_size_pooling: bool,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Strategy {
+    /// All pairs.
+    Exhaustive,
+    /// Each image (by name) with the next `--overlap` images, with loop closure.
+    Sequential,
+    /// The pairs listed in `--pairs FILE` (two image names per line).
+    Pairs,
+    /// Top `--neighbors` images by global-descriptor similarity, plus `--overlap` sequential.
+    Retrieval,
 }
 
 #[derive(Args)]
@@ -19,12 +67,247 @@ pub struct MatchArgs {
     /// Database with features.
     #[arg(long)]
     pub database: PathBuf,
+    /// Pair selection.
+    #[arg(long, value_enum, default_value_t = Strategy::Exhaustive)]
+    pub strategy: Strategy,
+    /// Sequential overlap (sequential: default 10; retrieval: default 2).
+    #[arg(long)]
+    pub overlap: Option<usize>,
+    /// No loop closure for the sequential strategy.
+    #[arg(long)]
+    pub no_loop_closure: bool,
+    /// Pair list for `--strategy pairs`.
+    #[arg(long)]
+    pub pairs: Option<PathBuf>,
+    /// Retrieved neighbours per image for `--strategy retrieval`.
+    #[arg(long, default_value_t = 10)]
+    pub neighbors: usize,
+    /// Lowe's ratio.
+    #[arg(long, default_value_t = 0.8)]
+    pub max_ratio: f32,
+    /// Maximum angular descriptor distance.
+    #[arg(long, default_value_t = 0.7)]
+    pub max_distance: f32,
+    /// Keep one-way best matches too (no cross-check).
+    #[arg(long)]
+    pub no_cross_check: bool,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
-pub fn run_features(_args: FeaturesArgs) -> anyhow::Result<()> {
-    anyhow::bail!("sherd features is not available yet in this build")
+fn list_images(dir: &Path) -> anyhow::Result<Vec<String>> {
+    let mut names = Vec::new();
+    for entry in
+        std::fs::read_dir(dir).with_context(|| format!("{}: cannot list images", dir.display()))?
+    {
+        let entry = entry.with_context(|| format!("{}: cannot list images", dir.display()))?;
+        let name = entry.file_name().to_string_lossy().to_string();
+        let ext = name.rsplit('.').next().unwrap_or("").to_ascii_lowercase();
+        if entry.path().is_file() && matches!(ext.as_str(), "jpg" | "jpeg" | "png" | "tif" | "tiff")
+        {
+            names.push(name);
+        }
+    }
+    names.sort();
+    Ok(names)
 }
 
-pub fn run_match(_args: MatchArgs) -> anyhow::Result<()> {
-    anyhow::bail!("sherd match is not available yet in this build")
+/// A temporary copy of `db` beside it (or a fresh path), renamed over `db` when done.
+fn temp_copy(db: &Path) -> anyhow::Result<PathBuf> {
+    let tmp = db.with_extension("db.tmp");
+    if db.exists() {
+        std::fs::copy(db, &tmp)
+            .with_context(|| format!("{}: cannot copy to {}", db.display(), tmp.display()))?;
+    } else if tmp.exists() {
+        std::fs::remove_file(&tmp).with_context(|| format!("{}: cannot remove", tmp.display()))?;
+    }
+    Ok(tmp)
+}
+
+pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
+    let opts = SiftExtractionOptions {
+        max_image_size: args.max_image_size,
+        max_num_features: args.max_features,
+        first_octave: args.first_octave,
+        peak_threshold: args.peak_threshold,
+        edge_threshold: args.edge_threshold,
+        domain_size_pooling: args.domain_size_pooling,
+        ..Default::default()
+    };
+    opts.validate()?;
+    let names = list_images(&args.images)?;
+    anyhow::ensure!(
+        !names.is_empty(),
+        "{}: no images (jpg, png, tif)",
+        args.images.display()
+    );
+    let mask_of = |name: &str| -> Option<PathBuf> {
+        let dir = args.mask.as_ref()?;
+        let png = dir.join(format!("{name}.png"));
+        if png.exists() {
+            Some(png)
+        } else {
+            Some(dir.join(name))
+        }
+    };
+    let t0 = Instant::now();
+    let bar = super::progress(names.len() as u64, "features");
+    let results: Vec<(String, Result<(Features, u32, u32), sherd_sift::SiftError>)> = names
+        .par_iter()
+        .map(|name| {
+            let mask = mask_of(name);
+            let r = extract_file_sized(&args.images.join(name), mask.as_deref(), &opts);
+            bar.inc(1);
+            (name.clone(), r)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+
+    let tmp = temp_copy(&args.database)?;
+    let mut db = FeatureDb::open(&tmp)?;
+    let mut cameras: HashMap<(u32, u32), i64> = HashMap::new();
+    let mut failed = Vec::new();
+    let mut total = 0usize;
+    let mut written = 0usize;
+    db.transaction(|db| {
+        for (name, r) in &results {
+            match r {
+                Ok((f, w, h)) => {
+                    let cam = match cameras.get(&(*w, *h)) {
+                        Some(&c) => c,
+                        None => {
+                            let c = db.add_default_camera(*w, *h)?;
+                            cameras.insert((*w, *h), c);
+                            c
+                        }
+                    };
+                    let id = db.add_image(name, cam)?;
+                    db.write_features(id, f)?;
+                    total += f.keypoints.len();
+                    written += 1;
+                }
+                Err(e) => failed.push(e.to_string()),
+            }
+        }
+        Ok(())
+    })?;
+    drop(db);
+    std::fs::rename(&tmp, &args.database).with_context(|| {
+        format!(
+            "{}: cannot rename to {}",
+            tmp.display(),
+            args.database.display()
+        )
+    })?;
+    for e in &failed {
+        eprintln!("skipped: {e}");
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"images": written, "failed": failed, "keypoints": total, "seconds": secs})
+        );
+    } else {
+        println!(
+            "{written} images, {total} keypoints ({:.0} per image) in {secs:.2} s; {} failed",
+            total as f64 / written.max(1) as f64,
+            failed.len()
+        );
+    }
+    anyhow::ensure!(written > 0, "no image could be processed");
+    Ok(())
+}
+
+pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
+    let opts = SiftMatchingOptions {
+        max_ratio: args.max_ratio,
+        max_distance: args.max_distance,
+        cross_check: !args.no_cross_check,
+        ..Default::default()
+    };
+    opts.validate()?;
+    anyhow::ensure!(
+        args.database.exists(),
+        "{}: no such database",
+        args.database.display()
+    );
+    let tmp = temp_copy(&args.database)?;
+    let mut db = FeatureDb::open(&tmp)?;
+    let mut images = db.images()?;
+    images.sort_by(|a, b| a.1.cmp(&b.1));
+    let features: Vec<Features> = images
+        .iter()
+        .map(|(id, _)| db.read_features(*id))
+        .collect::<Result<_, _>>()?;
+    let n = images.len();
+    let pairs = match args.strategy {
+        Strategy::Exhaustive => exhaustive_pairs(n),
+        Strategy::Sequential => {
+            sequential_pairs(n, args.overlap.unwrap_or(10), !args.no_loop_closure)
+        }
+        Strategy::Pairs => {
+            let file = args
+                .pairs
+                .as_ref()
+                .context("--strategy pairs needs --pairs FILE")?;
+            let index: HashMap<String, usize> = images
+                .iter()
+                .enumerate()
+                .map(|(i, (_, n))| (n.clone(), i))
+                .collect();
+            read_pair_list(file, &index)?
+        }
+        Strategy::Retrieval => retrieval_pairs(
+            &features,
+            &RetrievalOptions {
+                num_neighbors: args.neighbors,
+                sequential_overlap: args.overlap.unwrap_or(2),
+                ..Default::default()
+            },
+        ),
+    };
+    let t0 = Instant::now();
+    let bar = super::progress(pairs.len() as u64, "matching");
+    let results: Vec<Result<Vec<sherd_sift::FeatureMatch>, sherd_sift::SiftError>> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            let r = match_descriptors(&features[a].descriptors, &features[b].descriptors, &opts);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    let mut total = 0usize;
+    db.transaction(|db| {
+        for (&(a, b), r) in pairs.iter().zip(&results) {
+            match r {
+                Ok(m) => {
+                    total += m.len();
+                    db.write_matches(images[a].0, images[b].0, m)?;
+                }
+                Err(e) => return Err(sherd_sift::SiftError::InvalidFeatures(e.to_string())),
+            }
+        }
+        Ok(())
+    })?;
+    drop(db);
+    std::fs::rename(&tmp, &args.database).with_context(|| {
+        format!(
+            "{}: cannot rename to {}",
+            tmp.display(),
+            args.database.display()
+        )
+    })?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"pairs": pairs.len(), "matches": total, "seconds": secs})
+        );
+    } else {
+        println!("{} pairs, {total} matches in {secs:.2} s", pairs.len());
+    }
+    Ok(())
 }
