@@ -1,2 +1,28 @@
 //! sherd-synth: deterministic synthetic scenes (textured meshes, turntable cameras, rendered images, ground truth).
+//!
+//! ```no_run
+//! let scene = sherd_synth::SyntheticScene::generate(&sherd_synth::SceneSpec::turntable_default())?;
+//! assert_eq!(scene.images.len(), scene.views.len());
+//! # Ok::<(), sherd_synth::SynthError>(())
+//! ```
+
+pub mod cameras;
 pub mod correspondences;
+pub mod render;
+pub mod scene;
+pub mod shapes;
+pub mod texture;
+
+pub use cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
+pub use render::{render_view, Light, RenderOptions, RenderedView};
+pub use scene::{SceneSpec, Shape, SyntheticScene};
+pub use texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
+
+/// Errors of scene generation (bad specs, or a raster error from cameras / ray casting).
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error("invalid scene spec: {0}")]
+    InvalidSpec(String),
+    #[error(transparent)]
+    Raster(#[from] sherd_raster::RasterError),
+}

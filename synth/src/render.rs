@@ -1,0 +1,345 @@
+//! Rendering of synthetic images by ray casting (sherd_raster's BVH): bilinear texture lookup at
+//! the hit's interpolated UV, Lambert shading, optional supersampling, Gaussian blur and noise.
+//! Also renders the ground truth that goes with each image: the region label and face per pixel.
+
+use image::{GrayImage, RgbImage};
+use nalgebra::{Point2, Point3, Vector2, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use sherd_raster::raycast::{Hit, RayCaster};
+use sherd_raster::{Mesh, Texture};
+
+use crate::cameras::SynthView;
+use crate::texture::RegionMap;
+use crate::SynthError;
+
+/// Where the light comes from (a directional light; vectors point towards the light).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Light {
+    /// Fixed to the camera rig, in the camera frame: on a turntable the lamps stay with the
+    /// camera while the object turns.
+    CameraFixed(Vector3<f64>),
+    World(Vector3<f64>),
+}
+
+/// Rendering options. Defaults: a lamp above-left of the camera, ambient 0.35, diffuse 0.75,
+/// dark grey background, no supersampling, no blur, no noise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderOptions {
+    pub light: Light,
+    pub ambient: f64,
+    pub diffuse: f64,
+    pub background: [u8; 3],
+    /// Samples per pixel side (1 = one ray through the pixel centre).
+    pub supersampling: u32,
+    /// Gaussian blur sigma in pixels (0 = none).
+    pub blur_sigma: f64,
+    /// Gaussian noise sigma in grey levels (0 = none); seeded by `seed` and the view index.
+    pub noise_sigma: f64,
+    pub seed: u64,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            light: Light::CameraFixed(Vector3::new(-0.3, -0.5, -1.0)),
+            ambient: 0.35,
+            diffuse: 0.75,
+            background: [40, 40, 40],
+            supersampling: 1,
+            blur_sigma: 0.0,
+            noise_sigma: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+impl RenderOptions {
+    pub fn validate(&self) -> Result<(), SynthError> {
+        let ok = (1..=8).contains(&self.supersampling)
+            && self.blur_sigma >= 0.0
+            && self.blur_sigma < 50.0
+            && self.noise_sigma >= 0.0
+            && self.ambient.is_finite()
+            && self.diffuse.is_finite();
+        if ok {
+            Ok(())
+        } else {
+            Err(SynthError::InvalidSpec(format!("bad render options {self:?}")))
+        }
+    }
+}
+
+/// One rendered image and its per-pixel ground truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderedView {
+    pub image: RgbImage,
+    /// Region label at the pixel centre (0 = unpainted surface), 255 where the ray misses.
+    pub labels: GrayImage,
+    /// Face hit by the pixel-centre ray, `u32::MAX` where it misses. Row-major.
+    pub faces: Vec<u32>,
+}
+
+/// Label value of background pixels in `RenderedView::labels`.
+pub const BACKGROUND_LABEL: u8 = 255;
+
+fn sample_bilinear(t: &Texture, uv: Vector2<f64>) -> [f64; 3] {
+    let (w, h) = (t.width as i64, t.height as i64);
+    let x = uv.x * w as f64 - 0.5;
+    let y = uv.y * h as f64 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let texel = |i: i64, j: i64| {
+        let (i, j) = (i.clamp(0, w - 1) as usize, j.clamp(0, h - 1) as usize);
+        let p = &t.rgba[4 * (j * t.width as usize + i)..];
+        [p[0] as f64, p[1] as f64, p[2] as f64]
+    };
+    let (i, j) = (x0 as i64, y0 as i64);
+    let (a, b, c, d) = (texel(i, j), texel(i + 1, j), texel(i, j + 1), texel(i + 1, j + 1));
+    let mut out = [0.0; 3];
+    for k in 0..3 {
+        out[k] = (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
+    }
+    out
+}
+
+struct Scene<'a> {
+    caster: &'a RayCaster,
+    mesh: &'a Mesh,
+    regions: Option<&'a RegionMap>,
+    view: &'a SynthView,
+    options: &'a RenderOptions,
+    origin: Point3<f64>,
+    world_from_cam: nalgebra::UnitQuaternion<f64>,
+    light_in_world: Vector3<f64>,
+}
+
+impl Scene<'_> {
+    fn ray(&self, pixel: Point2<f64>) -> Vector3<f64> {
+        let xy = self.view.camera.cam_from_img(pixel);
+        self.world_from_cam * Vector3::new(xy.x, xy.y, 1.0)
+    }
+
+    fn uv(&self, hit: &Hit) -> Option<Vector2<f64>> {
+        let f = self.mesh.faces[hit.face as usize];
+        let uvs = &self.mesh.uvs;
+        if uvs.is_empty() {
+            return None;
+        }
+        let [a, b, c] = f.map(|v| uvs[v as usize].cast::<f64>());
+        Some(a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v)
+    }
+
+    fn albedo(&self, hit: &Hit) -> [f64; 3] {
+        if let (Some(t), Some(uv)) = (&self.mesh.texture, self.uv(hit)) {
+            return sample_bilinear(t, uv);
+        }
+        if !self.mesh.colors.is_empty() {
+            let f = self.mesh.faces[hit.face as usize];
+            let w = [1.0 - hit.u - hit.v, hit.u, hit.v];
+            let mut out = [0.0; 3];
+            for (corner, weight) in f.iter().zip(w) {
+                let c = self.mesh.colors[*corner as usize];
+                for k in 0..3 {
+                    out[k] += weight * c[k] as f64;
+                }
+            }
+            return out;
+        }
+        [180.0; 3]
+    }
+
+    /// Shaded colour along one ray, or `None` if it misses.
+    fn shade(&self, dir: &Vector3<f64>) -> Option<([f64; 3], Hit)> {
+        let hit = self.caster.closest_hit(&self.origin, dir, 0.0, f64::INFINITY)?;
+        let mut n = self.caster.shading_normal(&hit);
+        if n.dot(dir) > 0.0 {
+            n = -n; // back side seen (inside of a bowl, say): light it as a two-sided surface
+        }
+        let lambert = n.dot(&self.light_in_world).max(0.0);
+        let s = self.options.ambient + self.options.diffuse * lambert;
+        let a = self.albedo(&hit);
+        Some(([a[0] * s, a[1] * s, a[2] * s], hit))
+    }
+
+    fn label(&self, hit: &Hit) -> u8 {
+        match (self.regions, self.uv(hit)) {
+            (Some(r), Some(uv)) => r.label_at(uv.cast()),
+            _ => 0,
+        }
+    }
+}
+
+/// Pixel rectangle (col0, row0, col1, row1), exclusive ends, that can contain the mesh; the
+/// whole image unless the camera is distortion-free and the mesh box is in front of it.
+fn footprint(mesh: &Mesh, view: &SynthView) -> (u32, u32, u32, u32) {
+    let (w, h) = (view.camera.width, view.camera.height);
+    let full = (0, 0, w, h);
+    let Some((lo, hi)) = mesh.bounds() else { return full };
+    if !view.camera.is_pinhole() {
+        return full;
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for k in 0..8 {
+        let corner = Point3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        )
+        .cast::<f64>();
+        let in_cam = view.cam_from_world.transform_point(&corner);
+        let Some(px) = view.camera.project(&in_cam.coords) else { return full };
+        x0 = x0.min(px.x);
+        y0 = y0.min(px.y);
+        x1 = x1.max(px.x);
+        y1 = y1.max(px.y);
+    }
+    let clamp = |v: f64, max: u32| v.clamp(0.0, max as f64) as u32;
+    (clamp(x0 - 2.0, w), clamp(y0 - 2.0, h), clamp(x1 + 3.0, w), clamp(y1 + 3.0, h))
+}
+
+fn gaussian_kernel(sigma: f64) -> Vec<f64> {
+    let r = (3.0 * sigma).ceil() as i64;
+    let k: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let s: f64 = k.iter().sum();
+    k.into_iter().map(|v| v / s).collect()
+}
+
+/// Separable Gaussian blur of an interleaved RGB float image, edges clamped.
+fn blur(rgb: &mut [f64], w: usize, h: usize, sigma: f64) {
+    let k = gaussian_kernel(sigma);
+    let r = (k.len() / 2) as i64;
+    let mut tmp = vec![0.0; rgb.len()];
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                tmp[3 * (y * w + x) + c] = k
+                    .iter()
+                    .enumerate()
+                    .map(|(i, kv)| kv * rgb[3 * (y * w + (x as i64 + i as i64 - r).clamp(0, w as i64 - 1) as usize) + c])
+                    .sum();
+            }
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                rgb[3 * (y * w + x) + c] = k
+                    .iter()
+                    .enumerate()
+                    .map(|(i, kv)| kv * tmp[3 * ((y as i64 + i as i64 - r).clamp(0, h as i64 - 1) as usize * w + x) + c])
+                    .sum();
+            }
+        }
+    }
+}
+
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Renders one view of `mesh` (texture, else vertex colours, else grey). `view_index` seeds
+/// the noise so that every view gets its own, reproducible noise.
+pub fn render_view(
+    caster: &RayCaster,
+    mesh: &Mesh,
+    regions: Option<&RegionMap>,
+    view: &SynthView,
+    options: &RenderOptions,
+    view_index: u64,
+) -> Result<RenderedView, SynthError> {
+    options.validate()?;
+    view.camera.validate()?;
+    if caster.num_faces() != mesh.faces.len() {
+        return Err(SynthError::InvalidSpec("ray caster was built for another mesh".into()));
+    }
+    let world_from_cam = view.cam_from_world.inverse();
+    let light_in_world = match options.light {
+        Light::CameraFixed(l) => world_from_cam.rotation * l,
+        Light::World(l) => l,
+    }
+    .try_normalize(1e-12)
+    .ok_or_else(|| SynthError::InvalidSpec("light direction is zero".into()))?;
+    let scene = Scene {
+        caster,
+        mesh,
+        regions,
+        view,
+        options,
+        origin: Point3::from(world_from_cam.translation),
+        world_from_cam: world_from_cam.rotation,
+        light_in_world,
+    };
+    let (w, h) = (view.camera.width as usize, view.camera.height as usize);
+    let (c0, r0, c1, r1) = footprint(mesh, view);
+    let s = options.supersampling;
+    let bg = options.background.map(|b| b as f64);
+    let rows: Vec<(Vec<f64>, Vec<u8>, Vec<u32>)> = (0..h)
+        .into_par_iter()
+        .map(|row| {
+            let mut rgb = Vec::with_capacity(3 * w);
+            let mut labels = vec![BACKGROUND_LABEL; w];
+            let mut faces = vec![u32::MAX; w];
+            for col in 0..w {
+                let inside = (c0 as usize..c1 as usize).contains(&col) && (r0 as usize..r1 as usize).contains(&row);
+                if !inside {
+                    rgb.extend_from_slice(&bg);
+                    continue;
+                }
+                let centre = Point2::new(col as f64 + 0.5, row as f64 + 0.5);
+                let centre_hit = scene.shade(&scene.ray(centre));
+                if let Some((_, hit)) = &centre_hit {
+                    labels[col] = scene.label(hit);
+                    faces[col] = hit.face;
+                }
+                if s == 1 {
+                    rgb.extend_from_slice(&centre_hit.map_or(bg, |c| c.0));
+                    continue;
+                }
+                let mut acc = [0.0; 3];
+                for sy in 0..s {
+                    for sx in 0..s {
+                        let p = Point2::new(
+                            col as f64 + (sx as f64 + 0.5) / s as f64,
+                            row as f64 + (sy as f64 + 0.5) / s as f64,
+                        );
+                        let c = scene.shade(&scene.ray(p)).map_or(bg, |c| c.0);
+                        for k in 0..3 {
+                            acc[k] += c[k];
+                        }
+                    }
+                }
+                let n = (s * s) as f64;
+                rgb.extend_from_slice(&acc.map(|v| v / n));
+            }
+            (rgb, labels, faces)
+        })
+        .collect();
+    let mut rgb = Vec::with_capacity(3 * w * h);
+    let mut labels = Vec::with_capacity(w * h);
+    let mut faces = Vec::with_capacity(w * h);
+    for (c, l, f) in rows {
+        rgb.extend(c);
+        labels.extend(l);
+        faces.extend(f);
+    }
+    if options.blur_sigma > 0.0 {
+        blur(&mut rgb, w, h, options.blur_sigma);
+    }
+    if options.noise_sigma > 0.0 {
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ view_index.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        for v in &mut rgb {
+            *v += options.noise_sigma * standard_normal(&mut rng);
+        }
+    }
+    let bytes: Vec<u8> = rgb.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect();
+    let image = RgbImage::from_raw(w as u32, h as u32, bytes)
+        .ok_or_else(|| SynthError::InvalidSpec("image buffer size mismatch".into()))?;
+    let labels = GrayImage::from_raw(w as u32, h as u32, labels)
+        .ok_or_else(|| SynthError::InvalidSpec("label buffer size mismatch".into()))?;
+    Ok(RenderedView { image, labels, faces })
+}

@@ -1,0 +1,142 @@
+//! Whole synthetic scenes: a textured shape with painted regions, turntable cameras, rendered
+//! images and per-view ground truth, all deterministic from the spec (seed included).
+
+use image::{GrayImage, RgbImage};
+use nalgebra::Vector3;
+use sherd_raster::raycast::RayCaster;
+use sherd_raster::Mesh;
+
+use crate::cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
+use crate::render::{render_view, RenderOptions};
+use crate::shapes::{box_mesh, shell, uv_sphere, ShellSpec};
+use crate::texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
+use crate::SynthError;
+
+/// The object on the turntable.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    Sphere { radius: f64 },
+    Sherd,
+    BowlFragment,
+    Box { size: Vector3<f64> },
+    /// A custom shell piece.
+    Shell(ShellSpec),
+}
+
+/// Everything that defines a scene. `seed` drives the shape's irregularities, the texture, the
+/// regions and the noise (the seeds inside `texture` and `render` are ignored).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneSpec {
+    pub shape: Shape,
+    pub seed: u64,
+    pub texture: TextureSpec,
+    /// Number of painted regions (labels 1..=n), 0 for none.
+    pub num_regions: u8,
+    pub turntable: TurntableSpec,
+    pub render: RenderOptions,
+}
+
+impl SceneSpec {
+    /// D5.3's capture: a sherd, 8 elevations x 24 azimuths over +-45 degrees, 640 x 480 PINHOLE.
+    pub fn turntable_default() -> Self {
+        Self {
+            shape: Shape::Sherd,
+            seed: 1,
+            texture: TextureSpec::default(),
+            num_regions: 4,
+            turntable: TurntableSpec::default(),
+            render: RenderOptions::default(),
+        }
+    }
+
+    /// One ring of 24 views at 640 x 480 (elevation 20 degrees).
+    pub fn ring24() -> Self {
+        let mut s = Self::turntable_default();
+        s.turntable.elevations = 1;
+        s.turntable.min_elevation_deg = 20.0;
+        s.turntable.max_elevation_deg = 20.0;
+        s
+    }
+
+    /// A small, fast scene for tests: 2 elevations x 6 azimuths at 160 x 120, 256 px texture.
+    pub fn tiny() -> Self {
+        let mut s = Self::turntable_default();
+        s.turntable.elevations = 2;
+        s.turntable.azimuths = 6;
+        s.turntable.min_elevation_deg = -30.0;
+        s.turntable.max_elevation_deg = 30.0;
+        s.turntable.camera = CameraSpec {
+            width: 160,
+            height: 120,
+            focal_px: 80.0 / 25f64.to_radians().tan(),
+            ..CameraSpec::default()
+        };
+        s.texture.width = 256;
+        s.texture.height = 256;
+        s.texture.blobs = 60;
+        s.texture.strokes = 60;
+        s
+    }
+
+    /// The textured mesh and its texel region labels.
+    pub fn textured_mesh(&self) -> Result<(Mesh, RegionMap), SynthError> {
+        let mut mesh = match &self.shape {
+            Shape::Sphere { radius } => uv_sphere(*radius, 48, 96),
+            Shape::Sherd => shell(&ShellSpec::sherd(self.seed)),
+            Shape::BowlFragment => shell(&ShellSpec::bowl_fragment(self.seed)),
+            Shape::Box { size } => box_mesh(*size),
+            Shape::Shell(spec) => shell(spec),
+        };
+        mesh.validate()?;
+        let mut texture = procedural_texture(&TextureSpec {
+            seed: self.seed,
+            ..self.texture.clone()
+        });
+        let regions = paint_regions(&mut texture, self.num_regions, self.seed);
+        mesh.texture = Some(texture);
+        Ok((mesh, regions))
+    }
+}
+
+/// A generated scene. `images[i]`, `view_labels[i]` and `face_buffers[i]` belong to `views[i]`.
+#[derive(Debug, Clone)]
+pub struct SyntheticScene {
+    pub mesh: Mesh,
+    pub views: Vec<SynthView>,
+    pub images: Vec<RgbImage>,
+    /// Region label per texel of `mesh.texture`.
+    pub region_labels: RegionMap,
+    /// Region label per pixel (255 = background).
+    pub view_labels: Vec<GrayImage>,
+    /// Face per pixel (`u32::MAX` = background), row-major.
+    pub face_buffers: Vec<Vec<u32>>,
+}
+
+impl SyntheticScene {
+    pub fn generate(spec: &SceneSpec) -> Result<Self, SynthError> {
+        let (mesh, region_labels) = spec.textured_mesh()?;
+        let views = turntable_views(&spec.turntable)?;
+        let caster = RayCaster::new(&mesh)?;
+        let options = RenderOptions {
+            seed: spec.seed,
+            ..spec.render.clone()
+        };
+        let mut images = Vec::with_capacity(views.len());
+        let mut view_labels = Vec::with_capacity(views.len());
+        let mut face_buffers = Vec::with_capacity(views.len());
+        for (i, view) in views.iter().enumerate() {
+            let r = render_view(&caster, &mesh, Some(&region_labels), view, &options, i as u64)?;
+            images.push(r.image);
+            view_labels.push(r.labels);
+            face_buffers.push(r.faces);
+        }
+        Ok(Self {
+            mesh,
+            views,
+            images,
+            region_labels,
+            view_labels,
+            face_buffers,
+        })
+    }
+}
