@@ -20,8 +20,7 @@ use sherd_sfm::geometry::{
     TwoViewConfig, TwoViewGeometryOptions,
 };
 use sherd_synth::correspondences::{
-    absolute_pose, two_view, AbsolutePoseOptions as SynthPoseOptions, TwoViewOptions,
-    TwoViewScene,
+    absolute_pose, two_view, AbsolutePoseOptions as SynthPoseOptions, TwoViewOptions, TwoViewScene,
 };
 
 fn clean(options: TwoViewOptions) -> TwoViewOptions {
@@ -43,7 +42,10 @@ fn rotation_error_deg(a: &Rigid3, b: &Rigid3) -> f64 {
 }
 
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    (a.dot(b) / (a.norm() * b.norm())).clamp(-1.0, 1.0).acos().to_degrees()
+    (a.dot(b) / (a.norm() * b.norm()))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 #[test]
@@ -104,7 +106,10 @@ fn essential_lo_ransac_and_cheirality_recover_pose() {
         .zip(&sample.is_outlier)
         .filter(|(m, o)| **m && !**o)
         .count();
-    assert!(found_true as f64 >= 0.95 * true_inliers as f64, "{found_true} of {true_inliers}");
+    assert!(
+        found_true as f64 >= 0.95 * true_inliers as f64,
+        "{found_true} of {true_inliers}"
+    );
     // Outliers drawn uniformly can fall near their epipolar line by chance: allow a few.
     assert!(report.num_inliers - found_true <= 10);
     let e = report.model.unwrap();
@@ -213,8 +218,8 @@ fn triangulation_linear_and_refined() {
     let p1 = Matrix3x4::identity();
     let p2 = projection_matrix(&sample.cam2_from_cam1);
     for i in 0..50 {
-        let x = triangulate_two_view(&p1, &p2, &sample.normalized1[i], &sample.normalized2[i])
-            .unwrap();
+        let x =
+            triangulate_two_view(&p1, &p2, &sample.normalized1[i], &sample.normalized2[i]).unwrap();
         assert!((x - sample.points_in_cam1[i]).norm() < 1e-8 * x.norm());
     }
     // Three views with noise: refinement never increases the reprojection error.
@@ -262,16 +267,24 @@ fn two_view_classification_follows_colmap_rules() {
         ..Default::default()
     });
     let cam = &general.camera;
-    let g = estimate_two_view_geometry(cam, &general.pixels1, cam, &general.pixels2, true, &options)
-        .unwrap();
+    let g =
+        estimate_two_view_geometry(cam, &general.pixels1, cam, &general.pixels2, true, &options)
+            .unwrap();
     assert_eq!(g.config, TwoViewConfig::Calibrated);
     assert_eq!(g.config.code(), 2);
     let pose = g.cam2_from_cam1.unwrap();
     assert!(rotation_error_deg(&pose, &general.cam2_from_cam1) < 0.3);
     assert!(angle_deg(&pose.translation, &general.cam2_from_cam1.translation) < 3.0);
     assert!(g.tri_angle > 0.01);
-    let u = estimate_two_view_geometry(cam, &general.pixels1, cam, &general.pixels2, false, &options)
-        .unwrap();
+    let u = estimate_two_view_geometry(
+        cam,
+        &general.pixels1,
+        cam,
+        &general.pixels2,
+        false,
+        &options,
+    )
+    .unwrap();
     assert_eq!(u.config, TwoViewConfig::Uncalibrated);
 
     let planar = two_view(&TwoViewOptions {
@@ -294,8 +307,15 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 13,
         ..Default::default()
     });
-    let r = estimate_two_view_geometry(cam, &rotation.pixels1, cam, &rotation.pixels2, true, &options)
-        .unwrap();
+    let r = estimate_two_view_geometry(
+        cam,
+        &rotation.pixels1,
+        cam,
+        &rotation.pixels2,
+        true,
+        &options,
+    )
+    .unwrap();
     assert_eq!(r.config, TwoViewConfig::Panoramic);
     assert!(rotation_error_deg(&r.cam2_from_cam1.unwrap(), &rotation.cam2_from_cam1) < 0.3);
 
@@ -317,8 +337,8 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 14,
         ..Default::default()
     });
-    let d = estimate_two_view_geometry(cam, &junk.pixels1, cam, &junk.pixels2, true, &options)
-        .unwrap();
+    let d =
+        estimate_two_view_geometry(cam, &junk.pixels1, cam, &junk.pixels2, true, &options).unwrap();
     assert_eq!(d.config, TwoViewConfig::Degenerate);
 }
 
@@ -333,8 +353,9 @@ fn watermark_translation_is_detected() {
         a.push(p);
         b.push(p + Vector2::new(3.0, -2.0));
     }
-    let g = estimate_two_view_geometry(&cam, &a, &cam, &b, true, &TwoViewGeometryOptions::default())
-        .unwrap();
+    let g =
+        estimate_two_view_geometry(&cam, &a, &cam, &b, true, &TwoViewGeometryOptions::default())
+            .unwrap();
     assert_eq!(g.config, TwoViewConfig::Watermark);
 }
 
@@ -373,7 +394,10 @@ fn p3p_and_epnp_recover_exact_poses() {
         assert!(best < 1e-6, "seed {seed}: p3p error {best}");
         let m = epnp(&sample.normalized, &sample.points_in_world).unwrap();
         let p = pose_from_matrix(&m);
-        assert!(rotation_error_deg(&p, &sample.cam_from_world) < 1e-6, "seed {seed}");
+        assert!(
+            rotation_error_deg(&p, &sample.cam_from_world) < 1e-6,
+            "seed {seed}"
+        );
         assert!((centre(&p) - centre(&sample.cam_from_world)).norm() < 1e-6);
     }
 }

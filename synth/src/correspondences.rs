@@ -159,8 +159,7 @@ pub fn two_view(options: &TwoViewOptions) -> TwoViewSample {
         is_outlier: Vec::new(),
     };
     let mut attempts = 0usize;
-    while sample.points_in_cam1.len() < options.num_points && attempts < options.num_points * 1000
-    {
+    while sample.points_in_cam1.len() < options.num_points && attempts < options.num_points * 1000 {
         attempts += 1;
         let ray = Vector3::new(
             rng.random_range(-0.5..0.5) * options.width as f64 / options.focal,
@@ -178,7 +177,9 @@ pub fn two_view(options: &TwoViewOptions) -> TwoViewSample {
             _ => rng.random_range(4.0..10.0),
         };
         let point_in_cam1 = ray * depth;
-        let point_in_cam2 = cam2_from_cam1.transform_point(&Point3::from(point_in_cam1)).coords;
+        let point_in_cam2 = cam2_from_cam1
+            .transform_point(&Point3::from(point_in_cam1))
+            .coords;
         let (Some(pix1), Some(pix2)) = (
             project_to_pixel(&camera, &point_in_cam1),
             project_to_pixel(&camera, &point_in_cam2),
@@ -199,8 +200,12 @@ pub fn two_view(options: &TwoViewOptions) -> TwoViewSample {
             pix2 + Vector2::new(normal(&mut rng), normal(&mut rng)) * options.noise_px
         };
         sample.points_in_cam1.push(point_in_cam1);
-        sample.normalized1.push(pixel_to_normalized(&camera, &noisy1));
-        sample.normalized2.push(pixel_to_normalized(&camera, &noisy2));
+        sample
+            .normalized1
+            .push(pixel_to_normalized(&camera, &noisy1));
+        sample
+            .normalized2
+            .push(pixel_to_normalized(&camera, &noisy2));
         sample.pixels1.push(noisy1);
         sample.pixels2.push(noisy2);
         sample.is_outlier.push(outlier);

@@ -68,7 +68,11 @@ pub struct Projection {
 
 /// Projects a point in the camera frame (model checked beforehand with [`check_model`]).
 /// `None` for points at or behind the camera centre.
-pub fn project(model: CameraModelId, params: &[f64], point_in_cam: &Vector3<f64>) -> Option<Projection> {
+pub fn project(
+    model: CameraModelId,
+    params: &[f64],
+    point_in_cam: &Vector3<f64>,
+) -> Option<Projection> {
     let z = point_in_cam.z;
     if z <= f64::EPSILON {
         return None;
@@ -197,7 +201,10 @@ mod tests {
                 let d = (project(model, &params, &a).unwrap().pixel
                     - project(model, &params, &b).unwrap().pixel)
                     / (2.0 * h);
-                assert!((d - p.d_point.column(k)).norm() < 1e-4, "{model:?} point {k}");
+                assert!(
+                    (d - p.d_point.column(k)).norm() < 1e-4,
+                    "{model:?} point {k}"
+                );
             }
             for k in 0..params.len() {
                 let h = 1e-6 * params[k].abs().max(1.0);
@@ -208,7 +215,10 @@ mod tests {
                 let d = (project(model, &a, &point).unwrap().pixel
                     - project(model, &b, &point).unwrap().pixel)
                     / (2.0 * h);
-                assert!((d - p.d_params.column(k)).norm() < 1e-4, "{model:?} param {k}");
+                assert!(
+                    (d - p.d_params.column(k)).norm() < 1e-4,
+                    "{model:?} param {k}"
+                );
             }
             let back = unproject(model, &params, &p.pixel);
             assert!((back - Vector2::new(0.15, -0.1)).norm() < 1e-12);

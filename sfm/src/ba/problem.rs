@@ -43,7 +43,11 @@ impl BundleProblem {
                 return Err(BaError::InvalidProblem(format!("pose {i} is not finite")));
             }
         }
-        if let Some(i) = self.points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        if let Some(i) = self
+            .points
+            .iter()
+            .position(|p| !p.iter().all(|v| v.is_finite()))
+        {
             return Err(BaError::InvalidProblem(format!("point {i} is not finite")));
         }
         for (k, obs) in self.observations.iter().enumerate() {

@@ -2,6 +2,9 @@
 //! points. Jacobians are evaluated once per accepted step; a rejected step only re-damps and
 //! re-eliminates.
 
+// Index loops mirror the matrix algebra they implement.
+#![allow(clippy::needless_range_loop)]
+
 use super::camera_model::{extra_indices, focal_indices, principal_point_indices, project};
 use super::error::BaError;
 use super::linear::{solve_dense, solve_pcg, BlockMatrix, SparseCholesky};
@@ -327,8 +330,7 @@ fn linearize(
         }
         if layout.camera_block[obs.camera].is_some() {
             for (c, &param) in layout.camera_free[obs.camera].iter().enumerate() {
-                jac.camera
-                    .set_column(c, &(proj.d_params.column(param) * w));
+                jac.camera.set_column(c, &(proj.d_params.column(param) * w));
             }
         }
         if layout.point_free[obs.point] {
@@ -451,14 +453,22 @@ fn compute_step(
             if let Some(b) = layout.pose_block[obs.pose] {
                 let mut w = SMatrix::<f64, 6, 3>::zeros();
                 w.copy_from(&(jac.pose.transpose() * jac.point));
-                parts.push(Part { block: b, size: 6, w });
+                parts.push(Part {
+                    block: b,
+                    size: 6,
+                    w,
+                });
             }
             if let Some(c) = layout.camera_block[obs.camera] {
                 let nc = layout.camera_free[obs.camera].len();
                 let mut w = SMatrix::<f64, 6, 3>::zeros();
                 let wc = jac.camera.columns(0, nc).transpose() * jac.point;
                 w.rows_mut(0, nc).copy_from(&wc);
-                parts.push(Part { block: c, size: nc, w });
+                parts.push(Part {
+                    block: c,
+                    size: nc,
+                    w,
+                });
             }
         }
         let g_p = normal.g_p[point];
@@ -543,7 +553,8 @@ fn compute_step(
         let dp = v_inv[point] * b;
         let v = &normal.v[point];
         for a in 0..3 {
-            predicted += -normal.g_p[point][a] * dp[a] + lambda * v[(a, a)].max(1e-6) * dp[a] * dp[a];
+            predicted +=
+                -normal.g_p[point][a] * dp[a] + lambda * v[(a, a)].max(1e-6) * dp[a] * dp[a];
         }
         delta_p[point] = dp;
     }
@@ -565,7 +576,8 @@ fn apply_step(problem: &mut BundleProblem, layout: &Layout, offsets: &[usize], s
         let o = offsets[*b];
         let d = &step.delta_c[o..o + 6];
         let pose = &mut problem.poses[p];
-        pose.rotation = UnitQuaternion::from_scaled_axis(Vector3::new(d[0], d[1], d[2])) * pose.rotation;
+        pose.rotation =
+            UnitQuaternion::from_scaled_axis(Vector3::new(d[0], d[1], d[2])) * pose.rotation;
         pose.translation += Vector3::new(d[3], d[4], d[5]);
     }
     for (c, blk) in layout.camera_block.iter().enumerate() {
@@ -671,7 +683,14 @@ pub fn solve_bundle(
             need_linearize = false;
         }
         let step = compute_step(
-            problem, options, &layout, &normal, lambda, &mut s, &mut solver, &mut times,
+            problem,
+            options,
+            &layout,
+            &normal,
+            lambda,
+            &mut s,
+            &mut solver,
+            &mut times,
         );
         let start = Instant::now();
         let mut accepted = false;

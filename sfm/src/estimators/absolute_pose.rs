@@ -73,10 +73,7 @@ pub fn estimate_absolute_pose(
     options: &AbsolutePoseOptions,
 ) -> Result<Option<AbsolutePoseResult>, BaError> {
     check_model(camera.model, &camera.params)?;
-    options
-        .ransac
-        .validate()
-        .map_err(BaError::InvalidOptions)?;
+    options.ransac.validate().map_err(BaError::InvalidOptions)?;
     if pixels.len() != points_in_world.len() {
         return Err(BaError::InvalidProblem(format!(
             "{} pixels for {} points",
@@ -118,7 +115,11 @@ pub fn estimate_absolute_pose(
             points_in_world,
             &ransac,
         );
-        if report.success && best.as_ref().is_none_or(|(n, _, _)| report.num_inliers > *n) {
+        if report.success
+            && best
+                .as_ref()
+                .is_none_or(|(n, _, _)| report.num_inliers > *n)
+        {
             best = Some((report.num_inliers, scaled, report));
         }
     }

@@ -4,7 +4,9 @@
 
 use super::p3p::{absolute_pose_residuals, pose_matrix, rigid_from_correspondences};
 use super::ransac::Estimator;
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x4, Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4};
+use nalgebra::{
+    DMatrix, DVector, Matrix3, Matrix3x4, Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4,
+};
 
 type Vector12 = SVector<f64, 12>;
 

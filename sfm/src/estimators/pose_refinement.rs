@@ -2,7 +2,10 @@
 //! on pixel reprojection errors, with COLMAP's Cauchy loss; a one-image bundle adjustment with
 //! the points held fixed.
 
-use crate::ba::{solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, BundleSummary, LossFunction};
+use crate::ba::{
+    solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, BundleSummary,
+    LossFunction,
+};
 use nalgebra::{Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
 

@@ -197,7 +197,10 @@ where
         options.confidence,
         options.dyn_num_trials_multiplier,
     );
-    let max_num_trials = options.max_num_trials.min(budget).max(options.min_num_trials);
+    let max_num_trials = options
+        .max_num_trials
+        .min(budget)
+        .max(options.min_num_trials);
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let mut indices: Vec<usize> = (0..n).collect();
     let mut sample_x = Vec::with_capacity(sample_size);
@@ -214,8 +217,7 @@ where
     let mut inlier_y = Vec::new();
     let mut local_models = Vec::new();
     while report.num_trials < max_num_trials {
-        if report.num_trials >= dyn_max_num_trials && report.num_trials >= options.min_num_trials
-        {
+        if report.num_trials >= dyn_max_num_trials && report.num_trials >= options.min_num_trials {
             break;
         }
         report.num_trials += 1;

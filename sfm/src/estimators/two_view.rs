@@ -90,7 +90,11 @@ impl Estimator for HomographyDlt {
     }
     fn residuals(&self, x: &[Self::X], y: &[Self::Y], m: &Self::Model, r: &mut Vec<f64>) {
         r.clear();
-        r.extend(x.iter().zip(y).map(|(a, b)| transfer_error_squared(m, a, b)));
+        r.extend(
+            x.iter()
+                .zip(y)
+                .map(|(a, b)| transfer_error_squared(m, a, b)),
+        );
     }
 }
 
@@ -109,7 +113,10 @@ impl Estimator for Translation2d {
         if x.is_empty() {
             return;
         }
-        let sum = x.iter().zip(y).fold(Vector2::zeros(), |s, (a, b)| s + (b - a));
+        let sum = x
+            .iter()
+            .zip(y)
+            .fold(Vector2::zeros(), |s, (a, b)| s + (b - a));
         models.push(sum / x.len() as f64);
     }
     fn residuals(&self, x: &[Self::X], y: &[Self::Y], m: &Self::Model, r: &mut Vec<f64>) {

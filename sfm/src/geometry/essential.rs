@@ -3,6 +3,9 @@
 //!
 //! Convention: `x2^T E x1 = 0` with `E = [t]x R` for `cam2_from_cam1 = (R, t)`.
 
+// Index loops mirror the matrix algebra they implement.
+#![allow(clippy::needless_range_loop)]
+
 use faer::Mat;
 use nalgebra::{DMatrix, Matrix3, SMatrix, Vector2, Vector3};
 use sherd_raster::Rigid3;

@@ -28,7 +28,11 @@ pub fn homography_dlt(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Option<Matrix
     let t2_inv = t2.try_inverse()?;
     let h = t2_inv * h * t1;
     let scale = h[(2, 2)];
-    let h = if scale.abs() > 1e-12 { h / scale } else { h / h.norm() };
+    let h = if scale.abs() > 1e-12 {
+        h / scale
+    } else {
+        h / h.norm()
+    };
     h.iter().all(|v| v.is_finite()).then_some(h)
 }
 

@@ -102,9 +102,7 @@ pub fn pose_from_essential(
 /// Decomposes a homography between normalised coordinates (`x2 ~ H x1`, i.e. `H = R + t n^T / d`
 /// for the plane `n^T X1 = d`) into up to four `(R, t / d, n)` candidates, following Ma, Soatto,
 /// Košecká and Sastry, "An Invitation to 3-D Vision", section 5.3.
-pub fn decompose_homography(
-    h: &Matrix3<f64>,
-) -> Vec<(Matrix3<f64>, Vector3<f64>, Vector3<f64>)> {
+pub fn decompose_homography(h: &Matrix3<f64>) -> Vec<(Matrix3<f64>, Vector3<f64>, Vector3<f64>)> {
     let svd = h.svd(false, false);
     let mut sv = svd.singular_values.as_slice().to_vec();
     sv.sort_by(|a, b| b.total_cmp(a));

@@ -7,8 +7,7 @@ use crate::ba::camera_model::{check_model, focal_indices, principal_point_indice
 use crate::ba::BaError;
 use crate::estimators::ransac::{lo_ransac, RansacOptions, RansacReport};
 use crate::estimators::two_view::{
-    EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt,
-    Translation2d,
+    EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt, Translation2d,
 };
 use nalgebra::{Matrix3, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
@@ -254,8 +253,7 @@ pub fn estimate_two_view_geometry(
     let mut best_mask: &[bool];
     let e_inliers = e_report.as_ref().map_or(0, |r| r.num_inliers);
     let e_success = e_report.as_ref().is_some_and(|r| r.success);
-    if e_success && ratio(e_inliers, f_inliers) > options.min_e_f_inlier_ratio && e_inliers >= min
-    {
+    if e_success && ratio(e_inliers, f_inliers) > options.min_e_f_inlier_ratio && e_inliers >= min {
         let e_report = e_report.as_ref().unwrap_or(&f_report);
         geometry.essential = e_report.model;
         best_mask = if e_inliers >= f_inliers {
@@ -303,13 +301,7 @@ pub fn estimate_two_view_geometry(
         return Ok(geometry);
     }
     if options.compute_relative_pose {
-        estimate_relative_pose(
-            &mut geometry,
-            camera1,
-            camera2,
-            &normalized1,
-            &normalized2,
-        );
+        estimate_relative_pose(&mut geometry, camera1, camera2, &normalized1, &normalized2);
     }
     Ok(geometry)
 }
