@@ -340,8 +340,12 @@ impl RamanContext<'_> {
             }
             let idx = r as usize * w + c as usize;
             let mut best: Option<(usize, f32)> = None;
+            // Stricter than the reference: a pixel of another cluster never adopts the point;
+            // the closing only bridges unlabelled holes (specular pixels).
+            let under = self.labels.labels[idx];
             for (ci, (closed, dt)) in prepared.iter().enumerate() {
-                if closed.data[idx] && best.is_none_or(|(_, d)| dt[idx] < d) {
+                let label_ok = under == 0 || under == clusters[ci].0;
+                if label_ok && closed.data[idx] && best.is_none_or(|(_, d)| dt[idx] < d) {
                     best = Some((ci, dt[idx]));
                 }
             }

@@ -19,6 +19,10 @@ pub struct RimOptions {
     pub perspective_view: bool,
     /// Also count open mesh boundaries next to visible faces as rim (a surface ends there).
     pub boundary_is_rim: bool,
+    /// Also count sharp creases (two faces turning more than `rim_angle_deg` apart) next to
+    /// visible faces as rim: the cut edge of a sherd or bowl, whose smoothed normal averages the
+    /// two sides back towards the camera and escapes the normal test.
+    pub crease_is_rim: bool,
 }
 
 impl Default for RimOptions {
@@ -28,6 +32,7 @@ impl Default for RimOptions {
             back_face_dot: -0.5,
             perspective_view: true,
             boundary_is_rim: true,
+            crease_is_rim: true,
         }
     }
 }
@@ -97,6 +102,9 @@ impl RimMap {
                 }
             }
         }
+        if options.crease_is_rim {
+            mark_creases(desc, &seed, cos_rim, &mut steep);
+        }
         let steep_vertices: Vec<u32> = (0..n as u32).filter(|&v| steep[v as usize]).collect();
         let pts: Vec<[f64; 3]> = steep_vertices
             .iter()
@@ -131,6 +139,38 @@ impl RimMap {
         match self.distance(p) {
             Some(d) => (1.0 - d / min_rim_dist).max(0.0),
             None => 0.0,
+        }
+    }
+}
+
+/// Marks both ends of every edge whose two faces' normals differ by more than the rim angle,
+/// for edges touching a `seed` vertex.
+fn mark_creases(desc: &MeshDescriptors, seed: &[bool], cos_rim: f64, steep: &mut [bool]) {
+    let normal = |f: &[u32; 3]| {
+        let [a, b, c] = f.map(|v| desc.positions_cm[v as usize]);
+        let n = (b - a).cross(&(c - a));
+        n / (n.norm() + 1e-30)
+    };
+    let mut edges: Vec<(u64, u32)> = Vec::with_capacity(desc.faces.len() * 3);
+    for (fi, f) in desc.faces.iter().enumerate() {
+        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            if !(seed[a as usize] || seed[b as usize]) {
+                continue;
+            }
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            edges.push((((lo as u64) << 32) | hi as u64, fi as u32));
+        }
+    }
+    edges.sort_unstable();
+    for pair in edges.windows(2) {
+        let ((e0, f0), (e1, f1)) = (pair[0], pair[1]);
+        if e0 != e1 {
+            continue;
+        }
+        let d = normal(&desc.faces[f0 as usize]).dot(&normal(&desc.faces[f1 as usize]));
+        if d < cos_rim {
+            steep[(e0 >> 32) as usize] = true;
+            steep[(e0 & 0xffff_ffff) as usize] = true;
         }
     }
 }

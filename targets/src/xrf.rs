@@ -53,7 +53,7 @@ impl Default for XrfOptions {
             weight_concavity: 50.0,
             weight_rim: 2.0,
             max_candidates: 1500,
-            max_height_factor: Some(1.0),
+            max_height_factor: Some(0.5),
             rim_policy: RimPolicy::SafeFirst,
         }
     }
