@@ -14,7 +14,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     rayon::ThreadPoolBuilder::new().num_threads(threads).build_global()?;
     let t0 = Instant::now();
     let scene = sherd_mvs::read_scene(&base.join("colmap-3.8-undistorted/sparse"))?;
-    let options = sherd_mvs::DensifyOptions::default();
+    let mut options = sherd_mvs::DensifyOptions::default();
+    // Experiment knobs: SCEAUX_PM="coarse_iterations,iterations,geometric_iterations,num_sources".
+    if let Ok(spec) = std::env::var("SCEAUX_PM") {
+        let v: Vec<u32> = spec.split(',').filter_map(|s| s.parse().ok()).collect();
+        if let [c, i, g, n] = v.as_slice() {
+            options.coarse_iterations = *c;
+            options.patch_match.iterations = *i;
+            options.patch_match.geometric_iterations = *g;
+            options.view_selection.num_sources = *n as usize;
+        }
+    }
+    let mut scene = scene;
+    // SCEAUX_MAX_VIEWS=k densifies only the first k views (for timing experiments).
+    if let Some(k) = std::env::var("SCEAUX_MAX_VIEWS").ok().and_then(|s| s.parse::<usize>().ok()) {
+        scene.views.truncate(k);
+        for p in &mut scene.points {
+            p.views.retain(|&v| (v as usize) < k);
+        }
+    }
+    println!("options: {options:?}");
     let dense = sherd_mvs::densify(&scene, &base.join("colmap-3.8-undistorted/images"), None, &options)?;
     let densify_s = t0.elapsed().as_secs_f64();
     if let Some(out) = args.get(2) {

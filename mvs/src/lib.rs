@@ -14,6 +14,7 @@ pub mod maps_io;
 pub mod patchmatch;
 pub mod scene;
 pub mod select;
+mod simd;
 
 pub use camera::{Pinhole, View};
 pub use cloud::{read_ply, write_ply, PointCloud};

@@ -112,6 +112,7 @@ struct Source<'a> {
     k: [f32; 4],
     gray: &'a [f32],
     width: usize,
+    height: usize,
     x_limit: f32,
     y_limit: f32,
     depth: Option<&'a DepthMap>,
@@ -138,6 +139,12 @@ impl Rng {
     }
 }
 
+fn padded(values: impl Iterator<Item = f32>) -> Vec<f32> {
+    let mut v: Vec<f32> = values.collect();
+    v.resize(v.len().div_ceil(8) * 8, 0.0);
+    v
+}
+
 fn normalize(v: [f32; 3]) -> [f32; 3] {
     let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     if n > 0.0 {
@@ -160,6 +167,13 @@ struct Matcher<'a> {
     mask: Option<&'a [bool]>,
     sources: Vec<Source<'a>>,
     offsets: Vec<(i32, i32)>,
+    radius: i32,
+    step: i32,
+    /// Window offsets as f32 lanes, padded to a multiple of 8 (see `simd`).
+    lane_x: Vec<f32>,
+    lane_y: Vec<f32>,
+    use_avx2: bool,
+    n_side: usize,
     spatial_weight: Vec<f32>,
     inv_two_sigma_color_sq: f32,
     num_best: usize,
@@ -211,6 +225,7 @@ impl<'a> Matcher<'a> {
                     ],
                     gray: &image.gray,
                     width: image.width as usize,
+                    height: image.height as usize,
                     x_limit: image.width as f32 - 1.0,
                     y_limit: image.height as f32 - 1.0,
                     depth: if geometric { *depth } else { None },
@@ -242,6 +257,12 @@ impl<'a> Matcher<'a> {
             ref_gray: &input.reference_image.gray,
             mask: input.reference_image.mask.as_deref(),
             sources,
+            n_side: (2 * rad / step + 1) as usize,
+            radius: rad,
+            step,
+            lane_x: padded(offsets.iter().map(|o| o.0 as f32)),
+            lane_y: padded(offsets.iter().map(|o| o.1 as f32)),
+            use_avx2: crate::simd::avx2_available(),
             offsets,
             spatial_weight,
             inv_two_sigma_color_sq: 1.0 / (2.0 * options.sigma_color * options.sigma_color),
@@ -317,40 +338,9 @@ impl<'a> Matcher<'a> {
                     h[3 * r + col] += s.b[r] * np[col];
                 }
             }
-            let mut s1 = 0.0f32;
-            let mut s2 = 0.0f32;
-            let mut sc = 0.0f32;
-            let mut inside = true;
-            for (i, &(dx, dy)) in self.offsets.iter().enumerate() {
-                let px = u + dx as f32;
-                let py = v + dy as f32;
-                let hz = h[6] * px + h[7] * py + h[8];
-                let iz = 1.0 / hz;
-                let sx = (h[0] * px + h[1] * py + h[2]) * iz - 0.5;
-                let sy = (h[3] * px + h[4] * py + h[5]) * iz - 0.5;
-                if !(hz > 0.0 && sx >= 0.0 && sy >= 0.0 && sx < s.x_limit && sy < s.y_limit) {
-                    inside = false;
-                    break;
-                }
-                let ix = sx as usize;
-                let iy = sy as usize;
-                let fx = sx - ix as f32;
-                let fy = sy - iy as f32;
-                let o = iy * s.width + ix;
-                let g00 = s.gray[o];
-                let g01 = s.gray[o + 1];
-                let g10 = s.gray[o + s.width];
-                let g11 = s.gray[o + s.width + 1];
-                let top = g00 + fx * (g01 - g00);
-                let bottom = g10 + fx * (g11 - g10);
-                let g = top + fy * (bottom - top);
-                s1 += patch.weight[i] * g;
-                s2 += patch.weight[i] * g * g;
-                sc += patch.centred[i] * g;
-            }
-            if !inside {
+            let Some((s1, s2, sc)) = self.sample_source(s, &h, u, v, patch) else {
                 continue;
-            }
+            };
             let var_s = s2 - s1 * s1;
             if var_s < 1.0 {
                 continue;
@@ -374,6 +364,75 @@ impl<'a> Matcher<'a> {
         }
         let k = self.num_best.min(n).max(1);
         costs[..k].iter().sum::<f32>() / k as f32
+    }
+
+    /// Weighted sums (w s, w s^2, w r' s) of the source grey levels under the window mapped by
+    /// the homography `h`, or `None` when the window leaves the source image. The window's
+    /// image is the convex hull of its mapped corners (the map is projective and `hz > 0` at
+    /// every corner), so checking the corners bounds every sample and the loop needs no test.
+    fn sample_source(&self, s: &Source, h: &[f32; 9], u: f32, v: f32, patch: &RefPatch) -> Option<(f32, f32, f32)> {
+        let r = self.radius as f32;
+        const MARGIN: f32 = 1e-2;
+        for (cx, cy) in [(-r, -r), (r, -r), (-r, r), (r, r)] {
+            let (px, py) = (u + cx, v + cy);
+            let hz = h[6] * px + h[7] * py + h[8];
+            if hz <= 0.0 {
+                return None;
+            }
+            let sx = (h[0] * px + h[1] * py + h[2]) / hz - 0.5;
+            let sy = (h[3] * px + h[4] * py + h[5]) / hz - 0.5;
+            if !(sx >= MARGIN && sy >= MARGIN && sx < s.x_limit - MARGIN && sy < s.y_limit - MARGIN) {
+                return None;
+            }
+        }
+        let lanes = crate::simd::WindowLanes {
+            offset_x: &self.lane_x,
+            offset_y: &self.lane_y,
+            weight: &patch.weight,
+            centred: &patch.centred,
+        };
+        if let Some(sums) = crate::simd::sample_window(self.use_avx2, h, u, v, &lanes, s.gray, s.width, s.height) {
+            return Some(sums);
+        }
+        let n = self.offsets.len();
+        let step = self.step as f32;
+        let (dxx, dxy, dxz) = (h[0] * step, h[3] * step, h[6] * step);
+        let n_side = self.n_side;
+        let mut s1 = 0.0f32;
+        let mut s2 = 0.0f32;
+        let mut sc = 0.0f32;
+        let mut py = v - r;
+        let px0 = u - r;
+        let gray = s.gray;
+        let sw = s.width;
+        for (weights, centred) in patch.weight[..n].chunks_exact(n_side).zip(patch.centred[..n].chunks_exact(n_side)) {
+            let mut hx = h[0] * px0 + h[1] * py + h[2];
+            let mut hy = h[3] * px0 + h[4] * py + h[5];
+            let mut hz = h[6] * px0 + h[7] * py + h[8];
+            for (&w, &c) in weights.iter().zip(centred) {
+                let iz = 1.0 / hz;
+                let sx = (hx * iz - 0.5).max(0.0);
+                let sy = (hy * iz - 0.5).max(0.0);
+                let ix = sx as usize;
+                let iy = sy as usize;
+                let fx = sx - ix as f32;
+                let fy = sy - iy as f32;
+                let o = iy * sw + ix;
+                let row0 = &gray[o..o + 2];
+                let row1 = &gray[o + sw..o + sw + 2];
+                let top = row0[0] + fx * (row0[1] - row0[0]);
+                let bottom = row1[0] + fx * (row1[1] - row1[0]);
+                let g = top + fy * (bottom - top);
+                s1 += w * g;
+                s2 += w * g * g;
+                sc += c * g;
+                hx += dxx;
+                hy += dxy;
+                hz += dxz;
+            }
+            py += step;
+        }
+        Some((s1, s2, sc))
     }
 
     /// Forward-backward reprojection error in reference pixels (infinite without an estimate).
@@ -454,8 +513,8 @@ pub fn patch_match(
     let mut normal = vec![[0f32, 0.0, -1.0]; w * h];
     let mut cost = vec![MAX_COST; w * h];
     let mut patch = RefPatch {
-        weight: vec![0.0; m.offsets.len()],
-        centred: vec![0.0; m.offsets.len()],
+        weight: vec![0.0; m.lane_x.len()],
+        centred: vec![0.0; m.lane_x.len()],
         variance: 0.0,
     };
     for y in 0..h {
@@ -484,7 +543,10 @@ pub fn patch_match(
             cost[idx] = m.cost(x, y, d, n, &patch);
         }
     }
-    let reach = options.far_reach as usize;
+    let warm = input.init.is_some();
+    // A warm start (from a coarser level or a previous pass) is already close: near
+    // neighbours and small perturbations suffice, at half the cost per pixel.
+    let reach = if warm { 0 } else { options.far_reach as usize };
     // A warm start continues with small perturbations.
     let first = if input.init.is_some() { 2 } else { 0 };
     for it in first..first + iterations {
@@ -560,8 +622,10 @@ pub fn patch_match(
                             ]);
                             if dot(p, ray) < 0.0 { p } else { n0 }
                         };
-                        let mut trials = [(perturbed_depth, n0), (d0, perturbed_normal), (perturbed_depth, perturbed_normal), (0.0, n0)];
-                        let num_trials = if it < 2 {
+                        let mut trials = [(perturbed_depth, perturbed_normal), (d0, perturbed_normal), (perturbed_depth, n0), (0.0, n0)];
+                        let num_trials = if warm {
+                            2
+                        } else if it < 2 {
                             trials[3] = (m.random_depth(&mut rng), m.random_normal(&mut rng, ray));
                             4
                         } else {
