@@ -265,3 +265,54 @@ fn bal_round_trip_preserves_reprojection() {
         "{err}"
     );
 }
+
+#[test]
+fn sceaux_colmap_model_is_a_bundle_optimum() {
+    let dir = std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/oracles/sceaux_castle/colmap-3.8"
+    ));
+    if !dir.join("images.txt").exists() {
+        eprintln!("skipping: {} not found", dir.display());
+        return;
+    }
+    let mut model = sherd_sfm::model::read_model(dir).unwrap();
+    let original = model.clone();
+    let bundle = sherd_sfm::ba::ReconstructionBundle::new(&model).unwrap();
+    let before = bundle.problem.mean_reprojection_error();
+    // Our projection agrees with the per-point errors COLMAP stored in points3D.txt.
+    let (sum, count) = model.points3d.values().fold((0.0, 0usize), |(s, n), p| {
+        (s + p.error * p.track.len() as f64, n + p.track.len())
+    });
+    let stored = sum / count as f64;
+    eprintln!("mean reprojection: ours {before:.4} px, COLMAP stored {stored:.4} px");
+    assert!(
+        (before - stored).abs() < 0.01,
+        "ours {before} vs stored {stored}"
+    );
+    let summary =
+        sherd_sfm::ba::adjust_reconstruction(&mut model, &BundleOptions::default()).unwrap();
+    let after = sherd_sfm::ba::ReconstructionBundle::new(&model)
+        .unwrap()
+        .problem
+        .mean_reprojection_error();
+    assert!(summary.final_cost <= summary.initial_cost);
+    eprintln!(
+        "after BA: {after:.4} px, {} iterations, {:?}, {:?}",
+        summary.iterations.len(),
+        summary.termination,
+        summary.total_time
+    );
+    assert!(after <= before + 1e-3, "{after} vs {before}");
+    // Starting at COLMAP's optimum, the cameras barely move (1e-3 of the extent is "the same").
+    let centres: Vec<_> = original.registered_images().map(|i| i.centre()).collect();
+    let extent = sherd_sfm::model::max_pairwise_distance(&centres);
+    for image in original.registered_images() {
+        let moved = (model.images[&image.id].centre() - image.centre()).norm();
+        assert!(
+            moved < 1e-3 * extent,
+            "{} moved {moved} of {extent}",
+            image.name
+        );
+    }
+}

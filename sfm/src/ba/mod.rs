@@ -8,9 +8,11 @@ pub mod error;
 pub mod linear;
 pub mod loss;
 pub mod problem;
+pub mod reconstruction;
 pub mod solver;
 
 pub use error::BaError;
 pub use loss::LossFunction;
 pub use problem::{BundleObservation, BundleOptions, BundleProblem, LinearSolverKind};
+pub use reconstruction::{adjust_reconstruction, ReconstructionBundle};
 pub use solver::{solve_bundle, BundleSummary, IterationSummary, PhaseTimes, Termination};
