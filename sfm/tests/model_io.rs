@@ -308,3 +308,108 @@ fn synthetic_model_round_trips_in_both_formats() {
         assert_eq!(read_model(dir.path()).unwrap(), rec, "{format:?}");
     }
 }
+
+#[test]
+fn colmap_reads_our_binary_and_we_read_colmaps() {
+    let Some(shared) = shared() else { return };
+    let ok = std::process::Command::new("colmap").arg("help").output();
+    if ok.map(|o| !o.status.success()).unwrap_or(true) {
+        eprintln!("skipping: no colmap binary (apt-get install -y --no-install-recommends colmap)");
+        return;
+    }
+    let src = shared.join("oracles/sceaux_castle/colmap-3.8");
+    let rec = read_text(&src).unwrap();
+    let convert = |input: &Path, output: &Path, kind: &str| {
+        std::fs::create_dir_all(output).unwrap();
+        let out = std::process::Command::new("colmap")
+            .args(["model_converter", "--input_path"])
+            .arg(input)
+            .arg("--output_path")
+            .arg(output)
+            .args(["--output_type", kind])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    // COLMAP's binary of the oracle text reads back to the same model here.
+    let dir = tempfile::tempdir().unwrap();
+    let theirs_bin = dir.path().join("theirs_bin");
+    convert(&src, &theirs_bin, "BIN");
+    assert_eq!(read_binary(&theirs_bin).unwrap(), rec);
+    // Our binary, converted to text by COLMAP, gives the oracle's records exactly.
+    let ours_bin = dir.path().join("ours_bin");
+    write_binary(&rec, &ours_bin).unwrap();
+    let back_txt = dir.path().join("back_txt");
+    convert(&ours_bin, &back_txt, "TXT");
+    for (file, lines) in [("cameras.txt", 1), ("images.txt", 2), ("points3D.txt", 1)] {
+        let a = sorted_records(&src.join(file), lines);
+        let b = sorted_records(&back_txt.join(file), lines);
+        assert!(a == b, "{file} differs after COLMAP read our binary");
+    }
+    // COLMAP's binary files hold the same bytes per record as ours, in its hash-map order:
+    // sorted by id, its records are our file byte for byte.
+    for (file, split) in [
+        (
+            "cameras.bin",
+            split_cameras as fn(&[u8]) -> Vec<(u64, Vec<u8>)>,
+        ),
+        ("images.bin", split_images),
+        ("points3D.bin", split_points),
+    ] {
+        let theirs = std::fs::read(theirs_bin.join(file)).unwrap();
+        let ours = std::fs::read(ours_bin.join(file)).unwrap();
+        let mut records = split(&theirs[8..]);
+        records.sort_by_key(|r| r.0);
+        let mut sorted = theirs[..8].to_vec();
+        for (_, r) in records {
+            sorted.extend_from_slice(&r);
+        }
+        assert!(sorted == ours, "{file}: records differ from COLMAP's");
+    }
+}
+
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().unwrap())
+}
+
+/// Splits record bytes by the documented layout (independently of our reader).
+fn split_records(b: &[u8], id_size: usize, len: impl Fn(&[u8]) -> usize) -> Vec<(u64, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    while at < b.len() {
+        let n = len(&b[at..]);
+        let id = if id_size == 4 {
+            u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as u64
+        } else {
+            u64_at(b, at)
+        };
+        out.push((id, b[at..at + n].to_vec()));
+        at += n;
+    }
+    out
+}
+
+fn split_cameras(b: &[u8]) -> Vec<(u64, Vec<u8>)> {
+    split_records(b, 4, |r| {
+        let model = i32::from_le_bytes(r[4..8].try_into().unwrap());
+        let num_params = sherd_raster::CameraModelId::from_id(model)
+            .unwrap()
+            .num_params();
+        24 + 8 * num_params
+    })
+}
+
+fn split_images(b: &[u8]) -> Vec<(u64, Vec<u8>)> {
+    split_records(b, 4, |r| {
+        let name_end = 64 + r[64..].iter().position(|&c| c == 0).unwrap() + 1;
+        name_end + 8 + 24 * u64_at(r, name_end) as usize
+    })
+}
+
+fn split_points(b: &[u8]) -> Vec<(u64, Vec<u8>)> {
+    split_records(b, 8, |r| 51 + 8 * u64_at(r, 43) as usize)
+}
