@@ -1,6 +1,6 @@
 //! Renders a synthetic turntable scene, prints the time, and optionally writes the images.
 //!
-//! `cargo run --release -p sherd-synth --example render_scene -- [ring24|default|tiny] [OUT_DIR]`
+//! `cargo run --release -p sherd-synth --example render_scene -- [ring24|default|tiny|bowl] [OUT_DIR]`
 
 use std::time::Instant;
 
@@ -11,6 +11,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let spec = match args.get(1).map(String::as_str) {
         Some("default") => SceneSpec::turntable_default(),
         Some("tiny") => SceneSpec::tiny(),
+        Some("bowl") => SceneSpec {
+            shape: sherd_synth::Shape::BowlFragment,
+            ..SceneSpec::ring24()
+        },
         _ => SceneSpec::ring24(),
     };
     let start = Instant::now();

@@ -58,7 +58,7 @@ impl CameraSpec {
 }
 
 /// The ring layout. Defaults: 8 elevations evenly over [-45, 45] degrees, 24 azimuths, radius
-/// 0.45 (units of the mesh), the default camera.
+/// 0.3 (units of the mesh), the default camera.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TurntableSpec {
     pub elevations: u32,
@@ -78,7 +78,7 @@ impl Default for TurntableSpec {
             azimuths: 24,
             min_elevation_deg: -45.0,
             max_elevation_deg: 45.0,
-            radius: 0.45,
+            radius: 0.3,
             azimuth_offset_deg: 0.0,
             camera: CameraSpec::default(),
         }
@@ -118,14 +118,21 @@ pub fn look_at(centre: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) ->
 /// Cameras on the turntable ring, elevation-major (all azimuths of the lowest ring first).
 pub fn turntable_views(spec: &TurntableSpec) -> Result<Vec<SynthView>, SynthError> {
     if spec.elevations == 0 || spec.azimuths == 0 {
-        return Err(SynthError::InvalidSpec("turntable needs at least one elevation and azimuth".into()));
+        return Err(SynthError::InvalidSpec(
+            "turntable needs at least one elevation and azimuth".into(),
+        ));
     }
     if !(spec.radius.is_finite() && spec.radius > 0.0) {
-        return Err(SynthError::InvalidSpec(format!("turntable radius {} must be positive", spec.radius)));
+        return Err(SynthError::InvalidSpec(format!(
+            "turntable radius {} must be positive",
+            spec.radius
+        )));
     }
     let (lo, hi) = (spec.min_elevation_deg, spec.max_elevation_deg);
     if !(lo.abs() < 89.0 && hi.abs() < 89.0 && lo <= hi) {
-        return Err(SynthError::InvalidSpec(format!("elevations [{lo}, {hi}] must lie within (-89, 89) degrees")));
+        return Err(SynthError::InvalidSpec(format!(
+            "elevations [{lo}, {hi}] must lie within (-89, 89) degrees"
+        )));
     }
     let camera = spec.camera.camera()?;
     let mut views = Vec::with_capacity((spec.elevations * spec.azimuths) as usize);
@@ -137,8 +144,10 @@ pub fn turntable_views(spec: &TurntableSpec) -> Result<Vec<SynthView>, SynthErro
         }
         .to_radians();
         for a in 0..spec.azimuths {
-            let az = (spec.azimuth_offset_deg + 360.0 * a as f64 / spec.azimuths as f64).to_radians();
-            let centre = Point3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()) * spec.radius;
+            let az =
+                (spec.azimuth_offset_deg + 360.0 * a as f64 / spec.azimuths as f64).to_radians();
+            let centre =
+                Point3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()) * spec.radius;
             let cam_from_world = look_at(&centre, &Point3::origin(), &Vector3::z())
                 .ok_or_else(|| SynthError::InvalidSpec("degenerate camera orientation".into()))?;
             views.push(SynthView {
@@ -186,15 +195,29 @@ mod tests {
 
     #[test]
     fn distortion_models_and_bad_specs() {
-        let spec = CameraSpec { model: CameraModelId::OpenCv, distortion: vec![-0.1, 0.01], ..CameraSpec::default() };
+        let spec = CameraSpec {
+            model: CameraModelId::OpenCv,
+            distortion: vec![-0.1, 0.01],
+            ..CameraSpec::default()
+        };
         let cam = spec.camera().unwrap();
         assert_eq!(cam.params.len(), 8);
         assert_eq!(&cam.params[4..], &[-0.1, 0.01, 0.0, 0.0]);
-        let bad = CameraSpec { model: CameraModelId::SimpleRadial, distortion: vec![0.1, 0.2], ..CameraSpec::default() };
+        let bad = CameraSpec {
+            model: CameraModelId::SimpleRadial,
+            distortion: vec![0.1, 0.2],
+            ..CameraSpec::default()
+        };
         assert!(bad.camera().is_err());
-        let ring = TurntableSpec { elevations: 0, ..TurntableSpec::default() };
+        let ring = TurntableSpec {
+            elevations: 0,
+            ..TurntableSpec::default()
+        };
         assert!(turntable_views(&ring).is_err());
-        let ring = TurntableSpec { max_elevation_deg: 90.0, ..TurntableSpec::default() };
+        let ring = TurntableSpec {
+            max_elevation_deg: 90.0,
+            ..TurntableSpec::default()
+        };
         assert!(turntable_views(&ring).is_err());
     }
 }

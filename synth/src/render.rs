@@ -24,7 +24,8 @@ pub enum Light {
 }
 
 /// Rendering options. Defaults: a lamp above-left of the camera, ambient 0.35, diffuse 0.75,
-/// dark grey background, no supersampling, no blur, no noise.
+/// dark grey background, 2 x 2 supersampling (the texture is not mip-mapped; this keeps
+/// minified texture from aliasing), no blur, no noise.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
     pub light: Light,
@@ -47,7 +48,7 @@ impl Default for RenderOptions {
             ambient: 0.35,
             diffuse: 0.75,
             background: [40, 40, 40],
-            supersampling: 1,
+            supersampling: 2,
             blur_sigma: 0.0,
             noise_sigma: 0.0,
             seed: 0,
@@ -66,7 +67,9 @@ impl RenderOptions {
         if ok {
             Ok(())
         } else {
-            Err(SynthError::InvalidSpec(format!("bad render options {self:?}")))
+            Err(SynthError::InvalidSpec(format!(
+                "bad render options {self:?}"
+            )))
         }
     }
 }
@@ -96,10 +99,16 @@ fn sample_bilinear(t: &Texture, uv: Vector2<f64>) -> [f64; 3] {
         [p[0] as f64, p[1] as f64, p[2] as f64]
     };
     let (i, j) = (x0 as i64, y0 as i64);
-    let (a, b, c, d) = (texel(i, j), texel(i + 1, j), texel(i, j + 1), texel(i + 1, j + 1));
+    let (a, b, c, d) = (
+        texel(i, j),
+        texel(i + 1, j),
+        texel(i, j + 1),
+        texel(i + 1, j + 1),
+    );
     let mut out = [0.0; 3];
     for k in 0..3 {
-        out[k] = (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
+        out[k] =
+            (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
     }
     out
 }
@@ -152,7 +161,9 @@ impl Scene<'_> {
 
     /// Shaded colour along one ray, or `None` if it misses.
     fn shade(&self, dir: &Vector3<f64>) -> Option<([f64; 3], Hit)> {
-        let hit = self.caster.closest_hit(&self.origin, dir, 0.0, f64::INFINITY)?;
+        let hit = self
+            .caster
+            .closest_hit(&self.origin, dir, 0.0, f64::INFINITY)?;
         let mut n = self.caster.shading_normal(&hit);
         if n.dot(dir) > 0.0 {
             n = -n; // back side seen (inside of a bowl, say): light it as a two-sided surface
@@ -176,7 +187,9 @@ impl Scene<'_> {
 fn footprint(mesh: &Mesh, view: &SynthView) -> (u32, u32, u32, u32) {
     let (w, h) = (view.camera.width, view.camera.height);
     let full = (0, 0, w, h);
-    let Some((lo, hi)) = mesh.bounds() else { return full };
+    let Some((lo, hi)) = mesh.bounds() else {
+        return full;
+    };
     if !view.camera.is_pinhole() {
         return full;
     }
@@ -189,19 +202,28 @@ fn footprint(mesh: &Mesh, view: &SynthView) -> (u32, u32, u32, u32) {
         )
         .cast::<f64>();
         let in_cam = view.cam_from_world.transform_point(&corner);
-        let Some(px) = view.camera.project(&in_cam.coords) else { return full };
+        let Some(px) = view.camera.project(&in_cam.coords) else {
+            return full;
+        };
         x0 = x0.min(px.x);
         y0 = y0.min(px.y);
         x1 = x1.max(px.x);
         y1 = y1.max(px.y);
     }
     let clamp = |v: f64, max: u32| v.clamp(0.0, max as f64) as u32;
-    (clamp(x0 - 2.0, w), clamp(y0 - 2.0, h), clamp(x1 + 3.0, w), clamp(y1 + 3.0, h))
+    (
+        clamp(x0 - 2.0, w),
+        clamp(y0 - 2.0, h),
+        clamp(x1 + 3.0, w),
+        clamp(y1 + 3.0, h),
+    )
 }
 
 fn gaussian_kernel(sigma: f64) -> Vec<f64> {
     let r = (3.0 * sigma).ceil() as i64;
-    let k: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let k: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let s: f64 = k.iter().sum();
     k.into_iter().map(|v| v / s).collect()
 }
@@ -217,7 +239,11 @@ fn blur(rgb: &mut [f64], w: usize, h: usize, sigma: f64) {
                 tmp[3 * (y * w + x) + c] = k
                     .iter()
                     .enumerate()
-                    .map(|(i, kv)| kv * rgb[3 * (y * w + (x as i64 + i as i64 - r).clamp(0, w as i64 - 1) as usize) + c])
+                    .map(|(i, kv)| {
+                        kv * rgb[3
+                            * (y * w + (x as i64 + i as i64 - r).clamp(0, w as i64 - 1) as usize)
+                            + c]
+                    })
                     .sum();
             }
         }
@@ -228,7 +254,11 @@ fn blur(rgb: &mut [f64], w: usize, h: usize, sigma: f64) {
                 rgb[3 * (y * w + x) + c] = k
                     .iter()
                     .enumerate()
-                    .map(|(i, kv)| kv * tmp[3 * ((y as i64 + i as i64 - r).clamp(0, h as i64 - 1) as usize * w + x) + c])
+                    .map(|(i, kv)| {
+                        kv * tmp[3
+                            * ((y as i64 + i as i64 - r).clamp(0, h as i64 - 1) as usize * w + x)
+                            + c]
+                    })
                     .sum();
             }
         }
@@ -255,7 +285,9 @@ pub fn render_view(
     options.validate()?;
     view.camera.validate()?;
     if caster.num_faces() != mesh.faces.len() {
-        return Err(SynthError::InvalidSpec("ray caster was built for another mesh".into()));
+        return Err(SynthError::InvalidSpec(
+            "ray caster was built for another mesh".into(),
+        ));
     }
     let world_from_cam = view.cam_from_world.inverse();
     let light_in_world = match options.light {
@@ -285,7 +317,8 @@ pub fn render_view(
             let mut labels = vec![BACKGROUND_LABEL; w];
             let mut faces = vec![u32::MAX; w];
             for col in 0..w {
-                let inside = (c0 as usize..c1 as usize).contains(&col) && (r0 as usize..r1 as usize).contains(&row);
+                let inside = (c0 as usize..c1 as usize).contains(&col)
+                    && (r0 as usize..r1 as usize).contains(&row);
                 if !inside {
                     rgb.extend_from_slice(&bg);
                     continue;
@@ -331,15 +364,24 @@ pub fn render_view(
         blur(&mut rgb, w, h, options.blur_sigma);
     }
     if options.noise_sigma > 0.0 {
-        let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ view_index.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            options.seed ^ view_index.wrapping_mul(0x9e37_79b9_7f4a_7c15),
+        );
         for v in &mut rgb {
             *v += options.noise_sigma * standard_normal(&mut rng);
         }
     }
-    let bytes: Vec<u8> = rgb.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect();
+    let bytes: Vec<u8> = rgb
+        .iter()
+        .map(|v| v.round().clamp(0.0, 255.0) as u8)
+        .collect();
     let image = RgbImage::from_raw(w as u32, h as u32, bytes)
         .ok_or_else(|| SynthError::InvalidSpec("image buffer size mismatch".into()))?;
     let labels = GrayImage::from_raw(w as u32, h as u32, labels)
         .ok_or_else(|| SynthError::InvalidSpec("label buffer size mismatch".into()))?;
-    Ok(RenderedView { image, labels, faces })
+    Ok(RenderedView {
+        image,
+        labels,
+        faces,
+    })
 }

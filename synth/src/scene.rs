@@ -15,10 +15,14 @@ use crate::SynthError;
 /// The object on the turntable.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
-    Sphere { radius: f64 },
+    Sphere {
+        radius: f64,
+    },
     Sherd,
     BowlFragment,
-    Box { size: Vector3<f64> },
+    Box {
+        size: Vector3<f64>,
+    },
     /// A custom shell piece.
     Shell(ShellSpec),
 }
@@ -125,7 +129,14 @@ impl SyntheticScene {
         let mut view_labels = Vec::with_capacity(views.len());
         let mut face_buffers = Vec::with_capacity(views.len());
         for (i, view) in views.iter().enumerate() {
-            let r = render_view(&caster, &mesh, Some(&region_labels), view, &options, i as u64)?;
+            let r = render_view(
+                &caster,
+                &mesh,
+                Some(&region_labels),
+                view,
+                &options,
+                i as u64,
+            )?;
             images.push(r.image);
             view_labels.push(r.labels);
             face_buffers.push(r.faces);

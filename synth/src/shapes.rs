@@ -18,10 +18,17 @@ pub fn uv_sphere(radius: f64, rings: u32, segments: u32) -> Mesh {
         let theta = PI * i as f64 / rings as f64;
         for j in 0..=segments {
             let phi = 2.0 * PI * j as f64 / segments as f64;
-            let n = Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+            let n = Vector3::new(
+                theta.sin() * phi.cos(),
+                theta.sin() * phi.sin(),
+                theta.cos(),
+            );
             m.positions.push(Point3::from(n * radius).cast());
             m.normals.push(n.cast());
-            m.uvs.push(Vector2::new(j as f32 / segments as f32, i as f32 / rings as f32));
+            m.uvs.push(Vector2::new(
+                j as f32 / segments as f32,
+                i as f32 / rings as f32,
+            ));
         }
     }
     let row = segments + 1;
@@ -47,9 +54,16 @@ pub fn box_mesh(size: Vector3<f64>) -> Mesh {
     let h = size / 2.0;
     let mut m = Mesh::default();
     // (normal axis, sign): +x -x +y -y +z -z
-    for (k, (axis, sign)) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)]
-        .into_iter()
-        .enumerate()
+    for (k, (axis, sign)) in [
+        (0, 1.0),
+        (0, -1.0),
+        (1, 1.0),
+        (1, -1.0),
+        (2, 1.0),
+        (2, -1.0),
+    ]
+    .into_iter()
+    .enumerate()
     {
         let mut n = Vector3::zeros();
         n[axis] = sign;
@@ -66,7 +80,10 @@ pub fn box_mesh(size: Vector3<f64>) -> Mesh {
             let p = n.component_mul(&h) + (t1 * a).component_mul(&h) + (t2 * b).component_mul(&h);
             m.positions.push(Point3::from(p).cast());
             m.normals.push(n.cast());
-            let uv = Vector2::new(cu + (0.02 + 0.96 * (a as f32 + 1.0) / 2.0) / 3.0, cv + (0.02 + 0.96 * (1.0 - b as f32) / 2.0) / 2.0);
+            let uv = Vector2::new(
+                cu + (0.02 + 0.96 * (a as f32 + 1.0) / 2.0) / 3.0,
+                cv + (0.02 + 0.96 * (1.0 - b as f32) / 2.0) / 2.0,
+            );
             m.uvs.push(uv);
         }
         m.faces.push([base, base + 1, base + 2]);
@@ -131,12 +148,21 @@ impl Harmonics {
     fn new(rng: &mut ChaCha8Rng, count: usize) -> Self {
         Self(
             (1..=count)
-                .map(|k| (k as f64, rng.random_range(0.0..2.0 * PI), rng.random_range(0.3..1.0) / k as f64))
+                .map(|k| {
+                    (
+                        k as f64,
+                        rng.random_range(0.0..2.0 * PI),
+                        rng.random_range(0.3..1.0) / k as f64,
+                    )
+                })
                 .collect(),
         )
     }
     fn at(&self, a: f64) -> f64 {
-        self.0.iter().map(|(k, ph, amp)| amp * (k * a + ph).sin()).sum()
+        self.0
+            .iter()
+            .map(|(k, ph, amp)| amp * (k * a + ph).sin())
+            .sum()
     }
 }
 
@@ -151,11 +177,19 @@ pub fn shell(spec: &ShellSpec) -> Mesh {
     let r = spec.radii;
     // Point on the ellipsoid (bottom pole at theta = 0) and its outward normal.
     let surface = |s: f64, alpha: f64| -> (Vector3<f64>, Vector3<f64>) {
-        let theta = s * spec.cap_angle * (1.0 + spec.outline_irregularity * outline.at(alpha)).max(0.2);
-        let d = Vector3::new(theta.sin() * alpha.cos(), theta.sin() * alpha.sin(), -theta.cos());
+        let theta =
+            s * spec.cap_angle * (1.0 + spec.outline_irregularity * outline.at(alpha)).max(0.2);
+        let d = Vector3::new(
+            theta.sin() * alpha.cos(),
+            theta.sin() * alpha.sin(),
+            -theta.cos(),
+        );
         let p = d.component_mul(&r);
         let n = Vector3::new(p.x / (r.x * r.x), p.y / (r.y * r.y), p.z / (r.z * r.z)).normalize();
-        let bump = spec.relief * spec.thickness * relief_u.at(3.0 * s + alpha) * relief_v.at(2.0 * alpha - 5.0 * s);
+        let bump = spec.relief
+            * spec.thickness
+            * relief_u.at(3.0 * s + alpha)
+            * relief_v.at(2.0 * alpha - 5.0 * s);
         (p + n * bump, n)
     };
     let mut m = Mesh::default();
@@ -169,7 +203,10 @@ pub fn shell(spec: &ShellSpec) -> Mesh {
             let p = if inner { p - n * spec.thickness } else { p };
             m.positions.push(Point3::from(p).cast());
             m.normals.push((n * sign).cast());
-            let uv = Vector2::new(u0 + 0.23 * s * alpha.cos() * sign, 0.45 + 0.43 * s * alpha.sin());
+            let uv = Vector2::new(
+                u0 + 0.23 * s * alpha.cos() * sign,
+                0.45 + 0.43 * s * alpha.sin(),
+            );
             m.uvs.push(uv.cast());
         };
         push(0.0, 0.0);
@@ -217,7 +254,8 @@ pub fn shell(spec: &ShellSpec) -> Mesh {
         for (k, q) in [p, p - n * spec.thickness].into_iter().enumerate() {
             m.positions.push(Point3::from(q).cast());
             m.normals.push(rim_normal.cast());
-            m.uvs.push(Vector2::new(j as f32 / segs as f32, 0.92 + 0.06 * k as f32));
+            m.uvs
+                .push(Vector2::new(j as f32 / segs as f32, 0.92 + 0.06 * k as f32));
         }
     }
     for j in 0..segs {
@@ -238,7 +276,9 @@ fn orient_faces(m: &mut Mesh, start: usize) {
         .iter()
         .map(|f| {
             let [a, b, c] = f.map(|v| m.positions[v as usize].cast::<f64>());
-            (b - a).cross(&(c - a)).dot(&m.normals[f[0] as usize].cast::<f64>())
+            (b - a)
+                .cross(&(c - a))
+                .dot(&m.normals[f[0] as usize].cast::<f64>())
         })
         .sum();
     if score < 0.0 {
@@ -312,7 +352,10 @@ mod tests {
         assert_closed_and_oriented(&m);
         let exact = 4.0 / 3.0 * PI * 8.0;
         let v = signed_volume(&m);
-        assert!(v > 0.0 && (v - exact).abs() / exact < 0.01, "{v} vs {exact}");
+        assert!(
+            v > 0.0 && (v - exact).abs() / exact < 0.01,
+            "{v} vs {exact}"
+        );
     }
 
     #[test]
@@ -345,7 +388,10 @@ mod tests {
                 .sum();
             let v = signed_volume(&m);
             let expected = area * spec.thickness;
-            assert!(v > 0.0 && (v / expected - 1.0).abs() < 0.3, "volume {v} vs area*t {expected}");
+            assert!(
+                v > 0.0 && (v / expected - 1.0).abs() < 0.3,
+                "volume {v} vs area*t {expected}"
+            );
             // Face winding agrees with the stored normals (outward).
             let agree = m
                 .faces
@@ -364,7 +410,11 @@ mod tests {
         // Its inner surface normals span more than 90 degrees: far from a flat slab.
         let m = shell(&ShellSpec::bowl_fragment(1));
         let normals: Vec<_> = m.normals.iter().map(|n| n.cast::<f64>()).collect();
-        let min_dot = normals.iter().step_by(37).flat_map(|a| normals.iter().step_by(41).map(move |b| a.dot(b))).fold(1.0, f64::min);
+        let min_dot = normals
+            .iter()
+            .step_by(37)
+            .flat_map(|a| normals.iter().step_by(41).map(move |b| a.dot(b)))
+            .fold(1.0, f64::min);
         assert!(min_dot < -0.5, "normals too similar: {min_dot}");
     }
 }

@@ -67,7 +67,13 @@ impl Fbm {
             .map(|k| {
                 let cells = base_cells << k;
                 let amp = 0.6f32.powi(k as i32);
-                (ValueNoise::new(rng, cells.max(2)), cells as f32, amp, rng.random(), rng.random())
+                (
+                    ValueNoise::new(rng, cells.max(2)),
+                    cells as f32,
+                    amp,
+                    rng.random(),
+                    rng.random(),
+                )
             })
             .collect();
         Self { layers }
@@ -113,7 +119,9 @@ impl Default for TextureSpec {
 
 fn blend(px: &mut [u8], colour: [f32; 3], alpha: f32) {
     for k in 0..3 {
-        px[k] = (px[k] as f32 * (1.0 - alpha) + colour[k] * alpha).round().clamp(0.0, 255.0) as u8;
+        px[k] = (px[k] as f32 * (1.0 - alpha) + colour[k] * alpha)
+            .round()
+            .clamp(0.0, 255.0) as u8;
     }
 }
 
@@ -122,7 +130,9 @@ fn blend(px: &mut [u8], colour: [f32; 3], alpha: f32) {
 pub fn procedural_texture(spec: &TextureSpec) -> Texture {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x7e57_u64);
     let (w, h) = (spec.width.max(1), spec.height.max(1));
-    let channels: Vec<Fbm> = (0..3).map(|_| Fbm::new(&mut rng, spec.base_cells, spec.octaves)).collect();
+    let channels: Vec<Fbm> = (0..3)
+        .map(|_| Fbm::new(&mut rng, spec.base_cells, spec.octaves))
+        .collect();
     let detail = Fbm::new(&mut rng, spec.base_cells * 8, 2);
     let base = [165.0f32, 120.0, 85.0]; // terracotta
     let mut rgba = vec![255u8; w as usize * h as usize * 4];
@@ -142,11 +152,24 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
     }
     let scale = w.min(h) as f32;
     for _ in 0..spec.blobs {
-        let (cx, cy) = (rng.random::<f32>() * w as f32, rng.random::<f32>() * h as f32);
+        let (cx, cy) = (
+            rng.random::<f32>() * w as f32,
+            rng.random::<f32>() * h as f32,
+        );
         let r = scale * rng.random_range(0.004..0.04f32);
-        let colour = [rng.random::<f32>() * 255.0, rng.random::<f32>() * 255.0, rng.random::<f32>() * 255.0];
-        let (x0, x1) = (((cx - r) as i64).max(0), ((cx + r) as i64 + 1).min(w as i64));
-        let (y0, y1) = (((cy - r) as i64).max(0), ((cy + r) as i64 + 1).min(h as i64));
+        let colour = [
+            rng.random::<f32>() * 255.0,
+            rng.random::<f32>() * 255.0,
+            rng.random::<f32>() * 255.0,
+        ];
+        let (x0, x1) = (
+            ((cx - r) as i64).max(0),
+            ((cx + r) as i64 + 1).min(w as i64),
+        );
+        let (y0, y1) = (
+            ((cy - r) as i64).max(0),
+            ((cy + r) as i64 + 1).min(h as i64),
+        );
         for y in y0..y1 {
             for x in x0..x1 {
                 let d2 = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)) / (r * r);
@@ -158,24 +181,41 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
         }
     }
     for _ in 0..spec.strokes {
-        let (mut px, mut py) = (rng.random::<f32>() * w as f32, rng.random::<f32>() * h as f32);
+        let (mut px, mut py) = (
+            rng.random::<f32>() * w as f32,
+            rng.random::<f32>() * h as f32,
+        );
         let mut heading = rng.random_range(0.0..std::f32::consts::TAU);
         let width = scale * rng.random_range(0.001..0.006f32);
         let steps = rng.random_range(8..40);
         let step = scale * rng.random_range(0.002..0.006f32);
         let dark = rng.random::<f32>() < 0.5;
         let colour = if dark {
-            [rng.random_range(0.0..60.0), rng.random_range(0.0..50.0), rng.random_range(0.0..50.0)]
+            [
+                rng.random_range(0.0..60.0),
+                rng.random_range(0.0..50.0),
+                rng.random_range(0.0..50.0),
+            ]
         } else {
-            [rng.random_range(180.0..255.0), rng.random_range(170.0..255.0), rng.random_range(120.0..255.0)]
+            [
+                rng.random_range(180.0..255.0),
+                rng.random_range(170.0..255.0),
+                rng.random_range(120.0..255.0),
+            ]
         };
         for _ in 0..steps {
             heading += rng.random_range(-0.35..0.35f32);
             px += heading.cos() * step;
             py += heading.sin() * step;
             let r = width.max(0.7);
-            let (x0, x1) = (((px - r) as i64).max(0), ((px + r) as i64 + 1).min(w as i64));
-            let (y0, y1) = (((py - r) as i64).max(0), ((py + r) as i64 + 1).min(h as i64));
+            let (x0, x1) = (
+                ((px - r) as i64).max(0),
+                ((px + r) as i64 + 1).min(w as i64),
+            );
+            let (y0, y1) = (
+                ((py - r) as i64).max(0),
+                ((py + r) as i64 + 1).min(h as i64),
+            );
             for y in y0..y1 {
                 for x in x0..x1 {
                     let d2 = (x as f32 + 0.5 - px).powi(2) + (y as f32 + 0.5 - py).powi(2);
@@ -187,7 +227,11 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
             }
         }
     }
-    Texture { width: w, height: h, rgba }
+    Texture {
+        width: w,
+        height: h,
+        rgba,
+    }
 }
 
 /// Paints `num_regions` blobby regions (noise-warped discs) onto the texture, each with its own
@@ -201,7 +245,11 @@ pub fn paint_regions(texture: &mut Texture, num_regions: u8, seed: u64) -> Regio
         .map(|_| {
             let centre = [rng.random_range(0.1..0.9f32), rng.random_range(0.1..0.9f32)];
             let radius = rng.random_range(0.08..0.16f32);
-            let tint = [rng.random_range(0.5..1.5f32), rng.random_range(0.5..1.5f32), rng.random_range(0.5..1.5f32)];
+            let tint = [
+                rng.random_range(0.5..1.5f32),
+                rng.random_range(0.5..1.5f32),
+                rng.random_range(0.5..1.5f32),
+            ];
             (centre, radius, tint)
         })
         .collect();
@@ -211,7 +259,10 @@ pub fn paint_regions(texture: &mut Texture, num_regions: u8, seed: u64) -> Regio
         for x in 0..w {
             let u = (x as f32 + 0.5) / w as f32;
             // Warp the coordinates so the discs become irregular blobs.
-            let (wu, wv) = (u + 0.12 * (warp.at(u, v) - 0.5), v + 0.12 * (warp2.at(u, v) - 0.5));
+            let (wu, wv) = (
+                u + 0.12 * (warp.at(u, v) - 0.5),
+                v + 0.12 * (warp2.at(u, v) - 0.5),
+            );
             let i = y as usize * w as usize + x as usize;
             // Later regions paint over earlier ones.
             for (r, (c, radius, _)) in regions.iter().enumerate() {
@@ -221,14 +272,18 @@ pub fn paint_regions(texture: &mut Texture, num_regions: u8, seed: u64) -> Regio
             }
             if labels[i] > 0 {
                 let tint = regions[labels[i] as usize - 1].2;
-                for k in 0..3 {
-                    let p = &mut texture.rgba[4 * i + k];
-                    *p = (*p as f32 * tint[k]).round().clamp(0.0, 255.0) as u8;
+                for (p, t) in texture.rgba[4 * i..4 * i + 3].iter_mut().zip(tint) {
+                    *p = (*p as f32 * t).round().clamp(0.0, 255.0) as u8;
                 }
             }
         }
     }
-    RegionMap { width: w, height: h, labels, num_regions }
+    RegionMap {
+        width: w,
+        height: h,
+        labels,
+        num_regions,
+    }
 }
 
 #[cfg(test)]
@@ -236,7 +291,12 @@ mod tests {
     use super::*;
 
     fn small() -> TextureSpec {
-        TextureSpec { width: 256, height: 256, seed: 5, ..TextureSpec::default() }
+        TextureSpec {
+            width: 256,
+            height: 256,
+            seed: 5,
+            ..TextureSpec::default()
+        }
     }
 
     #[test]
@@ -249,7 +309,11 @@ mod tests {
     #[test]
     fn texture_has_high_variance_and_local_contrast() {
         let t = procedural_texture(&small());
-        let grey: Vec<f64> = t.rgba.chunks_exact(4).map(|p| (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0).collect();
+        let grey: Vec<f64> = t
+            .rgba
+            .chunks_exact(4)
+            .map(|p| (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0)
+            .collect();
         let mean = grey.iter().sum::<f64>() / grey.len() as f64;
         let var = grey.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / grey.len() as f64;
         assert!(var.sqrt() > 25.0, "std {}", var.sqrt());
@@ -257,7 +321,10 @@ mod tests {
         let w = t.width as usize;
         for ty in 0..16 {
             for tx in 0..16 {
-                let tile: Vec<f64> = (0..16).flat_map(|y| (0..16).map(move |x| (ty * 16 + y) * w + tx * 16 + x)).map(|i| grey[i]).collect();
+                let tile: Vec<f64> = (0..16)
+                    .flat_map(|y| (0..16).map(move |x| (ty * 16 + y) * w + tx * 16 + x))
+                    .map(|i| grey[i])
+                    .collect();
                 let m = tile.iter().sum::<f64>() / 256.0;
                 let s = (tile.iter().map(|g| (g - m).powi(2)).sum::<f64>() / 256.0).sqrt();
                 assert!(s > 4.0, "flat tile ({tx}, {ty}): std {s}");
@@ -265,7 +332,10 @@ mod tests {
         }
         // Not periodic: the texture differs from itself shifted by any of a few periods.
         for shift in [32usize, 64, 128] {
-            let diff: f64 = (0..grey.len() - shift).map(|i| (grey[i] - grey[i + shift]).abs()).sum::<f64>() / grey.len() as f64;
+            let diff: f64 = (0..grey.len() - shift)
+                .map(|i| (grey[i] - grey[i + shift]).abs())
+                .sum::<f64>()
+                / grey.len() as f64;
             assert!(diff > 10.0, "shift {shift}: mean difference {diff}");
         }
     }

@@ -21,7 +21,11 @@ fn same_seed_same_images_other_seed_other_images() {
 
 #[test]
 fn projected_vertices_fall_inside_the_rendered_silhouette() {
-    for shape in [Shape::Sherd, Shape::BowlFragment, Shape::Sphere { radius: 0.08 }] {
+    for shape in [
+        Shape::Sherd,
+        Shape::BowlFragment,
+        Shape::Sphere { radius: 0.08 },
+    ] {
         let mut spec = SceneSpec::tiny();
         spec.shape = shape.clone();
         let scene = SyntheticScene::generate(&spec).unwrap();
@@ -33,7 +37,10 @@ fn projected_vertices_fall_inside_the_rendered_silhouette() {
                 let in_cam = v.cam_from_world.transform_point(&p.cast::<f64>());
                 let px = v.camera.project(&in_cam.coords).unwrap();
                 let (c, r) = (px.x.floor() as i64, px.y.floor() as i64);
-                assert!(c >= 0 && r >= 0 && c < w && r < h, "{shape:?}: vertex outside the image");
+                assert!(
+                    c >= 0 && r >= 0 && c < w && r < h,
+                    "{shape:?}: vertex outside the image"
+                );
                 checked += 1;
                 // Inside the silhouette: the pixel or one of its 8 neighbours is covered (a vertex
                 // on the outline may sit on a pixel whose centre ray just misses).
@@ -66,7 +73,9 @@ fn face_buffer_agrees_with_brute_force_ray_casting() {
     let mut total = 0;
     for row in (0..h).step_by(9) {
         for col in (0..w).step_by(9) {
-            let xy = v.camera.cam_from_img(nalgebra::Point2::new(col as f64 + 0.5, row as f64 + 0.5));
+            let xy = v
+                .camera
+                .cam_from_img(nalgebra::Point2::new(col as f64 + 0.5, row as f64 + 0.5));
             let dir = world_from_cam.rotation * nalgebra::Vector3::new(xy.x, xy.y, 1.0);
             let mut best = (f64::INFINITY, u32::MAX);
             for (fi, f) in m.faces.iter().enumerate() {
@@ -96,7 +105,9 @@ fn face_buffer_agrees_with_brute_force_ray_casting() {
 
 #[test]
 fn rendered_images_are_textured_and_labels_match_regions() {
-    let scene = SyntheticScene::generate(&SceneSpec::tiny()).unwrap();
+    let mut spec = SceneSpec::tiny();
+    spec.render.supersampling = 1; // so background pixels are exactly the background colour
+    let scene = SyntheticScene::generate(&spec).unwrap();
     for (img, labels) in scene.images.iter().zip(&scene.view_labels) {
         // Grey-level std over the object pixels: textured, not flat shading.
         let object: Vec<f64> = img
@@ -107,7 +118,8 @@ fn rendered_images_are_textured_and_labels_match_regions() {
             .collect();
         assert!(object.len() > 500);
         let mean = object.iter().sum::<f64>() / object.len() as f64;
-        let std = (object.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / object.len() as f64).sqrt();
+        let std =
+            (object.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / object.len() as f64).sqrt();
         assert!(std > 15.0, "object std {std}");
         // Background pixels have the background colour exactly (no noise in this spec).
         for (p, l) in img.pixels().zip(labels.pixels()) {
@@ -118,7 +130,12 @@ fn rendered_images_are_textured_and_labels_match_regions() {
     }
     // Some painted region is visible in some view, with labels within range.
     let max = scene.region_labels.num_regions;
-    let seen: usize = scene.view_labels.iter().flat_map(|l| l.pixels()).filter(|l| (1..=max).contains(&l.0[0])).count();
+    let seen: usize = scene
+        .view_labels
+        .iter()
+        .flat_map(|l| l.pixels())
+        .filter(|l| (1..=max).contains(&l.0[0]))
+        .count();
     assert!(seen > 100, "regions visible in {seen} pixels");
 }
 
@@ -128,25 +145,56 @@ fn supersampling_blur_and_noise_change_images_as_expected() {
     let (mesh, regions) = spec.textured_mesh().unwrap();
     let views = sherd_synth::turntable_views(&spec.turntable).unwrap();
     let caster = RayCaster::new(&mesh).unwrap();
-    let plain = render_view(&caster, &mesh, Some(&regions), &views[0], &RenderOptions::default(), 0).unwrap();
-    let blurred = RenderOptions { blur_sigma: 1.5, ..RenderOptions::default() };
+    let one = RenderOptions {
+        supersampling: 1,
+        ..RenderOptions::default()
+    };
+    let plain = render_view(&caster, &mesh, Some(&regions), &views[0], &one, 0).unwrap();
+    let blurred = RenderOptions {
+        blur_sigma: 1.5,
+        ..one.clone()
+    };
     let blurred = render_view(&caster, &mesh, Some(&regions), &views[0], &blurred, 0).unwrap();
-    let noisy = RenderOptions { noise_sigma: 5.0, ..RenderOptions::default() };
+    let noisy = RenderOptions {
+        noise_sigma: 5.0,
+        ..one.clone()
+    };
     let noisy = render_view(&caster, &mesh, Some(&regions), &views[0], &noisy, 0).unwrap();
-    let aa = RenderOptions { supersampling: 3, ..RenderOptions::default() };
+    let aa = RenderOptions {
+        supersampling: 3,
+        ..RenderOptions::default()
+    };
     let aa = render_view(&caster, &mesh, Some(&regions), &views[0], &aa, 0).unwrap();
     // Ground truth does not depend on the image effects.
     assert_eq!(plain.faces, blurred.faces);
     assert_eq!(plain.labels, aa.labels);
     // Blur lowers the horizontal gradient energy; noise has the requested std.
     let grad = |img: &image::RgbImage| {
-        img.as_raw().chunks_exact(3).collect::<Vec<_>>().windows(2).map(|p| (p[0][1] as f64 - p[1][1] as f64).powi(2)).sum::<f64>()
+        img.as_raw()
+            .chunks_exact(3)
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|p| (p[0][1] as f64 - p[1][1] as f64).powi(2))
+            .sum::<f64>()
     };
     assert!(grad(&blurred.image) < 0.6 * grad(&plain.image));
-    let diff: Vec<f64> = plain.image.as_raw().iter().zip(noisy.image.as_raw()).map(|(a, b)| *b as f64 - *a as f64).collect();
+    let diff: Vec<f64> = plain
+        .image
+        .as_raw()
+        .iter()
+        .zip(noisy.image.as_raw())
+        .map(|(a, b)| *b as f64 - *a as f64)
+        .collect();
     let std = (diff.iter().map(|d| d * d).sum::<f64>() / diff.len() as f64).sqrt();
     assert!((std - 5.0).abs() < 0.5, "noise std {std}");
     // Supersampling keeps the image close to the centre-sampled one on average.
-    let mad: f64 = plain.image.as_raw().iter().zip(aa.image.as_raw()).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / diff.len() as f64;
+    let mad: f64 = plain
+        .image
+        .as_raw()
+        .iter()
+        .zip(aa.image.as_raw())
+        .map(|(a, b)| (*a as f64 - *b as f64).abs())
+        .sum::<f64>()
+        / diff.len() as f64;
     assert!(mad > 0.0 && mad < 20.0, "mean abs difference {mad}");
 }
