@@ -5,4 +5,5 @@ pub mod ba;
 pub mod database;
 pub mod estimators;
 pub mod geometry;
+pub mod mapper;
 pub mod model;

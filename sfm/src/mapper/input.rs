@@ -1,0 +1,122 @@
+//! Mapper input: cameras, images with keypoints, verified matches; read from a COLMAP database.
+
+use crate::ba::camera_model::check_model;
+use crate::ba::BaError;
+use crate::database::{Database, DatabaseError, TwoViewConfig};
+use crate::model::ImageId;
+use nalgebra::Vector2;
+use sherd_raster::Camera;
+use std::collections::HashMap;
+
+/// An image: id, name, camera index and keypoint pixels.
+#[derive(Debug, Clone)]
+pub struct MapperImage {
+    pub id: ImageId,
+    pub name: String,
+    pub camera: usize,
+    pub keypoints: Vec<Vector2<f64>>,
+}
+
+/// Verified inlier matches `(keypoint in image1, keypoint in image2)` of an image pair.
+#[derive(Debug, Clone)]
+pub struct MapperPair {
+    pub image1: usize,
+    pub image2: usize,
+    pub matches: Vec<(u32, u32)>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct MapperInput {
+    pub cameras: Vec<Camera>,
+    pub images: Vec<MapperImage>,
+    pub pairs: Vec<MapperPair>,
+}
+
+impl MapperInput {
+    pub fn validate(&self) -> Result<(), BaError> {
+        for (i, c) in self.cameras.iter().enumerate() {
+            check_model(c.model, &c.params)
+                .map_err(|e| BaError::InvalidProblem(format!("camera {i}: {e}")))?;
+        }
+        for image in &self.images {
+            if image.camera >= self.cameras.len() {
+                return Err(BaError::InvalidProblem(format!(
+                    "image {} refers to camera {} of {}",
+                    image.name,
+                    image.camera,
+                    self.cameras.len()
+                )));
+            }
+        }
+        for pair in &self.pairs {
+            let (Some(a), Some(b)) = (self.images.get(pair.image1), self.images.get(pair.image2))
+            else {
+                return Err(BaError::InvalidProblem(format!(
+                    "pair ({}, {}) refers to a missing image",
+                    pair.image1, pair.image2
+                )));
+            };
+            if pair
+                .matches
+                .iter()
+                .any(|&(x, y)| x as usize >= a.keypoints.len() || y as usize >= b.keypoints.len())
+            {
+                return Err(BaError::InvalidProblem(format!(
+                    "pair {} - {} has a match beyond the keypoints",
+                    a.name, b.name
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Reads cameras, keypoints and the verified inlier matches of a COLMAP database (pairs with a
+/// degenerate, undefined or watermark configuration are skipped).
+pub fn input_from_database(db: &Database) -> Result<MapperInput, DatabaseError> {
+    let mut input = MapperInput::default();
+    let mut camera_index = HashMap::new();
+    for camera in db.cameras()? {
+        camera_index.insert(camera.id, input.cameras.len());
+        input.cameras.push(camera.camera);
+    }
+    let mut image_index = HashMap::new();
+    for image in db.images()? {
+        let Some(&camera) = camera_index.get(&image.camera_id) else {
+            continue;
+        };
+        let keypoints = db
+            .read_keypoints(image.id)?
+            .iter()
+            .map(|k| Vector2::new(k.x as f64, k.y as f64))
+            .collect();
+        image_index.insert(image.id, input.images.len());
+        input.images.push(MapperImage {
+            id: image.id,
+            name: image.name,
+            camera,
+            keypoints,
+        });
+    }
+    for (a, b, geometry) in db.two_view_geometries()? {
+        if matches!(
+            geometry.config,
+            TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
+        ) {
+            continue;
+        }
+        let (Some(&i1), Some(&i2)) = (image_index.get(&a), image_index.get(&b)) else {
+            continue;
+        };
+        input.pairs.push(MapperPair {
+            image1: i1,
+            image2: i2,
+            matches: geometry
+                .inlier_matches
+                .iter()
+                .map(|m| (m.idx1, m.idx2))
+                .collect(),
+        });
+    }
+    Ok(input)
+}

@@ -1,0 +1,551 @@
+//! Incremental mapper (a compact version of COLMAP's): feature tracks from verified matches,
+//! initial pair by inliers and triangulation angle, next-best-view by COLMAP's visibility
+//! pyramid score, registration by P3P LO-RANSAC + refinement, multi-view triangulation and
+//! retriangulation, global bundle adjustment after each registration, filtering by
+//! reprojection error and triangulation angle.
+//!
+//! Simplifications against COLMAP (honest list): tracks are fixed up front (union-find over all
+//! verified matches; features that would put two keypoints of one image in a track are dropped
+//! from it); every registration is followed by a global BA instead of local BA + periodic global
+//! BA; no track merging/completion beyond re-checking every track after each registration.
+
+mod input;
+mod tracks;
+
+pub use input::{input_from_database, MapperImage, MapperInput, MapperPair};
+
+use crate::ba::camera_model::unproject;
+use crate::ba::{solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem};
+use crate::estimators::ransac::{lo_ransac, RansacOptions};
+use crate::estimators::two_view::EssentialFivePoint;
+use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
+use crate::geometry::relative_pose::pose_from_essential;
+use crate::geometry::triangulation::{
+    camera_center, projection_matrix, triangulate_multi_view, triangulation_angle,
+};
+use crate::model::{
+    CameraId, CameraRecord, Image, ImageId, Point2d, Point3d, Point3dId, Reconstruction,
+    TrackElement,
+};
+use nalgebra::{Point2, Point3, Vector2, Vector3};
+use sherd_raster::Rigid3;
+use tracks::build_tracks;
+
+/// Mapper options (COLMAP's `IncrementalMapperOptions` defaults where they exist).
+#[derive(Debug, Clone)]
+pub struct MapperOptions {
+    pub init_min_num_inliers: usize,
+    pub init_min_tri_angle_deg: f64,
+    pub init_max_error_px: f64,
+    pub abs_pose_min_num_inliers: usize,
+    pub abs_pose_min_inlier_ratio: f64,
+    pub abs_pose_max_error_px: f64,
+    pub tri_min_angle_deg: f64,
+    pub tri_max_error_px: f64,
+    pub filter_max_reproj_error_px: f64,
+    pub filter_min_tri_angle_deg: f64,
+    pub ba_refine_focal_length: bool,
+    pub ba_refine_extra_params: bool,
+    pub ba_max_iterations: usize,
+    pub seed: u64,
+}
+
+impl Default for MapperOptions {
+    fn default() -> Self {
+        Self {
+            init_min_num_inliers: 100,
+            init_min_tri_angle_deg: 16.0,
+            init_max_error_px: 4.0,
+            abs_pose_min_num_inliers: 30,
+            abs_pose_min_inlier_ratio: 0.25,
+            abs_pose_max_error_px: 12.0,
+            tri_min_angle_deg: 1.5,
+            tri_max_error_px: 4.0,
+            filter_max_reproj_error_px: 4.0,
+            filter_min_tri_angle_deg: 1.5,
+            ba_refine_focal_length: true,
+            ba_refine_extra_params: true,
+            ba_max_iterations: 50,
+            seed: 0,
+        }
+    }
+}
+
+struct State<'a> {
+    input: &'a MapperInput,
+    cameras: Vec<sherd_raster::Camera>,
+    poses: Vec<Option<Rigid3>>,
+    /// Per track: observations `(image, keypoint)`.
+    tracks: Vec<Vec<(usize, u32)>>,
+    /// Per track: the 3D point and the observations it currently uses.
+    points: Vec<Option<(Vector3<f64>, Vec<(usize, u32)>)>>,
+    /// Per image and keypoint: its track.
+    feature_track: Vec<Vec<Option<u32>>>,
+    gauge: (usize, usize),
+}
+
+impl State<'_> {
+    fn pixel(&self, image: usize, kp: u32) -> Vector2<f64> {
+        self.input.images[image].keypoints[kp as usize]
+    }
+
+    fn reprojection_error(&self, image: usize, kp: u32, point: &Vector3<f64>) -> f64 {
+        let Some(pose) = &self.poses[image] else {
+            return f64::INFINITY;
+        };
+        let camera = &self.cameras[self.input.images[image].camera];
+        let p = pose.rotation * point + pose.translation;
+        if p.z <= 0.0 {
+            return f64::INFINITY;
+        }
+        match crate::ba::camera_model::project(camera.model, &camera.params, &p) {
+            Some(proj) => (proj.pixel - self.pixel(image, kp)).norm(),
+            None => f64::INFINITY,
+        }
+    }
+
+    fn max_tri_angle(&self, obs: &[(usize, u32)], point: &Vector3<f64>) -> f64 {
+        let centres: Vec<Vector3<f64>> = obs
+            .iter()
+            .filter_map(|(i, _)| self.poses[*i].as_ref().map(camera_center))
+            .collect();
+        let mut best = 0.0f64;
+        for a in 0..centres.len() {
+            for b in a + 1..centres.len() {
+                best = best.max(triangulation_angle(&centres[a], &centres[b], point));
+            }
+        }
+        best
+    }
+
+    /// Triangulates every untriangulated track with >= 2 registered views, and extends the
+    /// triangulated ones with newly registered views.
+    fn triangulate(&mut self, options: &MapperOptions) {
+        let min_angle = options.tri_min_angle_deg.to_radians();
+        for t in 0..self.tracks.len() {
+            let registered: Vec<(usize, u32)> = self.tracks[t]
+                .iter()
+                .copied()
+                .filter(|(i, _)| self.poses[*i].is_some())
+                .collect();
+            if registered.len() < 2 {
+                continue;
+            }
+            if let Some((point, used)) = &self.points[t] {
+                let point = *point;
+                let mut used = used.clone();
+                for &(i, k) in &registered {
+                    if !used.contains(&(i, k))
+                        && self.reprojection_error(i, k, &point) <= options.tri_max_error_px
+                    {
+                        used.push((i, k));
+                    }
+                }
+                self.points[t] = Some((point, used));
+                continue;
+            }
+            let mut cams = Vec::with_capacity(registered.len());
+            let mut normalized = Vec::with_capacity(registered.len());
+            for &(i, k) in &registered {
+                let Some(pose) = &self.poses[i] else { continue };
+                let camera = &self.cameras[self.input.images[i].camera];
+                cams.push(projection_matrix(pose));
+                normalized.push(unproject(camera.model, &camera.params, &self.pixel(i, k)));
+            }
+            let Some(point) = triangulate_multi_view(&cams, &normalized) else {
+                continue;
+            };
+            let used: Vec<(usize, u32)> = registered
+                .iter()
+                .copied()
+                .filter(|&(i, k)| self.reprojection_error(i, k, &point) <= options.tri_max_error_px)
+                .collect();
+            if used.len() < 2 || self.max_tri_angle(&used, &point) < min_angle {
+                continue;
+            }
+            self.points[t] = Some((point, used));
+        }
+    }
+
+    /// Drops observations with a large reprojection error and points that are left with fewer
+    /// than two views or too small a triangulation angle. Returns the number of points dropped.
+    fn filter(&mut self, options: &MapperOptions) -> usize {
+        let min_angle = options.filter_min_tri_angle_deg.to_radians();
+        let mut dropped = 0;
+        for t in 0..self.points.len() {
+            let Some((point, used)) = self.points[t].take() else {
+                continue;
+            };
+            let kept: Vec<(usize, u32)> = used
+                .into_iter()
+                .filter(|&(i, k)| {
+                    self.reprojection_error(i, k, &point) <= options.filter_max_reproj_error_px
+                })
+                .collect();
+            if kept.len() >= 2 && self.max_tri_angle(&kept, &point) >= min_angle {
+                self.points[t] = Some((point, kept));
+            } else {
+                dropped += 1;
+            }
+        }
+        dropped
+    }
+
+    fn bundle_adjust(
+        &mut self,
+        options: &MapperOptions,
+        max_iterations: usize,
+    ) -> Result<(), BaError> {
+        let mut pose_index = vec![None; self.poses.len()];
+        let mut problem = BundleProblem {
+            cameras: self.cameras.clone(),
+            ..Default::default()
+        };
+        let mut image_of_pose = Vec::new();
+        for (i, pose) in self.poses.iter().enumerate() {
+            if let Some(p) = pose {
+                pose_index[i] = Some(problem.poses.len());
+                problem.poses.push(*p);
+                image_of_pose.push(i);
+            }
+        }
+        let mut track_of_point = Vec::new();
+        for (t, entry) in self.points.iter().enumerate() {
+            let Some((point, used)) = entry else { continue };
+            let index = problem.points.len();
+            for &(i, k) in used {
+                if let Some(pose) = pose_index[i] {
+                    problem.observations.push(BundleObservation {
+                        camera: self.input.images[i].camera,
+                        pose,
+                        point: index,
+                        pixel: self.pixel(i, k),
+                    });
+                }
+            }
+            problem.points.push(*point);
+            track_of_point.push(t);
+        }
+        let mut ba_options = BundleOptions {
+            max_iterations,
+            refine_focal_length: options.ba_refine_focal_length,
+            refine_extra_params: options.ba_refine_extra_params,
+            ..Default::default()
+        };
+        if let (Some(a), Some(b)) = (pose_index[self.gauge.0], pose_index[self.gauge.1]) {
+            ba_options.fix_gauge(&problem, a, b);
+        }
+        solve_bundle(&mut problem, &ba_options)?;
+        self.cameras = problem.cameras;
+        for (p, &i) in image_of_pose.iter().enumerate() {
+            self.poses[i] = Some(problem.poses[p]);
+        }
+        for (k, &t) in track_of_point.iter().enumerate() {
+            if let Some((point, _)) = &mut self.points[t] {
+                *point = problem.points[k];
+            }
+        }
+        Ok(())
+    }
+
+    /// COLMAP's visibility pyramid score of the triangulated keypoints of an image (6 levels).
+    fn visibility_score(&self, image: usize) -> (usize, usize) {
+        const LEVELS: u32 = 6;
+        let camera = &self.cameras[self.input.images[image].camera];
+        let (w, h) = (camera.width.max(1) as f64, camera.height.max(1) as f64);
+        let mut cells: Vec<std::collections::HashSet<(u32, u32)>> =
+            (0..LEVELS).map(|_| Default::default()).collect();
+        let mut count = 0;
+        for (k, track) in self.feature_track[image].iter().enumerate() {
+            let Some(t) = track else { continue };
+            if self.points[*t as usize].is_none() {
+                continue;
+            }
+            count += 1;
+            let p = self.pixel(image, k as u32);
+            for (level, set) in cells.iter_mut().enumerate() {
+                let dim = 1u32 << (level + 1);
+                let cx = ((p.x / w * dim as f64) as u32).min(dim - 1);
+                let cy = ((p.y / h * dim as f64) as u32).min(dim - 1);
+                set.insert((cx, cy));
+            }
+        }
+        let score = cells
+            .iter()
+            .enumerate()
+            .map(|(level, set)| set.len() << (level + 1))
+            .sum();
+        (score, count)
+    }
+}
+
+/// Result of the mapper.
+#[derive(Debug, Clone)]
+pub struct MapperResult {
+    pub reconstruction: Reconstruction,
+    /// Input image indices in registration order.
+    pub registration_order: Vec<usize>,
+}
+
+/// Runs incremental reconstruction. Errors only for invalid input or a failing BA; a scene that
+/// cannot be initialised gives an empty reconstruction.
+pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<MapperResult, BaError> {
+    input.validate()?;
+    let (tracks, feature_track) = build_tracks(input);
+    let mut state = State {
+        input,
+        cameras: input.cameras.clone(),
+        poses: vec![None; input.images.len()],
+        points: vec![None; tracks.len()],
+        tracks,
+        feature_track,
+        gauge: (0, 0),
+    };
+    let mut order = Vec::new();
+    if let Some((a, b, pose)) = initial_pair(&state, options) {
+        state.poses[a] = Some(Rigid3::identity());
+        state.poses[b] = Some(pose);
+        state.gauge = (a, b);
+        order.extend([a, b]);
+        state.triangulate(options);
+        state.bundle_adjust(options, options.ba_max_iterations)?;
+        state.filter(options);
+        let mut failed = vec![false; input.images.len()];
+        loop {
+            let mut candidates: Vec<(usize, usize, usize)> = (0..input.images.len())
+                .filter(|&i| state.poses[i].is_none() && !failed[i])
+                .map(|i| {
+                    let (score, count) = state.visibility_score(i);
+                    (score, count, i)
+                })
+                .filter(|(_, count, _)| *count >= options.abs_pose_min_num_inliers)
+                .collect();
+            if candidates.is_empty() {
+                break;
+            }
+            candidates.sort_by(|x, y| y.0.cmp(&x.0).then(x.2.cmp(&y.2)));
+            let mut registered_any = false;
+            for &(_, _, image) in &candidates {
+                if register(&mut state, image, options)? {
+                    order.push(image);
+                    registered_any = true;
+                    // A new view may make failed images registrable again.
+                    failed.iter_mut().for_each(|f| *f = false);
+                    break;
+                }
+                failed[image] = true;
+            }
+            if !registered_any {
+                break;
+            }
+            state.triangulate(options);
+            state.bundle_adjust(options, options.ba_max_iterations)?;
+            state.filter(options);
+            state.triangulate(options);
+        }
+        state.bundle_adjust(options, 100)?;
+        state.filter(options);
+        state.bundle_adjust(options, 100)?;
+    }
+    Ok(MapperResult {
+        reconstruction: to_reconstruction(&state),
+        registration_order: order,
+    })
+}
+
+fn register(state: &mut State, image: usize, options: &MapperOptions) -> Result<bool, BaError> {
+    let mut pixels = Vec::new();
+    let mut points = Vec::new();
+    let mut refs = Vec::new();
+    for (k, track) in state.feature_track[image].iter().enumerate() {
+        let Some(t) = track else { continue };
+        if let Some((p, _)) = &state.points[*t as usize] {
+            pixels.push(state.pixel(image, k as u32));
+            points.push(*p);
+            refs.push((*t as usize, k as u32));
+        }
+    }
+    let camera = &state.cameras[state.input.images[image].camera];
+    let abs_options = AbsolutePoseOptions {
+        ransac: RansacOptions {
+            max_error: options.abs_pose_max_error_px,
+            min_inlier_ratio: options.abs_pose_min_inlier_ratio,
+            confidence: 0.99999,
+            seed: options.seed ^ image as u64,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let Some(result) = estimate_absolute_pose(camera, &pixels, &points, &abs_options)? else {
+        return Ok(false);
+    };
+    if result.num_inliers < options.abs_pose_min_num_inliers {
+        return Ok(false);
+    }
+    state.poses[image] = Some(result.cam_from_world);
+    for (m, (t, k)) in result.inlier_mask.iter().zip(refs) {
+        if *m {
+            if let Some((_, used)) = &mut state.points[t] {
+                used.push((image, k));
+            }
+        }
+    }
+    Ok(true)
+}
+
+fn initial_pair(state: &State, options: &MapperOptions) -> Option<(usize, usize, Rigid3)> {
+    let input = state.input;
+    let mut pairs: Vec<&MapperPair> = input
+        .pairs
+        .iter()
+        .filter(|p| p.matches.len() >= options.init_min_num_inliers)
+        .collect();
+    pairs.sort_by(|a, b| b.matches.len().cmp(&a.matches.len()));
+    let mut fallback: Option<(f64, usize, usize, Rigid3)> = None;
+    for pair in pairs.iter().take(30) {
+        let (i1, i2) = (pair.image1, pair.image2);
+        let c1 = &state.cameras[input.images[i1].camera];
+        let c2 = &state.cameras[input.images[i2].camera];
+        let x1: Vec<Vector2<f64>> = pair
+            .matches
+            .iter()
+            .map(|m| {
+                unproject(
+                    c1.model,
+                    &c1.params,
+                    &input.images[i1].keypoints[m.0 as usize],
+                )
+            })
+            .collect();
+        let x2: Vec<Vector2<f64>> = pair
+            .matches
+            .iter()
+            .map(|m| {
+                unproject(
+                    c2.model,
+                    &c2.params,
+                    &input.images[i2].keypoints[m.1 as usize],
+                )
+            })
+            .collect();
+        let focal = 0.5 * (c1.params[0] + c2.params[0]);
+        let ransac = RansacOptions {
+            max_error: options.init_max_error_px / focal,
+            confidence: 0.9999,
+            min_num_trials: 100,
+            seed: options.seed,
+            ..Default::default()
+        };
+        let report = lo_ransac(
+            &EssentialFivePoint,
+            Some(&EssentialFivePoint),
+            &x1,
+            &x2,
+            &ransac,
+        );
+        let Some(e) = report
+            .model
+            .filter(|_| report.num_inliers >= options.init_min_num_inliers)
+        else {
+            continue;
+        };
+        let (in1, in2): (Vec<_>, Vec<_>) = report
+            .inlier_mask
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| **m)
+            .map(|(k, _)| (x1[k], x2[k]))
+            .unzip();
+        let Some(pose) = pose_from_essential(&e, &in1, &in2) else {
+            continue;
+        };
+        if pose.points_in_cam1.len() < options.init_min_num_inliers {
+            continue;
+        }
+        let c2_centre = camera_center(&pose.cam2_from_cam1);
+        let mut angles: Vec<f64> = pose
+            .points_in_cam1
+            .iter()
+            .map(|p| triangulation_angle(&Vector3::zeros(), &c2_centre, p))
+            .collect();
+        angles.sort_by(f64::total_cmp);
+        let median = angles[angles.len() / 2].to_degrees();
+        if median >= options.init_min_tri_angle_deg {
+            return Some((i1, i2, pose.cam2_from_cam1));
+        }
+        if fallback.as_ref().is_none_or(|f| median > f.0) {
+            fallback = Some((median, i1, i2, pose.cam2_from_cam1));
+        }
+    }
+    fallback.map(|(_, a, b, p)| (a, b, p))
+}
+
+fn to_reconstruction(state: &State) -> Reconstruction {
+    let input = state.input;
+    let mut rec = Reconstruction::new();
+    for (c, camera) in state.cameras.iter().enumerate() {
+        let id = CameraId(c as u32 + 1);
+        rec.cameras.insert(
+            id,
+            CameraRecord {
+                id,
+                camera: camera.clone(),
+            },
+        );
+    }
+    for (i, image) in input.images.iter().enumerate() {
+        rec.images.insert(
+            image.id,
+            Image {
+                id: image.id,
+                name: image.name.clone(),
+                camera_id: CameraId(image.camera as u32 + 1),
+                cam_from_world: state.poses[i].unwrap_or_else(Rigid3::identity),
+                registered: state.poses[i].is_some(),
+                points2d: image
+                    .keypoints
+                    .iter()
+                    .map(|p| Point2d {
+                        xy: Point2::new(p.x, p.y),
+                        point3d_id: None,
+                    })
+                    .collect(),
+            },
+        );
+    }
+    let mut next = 1u64;
+    for (point, used) in state.points.iter().flatten() {
+        let id = Point3dId(next);
+        next += 1;
+        let mut track = Vec::with_capacity(used.len());
+        let mut error = 0.0;
+        for &(i, k) in used {
+            let image_id = input.images[i].id;
+            if let Some(image) = rec.images.get_mut(&image_id) {
+                if let Some(p2d) = image.points2d.get_mut(k as usize) {
+                    p2d.point3d_id = Some(id);
+                }
+            }
+            error += state.reprojection_error(i, k, point);
+            track.push(TrackElement {
+                image_id,
+                point2d_idx: k,
+            });
+        }
+        rec.points3d.insert(
+            id,
+            Point3d {
+                xyz: Point3::from(*point),
+                color: [0, 0, 0],
+                error: error / used.len().max(1) as f64,
+                track,
+            },
+        );
+    }
+    rec
+}
+
+#[allow(dead_code)]
+fn image_id_of(input: &MapperInput, index: usize) -> ImageId {
+    input.images[index].id
+}
