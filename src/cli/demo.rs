@@ -12,8 +12,21 @@ pub struct DemoArgs {
     /// Random seed of the synthetic scene.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// A tiny scene (seconds), for a quick look.
+    #[arg(long)]
+    pub small: bool,
 }
 
-pub fn run(_args: DemoArgs) -> anyhow::Result<()> {
-    anyhow::bail!("sherd demo is not available yet in this build")
+pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+    let report = sherd::demo::run(&sherd::demo::DemoOptions {
+        output: args.output.clone(),
+        seed: args.seed,
+        small: args.small,
+    })?;
+    print!("{}", report.table());
+    println!("outputs in {}", args.output.display());
+    if !report.all_ok() {
+        anyhow::bail!("some demo checks missed their bar (see the table above)");
+    }
+    Ok(())
 }

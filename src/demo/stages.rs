@@ -1,0 +1,290 @@
+//! The demo's stages: each runs one part of sherd on the synthetic scene and measures it against
+//! the scene's ground truth.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context;
+use nalgebra::{Point2, Point3, Vector3};
+use rayon::prelude::*;
+use sherd_raster::raycast::{FaceBuffer, PerspectiveView, RayCaster};
+use sherd_sfm::model::{
+    compare, read_model, write_model, CameraId, CameraRecord, CompareOptions, Image, ImageId,
+    ModelFormat, Reconstruction,
+};
+use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
+use sherd_synth::SyntheticScene;
+
+use super::Check;
+
+/// The scene's cameras and poses as a COLMAP reconstruction (no points). Views that share
+/// intrinsics share a camera.
+pub fn ground_truth_model(scene: &SyntheticScene) -> Reconstruction {
+    let mut rec = Reconstruction::new();
+    for (i, view) in scene.views.iter().enumerate() {
+        let existing = rec
+            .cameras
+            .values()
+            .find(|c| c.camera == view.camera)
+            .map(|c| c.id);
+        let camera_id = existing.unwrap_or_else(|| {
+            let id = CameraId(rec.cameras.len() as u32 + 1);
+            rec.cameras.insert(
+                id,
+                CameraRecord {
+                    id,
+                    camera: view.camera.clone(),
+                },
+            );
+            id
+        });
+        let id = ImageId(i as u32 + 1);
+        rec.images.insert(
+            id,
+            Image {
+                id,
+                name: image_file_name(&view.name),
+                camera_id,
+                cam_from_world: view.cam_from_world,
+                registered: true,
+                points2d: Vec::new(),
+            },
+        );
+    }
+    rec
+}
+
+/// Writes the images, the true model (binary and text) and the mesh; checks the model reads
+/// back identically.
+pub fn write_truth(
+    scene: &SyntheticScene,
+    out: &Path,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
+    let images_dir = out.join("images");
+    std::fs::create_dir_all(&images_dir)
+        .with_context(|| format!("cannot create {}", images_dir.display()))?;
+    scene
+        .images
+        .par_iter()
+        .zip(&scene.views)
+        .try_for_each(|(img, view)| {
+            let path = images_dir.join(image_file_name(&view.name));
+            img.save(&path)
+                .with_context(|| format!("cannot write {}", path.display()))
+        })?;
+    let truth = ground_truth_model(scene);
+    let bin_dir = out.join("truth").join("sparse");
+    let txt_dir = out.join("truth").join("sparse_txt");
+    for (dir, format) in [
+        (&bin_dir, ModelFormat::Binary),
+        (&txt_dir, ModelFormat::Text),
+    ] {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        write_model(&truth, dir, format)?;
+    }
+    sherd_raster::io::write_mesh(out.join("truth").join("mesh.ply"), &scene.mesh)?;
+    for (dir, label) in [(&bin_dir, "binary"), (&txt_dir, "text")] {
+        let back = read_model(dir)?;
+        let cmp = compare(&truth, &back, &CompareOptions::default())?;
+        checks.push(Check::at_least(
+            "model",
+            format!("{label} model read back: images registered"),
+            cmp.common as f64,
+            truth.images.len() as f64,
+        ));
+        checks.push(Check::at_most(
+            "model",
+            format!("{label} model read back: max rotation error (deg)"),
+            cmp.rotation_error_deg.max,
+            1e-9,
+        ));
+    }
+    Ok(())
+}
+
+/// Back-projects every hit pixel of the ray-cast face buffers and checks that the point lies on
+/// the triangle the buffer names, at the barycentric position it gives.
+pub fn raster(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+    let caster = RayCaster::new(&scene.mesh)?;
+    let size = object_size(scene);
+    let mut max_off_plane = 0f64;
+    let mut max_bary = 0f64;
+    let mut hits = 0usize;
+    for view in scene.views.iter().take(4) {
+        let pv = PerspectiveView::new(&view.camera, view.cam_from_world)?;
+        let fb = caster.face_buffer(&pv);
+        let world_from_cam = view.cam_from_world.inverse();
+        for row in 0..fb.height {
+            for col in 0..fb.width {
+                let i = (row * fb.width + col) as usize;
+                if fb.face[i] < 0 {
+                    continue;
+                }
+                hits += 1;
+                let p = point_at_pixel(&fb, view, &world_from_cam, col, row);
+                let [a, b, c] = caster.face_vertices(fb.face[i] as u32);
+                let n = (b - a).cross(&(c - a)).normalize();
+                max_off_plane = max_off_plane.max((p - a).dot(&n).abs() / size);
+                let [u, v] = fb.barycentric[i];
+                let q = a.coords * (1.0 - u as f64 - v as f64)
+                    + b.coords * u as f64
+                    + c.coords * v as f64;
+                max_bary = max_bary.max((p.coords - q).norm() / size);
+            }
+        }
+    }
+    checks.push(Check::at_least(
+        "raster",
+        "pixels hit in 4 views",
+        hits as f64,
+        1000.0,
+    ));
+    checks.push(Check::at_most(
+        "raster",
+        "max distance of depth point to its face (of object size)",
+        max_off_plane,
+        1e-5,
+    ));
+    checks.push(Check::at_most(
+        "raster",
+        "max depth point vs barycentric point (of object size)",
+        max_bary,
+        1e-4,
+    ));
+    Ok(())
+}
+
+/// SIFT on every view, matching of neighbouring views; each match is checked against the
+/// geometry: the 3D surface point under the first keypoint must project onto the second.
+pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+    let opts = SiftExtractionOptions::default();
+    let features: Vec<Features> = scene
+        .images
+        .par_iter()
+        .map(|img| {
+            let grey = sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone()));
+            sherd_sift::extract_grey(&grey, &opts)
+        })
+        .collect::<Result<_, _>>()?;
+    let mean_kp = features.iter().map(|f| f.keypoints.len()).sum::<usize>() as f64
+        / features.len().max(1) as f64;
+    checks.push(Check::at_least(
+        "sift",
+        "mean keypoints per view",
+        mean_kp,
+        200.0,
+    ));
+
+    let caster = RayCaster::new(&scene.mesh)?;
+    let buffers: Vec<FaceBuffer> = scene
+        .views
+        .iter()
+        .map(|v| Ok(caster.face_buffer(&PerspectiveView::new(&v.camera, v.cam_from_world)?)))
+        .collect::<anyhow::Result<_>>()?;
+    let pairs = neighbour_pairs(scene);
+    let match_opts = SiftMatchingOptions::default();
+    let mut total = 0usize;
+    let mut correct = 0usize;
+    for &(i, j) in &pairs {
+        let matches = sherd_sift::match_descriptors(
+            &features[i].descriptors,
+            &features[j].descriptors,
+            &match_opts,
+        )?;
+        let (vi, vj) = (&scene.views[i], &scene.views[j]);
+        let world_from_i = vi.cam_from_world.inverse();
+        for m in matches {
+            let k1 = features[i].keypoints[m.idx1 as usize];
+            let k2 = features[j].keypoints[m.idx2 as usize];
+            let (col, row) = (k1.x.floor() as u32, k1.y.floor() as u32);
+            let fb = &buffers[i];
+            if col >= fb.width || row >= fb.height || fb.face[(row * fb.width + col) as usize] < 0 {
+                total += 1;
+                continue;
+            }
+            // The surface point under the keypoint's pixel centre, then at the keypoint itself
+            // by moving along the local ray at the same depth.
+            let depth = fb.depth[(row * fb.width + col) as usize] as f64;
+            let xy = vi
+                .camera
+                .cam_from_img(Point2::new(k1.x as f64, k1.y as f64));
+            let p_world =
+                world_from_i.transform_point(&Point3::new(xy.x * depth, xy.y * depth, depth));
+            let p_cam_j = vj.cam_from_world.transform_point(&p_world);
+            total += 1;
+            if let Some(px) = vj.camera.project(&p_cam_j.coords) {
+                if (px - Point2::new(k2.x as f64, k2.y as f64)).norm() <= 3.0 {
+                    correct += 1;
+                }
+            }
+        }
+    }
+    let per_pair = total as f64 / pairs.len().max(1) as f64;
+    checks.push(Check::at_least(
+        "sift",
+        "matches per neighbouring pair",
+        per_pair,
+        50.0,
+    ));
+    checks.push(Check::at_least(
+        "sift",
+        "match precision vs true geometry (3 px)",
+        correct as f64 / total.max(1) as f64,
+        0.9,
+    ));
+    Ok(())
+}
+
+/// Pairs of views next to each other on the same ring.
+fn neighbour_pairs(scene: &SyntheticScene) -> Vec<(usize, usize)> {
+    let mut rings: BTreeMap<i64, Vec<usize>> = BTreeMap::new();
+    for (i, v) in scene.views.iter().enumerate() {
+        let c = v.centre_in_world();
+        rings
+            .entry((c.z * 1000.0).round() as i64)
+            .or_default()
+            .push(i);
+    }
+    let mut pairs = Vec::new();
+    for ring in rings.values() {
+        for w in ring.windows(2) {
+            pairs.push((w[0], w[1]));
+        }
+    }
+    pairs
+}
+
+/// Largest extent of the mesh's bounding box.
+fn object_size(scene: &SyntheticScene) -> f64 {
+    scene
+        .mesh
+        .bounds()
+        .map(|(lo, hi)| (hi - lo).map(|v| v as f64).max())
+        .unwrap_or(1.0)
+}
+
+/// The world point seen at the centre of pixel (col, row), from the buffer's depth.
+fn point_at_pixel(
+    fb: &FaceBuffer,
+    view: &sherd_synth::SynthView,
+    world_from_cam: &sherd_raster::Rigid3,
+    col: u32,
+    row: u32,
+) -> Point3<f64> {
+    let depth = fb.depth[(row * fb.width + col) as usize] as f64;
+    let xy = view
+        .camera
+        .cam_from_img(Point2::new(col as f64 + 0.5, row as f64 + 0.5));
+    let p_cam = Vector3::new(xy.x * depth, xy.y * depth, depth);
+    world_from_cam.transform_point(&Point3::from(p_cam))
+}
+
+/// The file name of a view's image: its name, with `.png` unless it already has an extension.
+fn image_file_name(view_name: &str) -> String {
+    if Path::new(view_name).extension().is_some() {
+        view_name.to_string()
+    } else {
+        format!("{view_name}.png")
+    }
+}
