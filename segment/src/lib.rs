@@ -5,9 +5,17 @@
 //! `hdbscan` 0.8.x package, cluster post-processing, label images and summaries.
 
 pub mod envi;
+pub mod features;
 pub mod error;
 pub mod hdbscan;
 pub mod io_util;
+pub mod mask;
 pub mod metrics;
+pub mod output;
+pub mod postprocess;
+pub mod recipe;
+pub mod rgb;
+pub mod specim;
+pub mod synthetic;
 
 pub use error::{Result, SegmentError};

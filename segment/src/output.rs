@@ -1,0 +1,146 @@
+//! Outputs of a clustering: a 16-bit label PNG (0 = none, k + 1 = cluster k), the coloured
+//! PNG of the reference, and a JSON summary with per-cluster statistics.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::error::{Result, SegmentError};
+use crate::postprocess::{palette, PostResult, NOISE_GREY};
+
+fn save_png(path: &Path, write: impl FnOnce(&Path) -> image::ImageResult<()>) -> Result<()> {
+    let tmp = crate::io_util::tmp_path(path);
+    // The encoder picks the format from the extension, so keep ".png" last.
+    let tmp = tmp.with_extension("tmp.png");
+    write(&tmp).map_err(|e| SegmentError::Image {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| SegmentError::io(path, e))
+}
+
+/// One id per pixel: 0 outside / unclustered, k + 1 for cluster k. No colour round trip.
+pub fn label_ids(post: &PostResult) -> Vec<u16> {
+    post.labels
+        .iter()
+        .map(|l| match l {
+            Some(k) if *k >= 0 => (*k as u16).saturating_add(1),
+            _ => 0,
+        })
+        .collect()
+}
+
+pub fn write_label_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
+    let ids = label_ids(post);
+    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(cols as u32, rows as u32, ids)
+        .ok_or_else(|| SegmentError::InvalidInput("label image size mismatch".into()))?;
+    save_png(path, |p| img.save(p))
+}
+
+/// Colour image: cluster colours, noise grey (40, 40, 40) inside the mask, black elsewhere.
+pub fn colour_image(post: &PostResult) -> Vec<u8> {
+    let pal = palette(post.n_clusters.max(1));
+    let mut out = Vec::with_capacity(post.labels.len() * 3);
+    for l in &post.labels {
+        let c = match l {
+            Some(k) if *k >= 0 => pal[*k as usize],
+            Some(-1) => NOISE_GREY,
+            _ => [0, 0, 0],
+        };
+        out.extend_from_slice(&c);
+    }
+    out
+}
+
+pub fn write_colour_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
+    let img = image::RgbImage::from_raw(cols as u32, rows as u32, colour_image(post))
+        .ok_or_else(|| SegmentError::InvalidInput("colour image size mismatch".into()))?;
+    save_png(path, |p| img.save(p))
+}
+
+#[derive(Debug, Serialize)]
+pub struct ClusterSummary {
+    /// 1-based id as written in the label image.
+    pub id: usize,
+    pub colour: [u8; 3],
+    pub size: usize,
+    /// (x = sample, y = line) mean pixel position, pixel-centre convention (+0.5).
+    pub centroid_xy: [f64; 2],
+    /// [x_min, y_min, x_max, y_max], inclusive pixel indices.
+    pub bbox: [usize; 4],
+    pub mean_spectrum: Vec<f64>,
+    pub std_spectrum: Vec<f64>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    pub cube: String,
+    pub cube_kind: String,
+    pub recipe: String,
+    pub lines: usize,
+    pub samples: usize,
+    pub bands: usize,
+    pub wavelengths: Option<Vec<f64>>,
+    pub masked_pixels: usize,
+    pub specular_pixels: usize,
+    pub pca_components: usize,
+    pub feature_dim: usize,
+    pub hdbscan_clusters: usize,
+    pub clusters: Vec<ClusterSummary>,
+}
+
+/// Per-cluster statistics over the cube spectra (all bands).
+pub fn cluster_summaries(post: &PostResult, bip: &[f32], cols: usize, bands: usize) -> Vec<ClusterSummary> {
+    let k = post.n_clusters;
+    let pal = palette(k.max(1));
+    let mut size = vec![0usize; k];
+    let mut sum_xy = vec![[0.0f64; 2]; k];
+    let mut bbox = vec![[usize::MAX, usize::MAX, 0, 0]; k];
+    let mut s1 = vec![0.0f64; k * bands];
+    let mut s2 = vec![0.0f64; k * bands];
+    for (i, l) in post.labels.iter().enumerate() {
+        let Some(c) = l else { continue };
+        if *c < 0 {
+            continue;
+        }
+        let c = *c as usize;
+        let (y, x) = (i / cols, i % cols);
+        size[c] += 1;
+        sum_xy[c][0] += x as f64 + 0.5;
+        sum_xy[c][1] += y as f64 + 0.5;
+        let b = &mut bbox[c];
+        b[0] = b[0].min(x);
+        b[1] = b[1].min(y);
+        b[2] = b[2].max(x);
+        b[3] = b[3].max(y);
+        for band in 0..bands {
+            let v = bip[i * bands + band] as f64;
+            s1[c * bands + band] += v;
+            s2[c * bands + band] += v * v;
+        }
+    }
+    (0..k)
+        .map(|c| {
+            let n = size[c].max(1) as f64;
+            let mean: Vec<f64> = (0..bands).map(|b| s1[c * bands + b] / n).collect();
+            let std: Vec<f64> = (0..bands)
+                .map(|b| (s2[c * bands + b] / n - mean[b] * mean[b]).max(0.0).sqrt())
+                .collect();
+            ClusterSummary {
+                id: c + 1,
+                colour: pal[c],
+                size: size[c],
+                centroid_xy: [sum_xy[c][0] / n, sum_xy[c][1] / n],
+                bbox: if size[c] == 0 { [0; 4] } else { bbox[c] },
+                mean_spectrum: mean,
+                std_spectrum: std,
+            }
+        })
+        .collect()
+}
+
+pub fn write_summary(path: &Path, summary: &Summary) -> Result<()> {
+    let text = serde_json::to_string_pretty(summary)
+        .map_err(|e| SegmentError::InvalidInput(format!("summary JSON: {e}")))?;
+    crate::io_util::write_atomic(path, text.as_bytes())
+}

@@ -1,0 +1,383 @@
+//! The clustering recipes: the reference's (automata_crosshair A.run_clustering, §2.1-2.6)
+//! and our default, which keeps brightness (no SNV), uses the bad-band list, selects leaf
+//! clusters, gives unclustered pixels their nearest cluster centroid and merges clusters
+//! (Ward) to the count with the best silhouette.
+
+use crate::error::{Result, SegmentError};
+use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
+use crate::hdbscan::{hdbscan, HdbscanParams, Selection};
+use crate::mask::{erode_cross, Mask};
+use crate::postprocess::{postprocess, PostOptions, PostResult};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recipe {
+    Reference,
+    Default,
+}
+
+/// Options; `for_recipe` gives each recipe's documented values.
+#[derive(Debug, Clone)]
+pub struct ClusterOptions {
+    pub recipe: Recipe,
+    /// Cross-erosion iterations applied to the mask before clustering (reference 5).
+    pub mask_erosion: usize,
+    /// Cumulative explained-variance target. Reference code 0.95; D5.3 text says 0.99.
+    pub pca_variance: f64,
+    /// At most this many components (25).
+    pub pca_max_components: usize,
+    /// Gaussian smoothing sigma in pixels before features (0 = none; reference none).
+    pub smoothing_sigma: f64,
+    /// Use only bands marked good in the header's `bbl` (reference: all bands).
+    pub use_bbl: bool,
+    pub post: PostOptions,
+}
+
+impl ClusterOptions {
+    pub fn for_recipe(recipe: Recipe) -> Self {
+        match recipe {
+            Recipe::Reference => ClusterOptions {
+                recipe,
+                mask_erosion: 5,
+                pca_variance: 0.95,
+                pca_max_components: 25,
+                smoothing_sigma: 0.0,
+                use_bbl: false,
+                post: PostOptions::default(),
+            },
+            Recipe::Default => ClusterOptions {
+                recipe,
+                mask_erosion: 5,
+                pca_variance: 0.99,
+                pca_max_components: 25,
+                smoothing_sigma: 0.0,
+                use_bbl: true,
+                post: PostOptions::default(),
+            },
+        }
+    }
+    pub fn validate(&self) -> Result<()> {
+        if !(self.pca_variance > 0.0 && self.pca_variance <= 1.0) {
+            return Err(SegmentError::InvalidOptions("pca_variance must be in (0, 1]".into()));
+        }
+        if self.pca_max_components == 0 {
+            return Err(SegmentError::InvalidOptions("pca_max_components must be >= 1".into()));
+        }
+        if !(self.smoothing_sigma >= 0.0) {
+            return Err(SegmentError::InvalidOptions("smoothing_sigma must be >= 0".into()));
+        }
+        Ok(())
+    }
+}
+
+/// A cube in memory: (line, sample, band) f32.
+pub struct CubeData<'a> {
+    pub bip: &'a [f32],
+    pub lines: usize,
+    pub samples: usize,
+    pub bands: usize,
+    /// Header `bbl` (1 good, 0 bad), if any.
+    pub bbl: Option<&'a [f64]>,
+    /// Header `data ignore value`, if any: such pixels are outside the mask.
+    pub ignore_value: Option<f64>,
+}
+
+/// What came out, with the intermediate facts worth reporting.
+pub struct ClusterOutcome {
+    pub post: PostResult,
+    /// Mask after erosion (the clustered pixels).
+    pub mask: Mask,
+    pub n_masked: usize,
+    pub n_specular: usize,
+    pub pca_components: usize,
+    pub feature_dim: usize,
+    pub hdbscan_clusters: usize,
+    /// Features per valid pixel (n_valid x feature_dim) and their mask-pixel indices.
+    pub features: Vec<f64>,
+    pub valid_index: Vec<usize>,
+}
+
+/// Runs a recipe. `mask`: cube-space mask before erosion (None: every pixel that is finite
+/// and not the ignore value, without erosion).
+pub fn cluster_cube(cube: &CubeData, mask: Option<&Mask>, opts: &ClusterOptions) -> Result<ClusterOutcome> {
+    opts.validate()?;
+    let (rows, cols, bands) = (cube.lines, cube.samples, cube.bands);
+    if cube.bip.len() != rows * cols * bands {
+        return Err(SegmentError::InvalidInput("cube buffer does not match its size".into()));
+    }
+    let band_ids: Vec<usize> = match (opts.use_bbl, cube.bbl) {
+        (true, Some(bbl)) => (0..bands).filter(|&b| bbl[b] != 0.0).collect(),
+        _ => (0..bands).collect(),
+    };
+    if band_ids.is_empty() {
+        return Err(SegmentError::InvalidInput("every band is marked bad in `bbl`".into()));
+    }
+    let pixel_ok = |i: usize| -> bool {
+        let s = &cube.bip[i * bands..(i + 1) * bands];
+        let first = s[band_ids[0]] as f64;
+        if cube.ignore_value == Some(first) {
+            return false;
+        }
+        band_ids.iter().all(|&b| s[b].is_finite())
+    };
+    let m = match mask {
+        Some(m) => {
+            if (m.rows, m.cols) != (rows, cols) {
+                return Err(SegmentError::InvalidInput(format!(
+                    "mask is {} x {}, the cube is {rows} x {cols}",
+                    m.rows, m.cols
+                )));
+            }
+            let mut e = erode_cross(m, opts.mask_erosion);
+            for i in 0..rows * cols {
+                if e.data[i] && !pixel_ok(i) {
+                    e.data[i] = false;
+                }
+            }
+            e
+        }
+        None => Mask {
+            rows,
+            cols,
+            data: (0..rows * cols).map(pixel_ok).collect(),
+        },
+    };
+    let n_masked = m.count();
+    if n_masked < 100 {
+        return Err(SegmentError::InvalidInput(format!(
+            "only {n_masked} pixels left in the mask after erosion; at least 100 are needed"
+        )));
+    }
+    let bsel = band_ids.len();
+    let mut work: Vec<f32>;
+    let cube_sm: Vec<f32>;
+    let src: &[f32] = if opts.smoothing_sigma > 0.0 {
+        let mut c = cube.bip.to_vec();
+        gaussian_smooth(&mut c, rows, cols, bands, &m.data, opts.smoothing_sigma);
+        cube_sm = c;
+        &cube_sm
+    } else {
+        cube.bip
+    };
+    work = Vec::with_capacity(n_masked * bsel);
+    for i in 0..rows * cols {
+        if m.data[i] {
+            let s = &src[i * bands..(i + 1) * bands];
+            work.extend(band_ids.iter().map(|&b| s[b]));
+        }
+    }
+    let valid = specular_valid(&work, bsel);
+    let valid_index: Vec<usize> = (0..n_masked).filter(|&i| valid[i]).collect();
+    let n_valid = valid_index.len();
+    let n_specular = n_masked - n_valid;
+    let mut spectra: Vec<f32> = Vec::with_capacity(n_valid * bsel);
+    for &i in &valid_index {
+        spectra.extend_from_slice(&work[i * bsel..(i + 1) * bsel]);
+    }
+    drop(work);
+    let (features, dim, pcs, hd) = match opts.recipe {
+        Recipe::Reference => reference_features(&spectra, bsel, n_valid, opts)?,
+        Recipe::Default => default_features(&spectra, bsel, n_valid, opts)?,
+    };
+    let labels = match opts.recipe {
+        Recipe::Reference => hdbscan(&features, dim, &hd)?,
+        Recipe::Default => {
+            let l = hdbscan(&features, dim, &hd)?;
+            merge_default(&features, dim, l)
+        }
+    };
+    let hdbscan_clusters = labels.iter().copied().max().map_or(0, |m| (m + 1) as usize);
+    let mut full = vec![-2i32; n_masked];
+    for (k, &i) in valid_index.iter().enumerate() {
+        full[i] = labels[k];
+    }
+    let post = postprocess(&m, &full, &opts.post);
+    Ok(ClusterOutcome {
+        post,
+        mask: m,
+        n_masked,
+        n_specular,
+        pca_components: pcs,
+        feature_dim: dim,
+        hdbscan_clusters,
+        features,
+        valid_index,
+    })
+}
+
+/// §2.3-2.5: SNV, PCA (min(25, B, max(3, n/10)) components, variance target, >= 3 kept),
+/// standardisation, 0.25 x standardised mean intensity; HDBSCAN production parameters.
+fn reference_features(
+    spectra: &[f32],
+    bands: usize,
+    n: usize,
+    opts: &ClusterOptions,
+) -> Result<(Vec<f64>, usize, usize, HdbscanParams)> {
+    let intensity: Vec<f64> = spectra
+        .chunks_exact(bands)
+        .map(|s| s.iter().map(|&v| v as f64).sum::<f64>() / bands as f64)
+        .collect();
+    let mut snv_spectra = spectra.to_vec();
+    snv(&mut snv_spectra, bands);
+    let n_comp = opts.pca_max_components.min(bands).min((n / 10).max(3));
+    let p = pca(&snv_spectra, bands, n_comp, opts.pca_variance, 3)?;
+    let k = p.kept;
+    let mut scores = p.scores;
+    standardise(&mut scores, k);
+    let mi = intensity.iter().sum::<f64>() / n as f64;
+    let sd = (intensity.iter().map(|v| (v - mi).powi(2)).sum::<f64>() / n as f64).sqrt();
+    let dim = k + 1;
+    let mut f = Vec::with_capacity(n * dim);
+    for r in 0..n {
+        f.extend_from_slice(&scores[r * k..(r + 1) * k]);
+        f.push(0.25 * (intensity[r] - mi) / (sd + 1e-10));
+    }
+    let hd = HdbscanParams {
+        min_cluster_size: (n / 400).clamp(10, 30),
+        min_samples: Some((n / 1000).clamp(3, 8)),
+        selection: Selection::Eom,
+        cluster_selection_epsilon: 0.3,
+        allow_single_cluster: true,
+    };
+    Ok((f, dim, k, hd))
+}
+
+/// Default: PCA of the spectra themselves (brightness kept), leaf selection.
+fn default_features(
+    spectra: &[f32],
+    bands: usize,
+    n: usize,
+    opts: &ClusterOptions,
+) -> Result<(Vec<f64>, usize, usize, HdbscanParams)> {
+    let n_comp = opts.pca_max_components.min(bands).min((n / 10).max(3));
+    let p = pca(spectra, bands, n_comp, opts.pca_variance, 3)?;
+    let hd = HdbscanParams {
+        min_cluster_size: (n / 600).clamp(30, 400),
+        min_samples: Some(8),
+        selection: Selection::Leaf,
+        cluster_selection_epsilon: 0.0,
+        allow_single_cluster: true,
+    };
+    Ok((p.scores, p.kept, p.kept, hd))
+}
+
+/// Nearest-centroid fill of noise, then Ward merging down to the cluster count (2..=8) with
+/// the best silhouette on a fixed subsample.
+fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
+    let n = labels.len();
+    let k0 = labels.iter().copied().max().map_or(0, |m| m + 1) as usize;
+    if k0 <= 1 {
+        return labels.iter().map(|_| 0).collect();
+    }
+    let centroids = |labels: &[i32], k: usize| -> (Vec<f64>, Vec<f64>) {
+        let mut c = vec![0.0; k * d];
+        let mut cnt = vec![0.0f64; k];
+        for (r, &l) in labels.iter().enumerate() {
+            if l >= 0 {
+                cnt[l as usize] += 1.0;
+                for j in 0..d {
+                    c[l as usize * d + j] += f[r * d + j];
+                }
+            }
+        }
+        for l in 0..k {
+            for j in 0..d {
+                c[l * d + j] /= cnt[l].max(1.0);
+            }
+        }
+        (c, cnt)
+    };
+    let (c, _) = centroids(&labels, k0);
+    for r in 0..n {
+        if labels[r] < 0 {
+            let mut best = (f64::INFINITY, 0);
+            for l in 0..k0 {
+                let d2: f64 = (0..d).map(|j| (f[r * d + j] - c[l * d + j]).powi(2)).sum();
+                if d2 < best.0 {
+                    best = (d2, l);
+                }
+            }
+            labels[r] = best.1 as i32;
+        }
+    }
+    let step = (n / 3000).max(1);
+    let sub: Vec<usize> = (0..n).step_by(step).collect();
+    let mut ids: Vec<i32> = (0..k0 as i32).collect();
+    let mut best: Option<(f64, Vec<i32>)> = None;
+    loop {
+        if ids.len() <= 8 {
+            let s = silhouette(f, d, &labels, &sub);
+            if best.as_ref().is_none_or(|(b, _)| s > *b) {
+                best = Some((s, labels.clone()));
+            }
+        }
+        if ids.len() <= 2 {
+            break;
+        }
+        let (c, cnt) = centroids(&labels, k0);
+        let mut pick = (f64::INFINITY, 0, 0);
+        for a in 0..ids.len() {
+            for b in a + 1..ids.len() {
+                let (i, j) = (ids[a] as usize, ids[b] as usize);
+                let d2: f64 = (0..d).map(|t| (c[i * d + t] - c[j * d + t]).powi(2)).sum();
+                let w = cnt[i] * cnt[j] / (cnt[i] + cnt[j]) * d2;
+                if w < pick.0 {
+                    pick = (w, ids[a], ids[b]);
+                }
+            }
+        }
+        for l in labels.iter_mut() {
+            if *l == pick.2 {
+                *l = pick.1;
+            }
+        }
+        ids.retain(|&x| x != pick.2);
+    }
+    let mut out = best.map(|(_, l)| l).unwrap_or(labels);
+    // Consecutive ids in order of first appearance of each old id (ascending old id).
+    let mut old: Vec<i32> = out.clone();
+    old.sort_unstable();
+    old.dedup();
+    for l in out.iter_mut() {
+        *l = old.binary_search(l).unwrap_or(0) as i32;
+    }
+    out
+}
+
+/// Mean silhouette over the subsample `sub` (distances within the subsample).
+fn silhouette(f: &[f64], d: usize, labels: &[i32], sub: &[usize]) -> f64 {
+    let k = labels.iter().copied().max().map_or(0, |m| m + 1) as usize;
+    let mut total = 0.0;
+    let mut count = 0usize;
+    let mut sums = vec![0.0; k];
+    let mut cnts = vec![0usize; k];
+    for &i in sub {
+        sums.iter_mut().for_each(|s| *s = 0.0);
+        cnts.iter_mut().for_each(|c| *c = 0);
+        for &j in sub {
+            if i == j {
+                continue;
+            }
+            let d2: f64 = (0..d).map(|t| (f[i * d + t] - f[j * d + t]).powi(2)).sum();
+            sums[labels[j] as usize] += d2.sqrt();
+            cnts[labels[j] as usize] += 1;
+        }
+        let own = labels[i] as usize;
+        if cnts[own] == 0 {
+            continue;
+        }
+        let a = sums[own] / cnts[own] as f64;
+        let b = (0..k)
+            .filter(|&l| l != own && cnts[l] > 0)
+            .map(|l| sums[l] / cnts[l] as f64)
+            .fold(f64::INFINITY, f64::min);
+        if b.is_finite() {
+            total += (b - a) / a.max(b);
+            count += 1;
+        }
+    }
+    if count == 0 {
+        -1.0
+    } else {
+        total / count as f64
+    }
+}
