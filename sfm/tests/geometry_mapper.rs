@@ -53,3 +53,141 @@ fn sceaux_registers_all_images_like_colmap() {
         cmp.centre_error_rel_extent.max
     );
 }
+
+/// The whole sparse chain on temple: our SIFT, exhaustive matching, our two-view verification
+/// (uncalibrated, as COLMAP without EXIF focal), then the mapper with
+/// `abs_pose_min_num_inliers = 15` (the setting under which COLMAP registers 16/16).
+/// Heavy (SIFT and matching in the test profile): run with `--ignored`.
+#[test]
+#[ignore]
+fn temple_full_chain_registers_all_images() {
+    use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
+    use sherd_sfm::mapper::{MapperImage, MapperInput, MapperPair};
+    let data = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/temple_sparse_ring"
+    ));
+    let oracle = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/oracles/temple_sparse_ring/colmap-3.8-abs_pose_min_num_inliers15"
+    ));
+    if !data.exists() || !oracle.exists() {
+        eprintln!("skipping: temple data or oracle not found");
+        return;
+    }
+    let mut names: Vec<_> = std::fs::read_dir(data)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    names.sort();
+    let start = std::time::Instant::now();
+    let mut features = Vec::new();
+    let mut size = (0, 0);
+    for path in &names {
+        let (f, w, h) = sherd_sift::extract_file_sized(path, None, &Default::default()).unwrap();
+        size = (w, h);
+        features.push(f);
+    }
+    let t_extract = start.elapsed();
+    // COLMAP without EXIF: SIMPLE_RADIAL, f = 1.2 max(w, h), principal point at the centre.
+    let camera = sherd_raster::Camera {
+        model: sherd_raster::CameraModelId::SimpleRadial,
+        width: size.0,
+        height: size.1,
+        params: vec![
+            1.2 * size.0.max(size.1) as f64,
+            size.0 as f64 / 2.0,
+            size.1 as f64 / 2.0,
+            0.0,
+        ],
+    };
+    let images: Vec<MapperImage> = names
+        .iter()
+        .zip(&features)
+        .enumerate()
+        .map(|(i, (p, f))| MapperImage {
+            id: sherd_sfm::model::ImageId(i as u32 + 1),
+            name: p.file_name().unwrap().to_string_lossy().into_owned(),
+            camera: 0,
+            keypoints: f
+                .keypoints
+                .iter()
+                .map(|k| nalgebra::Vector2::new(k.x as f64, k.y as f64))
+                .collect(),
+        })
+        .collect();
+    let mut pairs = Vec::new();
+    for a in 0..images.len() {
+        for b in a + 1..images.len() {
+            let matches = sherd_sift::match_descriptors(
+                &features[a].descriptors,
+                &features[b].descriptors,
+                &Default::default(),
+            )
+            .unwrap();
+            let p1: Vec<_> = matches
+                .iter()
+                .map(|m| images[a].keypoints[m.idx1 as usize])
+                .collect();
+            let p2: Vec<_> = matches
+                .iter()
+                .map(|m| images[b].keypoints[m.idx2 as usize])
+                .collect();
+            let g = estimate_two_view_geometry(
+                &camera,
+                &p1,
+                &camera,
+                &p2,
+                false,
+                &TwoViewGeometryOptions::default(),
+            )
+            .unwrap();
+            if matches!(
+                g.config,
+                TwoViewConfig::Degenerate | TwoViewConfig::Watermark
+            ) {
+                continue;
+            }
+            pairs.push(MapperPair {
+                image1: a,
+                image2: b,
+                matches: matches
+                    .iter()
+                    .zip(&g.inlier_mask)
+                    .filter(|(_, m)| **m)
+                    .map(|(m, _)| (m.idx1, m.idx2))
+                    .collect(),
+            });
+        }
+    }
+    let t_match = start.elapsed() - t_extract;
+    let input = MapperInput {
+        cameras: vec![camera],
+        images,
+        pairs,
+    };
+    let options = MapperOptions {
+        abs_pose_min_num_inliers: 15,
+        ..Default::default()
+    };
+    let result = run_mapper(&input, &options).unwrap();
+    let ours = result.reconstruction;
+    let reference = read_model(oracle).unwrap();
+    let bundle = sherd_sfm::ba::ReconstructionBundle::new(&ours).unwrap();
+    let cmp = compare(&reference, &ours, &CompareOptions::default()).unwrap();
+    eprintln!(
+        "temple: {}/{} registered, {} points, reprojection {:.3} px, vs COLMAP: centre max {:.2e} of extent, rotation max {:.3} deg; extract {:?}, match+verify {:?}, map {:?}",
+        ours.num_registered_images(),
+        ours.images.len(),
+        ours.points3d.len(),
+        bundle.problem.mean_reprojection_error(),
+        cmp.centre_error_rel_extent.max,
+        cmp.rotation_error_deg.max,
+        t_extract,
+        t_match,
+        start.elapsed() - t_extract - t_match
+    );
+    assert_eq!(ours.num_registered_images(), 16);
+}
