@@ -222,7 +222,10 @@ fn run_compare(args: &CompareArgs) -> anyhow::Result<()> {
     println!("Other (B):     {}", args.b.display());
     println!(
         "Registered: A {}/{}, B {}/{}, common {}",
-        c.registered_reference, c.num_images_reference, c.registered_other, c.num_images_other,
+        c.registered_reference,
+        c.num_images_reference,
+        c.registered_other,
+        c.num_images_other,
         c.common
     );
     if !c.missing.is_empty() {
