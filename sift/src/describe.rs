@@ -3,8 +3,10 @@
 
 use std::f64::consts::PI;
 
+use rayon::prelude::*;
+
 use crate::detect::RawKeypoint;
-use crate::scale_space::{Octave, ScaleSpaceParams};
+use crate::scale_space::ScaleSpaceParams;
 
 const NBINS: usize = 36;
 const NBP: i32 = 4;
@@ -22,51 +24,120 @@ pub struct Gradients {
     pub planes: Vec<Vec<f32>>,
 }
 
-fn mod_2pi(mut x: f32) -> f32 {
-    let two_pi = (2.0 * PI) as f32;
-    while x > two_pi {
-        x -= two_pi;
+/// VLFeat's `vl_fast_atan2_f`: a cubic rational approximation (error below 0.005 rad) that
+/// VLFeat uses for gradient angles; reproducing it keeps orientations and descriptors close
+/// to COLMAP's, and it vectorises where `atan2` does not.
+#[inline(always)]
+pub fn fast_atan2(y: f32, x: f32) -> f32 {
+    const C3: f32 = 0.1821;
+    const C1: f32 = 0.9675;
+    let abs_y = y.abs() + f32::EPSILON;
+    let (r, base) = if x >= 0.0 {
+        ((x - abs_y) / (x + abs_y), std::f32::consts::FRAC_PI_4)
+    } else {
+        ((x + abs_y) / (abs_y - x), 3.0 * std::f32::consts::FRAC_PI_4)
+    };
+    let angle = base + (C3 * r * r - C1) * r;
+    if y < 0.0 {
+        -angle
+    } else {
+        angle
     }
-    while x < 0.0 {
-        x += two_pi;
-    }
-    x
 }
 
-/// Gradients with central differences inside and one-sided differences on the border.
-pub fn gradients(oct: &Octave, params: &ScaleSpaceParams) -> Gradients {
-    let (w, h) = (oct.w, oct.h);
-    let planes = (params.s_min + 1..=params.s_max - 2)
-        .map(|s| {
-            let src = &oct.gauss[(s - params.s_min) as usize];
-            let mut out = vec![0f32; 2 * w * h];
-            let at = |x: usize, y: usize| src[y * w + x];
-            for y in 0..h {
-                for x in 0..w {
-                    let gx = if w == 1 {
-                        0.0
-                    } else if x == 0 {
-                        at(1, y) - at(0, y)
-                    } else if x == w - 1 {
-                        at(x, y) - at(x - 1, y)
-                    } else {
-                        0.5 * (at(x + 1, y) - at(x - 1, y))
-                    };
-                    let gy = if h == 1 {
-                        0.0
-                    } else if y == 0 {
-                        at(x, 1) - at(x, 0)
-                    } else if y == h - 1 {
-                        at(x, y) - at(x, y - 1)
-                    } else {
-                        0.5 * (at(x, y + 1) - at(x, y - 1))
-                    };
-                    let i = 2 * (y * w + x);
-                    out[i] = (gx * gx + gy * gy).sqrt();
-                    out[i + 1] = mod_2pi(gy.atan2(gx) + (2.0 * PI) as f32);
-                }
+/// VLFeat's `fast_expn`: exp(-x) for x >= 0 from a 257-entry table with linear interpolation,
+/// 0 beyond 25.
+pub struct ExpnTable([f32; EXPN_SZ + 1]);
+
+const EXPN_SZ: usize = 256;
+const EXPN_MAX: f32 = 25.0;
+
+impl ExpnTable {
+    pub fn new() -> Self {
+        Self(std::array::from_fn(|k| {
+            (-(k as f64) * (EXPN_MAX as f64 / EXPN_SZ as f64)).exp() as f32
+        }))
+    }
+
+    #[inline(always)]
+    pub fn expn(&self, x: f32) -> f32 {
+        if !(x < EXPN_MAX) {
+            return 0.0;
+        }
+        let x = x.max(0.0) * (EXPN_SZ as f32 / EXPN_MAX);
+        let i = x as usize;
+        let r = x - i as f32;
+        let a = self.0[i];
+        let b = self.0[i + 1];
+        a + r * (b - a)
+    }
+}
+
+impl Default for ExpnTable {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[inline(always)]
+fn write_grad(out: &mut [f32], gx: f32, gy: f32) {
+    let two_pi = (2.0 * PI) as f32;
+    out[0] = (gx * gx + gy * gy).sqrt();
+    let a = fast_atan2(gy, gx) + two_pi;
+    out[1] = if a > two_pi { a - two_pi } else { a };
+}
+
+/// Gradient plane (interleaved modulus, angle) of one level: central differences inside,
+/// one-sided differences on the border, as VLFeat's `update_gradient`.
+fn gradient_plane(src: &[f32], w: usize, h: usize) -> Vec<f32> {
+    let mut out = vec![0f32; 2 * w * h];
+    if w < 2 || h < 2 {
+        return out;
+    }
+    out.par_chunks_mut(2 * w)
+        .enumerate()
+        .for_each(|(y, row_out)| {
+            let cur = &src[y * w..y * w + w];
+            let (up, down, sy) = if y == 0 {
+                (cur, &src[w..2 * w], 1.0)
+            } else if y == h - 1 {
+                (&src[(y - 1) * w..y * w], cur, 1.0)
+            } else {
+                (
+                    &src[(y - 1) * w..y * w],
+                    &src[(y + 1) * w..(y + 2) * w],
+                    0.5,
+                )
+            };
+            write_grad(&mut row_out[0..2], cur[1] - cur[0], sy * (down[0] - up[0]));
+            for ((o, x), (d, u)) in row_out[2..2 * w - 2]
+                .chunks_exact_mut(2)
+                .zip(1..w - 1)
+                .zip(down[1..w - 1].iter().zip(&up[1..w - 1]))
+            {
+                write_grad(o, 0.5 * (cur[x + 1] - cur[x - 1]), sy * (d - u));
             }
-            out
+            write_grad(
+                &mut row_out[2 * w - 2..],
+                cur[w - 1] - cur[w - 2],
+                sy * (down[w - 1] - up[w - 1]),
+            );
+        });
+    out
+}
+
+/// Gradients of the levels s_min+1..=s_max-2 given as `levels` (same order); only the
+/// levels with `needed[i]` are computed, the others are left empty.
+pub fn gradients(levels: &[Vec<f32>], needed: &[bool], w: usize, h: usize) -> Gradients {
+    let planes = levels
+        .iter()
+        .zip(needed)
+        .map(|(src, &need)| {
+            if need {
+                gradient_plane(src, w, h)
+            } else {
+                Vec::new()
+            }
         })
         .collect();
     Gradients { w, h, planes }
@@ -77,6 +148,7 @@ pub fn gradients(oct: &Octave, params: &ScaleSpaceParams) -> Gradients {
 pub fn orientations(
     grad: &Gradients,
     params: &ScaleSpaceParams,
+    expn: &ExpnTable,
     k: &RawKeypoint,
     out: &mut [f64; 4],
 ) -> usize {
@@ -110,7 +182,7 @@ pub fn orientations(
             if r2 >= r2_max {
                 continue;
             }
-            let wgt = (-r2 / (2.0 * sigmaw * sigmaw)).exp();
+            let wgt = expn.expn((r2 / (2.0 * sigmaw * sigmaw)) as f32) as f64;
             let idx = 2 * ((yi + ys) as usize * grad.w + (xi + xs) as usize);
             let m = plane[idx] as f64;
             let ang = plane[idx + 1] as f64;
@@ -163,12 +235,15 @@ fn normalize_l2(d: &mut [f32; 128]) {
 pub fn accumulate_descriptor(
     grad: &Gradients,
     params: &ScaleSpaceParams,
+    expn: &ExpnTable,
     k: &RawKeypoint,
     angle0: f64,
     scale_factor: f64,
+    padded: &mut [f32; PADDED_LEN],
     descr: &mut [f32; 128],
 ) {
     descr.fill(0.0);
+    padded.fill(0.0);
     let xper = 2f64.powi(k.o);
     let (w, h) = (grad.w as i32, grad.h as i32);
     let x = k.x / xper;
@@ -191,53 +266,109 @@ pub fn accumulate_descriptor(
     let (xf, yf) = (x as f32, y as f32);
     let two_pi = (2.0 * PI) as f32;
     let angle0 = angle0 as f32;
+    // Samples with |nx| or |ny| >= NBP/2 + 1/2 reach no bin; per row, only the dx interval
+    // where both hold is visited (the test is still applied exactly inside).
+    let reach = (half + 0.5) * sbp;
+    let x_lo = (-big_w).max(1 - xi);
+    let x_hi = big_w.min(w - xi - 2);
     for dyi in (-big_w).max(1 - yi)..=big_w.min(h - yi - 2) {
         let row = ((yi + dyi) as usize) * grad.w;
         let dy = (yi + dyi) as f32 - yf;
-        for dxi in (-big_w).max(1 - xi)..=big_w.min(w - xi - 2) {
+        // Interval of dx with |ct0 dx + st0 dy| < reach and |-st0 dx + ct0 dy| < reach,
+        // dx = xi + dxi - x.
+        let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+        for (a, b) in [(ct0, st0 * dy), (-st0, ct0 * dy)] {
+            if a.abs() > 1e-6 {
+                let (p, q) = ((-reach - b) / a, (reach - b) / a);
+                lo = lo.max(p.min(q));
+                hi = hi.min(p.max(q));
+            } else if b.abs() >= reach {
+                lo = f32::INFINITY;
+            }
+        }
+        if !(lo <= hi) {
+            continue;
+        }
+        let first = x_lo.max((lo + xf).floor() as i32 - xi - 1);
+        let last = x_hi.min((hi + xf).ceil() as i32 - xi + 1);
+        let mrow = &plane[2 * row..2 * (row + grad.w)];
+        for dxi in first..=last {
             let dx = (xi + dxi) as f32 - xf;
             let nx = (ct0 * dx + st0 * dy) / sbp;
             let ny = (-st0 * dx + ct0 * dy) / sbp;
-            // Samples at |n| >= NBP/2 + 1/2 reach no bin: skipping them is exact.
             if nx.abs() >= half + 0.5 || ny.abs() >= half + 0.5 {
                 continue;
             }
-            let idx = 2 * (row + (xi + dxi) as usize);
-            let m = plane[idx];
-            let theta = mod_2pi(plane[idx + 1] - angle0);
-            let nt = NBO as f32 * theta / two_pi;
-            let win = (-(nx * nx + ny * ny) / (2.0 * WINDOW_SIZE * WINDOW_SIZE)).exp();
-            let binx = (nx - 0.5).floor() as i32;
-            let biny = (ny - 0.5).floor() as i32;
-            let bint = nt.floor() as i32;
+            let px = 2 * (xi + dxi) as usize;
+            let m = mrow[px];
+            let mut theta = mrow[px + 1] - angle0;
+            if theta < 0.0 {
+                theta += two_pi;
+            }
+            let mut nt = theta * (NBO as f32 / two_pi);
+            if nt >= NBO as f32 {
+                nt -= NBO as f32;
+            }
+            let win = expn.expn((nx * nx + ny * ny) * (1.0 / (2.0 * WINDOW_SIZE * WINDOW_SIZE)));
+            let binx = fast_floor(nx - 0.5);
+            let biny = fast_floor(ny - 0.5);
+            let bint = fast_floor(nt);
             let rbinx = nx - (binx as f32 + 0.5);
             let rbiny = ny - (biny as f32 + 0.5);
             let rbint = nt - bint as f32;
-            for dbinx in 0..2 {
-                let bx = binx + dbinx;
-                if bx < -NBP / 2 || bx >= NBP / 2 {
-                    continue;
-                }
-                let wx = (1 - dbinx) as f32 - rbinx;
-                for dbiny in 0..2 {
-                    let by = biny + dbiny;
-                    if by < -NBP / 2 || by >= NBP / 2 {
-                        continue;
-                    }
-                    let wy = (1 - dbiny) as f32 - rbiny;
-                    for dbint in 0..2 {
-                        let wt = (1 - dbint) as f32 - rbint;
-                        let weight = win * m * wx.abs() * wy.abs() * wt.abs();
-                        // COLMAP 3.8's stored descriptors have the angle bins in the
-                        // opposite order to VLFeat's accumulation (measured against its
-                        // database: distance 0.65 as accumulated, 0.05 reversed).
-                        let t = (NBO - (bint + dbint).rem_euclid(NBO)) % NBO;
-                        let bin = (by + NBP / 2) * NBO * NBP + (bx + NBP / 2) * NBO + t;
-                        descr[bin as usize] += weight;
-                    }
+            let wm = win * m;
+            // Padded histogram: all 8 neighbours exist, out-of-window bins are discarded
+            // when the descriptor is read out.
+            let base = (((biny + PAD) * SIDE + (binx + PAD)) * TSLOTS + bint) as usize;
+            let (wx0, wx1) = (wm * (1.0 - rbinx).abs(), wm * rbinx.abs());
+            let (wt0, wt1) = ((1.0 - rbint).abs(), rbint.abs());
+            for (wx, ox) in [(wx0, 0), (wx1, TSLOTS as usize)] {
+                for (wy, oy) in [
+                    (wx * (1.0 - rbiny).abs(), 0),
+                    (wx * rbiny.abs(), (SIDE * TSLOTS) as usize),
+                ] {
+                    let i = base + ox + oy;
+                    padded[i] += wy * wt0;
+                    padded[i + 1] += wy * wt1;
                 }
             }
         }
+    }
+    // Read out the 4x4 window; theta slot 8 wraps to 0. COLMAP 3.8's stored descriptors have
+    // the angle bins in the opposite order to VLFeat's accumulation (measured against its
+    // database: distance 0.65 as accumulated, 0.05 reversed).
+    for by in 0..NBP {
+        for bx in 0..NBP {
+            let src = (((by + PAD - NBP / 2) * SIDE + (bx + PAD - NBP / 2)) * TSLOTS) as usize;
+            let dst = ((by * NBP + bx) * NBO) as usize;
+            for t in 0..NBO as usize {
+                let v = padded[src + t]
+                    + if t == 0 {
+                        padded[src + NBO as usize]
+                    } else {
+                        0.0
+                    };
+                descr[dst + (NBO as usize - t) % NBO as usize] = v;
+            }
+        }
+    }
+}
+
+/// Padded spatial bins per side (-3..=2 around the centre) and theta slots (0..=8).
+const SIDE: i32 = NBP + 2;
+const PAD: i32 = NBP / 2 + 1;
+const TSLOTS: i32 = NBO + 1;
+/// Scratch size of [`accumulate_descriptor`].
+pub const PADDED_LEN: usize = (SIDE * SIDE * TSLOTS) as usize;
+
+/// floor(x) as i32 without a libm call (SSE2 has no rounding instruction).
+#[inline(always)]
+fn fast_floor(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x {
+        i - 1
+    } else {
+        i
     }
 }
 

@@ -7,9 +7,10 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use crate::describe::{
-    accumulate_descriptor, gradients, l1_root_to_u8, orientations, vlfeat_normalize,
+    accumulate_descriptor, gradients, l1_root_to_u8, orientations, vlfeat_normalize, ExpnTable,
+    PADDED_LEN,
 };
-use crate::detect::{detect, difference_of_gaussians};
+use crate::detect::{detect, difference_of_gaussians, RawKeypoint};
 use crate::grey::{downscale, read_grey, GreyImage};
 use crate::options::SiftExtractionOptions;
 use crate::scale_space::{first_octave, next_octave, octave_size, ScaleSpaceParams};
@@ -20,11 +21,13 @@ pub const MIN_IMAGE_SIDE: u32 = 16;
 /// Octaves smaller than this are not built ("as many octaves as fit").
 const MIN_OCTAVE_SIDE: usize = 8;
 
-/// Keypoints of one DoG level (octave o, level s) with their descriptors.
-struct Level {
-    /// Keypoints before orientation assignment (COLMAP counts these against the budget).
-    num_detected: usize,
-    features: Vec<(Keypoint, Descriptor)>,
+/// An octave after detection: its keypoints (in scan order, so each DoG level is one run)
+/// and the Gaussian levels s_min+1..=s_max-2 that gradients are computed from.
+struct DetectedOctave {
+    w: usize,
+    h: usize,
+    levels: Vec<Vec<f32>>,
+    keypoints: Vec<RawKeypoint>,
 }
 
 /// COLMAP's `FeatureKeypoint(x, y, scale, orientation)` from a VLFeat keypoint.
@@ -80,16 +83,17 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
         vec![1.0]
     };
 
-    let mut levels: Vec<Level> = Vec::new();
+    // Pass 1, octave by octave: detect, and keep only the Gaussian levels the gradients need
+    // (s_min+1..=s_max-2), so that descriptors are computed only for the DoG levels that
+    // survive the `max_num_features` budget (COLMAP computes all and then drops some).
     let (w0, h0) = octave_size(width, height, opts.first_octave);
     if w0 < MIN_OCTAVE_SIDE || h0 < MIN_OCTAVE_SIDE {
         return Features::default();
     }
+    let mut detected: Vec<DetectedOctave> = Vec::new();
     let mut octave = Some(first_octave(&params, &pixels, width, height));
     drop(pixels);
-    let mut built = 0;
-    while let Some(oct) = octave.take() {
-        built += 1;
+    while let Some(mut oct) = octave.take() {
         let dog = difference_of_gaussians(&oct);
         let keypoints = detect(
             &oct,
@@ -99,29 +103,81 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
             opts.edge_threshold,
         );
         drop(dog);
-        let grad = gradients(&oct, &params);
-        if built < opts.num_octaves {
+        if detected.len() + 1 < opts.num_octaves {
             octave = next_octave(&params, &oct, width, height, MIN_OCTAVE_SIDE);
         }
-        drop(oct);
+        let lo = 1;
+        let hi = (params.s_max - 2 - params.s_min) as usize;
+        let levels: Vec<Vec<f32>> = oct.gauss.drain(lo..=hi).collect();
+        detected.push(DetectedOctave {
+            w: oct.w,
+            h: oct.h,
+            levels,
+            keypoints,
+        });
+    }
 
+    // Level budget: whole DoG levels (octave, s), coarsest first, until more than
+    // `max_num_features` keypoints (counted before orientations) are kept.
+    let mut level_sizes: Vec<(usize, i32, usize)> = Vec::new(); // (octave index, s, count)
+    for (oi, d) in detected.iter().enumerate() {
+        for k in &d.keypoints {
+            match level_sizes.last_mut() {
+                Some((o, s, n)) if *o == oi && *s == k.is => *n += 1,
+                _ => level_sizes.push((oi, k.is, 1)),
+            }
+        }
+    }
+    let mut first_kept = 0;
+    let mut count = 0;
+    for (i, &(_, _, n)) in level_sizes.iter().enumerate().rev() {
+        count += n;
+        if count > opts.max_num_features {
+            first_kept = i;
+            break;
+        }
+    }
+    let kept: std::collections::HashSet<(usize, i32)> = level_sizes[first_kept..]
+        .iter()
+        .map(|&(o, s, _)| (o, s))
+        .collect();
+
+    // Pass 2: gradients, orientations and descriptors of the kept levels.
+    let expn = ExpnTable::new();
+    let mut out = Features::default();
+    for (oi, d) in detected.into_iter().enumerate() {
+        let needed: Vec<bool> = (params.s_min + 1..=params.s_max - 2)
+            .map(|s| kept.contains(&(oi, s)))
+            .collect();
+        if !needed.iter().any(|&n| n) {
+            continue;
+        }
+        let grad = gradients(&d.levels, &needed, d.w, d.h);
+        drop(d.levels);
+        let keypoints: Vec<&RawKeypoint> = d
+            .keypoints
+            .iter()
+            .filter(|k| kept.contains(&(oi, k.is)))
+            .collect();
         let per_keypoint: Vec<Vec<(Keypoint, Descriptor)>> = keypoints
             .par_iter()
             .map_init(
-                || [0f32; 128],
-                |acc, k| {
+                || ([0f32; 128], [0f32; PADDED_LEN]),
+                |(acc, padded), k| {
                     let mut angles = [0f64; 4];
                     let n = if opts.upright {
                         1
                     } else {
-                        orientations(&grad, &params, k, &mut angles)
+                        orientations(&grad, &params, &expn, k, &mut angles)
                     };
                     angles[..n.min(opts.max_num_orientations)]
                         .iter()
                         .map(|&angle| {
                             let mut sum = [0f32; 128];
                             for &f in &dsp_scales {
-                                accumulate_descriptor(&grad, &params, k, angle, f, acc);
+                                accumulate_descriptor(
+                                    &grad, &params, &expn, k, angle, f, padded, acc,
+                                );
                                 for (s, a) in sum.iter_mut().zip(acc.iter()) {
                                     *s += *a;
                                 }
@@ -136,38 +192,9 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
                 },
             )
             .collect();
-        // Keypoints arrive in scan order, so each DoG level is one contiguous run.
-        let mut prev_level = None;
-        for (k, feats) in keypoints.iter().zip(per_keypoint) {
-            if prev_level != Some(k.is) {
-                levels.push(Level {
-                    num_detected: 0,
-                    features: Vec::new(),
-                });
-                prev_level = Some(k.is);
-            }
-            if let Some(level) = levels.last_mut() {
-                level.num_detected += 1;
-                level.features.extend(feats);
-            }
-        }
-    }
-
-    // Keep whole levels from the coarsest down until the budget is exceeded (COLMAP).
-    let mut first_kept = 0;
-    let mut count = 0;
-    for (i, level) in levels.iter().enumerate().rev() {
-        count += level.num_detected;
-        if count > opts.max_num_features {
-            first_kept = i;
-            break;
-        }
-    }
-    let mut out = Features::default();
-    for level in &levels[first_kept..] {
-        for (k, d) in &level.features {
-            out.keypoints.push(*k);
-            out.descriptors.push(*d);
+        for (k, d) in per_keypoint.into_iter().flatten() {
+            out.keypoints.push(k);
+            out.descriptors.push(d);
         }
     }
     out

@@ -54,21 +54,31 @@ pub fn to_grey(img: &DynamicImage) -> GreyImage {
     }
 }
 
+/// A JPEG whose main image ends before its EOI marker decodes to a partly grey picture
+/// without any decoder error; reject it. The EOI must lie in the second half of the file
+/// (an EXIF thumbnail has its own EOI near the start; entropy-coded data never contains one).
+fn jpeg_is_truncated(bytes: &[u8]) -> bool {
+    let tail = &bytes[bytes.len() / 2..];
+    !tail.windows(2).any(|w| w == [0xFF, 0xD9])
+}
+
 /// Decodes an image file; errors name the file (missing, truncated, corrupt, unsupported).
 pub fn decode(path: &Path) -> Result<DynamicImage, SiftError> {
     let name = path.display().to_string();
-    let reader = image::ImageReader::open(path).map_err(|e| SiftError::Io {
+    let bytes = std::fs::read(path).map_err(|e| SiftError::Io {
         path: name.clone(),
         source: e,
     })?;
-    let reader = reader.with_guessed_format().map_err(|e| SiftError::Io {
+    let read_err = |message: String| SiftError::ImageRead {
         path: name.clone(),
-        source: e,
-    })?;
-    let img = reader.decode().map_err(|e| SiftError::ImageRead {
-        path: name.clone(),
-        message: e.to_string(),
-    })?;
+        message,
+    };
+    let format = image::guess_format(&bytes).map_err(|e| read_err(e.to_string()))?;
+    if format == image::ImageFormat::Jpeg && jpeg_is_truncated(&bytes) {
+        return Err(read_err("truncated JPEG (no end-of-image marker)".into()));
+    }
+    let img =
+        image::load_from_memory_with_format(&bytes, format).map_err(|e| read_err(e.to_string()))?;
     if img.width() == 0 || img.height() == 0 {
         return Err(SiftError::ZeroSize {
             path: name,

@@ -3,6 +3,14 @@
 //! Extraction follows COLMAP 3.8's CPU extractor, which runs VLFeat's SIFT: see
 //! [`extract_file`] / [`extract_grey`] and [`SiftExtractionOptions`].
 
+// Index loops mirror VLFeat's reference formulas; negated comparisons deliberately reject
+// NaN; descriptor kernels take their scratch explicitly.
+#![allow(
+    clippy::needless_range_loop,
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::too_many_arguments
+)]
+
 mod blur;
 pub mod colmap_db;
 mod describe;
