@@ -3,8 +3,11 @@
 
 use image::{GrayImage, RgbImage};
 use nalgebra::Vector3;
-use sherd_raster::raycast::RayCaster;
-use sherd_raster::Mesh;
+use std::path::Path;
+
+use sherd_raster::io::{write_glb, GlbOptions};
+use sherd_raster::raycast::{write_atomic, RayCaster};
+use sherd_raster::{Mesh, RasterError};
 
 use crate::cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
 use crate::render::{render_view, RenderOptions};
@@ -149,5 +152,56 @@ impl SyntheticScene {
             view_labels,
             face_buffers,
         })
+    }
+
+    /// Writes the scene under `dir`: `images/NAME.png`, `labels/NAME.png` (region label per
+    /// pixel, 255 = background), `mesh.glb` (textured), `texture_regions.png` (label per texel)
+    /// and `cameras.json` (per view: name, COLMAP model and parameters, `cam_from_world` as
+    /// quaternion w x y z and translation). Every file is written to a temporary name and renamed.
+    pub fn write_to_dir(&self, dir: &Path) -> Result<(), SynthError> {
+        let io = |path: &Path, e: std::io::Error| RasterError::Io {
+            path: path.display().to_string(),
+            source: e,
+        };
+        for sub in ["images", "labels"] {
+            let d = dir.join(sub);
+            std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
+        }
+        let png = |path: &Path, img: image::DynamicImage| -> Result<(), SynthError> {
+            let mut bytes = std::io::Cursor::new(Vec::new());
+            img.write_to(&mut bytes, image::ImageFormat::Png)
+                .map_err(|e| RasterError::File {
+                    path: path.display().to_string(),
+                    message: format!("cannot encode PNG: {e}"),
+                })?;
+            write_atomic(path, bytes.get_ref())?;
+            Ok(())
+        };
+        let mut cameras = Vec::with_capacity(self.views.len());
+        for ((view, img), labels) in self.views.iter().zip(&self.images).zip(&self.view_labels) {
+            png(&dir.join("images").join(&view.name), img.clone().into())?;
+            png(&dir.join("labels").join(&view.name), labels.clone().into())?;
+            let q = view.cam_from_world.rotation;
+            let t = view.cam_from_world.translation;
+            cameras.push(serde_json::json!({
+                "name": view.name,
+                "model": view.camera.model.name(),
+                "width": view.camera.width,
+                "height": view.camera.height,
+                "params": view.camera.params,
+                "cam_from_world": {"qvec": [q.w, q.i, q.j, q.k], "tvec": [t.x, t.y, t.z]},
+            }));
+        }
+        let r = &self.region_labels;
+        let regions =
+            GrayImage::from_raw(r.width, r.height, r.labels.clone()).ok_or_else(|| {
+                SynthError::InvalidSpec("region map size does not match its labels".into())
+            })?;
+        png(&dir.join("texture_regions.png"), regions.into())?;
+        write_glb(dir.join("mesh.glb"), &self.mesh, &GlbOptions::default())?;
+        let json = serde_json::to_vec_pretty(&serde_json::json!({ "views": cameras }))
+            .map_err(|e| SynthError::InvalidSpec(format!("cannot encode cameras.json: {e}")))?;
+        write_atomic(&dir.join("cameras.json"), &json)?;
+        Ok(())
     }
 }

@@ -198,3 +198,29 @@ fn supersampling_blur_and_noise_change_images_as_expected() {
         / diff.len() as f64;
     assert!(mad > 0.0 && mad < 20.0, "mean abs difference {mad}");
 }
+
+#[test]
+fn written_scene_reads_back() {
+    let mut spec = SceneSpec::tiny();
+    spec.turntable.azimuths = 2;
+    spec.turntable.elevations = 1;
+    let scene = SyntheticScene::generate(&spec).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    scene.write_to_dir(dir.path()).unwrap();
+    for (v, img) in scene.views.iter().zip(&scene.images) {
+        let back = image::open(dir.path().join("images").join(&v.name))
+            .unwrap()
+            .into_rgb8();
+        assert_eq!(&back, img);
+    }
+    let mesh = sherd_raster::io::read_mesh(dir.path().join("mesh.glb")).unwrap();
+    assert_eq!(mesh.positions, scene.mesh.positions);
+    assert_eq!(mesh.texture, scene.mesh.texture);
+    let cams: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("cameras.json")).unwrap()).unwrap();
+    let t = &cams["views"][1]["cam_from_world"]["tvec"];
+    assert_eq!(
+        t[2].as_f64().unwrap(),
+        scene.views[1].cam_from_world.translation.z
+    );
+}
