@@ -146,7 +146,8 @@ mod vnni {
     const QUADS: usize = 32;
     /// Column groups per L1 tile (16 x 16 columns x 128 bytes = 32 KiB).
     const TILE_GROUPS: usize = 16;
-    const ROW_BLOCK: usize = 4;
+    /// Rows per block: independent accumulator chains that hide `vpdpbusd` latency.
+    const ROW_BLOCK: usize = 8;
 
     /// Image 2 packed: group g, quad q, lane l, byte t at ((g * 32 + q) * 16 + l) * 4 + t.
     struct Packed {
@@ -224,6 +225,51 @@ mod vnni {
         s.index = _mm512_mask_blend_epi32(gt, s.index, idx);
     }
 
+    /// Dot products of `R` rows with the column groups `g0..g1`, folded into the row and
+    /// column states. `R` is a constant so the accumulators stay in registers.
+    #[target_feature(enable = "avx512f,avx512vnni")]
+    unsafe fn block_kernel<const R: usize>(
+        packed: &Packed,
+        rows: &[[i32; QUADS]],
+        row_states: &mut [LaneState],
+        col_states: &mut [LaneState],
+        g0: usize,
+        g1: usize,
+        first_row: usize,
+    ) {
+        let lane_ids = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let bptr = packed.bytes.as_ptr() as *const i32;
+        let rows: &[[i32; QUADS]; R] = match rows.try_into() {
+            Ok(r) => r,
+            Err(_) => return,
+        };
+        let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
+            Ok(r) => *r,
+            Err(_) => return,
+        };
+        for g in g0..g1 {
+            // SAFETY: `init` has groups * 16 entries and g < groups.
+            let init = unsafe { _mm512_loadu_epi32(packed.init.as_ptr().add(g * LANES)) };
+            let mut acc = [init; R];
+            // SAFETY: group g has 32 quads of 16 lanes x 4 bytes.
+            let gb = unsafe { bptr.add(g * QUADS * LANES) };
+            for q in 0..QUADS {
+                let b = unsafe { _mm512_loadu_epi32(gb.add(q * LANES)) };
+                for k in 0..R {
+                    acc[k] = _mm512_dpbusd_epi32(acc[k], b, _mm512_set1_epi32(rows[k][q]));
+                }
+            }
+            let col_idx = _mm512_add_epi32(_mm512_set1_epi32((g * LANES) as i32), lane_ids);
+            let mut cs = col_states[g];
+            for k in 0..R {
+                lane_push(&mut rs[k], acc[k], col_idx);
+                lane_push(&mut cs, acc[k], _mm512_set1_epi32((first_row + k) as i32));
+            }
+            col_states[g] = cs;
+        }
+        row_states.copy_from_slice(&rs);
+    }
+
     #[target_feature(enable = "avx512f,avx512vnni")]
     unsafe fn chunk_best_two(
         packed: &Packed,
@@ -239,32 +285,38 @@ mod vnni {
         };
         let mut row_states = vec![empty; rows.len()];
         let mut col_states = vec![empty; groups];
-        let lane_ids = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-        let bptr = packed.bytes.as_ptr() as *const i32;
         let mut tile = 0;
         while tile < groups {
             let tile_end = (tile + TILE_GROUPS).min(groups);
             let mut r = 0;
             while r < rows.len() {
                 let nr = ROW_BLOCK.min(rows.len() - r);
-                for g in tile..tile_end {
-                    // SAFETY: `init` has groups * 16 entries.
-                    let init = unsafe { _mm512_loadu_epi32(packed.init.as_ptr().add(g * LANES)) };
-                    let mut acc = [init; ROW_BLOCK];
-                    let gb = unsafe { bptr.add(g * QUADS * LANES) };
-                    for q in 0..QUADS {
-                        // SAFETY: group g has 32 quads of 16 lanes x 4 bytes.
-                        let b = unsafe { _mm512_loadu_epi32(gb.add(q * LANES)) };
-                        for (k, a) in acc.iter_mut().enumerate().take(nr) {
-                            let av = _mm512_set1_epi32(rows[r + k][q]);
-                            *a = _mm512_dpbusd_epi32(*a, b, av);
+                let block = &rows[r..r + nr];
+                let states = &mut row_states[r..r + nr];
+                // SAFETY: this function's features are enabled (it requires them itself).
+                unsafe {
+                    if nr == ROW_BLOCK {
+                        block_kernel::<ROW_BLOCK>(
+                            packed,
+                            block,
+                            states,
+                            &mut col_states,
+                            tile,
+                            tile_end,
+                            row0 + r,
+                        );
+                    } else {
+                        for k in 0..nr {
+                            block_kernel::<1>(
+                                packed,
+                                &block[k..k + 1],
+                                &mut states[k..k + 1],
+                                &mut col_states,
+                                tile,
+                                tile_end,
+                                row0 + r + k,
+                            );
                         }
-                    }
-                    let col_idx = _mm512_add_epi32(_mm512_set1_epi32((g * LANES) as i32), lane_ids);
-                    let cs = &mut col_states[g];
-                    for (k, a) in acc.iter().enumerate().take(nr) {
-                        lane_push(&mut row_states[r + k], *a, col_idx);
-                        lane_push(cs, *a, _mm512_set1_epi32((row0 + r + k) as i32));
                     }
                 }
                 r += nr;
