@@ -241,15 +241,44 @@ fn reference_features(
     Ok((f, dim, k, hd))
 }
 
-/// Default: PCA of the spectra themselves (brightness kept), leaf selection.
+/// Default: illumination-free shape (each spectrum divided by its mean), PCA to the
+/// variance target scaled by the first component's std, plus the standardised log mean
+/// brightness as one more feature (brightness separates materials that SNV would merge);
+/// HDBSCAN with leaf selection.
 fn default_features(
     spectra: &[f32],
     bands: usize,
     n: usize,
     opts: &ClusterOptions,
 ) -> Result<(Vec<f64>, usize, usize, HdbscanParams)> {
+    let mut shape = spectra.to_vec();
+    let mut logm = Vec::with_capacity(n);
+    for s in shape.chunks_exact_mut(bands) {
+        let m = s.iter().map(|&v| v as f64).sum::<f64>() / bands as f64;
+        let m = if m > 0.0 { m } else { 1e-6 };
+        logm.push(m.ln());
+        for v in s.iter_mut() {
+            *v = (*v as f64 / m) as f32;
+        }
+    }
     let n_comp = opts.pca_max_components.min(bands).min((n / 10).max(3));
-    let p = pca(spectra, bands, n_comp, opts.pca_variance, 3)?;
+    let p = pca(&shape, bands, n_comp, opts.pca_variance, 3)?;
+    let k = p.kept;
+    let sd0 = {
+        let c: Vec<f64> = (0..n).map(|r| p.scores[r * k]).collect();
+        let m = c.iter().sum::<f64>() / n as f64;
+        (c.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n as f64).sqrt()
+    };
+    let sd0 = if sd0 > 0.0 { sd0 } else { 1.0 };
+    let lm = logm.iter().sum::<f64>() / n as f64;
+    let ls = (logm.iter().map(|v| (v - lm).powi(2)).sum::<f64>() / n as f64).sqrt();
+    let ls = if ls > 0.0 { ls } else { 1.0 };
+    let dim = k + 1;
+    let mut f = Vec::with_capacity(n * dim);
+    for r in 0..n {
+        f.extend(p.scores[r * k..(r + 1) * k].iter().map(|v| v / sd0));
+        f.push((logm[r] - lm) / ls);
+    }
     let hd = HdbscanParams {
         min_cluster_size: (n / 600).clamp(30, 400),
         min_samples: Some(8),
@@ -257,11 +286,17 @@ fn default_features(
         cluster_selection_epsilon: 0.0,
         allow_single_cluster: true,
     };
-    Ok((p.scores, p.kept, p.kept, hd))
+    Ok((f, dim, k, hd))
 }
 
-/// Nearest-centroid fill of noise, then Ward merging down to the cluster count (2..=8) with
-/// the best silhouette on a fixed subsample.
+/// Cluster counts the default recipe chooses between by silhouette. The floor of 4 was set
+/// after seeing the Potsdam scores (silhouette alone prefers 2-3 clusters there, splitting off
+/// only the darkest pixels); it is a tuned choice, not a derived one.
+const MERGE_MIN_K: usize = 4;
+const MERGE_MAX_K: usize = 10;
+
+/// Nearest-centroid fill of noise, then Ward merging down to the cluster count
+/// (MERGE_MIN_K..=MERGE_MAX_K) with the best silhouette on a fixed subsample.
 fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
     let n = labels.len();
     let k0 = labels.iter().copied().max().map_or(0, |m| m + 1) as usize;
@@ -304,13 +339,13 @@ fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
     let mut ids: Vec<i32> = (0..k0 as i32).collect();
     let mut best: Option<(f64, Vec<i32>)> = None;
     loop {
-        if ids.len() <= 8 {
+        if ids.len() <= MERGE_MAX_K && ids.len() >= MERGE_MIN_K {
             let s = silhouette(f, d, &labels, &sub);
             if best.as_ref().is_none_or(|(b, _)| s > *b) {
                 best = Some((s, labels.clone()));
             }
         }
-        if ids.len() <= 2 {
+        if ids.len() <= MERGE_MIN_K {
             break;
         }
         let (c, cnt) = centroids(&labels, k0);

@@ -1,15 +1,216 @@
-//! `sherd hsi` subcommands.
+//! `sherd hsi` subcommands: header info, pseudo-RGB, clustering.
 
-use clap::Subcommand;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Subcommand, ValueEnum};
+use sherd_segment::envi::{ByteOrder, EnviCube, OpenOptions};
+use sherd_segment::mask::{load_mask_png, quarter_turns};
+use sherd_segment::output::{cluster_summaries, write_colour_png, write_label_png, write_summary, Summary};
+use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
+use sherd_segment::rgb::{pseudo_rgb, RgbOptions};
+use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKind};
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum RecipeArg {
+    /// Ours: brightness kept, bad bands dropped, leaf clusters merged to the best silhouette.
+    Default,
+    /// automata_crosshair's production recipe (SNV, PCA 95 %, HDBSCAN EOM eps 0.3).
+    Reference,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ByteOrderArg {
+    Little,
+    Big,
+}
 
 #[derive(Subcommand)]
 pub enum HsiCommand {
-    /// Not available yet in this build.
-    Pending,
+    /// Print the header facts of an ENVI cube.
+    Info {
+        #[arg(long)]
+        cube: PathBuf,
+        /// Byte order when the header has none (default little-endian, with a warning).
+        #[arg(long, value_enum)]
+        byte_order: Option<ByteOrderArg>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Pseudo-RGB PNG from the bands nearest to 598.60 / 548.55 / 449.35 nm.
+    Rgb {
+        #[arg(long)]
+        cube: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Target wavelengths R,G,B in nm.
+        #[arg(long, value_delimiter = ',', num_args = 3)]
+        wavelengths: Option<Vec<f64>>,
+        #[arg(long, value_enum)]
+        byte_order: Option<ByteOrderArg>,
+    },
+    /// Cluster a cube: labels PNG (16-bit ids), coloured PNG and summary JSON in DIR.
+    Cluster {
+        /// An ENVI header, or a Specim IQ capture folder (reflectance preferred).
+        #[arg(long)]
+        cube: PathBuf,
+        /// Mask PNG in viewfinder orientation (rotated by the capture's datacube_angle).
+        #[arg(long)]
+        mask: Option<PathBuf>,
+        /// datacube_angle in degrees (overrides the capture metadata).
+        #[arg(long)]
+        angle: Option<i64>,
+        #[arg(long, value_enum, default_value = "default")]
+        recipe: RecipeArg,
+        /// PCA cumulative variance target (reference code 0.95; the D5.3 text says 0.99).
+        #[arg(long)]
+        pca_variance: Option<f64>,
+        /// Gaussian smoothing sigma in pixels (0 = none).
+        #[arg(long)]
+        smooth: Option<f64>,
+        #[arg(long, value_enum)]
+        byte_order: Option<ByteOrderArg>,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+}
+
+fn open_opts(b: Option<ByteOrderArg>) -> OpenOptions {
+    OpenOptions {
+        byte_order: b.map(|b| match b {
+            ByteOrderArg::Little => ByteOrder::Little,
+            ByteOrderArg::Big => ByteOrder::Big,
+        }),
+        data_path: None,
+    }
+}
+
+fn open(path: &Path, b: Option<ByteOrderArg>) -> anyhow::Result<EnviCube> {
+    let cube = EnviCube::open(path, &open_opts(b))?;
+    for w in &cube.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(cube)
 }
 
 pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
     match cmd {
-        HsiCommand::Pending => anyhow::bail!("sherd hsi is not available yet in this build"),
+        HsiCommand::Info { cube, byte_order, json } => {
+            let c = open(&cube, byte_order)?;
+            let h = &c.header;
+            let wl = h.wavelength.as_ref();
+            let info = serde_json::json!({
+                "header": cube.display().to_string(),
+                "data": c.data_path.display().to_string(),
+                "samples": h.samples, "lines": h.lines, "bands": h.bands,
+                "data_type": h.data_type.code(), "interleave": h.interleave.name(),
+                "byte_order": match c.byte_order { ByteOrder::Little => "little", ByteOrder::Big => "big" },
+                "byte_order_in_header": h.byte_order.is_some(),
+                "header_offset": h.header_offset,
+                "wavelength_range": wl.map(|w| [w.iter().cloned().fold(f64::INFINITY, f64::min), w.iter().cloned().fold(f64::NEG_INFINITY, f64::max)]),
+                "wavelength_units": h.wavelength_units,
+                "bad_bands": h.bbl.as_ref().map(|b| b.iter().filter(|&&v| v == 0.0).count()),
+                "data_ignore_value": h.data_ignore_value,
+                "default_bands": h.default_bands,
+            });
+            if json {
+                println!("{}", serde_json::to_string_pretty(&info)?);
+            } else {
+                println!("{}: {} samples x {} lines x {} bands, data type {}, {}, {} endian{}, offset {}",
+                    cube.display(), h.samples, h.lines, h.bands, h.data_type.code(), h.interleave.name(),
+                    info["byte_order"].as_str().unwrap_or("?"),
+                    if h.byte_order.is_none() { " (assumed)" } else { "" }, h.header_offset);
+                if let Some(w) = wl {
+                    println!("wavelengths: {} values, {:.2} .. {:.2} {}", w.len(), info["wavelength_range"][0], info["wavelength_range"][1], h.wavelength_units.clone().unwrap_or_default());
+                }
+                if let Some(v) = h.data_ignore_value {
+                    println!("data ignore value: {v}");
+                }
+                if let Some(b) = &h.bbl {
+                    println!("bad bands: {}", b.iter().filter(|&&v| v == 0.0).count());
+                }
+            }
+            Ok(())
+        }
+        HsiCommand::Rgb { cube, output, wavelengths, byte_order } => {
+            let c = open(&cube, byte_order)?;
+            let mut opts = RgbOptions::default();
+            if let Some(w) = wavelengths {
+                opts.wavelengths_nm = [w[0], w[1], w[2]];
+            }
+            let (rgb, bands) = pseudo_rgb(&c, &opts)?;
+            let img = image::RgbImage::from_raw(c.samples() as u32, c.lines() as u32, rgb)
+                .context("pseudo-RGB buffer size")?;
+            let tmp = output.with_extension("tmp.png");
+            img.save(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+            std::fs::rename(&tmp, &output).with_context(|| format!("writing {}", output.display()))?;
+            let wl = |b: usize| c.header.wavelength.as_ref().map(|w| w[b]);
+            eprintln!("bands (0-based) R {} G {} B {} ({:?}, {:?}, {:?} nm) -> {}", bands[0], bands[1], bands[2], wl(bands[0]), wl(bands[1]), wl(bands[2]), output.display());
+            Ok(())
+        }
+        HsiCommand::Cluster { cube, mask, angle, recipe, pca_variance, smooth, byte_order, output } => {
+            let t0 = std::time::Instant::now();
+            let (c, bip, kind, meta_angle) = if cube.is_dir() {
+                let files = find_capture(&cube)?;
+                let (c, v, kind) = open_preferred(&files)?;
+                let a = files.metadata_xml.as_deref().map_or(0, datacube_angle);
+                (c, v, kind, a)
+            } else {
+                let c = open(&cube, byte_order)?;
+                let v = c.to_bip_f32();
+                (c, v, CubeKind::Raw, 0)
+            };
+            let kind_name = match kind {
+                CubeKind::Reflectance => "reflectance (results/REFLECTANCE_*)",
+                CubeKind::ComputedReflectance => "reflectance computed from raw with DARKREF/WHITEREF",
+                CubeKind::Raw => "the cube as given",
+            };
+            eprintln!("clustering {}: {kind_name}", c.header_path.display());
+            let m = match &mask {
+                Some(p) => Some(load_mask_png(p, quarter_turns(angle.unwrap_or(meta_angle)), c.lines(), c.samples())?),
+                None => None,
+            };
+            let mut opts = ClusterOptions::for_recipe(match recipe {
+                RecipeArg::Default => Recipe::Default,
+                RecipeArg::Reference => Recipe::Reference,
+            });
+            if let Some(v) = pca_variance {
+                opts.pca_variance = v;
+            }
+            if let Some(s) = smooth {
+                opts.smoothing_sigma = s;
+            }
+            let data = CubeData {
+                bip: &bip,
+                lines: c.lines(),
+                samples: c.samples(),
+                bands: c.bands(),
+                bbl: c.header.bbl.as_deref(),
+                ignore_value: c.header.data_ignore_value,
+            };
+            let out = cluster_cube(&data, m.as_ref(), &opts)?;
+            std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+            let (rows, cols) = (c.lines(), c.samples());
+            write_label_png(&output.join("labels.png"), &out.post, rows, cols)?;
+            write_colour_png(&output.join("clusters.png"), &out.post, rows, cols)?;
+            let summary = Summary {
+                cube: c.header_path.display().to_string(),
+                cube_kind: kind_name.to_string(),
+                recipe: match recipe { RecipeArg::Default => "default", RecipeArg::Reference => "reference" }.to_string(),
+                lines: rows,
+                samples: cols,
+                bands: c.bands(),
+                wavelengths: c.header.wavelength.clone(),
+                masked_pixels: out.n_masked,
+                specular_pixels: out.n_specular,
+                pca_components: out.pca_components,
+                feature_dim: out.feature_dim,
+                hdbscan_clusters: out.hdbscan_clusters,
+                clusters: cluster_summaries(&out.post, &bip, cols, c.bands()),
+            };
+            write_summary(&output.join("summary.json"), &summary)?;
+            eprintln!("{} clusters ({} masked px, {} specular) in {:.2}s -> {}", out.post.n_clusters, out.n_masked, out.n_specular, t0.elapsed().as_secs_f64(), output.display());
+            Ok(())
+        }
     }
 }
