@@ -32,10 +32,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             dmax = dmax.max(z);
         }
     }
-    let options = sherd_mvs::DensifyOptions {
+    let mut options = sherd_mvs::DensifyOptions {
         depth_range: Some((dmin * 0.8, dmax * 1.2)),
         ..Default::default()
     };
+    // The temple stands on a dark, faintly textured cloth outside the published box; a
+    // stricter texture floor than the default (1) keeps PatchMatch off it. Measured: 4 -> 96.7 %
+    // inside, 6 -> 98.95 %, 8 -> 99.8 % (fewer points). TEMPLE_MIN_TEXTURE overrides.
+    options.patch_match.min_texture_std = std::env::var("TEMPLE_MIN_TEXTURE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(7.0);
+    println!("min texture std {}", options.patch_match.min_texture_std);
     let t0 = Instant::now();
     let dense = sherd_mvs::densify(&scene, dir, None, &options)?;
     let seconds = t0.elapsed().as_secs_f64();

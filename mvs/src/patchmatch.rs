@@ -28,6 +28,9 @@ pub struct PatchMatchOptions {
     pub geometric_weight: f32,
     /// The reprojection error is clamped to this many pixels.
     pub geometric_max_error: f32,
+    /// Pixels whose window has a weighted grey-level standard deviation below this (0..255)
+    /// are not estimated: their matching cost is meaningless.
+    pub min_texture_std: f32,
     /// Far propagation candidates are searched up to this distance along each axis.
     pub far_reach: u32,
     /// Seed of the random initialisation and refinement.
@@ -46,6 +49,7 @@ impl Default for PatchMatchOptions {
             geometric_iterations: 1,
             geometric_weight: 0.2,
             geometric_max_error: 3.0,
+            min_texture_std: 1.0,
             far_reach: 11,
             seed: 0,
         }
@@ -180,6 +184,7 @@ struct Matcher<'a> {
     geometric: Option<(f32, f32)>,
     depth_min: f32,
     depth_max: f32,
+    min_variance: f32,
 }
 
 /// The reference window of one pixel: normalised weights and weighted, centred grey levels.
@@ -270,6 +275,7 @@ impl<'a> Matcher<'a> {
             geometric: geometric.then_some((options.geometric_weight, options.geometric_max_error)),
             depth_min: input.depth_range.0 as f32,
             depth_max: input.depth_range.1 as f32,
+            min_variance: options.min_texture_std * options.min_texture_std,
         }
     }
 
@@ -312,7 +318,7 @@ impl<'a> Matcher<'a> {
 
     /// Aggregated cost of the plane (depth, normal) at pixel (x, y).
     fn cost(&self, x: usize, y: usize, depth: f32, normal: [f32; 3], patch: &RefPatch) -> f32 {
-        if patch.variance < 1.0 || depth <= 0.0 {
+        if patch.variance < self.min_variance || depth <= 0.0 {
             return MAX_COST;
         }
         let ray = self.ray(x, y);

@@ -11,9 +11,11 @@ fn write_model(dir: &Path, focal: f64, with_points: bool) {
         format!("# Camera list\n1 PINHOLE 32 24 {focal} {focal} 16 12\n"),
     )
     .unwrap();
+    // 2D points observe the 3D points (the model reader checks both sides of each track).
+    let obs = if with_points { "16 12 1 20 14 2 12 14 3" } else { "" };
     std::fs::write(
         dir.join("images.txt"),
-        "# Image list\n1 1 0 0 0 0 0 0 1 a.png\n\n2 1 0 0 0 -0.5 0 0 1 b.png\n\n",
+        format!("# Image list\n1 1 0 0 0 0 0 0 1 a.png\n{obs}\n2 1 0 0 0 -0.5 0 0 1 b.png\n{obs}\n"),
     )
     .unwrap();
     let points = if with_points {
