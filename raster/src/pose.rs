@@ -530,10 +530,10 @@ mod tests {
     #[test]
     fn quaternion_wxyz_keeps_unit_input_bit_exact() {
         let (w, x, y, z) = (
-            0.93295753524454117,
-            0.043060651910547199,
+            0.9329575352445412,
+            0.0430606519105472,
             0.35006620698597596,
-            -0.072039353230865563,
+            -0.07203935323086556,
         );
         let q = quaternion_from_wxyz(w, x, y, z).unwrap();
         assert_eq!(quaternion_to_wxyz(&q), [w, x, y, z]);

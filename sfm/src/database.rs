@@ -1033,7 +1033,7 @@ fn f64_blob(values: &[f64]) -> Vec<u8> {
 }
 
 fn blob_f64(blob: &[u8]) -> Option<Vec<f64>> {
-    if blob.len() % 8 != 0 {
+    if !blob.len().is_multiple_of(8) {
         return None;
     }
     Some(

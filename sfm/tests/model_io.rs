@@ -54,8 +54,12 @@ fn colmap38_text_reads_with_oracle_counts() {
     assert_eq!(rec.cameras.len(), 1);
     assert_eq!(rec.num_registered_images(), 11);
     assert_eq!(rec.points3d.len(), 7633);
-    assert!((rec.mean_track_length() - 4.7695532556006812).abs() < 1e-12);
-    assert!((rec.mean_observations_per_registered_image() - 3309.6363636363635).abs() < 1e-9);
+    // The header values of points3D.txt and images.txt.
+    let header = |s: &str| s.parse::<f64>().unwrap();
+    assert!((rec.mean_track_length() - header("4.7695532556006812")).abs() < 1e-12);
+    assert!(
+        (rec.mean_observations_per_registered_image() - header("3309.6363636363635")).abs() < 1e-9
+    );
     let stored = rec.mean_stored_reprojection_error();
     assert!(
         (stored - 0.39).abs() < 0.01,
@@ -72,7 +76,7 @@ fn colmap38_text_reads_with_oracle_counts() {
     );
     let camera = &rec.cameras.values().next().unwrap().camera;
     assert_eq!(camera.model.name(), "SIMPLE_RADIAL");
-    assert_eq!(camera.params[0], 1486.5275404204451);
+    assert_eq!(camera.params[0], header("1486.5275404204451"));
 }
 
 #[test]

@@ -65,16 +65,28 @@ mod tests {
     use super::format_g17;
 
     #[test]
-    fn matches_printf_g17_on_values_from_colmap_files() {
-        // Pairs seen in COLMAP 3.8 text output, and printf("%.17g") of edge cases.
-        let cases: [(f64, &str); 14] = [
-            (1486.5275404204451, "1486.5275404204451"),
-            (708.0, "708"),
-            (-0.15614296843887768, "-0.15614296843887768"),
-            (0.93295753524454117, "0.93295753524454117"),
-            (943.92333984375, "943.92333984375"),
-            (2.0599949359893799, "2.0599949359893799"),
-            (3309.6363636363635, "3309.6363636363635"),
+    fn matches_colmap_text_on_values_from_colmap_files() {
+        // Numbers as COLMAP 3.8 wrote them: parsed and formatted again, they must come out
+        // identical.
+        for s in [
+            "1486.5275404204451",
+            "708",
+            "-0.15614296843887768",
+            "0.93295753524454117",
+            "943.92333984375",
+            "2.0599949359893799",
+            "3309.6363636363635",
+            "4.7695532556006812",
+            "-0.0021090912736697717",
+        ] {
+            assert_eq!(format_g17(s.parse().unwrap()), s);
+        }
+    }
+
+    #[test]
+    fn matches_printf_g17_on_edge_cases() {
+        // Expected strings are Python's '%.17g' of each value.
+        let cases: [(f64, &str); 7] = [
             (1e-5, "1.0000000000000001e-05"),
             (0.0001, "0.0001"),
             (1e17, "1e+17"),

@@ -222,7 +222,7 @@ fn parse_images(path: &Path, text: &str) -> Result<Vec<Image>, ModelError> {
         }
         let (points_line, points_text) = lines.next().unwrap_or((line + 1, ""));
         let items: Vec<&str> = points_text.split_ascii_whitespace().collect();
-        if items.len() % 3 != 0 {
+        if !items.len().is_multiple_of(3) {
             return Err(ModelError::parse(
                 path,
                 points_line,
@@ -266,7 +266,7 @@ fn parse_points(path: &Path, text: &str) -> Result<Vec<(Point3dId, Point3d)>, Mo
         let color = [t.next("R")?, t.next("G")?, t.next("B")?];
         let error = t.next("ERROR")?;
         let items = t.rest();
-        if items.len() % 2 != 0 {
+        if !items.len().is_multiple_of(2) {
             return Err(t.err("TRACK has an odd number of values (IMAGE_ID, POINT2D_IDX)"));
         }
         let mut track = Vec::with_capacity(items.len() / 2);
