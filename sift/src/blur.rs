@@ -24,6 +24,70 @@ pub fn gaussian_kernel(sigma: f64) -> Vec<f32> {
     taps
 }
 
+/// out = sum_j k_j src_j over the 2r+1 taps, folded around the centre (the kernel is
+/// symmetric): `tap(j)` gives the input slice of tap j (0..=2r).
+#[inline(always)]
+fn fold_taps<'a>(kernel: &[f32], out: &mut [f32], tap: impl Fn(usize) -> &'a [f32]) {
+    let r = kernel.len() / 2;
+    let kc = kernel[r];
+    for (o, &p) in out.iter_mut().zip(tap(r)) {
+        *o = kc * p;
+    }
+    for j in 1..=r {
+        let k = kernel[r + j];
+        let (left, right) = (tap(r - j), tap(r + j));
+        for ((o, &a), &b) in out.iter_mut().zip(left).zip(right) {
+            *o += k * (a + b);
+        }
+    }
+}
+
+#[inline(always)]
+fn conv_row_generic(kernel: &[f32], padded: &[f32], out: &mut [f32]) {
+    let w = out.len();
+    fold_taps(kernel, out, |j| &padded[j..j + w]);
+}
+
+#[inline(always)]
+fn conv_col_generic(kernel: &[f32], tmp: &[f32], w: usize, h: usize, y: usize, out: &mut [f32]) {
+    let r = kernel.len() / 2;
+    fold_taps(kernel, out, |j| {
+        let yy = (y as isize + j as isize - r as isize).clamp(0, h as isize - 1) as usize;
+        &tmp[yy * w..yy * w + w]
+    });
+}
+
+// The same loops compiled for AVX2 (8 lanes instead of SSE2's 4); chosen at run time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn conv_row_avx2(kernel: &[f32], padded: &[f32], out: &mut [f32]) {
+    conv_row_generic(kernel, padded, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn conv_col_avx2(kernel: &[f32], tmp: &[f32], w: usize, h: usize, y: usize, out: &mut [f32]) {
+    conv_col_generic(kernel, tmp, w, h, y, out)
+}
+
+fn conv_row(kernel: &[f32], padded: &[f32], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected.
+        return unsafe { conv_row_avx2(kernel, padded, out) };
+    }
+    conv_row_generic(kernel, padded, out)
+}
+
+fn conv_col(kernel: &[f32], tmp: &[f32], w: usize, h: usize, y: usize, out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected.
+        return unsafe { conv_col_avx2(kernel, tmp, w, h, y, out) };
+    }
+    conv_col_generic(kernel, tmp, w, h, y, out)
+}
+
 /// Smooths `src` (w x h, row-major) into `dst` with a Gaussian of `sigma` pixels.
 /// `tmp` is scratch of at least w*h floats.
 pub fn gaussian_blur(
@@ -39,38 +103,23 @@ pub fn gaussian_blur(
     let n = w * h;
     let (src, dst, tmp) = (&src[..n], &mut dst[..n], &mut tmp[..n]);
 
-    // Horizontal pass into tmp.
+    // Horizontal pass into tmp, on clamped, padded copies of the rows.
     tmp.par_chunks_mut(w).zip(src.par_chunks(w)).for_each_init(
         || vec![0f32; w + 2 * r],
         |padded, (out, row)| {
-            padded.clear();
             padded.resize(w + 2 * r, 0.0);
-            let (first, last) = (row[0], row[w - 1]);
-            padded[..r].fill(first);
+            padded[..r].fill(row[0]);
             padded[r..r + w].copy_from_slice(row);
-            padded[r + w..].fill(last);
-            out.fill(0.0);
-            for (j, &k) in kernel.iter().enumerate() {
-                let shifted = &padded[j..j + w];
-                for (o, &p) in out.iter_mut().zip(shifted) {
-                    *o += k * p;
-                }
-            }
+            padded[r + w..].fill(row[w - 1]);
+            conv_row(&kernel, padded, out);
         },
     );
 
     // Vertical pass into dst: each output row is a weighted sum of clamped input rows.
     let tmp: &[f32] = tmp;
-    dst.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
-        out.fill(0.0);
-        for (j, &k) in kernel.iter().enumerate() {
-            let yy = (y as isize + j as isize - r as isize).clamp(0, h as isize - 1) as usize;
-            let row = &tmp[yy * w..yy * w + w];
-            for (o, &p) in out.iter_mut().zip(row) {
-                *o += k * p;
-            }
-        }
-    });
+    dst.par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(y, out)| conv_col(&kernel, tmp, w, h, y, out));
 }
 
 #[cfg(test)]
