@@ -96,7 +96,7 @@ fn shots_from_json(path: &Path) -> anyhow::Result<Vec<Shot>> {
                 .with_context(|| format!("{}: camera {i}", path.display()))?;
             let [w, x, y, z] = c.cam_from_world.rotation_wxyz;
             let q = Quaternion::new(w, x, y, z);
-            if !(q.norm() > 0.0) {
+            if !q.coords.iter().all(|c| c.is_finite()) || q.norm() == 0.0 {
                 bail!(
                     "{}: camera {i}: rotation quaternion is zero or not finite",
                     path.display()
