@@ -6,19 +6,33 @@ use std::path::Path;
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let base = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/oracles/sceaux_castle/colmap-3.8-undistorted"));
-    let iterations: u32 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let base = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/oracles/sceaux_castle/colmap-3.8-undistorted"
+    ));
+    let iterations: u32 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let scene = sherd_mvs::read_scene(&base.join("sparse"))?;
     let options = sherd_mvs::DensifyOptions::default();
     let images = sherd_mvs::load_images(&scene, &base.join("images"), None, &options)?;
-    let views: Vec<_> = scene.views.iter().zip(&images).map(|(v, i)| v.resized(i.width, i.height)).collect();
+    let views: Vec<_> = scene
+        .views
+        .iter()
+        .zip(&images)
+        .map(|(v, i)| v.resized(i.width, i.height))
+        .collect();
     let r = 5;
     let sources = sherd_mvs::select_sources(&scene, r, &options.view_selection);
     let range = sherd_mvs::depth_range_from_points(&scene, r).ok_or("no depth range")?;
     let input = sherd_mvs::StereoInput {
         reference: &views[r],
         reference_image: &images[r],
-        sources: sources.iter().map(|&s| (&views[s], &images[s], None)).collect(),
+        sources: sources
+            .iter()
+            .map(|&s| (&views[s], &images[s], None))
+            .collect(),
         depth_range: range,
         init: None,
     };

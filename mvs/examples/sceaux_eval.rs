@@ -11,7 +11,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let base = shared.join("oracles/sceaux_castle");
     let args: Vec<String> = std::env::args().collect();
     let threads: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(2);
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global()?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()?;
     let t0 = Instant::now();
     let scene = sherd_mvs::read_scene(&base.join("colmap-3.8-undistorted/sparse"))?;
     let mut options = sherd_mvs::DensifyOptions::default();
@@ -27,22 +29,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mut scene = scene;
     // SCEAUX_MAX_VIEWS=k densifies only the first k views (for timing experiments).
-    if let Some(k) = std::env::var("SCEAUX_MAX_VIEWS").ok().and_then(|s| s.parse::<usize>().ok()) {
+    if let Some(k) = std::env::var("SCEAUX_MAX_VIEWS")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    {
         scene.views.truncate(k);
         for p in &mut scene.points {
             p.views.retain(|&v| (v as usize) < k);
         }
     }
     println!("options: {options:?}");
-    let dense = sherd_mvs::densify(&scene, &base.join("colmap-3.8-undistorted/images"), None, &options)?;
+    let dense = sherd_mvs::densify(
+        &scene,
+        &base.join("colmap-3.8-undistorted/images"),
+        None,
+        &options,
+    )?;
     let densify_s = t0.elapsed().as_secs_f64();
     if let Some(out) = args.get(2) {
         sherd_mvs::write_ply(Path::new(out), &dense.cloud)?;
     }
     let reference = sherd_mvs::read_ply(&base.join("openmvs-2.3.0/scene_dense.ply"))?;
-    let scores = sherd_mvs::evaluate_clouds(&dense.cloud.positions, &reference.positions, &[0.02, 0.05])?;
+    let scores =
+        sherd_mvs::evaluate_clouds(&dense.cloud.positions, &reference.positions, &[0.02, 0.05])?;
     println!("threads {threads}: densify {densify_s:.1} s (OpenMVS DensifyPointCloud 245.8 s: ratio {:.3})", densify_s / 245.8);
-    println!("our points {}, OpenMVS points {}", dense.cloud.len(), reference.len());
+    println!(
+        "our points {}, OpenMVS points {}",
+        dense.cloud.len(),
+        reference.len()
+    );
     for s in scores {
         println!(
             "tau {:.2}: accuracy {:.4} completeness {:.4} F {:.4}",

@@ -9,10 +9,15 @@ use std::time::Instant;
 use nalgebra::Vector3;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/temple_sparse_ring"));
+    let dir = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/temple_sparse_ring"
+    ));
     let args: Vec<String> = std::env::args().collect();
     let threads: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(2);
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global()?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()?;
     let rec = sherd_sfm::model::ground_truth::read_middlebury(&dir.join("templeSR_par.txt"))?;
     let scene = sherd_mvs::Scene::from_reconstruction(&rec)?;
     // README.txt: the tight bounding box of the model.

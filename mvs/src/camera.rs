@@ -109,11 +109,8 @@ impl View {
     /// The world point at pixel coordinates `(u, v)` and depth `depth` (z in the camera).
     pub fn unproject(&self, u: f64, v: f64, depth: f64) -> Vector3<f64> {
         let c = &self.camera;
-        let point_in_cam = Vector3::new(
-            (u - c.cx) / c.fx * depth,
-            (v - c.cy) / c.fy * depth,
-            depth,
-        );
+        let point_in_cam =
+            Vector3::new((u - c.cx) / c.fx * depth, (v - c.cy) / c.fy * depth, depth);
         self.point_in_world(&point_in_cam)
     }
 

@@ -84,7 +84,10 @@ pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<(), MvsError> {
 }
 
 pub(crate) fn tmp_path(path: &Path) -> std::path::PathBuf {
-    let mut name = path.file_name().map(|s| s.to_os_string()).unwrap_or_default();
+    let mut name = path
+        .file_name()
+        .map(|s| s.to_os_string())
+        .unwrap_or_default();
     name.push(".tmp");
     path.with_file_name(name)
 }
@@ -185,7 +188,9 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
                 properties: Vec::new(),
             }),
             ["property", "list", ct, it, name] => {
-                let e = elements.last_mut().ok_or_else(|| bad("property before element"))?;
+                let e = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("property before element"))?;
                 e.properties.push(Property {
                     name: name.to_string(),
                     list: Some(Scalar::parse(ct).ok_or_else(|| bad("unknown list count type"))?),
@@ -193,7 +198,9 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
                 });
             }
             ["property", ty, name] => {
-                let e = elements.last_mut().ok_or_else(|| bad("property before element"))?;
+                let e = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("property before element"))?;
                 e.properties.push(Property {
                     name: name.to_string(),
                     list: None,
@@ -209,7 +216,12 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
         .position(|e| e.name == "vertex")
         .ok_or_else(|| bad("no vertex element"))?;
     let vertex = &elements[vertex_index];
-    let find = |n: &str| vertex.properties.iter().position(|p| p.name == n && p.list.is_none());
+    let find = |n: &str| {
+        vertex
+            .properties
+            .iter()
+            .position(|p| p.name == n && p.list.is_none())
+    };
     let (xi, yi, zi) = match (find("x"), find("y"), find("z")) {
         (Some(x), Some(y), Some(z)) => (x, y, z),
         _ => return Err(bad("vertex element lacks x, y, z")),
@@ -232,12 +244,18 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
     let mut values = vec![0.0f64; vertex.properties.len()];
     let mut list_values: Vec<u32> = Vec::new();
     let push = |values: &[f64], list_values: &[u32], cloud: &mut PointCloud| {
-        cloud.positions.push([values[xi] as f32, values[yi] as f32, values[zi] as f32]);
+        cloud
+            .positions
+            .push([values[xi] as f32, values[yi] as f32, values[zi] as f32]);
         if let Some([a, b, c]) = normal_idx {
-            cloud.normals.push([values[a] as f32, values[b] as f32, values[c] as f32]);
+            cloud
+                .normals
+                .push([values[a] as f32, values[b] as f32, values[c] as f32]);
         }
         if let Some([a, b, c]) = color_idx {
-            cloud.colors.push([values[a] as u8, values[b] as u8, values[c] as u8]);
+            cloud
+                .colors
+                .push([values[a] as u8, values[b] as u8, values[c] as u8]);
         }
         if views_idx.is_some() {
             cloud.views.push(list_values.to_vec());
@@ -249,7 +267,9 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
             // Elements before the vertex element must be skipped; only fixed-size ones can be.
             for e in &elements[..vertex_index] {
                 if e.properties.iter().any(|p| p.list.is_some()) {
-                    return Err(bad("list element before the vertex element is not supported"));
+                    return Err(bad(
+                        "list element before the vertex element is not supported",
+                    ));
                 }
                 pos += e.count * e.properties.iter().map(|p| p.scalar.size()).sum::<usize>();
             }
@@ -257,11 +277,15 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
                 list_values.clear();
                 for (pi, p) in vertex.properties.iter().enumerate() {
                     if let Some(ct) = p.list {
-                        let b = bytes.get(pos..pos + ct.size()).ok_or_else(|| bad("truncated"))?;
+                        let b = bytes
+                            .get(pos..pos + ct.size())
+                            .ok_or_else(|| bad("truncated"))?;
                         let count = ct.read_le(b) as usize;
                         pos += ct.size();
                         let sz = p.scalar.size();
-                        let b = bytes.get(pos..pos + count * sz).ok_or_else(|| bad("truncated"))?;
+                        let b = bytes
+                            .get(pos..pos + count * sz)
+                            .ok_or_else(|| bad("truncated"))?;
                         if Some(pi) == views_idx {
                             list_values.extend(b.chunks(sz).map(|c| p.scalar.read_le(c) as u32));
                         }
@@ -277,7 +301,8 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
             }
         }
         "ascii" => {
-            let body = std::str::from_utf8(&bytes[body_start..]).map_err(|_| bad("body is not text"))?;
+            let body =
+                std::str::from_utf8(&bytes[body_start..]).map_err(|_| bad("body is not text"))?;
             let mut lines = body.lines().filter(|l| !l.trim().is_empty());
             for e in &elements[..vertex_index] {
                 for _ in 0..e.count {
@@ -311,7 +336,11 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, MvsError> {
         }
         other => return Err(bad(&format!("unsupported PLY format {other}"))),
     }
-    if cloud.positions.iter().any(|p| p.iter().any(|v| !v.is_finite())) {
+    if cloud
+        .positions
+        .iter()
+        .any(|p| p.iter().any(|v| !v.is_finite()))
+    {
         return Err(bad("non-finite vertex position"));
     }
     Ok(cloud)

@@ -7,7 +7,10 @@ use rayon::prelude::*;
 
 use crate::patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput, MAX_COST};
 use crate::select::{depth_range_from_points, select_sources, ViewSelectionOptions};
-use crate::{fuse, load_view_image, working_size, FusionOptions, MvsError, PointCloud, Scene, View, ViewImage};
+use crate::{
+    fuse, load_view_image, working_size, FusionOptions, MvsError, PointCloud, Scene, View,
+    ViewImage,
+};
 
 /// Options of densification. Defaults mirror OpenMVS DensifyPointCloud's.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,15 +53,21 @@ impl DensifyOptions {
         self.patch_match.validate()?;
         self.fusion.validate()?;
         if self.view_selection.num_sources == 0 {
-            return Err(MvsError::InvalidOption("num_sources must be at least 1".into()));
+            return Err(MvsError::InvalidOption(
+                "num_sources must be at least 1".into(),
+            ));
         }
         if let Some((lo, hi)) = self.depth_range {
             if !(lo > 0.0 && hi > lo && hi.is_finite()) {
-                return Err(MvsError::InvalidOption(format!("depth range ({lo}, {hi}) is not 0 < min < max")));
+                return Err(MvsError::InvalidOption(format!(
+                    "depth range ({lo}, {hi}) is not 0 < min < max"
+                )));
             }
         }
         if self.max_resolution == 0 {
-            return Err(MvsError::InvalidOption("max_resolution must be positive".into()));
+            return Err(MvsError::InvalidOption(
+                "max_resolution must be positive".into(),
+            ));
         }
         Ok(())
     }
@@ -86,7 +95,13 @@ pub fn load_images(
         .par_iter()
         .map(|view| {
             let c = &view.camera;
-            let size = working_size(c.width, c.height, options.resolution_level, options.max_resolution, options.min_resolution);
+            let size = working_size(
+                c.width,
+                c.height,
+                options.resolution_level,
+                options.max_resolution,
+                options.min_resolution,
+            );
             let path = image_dir.join(&view.name);
             if !path.is_file() {
                 return Err(MvsError::bad_file(&path, "image of the model is missing"));
@@ -127,7 +142,10 @@ fn check_depth_source(scene: &Scene, options: &DensifyOptions) -> Result<(), Mvs
 
 /// Halves an image (2x2 box filter on grey levels; mask by its top-left pixel).
 fn half_image(img: &ViewImage) -> ViewImage {
-    let (w, h) = ((img.width / 2).max(1) as usize, (img.height / 2).max(1) as usize);
+    let (w, h) = (
+        (img.width / 2).max(1) as usize,
+        (img.height / 2).max(1) as usize,
+    );
     let sw = img.width as usize;
     let mut gray = vec![0f32; w * h];
     for y in 0..h {
@@ -142,50 +160,96 @@ fn half_image(img: &ViewImage) -> ViewImage {
         }
     }
     let mask = img.mask.as_ref().map(|m| {
-        (0..w * h).map(|i| m[2 * (i / w) * sw + 2 * (i % w)]).collect()
+        (0..w * h)
+            .map(|i| m[2 * (i / w) * sw + 2 * (i % w)])
+            .collect()
     });
-    ViewImage { width: w as u32, height: h as u32, gray, rgb: Vec::new(), mask }
+    ViewImage {
+        width: w as u32,
+        height: h as u32,
+        gray,
+        rgb: Vec::new(),
+        mask,
+    }
 }
 
 fn empty_map(w: u32, h: u32) -> DepthMap {
     let n = (w * h) as usize;
-    DepthMap { width: w, height: h, depth: vec![0.0; n], normal: vec![[0.0, 0.0, -1.0]; n], cost: vec![MAX_COST; n] }
+    DepthMap {
+        width: w,
+        height: h,
+        depth: vec![0.0; n],
+        normal: vec![[0.0, 0.0, -1.0]; n],
+        cost: vec![MAX_COST; n],
+    }
 }
 
 /// Densifies with images already at the working size (`images[i]` belongs to `scene.views[i]`).
-pub fn densify_images(scene: &Scene, images: &[ViewImage], options: &DensifyOptions) -> Result<DenseResult, MvsError> {
+pub fn densify_images(
+    scene: &Scene,
+    images: &[ViewImage],
+    options: &DensifyOptions,
+) -> Result<DenseResult, MvsError> {
     options.validate()?;
     scene.validate()?;
     check_depth_source(scene, options)?;
     if images.len() != scene.views.len() {
-        return Err(MvsError::InvalidScene(format!("{} images for {} views", images.len(), scene.views.len())));
+        return Err(MvsError::InvalidScene(format!(
+            "{} images for {} views",
+            images.len(),
+            scene.views.len()
+        )));
     }
     for (view, img) in scene.views.iter().zip(images) {
         if img.gray.len() != (img.width * img.height) as usize
             || img.mask.as_ref().is_some_and(|m| m.len() != img.gray.len())
         {
-            return Err(MvsError::InvalidScene(format!("image {}: buffers do not match its size", view.name)));
+            return Err(MvsError::InvalidScene(format!(
+                "image {}: buffers do not match its size",
+                view.name
+            )));
         }
     }
-    let views: Vec<View> = scene.views.iter().zip(images).map(|(v, img)| v.resized(img.width, img.height)).collect();
-    let sources: Vec<Vec<usize>> = (0..views.len()).map(|r| select_sources(scene, r, &options.view_selection)).collect();
+    let views: Vec<View> = scene
+        .views
+        .iter()
+        .zip(images)
+        .map(|(v, img)| v.resized(img.width, img.height))
+        .collect();
+    let sources: Vec<Vec<usize>> = (0..views.len())
+        .map(|r| select_sources(scene, r, &options.view_selection))
+        .collect();
     let ranges: Vec<Option<(f64, f64)>> = (0..views.len())
-        .map(|r| options.depth_range.or_else(|| depth_range_from_points(scene, r)))
+        .map(|r| {
+            options
+                .depth_range
+                .or_else(|| depth_range_from_points(scene, r))
+        })
         .collect();
     let pm = &options.patch_match;
-    let run_level = |views: &[View], images: &[ViewImage], prior: Option<&[DepthMap]>, geometric: Option<&[DepthMap]>, iterations: u32| -> Vec<DepthMap> {
+    let run_level = |views: &[View],
+                     images: &[ViewImage],
+                     prior: Option<&[DepthMap]>,
+                     geometric: Option<&[DepthMap]>,
+                     iterations: u32|
+     -> Vec<DepthMap> {
         (0..views.len())
             .into_par_iter()
             .map(|r| {
                 let (w, h) = (images[r].width, images[r].height);
-                let Some(range) = ranges[r] else { return empty_map(w, h) };
+                let Some(range) = ranges[r] else {
+                    return empty_map(w, h);
+                };
                 if sources[r].is_empty() {
                     return empty_map(w, h);
                 }
                 let input = StereoInput {
                     reference: &views[r],
                     reference_image: &images[r],
-                    sources: sources[r].iter().map(|&s| (&views[s], &images[s], geometric.map(|g| &g[s]))).collect(),
+                    sources: sources[r]
+                        .iter()
+                        .map(|&s| (&views[s], &images[s], geometric.map(|g| &g[s])))
+                        .collect(),
                     depth_range: range,
                     init: prior.map(|p| &p[r]),
                 };
@@ -201,14 +265,31 @@ pub fn densify_images(scene: &Scene, images: &[ViewImage], options: &DensifyOpti
             .zip(&coarse_images)
             .map(|(v, img)| v.resized(img.width, img.height))
             .collect();
-        maps = Some(run_level(&coarse_views, &coarse_images, None, None, options.coarse_iterations));
+        maps = Some(run_level(
+            &coarse_views,
+            &coarse_images,
+            None,
+            None,
+            options.coarse_iterations,
+        ));
     }
     let photometric = run_level(&views, images, maps.as_deref(), None, pm.iterations);
     let depth_maps = if pm.geometric_iterations > 0 {
-        run_level(&views, images, Some(&photometric), Some(&photometric), pm.geometric_iterations)
+        run_level(
+            &views,
+            images,
+            Some(&photometric),
+            Some(&photometric),
+            pm.geometric_iterations,
+        )
     } else {
         photometric
     };
     let cloud = fuse(&views, images, &depth_maps, &options.fusion)?;
-    Ok(DenseResult { views, sources, depth_maps, cloud })
+    Ok(DenseResult {
+        views,
+        sources,
+        depth_maps,
+        cloud,
+    })
 }

@@ -17,9 +17,14 @@ pub struct CloudScore {
 }
 
 /// Distance from each point of `queries` to its nearest neighbour in `reference`.
-pub fn nearest_distances(queries: &[[f32; 3]], reference: &[[f32; 3]]) -> Result<Vec<f64>, MvsError> {
+pub fn nearest_distances(
+    queries: &[[f32; 3]],
+    reference: &[[f32; 3]],
+) -> Result<Vec<f64>, MvsError> {
     if reference.is_empty() {
-        return Err(MvsError::InvalidOption("nearest distances to an empty cloud".into()));
+        return Err(MvsError::InvalidOption(
+            "nearest distances to an empty cloud".into(),
+        ));
     }
     let points: Vec<[f64; 3]> = reference
         .iter()
@@ -61,7 +66,8 @@ pub fn evaluate_clouds(
     }
     let a_to_b = nearest_distances(evaluated, reference)?;
     let b_to_a = nearest_distances(reference, evaluated)?;
-    let share = |d: &[f64], tau: f64| d.iter().filter(|&&x| x <= tau).count() as f64 / d.len() as f64;
+    let share =
+        |d: &[f64], tau: f64| d.iter().filter(|&&x| x <= tau).count() as f64 / d.len() as f64;
     Ok(taus
         .iter()
         .map(|&tau| {
@@ -72,7 +78,12 @@ pub fn evaluate_clouds(
             } else {
                 0.0
             };
-            CloudScore { tau, accuracy, completeness, f_score }
+            CloudScore {
+                tau,
+                accuracy,
+                completeness,
+                f_score,
+            }
         })
         .collect())
 }
@@ -84,7 +95,9 @@ mod tests {
     fn lcg_points(n: usize, seed: u64, scale: f32) -> Vec<[f32; 3]> {
         let mut s = seed;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 40) as f32 / (1u64 << 24) as f32) * scale
         };
         (0..n).map(|_| [next(), next(), next()]).collect()
@@ -97,7 +110,9 @@ mod tests {
         let taus = [0.03, 0.08];
         let scores = evaluate_clouds(&a, &b, &taus).unwrap();
         let dist = |p: &[f32; 3], q: &[f32; 3]| {
-            ((p[0] - q[0]) as f64).hypot((p[1] - q[1]) as f64).hypot((p[2] - q[2]) as f64)
+            ((p[0] - q[0]) as f64)
+                .hypot((p[1] - q[1]) as f64)
+                .hypot((p[2] - q[2]) as f64)
         };
         for (s, &tau) in scores.iter().zip(&taus) {
             let acc = a

@@ -65,7 +65,8 @@ pub fn fuse(
     }
     let n = views.len();
     let mut used: Vec<Vec<bool>> = maps.iter().map(|m| vec![false; m.depth.len()]).collect();
-    let valid = |v: usize, idx: usize| maps[v].depth[idx] > 0.0 && maps[v].cost[idx] <= options.max_cost;
+    let valid =
+        |v: usize, idx: usize| maps[v].depth[idx] > 0.0 && maps[v].cost[idx] <= options.max_cost;
     let cos_max_normal = options.max_normal_error_deg.to_radians().cos();
     let max_reproj_sq = options.max_reprojection_error * options.max_reprojection_error;
     let normal_in_world = |v: usize, idx: usize| -> Vector3<f64> {
@@ -130,7 +131,11 @@ pub fn fuse(
                 let mut member_views = Vec::with_capacity(members.len());
                 for &(j, jdx) in &members {
                     let (qx, qy) = (jdx % maps[j].width as usize, jdx / maps[j].width as usize);
-                    sum_point += views[j].unproject(qx as f64 + 0.5, qy as f64 + 0.5, maps[j].depth[jdx] as f64);
+                    sum_point += views[j].unproject(
+                        qx as f64 + 0.5,
+                        qy as f64 + 0.5,
+                        maps[j].depth[jdx] as f64,
+                    );
                     sum_normal += normal_in_world(j, jdx);
                     let c = images[j].rgb[jdx];
                     for k in 0..3 {
@@ -143,8 +148,12 @@ pub fn fuse(
                 let p = sum_point / count;
                 let nrm = sum_normal.normalize();
                 cloud.positions.push([p.x as f32, p.y as f32, p.z as f32]);
-                cloud.normals.push([nrm.x as f32, nrm.y as f32, nrm.z as f32]);
-                cloud.colors.push(sum_color.map(|c| (c / count).round().clamp(0.0, 255.0) as u8));
+                cloud
+                    .normals
+                    .push([nrm.x as f32, nrm.y as f32, nrm.z as f32]);
+                cloud
+                    .colors
+                    .push(sum_color.map(|c| (c / count).round().clamp(0.0, 255.0) as u8));
                 member_views.sort_unstable();
                 cloud.views.push(member_views);
             }

@@ -22,7 +22,13 @@ impl ViewImage {
     /// Builds a view image from an RGB buffer of `width * height` pixels.
     pub fn from_rgb(width: u32, height: u32, rgb: Vec<[u8; 3]>) -> Self {
         let gray = rgb.iter().map(|c| luma(*c)).collect();
-        Self { width, height, gray, rgb, mask: None }
+        Self {
+            width,
+            height,
+            gray,
+            rgb,
+            mask: None,
+        }
     }
 }
 
@@ -33,7 +39,13 @@ fn luma(c: [u8; 3]) -> f32 {
 /// The working size of an image: halved `level` times, then scaled down so that its larger
 /// side is at most `max_resolution`, but not below `min_resolution` (OpenMVS's semantics of
 /// `--resolution-level`, `--max-resolution`, `--min-resolution`).
-pub fn working_size(width: u32, height: u32, level: u32, max_resolution: u32, min_resolution: u32) -> (u32, u32) {
+pub fn working_size(
+    width: u32,
+    height: u32,
+    level: u32,
+    max_resolution: u32,
+    min_resolution: u32,
+) -> (u32, u32) {
     let larger = width.max(height) as f64;
     let mut scale = 1.0 / f64::from(1u32 << level.min(16));
     if larger * scale > max_resolution as f64 {

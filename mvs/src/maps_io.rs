@@ -49,10 +49,19 @@ pub fn npy_bytes(shape: &[usize], data: &[f32]) -> Vec<u8> {
 /// `<stem>.cost.npy` and `<stem>.depth.png` (near = bright, no estimate = black) into `dir`.
 pub fn write_depth_map(dir: &Path, stem: &str, map: &DepthMap) -> Result<(), MvsError> {
     let (w, h) = (map.width as usize, map.height as usize);
-    write_atomic(&dir.join(format!("{stem}.depth.npy")), &npy_bytes(&[h, w], &map.depth))?;
+    write_atomic(
+        &dir.join(format!("{stem}.depth.npy")),
+        &npy_bytes(&[h, w], &map.depth),
+    )?;
     let normals: Vec<f32> = map.normal.iter().flatten().copied().collect();
-    write_atomic(&dir.join(format!("{stem}.normal.npy")), &npy_bytes(&[h, w, 3], &normals))?;
-    write_atomic(&dir.join(format!("{stem}.cost.npy")), &npy_bytes(&[h, w], &map.cost))?;
+    write_atomic(
+        &dir.join(format!("{stem}.normal.npy")),
+        &npy_bytes(&[h, w, 3], &normals),
+    )?;
+    write_atomic(
+        &dir.join(format!("{stem}.cost.npy")),
+        &npy_bytes(&[h, w], &map.cost),
+    )?;
     let valid: Vec<f32> = map.depth.iter().copied().filter(|d| *d > 0.0).collect();
     let lo = valid.iter().copied().fold(f32::INFINITY, f32::min);
     let hi = valid.iter().copied().fold(0.0f32, f32::max);
@@ -60,7 +69,13 @@ pub fn write_depth_map(dir: &Path, stem: &str, map: &DepthMap) -> Result<(), Mvs
     let preview: Vec<u8> = map
         .depth
         .iter()
-        .map(|&d| if d > 0.0 { (255.0 - 230.0 * (d - lo) / span).round() as u8 } else { 0 })
+        .map(|&d| {
+            if d > 0.0 {
+                (255.0 - 230.0 * (d - lo) / span).round() as u8
+            } else {
+                0
+            }
+        })
         .collect();
     let png_path = dir.join(format!("{stem}.depth.png"));
     let mut png = Vec::new();
@@ -95,6 +110,9 @@ mod tests {
         assert!(header.contains("'shape': (2, 3)") && header.ends_with('\n'));
         let data = &bytes[10 + header_len..];
         assert_eq!(data.len(), 24);
-        assert_eq!(f32::from_le_bytes([data[20], data[21], data[22], data[23]]), 6.0);
+        assert_eq!(
+            f32::from_le_bytes([data[20], data[21], data[22], data[23]]),
+            6.0
+        );
     }
 }

@@ -5,7 +5,7 @@
 //! and random refinement; optionally with a geometric-consistency term against the source
 //! views' depth maps (forward-backward reprojection error, as ACMM / COLMAP).
 
-use crate::{ViewImage, View};
+use crate::{View, ViewImage};
 
 /// Options of PatchMatch; defaults follow OpenMVS / ACMH where they have one.
 #[derive(Debug, Clone, PartialEq)]
@@ -247,9 +247,8 @@ impl<'a> Matcher<'a> {
             while dx <= rad {
                 offsets.push((dx, dy));
                 let r = ((dx * dx + dy * dy) as f32).sqrt();
-                spatial_weight.push(
-                    (-r / (2.0 * options.sigma_spatial * options.sigma_spatial)).exp(),
-                );
+                spatial_weight
+                    .push((-r / (2.0 * options.sigma_spatial * options.sigma_spatial)).exp());
                 dx += step;
             }
             dy += step;
@@ -298,7 +297,8 @@ impl<'a> Matcher<'a> {
             let xi = (x as i32 + dx).clamp(0, w - 1) as usize;
             let yi = (y as i32 + dy).clamp(0, h - 1) as usize;
             let g = self.ref_gray[yi * self.width + xi];
-            let wt = self.spatial_weight[i] * (-(g - centre).abs() * self.inv_two_sigma_color_sq).exp();
+            let wt =
+                self.spatial_weight[i] * (-(g - centre).abs() * self.inv_two_sigma_color_sq).exp();
             patch.weight[i] = wt;
             patch.centred[i] = g;
             sum_w += wt;
@@ -376,7 +376,14 @@ impl<'a> Matcher<'a> {
     /// the homography `h`, or `None` when the window leaves the source image. The window's
     /// image is the convex hull of its mapped corners (the map is projective and `hz > 0` at
     /// every corner), so checking the corners bounds every sample and the loop needs no test.
-    fn sample_source(&self, s: &Source, h: &[f32; 9], u: f32, v: f32, patch: &RefPatch) -> Option<(f32, f32, f32)> {
+    fn sample_source(
+        &self,
+        s: &Source,
+        h: &[f32; 9],
+        u: f32,
+        v: f32,
+        patch: &RefPatch,
+    ) -> Option<(f32, f32, f32)> {
         let r = self.radius as f32;
         const MARGIN: f32 = 1e-2;
         for (cx, cy) in [(-r, -r), (r, -r), (-r, r), (r, r)] {
@@ -387,7 +394,8 @@ impl<'a> Matcher<'a> {
             }
             let sx = (h[0] * px + h[1] * py + h[2]) / hz - 0.5;
             let sy = (h[3] * px + h[4] * py + h[5]) / hz - 0.5;
-            if !(sx >= MARGIN && sy >= MARGIN && sx < s.x_limit - MARGIN && sy < s.y_limit - MARGIN) {
+            if !(sx >= MARGIN && sy >= MARGIN && sx < s.x_limit - MARGIN && sy < s.y_limit - MARGIN)
+            {
                 return None;
             }
         }
@@ -397,7 +405,9 @@ impl<'a> Matcher<'a> {
             weight: &patch.weight,
             centred: &patch.centred,
         };
-        if let Some(sums) = crate::simd::sample_window(self.use_avx2, h, u, v, &lanes, s.gray, s.width, s.height) {
+        if let Some(sums) =
+            crate::simd::sample_window(self.use_avx2, h, u, v, &lanes, s.gray, s.width, s.height)
+        {
             return Some(sums);
         }
         let n = self.offsets.len();
@@ -411,7 +421,10 @@ impl<'a> Matcher<'a> {
         let px0 = u - r;
         let gray = s.gray;
         let sw = s.width;
-        for (weights, centred) in patch.weight[..n].chunks_exact(n_side).zip(patch.centred[..n].chunks_exact(n_side)) {
+        for (weights, centred) in patch.weight[..n]
+            .chunks_exact(n_side)
+            .zip(patch.centred[..n].chunks_exact(n_side))
+        {
             let mut hx = h[0] * px0 + h[1] * py + h[2];
             let mut hy = h[3] * px0 + h[4] * py + h[5];
             let mut hz = h[6] * px0 + h[7] * py + h[8];
@@ -489,7 +502,11 @@ impl<'a> Matcher<'a> {
             let n2 = dot(v, v);
             if n2 > 1e-4 && n2 <= 1.0 {
                 let n = normalize(v);
-                return if dot(n, ray) > 0.0 { [-n[0], -n[1], -n[2]] } else { n };
+                return if dot(n, ray) > 0.0 {
+                    [-n[0], -n[1], -n[2]]
+                } else {
+                    n
+                };
             }
         }
     }
@@ -618,17 +635,26 @@ pub fn patch_match(
                         }
                         // Random refinement around the current best.
                         let (d0, n0) = (best.0, best.1);
-                        let perturbed_depth =
-                            (d0 * (1.0 + depth_sigma * rng.symmetric())).clamp(m.depth_min, m.depth_max);
+                        let perturbed_depth = (d0 * (1.0 + depth_sigma * rng.symmetric()))
+                            .clamp(m.depth_min, m.depth_max);
                         let perturbed_normal = {
                             let p = normalize([
                                 n0[0] + normal_sigma * rng.symmetric(),
                                 n0[1] + normal_sigma * rng.symmetric(),
                                 n0[2] + normal_sigma * rng.symmetric(),
                             ]);
-                            if dot(p, ray) < 0.0 { p } else { n0 }
+                            if dot(p, ray) < 0.0 {
+                                p
+                            } else {
+                                n0
+                            }
                         };
-                        let mut trials = [(perturbed_depth, perturbed_normal), (d0, perturbed_normal), (perturbed_depth, n0), (0.0, n0)];
+                        let mut trials = [
+                            (perturbed_depth, perturbed_normal),
+                            (d0, perturbed_normal),
+                            (perturbed_depth, n0),
+                            (0.0, n0),
+                        ];
                         let num_trials = if warm {
                             2
                         } else if it < 2 {
@@ -652,9 +678,9 @@ pub fn patch_match(
             }
         }
     }
-    for idx in 0..w * h {
+    for (idx, d) in depth.iter_mut().enumerate() {
         if !m.active(idx) {
-            depth[idx] = 0.0;
+            *d = 0.0;
         }
     }
     DepthMap {

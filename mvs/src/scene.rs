@@ -29,12 +29,17 @@ impl Scene {
             )));
         }
         for view in &self.views {
-            view.camera.validate().map_err(|e| {
-                MvsError::InvalidScene(format!("image {}: {e}", view.name))
-            })?;
+            view.camera
+                .validate()
+                .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
             let r = &view.rotation_cam_from_world;
             let orthonormal = (r * r.transpose() - nalgebra::Matrix3::identity()).norm() < 1e-6;
-            if !orthonormal || !view.translation_cam_from_world.iter().all(|v| v.is_finite()) {
+            if !orthonormal
+                || !view
+                    .translation_cam_from_world
+                    .iter()
+                    .all(|v| v.is_finite())
+            {
                 return Err(MvsError::InvalidScene(format!(
                     "image {}: pose is not a finite rigid transform",
                     view.name
@@ -62,7 +67,10 @@ impl Scene {
         let mut view_of_image = std::collections::HashMap::new();
         for image in rec.registered_images() {
             let camera = rec.camera_of(image).ok_or_else(|| {
-                MvsError::InvalidScene(format!("image {} uses unknown camera {}", image.name, image.camera_id))
+                MvsError::InvalidScene(format!(
+                    "image {} uses unknown camera {}",
+                    image.name, image.camera_id
+                ))
             })?;
             let p = &camera.params;
             let (fx, fy, cx, cy) = match camera.model {
@@ -79,8 +87,19 @@ impl Scene {
             view_of_image.insert(image.id, views.len() as u32);
             views.push(View {
                 name: image.name.clone(),
-                camera: crate::Pinhole { fx, fy, cx, cy, width: camera.width, height: camera.height },
-                rotation_cam_from_world: *image.cam_from_world.rotation.to_rotation_matrix().matrix(),
+                camera: crate::Pinhole {
+                    fx,
+                    fy,
+                    cx,
+                    cy,
+                    width: camera.width,
+                    height: camera.height,
+                },
+                rotation_cam_from_world: *image
+                    .cam_from_world
+                    .rotation
+                    .to_rotation_matrix()
+                    .matrix(),
                 translation_cam_from_world: image.cam_from_world.translation,
             });
         }
@@ -95,7 +114,10 @@ impl Scene {
                     .collect();
                 track.sort_unstable();
                 track.dedup();
-                SparsePoint { position_in_world: p.xyz.coords, views: track }
+                SparsePoint {
+                    position_in_world: p.xyz.coords,
+                    views: track,
+                }
             })
             .collect();
         Ok(Self { views, points })

@@ -39,7 +39,11 @@ fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 }
 
 /// Source views for `reference`, best first.
-pub fn select_sources(scene: &Scene, reference: usize, options: &ViewSelectionOptions) -> Vec<usize> {
+pub fn select_sources(
+    scene: &Scene,
+    reference: usize,
+    options: &ViewSelectionOptions,
+) -> Vec<usize> {
     let n = scene.views.len();
     let ref_view = &scene.views[reference];
     let ref_centre = ref_view.centre_in_world();
@@ -95,7 +99,11 @@ pub fn select_sources(scene: &Scene, reference: usize, options: &ViewSelectionOp
 
 /// Without sparse points: sources whose optical axes make an angle within the allowed range,
 /// closest to twice the optimal angle first (a moderate baseline), ties broken by distance.
-fn select_sources_by_geometry(views: &[View], reference: usize, options: &ViewSelectionOptions) -> Vec<usize> {
+fn select_sources_by_geometry(
+    views: &[View],
+    reference: usize,
+    options: &ViewSelectionOptions,
+) -> Vec<usize> {
     let ref_axis = views[reference].axis_in_world();
     let target = 2.0 * options.optimal_angle_deg;
     let mut candidates: Vec<(f64, usize)> = views
@@ -104,11 +112,16 @@ fn select_sources_by_geometry(views: &[View], reference: usize, options: &ViewSe
         .filter(|(j, _)| *j != reference)
         .filter_map(|(j, v)| {
             let a = angle_deg(&ref_axis, &v.axis_in_world());
-            (a >= options.min_angle_deg && a <= options.max_angle_deg).then_some(((a - target).abs(), j))
+            (a >= options.min_angle_deg && a <= options.max_angle_deg)
+                .then_some(((a - target).abs(), j))
         })
         .collect();
     candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    candidates.into_iter().take(options.num_sources).map(|(_, j)| j).collect()
+    candidates
+        .into_iter()
+        .take(options.num_sources)
+        .map(|(_, j)| j)
+        .collect()
 }
 
 /// Depth range of `reference` from the depths of its sparse points (1 % and 99 % quantiles,

@@ -46,7 +46,7 @@ pub(crate) fn sample_window(
     #[cfg(target_arch = "x86_64")]
     {
         let n = lanes.offset_x.len();
-        let sizes_ok = n % 8 == 0
+        let sizes_ok = n.is_multiple_of(8)
             && lanes.offset_y.len() == n
             && lanes.weight.len() == n
             && lanes.centred.len() == n

@@ -12,10 +12,16 @@ fn write_model(dir: &Path, focal: f64, with_points: bool) {
     )
     .unwrap();
     // 2D points observe the 3D points (the model reader checks both sides of each track).
-    let obs = if with_points { "16 12 1 20 14 2 12 14 3" } else { "" };
+    let obs = if with_points {
+        "16 12 1 20 14 2 12 14 3"
+    } else {
+        ""
+    };
     std::fs::write(
         dir.join("images.txt"),
-        format!("# Image list\n1 1 0 0 0 0 0 0 1 a.png\n{obs}\n2 1 0 0 0 -0.5 0 0 1 b.png\n{obs}\n"),
+        format!(
+            "# Image list\n1 1 0 0 0 0 0 0 1 a.png\n{obs}\n2 1 0 0 0 -0.5 0 0 1 b.png\n{obs}\n"
+        ),
     )
     .unwrap();
     let points = if with_points {
@@ -23,16 +29,26 @@ fn write_model(dir: &Path, focal: f64, with_points: bool) {
     } else {
         ""
     };
-    std::fs::write(dir.join("points3D.txt"), format!("# 3D point list\n{points}")).unwrap();
+    std::fs::write(
+        dir.join("points3D.txt"),
+        format!("# 3D point list\n{points}"),
+    )
+    .unwrap();
 }
 
 fn write_image(path: &Path, w: u32, h: u32) {
-    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 11 % 256) as u8, 90]));
+    let img = image::RgbImage::from_fn(w, h, |x, y| {
+        image::Rgb([(x * 7 % 256) as u8, (y * 11 % 256) as u8, 90])
+    });
     img.save(path).unwrap();
 }
 
 fn options() -> DensifyOptions {
-    DensifyOptions { resolution_level: 0, min_resolution: 8, ..Default::default() }
+    DensifyOptions {
+        resolution_level: 0,
+        min_resolution: 8,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -44,7 +60,9 @@ fn missing_image_names_the_file() {
     std::fs::create_dir_all(&images).unwrap();
     write_image(&images.join("a.png"), 32, 24);
     let scene = read_scene(&model).unwrap();
-    let err = densify(&scene, &images, None, &options()).unwrap_err().to_string();
+    let err = densify(&scene, &images, None, &options())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("b.png") && err.contains("missing"), "{err}");
 }
 
@@ -60,7 +78,9 @@ fn zero_focal_length_is_rejected() {
     // The model reader may reject it already; otherwise densification must.
     let err = match read_scene(&model) {
         Err(e) => e.to_string(),
-        Ok(scene) => densify(&scene, &images, None, &options()).unwrap_err().to_string(),
+        Ok(scene) => densify(&scene, &images, None, &options())
+            .unwrap_err()
+            .to_string(),
     };
     assert!(err.to_lowercase().contains("focal"), "{err}");
 }
@@ -75,7 +95,9 @@ fn model_without_points_needs_a_depth_range() {
     write_image(&images.join("a.png"), 32, 24);
     write_image(&images.join("b.png"), 32, 24);
     let scene = read_scene(&model).unwrap();
-    let err = densify(&scene, &images, None, &options()).unwrap_err().to_string();
+    let err = densify(&scene, &images, None, &options())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("no sparse points"), "{err}");
 }
 
@@ -93,10 +115,14 @@ fn wrong_size_mask_and_image_are_rejected() {
     write_image(&masks.join("a.png.png"), 32, 24);
     write_image(&masks.join("b.png.png"), 16, 12);
     let scene = read_scene(&model).unwrap();
-    let err = densify(&scene, &images, Some(&masks), &options()).unwrap_err().to_string();
+    let err = densify(&scene, &images, Some(&masks), &options())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("b.png.png") && err.contains("16x12"), "{err}");
 
     write_image(&images.join("b.png"), 30, 24);
-    let err = densify(&scene, &images, None, &options()).unwrap_err().to_string();
+    let err = densify(&scene, &images, None, &options())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("b.png") && err.contains("30x24"), "{err}");
 }

@@ -8,7 +8,8 @@ const W: u32 = 160;
 const H: u32 = 120;
 
 fn hash(i: i64, j: i64) -> f64 {
-    let mut h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    let mut h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
     h ^= h >> 29;
     h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
     h ^= h >> 32;
@@ -36,12 +37,28 @@ struct Plane {
 
 fn plane() -> Plane {
     let normal = Vector3::new(0.25, -0.15, -1.0).normalize();
-    Plane { offset: normal.dot(&Vector3::new(0.0, 0.0, 5.0)), normal }
+    Plane {
+        offset: normal.dot(&Vector3::new(0.0, 0.0, 5.0)),
+        normal,
+    }
 }
 
 fn views() -> Vec<View> {
-    let camera = Pinhole { fx: 150.0, fy: 150.0, cx: 80.0, cy: 60.0, width: W, height: H };
-    let centres = [(0.0, 0.0), (-0.5, 0.1), (0.5, -0.1), (-0.25, -0.3), (0.3, 0.35)];
+    let camera = Pinhole {
+        fx: 150.0,
+        fy: 150.0,
+        cx: 80.0,
+        cy: 60.0,
+        width: W,
+        height: H,
+    };
+    let centres = [
+        (0.0, 0.0),
+        (-0.5, 0.1),
+        (0.5, -0.1),
+        (-0.25, -0.3),
+        (0.3, 0.35),
+    ];
     centres
         .iter()
         .enumerate()
@@ -101,11 +118,21 @@ fn plane_depths_and_fused_points_match_truth() {
         for j in 0..10 {
             let (u, v) = (20.0 + 8.0 * i as f64, 15.0 + 9.0 * j as f64);
             let p = views[0].unproject(u, v, true_depth(&views[0], &plane, u, v));
-            points.push(SparsePoint { position_in_world: p, views: (0..views.len() as u32).collect() });
+            points.push(SparsePoint {
+                position_in_world: p,
+                views: (0..views.len() as u32).collect(),
+            });
         }
     }
-    let scene = Scene { views: views.clone(), points };
-    let mut options = DensifyOptions { resolution_level: 0, coarse_iterations: 3, ..Default::default() };
+    let scene = Scene {
+        views: views.clone(),
+        points,
+    };
+    let mut options = DensifyOptions {
+        resolution_level: 0,
+        coarse_iterations: 3,
+        ..Default::default()
+    };
     options.view_selection.num_sources = 4;
     let dense = densify_images(&scene, &images, &options).unwrap();
 
@@ -127,12 +154,22 @@ fn plane_depths_and_fused_points_match_truth() {
         }
     }
     let total = (W * H) as f64;
-    assert!(estimated as f64 > 0.7 * total, "only {estimated} of {total} pixels estimated");
-    assert!(accurate as f64 > 0.95 * estimated as f64, "{accurate} of {estimated} within 1 %");
+    assert!(
+        estimated as f64 > 0.7 * total,
+        "only {estimated} of {total} pixels estimated"
+    );
+    assert!(
+        accurate as f64 > 0.95 * estimated as f64,
+        "{accurate} of {estimated} within 1 %"
+    );
 
     // Fused cloud: close to the plane, with normals along it and at least 3 views each.
     let cloud = &dense.cloud;
-    assert!(cloud.len() as f64 > 0.5 * total, "{} fused points", cloud.len());
+    assert!(
+        cloud.len() as f64 > 0.5 * total,
+        "{} fused points",
+        cloud.len()
+    );
     let mut near = 0;
     for (p, n) in cloud.positions.iter().zip(&cloud.normals) {
         let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
@@ -141,8 +178,15 @@ fn plane_depths_and_fused_points_match_truth() {
             near += 1;
         }
         let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-        assert!(n.dot(&plane.normal).abs() > 0.9, "normal {n:?} far from the plane's");
+        assert!(
+            n.dot(&plane.normal).abs() > 0.9,
+            "normal {n:?} far from the plane's"
+        );
     }
-    assert!(near as f64 > 0.98 * cloud.len() as f64, "{near} of {} points near the plane", cloud.len());
+    assert!(
+        near as f64 > 0.98 * cloud.len() as f64,
+        "{near} of {} points near the plane",
+        cloud.len()
+    );
     assert!(cloud.views.iter().all(|v| v.len() >= 3));
 }

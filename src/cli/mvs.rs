@@ -141,7 +141,10 @@ pub fn run_eval(cmd: EvalCommand) -> anyhow::Result<()> {
                 );
             } else {
                 println!("A: {} points, B: {} points", cloud_a.len(), cloud_b.len());
-                println!("{:>8} {:>9} {:>12} {:>8}", "tau", "accuracy", "completeness", "F");
+                println!(
+                    "{:>8} {:>9} {:>12} {:>8}",
+                    "tau", "accuracy", "completeness", "F"
+                );
                 for s in scores {
                     println!(
                         "{:>8} {:>9.4} {:>12.4} {:>8.4}",
