@@ -393,3 +393,73 @@ fn khronos_validator_reports_no_errors() {
         assert_eq!(errors, 0, "{name}: {}", report["issues"]["messages"]);
     }
 }
+
+#[test]
+fn ply_skips_unknown_elements_and_properties_and_fans_polygons() {
+    // Binary big endian, hand-built: an unknown element with a list before the vertices, an
+    // unknown double and an unknown list on vertices, `vertex_index` as a ushort list of a quad
+    // and a pentagon, a float face property (skipped) and an int one (kept), and a trailing
+    // unknown element.
+    let header = "ply\nformat binary_big_endian 1.0\ncomment TextureFile\n\
+        element camera 1\nproperty list uchar double intrinsics\nproperty short id\n\
+        element vertex 5\nproperty double x\nproperty double y\nproperty double z\n\
+        property double quality\nproperty list ushort float tags\n\
+        property float red\nproperty float green\nproperty float blue\n\
+        element face 2\nproperty list uchar ushort vertex_index\nproperty float area\nproperty uchar label\n\
+        element edge 1\nproperty int vertex1\nproperty int vertex2\nend_header\n";
+    let mut b = header.as_bytes().to_vec();
+    b.push(2);
+    b.extend_from_slice(&1.5f64.to_be_bytes());
+    b.extend_from_slice(&2.5f64.to_be_bytes());
+    b.extend_from_slice(&7i16.to_be_bytes());
+    let pts = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.5, 1.5, 0.0],
+    ];
+    for (i, p) in pts.iter().enumerate() {
+        for c in p {
+            b.extend_from_slice(&f64::to_be_bytes(*c));
+        }
+        b.extend_from_slice(&0.25f64.to_be_bytes());
+        b.extend_from_slice(&(i as u16).to_be_bytes());
+        for k in 0..i {
+            b.extend_from_slice(&(k as f32).to_be_bytes());
+        }
+        for c in [1.0f32, 0.5, 0.0] {
+            b.extend_from_slice(&c.to_be_bytes());
+        }
+    }
+    b.push(4);
+    for v in [0u16, 1, 2, 3] {
+        b.extend_from_slice(&v.to_be_bytes());
+    }
+    b.extend_from_slice(&1.0f32.to_be_bytes());
+    b.push(9);
+    b.push(5);
+    for v in [0u16, 1, 2, 4, 3] {
+        b.extend_from_slice(&v.to_be_bytes());
+    }
+    b.extend_from_slice(&1.0f32.to_be_bytes());
+    b.push(4);
+    b.extend_from_slice(&0i32.to_be_bytes());
+    b.extend_from_slice(&1i32.to_be_bytes());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("odd.ply");
+    std::fs::write(&path, &b).unwrap();
+    let m = read_ply(&path).unwrap();
+    assert_eq!(m.positions.len(), 5);
+    assert_eq!(m.positions[4], Point3::new(0.5, 1.5, 0.0));
+    assert_eq!(
+        m.faces,
+        vec![[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 2, 4], [0, 4, 3]]
+    );
+    assert_eq!(m.colors[0], [255, 128, 0, 255]);
+    assert_eq!(
+        m.face_attributes,
+        vec![("label".to_string(), vec![9, 9, 4, 4, 4])]
+    );
+    assert!(m.texture.is_none());
+}

@@ -14,7 +14,7 @@ pub mod shapes;
 pub mod texture;
 
 pub use cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
-pub use render::{render_view, Light, RenderOptions, RenderedView};
+pub use render::{render_view, Light, RenderOptions, RenderedView, Renderer};
 pub use scene::{SceneSpec, Shape, SyntheticScene};
 pub use texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
 

@@ -24,8 +24,8 @@ pub enum Light {
 }
 
 /// Rendering options. Defaults: a lamp above-left of the camera, ambient 0.35, diffuse 0.75,
-/// dark grey background, 2 x 2 supersampling (the texture is not mip-mapped; this keeps
-/// minified texture from aliasing), no blur, no noise.
+/// dark grey background, one ray per pixel (the texture is mip-mapped, so only silhouettes
+/// alias), no blur, no noise.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
     pub light: Light,
@@ -48,7 +48,7 @@ impl Default for RenderOptions {
             ambient: 0.35,
             diffuse: 0.75,
             background: [40, 40, 40],
-            supersampling: 2,
+            supersampling: 1,
             blur_sigma: 0.0,
             noise_sigma: 0.0,
             seed: 0,
@@ -87,37 +87,160 @@ pub struct RenderedView {
 /// Label value of background pixels in `RenderedView::labels`.
 pub const BACKGROUND_LABEL: u8 = 255;
 
-fn sample_bilinear(t: &Texture, uv: Vector2<f64>) -> [f64; 3] {
-    let (w, h) = (t.width as i64, t.height as i64);
-    let x = uv.x * w as f64 - 0.5;
-    let y = uv.y * h as f64 - 0.5;
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
-    let texel = |i: i64, j: i64| {
-        let (i, j) = (i.clamp(0, w - 1) as usize, j.clamp(0, h - 1) as usize);
-        let p = &t.rgba[4 * (j * t.width as usize + i)..];
-        [p[0] as f64, p[1] as f64, p[2] as f64]
-    };
-    let (i, j) = (x0 as i64, y0 as i64);
-    let (a, b, c, d) = (
-        texel(i, j),
-        texel(i + 1, j),
-        texel(i, j + 1),
-        texel(i + 1, j + 1),
-    );
-    let mut out = [0.0; 3];
-    for k in 0..3 {
-        out[k] =
-            (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
+/// A mip pyramid of the texture (2 x 2 box filter per level), RGB as f32, for trilinear
+/// lookups: one ray per pixel then sees the texture prefiltered to its footprint instead of
+/// aliasing when the texture is minified.
+struct MipTexture {
+    levels: Vec<(usize, usize, Vec<f32>)>,
+}
+
+impl MipTexture {
+    fn new(t: &Texture) -> Self {
+        let (w, h) = (t.width as usize, t.height as usize);
+        let base: Vec<f32> = t
+            .rgba
+            .chunks_exact(4)
+            .flat_map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect();
+        let mut levels = vec![(w, h, base)];
+        while let Some((w, h, prev)) = levels.last().filter(|l| l.0 > 1 || l.1 > 1) {
+            let (nw, nh) = ((*w / 2).max(1), (*h / 2).max(1));
+            let mut next = vec![0.0f32; nw * nh * 3];
+            for y in 0..nh {
+                for x in 0..nw {
+                    for c in 0..3 {
+                        let at = |xx: usize, yy: usize| {
+                            prev[3 * (yy.min(h - 1) * w + xx.min(w - 1)) + c]
+                        };
+                        next[3 * (y * nw + x) + c] = 0.25
+                            * (at(2 * x, 2 * y)
+                                + at(2 * x + 1, 2 * y)
+                                + at(2 * x, 2 * y + 1)
+                                + at(2 * x + 1, 2 * y + 1));
+                    }
+                }
+            }
+            levels.push((nw, nh, next));
+        }
+        Self { levels }
     }
-    out
+
+    fn bilinear(&self, level: usize, uv: Vector2<f64>) -> [f64; 3] {
+        let (w, h, data) = &self.levels[level];
+        let (w, h) = (*w as i64, *h as i64);
+        let x = uv.x * w as f64 - 0.5;
+        let y = uv.y * h as f64 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let texel = |i: i64, j: i64| {
+            let (i, j) = (i.clamp(0, w - 1) as usize, j.clamp(0, h - 1) as usize);
+            let k = 3 * (j * w as usize + i);
+            [data[k] as f64, data[k + 1] as f64, data[k + 2] as f64]
+        };
+        let (i, j) = (x0 as i64, y0 as i64);
+        let (a, b, c, d) = (
+            texel(i, j),
+            texel(i + 1, j),
+            texel(i, j + 1),
+            texel(i + 1, j + 1),
+        );
+        let mut out = [0.0; 3];
+        for k in 0..3 {
+            out[k] =
+                (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
+        }
+        out
+    }
+
+    /// Trilinear lookup; `lod` is log2 of the footprint in level-0 texels.
+    fn sample(&self, uv: Vector2<f64>, lod: f64) -> [f64; 3] {
+        let lod = lod.clamp(0.0, (self.levels.len() - 1) as f64);
+        let l0 = lod.floor() as usize;
+        let f = lod - l0 as f64;
+        let a = self.bilinear(l0, uv);
+        if f == 0.0 || l0 + 1 >= self.levels.len() {
+            return a;
+        }
+        let b = self.bilinear(l0 + 1, uv);
+        [0, 1, 2].map(|k| a[k] * (1.0 - f) + b[k] * f)
+    }
+}
+
+/// Level-0 texels per world unit on each face (square root of the UV-to-world area ratio).
+fn texel_density(mesh: &Mesh, t: &Texture) -> Vec<f32> {
+    let texels = t.width as f64 * t.height as f64;
+    mesh.faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|v| mesh.positions[v as usize].cast::<f64>());
+            let world = (b - a).cross(&(c - a)).norm();
+            let [p, q, r] = f.map(|v| mesh.uvs[v as usize].cast::<f64>());
+            let uv = ((q - p).perp(&(r - p))).abs();
+            if world > 0.0 {
+                (uv * texels / world).sqrt() as f32
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// What a renderer prepares once per mesh: the texture pyramid and per-face texel density.
+pub struct Renderer<'a> {
+    caster: &'a RayCaster,
+    mesh: &'a Mesh,
+    regions: Option<&'a RegionMap>,
+    mip: Option<MipTexture>,
+    density: Vec<f32>,
+}
+
+impl<'a> Renderer<'a> {
+    /// `caster` must have been built from `mesh`.
+    pub fn new(
+        caster: &'a RayCaster,
+        mesh: &'a Mesh,
+        regions: Option<&'a RegionMap>,
+    ) -> Result<Self, SynthError> {
+        if caster.num_faces() != mesh.faces.len() {
+            return Err(SynthError::InvalidSpec(
+                "ray caster was built for another mesh".into(),
+            ));
+        }
+        let (mip, density) = match &mesh.texture {
+            Some(t) if mesh.uvs.len() == mesh.positions.len() => {
+                (Some(MipTexture::new(t)), texel_density(mesh, t))
+            }
+            _ => (None, Vec::new()),
+        };
+        Ok(Self {
+            caster,
+            mesh,
+            regions,
+            mip,
+            density,
+        })
+    }
+
+    /// Renders one view; `view_index` seeds the noise so that every view gets its own,
+    /// reproducible noise.
+    pub fn render(
+        &self,
+        view: &SynthView,
+        options: &RenderOptions,
+        view_index: u64,
+    ) -> Result<RenderedView, SynthError> {
+        render_impl(self, view, options, view_index)
+    }
 }
 
 struct Scene<'a> {
+    renderer: &'a Renderer<'a>,
     caster: &'a RayCaster,
     mesh: &'a Mesh,
     regions: Option<&'a RegionMap>,
     view: &'a SynthView,
+    /// Pixel size at unit depth (world units), divided by the supersampling factor.
+    pixel_angle: f64,
     options: &'a RenderOptions,
     origin: Point3<f64>,
     world_from_cam: nalgebra::UnitQuaternion<f64>,
@@ -140,9 +263,14 @@ impl Scene<'_> {
         Some(a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v)
     }
 
-    fn albedo(&self, hit: &Hit) -> [f64; 3] {
-        if let (Some(t), Some(uv)) = (&self.mesh.texture, self.uv(hit)) {
-            return sample_bilinear(t, uv);
+    fn albedo(&self, hit: &Hit, dir: &Vector3<f64>, n: &Vector3<f64>) -> [f64; 3] {
+        if let (Some(mip), Some(uv)) = (&self.renderer.mip, self.uv(hit)) {
+            // Footprint of the sample on the surface: depth times pixel angle, stretched by
+            // obliquity (geometric mean of the stretched and unstretched axes).
+            let cos = (n.dot(dir).abs() / dir.norm()).max(0.05);
+            let footprint = hit.t * self.pixel_angle / cos.sqrt();
+            let texels = footprint * self.renderer.density[hit.face as usize] as f64;
+            return mip.sample(uv, texels.max(1.0).log2());
         }
         if !self.mesh.colors.is_empty() {
             let f = self.mesh.faces[hit.face as usize];
@@ -170,7 +298,7 @@ impl Scene<'_> {
         }
         let lambert = n.dot(&self.light_in_world).max(0.0);
         let s = self.options.ambient + self.options.diffuse * lambert;
-        let a = self.albedo(&hit);
+        let a = self.albedo(&hit, dir, &n);
         Some(([a[0] * s, a[1] * s, a[2] * s], hit))
     }
 
@@ -273,7 +401,8 @@ fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 /// Renders one view of `mesh` (texture, else vertex colours, else grey). `view_index` seeds
-/// the noise so that every view gets its own, reproducible noise.
+/// the noise so that every view gets its own, reproducible noise. For many views build a
+/// `Renderer` once instead (this rebuilds the texture pyramid).
 pub fn render_view(
     caster: &RayCaster,
     mesh: &Mesh,
@@ -282,13 +411,19 @@ pub fn render_view(
     options: &RenderOptions,
     view_index: u64,
 ) -> Result<RenderedView, SynthError> {
+    Renderer::new(caster, mesh, regions)?.render(view, options, view_index)
+}
+
+fn render_impl(
+    renderer: &Renderer<'_>,
+    view: &SynthView,
+    options: &RenderOptions,
+    view_index: u64,
+) -> Result<RenderedView, SynthError> {
     options.validate()?;
     view.camera.validate()?;
-    if caster.num_faces() != mesh.faces.len() {
-        return Err(SynthError::InvalidSpec(
-            "ray caster was built for another mesh".into(),
-        ));
-    }
+    let (caster, mesh, regions) = (renderer.caster, renderer.mesh, renderer.regions);
+    let (fx, fy) = view.camera.focal_lengths();
     let world_from_cam = view.cam_from_world.inverse();
     let light_in_world = match options.light {
         Light::CameraFixed(l) => world_from_cam.rotation * l,
@@ -297,6 +432,8 @@ pub fn render_view(
     .try_normalize(1e-12)
     .ok_or_else(|| SynthError::InvalidSpec("light direction is zero".into()))?;
     let scene = Scene {
+        renderer,
+        pixel_angle: 1.0 / (fx.abs().min(fy.abs()).max(1e-9) * options.supersampling as f64),
         caster,
         mesh,
         regions,
@@ -384,4 +521,32 @@ pub fn render_view(
         labels,
         faces,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mip_pyramid_levels_average_the_texture() {
+        let t = crate::texture::procedural_texture(&crate::TextureSpec {
+            width: 64,
+            height: 32,
+            ..Default::default()
+        });
+        let mip = MipTexture::new(&t);
+        // 64x32, 32x16, ..., 1x1: 7 levels; the last one is the mean colour (power-of-two sizes).
+        assert_eq!(mip.levels.len(), 7);
+        let (w, h, top) = mip.levels.last().unwrap();
+        assert_eq!((*w, *h), (1, 1));
+        for c in 0..3 {
+            let mean = t.rgba.chunks_exact(4).map(|p| p[c] as f64).sum::<f64>() / (64.0 * 32.0);
+            assert!((top[c] as f64 - mean).abs() < 1e-3);
+        }
+        // Level 0 bilinear at a texel centre is that texel; lod beyond the top clamps.
+        let uv = Vector2::new(5.5 / 64.0, 7.5 / 32.0);
+        let p = &t.rgba[4 * (7 * 64 + 5)..];
+        assert_eq!(mip.sample(uv, 0.0), [p[0] as f64, p[1] as f64, p[2] as f64]);
+        assert_eq!(mip.sample(uv, 99.0), mip.bilinear(6, uv));
+    }
 }

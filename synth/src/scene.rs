@@ -10,7 +10,7 @@ use sherd_raster::raycast::{write_atomic, RayCaster};
 use sherd_raster::{Mesh, RasterError};
 
 use crate::cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
-use crate::render::{render_view, RenderOptions};
+use crate::render::{RenderOptions, Renderer};
 use crate::shapes::{box_mesh, shell, uv_sphere, ShellSpec};
 use crate::texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
 use crate::SynthError;
@@ -124,6 +124,7 @@ impl SyntheticScene {
         let (mesh, region_labels) = spec.textured_mesh()?;
         let views = turntable_views(&spec.turntable)?;
         let caster = RayCaster::new(&mesh)?;
+        let renderer = Renderer::new(&caster, &mesh, Some(&region_labels))?;
         let options = RenderOptions {
             seed: spec.seed,
             ..spec.render.clone()
@@ -132,14 +133,7 @@ impl SyntheticScene {
         let mut view_labels = Vec::with_capacity(views.len());
         let mut face_buffers = Vec::with_capacity(views.len());
         for (i, view) in views.iter().enumerate() {
-            let r = render_view(
-                &caster,
-                &mesh,
-                Some(&region_labels),
-                view,
-                &options,
-                i as u64,
-            )?;
+            let r = renderer.render(view, &options, i as u64)?;
             images.push(r.image);
             view_labels.push(r.labels);
             face_buffers.push(r.faces);
