@@ -2,13 +2,16 @@
 //! LM iteration, per-phase times and convergence, for the automatic solver choice (dense /
 //! sparse Cholesky / PCG). Also writes the 50-camera problem as BAL and reads it back.
 //!
-//! `cargo bench -p sherd-sfm --bench ba_scaling` (set `SHERD_BA_SIZES=50,500` to choose sizes).
+//! `cargo bench -p sherd-sfm --bench ba_scaling` (set `SHERD_BA_SIZES=50,500` to choose sizes,
+//! `SHERD_BA_SOLVER=dense|sparse|pcg` to force a solver).
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sherd_sfm::ba::bal::{read_bal, write_bal};
-use sherd_sfm::ba::{solve_bundle, BundleObservation, BundleOptions, BundleProblem};
+use sherd_sfm::ba::{
+    solve_bundle, BundleObservation, BundleOptions, BundleProblem, LinearSolverKind,
+};
 use sherd_synth::correspondences::{bundle_scene, BundleSceneOptions};
 use std::time::Instant;
 
@@ -73,7 +76,16 @@ fn main() {
     for &n in &sizes {
         let (truth, mut start) = problem(n);
         let err0 = start.mean_reprojection_error();
-        let mut options = BundleOptions::default();
+        let linear_solver = match std::env::var("SHERD_BA_SOLVER").as_deref() {
+            Ok("dense") => LinearSolverKind::DenseCholesky,
+            Ok("sparse") => LinearSolverKind::SparseCholesky,
+            Ok("pcg") => LinearSolverKind::ConjugateGradients,
+            _ => LinearSolverKind::Auto,
+        };
+        let mut options = BundleOptions {
+            linear_solver,
+            ..Default::default()
+        };
         options.fix_gauge(&truth, 0, 1);
         let t = Instant::now();
         let summary = match solve_bundle(&mut start, &options) {

@@ -190,4 +190,19 @@ fn temple_full_chain_registers_all_images() {
         start.elapsed() - t_extract - t_match
     );
     assert_eq!(ours.num_registered_images(), 16);
+    // Against the ground-truth cameras (COLMAP 3.8 with this setting: rotation error
+    // 0.76-0.80 deg mean, centre error 1.9e-3 of the extent).
+    let gt = sherd_sfm::model::read_middlebury(&data.join("templeSR_par.txt")).unwrap();
+    let vs_gt = compare(&gt, &ours, &CompareOptions::default()).unwrap();
+    let colmap_vs_gt = compare(&gt, &reference, &CompareOptions::default()).unwrap();
+    eprintln!(
+        "temple vs ground truth: ours rotation mean {:.3} deg, centre mean {:.2e} of extent; COLMAP {:.3} deg, {:.2e}",
+        vs_gt.rotation_error_deg.mean,
+        vs_gt.centre_error_rel_extent.mean,
+        colmap_vs_gt.rotation_error_deg.mean,
+        colmap_vs_gt.centre_error_rel_extent.mean
+    );
+    // Within COLMAP's own run-to-run spread on temple (3e-3 of the extent, 0.4 deg) of its result.
+    assert!(vs_gt.rotation_error_deg.mean < colmap_vs_gt.rotation_error_deg.mean + 0.4);
+    assert!(vs_gt.centre_error_rel_extent.mean < colmap_vs_gt.centre_error_rel_extent.mean + 3e-3);
 }

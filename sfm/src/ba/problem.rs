@@ -109,7 +109,7 @@ impl BundleProblem {
 /// Which linear solver handles the reduced camera system.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinearSolverKind {
-    /// COLMAP's rule: dense for <= 50 images, sparse Cholesky for <= 1000, else PCG.
+    /// Dense for <= 50 images (COLMAP's rule), sparse Cholesky for <= 5000, else PCG.
     Auto,
     DenseCholesky,
     SparseCholesky,
@@ -145,7 +145,8 @@ pub struct BundleOptions {
     pub constant_points: Vec<usize>,
     pub linear_solver: LinearSolverKind,
     pub pcg_max_iterations: usize,
-    /// Relative residual at which conjugate gradients stop.
+    /// Relative residual at which conjugate gradients stop (an inexact LM step is enough;
+    /// 1e-8 made the 2,000-camera benchmark 5x slower per iteration).
     pub pcg_tolerance: f64,
 }
 
@@ -167,7 +168,7 @@ impl Default for BundleOptions {
             constant_points: Vec::new(),
             linear_solver: LinearSolverKind::Auto,
             pcg_max_iterations: 500,
-            pcg_tolerance: 1e-8,
+            pcg_tolerance: 1e-4,
         }
     }
 }

@@ -12,42 +12,8 @@ use crate::estimators::two_view::{
 use nalgebra::{Matrix3, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
 
-/// COLMAP's `TwoViewGeometry::ConfigurationType` (the integers stored in `database.db`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum TwoViewConfig {
-    Undefined = 0,
-    Degenerate = 1,
-    Calibrated = 2,
-    Uncalibrated = 3,
-    Planar = 4,
-    Panoramic = 5,
-    PlanarOrPanoramic = 6,
-    Watermark = 7,
-    Multiple = 8,
-}
-
-impl TwoViewConfig {
-    pub fn code(self) -> i32 {
-        self as i32
-    }
-
-    pub fn from_code(code: i32) -> Option<Self> {
-        use TwoViewConfig::*;
-        [
-            Undefined,
-            Degenerate,
-            Calibrated,
-            Uncalibrated,
-            Planar,
-            Panoramic,
-            PlanarOrPanoramic,
-            Watermark,
-            Multiple,
-        ]
-        .into_iter()
-        .find(|c| *c as i32 == code)
-    }
-}
+/// COLMAP's `TwoViewGeometry::ConfigurationType`, shared with the database module.
+pub use crate::database::TwoViewConfig;
 
 /// COLMAP's `TwoViewGeometryOptions` (defaults are COLMAP's).
 #[derive(Debug, Clone)]
@@ -108,6 +74,27 @@ pub struct TwoViewGeometry {
 }
 
 impl TwoViewGeometry {
+    /// The database record of this geometry for the matches it was estimated from (inliers
+    /// only; missing matrices stored as zeros, as COLMAP does).
+    pub fn to_database(
+        &self,
+        matches: &[sherd_sift::FeatureMatch],
+    ) -> crate::database::TwoViewGeometry {
+        crate::database::TwoViewGeometry {
+            config: self.config,
+            inlier_matches: matches
+                .iter()
+                .zip(&self.inlier_mask)
+                .filter(|(_, m)| **m)
+                .map(|(m, _)| *m)
+                .collect(),
+            f: self.fundamental.unwrap_or_else(Matrix3::zeros),
+            e: self.essential.unwrap_or_else(Matrix3::zeros),
+            h: self.homography.unwrap_or_else(Matrix3::zeros),
+            cam2_from_cam1: self.cam2_from_cam1,
+        }
+    }
+
     fn degenerate(n: usize) -> Self {
         Self {
             config: TwoViewConfig::Degenerate,

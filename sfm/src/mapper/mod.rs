@@ -24,8 +24,7 @@ use crate::geometry::triangulation::{
     camera_center, projection_matrix, triangulate_multi_view, triangulation_angle,
 };
 use crate::model::{
-    CameraId, CameraRecord, Image, ImageId, Point2d, Point3d, Point3dId, Reconstruction,
-    TrackElement,
+    CameraId, CameraRecord, Image, Point2d, Point3d, Point3dId, Reconstruction, TrackElement,
 };
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 use sherd_raster::Rigid3;
@@ -71,6 +70,9 @@ impl Default for MapperOptions {
     }
 }
 
+/// A triangulated track: the point and the observations `(image, keypoint)` it uses.
+type TrackPoint = (Vector3<f64>, Vec<(usize, u32)>);
+
 struct State<'a> {
     input: &'a MapperInput,
     cameras: Vec<sherd_raster::Camera>,
@@ -78,7 +80,7 @@ struct State<'a> {
     /// Per track: observations `(image, keypoint)`.
     tracks: Vec<Vec<(usize, u32)>>,
     /// Per track: the 3D point and the observations it currently uses.
-    points: Vec<Option<(Vector3<f64>, Vec<(usize, u32)>)>>,
+    points: Vec<Option<TrackPoint>>,
     /// Per image and keypoint: its track.
     feature_track: Vec<Vec<Option<u32>>>,
     gauge: (usize, usize),
@@ -400,7 +402,7 @@ fn initial_pair(state: &State, options: &MapperOptions) -> Option<(usize, usize,
         .iter()
         .filter(|p| p.matches.len() >= options.init_min_num_inliers)
         .collect();
-    pairs.sort_by(|a, b| b.matches.len().cmp(&a.matches.len()));
+    pairs.sort_by_key(|p| std::cmp::Reverse(p.matches.len()));
     let mut fallback: Option<(f64, usize, usize, Rigid3)> = None;
     for pair in pairs.iter().take(30) {
         let (i1, i2) = (pair.image1, pair.image2);
@@ -513,10 +515,8 @@ fn to_reconstruction(state: &State) -> Reconstruction {
             },
         );
     }
-    let mut next = 1u64;
-    for (point, used) in state.points.iter().flatten() {
+    for (next, (point, used)) in (1u64..).zip(state.points.iter().flatten()) {
         let id = Point3dId(next);
-        next += 1;
         let mut track = Vec::with_capacity(used.len());
         let mut error = 0.0;
         for &(i, k) in used {
@@ -543,9 +543,4 @@ fn to_reconstruction(state: &State) -> Reconstruction {
         );
     }
     rec
-}
-
-#[allow(dead_code)]
-fn image_id_of(input: &MapperInput, index: usize) -> ImageId {
-    input.images[index].id
 }
