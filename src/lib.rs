@@ -9,3 +9,4 @@ pub use sherd_sift as sift;
 pub use sherd_synth as synthetic;
 pub use sherd_targets as targets;
 pub mod demo;
+pub mod pipeline;

@@ -120,7 +120,7 @@ pub fn demo_scene_spec(seed: u64, small: bool) -> SceneSpec {
         // Two rings of 12 views: enough overlap for matching and SfM, fast on 2 cores.
         let mut s = SceneSpec::turntable_default();
         s.turntable.elevations = 2;
-        s.turntable.azimuths = 12;
+        s.turntable.azimuths = 24;
         s.turntable.min_elevation_deg = 15.0;
         s.turntable.max_elevation_deg = 40.0;
         s
@@ -142,5 +142,10 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
     report.timed("truth", |checks| stages::write_truth(&scene, out, checks))?;
     report.timed("raster", |checks| stages::raster(&scene, checks))?;
     report.timed("sift", |checks| stages::sift(&scene, checks))?;
+    let sparse = report.timed("sfm", |checks| stages::sfm(&scene, checks))?;
+    let sparse_dir = out.join("sparse");
+    std::fs::create_dir_all(&sparse_dir)
+        .with_context(|| format!("cannot create {}", sparse_dir.display()))?;
+    sherd_sfm::model::write_model(&sparse, &sparse_dir, sherd_sfm::model::ModelFormat::Binary)?;
     Ok(report)
 }

@@ -288,3 +288,71 @@ fn image_file_name(view_name: &str) -> String {
         format!("{view_name}.png")
     }
 }
+
+/// The sparse chain (SIFT, matching, verification, mapping) on the rendered views, compared with
+/// the true cameras after a similarity alignment.
+pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Reconstruction> {
+    use crate::pipeline::sparse::{default_camera, run_sparse, SparseImage, SparseOptions};
+    let images: Vec<SparseImage> = scene
+        .images
+        .iter()
+        .zip(&scene.views)
+        .map(|(img, view)| SparseImage {
+            name: image_file_name(&view.name),
+            grey: sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone())),
+        })
+        .collect();
+    let (w, h) = scene
+        .images
+        .first()
+        .map(|i| i.dimensions())
+        .unwrap_or((0, 0));
+    let pairs = sherd_sift::pairs::exhaustive_pairs(images.len());
+    // As with an EXIF focal length: the initial focal is the true one, distortion unknown.
+    let mut camera = default_camera(w, h);
+    if let Some(v) = scene.views.first() {
+        camera.params[0] = v.camera.focal_lengths().0;
+    }
+    let opts = SparseOptions {
+        calibrated: true,
+        ..SparseOptions::default()
+    };
+    let result = run_sparse(&images, &camera, &pairs, &opts)?;
+    tracing::info!(
+        "sparse: extraction {:.2} s, matching {:.2} s, verification {:.2} s, mapping {:.2} s, {} verified pairs",
+        result.timings.extraction,
+        result.timings.matching,
+        result.timings.verification,
+        result.timings.mapping,
+        result.num_verified_pairs
+    );
+    let ours = result.reconstruction;
+    let truth = ground_truth_model(scene);
+    checks.push(Check::at_least(
+        "sfm",
+        "registered views",
+        ours.num_registered_images() as f64,
+        truth.images.len() as f64,
+    ));
+    let cmp = compare(&truth, &ours, &CompareOptions::default())?;
+    checks.push(Check::at_most(
+        "sfm",
+        "max rotation error vs truth (deg)",
+        cmp.rotation_error_deg.max,
+        0.1,
+    ));
+    checks.push(Check::at_most(
+        "sfm",
+        "max centre error vs truth (of extent)",
+        cmp.centre_error_rel_extent.max,
+        1e-2,
+    ));
+    let reproj = ours.reprojection_stats();
+    checks.push(Check::at_most(
+        "sfm",
+        "mean reprojection error (px)",
+        reproj.mean,
+        0.5,
+    ));
+    Ok(ours)
+}

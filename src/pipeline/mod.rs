@@ -1,0 +1,3 @@
+//! The pipeline stages that chain several crates (each crate stays usable on its own).
+
+pub mod sparse;

@@ -1,0 +1,175 @@
+//! The sparse chain: SIFT features, matching, two-view verification, incremental mapping.
+//!
+//! Images in, a reconstruction out; each step is timed. Used by `sherd sparse` and the demo.
+
+use std::time::Instant;
+
+use anyhow::Context;
+use nalgebra::Vector2;
+use rayon::prelude::*;
+use sherd_raster::{Camera, CameraModelId};
+use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
+use sherd_sfm::mapper::{run_mapper, MapperImage, MapperInput, MapperOptions, MapperPair};
+use sherd_sfm::model::{ImageId, Reconstruction};
+use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
+
+/// Options of the sparse chain. Defaults are COLMAP's.
+#[derive(Debug, Clone, Default)]
+pub struct SparseOptions {
+    pub extraction: SiftExtractionOptions,
+    pub matching: SiftMatchingOptions,
+    pub two_view: TwoViewGeometryOptions,
+    pub mapper: MapperOptions,
+    /// Treat the initial focal length as known (COLMAP: a prior focal length from EXIF).
+    pub calibrated: bool,
+}
+
+/// One input image, already decoded to grey.
+pub struct SparseImage {
+    pub name: String,
+    pub grey: sherd_sift::GreyImage,
+}
+
+/// Seconds spent in each step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SparseTimings {
+    pub extraction: f64,
+    pub matching: f64,
+    pub verification: f64,
+    pub mapping: f64,
+}
+
+/// The result: the reconstruction, the features (in input order) and the timings.
+pub struct SparseResult {
+    pub reconstruction: Reconstruction,
+    pub features: Vec<Features>,
+    pub num_verified_pairs: usize,
+    pub timings: SparseTimings,
+}
+
+/// COLMAP's initial camera when nothing is known: SIMPLE_RADIAL, f = 1.2 max(w, h), principal
+/// point at the centre, no distortion.
+pub fn default_camera(width: u32, height: u32) -> Camera {
+    Camera {
+        model: CameraModelId::SimpleRadial,
+        width,
+        height,
+        params: vec![
+            1.2 * width.max(height) as f64,
+            width as f64 / 2.0,
+            height as f64 / 2.0,
+            0.0,
+        ],
+    }
+}
+
+/// Runs the chain on images that share one camera (`camera` is its initial estimate).
+pub fn run_sparse(
+    images: &[SparseImage],
+    camera: &Camera,
+    pairs: &[(usize, usize)],
+    opts: &SparseOptions,
+) -> anyhow::Result<SparseResult> {
+    let mut timings = SparseTimings::default();
+    let start = Instant::now();
+    let features: Vec<Features> = images
+        .par_iter()
+        .map(|img| {
+            sherd_sift::extract_grey(&img.grey, &opts.extraction)
+                .with_context(|| format!("features of {}", img.name))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    timings.extraction = start.elapsed().as_secs_f64();
+
+    let start = Instant::now();
+    let matches: Vec<Vec<sherd_sift::FeatureMatch>> = pairs
+        .iter()
+        .map(|&(a, b)| {
+            sherd_sift::match_descriptors(
+                &features[a].descriptors,
+                &features[b].descriptors,
+                &opts.matching,
+            )
+            .with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    timings.matching = start.elapsed().as_secs_f64();
+
+    let mapper_images: Vec<MapperImage> = images
+        .iter()
+        .zip(&features)
+        .enumerate()
+        .map(|(i, (img, f))| MapperImage {
+            id: ImageId(i as u32 + 1),
+            name: img.name.clone(),
+            camera: 0,
+            keypoints: f
+                .keypoints
+                .iter()
+                .map(|k| Vector2::new(k.x as f64, k.y as f64))
+                .collect(),
+        })
+        .collect();
+
+    let start = Instant::now();
+    let verified: Vec<Option<MapperPair>> = pairs
+        .par_iter()
+        .zip(&matches)
+        .map(|(&(a, b), m)| {
+            if m.len() < opts.two_view.min_num_inliers {
+                return Ok(None);
+            }
+            let p1: Vec<_> = m
+                .iter()
+                .map(|x| mapper_images[a].keypoints[x.idx1 as usize])
+                .collect();
+            let p2: Vec<_> = m
+                .iter()
+                .map(|x| mapper_images[b].keypoints[x.idx2 as usize])
+                .collect();
+            let g = estimate_two_view_geometry(
+                camera,
+                &p1,
+                camera,
+                &p2,
+                opts.calibrated,
+                &opts.two_view,
+            )
+            .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name))?;
+            if matches!(
+                g.config,
+                TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
+            ) {
+                return Ok(None);
+            }
+            Ok(Some(MapperPair {
+                image1: a,
+                image2: b,
+                matches: m
+                    .iter()
+                    .zip(&g.inlier_mask)
+                    .filter(|(_, keep)| **keep)
+                    .map(|(x, _)| (x.idx1, x.idx2))
+                    .collect(),
+            }))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let verified: Vec<MapperPair> = verified.into_iter().flatten().collect();
+    timings.verification = start.elapsed().as_secs_f64();
+
+    let num_verified_pairs = verified.len();
+    let input = MapperInput {
+        cameras: vec![camera.clone()],
+        images: mapper_images,
+        pairs: verified,
+    };
+    let start = Instant::now();
+    let result = run_mapper(&input, &opts.mapper).context("incremental mapping")?;
+    timings.mapping = start.elapsed().as_secs_f64();
+    Ok(SparseResult {
+        reconstruction: result.reconstruction,
+        features,
+        num_verified_pairs,
+        timings,
+    })
+}
