@@ -57,7 +57,8 @@ fn oracle_database_reads_with_readme_counts() {
     }
     assert_eq!(total, 119_004);
     let k0 = db.read_keypoints(ImageId(1)).unwrap()[0];
-    assert_eq!((k0.x, k0.y), (549.0272216796875, 2.1887152194976807));
+    // The first keypoint of 100_7100.JPG, as Python's sqlite3 + struct decode it.
+    assert_eq!((k0.x, k0.y), (549.0272_f32, 2.1887152_f32));
     assert_eq!(db.read_keypoints(ImageId(1)).unwrap().len(), 11_827);
 }
 
