@@ -324,3 +324,65 @@ impl FeatureDb {
             .collect())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn features_and_matches_round_trip_with_colmap_pair_ids() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("db.db");
+        let mut db = FeatureDb::open(&path).unwrap();
+        let f = Features {
+            keypoints: vec![
+                Keypoint {
+                    x: 1.5,
+                    y: 2.5,
+                    a11: 2.0,
+                    a12: -0.5,
+                    a21: 0.5,
+                    a22: 2.0,
+                },
+                Keypoint {
+                    x: 10.0,
+                    y: 20.0,
+                    a11: 1.0,
+                    a12: 0.0,
+                    a21: 0.0,
+                    a22: 1.0,
+                },
+            ],
+            descriptors: vec![[7u8; 128], [200u8; 128]],
+        };
+        let (a, b) = db
+            .transaction(|db| {
+                let cam = db.add_default_camera(640, 480)?;
+                let a = db.add_image("a.jpg", cam)?;
+                let b = db.add_image("b.jpg", cam)?;
+                db.write_features(a, &f)?;
+                db.write_features(b, &f)?;
+                // Written from the higher id to the lower: stored swapped, as COLMAP does.
+                db.write_matches(b, a, &[FeatureMatch { idx1: 1, idx2: 0 }])?;
+                Ok((a, b))
+            })
+            .unwrap();
+        drop(db);
+        let db = FeatureDb::open(&path).unwrap();
+        assert_eq!(db.read_features(a).unwrap(), f);
+        assert_eq!(
+            db.images().unwrap(),
+            vec![(a, "a.jpg".to_string()), (b, "b.jpg".to_string())]
+        );
+        assert_eq!(
+            db.read_matches(a, b).unwrap(),
+            vec![FeatureMatch { idx1: 0, idx2: 1 }]
+        );
+        assert_eq!(
+            db.read_matches(b, a).unwrap(),
+            vec![FeatureMatch { idx1: 1, idx2: 0 }]
+        );
+        assert_eq!(pair_id(a, b), a * 2147483647 + b);
+        assert_eq!(image_ids_of_pair(pair_id(b, a)), (a, b));
+    }
+}

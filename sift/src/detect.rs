@@ -30,6 +30,36 @@ pub fn difference_of_gaussians(oct: &Octave) -> Vec<Vec<f32>> {
         .collect()
 }
 
+/// The 26 neighbours as (level 0 below / 1 same / 2 above, (dy, dx)), same level first.
+const NEIGHBOURS: [(u8, (isize, isize)); 26] = [
+    (1, (0, -1)),
+    (1, (0, 1)),
+    (1, (-1, 0)),
+    (1, (1, 0)),
+    (1, (-1, -1)),
+    (1, (-1, 1)),
+    (1, (1, -1)),
+    (1, (1, 1)),
+    (0, (0, 0)),
+    (2, (0, 0)),
+    (0, (0, -1)),
+    (0, (0, 1)),
+    (0, (-1, 0)),
+    (0, (1, 0)),
+    (0, (-1, -1)),
+    (0, (-1, 1)),
+    (0, (1, -1)),
+    (0, (1, 1)),
+    (2, (0, -1)),
+    (2, (0, 1)),
+    (2, (-1, 0)),
+    (2, (1, 0)),
+    (2, (-1, -1)),
+    (2, (-1, 1)),
+    (2, (1, -1)),
+    (2, (1, 1)),
+];
+
 /// Candidate extrema (x, y, s) in scan order (s, then y, then x).
 fn scan(
     dog: &[Vec<f32>],
@@ -59,20 +89,18 @@ fn scan(
                 }
                 let mut ok_max = is_max;
                 let mut ok_min = is_min;
-                'n: for plane in [below, cur, above] {
-                    for dy in [-(w as isize), 0, w as isize] {
-                        for dx in [-1isize, 0, 1] {
-                            let idx = (c as isize + dy + dx) as usize;
-                            if std::ptr::eq(plane, cur) && idx == c {
-                                continue;
-                            }
-                            let n = plane[idx];
-                            ok_max &= v > n;
-                            ok_min &= v < n;
-                            if !ok_max && !ok_min {
-                                break 'n;
-                            }
-                        }
+                // Same-level horizontal neighbours first: most candidates fail there.
+                for &(plane, off) in NEIGHBOURS.iter() {
+                    let p = match plane {
+                        0 => below,
+                        1 => cur,
+                        _ => above,
+                    };
+                    let n = p[(c as isize + off.0 * w as isize + off.1) as usize];
+                    ok_max &= v > n;
+                    ok_min &= v < n;
+                    if !ok_max && !ok_min {
+                        break;
                     }
                 }
                 if ok_max || ok_min {
