@@ -8,10 +8,13 @@
 pub mod camera;
 pub mod descriptors;
 mod error;
+pub mod export;
 pub mod facebuffer;
 pub mod labels;
 mod pipeline;
 pub mod raman;
+pub mod registration;
+pub mod report;
 pub mod rim;
 pub mod xrf;
 

@@ -144,12 +144,10 @@ pub fn camera_above(dist: f64, fov_cm: f64, size: u32, tilt_deg: f64) -> HsiCame
     let look = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
     let tilt =
         UnitQuaternion::from_euler_angles(tilt_deg.to_radians(), 0.5 * tilt_deg.to_radians(), 0.3);
-    let rotation = tilt * look;
-    let centre = Vector3::new(0.0, 0.0, dist);
-    let centre = tilt.inverse() * centre;
+    // The origin lies on the optical axis at `dist`.
     let cam_from_world = Rigid3 {
-        rotation,
-        translation: -(rotation * centre),
+        rotation: tilt * look,
+        translation: Vector3::new(0.0, 0.0, dist),
     };
     let f = size as f64 * dist / fov_cm;
     HsiCamera::pinhole(
@@ -249,4 +247,65 @@ pub fn bowl_fragment() -> Scene {
 
 pub fn all_scenes() -> Vec<Scene> {
     vec![flat_slab(), curved_sherd(), bowl_fragment()]
+}
+
+/// An irregular quadrilateral slab, gently curved (no symmetry, so silhouettes fix the rotation),
+/// in cm, seen by a tilted camera.
+pub fn irregular_slab() -> Scene {
+    fn surface(u: f64, v: f64) -> (Point3<f64>, Vector3<f64>) {
+        let corners = [(-6.0, -4.0), (5.0, -3.0), (7.0, 5.0), (-3.0, 2.5)];
+        let (a, b) = (0.5 * (u + 1.0), 0.5 * (v + 1.0));
+        let x = (1.0 - a) * (1.0 - b) * corners[0].0
+            + a * (1.0 - b) * corners[1].0
+            + a * b * corners[2].0
+            + (1.0 - a) * b * corners[3].0;
+        let y = (1.0 - a) * (1.0 - b) * corners[0].1
+            + a * (1.0 - b) * corners[1].1
+            + a * b * corners[2].1
+            + (1.0 - a) * b * corners[3].1;
+        let z = -0.01 * x * x;
+        (
+            Point3::new(x, y, z),
+            Vector3::new(0.02 * x, 0.0, 1.0).normalize(),
+        )
+    }
+    fn region(p: &Point3<f64>) -> u16 {
+        1 + (p.x > 0.0) as u16
+    }
+    Scene {
+        name: "irregular slab",
+        mesh: thick_sheet(surface, 41, 0.8, 1.0),
+        units_per_cm: 1.0,
+        camera: camera_above(40.0, 20.0, 256, 12.0),
+        rim_samples: rim_samples(surface),
+        region,
+        surface,
+        thickness: 0.8,
+    }
+}
+
+/// The curved sherd with a skewed outline (a cylindrical shell cut as a trapezoid).
+pub fn curved_sherd_asymmetric() -> Scene {
+    fn surface(u: f64, v: f64) -> (Point3<f64>, Vector3<f64>) {
+        let r = 12.0;
+        let arc = 5.0 * u + 1.5 * v * (1.0 + u) + 1.0;
+        let a = arc / r;
+        (
+            Point3::new(r * a.sin(), 4.0 * v + 0.8 * u * u, r * a.cos() - r),
+            Vector3::new(a.sin(), 0.0, a.cos()),
+        )
+    }
+    fn region(p: &Point3<f64>) -> u16 {
+        1 + (p.y > 0.0) as u16
+    }
+    Scene {
+        name: "skewed curved sherd",
+        mesh: thick_sheet(surface, 51, 0.6, 1.0),
+        units_per_cm: 1.0,
+        camera: camera_above(45.0, 20.0, 256, -8.0),
+        rim_samples: rim_samples(surface),
+        region,
+        surface,
+        thickness: 0.6,
+    }
 }

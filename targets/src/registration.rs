@@ -1,0 +1,529 @@
+//! HSI-to-mesh registration from silhouettes when no SfM camera is known (reference spec §3.2-3.6,
+//! improved as §11.8 suggests): perspective silhouettes from the mesh's PCA viewpoints, an
+//! in-plane similarity from image moments, a ±180° and mirror check, a finer rotation search,
+//! then a local refinement of the view direction and distance. The result is a full camera
+//! (pose + intrinsics) in the mesh's cm frame, so the transform is saved, not only the IoU.
+
+use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+use sherd_raster::Rigid3;
+
+use crate::camera::HsiCamera;
+use crate::descriptors::MeshDescriptors;
+use crate::facebuffer::rasterize;
+use crate::labels::Mask;
+use crate::TargetsError;
+
+/// Registration options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegistrationOptions {
+    /// Try mirrored images too (a flipped HSI image).
+    pub allow_mirror: bool,
+    /// A mirrored fit must beat the best direct fit by this much IoU to be chosen.
+    pub mirror_margin: f64,
+    /// Refine view direction, distance and rotation locally after the coarse search.
+    pub refine: bool,
+    /// Pixel stride of the IoU evaluation during the search (the final IoU uses every pixel).
+    pub iou_stride: usize,
+}
+
+impl Default for RegistrationOptions {
+    fn default() -> Self {
+        Self {
+            allow_mirror: true,
+            mirror_margin: 0.02,
+            refine: true,
+            iou_stride: 2,
+        }
+    }
+}
+
+/// The registered camera and how it was found.
+#[derive(Debug, Clone)]
+pub struct Registration {
+    pub camera: HsiCamera,
+    pub iou: f64,
+    /// Unit direction from the mesh centre to the camera (mesh frame).
+    pub view_dir: Vector3<f64>,
+    pub distance_norm: f64,
+    pub rotation_deg: f64,
+    pub scale: f64,
+    pub mirrored: bool,
+    pub coarse_view: usize,
+    pub coarse_iou: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+#[allow(dead_code)]
+pub struct Moments {
+    pub m00: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub angle: f64,
+}
+
+pub fn moments(m: &Mask) -> Option<Moments> {
+    let (mut n, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    for r in 0..m.height {
+        for c in 0..m.width {
+            if m.data[r * m.width + c] {
+                n += 1.0;
+                sx += c as f64 + 0.5;
+                sy += r as f64 + 0.5;
+            }
+        }
+    }
+    if n < 1.0 {
+        return None;
+    }
+    let (cx, cy) = (sx / n, sy / n);
+    let (mut a, mut b, mut cc) = (0.0, 0.0, 0.0);
+    for r in 0..m.height {
+        for c in 0..m.width {
+            if m.data[r * m.width + c] {
+                let (dx, dy) = (c as f64 + 0.5 - cx, r as f64 + 0.5 - cy);
+                a += dx * dx;
+                b += dy * dy;
+                cc += dx * dy;
+            }
+        }
+    }
+    let angle = if (a - b).abs() < 1e-10 && cc.abs() < 1e-10 {
+        0.0
+    } else {
+        0.5 * (2.0 * cc).atan2(a - b)
+    };
+    Some(Moments {
+        m00: n,
+        cx,
+        cy,
+        angle,
+    })
+}
+
+/// 2D similarity render -> target: x_t = s·R(θ)·D·(x_r - c_r) + c_t, D = diag(-1, 1) if mirrored.
+#[derive(Debug, Clone, Copy)]
+pub struct Sim2 {
+    s: f64,
+    theta: f64,
+    mirror: bool,
+    cr: (f64, f64),
+    ct: (f64, f64),
+}
+
+impl Sim2 {
+    fn inverse_apply(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = ((x - self.ct.0) / self.s, (y - self.ct.1) / self.s);
+        let (c, s) = (self.theta.cos(), self.theta.sin());
+        let (mut rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
+        if self.mirror {
+            rx = -rx;
+        }
+        (rx + self.cr.0, ry + self.cr.1)
+    }
+}
+
+fn iou(target: &Mask, render: &Mask, m: &Sim2, stride: usize) -> f64 {
+    let (mut inter, mut uni) = (0usize, 0usize);
+    for r in (0..target.height).step_by(stride) {
+        for c in (0..target.width).step_by(stride) {
+            let t = target.data[r * target.width + c];
+            let (x, y) = m.inverse_apply(c as f64 + 0.5, r as f64 + 0.5);
+            let rv = x >= 0.0
+                && y >= 0.0
+                && (x as usize) < render.width
+                && (y as usize) < render.height
+                && render.data[y as usize * render.width + x as usize];
+            inter += (t && rv) as usize;
+            uni += (t || rv) as usize;
+        }
+    }
+    inter as f64 / (uni as f64 + 1e-8)
+}
+
+struct Frame {
+    centre: Vector3<f64>,
+    half: f64,
+}
+
+/// A render camera on the sphere of radius `dist` (normalised units) looking at the centre, with
+/// world up (0, 1, 0) as the reference's look_at; converted to the cm frame.
+fn render_camera(frame: &Frame, dir: &Vector3<f64>, dist: f64, w: u32, h: u32) -> HsiCamera {
+    let z_gl = dir.normalize();
+    let mut x = Vector3::y().cross(&z_gl);
+    if x.norm() < 1e-8 {
+        x = Vector3::x().cross(&z_gl);
+    }
+    let x = x.normalize();
+    let y = z_gl.cross(&x);
+    // Computer-vision axes: x right, y down, z forward.
+    let rot = Matrix3::from_rows(&[x.transpose(), (-y).transpose(), (-z_gl).transpose()]);
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
+    let eye_cm = frame.centre + frame.half * dist * z_gl;
+    let t = -(rot * eye_cm);
+    // Focal so that the bounding cube's circumsphere (radius sqrt 3) stays inside the image.
+    let half_angle = (3f64.sqrt() / dist).min(0.99).asin();
+    let f = 0.45 * w.max(h) as f64 / half_angle.tan();
+    HsiCamera::pinhole(
+        w,
+        h,
+        [f, f],
+        [w as f64 / 2.0, h as f64 / 2.0],
+        Rigid3 {
+            rotation: rot,
+            translation: t,
+        },
+    )
+}
+
+pub fn silhouette(cam: &HsiCamera, positions: &[Point3<f64>], faces: &[[u32; 3]]) -> Mask {
+    let buf = rasterize(cam, positions, faces);
+    Mask {
+        width: buf.width as usize,
+        height: buf.height as usize,
+        data: buf.face.iter().map(|&f| f >= 0).collect(),
+    }
+}
+
+/// The reference's PCA viewpoints: ±thin, then tilts 15° and 30° towards the other axes at four
+/// azimuths; duplicates (to 2 decimals) dropped.
+fn pca_viewpoints(positions: &[Point3<f64>]) -> Vec<Vector3<f64>> {
+    let n = positions.len() as f64;
+    let mean = positions.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let mut cov = Matrix3::zeros();
+    for p in positions {
+        let d = p.coords - mean;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let (maj, mid, thin) = (
+        eig.eigenvectors.column(idx[0]).into_owned(),
+        eig.eigenvectors.column(idx[1]).into_owned(),
+        eig.eigenvectors.column(idx[2]).into_owned(),
+    );
+    let mut dirs = vec![thin, -thin];
+    for tilt in [15f64, 30.0] {
+        for az in [0f64, 90.0, 180.0, 270.0] {
+            let (t, a) = (tilt.to_radians(), az.to_radians());
+            let perp = a.cos() * maj + a.sin() * mid;
+            let e = t.cos() * thin + t.sin() * perp;
+            dirs.push(e);
+            dirs.push(-e);
+        }
+    }
+    let mut seen: Vec<[i64; 3]> = Vec::new();
+    dirs.into_iter()
+        .map(|d| d.normalize())
+        .filter(|d| {
+            let key = [
+                (d.x * 100.0).round() as i64,
+                (d.y * 100.0).round() as i64,
+                (d.z * 100.0).round() as i64,
+            ];
+            if seen.contains(&key) {
+                false
+            } else {
+                seen.push(key);
+                true
+            }
+        })
+        .collect()
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct Fit {
+    pub iou: f64,
+    sim: Sim2,
+}
+
+/// Best similarity for one render: moments give scale and translation; the rotation starts from
+/// the moment angles (θ and θ + π, direct and mirrored) and is searched on `deltas` around them.
+pub fn fit_render(
+    target: &Mask,
+    tm: &Moments,
+    render: &Mask,
+    mirror: Option<bool>,
+    deltas: &[f64],
+    stride: usize,
+) -> Option<Fit> {
+    let rm = moments(render)?;
+    let s = (tm.m00 / rm.m00).sqrt();
+    let mut best: Option<Fit> = None;
+    let mirrors: &[bool] = match mirror {
+        Some(true) => &[true],
+        Some(false) => &[false],
+        None => &[false, true],
+    };
+    for &mir in mirrors {
+        let base = if mir {
+            tm.angle + rm.angle
+        } else {
+            tm.angle - rm.angle
+        };
+        for flip in [0.0, std::f64::consts::PI] {
+            for &d in deltas {
+                let sim = Sim2 {
+                    s,
+                    theta: base + flip + d,
+                    mirror: mir,
+                    cr: (rm.cx, rm.cy),
+                    ct: (tm.cx, tm.cy),
+                };
+                let v = iou(target, render, &sim, stride);
+                if best.is_none_or(|b| v > b.iou) {
+                    best = Some(Fit { iou: v, sim });
+                }
+            }
+        }
+    }
+    best
+}
+
+fn degs(lo: f64, hi: f64, step: f64) -> Vec<f64> {
+    let n = ((hi - lo) / step).round() as i64;
+    (0..=n)
+        .map(|i| (lo + i as f64 * step).to_radians())
+        .collect()
+}
+
+/// Registers the mesh to a target silhouette (the non-zero pixels of the HSI label image or an
+/// ROI mask), returning the camera that reproduces it.
+pub fn register(
+    desc: &MeshDescriptors,
+    target: &Mask,
+    options: &RegistrationOptions,
+) -> Result<Registration, TargetsError> {
+    let tm = moments(target)
+        .ok_or_else(|| TargetsError::Registration("the target silhouette is empty".into()))?;
+    if tm.m00 < 100.0 {
+        return Err(TargetsError::Registration(format!(
+            "the target silhouette has only {} pixels",
+            tm.m00
+        )));
+    }
+    let pos = &desc.positions_cm;
+    let faces = &desc.faces;
+    let (lo, hi) = pos.iter().fold(
+        (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        ),
+        |(l, h), p| (l.inf(&p.coords), h.sup(&p.coords)),
+    );
+    let frame = Frame {
+        centre: 0.5 * (lo + hi),
+        half: 0.5 * (hi - lo).max(),
+    };
+    if !(frame.half > 0.0) {
+        return Err(TargetsError::Registration("the mesh has no extent".into()));
+    }
+    let norm: Vec<Point3<f64>> = pos
+        .iter()
+        .map(|p| Point3::from((p.coords - frame.centre) / frame.half))
+        .collect();
+    let views = pca_viewpoints(&norm);
+    let (w, h) = (target.width as u32, target.height as u32);
+    let stride = options.iou_stride.max(1);
+    // The reference renders from distance 2 (half-extents); farther renders have the weak
+    // perspective of a real HSI camera a few object sizes away.
+    let dist0 = 4.0;
+    let direct_only = if options.allow_mirror {
+        None
+    } else {
+        Some(false)
+    };
+    // Coarse: every view, both moment hypotheses (and mirrors), then ±30° in 3° steps.
+    let coarse: Vec<(usize, Fit, Fit)> = views
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, d)| {
+            let r = silhouette(&render_camera(&frame, d, dist0, w, h), pos, faces);
+            let direct = fit_render(
+                target,
+                &tm,
+                &r,
+                Some(false),
+                &degs(-30.0, 30.0, 3.0),
+                stride,
+            )?;
+            let mirrored = match direct_only {
+                Some(_) => direct,
+                None => fit_render(target, &tm, &r, Some(true), &degs(-30.0, 30.0, 3.0), stride)?,
+            };
+            Some((i, direct, mirrored))
+        })
+        .collect();
+    let best_direct = coarse
+        .iter()
+        .max_by(|a, b| a.1.iou.total_cmp(&b.1.iou).then(b.0.cmp(&a.0)));
+    let best_mirror = coarse
+        .iter()
+        .max_by(|a, b| a.2.iou.total_cmp(&b.2.iou).then(b.0.cmp(&a.0)));
+    let (Some(bd), Some(bm)) = (best_direct, best_mirror) else {
+        return Err(TargetsError::Registration(
+            "no viewpoint renders any silhouette".into(),
+        ));
+    };
+    let mirrored = options.allow_mirror && bm.2.iou > bd.1.iou + options.mirror_margin;
+    let (view_idx, fit0) = if mirrored { (bm.0, bm.2) } else { (bd.0, bd.1) };
+    let mut dir = views[view_idx];
+    let mut dist = dist0;
+    let mut fit = fit0;
+    let eval = |dir: &Vector3<f64>, dist: f64, theta: f64, span: f64, step: f64| -> Option<Fit> {
+        let r = silhouette(&render_camera(&frame, dir, dist, w, h), pos, faces);
+        let rm = moments(&r)?;
+        let s = (tm.m00 / rm.m00).sqrt();
+        let mut best: Option<Fit> = None;
+        for d in degs(-span, span, step) {
+            let sim = Sim2 {
+                s,
+                theta: theta + d,
+                mirror: mirrored,
+                cr: (rm.cx, rm.cy),
+                ct: (tm.cx, tm.cy),
+            };
+            let v = iou(target, &r, &sim, stride);
+            if best.is_none_or(|b| v > b.iou) {
+                best = Some(Fit { iou: v, sim });
+            }
+        }
+        best
+    };
+    if let Some(f) = eval(&dir, dist, fit.sim.theta, 3.0, 0.5) {
+        fit = f;
+    }
+    if options.refine {
+        // Local search on the view direction (two tangent axes) and the distance, steps halving.
+        let mut step = 8f64;
+        while step >= 0.5 {
+            let mut improved = true;
+            while improved {
+                improved = false;
+                let (ta, tb) = {
+                    let a = if dir.x.abs() < 0.9 {
+                        Vector3::x()
+                    } else {
+                        Vector3::y()
+                    };
+                    let ta = dir.cross(&a).normalize();
+                    (ta, dir.cross(&ta))
+                };
+                let mut trials: Vec<(Vector3<f64>, f64)> = Vec::new();
+                for axis in [ta, tb] {
+                    for sgn in [-1.0, 1.0] {
+                        let rot = Rotation3::from_axis_angle(
+                            &nalgebra::Unit::new_normalize(axis),
+                            sgn * step.to_radians(),
+                        );
+                        trials.push((rot * dir, dist));
+                    }
+                }
+                let f = (step / 8.0).max(0.1);
+                for k in [1.0 + f, 1.0 / (1.0 + f)] {
+                    trials.push((dir, (dist * k).max(1.9)));
+                }
+                let results: Vec<Option<Fit>> = trials
+                    .par_iter()
+                    .map(|(d, di)| {
+                        eval(
+                            d,
+                            *di,
+                            fit.sim.theta,
+                            (step / 2.0).max(1.0),
+                            (step / 4.0).max(0.25),
+                        )
+                    })
+                    .collect();
+                for ((d, di), r) in trials.iter().zip(results) {
+                    if let Some(r) = r {
+                        if r.iou > fit.iou + 1e-6 {
+                            fit = r;
+                            dir = *d;
+                            dist = *di;
+                            improved = true;
+                        }
+                    }
+                }
+            }
+            step /= 2.0;
+        }
+    }
+    // Final IoU on every pixel and the camera that reproduces the fit exactly.
+    let rc = render_camera(&frame, &dir, dist, w, h);
+    let camera = compose(&rc, &fit.sim);
+    // The IoU of the camera actually returned, over every pixel.
+    let r = silhouette(&camera, pos, faces);
+    let iou_full = iou(
+        target,
+        &r,
+        &Sim2 {
+            s: 1.0,
+            theta: 0.0,
+            mirror: false,
+            cr: (0.0, 0.0),
+            ct: (0.0, 0.0),
+        },
+        1,
+    );
+    Ok(Registration {
+        camera,
+        iou: iou_full,
+        view_dir: dir,
+        distance_norm: dist,
+        rotation_deg: fit.sim.theta.to_degrees(),
+        scale: fit.sim.s,
+        mirrored,
+        coarse_view: view_idx,
+        coarse_iou: fit0.iou,
+    })
+}
+
+/// The pinhole camera whose image is the render followed by the similarity: x_t = s f R(θ) D p +
+/// pp, with R(θ) D = D R(-θ). Rotating the camera about its axis rotates normalised coordinates.
+fn compose(rc: &HsiCamera, sim: &Sim2) -> HsiCamera {
+    let th = if sim.mirror { -sim.theta } else { sim.theta };
+    let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), th);
+    let (c, s) = (sim.theta.cos(), sim.theta.sin());
+    // Principal point: where the render's principal point lands.
+    let (dx, dy) = (rc.cx - sim.cr.0, rc.cy - sim.cr.1);
+    let dx = if sim.mirror { -dx } else { dx };
+    let pp = (
+        sim.ct.0 + sim.s * (c * dx - s * dy),
+        sim.ct.1 + sim.s * (s * dx + c * dy),
+    );
+    let fx = sim.s * rc.fx * if sim.mirror { -1.0 } else { 1.0 };
+    let pose = Rigid3 {
+        rotation: rz * rc.cam_from_world.rotation,
+        translation: rz * rc.cam_from_world.translation,
+    };
+    HsiCamera::pinhole(rc.width, rc.height, [fx, sim.s * rc.fy], [pp.0, pp.1], pose)
+}
+
+/// Not used by default: on near-planar artefacts it made the tilt worse (the silhouette fixes
+/// the tilt only through weak perspective). Turns the camera so that its principal point is the image centre (the usual assumption for an
+/// uncalibrated camera): a principal-point shift and a small pan/tilt give nearly the same
+/// silhouette, and only the second is a property of the pose.
+#[allow(dead_code)]
+fn recentre(c: &HsiCamera) -> HsiCamera {
+    let (cx, cy) = (c.width as f64 / 2.0, c.height as f64 / 2.0);
+    let d = Vector3::new((cx - c.cx) / c.fx, (cy - c.cy) / c.fy, 1.0).normalize();
+    let Some(turn) = UnitQuaternion::rotation_between(&d, &Vector3::z()) else {
+        return c.clone();
+    };
+    let pose = Rigid3 {
+        rotation: turn * c.cam_from_world.rotation,
+        translation: turn * c.cam_from_world.translation,
+    };
+    HsiCamera::pinhole(c.width, c.height, [c.fx, c.fy], [cx, cy], pose)
+}
+
+/// Silhouette of a label image: every labelled pixel.
+pub fn label_silhouette(labels: &crate::LabelImage) -> Mask {
+    Mask {
+        width: labels.width as usize,
+        height: labels.height as usize,
+        data: labels.labels.iter().map(|&l| l != 0).collect(),
+    }
+}

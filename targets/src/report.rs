@@ -1,0 +1,317 @@
+//! The JSON reports `<a>_xrf_report.json` and `<a>_raman_targets.json`: the reference's schemas
+//! (spec §8.2, §8.3; field order kept) plus versioned additions (schema_version, 3D normal,
+//! approach pose, robot frame, camera, parameters). Schema: `targets/schema/targets.schema.json`.
+
+use std::path::Path;
+
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::CameraJson;
+use crate::raman::{RamanCluster, RamanSource};
+use crate::xrf::XrfTarget;
+use crate::{Selection, TargetOptions, TargetsError};
+
+pub const SCHEMA_VERSION: &str = "sherd-targets/1";
+
+/// `robot_from_model`: x_robot = scale · R · x_model + t (model units in, robot units out).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RobotFromModel {
+    pub scale: f64,
+    pub rotation_wxyz: [f64; 4],
+    pub translation: [f64; 3],
+}
+
+impl RobotFromModel {
+    pub fn read(path: &Path) -> Result<Self, TargetsError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TargetsError::io(path, e))?;
+        let t: Self = serde_json::from_str(&text)
+            .map_err(|e| TargetsError::file(path, format!("not a robot_from_model JSON: {e}")))?;
+        let q = t.rotation_wxyz;
+        if !(t.scale.is_finite() && t.scale > 0.0)
+            || (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) < 1e-12
+        {
+            return Err(TargetsError::file(
+                path,
+                "scale must be positive and the rotation non-zero",
+            ));
+        }
+        Ok(t)
+    }
+    fn rotation(&self) -> UnitQuaternion<f64> {
+        let [w, x, y, z] = self.rotation_wxyz;
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+    }
+}
+
+/// Where the report's numbers come from, beyond the selection.
+#[derive(Debug, Clone)]
+pub struct ReportContext {
+    pub artifact: String,
+    pub mesh: String,
+    /// Best silhouette IoU when the camera was registered from silhouettes.
+    pub silhouette_iou: Option<f64>,
+    /// "model", "json" or "registration".
+    pub camera_source: String,
+    pub camera: CameraJson,
+    pub units_per_cm: f64,
+    /// Distance of the approach position from the surface along the normal (cm).
+    pub standoff_cm: f64,
+    pub robot_from_model: Option<RobotFromModel>,
+}
+
+fn r(x: f64, d: i32) -> f64 {
+    let p = 10f64.powi(d);
+    let v = (x * p).round() / p;
+    if v == 0.0 {
+        0.0
+    } else {
+        v
+    }
+}
+fn r3(p: &[f64; 3], d: i32) -> [f64; 3] {
+    [r(p[0], d), r(p[1], d), r(p[2], d)]
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Approach {
+    pub position: [f64; 3],
+    pub direction: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RobotPose {
+    pub point: [f64; 3],
+    pub normal: [f64; 3],
+    pub approach: Approach,
+}
+
+fn poses(
+    ctx: &ReportContext,
+    p: &Point3<f64>,
+    n: &Vector3<f64>,
+) -> ([f64; 3], Approach, Option<RobotPose>) {
+    let n = n / (n.norm() + 1e-20);
+    let pos = p + ctx.standoff_cm * n;
+    let approach = Approach {
+        position: r3(&pos.coords.into(), 4),
+        direction: r3(&(-n).into(), 6),
+    };
+    let robot = ctx.robot_from_model.as_ref().map(|t| {
+        let q = t.rotation();
+        let tr = Vector3::from(t.translation);
+        let map = |x: &Point3<f64>| t.scale * (q * (x.coords * ctx.units_per_cm)) + tr;
+        let rn = q * n;
+        RobotPose {
+            point: r3(&map(p).into(), 6),
+            normal: r3(&rn.into(), 6),
+            approach: Approach {
+                position: r3(&map(&pos).into(), 6),
+                direction: r3(&(-rn).into(), 6),
+            },
+        }
+    });
+    (r3(&n.into(), 6), approach, robot)
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct XrfTargetJson {
+    pub label: String,
+    pub point: [f64; 3],
+    pub half_size: f64,
+    pub h: f64,
+    pub rim_dist: Option<f64>,
+    pub rank: usize,
+    pub vertex: u32,
+    pub normal: [f64; 3],
+    pub approach: Approach,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotPose>,
+    pub score: f64,
+    pub min_normal_dot: f64,
+    pub near_rim: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CameraReport {
+    pub source: String,
+    #[serde(flatten)]
+    pub camera: CameraJson,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct XrfReport {
+    pub artifact: String,
+    pub mesh: String,
+    pub silhouette_iou: Option<f64>,
+    pub targets: Vec<XrfTargetJson>,
+    pub schema_version: String,
+    pub units: String,
+    pub units_per_cm: f64,
+    pub standoff_cm: f64,
+    pub visible_faces: usize,
+    pub rim_vertices: usize,
+    pub camera: CameraReport,
+    pub parameters: serde_json::Value,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RamanTargetJson {
+    pub label: String,
+    pub point: [f64; 3],
+    pub n_px: Option<usize>,
+    pub source: String,
+    pub xrf_rank: Option<usize>,
+    pub rank: usize,
+    pub pixel: Option<[f64; 2]>,
+    pub normal: [f64; 3],
+    pub approach: Approach,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotPose>,
+    pub rim_dist: Option<f64>,
+    pub near_rim: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RamanClusterJson {
+    pub cluster: usize,
+    pub color: [u8; 3],
+    pub skipped: bool,
+    pub reason: Option<String>,
+    pub n_faces: Option<usize>,
+    pub targets: Vec<RamanTargetJson>,
+    pub label_id: u16,
+    pub n_px: usize,
+    pub detail: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RamanReport {
+    pub artifact: String,
+    pub mesh: String,
+    pub silhouette_iou: Option<f64>,
+    pub results: Vec<RamanClusterJson>,
+    pub schema_version: String,
+    pub units: String,
+    pub camera: CameraReport,
+}
+
+fn camera_report(ctx: &ReportContext) -> CameraReport {
+    CameraReport {
+        source: ctx.camera_source.clone(),
+        camera: ctx.camera.clone(),
+    }
+}
+
+pub fn xrf_report(sel: &Selection, options: &TargetOptions, ctx: &ReportContext) -> XrfReport {
+    let min_rim = options.xrf.min_rim_dist_cm;
+    let targets = sel.xrf.iter().map(|t: &XrfTarget| {
+        let (normal, approach, robot) = poses(ctx, &t.point_cm, &t.normal);
+        XrfTargetJson {
+            label: t.label(),
+            point: r3(&t.point_cm.coords.into(), 4),
+            half_size: r(t.half_size, 4),
+            h: r(t.h, 6),
+            rim_dist: t.rim_dist_cm.map(|d| r(d, 3)),
+            rank: t.rank,
+            vertex: t.vertex,
+            normal,
+            approach,
+            robot,
+            score: r(t.score, 6),
+            min_normal_dot: r(t.min_normal_dot, 6),
+            near_rim: t.rim_dist_cm.is_some_and(|d| d < min_rim),
+        }
+    });
+    let x = &options.xrf;
+    let parameters = serde_json::json!({
+        "scales": x.scales,
+        "min_normal_dot": x.min_normal_dot,
+        "rim_angle_deg": options.rim.rim_angle_deg,
+        "min_rim_dist_cm": x.min_rim_dist_cm,
+        "weights": {"curvature": 1.0, "normal": x.weight_normal, "concavity": x.weight_concavity, "rim": x.weight_rim},
+        "max_candidates": x.max_candidates,
+        "max_height_factor": x.max_height_factor,
+        "rim_policy": format!("{:?}", x.rim_policy),
+        "perspective_view": options.rim.perspective_view,
+        "boundary_is_rim": options.rim.boundary_is_rim,
+        "crease_is_rim": options.rim.crease_is_rim,
+    });
+    XrfReport {
+        artifact: ctx.artifact.clone(),
+        mesh: ctx.mesh.clone(),
+        silhouette_iou: ctx.silhouette_iou.map(|v| r(v, 4)),
+        targets: targets.collect(),
+        schema_version: SCHEMA_VERSION.into(),
+        units: "cm".into(),
+        units_per_cm: ctx.units_per_cm,
+        standoff_cm: ctx.standoff_cm,
+        visible_faces: sel.num_visible_faces,
+        rim_vertices: sel.rim.steep_vertices.len(),
+        camera: camera_report(ctx),
+        parameters,
+    }
+}
+
+pub fn raman_report(sel: &Selection, options: &TargetOptions, ctx: &ReportContext) -> RamanReport {
+    let min_rim = options.raman.min_rim_dist_cm;
+    let results = sel.raman.iter().map(|c: &RamanCluster| RamanClusterJson {
+        cluster: c.cluster,
+        color: c.color,
+        skipped: c.skipped,
+        reason: c.reason.clone(),
+        n_faces: c.n_faces,
+        targets: c
+            .targets
+            .iter()
+            .map(|t| {
+                let (normal, approach, robot) = poses(ctx, &t.point_cm, &t.normal);
+                RamanTargetJson {
+                    label: t.label(),
+                    point: r3(&t.point_cm.coords.into(), 4),
+                    n_px: t.n_px,
+                    source: match t.source {
+                        RamanSource::Xrf => "xrf".into(),
+                        RamanSource::Auto => "auto".into(),
+                    },
+                    xrf_rank: t.xrf_rank,
+                    rank: t.rank,
+                    pixel: t.pixel.map(|p| [r(p[0], 2), r(p[1], 2)]),
+                    normal,
+                    approach,
+                    robot,
+                    rim_dist: t.rim_dist_cm.map(|d| r(d, 3)),
+                    near_rim: t.rim_dist_cm.is_some_and(|d| d < min_rim),
+                }
+            })
+            .collect(),
+        label_id: c.label_id,
+        n_px: c.n_px,
+        detail: c.detail.clone(),
+    });
+    RamanReport {
+        artifact: ctx.artifact.clone(),
+        mesh: ctx.mesh.clone(),
+        silhouette_iou: ctx.silhouette_iou.map(|v| r(v, 4)),
+        results: results.collect(),
+        schema_version: SCHEMA_VERSION.into(),
+        units: "cm".into(),
+        camera: camera_report(ctx),
+    }
+}
+
+/// Writes bytes via a temporary name in the same folder, then renames.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TargetsError> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
+    ));
+    std::fs::write(&tmp, bytes).map_err(|e| TargetsError::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| TargetsError::io(path, e))
+}
+
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TargetsError> {
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| TargetsError::file(path, e.to_string()))?;
+    write_atomic(path, text.as_bytes())
+}
