@@ -44,6 +44,11 @@ fn sceaux_registers_all_images_like_colmap() {
         cmp.centre_error_rel_extent.max,
         cmp.rotation_error_deg.max
     );
+    let camera = &ours.cameras.values().next().unwrap().camera;
+    eprintln!(
+        "sceaux camera: f = {:.1}, k = {:.4} (COLMAP 3.8: f = 1486.5, k = -0.156)",
+        camera.params[0], camera.params[3]
+    );
     assert_eq!(ours.num_registered_images(), 11);
     assert!(reprojection <= 0.45, "mean reprojection {reprojection}");
     // The bar: camera centres within 1e-3 of the extent of COLMAP 3.8's.

@@ -83,6 +83,9 @@ struct State<'a> {
     points: Vec<Option<TrackPoint>>,
     /// Per image and keypoint: its track.
     feature_track: Vec<Vec<Option<u32>>>,
+    /// Per untriangulated track: how many registered views it had at the last failed attempt
+    /// (retrying only pays off once a new view joins).
+    attempted_views: Vec<usize>,
     gauge: (usize, usize),
 }
 
@@ -146,6 +149,10 @@ impl State<'_> {
                 self.points[t] = Some((point, used));
                 continue;
             }
+            if self.attempted_views[t] == registered.len() {
+                continue;
+            }
+            self.attempted_views[t] = registered.len();
             let mut cams = Vec::with_capacity(registered.len());
             let mut normalized = Vec::with_capacity(registered.len());
             for &(i, k) in &registered {
@@ -187,6 +194,8 @@ impl State<'_> {
             if kept.len() >= 2 && self.max_tri_angle(&kept, &point) >= min_angle {
                 self.points[t] = Some((point, kept));
             } else {
+                // Allow a fresh triangulation from the current poses.
+                self.attempted_views[t] = 0;
                 dropped += 1;
             }
         }
@@ -299,6 +308,7 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
         cameras: input.cameras.clone(),
         poses: vec![None; input.images.len()],
         points: vec![None; tracks.len()],
+        attempted_views: vec![0; tracks.len()],
         tracks,
         feature_track,
         gauge: (0, 0),
