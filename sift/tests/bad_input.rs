@@ -108,3 +108,27 @@ fn mask_keeps_only_features_on_nonzero_pixels() {
         .to_string();
     assert!(e.contains("small_mask.png"), "{e}");
 }
+
+#[test]
+fn domain_size_pooling_pools_descriptors_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let img = dir.path().join("img.png");
+    blobs(200, 150).save(&img).unwrap();
+    let plain = extract_file(&img, None, &SiftExtractionOptions::default()).unwrap();
+    let unit = SiftExtractionOptions {
+        domain_size_pooling: true,
+        dsp_min_scale: 1.0,
+        dsp_max_scale: 1.0,
+        dsp_num_scales: 1,
+        ..Default::default()
+    };
+    // One scale of factor 1 is the plain descriptor.
+    assert_eq!(extract_file(&img, None, &unit).unwrap(), plain);
+    let dsp = SiftExtractionOptions {
+        domain_size_pooling: true,
+        ..Default::default()
+    };
+    let pooled = extract_file(&img, None, &dsp).unwrap();
+    assert_eq!(pooled.keypoints, plain.keypoints);
+    assert_ne!(pooled.descriptors, plain.descriptors);
+}
