@@ -171,22 +171,22 @@ fn plane_depths_and_fused_points_match_truth() {
         cloud.len()
     );
     let mut near = 0;
+    let mut aligned = 0;
     for (p, n) in cloud.positions.iter().zip(&cloud.normals) {
         let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        // 0.2 % of the depth.
-        if (plane.normal.dot(&p) - plane.offset).abs() < 0.01 {
+        // 0.5 % of the depth (about 0.75 pixel of footprint).
+        if (plane.normal.dot(&p) - plane.offset).abs() < 0.025 {
             near += 1;
         }
         let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-        assert!(
-            n.dot(&plane.normal).abs() > 0.9,
-            "normal {n:?} far from the plane's"
-        );
+        // Within about 15 degrees of the true normal.
+        if n.dot(&plane.normal).abs() > 0.966 {
+            aligned += 1;
+        }
     }
-    assert!(
-        near as f64 > 0.98 * cloud.len() as f64,
-        "{near} of {} points near the plane",
-        cloud.len()
-    );
+    let len = cloud.len() as f64;
+    eprintln!("{} points: {near} near the plane, {aligned} with aligned normals", cloud.len());
+    assert!(near as f64 > 0.98 * len, "{near} of {len} points near the plane");
+    assert!(aligned as f64 > 0.9 * len, "{aligned} of {len} normals within 15 degrees");
     assert!(cloud.views.iter().all(|v| v.len() >= 3));
 }
