@@ -30,6 +30,10 @@ enum Command {
     Features(cli::features::FeaturesArgs),
     /// Match the features of a database (exhaustive, sequential or from a pair list).
     Match(cli::features::MatchArgs),
+    /// Images in, COLMAP model out: features, matching, verification and incremental mapping.
+    Sparse(cli::sparse::SparseArgs),
+    /// Incremental mapping from a COLMAP database with verified matches.
+    Sfm(cli::sparse::SfmArgs),
     /// Hyperspectral cubes: header info, pseudo-RGB, clustering.
     #[command(subcommand)]
     Hsi(cli::hsi::HsiCommand),
@@ -48,7 +52,10 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     cli::init_logging(cli.verbose);
     if let Some(n) = cli.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
             eprintln!("error: cannot set up {n} threads: {e}");
             return std::process::ExitCode::FAILURE;
         }
@@ -58,6 +65,8 @@ fn main() -> std::process::ExitCode {
         Command::Model(c) => cli::model::run(c),
         Command::Features(a) => cli::features::run_features(a),
         Command::Match(a) => cli::features::run_match(a),
+        Command::Sparse(a) => cli::sparse::run_sparse_cmd(a),
+        Command::Sfm(a) => cli::sparse::run_sfm_cmd(a),
         Command::Hsi(c) => cli::hsi::run(c),
         Command::Densify(a) => cli::mvs::run_densify(a),
         Command::Eval(c) => cli::mvs::run_eval(c),

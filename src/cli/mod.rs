@@ -6,6 +6,7 @@ pub mod hsi;
 pub mod model;
 pub mod mvs;
 pub mod raster;
+pub mod sparse;
 pub mod targets;
 
 /// Sets up `tracing` to stderr; `RUST_LOG` overrides the level chosen by `-v`.

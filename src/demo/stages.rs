@@ -307,7 +307,6 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
         .first()
         .map(|i| i.dimensions())
         .unwrap_or((0, 0));
-    let pairs = sherd_sift::pairs::exhaustive_pairs(images.len());
     // As with an EXIF focal length: the initial focal is the true one, distortion unknown.
     let mut camera = default_camera(w, h);
     if let Some(v) = scene.views.first() {
@@ -317,7 +316,7 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
         calibrated: true,
         ..SparseOptions::default()
     };
-    let result = run_sparse(&images, &camera, &pairs, &opts)?;
+    let result = run_sparse(&images, &camera, &opts)?;
     tracing::info!(
         "sparse: extraction {:.2} s, matching {:.2} s, verification {:.2} s, mapping {:.2} s, {} verified pairs",
         result.timings.extraction,

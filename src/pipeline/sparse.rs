@@ -13,9 +13,40 @@ use sherd_sfm::mapper::{run_mapper, MapperImage, MapperInput, MapperOptions, Map
 use sherd_sfm::model::{ImageId, Reconstruction};
 use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
 
+/// Which image pairs are matched.
+#[derive(Debug, Clone, Default)]
+pub enum PairStrategy {
+    /// All pairs (COLMAP's exhaustive matcher).
+    #[default]
+    Exhaustive,
+    /// Each image with the next `overlap` ones, closing the loop.
+    Sequential { overlap: usize },
+    /// Nearest neighbours by global descriptor similarity plus a sequential band.
+    Retrieval(sherd_sift::pairs::RetrievalOptions),
+    /// Given pairs of input indices.
+    List(Vec<(usize, usize)>),
+}
+
+impl PairStrategy {
+    fn pairs(&self, features: &[Features]) -> Vec<(usize, usize)> {
+        use sherd_sift::pairs;
+        match self {
+            Self::Exhaustive => pairs::exhaustive_pairs(features.len()),
+            Self::Sequential { overlap } => pairs::sequential_pairs(features.len(), *overlap, true),
+            Self::Retrieval(opts) => pairs::retrieval_pairs(features, opts),
+            Self::List(list) => list
+                .iter()
+                .copied()
+                .filter(|&(a, b)| a != b && a < features.len() && b < features.len())
+                .collect(),
+        }
+    }
+}
+
 /// Options of the sparse chain. Defaults are COLMAP's.
 #[derive(Debug, Clone, Default)]
 pub struct SparseOptions {
+    pub pairs: PairStrategy,
     pub extraction: SiftExtractionOptions,
     pub matching: SiftMatchingOptions,
     pub two_view: TwoViewGeometryOptions,
@@ -43,6 +74,7 @@ pub struct SparseTimings {
 pub struct SparseResult {
     pub reconstruction: Reconstruction,
     pub features: Vec<Features>,
+    pub num_matched_pairs: usize,
     pub num_verified_pairs: usize,
     pub timings: SparseTimings,
 }
@@ -67,7 +99,6 @@ pub fn default_camera(width: u32, height: u32) -> Camera {
 pub fn run_sparse(
     images: &[SparseImage],
     camera: &Camera,
-    pairs: &[(usize, usize)],
     opts: &SparseOptions,
 ) -> anyhow::Result<SparseResult> {
     let mut timings = SparseTimings::default();
@@ -82,6 +113,7 @@ pub fn run_sparse(
     timings.extraction = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
+    let pairs = opts.pairs.pairs(&features);
     let matches: Vec<Vec<sherd_sift::FeatureMatch>> = pairs
         .iter()
         .map(|&(a, b)| {
@@ -169,6 +201,7 @@ pub fn run_sparse(
     Ok(SparseResult {
         reconstruction: result.reconstruction,
         features,
+        num_matched_pairs: pairs.len(),
         num_verified_pairs,
         timings,
     })
