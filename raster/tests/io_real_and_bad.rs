@@ -321,3 +321,42 @@ fn bad_obj_and_gltf_files_give_errors() {
     .unwrap();
     assert_file_error(read_obj(p("t.obj")), &p("nope.png"), "missing texture");
 }
+
+#[test]
+fn truncated_and_corrupted_glb_never_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.glb");
+    let mut mesh = small_mesh();
+    mesh.uvs = vec![
+        Vector2::new(0.0, 0.0),
+        Vector2::new(1.0, 0.0),
+        Vector2::new(0.0, 1.0),
+        Vector2::new(1.0, 1.0),
+    ];
+    mesh.texture = Some(sherd_raster::Texture {
+        width: 2,
+        height: 2,
+        rgba: vec![200; 16],
+    });
+    sherd_raster::io::write_glb(&good, &mesh, &Default::default()).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let path = dir.path().join("bad.glb");
+    for len in (0..bytes.len()).step_by(7) {
+        std::fs::write(&path, &bytes[..len]).unwrap();
+        assert_file_error(read_mesh(&path), &path, &format!("truncated to {len}"));
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..300 {
+        let mut b = bytes.clone();
+        let i = rng.random_range(0..b.len());
+        b[i] = rng.random();
+        std::fs::write(&path, &b).unwrap();
+        if let Ok(m) = read_mesh(&path) {
+            assert!(m
+                .faces
+                .iter()
+                .flatten()
+                .all(|&v| (v as usize) < m.positions.len()));
+        }
+    }
+}

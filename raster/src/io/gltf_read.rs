@@ -256,8 +256,28 @@ fn merge(parts: Vec<Part>) -> Mesh {
 /// Reads a `.gltf` (with external or data-URI buffers and images) or `.glb` file.
 pub fn read_gltf(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
     let path = path.as_ref();
-    let (doc, buffers, images) =
-        gltf::import(path).map_err(|e| file_error(path, format!("invalid glTF: {e}")))?;
+    let bytes = super::read_file(path)?;
+    let invalid = |e: gltf::Error| file_error(path, format!("invalid glTF: {e}"));
+    let gltf::Gltf {
+        document: doc,
+        blob,
+    } = gltf::Gltf::from_slice(&bytes).map_err(invalid)?;
+    // gltf 1.4 panics on images that lack both a URI and a typed buffer view: reject them first.
+    for (i, img) in doc.as_json().images.iter().enumerate() {
+        let ok = match img.buffer_view {
+            Some(_) => img.mime_type.is_some(),
+            None => img.uri.is_some(),
+        };
+        if !ok {
+            return Err(file_error(
+                path,
+                format!("image {i} has neither a URI nor a buffer view with a MIME type"),
+            ));
+        }
+    }
+    let base = path.parent();
+    let buffers = gltf::import_buffers(&doc, base, blob).map_err(invalid)?;
+    let images = gltf::import_images(&doc, base, &buffers).map_err(invalid)?;
     let scene = doc
         .default_scene()
         .or_else(|| doc.scenes().next())
