@@ -1,7 +1,10 @@
 //! Value sources for PLY bodies: binary slices (either endianness) and ASCII tokens.
 //!
-//! The whole file is read into memory first and decoded from slices: per-value `Read` calls
-//! were the bottleneck of the first version on the 24 MB OpenMVS cloud.
+//! The whole file is read into memory first and decoded from slices (no per-value I/O calls).
+//! Measured (criterion, `cargo bench -p sherd-raster --bench io`, release, shared 2-core
+//! machine under load): the 24 MB OpenMVS cloud (340,670 points with view lists) in ~0.10 s,
+//! the 256k-face OpenMVS mesh in ~0.02 s. A fixed-record fast path was not needed for the
+//! 0.2 s bar and was not tried.
 
 use super::header::ScalarType;
 
