@@ -224,3 +224,26 @@ fn written_scene_reads_back() {
         scene.views[1].cam_from_world.translation.z
     );
 }
+
+#[test]
+fn distorted_cameras_render_consistently_with_their_projection() {
+    let mut spec = SceneSpec::tiny();
+    spec.turntable.camera.model = sherd_raster::CameraModelId::SimpleRadial;
+    spec.turntable.camera.distortion = vec![-0.2];
+    let scene = SyntheticScene::generate(&spec).unwrap();
+    for (v, faces) in scene.views.iter().zip(&scene.face_buffers) {
+        let w = v.camera.width as i64;
+        for p in scene.mesh.positions.iter().step_by(11) {
+            let in_cam = v.cam_from_world.transform_point(&p.cast::<f64>());
+            let px = v.camera.project(&in_cam.coords).unwrap();
+            let (c, r) = (px.x.floor() as i64, px.y.floor() as i64);
+            let covered = (-1..=1)
+                .any(|dr| (-1..=1).any(|dc| faces[((r + dr) * w + c + dc) as usize] != u32::MAX));
+            assert!(
+                covered,
+                "{}: vertex at {px:?} not in the silhouette",
+                v.name
+            );
+        }
+    }
+}
