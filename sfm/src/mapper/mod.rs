@@ -1,13 +1,13 @@
 //! Incremental mapper (a compact version of COLMAP's): feature tracks from verified matches,
 //! initial pair by inliers and triangulation angle, next-best-view by COLMAP's visibility
 //! pyramid score, registration by P3P LO-RANSAC + refinement, multi-view triangulation and
-//! retriangulation, global bundle adjustment after each registration, filtering by
-//! reprojection error and triangulation angle.
+//! retriangulation, local BA around each new image and global BA on COLMAP's growth schedule,
+//! filtering by reprojection error and triangulation angle.
 //!
 //! Simplifications against COLMAP (honest list): tracks are fixed up front (union-find over all
 //! verified matches; features that would put two keypoints of one image in a track are dropped
-//! from it); every registration is followed by a global BA instead of local BA + periodic global
-//! BA; no track merging/completion beyond re-checking every track after each registration.
+//! from it); local BA holds the intrinsics as refined as the global flags say; no track
+//! merging/completion beyond re-checking every track after each registration.
 
 mod input;
 mod tracks;
@@ -46,6 +46,11 @@ pub struct MapperOptions {
     pub ba_refine_focal_length: bool,
     pub ba_refine_extra_params: bool,
     pub ba_max_iterations: usize,
+    /// Images in a local BA window (the new image and its best-connected neighbours).
+    pub ba_local_num_images: usize,
+    /// Global BA when the images (or points) grew by this factor since the last one.
+    pub ba_global_images_ratio: f64,
+    pub ba_global_points_ratio: f64,
     pub seed: u64,
 }
 
@@ -65,6 +70,9 @@ impl Default for MapperOptions {
             ba_refine_focal_length: true,
             ba_refine_extra_params: true,
             ba_max_iterations: 50,
+            ba_local_num_images: 6,
+            ba_global_images_ratio: 1.1,
+            ba_global_points_ratio: 1.1,
             seed: 0,
         }
     }
@@ -202,10 +210,41 @@ impl State<'_> {
         dropped
     }
 
+    /// The image and the registered images sharing the most points with it (COLMAP's local
+    /// BA window), `count` images in all.
+    fn local_window(&self, image: usize, count: usize) -> Vec<usize> {
+        let mut shared = vec![0usize; self.poses.len()];
+        for (_, used) in self.points.iter().flatten() {
+            if used.iter().any(|(i, _)| *i == image) {
+                for (i, _) in used {
+                    shared[*i] += 1;
+                }
+            }
+        }
+        let mut others: Vec<usize> = (0..self.poses.len())
+            .filter(|&i| i != image && self.poses[i].is_some() && shared[i] > 0)
+            .collect();
+        others.sort_by_key(|&i| (std::cmp::Reverse(shared[i]), i));
+        let mut window = vec![image];
+        window.extend(others.into_iter().take(count.saturating_sub(1)));
+        window
+    }
+
+    /// Global BA (`local = None`), or local BA: the points seen by the window images are
+    /// refined with the window poses; other poses observing them are held fixed.
     fn bundle_adjust(
         &mut self,
         options: &MapperOptions,
         max_iterations: usize,
+    ) -> Result<(), BaError> {
+        self.bundle_adjust_window(options, max_iterations, None)
+    }
+
+    fn bundle_adjust_window(
+        &mut self,
+        options: &MapperOptions,
+        max_iterations: usize,
+        local: Option<&[usize]>,
     ) -> Result<(), BaError> {
         let mut pose_index = vec![None; self.poses.len()];
         let mut problem = BundleProblem {
@@ -223,6 +262,11 @@ impl State<'_> {
         let mut track_of_point = Vec::new();
         for (t, entry) in self.points.iter().enumerate() {
             let Some((point, used)) = entry else { continue };
+            if let Some(window) = local {
+                if !used.iter().any(|(i, _)| window.contains(i)) {
+                    continue;
+                }
+            }
             let index = problem.points.len();
             for &(i, k) in used {
                 if let Some(pose) = pose_index[i] {
@@ -243,8 +287,30 @@ impl State<'_> {
             refine_extra_params: options.ba_refine_extra_params,
             ..Default::default()
         };
-        if let (Some(a), Some(b)) = (pose_index[self.gauge.0], pose_index[self.gauge.1]) {
-            ba_options.fix_gauge(&problem, a, b);
+        match local {
+            None => {
+                if let (Some(a), Some(b)) = (pose_index[self.gauge.0], pose_index[self.gauge.1]) {
+                    ba_options.fix_gauge(&problem, a, b);
+                }
+            }
+            Some(window) => {
+                // Poses outside the window fix the gauge; the gauge pair stays fixed too.
+                for (p, &i) in image_of_pose.iter().enumerate() {
+                    if !window.contains(&i) || i == self.gauge.0 {
+                        ba_options.constant_poses.push(p);
+                    }
+                }
+                if window.contains(&self.gauge.1) {
+                    if let (Some(a), Some(b)) = (pose_index[self.gauge.0], pose_index[self.gauge.1])
+                    {
+                        let mut gauge = BundleOptions::default();
+                        gauge.fix_gauge(&problem, a, b);
+                        ba_options
+                            .constant_pose_coordinates
+                            .extend(gauge.constant_pose_coordinates);
+                    }
+                }
+            }
         }
         solve_bundle(&mut problem, &ba_options)?;
         self.cameras = problem.cameras;
@@ -323,6 +389,7 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
         state.bundle_adjust(options, options.ba_max_iterations)?;
         state.filter(options);
         let mut failed = vec![false; input.images.len()];
+        let mut last_global = (2usize, state.points.iter().flatten().count());
         loop {
             let mut candidates: Vec<(usize, usize, usize)> = (0..input.images.len())
                 .filter(|&i| state.poses[i].is_none() && !failed[i])
@@ -351,7 +418,20 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
                 break;
             }
             state.triangulate(options);
-            state.bundle_adjust(options, options.ba_max_iterations)?;
+            // COLMAP's schedule: global BA once the model has grown by 10% in images or
+            // points since the last one, local BA around the new image otherwise.
+            let num_images = order.len();
+            let num_points = state.points.iter().flatten().count();
+            if num_images as f64 >= options.ba_global_images_ratio * last_global.0 as f64
+                || num_points as f64 >= options.ba_global_points_ratio * last_global.1 as f64
+            {
+                state.bundle_adjust(options, options.ba_max_iterations)?;
+                last_global = (num_images, state.points.iter().flatten().count());
+            } else {
+                let newest = order[order.len() - 1];
+                let window = state.local_window(newest, options.ba_local_num_images);
+                state.bundle_adjust_window(options, options.ba_max_iterations, Some(&window))?;
+            }
             state.filter(options);
             state.triangulate(options);
         }
