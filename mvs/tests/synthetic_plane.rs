@@ -185,8 +185,106 @@ fn plane_depths_and_fused_points_match_truth() {
         }
     }
     let len = cloud.len() as f64;
-    eprintln!("{} points: {near} near the plane, {aligned} with aligned normals", cloud.len());
-    assert!(near as f64 > 0.98 * len, "{near} of {len} points near the plane");
-    assert!(aligned as f64 > 0.9 * len, "{aligned} of {len} normals within 15 degrees");
+    eprintln!(
+        "{} points: {near} near the plane, {aligned} with aligned normals",
+        cloud.len()
+    );
+    assert!(
+        near as f64 > 0.98 * len,
+        "{near} of {len} points near the plane"
+    );
+    assert!(
+        aligned as f64 > 0.9 * len,
+        "{aligned} of {len} normals within 15 degrees"
+    );
     assert!(cloud.views.iter().all(|v| v.len() >= 3));
+}
+
+#[test]
+fn masked_pixels_are_skipped_and_sources_are_selected_by_baseline() {
+    let plane = plane();
+    let views = views();
+    let mut images: Vec<ViewImage> = views.iter().map(|v| render(v, &plane)).collect();
+    // Reference mask: only the left half takes part.
+    images[0].mask = Some(
+        (0..(W * H) as usize)
+            .map(|i| (i % W as usize) < (W as usize) / 2)
+            .collect(),
+    );
+    let mut points = Vec::new();
+    for i in 0..10 {
+        let (u, v) = (20.0 + 12.0 * i as f64, 60.0);
+        let p = views[0].unproject(u, v, true_depth(&views[0], &plane, u, v));
+        points.push(SparsePoint {
+            position_in_world: p,
+            views: (0..views.len() as u32).collect(),
+        });
+    }
+    // A sixth view at the reference's centre: no baseline, it must not be chosen.
+    let mut twin = views[0].clone();
+    twin.name = "twin.png".into();
+    let mut scene = Scene {
+        views: views.clone(),
+        points,
+    };
+    scene.views.push(twin);
+    for p in &mut scene.points {
+        p.views.push(5);
+    }
+    let selection = sherd_mvs::ViewSelectionOptions {
+        num_sources: 3,
+        min_shared_points: 5,
+        ..Default::default()
+    };
+    let sources = sherd_mvs::select_sources(&scene, 0, &selection);
+    assert_eq!(sources.len(), 3);
+    assert!(
+        !sources.contains(&5) && !sources.contains(&0),
+        "{sources:?}"
+    );
+    let range = sherd_mvs::depth_range_from_points(&scene, 0).unwrap();
+    let depths: Vec<f64> = scene
+        .points
+        .iter()
+        .map(|p| views[0].point_in_cam(&p.position_in_world).z)
+        .collect();
+    assert!(
+        depths.iter().all(|d| *d > range.0 && *d < range.1),
+        "{range:?}"
+    );
+
+    let input = sherd_mvs::StereoInput {
+        reference: &views[0],
+        reference_image: &images[0],
+        sources: sources
+            .iter()
+            .map(|&s| (&views[s], &images[s], None))
+            .collect(),
+        depth_range: range,
+        init: None,
+    };
+    let map = sherd_mvs::patch_match(
+        &input,
+        &sherd_mvs::PatchMatchOptions::default(),
+        4,
+        false,
+        0,
+    );
+    let mut inside_good = 0;
+    for y in 0..H as usize {
+        for x in 0..W as usize {
+            let d = map.depth[y * W as usize + x] as f64;
+            if x >= W as usize / 2 {
+                assert_eq!(d, 0.0, "masked pixel ({x}, {y}) has a depth");
+            } else if (d - true_depth(&views[0], &plane, x as f64 + 0.5, y as f64 + 0.5)).abs()
+                < 0.05
+            {
+                inside_good += 1;
+            }
+        }
+    }
+    assert!(
+        inside_good as f64 > 0.8 * (W * H / 2) as f64,
+        "{inside_good} good pixels"
+    );
 }
