@@ -152,7 +152,7 @@ pub fn orientations(
     k: &RawKeypoint,
     out: &mut [f64; 4],
 ) -> usize {
-    let xper = 2f64.powi(k.o);
+    let xper = 2f64.powf(k.o as f64);
     let (w, h) = (grad.w as i32, grad.h as i32);
     let x = k.x / xper;
     let y = k.y / xper;
@@ -244,7 +244,7 @@ pub fn accumulate_descriptor(
 ) {
     descr.fill(0.0);
     padded.fill(0.0);
-    let xper = 2f64.powi(k.o);
+    let xper = 2f64.powf(k.o as f64);
     let (w, h) = (grad.w as i32, grad.h as i32);
     let x = k.x / xper;
     let y = k.y / xper;

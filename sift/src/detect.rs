@@ -171,7 +171,7 @@ pub fn detect(
         return Vec::new();
     }
     let candidates = scan(dog, w, h, params, peak_threshold as f32);
-    let xper = 2f64.powi(oct.o);
+    let xper = 2f64.powf(oct.o as f64);
     let edge_limit = (edge_threshold + 1.0) * (edge_threshold + 1.0) / edge_threshold;
     candidates
         .par_iter()

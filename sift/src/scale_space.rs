@@ -102,6 +102,9 @@ pub fn octave_size(width: usize, height: usize, o: i32) -> (usize, usize) {
     }
 }
 
+// Powers use `powf` (libm) rather than `powi`, whose result depends on how LLVM expands it
+// and so could differ between builds, moving keypoints near a threshold.
+
 /// Fills levels s_min+1..=s_max of an octave whose level s_min is set.
 fn fill_levels(
     params: &ScaleSpaceParams,
@@ -111,7 +114,7 @@ fn fill_levels(
     tmp: &mut [f32],
 ) {
     for s in params.s_min + 1..=params.s_max {
-        let sd = params.dsigma0 * params.sigmak.powi(s);
+        let sd = params.dsigma0 * params.sigmak.powf(s as f64);
         let i = (s - params.s_min) as usize;
         let (lo, hi) = gauss.split_at_mut(i);
         gaussian_blur(&lo[i - 1], w, h, sd, &mut hi[0], tmp);
@@ -144,8 +147,8 @@ pub fn first_octave(
     };
     let n = w * h;
     let mut tmp = vec![0f32; n];
-    let sa = params.sigma0 * params.sigmak.powi(params.s_min);
-    let sb = params.sigman * 2f64.powi(-o);
+    let sa = params.sigma0 * params.sigmak.powf(params.s_min as f64);
+    let sb = params.sigman * 2f64.powf(-o as f64);
     if sa > sb {
         let sd = (sa * sa - sb * sb).sqrt();
         let mut out = vec![0f32; n];
