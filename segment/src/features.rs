@@ -30,10 +30,18 @@ pub fn specular_valid(spectra: &[f32], bands: usize) -> Vec<bool> {
         if means[i] <= thr {
             continue;
         }
-        let norm = s.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>().sqrt();
+        let norm = s
+            .iter()
+            .map(|&v| (v as f64) * (v as f64))
+            .sum::<f64>()
+            .sqrt();
         let norm = if norm == 0.0 { 1e-10 } else { norm };
         let m = s.iter().map(|&v| v as f64 / norm).sum::<f64>() / bands as f64;
-        let var = s.iter().map(|&v| (v as f64 / norm - m).powi(2)).sum::<f64>() / bands as f64;
+        let var = s
+            .iter()
+            .map(|&v| (v as f64 / norm - m).powi(2))
+            .sum::<f64>()
+            / bands as f64;
         if var < 0.02 {
             valid[i] = false;
         }
@@ -59,7 +67,14 @@ pub fn snv(spectra: &mut [f32], bands: usize) {
 /// Separable Gaussian smoothing of every band of a (rows, cols, bands) cube restricted to
 /// `valid` pixels (normalised convolution, so invalid pixels do not bleed in).
 /// Kernel radius int(4 sigma + 0.5), as scipy's `gaussian_filter` with truncate 4.
-pub fn gaussian_smooth(cube: &mut [f32], rows: usize, cols: usize, bands: usize, valid: &[bool], sigma: f64) {
+pub fn gaussian_smooth(
+    cube: &mut [f32],
+    rows: usize,
+    cols: usize,
+    bands: usize,
+    valid: &[bool],
+    sigma: f64,
+) {
     if sigma <= 0.0 {
         return;
     }
@@ -75,7 +90,11 @@ pub fn gaussian_smooth(cube: &mut [f32], rows: usize, cols: usize, bands: usize,
                 let mut s = 0.0;
                 for (j, &kv) in k.iter().enumerate() {
                     let o = j as isize - radius;
-                    let (yy, xx) = if horizontal { (y as isize, x as isize + o) } else { (y as isize + o, x as isize) };
+                    let (yy, xx) = if horizontal {
+                        (y as isize, x as isize + o)
+                    } else {
+                        (y as isize + o, x as isize)
+                    };
                     if yy < 0 || xx < 0 || yy >= rows as isize || xx >= cols as isize {
                         continue;
                     }
@@ -90,7 +109,11 @@ pub fn gaussian_smooth(cube: &mut [f32], rows: usize, cols: usize, bands: usize,
     let mut band = vec![0.0; rows * cols];
     for b in 0..bands {
         for i in 0..rows * cols {
-            band[i] = if valid[i] { cube[i * bands + b] as f64 } else { 0.0 };
+            band[i] = if valid[i] {
+                cube[i * bands + b] as f64
+            } else {
+                0.0
+            };
         }
         let sm = pass(&pass(&band, true), false);
         for i in 0..rows * cols {
@@ -114,7 +137,9 @@ pub struct Pca {
 pub fn pca(data: &[f32], d: usize, max_comp: usize, variance: f64, min_keep: usize) -> Result<Pca> {
     let n = data.len() / d;
     if n < 2 {
-        return Err(SegmentError::InvalidInput("PCA needs at least 2 samples".into()));
+        return Err(SegmentError::InvalidInput(
+            "PCA needs at least 2 samples".into(),
+        ));
     }
     let mut mean = vec![0.0f64; d];
     for row in data.chunks_exact(d) {
@@ -151,8 +176,10 @@ pub fn pca(data: &[f32], d: usize, max_comp: usize, variance: f64, min_keep: usi
     // Descending eigenvalues.
     let vals: Vec<f64> = (0..d).rev().map(|i| s[i].max(0.0)).collect();
     let total: f64 = vals.iter().sum();
-    if !(total > 0.0) {
-        return Err(SegmentError::InvalidInput("features have zero variance".into()));
+    if total.is_nan() || total <= 0.0 {
+        return Err(SegmentError::InvalidInput(
+            "features have zero variance".into(),
+        ));
     }
     let n_comp = max_comp.min(d);
     let ratio: Vec<f64> = vals.iter().take(n_comp).map(|v| v / total).collect();
@@ -180,7 +207,11 @@ pub fn pca(data: &[f32], d: usize, max_comp: usize, variance: f64, min_keep: usi
             scores[r * kept + c] = acc;
         }
     }
-    Ok(Pca { ratio, scores, kept })
+    Ok(Pca {
+        ratio,
+        scores,
+        kept,
+    })
 }
 
 /// Zero mean, unit population std per column (zero-variance columns keep scale 1).

@@ -4,9 +4,12 @@
 //! specular exclusion, SNV, smoothing, PCA, HDBSCAN with the semantics of the Python
 //! `hdbscan` 0.8.x package, cluster post-processing, label images and summaries.
 
+// Index loops over several parallel arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 pub mod envi;
-pub mod features;
 pub mod error;
+pub mod features;
 pub mod hdbscan;
 pub mod io_util;
 pub mod mask;

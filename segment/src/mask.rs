@@ -54,7 +54,13 @@ pub fn rot90(img: &[u8], rows: usize, cols: usize, k: usize) -> (Vec<u8>, usize,
 }
 
 /// PIL NEAREST resize: source index floor((dst + 0.5) * scale).
-pub fn resize_nearest(img: &[u8], rows: usize, cols: usize, new_rows: usize, new_cols: usize) -> Vec<u8> {
+pub fn resize_nearest(
+    img: &[u8],
+    rows: usize,
+    cols: usize,
+    new_rows: usize,
+    new_cols: usize,
+) -> Vec<u8> {
     let sy = rows as f64 / new_rows as f64;
     let sx = cols as f64 / new_cols as f64;
     let mut out = vec![0u8; new_rows * new_cols];
@@ -181,7 +187,8 @@ mod tests {
         for y in 0..rows {
             for x in 0..cols {
                 let (dy, dx) = (y as f64 - 11.0, x as f64 - 14.0);
-                data[y * cols + x] = dy * dy / 90.0 + dx * dx / 200.0 < 1.0 && (x + 2 * y) % 17 != 0 || x < 3;
+                data[y * cols + x] =
+                    dy * dy / 90.0 + dx * dx / 200.0 < 1.0 && (x + 2 * y) % 17 != 0 || x < 3;
             }
         }
         let m = Mask { rows, cols, data };

@@ -4,7 +4,13 @@
 
 use std::collections::HashMap;
 
-fn contingency(a: &[i32], b: &[i32]) -> (HashMap<(i32, i32), f64>, HashMap<i32, f64>, HashMap<i32, f64>) {
+type Counts = (
+    HashMap<(i32, i32), f64>,
+    HashMap<i32, f64>,
+    HashMap<i32, f64>,
+);
+
+fn contingency(a: &[i32], b: &[i32]) -> Counts {
     let mut ab = HashMap::new();
     let mut ca = HashMap::new();
     let mut cb = HashMap::new();
@@ -36,9 +42,7 @@ pub fn adjusted_rand_index(a: &[i32], b: &[i32]) -> f64 {
 pub fn normalized_mutual_info(a: &[i32], b: &[i32]) -> f64 {
     let n = a.len().min(b.len()) as f64;
     let (ab, ca, cb) = contingency(a, b);
-    let h = |m: &HashMap<i32, f64>| -> f64 {
-        m.values().map(|&v| -(v / n) * (v / n).ln()).sum()
-    };
+    let h = |m: &HashMap<i32, f64>| -> f64 { m.values().map(|&v| -(v / n) * (v / n).ln()).sum() };
     let (ha, hb) = (h(&ca), h(&cb));
     if ha == 0.0 && hb == 0.0 {
         return 1.0;

@@ -32,8 +32,9 @@ pub fn label_ids(post: &PostResult) -> Vec<u16> {
 
 pub fn write_label_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
     let ids = label_ids(post);
-    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(cols as u32, rows as u32, ids)
-        .ok_or_else(|| SegmentError::InvalidInput("label image size mismatch".into()))?;
+    let img =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(cols as u32, rows as u32, ids)
+            .ok_or_else(|| SegmentError::InvalidInput("label image size mismatch".into()))?;
     save_png(path, |p| img.save(p))
 }
 
@@ -90,7 +91,12 @@ pub struct Summary {
 }
 
 /// Per-cluster statistics over the cube spectra (all bands).
-pub fn cluster_summaries(post: &PostResult, bip: &[f32], cols: usize, bands: usize) -> Vec<ClusterSummary> {
+pub fn cluster_summaries(
+    post: &PostResult,
+    bip: &[f32],
+    cols: usize,
+    bands: usize,
+) -> Vec<ClusterSummary> {
     let k = post.n_clusters;
     let pal = palette(k.max(1));
     let mut size = vec![0usize; k];

@@ -83,7 +83,12 @@ pub fn postprocess(mask: &Mask, pixel_labels: &[i32], opts: &PostOptions) -> Pos
         .collect();
     let mut leftover_id = None;
     if unclustered.len() >= opts.min_leftover {
-        let id = keep.iter().copied().max().map_or(0, |m| m + 1).max(max_label + 1);
+        let id = keep
+            .iter()
+            .copied()
+            .max()
+            .map_or(0, |m| m + 1)
+            .max(max_label + 1);
         for &i in &unclustered {
             img[i] = id;
         }

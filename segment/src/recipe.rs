@@ -56,14 +56,20 @@ impl ClusterOptions {
         }
     }
     pub fn validate(&self) -> Result<()> {
-        if !(self.pca_variance > 0.0 && self.pca_variance <= 1.0) {
-            return Err(SegmentError::InvalidOptions("pca_variance must be in (0, 1]".into()));
+        if self.pca_variance.is_nan() || self.pca_variance <= 0.0 || self.pca_variance > 1.0 {
+            return Err(SegmentError::InvalidOptions(
+                "pca_variance must be in (0, 1]".into(),
+            ));
         }
         if self.pca_max_components == 0 {
-            return Err(SegmentError::InvalidOptions("pca_max_components must be >= 1".into()));
+            return Err(SegmentError::InvalidOptions(
+                "pca_max_components must be >= 1".into(),
+            ));
         }
-        if !(self.smoothing_sigma >= 0.0) {
-            return Err(SegmentError::InvalidOptions("smoothing_sigma must be >= 0".into()));
+        if self.smoothing_sigma.is_nan() || self.smoothing_sigma < 0.0 {
+            return Err(SegmentError::InvalidOptions(
+                "smoothing_sigma must be >= 0".into(),
+            ));
         }
         Ok(())
     }
@@ -98,18 +104,26 @@ pub struct ClusterOutcome {
 
 /// Runs a recipe. `mask`: cube-space mask before erosion (None: every pixel that is finite
 /// and not the ignore value, without erosion).
-pub fn cluster_cube(cube: &CubeData, mask: Option<&Mask>, opts: &ClusterOptions) -> Result<ClusterOutcome> {
+pub fn cluster_cube(
+    cube: &CubeData,
+    mask: Option<&Mask>,
+    opts: &ClusterOptions,
+) -> Result<ClusterOutcome> {
     opts.validate()?;
     let (rows, cols, bands) = (cube.lines, cube.samples, cube.bands);
     if cube.bip.len() != rows * cols * bands {
-        return Err(SegmentError::InvalidInput("cube buffer does not match its size".into()));
+        return Err(SegmentError::InvalidInput(
+            "cube buffer does not match its size".into(),
+        ));
     }
     let band_ids: Vec<usize> = match (opts.use_bbl, cube.bbl) {
         (true, Some(bbl)) => (0..bands).filter(|&b| bbl[b] != 0.0).collect(),
         _ => (0..bands).collect(),
     };
     if band_ids.is_empty() {
-        return Err(SegmentError::InvalidInput("every band is marked bad in `bbl`".into()));
+        return Err(SegmentError::InvalidInput(
+            "every band is marked bad in `bbl`".into(),
+        ));
     }
     let pixel_ok = |i: usize| -> bool {
         let s = &cube.bip[i * bands..(i + 1) * bands];

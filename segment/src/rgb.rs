@@ -32,7 +32,11 @@ pub fn rgb_bands(cube: &EnviCube, opts: &RgbOptions) -> [usize; 3] {
     let h = &cube.header;
     if h.wavelength.is_some() {
         let f = |nm| h.nearest_band(nm).unwrap_or(0);
-        return [f(opts.wavelengths_nm[0]), f(opts.wavelengths_nm[1]), f(opts.wavelengths_nm[2])];
+        return [
+            f(opts.wavelengths_nm[0]),
+            f(opts.wavelengths_nm[1]),
+            f(opts.wavelengths_nm[2]),
+        ];
     }
     if let Some(d) = &h.default_bands {
         if d.len() >= 3 {
@@ -60,12 +64,19 @@ pub fn pseudo_rgb(cube: &EnviCube, opts: &RgbOptions) -> Result<(Vec<u8>, [usize
         let (lo, hi) = if finite.is_empty() {
             (0.0, 1.0)
         } else {
-            (percentile(&finite, opts.low_pct), percentile(&finite, opts.high_pct))
+            (
+                percentile(&finite, opts.low_pct),
+                percentile(&finite, opts.high_pct),
+            )
         };
         let scale = if hi > lo { 255.0 / (hi - lo) } else { 0.0 };
         for i in 0..n {
             let x = v[i];
-            let s = if x.is_finite() { ((x - lo) * scale).clamp(0.0, 255.0) } else { 0.0 };
+            let s = if x.is_finite() {
+                ((x - lo) * scale).clamp(0.0, 255.0)
+            } else {
+                0.0
+            };
             out[i * 3 + ch] = s.round() as u8;
         }
     }

@@ -28,7 +28,9 @@ fn sorted_entries(dir: &Path) -> Vec<PathBuf> {
 }
 
 fn name_of(p: &Path) -> String {
-    p.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default()
+    p.file_name()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default()
 }
 
 fn has_ext(p: &Path, ext: &str) -> bool {
@@ -93,7 +95,11 @@ pub fn datacube_angle(xml_path: &Path) -> i64 {
     let Some(gt) = rest.find('>') else { return 0 };
     let rest = &rest[gt + 1..];
     let end = rest.find('<').unwrap_or(rest.len());
-    rest[..end].trim().parse::<f64>().map(|v| v as i64).unwrap_or(0)
+    rest[..end]
+        .trim()
+        .parse::<f64>()
+        .map(|v| v as i64)
+        .unwrap_or(0)
 }
 
 /// Mean over lines of a reference cube: per (sample, band), samples x bands.
@@ -137,7 +143,11 @@ pub fn reflectance_from_raw(raw: &EnviCube, dark: &EnviCube, white: &EnviCube) -
     for (i, v) in out.iter_mut().enumerate() {
         let k = i % row;
         let den = w[k] - d[k];
-        *v = if den.abs() > 0.0 { ((*v as f64 - d[k]) / den) as f32 } else { 0.0 };
+        *v = if den.abs() > 0.0 {
+            ((*v as f64 - d[k]) / den) as f32
+        } else {
+            0.0
+        };
     }
     Ok(out)
 }
@@ -162,10 +172,9 @@ pub fn open_preferred(files: &CaptureFiles) -> Result<(EnviCube, Vec<f32>, CubeK
         let v = c.to_bip_f32();
         return Ok((c, v, CubeKind::Reflectance));
     }
-    let raw_path = files
-        .raw
-        .as_ref()
-        .ok_or_else(|| SegmentError::InvalidInput("capture has neither a reflectance nor a raw cube".into()))?;
+    let raw_path = files.raw.as_ref().ok_or_else(|| {
+        SegmentError::InvalidInput("capture has neither a reflectance nor a raw cube".into())
+    })?;
     let raw = EnviCube::open(raw_path, &opts)?;
     if let (Some(d), Some(w)) = (&files.dark, &files.white) {
         let dark = EnviCube::open(d, &opts)?;

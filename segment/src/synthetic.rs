@@ -66,12 +66,12 @@ fn sigmoid(x: f64) -> f64 {
 fn reflectance(r: usize, nm: f64) -> f64 {
     let g = |c: f64, w: f64| (-((nm - c) / w).powi(2)).exp();
     match r {
-        1 => 0.25 + 0.25 * sigmoid((nm - 580.0) / 40.0),              // clay body
-        2 => 0.08 + 0.05 * sigmoid((nm - 700.0) / 60.0),              // black slip
+        1 => 0.25 + 0.25 * sigmoid((nm - 580.0) / 40.0), // clay body
+        2 => 0.08 + 0.05 * sigmoid((nm - 700.0) / 60.0), // black slip
         3 => 0.10 + 0.45 * sigmoid((nm - 600.0) / 15.0) - 0.05 * g(870.0, 60.0), // red paint (hematite)
         4 => 0.70 + 0.10 * sigmoid((nm - 450.0) / 30.0) - 0.15 * g(960.0, 40.0), // white deposit
-        5 => 0.15 + 0.25 * g(530.0, 50.0) + 0.2 * sigmoid((nm - 750.0) / 30.0), // green corrosion
-        _ => 0.35 + 0.10 * sigmoid((nm - 520.0) / 25.0) + 0.1 * g(650.0, 80.0), // yellow ochre
+        5 => 0.15 + 0.25 * g(530.0, 50.0) + 0.2 * sigmoid((nm - 750.0) / 30.0),  // green corrosion
+        _ => 0.35 + 0.10 * sigmoid((nm - 520.0) / 25.0) + 0.1 * g(650.0, 80.0),  // yellow ochre
     }
 }
 
@@ -139,7 +139,8 @@ pub fn generate(spec: &SyntheticSpec) -> SyntheticCube {
         for x in 0..ss {
             let i = y * ss + x;
             let (yf, xf) = (y as f64 / ls as f64, x as f64 / ss as f64);
-            let illum = 1.0 - spec.illumination * (0.5 * xf + 0.3 * yf + 0.2 * (yf * 5.0).sin().abs());
+            let illum =
+                1.0 - spec.illumination * (0.5 * xf + 0.3 * yf + 0.2 * (yf * 5.0).sin().abs());
             let px = &mut bip[i * bs..(i + 1) * bs];
             for b in 0..bs {
                 let dn = if truth[i] == 0 {

@@ -1,4 +1,5 @@
 //! The ENVI reader against Spectral Python on the real cubes in /work/shared/data/hsi.
+#![allow(clippy::needless_range_loop)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -22,7 +23,9 @@ fn python_has(module: &str) -> bool {
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !ok {
-        eprintln!("skipping: python3 module `{module}` is not available (bash .ci/install-oracles)");
+        eprintln!(
+            "skipping: python3 module `{module}` is not available (bash .ci/install-oracles)"
+        );
     }
     ok
 }
@@ -38,7 +41,11 @@ fn spectral_values(hdr: &Path, data: &Path, tmp: &Path) -> (Vec<f64>, serde_json
         .arg(&out)
         .output()
         .expect("run python3");
-    assert!(o.status.success(), "spectral failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "spectral failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let meta: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let bytes = std::fs::read(&out).expect("read dump");
     let vals = bytes
@@ -58,7 +65,12 @@ fn check_cube(hdr: &Path, spectral_hdr: &Path, opts: &OpenOptions) {
         .iter()
         .map(|v| v.as_u64().unwrap() as usize)
         .collect();
-    assert_eq!(shape, vec![cube.lines(), cube.samples(), cube.bands()], "{}", hdr.display());
+    assert_eq!(
+        shape,
+        vec![cube.lines(), cube.samples(), cube.bands()],
+        "{}",
+        hdr.display()
+    );
     // Every value identical, through three access paths.
     let bip = cube.to_bip_f32();
     assert_eq!(bip.len(), vals.len());

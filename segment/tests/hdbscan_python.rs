@@ -1,4 +1,5 @@
 //! Our HDBSCAN against the Python `hdbscan` package (exact MST mode) on synthetic blobs.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -64,8 +65,13 @@ fn compare(name: &str, pts: &[f64], dim: usize, params: &HdbscanParams) {
         "{name}: ARI {ari:.6}, noise set differs at {noise_diff} points, clusters {k_ours} vs {k_theirs}, python {secs:.2}s"
     );
     if noise_diff > 0 {
-        let bad: Vec<(usize, i32, i32)> = ours.iter().zip(&theirs).enumerate()
-            .filter(|(_, (a, b))| (**a == -1) != (**b == -1)).map(|(i, (a, b))| (i, *a, *b)).collect();
+        let bad: Vec<(usize, i32, i32)> = ours
+            .iter()
+            .zip(&theirs)
+            .enumerate()
+            .filter(|(_, (a, b))| (**a == -1) != (**b == -1))
+            .map(|(i, (a, b))| (i, *a, *b))
+            .collect();
         eprintln!("{name}: differing points (index, ours, python): {bad:?}");
         if let Ok(dir) = std::env::var("SHERD_DUMP") {
             let bytes: Vec<u8> = pts.iter().flat_map(|v| v.to_le_bytes()).collect();
@@ -93,9 +99,15 @@ fn compare(name: &str, pts: &[f64], dim: usize, params: &HdbscanParams) {
                 .collect();
             w.sort_by(f64::total_cmp);
             let tied = w.windows(2).any(|p| p[0] == p[1]);
-            assert!(tied, "{name}: point {i} differs without an equal-weight tie: {w:?}");
+            assert!(
+                tied,
+                "{name}: point {i} differs without an equal-weight tie: {w:?}"
+            );
         }
-        assert!(noise_diff * 2000 <= ours.len(), "{name}: {noise_diff} noise differences");
+        assert!(
+            noise_diff * 2000 <= ours.len(),
+            "{name}: {noise_diff} noise differences"
+        );
     }
     assert_eq!(k_ours, k_theirs, "{name}");
 }

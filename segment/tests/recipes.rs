@@ -1,5 +1,6 @@
 //! Clustering recipes: quality on the synthetic capture and on the labelled Potsdam mosaic,
 //! and HDBSCAN on the Potsdam PCA features against the Python package.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -10,7 +11,10 @@ use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::synthetic::{generate, SyntheticSpec};
 
 fn flat_labels(post: &sherd_segment::postprocess::PostResult) -> Vec<i32> {
-    post.labels.iter().map(|l| l.map_or(-1, |v| v.max(-1))).collect()
+    post.labels
+        .iter()
+        .map(|l| l.map_or(-1, |v| v.max(-1)))
+        .collect()
 }
 
 #[test]
@@ -54,11 +58,15 @@ fn default_recipe_recovers_synthetic_regions() {
 
 #[test]
 fn potsdam_quality_and_hdbscan_vs_python() {
-    let Some(shared) = common::shared() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     let dir = shared.join("data/hsi/enmap_potsdam");
     let cube = EnviCube::open(&dir.join("potsdam_mosaic.hdr"), &OpenOptions::default()).unwrap();
     let bip = cube.to_bip_f32();
-    let labels_img = image::open(dir.join("potsdam_labels.png")).unwrap().to_luma8();
+    let labels_img = image::open(dir.join("potsdam_labels.png"))
+        .unwrap()
+        .to_luma8();
     let truth: Vec<i32> = labels_img.as_raw().iter().map(|&v| v as i32).collect();
     let data = CubeData {
         bip: &bip,
@@ -84,7 +92,10 @@ fn potsdam_quality_and_hdbscan_vs_python() {
             out.n_masked, out.post.n_clusters, out.hdbscan_clusters, out.pca_components
         );
         scores.push(ari);
-        if recipe == Recipe::Reference && common::python_has("hdbscan") && std::env::var("SHERD_SKIP_PY").is_err() {
+        if recipe == Recipe::Reference
+            && common::python_has("hdbscan")
+            && std::env::var("SHERD_SKIP_PY").is_err()
+        {
             // Same features into the Python package with the production parameters.
             let n = out.valid_index.len();
             let params = HdbscanParams {
@@ -104,9 +115,14 @@ fn potsdam_quality_and_hdbscan_vs_python() {
                 single: true,
                 approx: false,
             };
-            let (l_py, secs) = common::python_hdbscan(&out.features, out.feature_dim, &op, tmp.path());
+            let (l_py, secs) =
+                common::python_hdbscan(&out.features, out.feature_dim, &op, tmp.path());
             let ari_py = adjusted_rand_index(&l_ours, &l_py);
-            let noise_diff = l_ours.iter().zip(&l_py).filter(|(a, b)| (**a == -1) != (**b == -1)).count();
+            let noise_diff = l_ours
+                .iter()
+                .zip(&l_py)
+                .filter(|(a, b)| (**a == -1) != (**b == -1))
+                .count();
             eprintln!("potsdam features vs python hdbscan: ARI {ari_py:.6}, noise differs at {noise_diff} of {n}, python {secs:.2}s");
             let mut pairs = std::collections::HashMap::new();
             for (a, b) in l_ours.iter().zip(&l_py) {
@@ -120,5 +136,10 @@ fn potsdam_quality_and_hdbscan_vs_python() {
             assert!(noise_diff * 1000 <= n, "noise differs at {noise_diff}");
         }
     }
-    assert!(scores[1] > scores[0], "default {} must beat reference {}", scores[1], scores[0]);
+    assert!(
+        scores[1] > scores[0],
+        "default {} must beat reference {}",
+        scores[1],
+        scores[0]
+    );
 }

@@ -6,7 +6,9 @@ use anyhow::Context;
 use clap::{Subcommand, ValueEnum};
 use sherd_segment::envi::{ByteOrder, EnviCube, OpenOptions};
 use sherd_segment::mask::{load_mask_png, quarter_turns};
-use sherd_segment::output::{cluster_summaries, write_colour_png, write_label_png, write_summary, Summary};
+use sherd_segment::output::{
+    cluster_summaries, write_colour_png, write_label_png, write_summary, Summary,
+};
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::rgb::{pseudo_rgb, RgbOptions};
 use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKind};
@@ -95,7 +97,11 @@ fn open(path: &Path, b: Option<ByteOrderArg>) -> anyhow::Result<EnviCube> {
 
 pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
     match cmd {
-        HsiCommand::Info { cube, byte_order, json } => {
+        HsiCommand::Info {
+            cube,
+            byte_order,
+            json,
+        } => {
             let c = open(&cube, byte_order)?;
             let h = &c.header;
             let wl = h.wavelength.as_ref();
@@ -121,7 +127,13 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                     info["byte_order"].as_str().unwrap_or("?"),
                     if h.byte_order.is_none() { " (assumed)" } else { "" }, h.header_offset);
                 if let Some(w) = wl {
-                    println!("wavelengths: {} values, {:.2} .. {:.2} {}", w.len(), info["wavelength_range"][0], info["wavelength_range"][1], h.wavelength_units.clone().unwrap_or_default());
+                    println!(
+                        "wavelengths: {} values, {:.2} .. {:.2} {}",
+                        w.len(),
+                        info["wavelength_range"][0],
+                        info["wavelength_range"][1],
+                        h.wavelength_units.clone().unwrap_or_default()
+                    );
                 }
                 if let Some(v) = h.data_ignore_value {
                     println!("data ignore value: {v}");
@@ -132,7 +144,12 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        HsiCommand::Rgb { cube, output, wavelengths, byte_order } => {
+        HsiCommand::Rgb {
+            cube,
+            output,
+            wavelengths,
+            byte_order,
+        } => {
             let c = open(&cube, byte_order)?;
             let mut opts = RgbOptions::default();
             if let Some(w) = wavelengths {
@@ -142,13 +159,33 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             let img = image::RgbImage::from_raw(c.samples() as u32, c.lines() as u32, rgb)
                 .context("pseudo-RGB buffer size")?;
             let tmp = output.with_extension("tmp.png");
-            img.save(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
-            std::fs::rename(&tmp, &output).with_context(|| format!("writing {}", output.display()))?;
+            img.save(&tmp)
+                .with_context(|| format!("writing {}", tmp.display()))?;
+            std::fs::rename(&tmp, &output)
+                .with_context(|| format!("writing {}", output.display()))?;
             let wl = |b: usize| c.header.wavelength.as_ref().map(|w| w[b]);
-            eprintln!("bands (0-based) R {} G {} B {} ({:?}, {:?}, {:?} nm) -> {}", bands[0], bands[1], bands[2], wl(bands[0]), wl(bands[1]), wl(bands[2]), output.display());
+            eprintln!(
+                "bands (0-based) R {} G {} B {} ({:?}, {:?}, {:?} nm) -> {}",
+                bands[0],
+                bands[1],
+                bands[2],
+                wl(bands[0]),
+                wl(bands[1]),
+                wl(bands[2]),
+                output.display()
+            );
             Ok(())
         }
-        HsiCommand::Cluster { cube, mask, angle, recipe, pca_variance, smooth, byte_order, output } => {
+        HsiCommand::Cluster {
+            cube,
+            mask,
+            angle,
+            recipe,
+            pca_variance,
+            smooth,
+            byte_order,
+            output,
+        } => {
             let t0 = std::time::Instant::now();
             let (c, bip, kind, meta_angle) = if cube.is_dir() {
                 let files = find_capture(&cube)?;
@@ -162,12 +199,19 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             };
             let kind_name = match kind {
                 CubeKind::Reflectance => "reflectance (results/REFLECTANCE_*)",
-                CubeKind::ComputedReflectance => "reflectance computed from raw with DARKREF/WHITEREF",
+                CubeKind::ComputedReflectance => {
+                    "reflectance computed from raw with DARKREF/WHITEREF"
+                }
                 CubeKind::Raw => "the cube as given",
             };
             eprintln!("clustering {}: {kind_name}", c.header_path.display());
             let m = match &mask {
-                Some(p) => Some(load_mask_png(p, quarter_turns(angle.unwrap_or(meta_angle)), c.lines(), c.samples())?),
+                Some(p) => Some(load_mask_png(
+                    p,
+                    quarter_turns(angle.unwrap_or(meta_angle)),
+                    c.lines(),
+                    c.samples(),
+                )?),
                 None => None,
             };
             let mut opts = ClusterOptions::for_recipe(match recipe {
@@ -189,14 +233,19 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 ignore_value: c.header.data_ignore_value,
             };
             let out = cluster_cube(&data, m.as_ref(), &opts)?;
-            std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+            std::fs::create_dir_all(&output)
+                .with_context(|| format!("creating {}", output.display()))?;
             let (rows, cols) = (c.lines(), c.samples());
             write_label_png(&output.join("labels.png"), &out.post, rows, cols)?;
             write_colour_png(&output.join("clusters.png"), &out.post, rows, cols)?;
             let summary = Summary {
                 cube: c.header_path.display().to_string(),
                 cube_kind: kind_name.to_string(),
-                recipe: match recipe { RecipeArg::Default => "default", RecipeArg::Reference => "reference" }.to_string(),
+                recipe: match recipe {
+                    RecipeArg::Default => "default",
+                    RecipeArg::Reference => "reference",
+                }
+                .to_string(),
                 lines: rows,
                 samples: cols,
                 bands: c.bands(),
@@ -209,7 +258,14 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 clusters: cluster_summaries(&out.post, &bip, cols, c.bands()),
             };
             write_summary(&output.join("summary.json"), &summary)?;
-            eprintln!("{} clusters ({} masked px, {} specular) in {:.2}s -> {}", out.post.n_clusters, out.n_masked, out.n_specular, t0.elapsed().as_secs_f64(), output.display());
+            eprintln!(
+                "{} clusters ({} masked px, {} specular) in {:.2}s -> {}",
+                out.post.n_clusters,
+                out.n_masked,
+                out.n_specular,
+                t0.elapsed().as_secs_f64(),
+                output.display()
+            );
             Ok(())
         }
     }

@@ -50,7 +50,8 @@ impl EnviCube {
         let file = std::fs::File::open(&data_path).map_err(|e| SegmentError::io(&data_path, e))?;
         // SAFETY: the map is read-only; a file truncated by another process while mapped
         // would fault, which is the usual memmap caveat for read-only inputs.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| SegmentError::io(&data_path, e))?;
+        let map =
+            unsafe { memmap2::Mmap::map(&file) }.map_err(|e| SegmentError::io(&data_path, e))?;
         let need = header
             .value_count()
             .and_then(|n| n.checked_mul(header.data_type.size()))
@@ -263,7 +264,9 @@ pub fn find_data_file(header_path: &Path, header: &EnviHeader) -> Result<PathBuf
     if stem.is_file() && stem != header_path {
         return Ok(stem);
     }
-    for ext in ["raw", "img", "dat", "bsq", "bil", "bip", "RAW", "IMG", "DAT"] {
+    for ext in [
+        "raw", "img", "dat", "bsq", "bil", "bip", "RAW", "IMG", "DAT",
+    ] {
         let p = header_path.with_extension(ext);
         if p.is_file() {
             return Ok(p);
@@ -277,7 +280,12 @@ pub fn find_data_file(header_path: &Path, header: &EnviHeader) -> Result<PathBuf
 
 /// Writes a cube (values in line, sample, band order) with the header's data type,
 /// interleave and byte order; both files go through a temporary name and a rename.
-pub fn write_envi(header_path: &Path, data_path: &Path, header: &EnviHeader, bip: &[f64]) -> Result<()> {
+pub fn write_envi(
+    header_path: &Path,
+    data_path: &Path,
+    header: &EnviHeader,
+    bip: &[f64],
+) -> Result<()> {
     let (ls, ss, bs) = (header.lines, header.samples, header.bands);
     if header.value_count() != Some(bip.len()) {
         return Err(SegmentError::InvalidInput(format!(

@@ -188,7 +188,11 @@ impl EnviHeader {
             Some(s) if s == "bsq" => Interleave::Bsq,
             Some(s) if s == "bil" => Interleave::Bil,
             Some(s) if s == "bip" => Interleave::Bip,
-            Some(s) => return Err(format!("unknown interleave `{s}` (expected bsq, bil or bip)")),
+            Some(s) => {
+                return Err(format!(
+                    "unknown interleave `{s}` (expected bsq, bil or bip)"
+                ))
+            }
         };
         let byte_order = match get("byte order").map(str::trim) {
             None => None,
@@ -377,7 +381,10 @@ fn parse_fields(text: &str) -> std::result::Result<Vec<(String, String)>, String
             continue;
         }
         let Some(eq) = line.find('=') else {
-            return Err(format!("line {}: expected `key = value`, got `{line}`", no + 2));
+            return Err(format!(
+                "line {}: expected `key = value`, got `{line}`",
+                no + 2
+            ));
         };
         let key = line[..eq].trim().to_ascii_lowercase();
         let value = line[eq + 1..].trim();
@@ -427,18 +434,26 @@ mod tests {
 
     #[test]
     fn rejects_bad_headers() {
-        assert!(EnviHeader::parse("ENVI\nsamples = 3\nlines = 2\nbands = 2\ndata type = 6\n")
-            .unwrap_err()
-            .contains("unsupported data type 6"));
-        assert!(EnviHeader::parse("ENVI\nlines = 2\nbands = 2\ndata type = 4\n")
-            .unwrap_err()
-            .contains("samples"));
+        assert!(
+            EnviHeader::parse("ENVI\nsamples = 3\nlines = 2\nbands = 2\ndata type = 6\n")
+                .unwrap_err()
+                .contains("unsupported data type 6")
+        );
+        assert!(
+            EnviHeader::parse("ENVI\nlines = 2\nbands = 2\ndata type = 4\n")
+                .unwrap_err()
+                .contains("samples")
+        );
         assert!(EnviHeader::parse("nope\n").is_err());
-        assert!(EnviHeader::parse("ENVI\nsamples = 1\nlines = 1\nbands = 2\ndata type = 4\nwavelength = {1,\n")
-            .unwrap_err()
-            .contains("never closed"));
-        assert!(EnviHeader::parse("ENVI\nsamples = 1\nlines = 1\nbands = 2\ndata type = 4\nwavelength = {1}\n")
-            .unwrap_err()
-            .contains("1 entries for 2 bands"));
+        assert!(EnviHeader::parse(
+            "ENVI\nsamples = 1\nlines = 1\nbands = 2\ndata type = 4\nwavelength = {1,\n"
+        )
+        .unwrap_err()
+        .contains("never closed"));
+        assert!(EnviHeader::parse(
+            "ENVI\nsamples = 1\nlines = 1\nbands = 2\ndata type = 4\nwavelength = {1}\n"
+        )
+        .unwrap_err()
+        .contains("1 entries for 2 bands"));
     }
 }

@@ -35,7 +35,7 @@ const LEAF_SIZE: usize = 24;
 impl KdTree {
     /// Builds the tree; `points` is n x dim row-major.
     pub fn build(points: &[f64], dim: usize) -> Self {
-        let n = if dim == 0 { 0 } else { points.len() / dim };
+        let n = points.len().checked_div(dim).unwrap_or(0);
         let mut order: Vec<u32> = (0..n as u32).collect();
         let mut nodes = Vec::with_capacity(2 * n / LEAF_SIZE + 2);
         let mut bbox = Vec::new();
@@ -117,7 +117,11 @@ impl KdTree {
         let (l, r) = (nd.left as usize, nd.right as usize);
         let dl = self.box_dist2(l, q);
         let dr = self.box_dist2(r, q);
-        let (first, df, second, ds) = if dl <= dr { (l, dl, r, dr) } else { (r, dr, l, dl) };
+        let (first, df, second, ds) = if dl <= dr {
+            (l, dl, r, dr)
+        } else {
+            (r, dr, l, dl)
+        };
         if bd.len() < k || df <= bd[bd.len() - 1] {
             self.knn_rec(first, q, k, bd, bi);
         }

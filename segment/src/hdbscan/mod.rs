@@ -50,7 +50,10 @@ impl HdbscanParams {
                 "min_samples must be at least 1".into(),
             ));
         }
-        if !(self.cluster_selection_epsilon >= 0.0) || !self.cluster_selection_epsilon.is_finite() {
+        if self.cluster_selection_epsilon.is_nan()
+            || self.cluster_selection_epsilon < 0.0
+            || !self.cluster_selection_epsilon.is_finite()
+        {
             return Err(SegmentError::InvalidOptions(
                 "cluster_selection_epsilon must be finite and >= 0".into(),
             ));
@@ -81,7 +84,7 @@ pub fn hdbscan_timed(
     params: &HdbscanParams,
 ) -> Result<(Vec<i32>, HdbscanTimings)> {
     params.validate()?;
-    if dim == 0 || points.len() % dim != 0 {
+    if dim == 0 || !points.len().is_multiple_of(dim) {
         return Err(SegmentError::InvalidInput(format!(
             "{} values are not a whole number of {dim}-dimensional points",
             points.len()

@@ -161,7 +161,11 @@ impl Search<'_> {
         let (l, r) = (nd.left as usize, nd.right as usize);
         let dl = self.tree.box_dist2(l, q);
         let dr = self.tree.box_dist2(r, q);
-        let (first, df, second, ds) = if dl <= dr { (l, dl, r, dr) } else { (r, dr, l, dl) };
+        let (first, df, second, ds) = if dl <= dr {
+            (l, dl, r, dr)
+        } else {
+            (r, dr, l, dl)
+        };
         if df.max(lb0) <= best.0 {
             self.rec(first, t, c, core2q, best);
         }
@@ -194,17 +198,25 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
     let mut uf = UnionFind::new(n);
     let mut comp: Vec<u32> = (0..n as u32).collect();
     let mut node_comp = vec![u32::MAX; nn];
-    let bounds: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(f64::INFINITY.to_bits())).collect();
+    let bounds: Vec<AtomicU64> = (0..n)
+        .map(|_| AtomicU64::new(f64::INFINITY.to_bits()))
+        .collect();
     let mut edges: Vec<MstEdge> = Vec::with_capacity(n - 1);
     let mut tree_edges: Vec<(u32, u32, f64)> = Vec::with_capacity(n - 1);
     let mut best_of: Vec<Key> = vec![(f64::INFINITY, u32::MAX, u32::MAX); n];
+    // Each point's edge found in the previous round: still a valid upper bound for its
+    // component's lightest outgoing edge while its other end lies outside the component.
+    let mut prev: Vec<Option<Key>> = vec![None; n];
     while tree_edges.len() < n - 1 {
         // Components per node (uniform or MAX), bottom-up: children have larger ids.
         for id in (0..nn).rev() {
             let nd = tree.nodes[id];
             node_comp[id] = if nd.is_leaf() {
                 let c0 = comp[nd.start as usize];
-                if comp[nd.start as usize..nd.end as usize].iter().all(|&c| c == c0) {
+                if comp[nd.start as usize..nd.end as usize]
+                    .iter()
+                    .all(|&c| c == c0)
+                {
                     c0
                 } else {
                     u32::MAX
@@ -232,6 +244,12 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
                     w_min = w_min.min(w);
                 }
             }
+            if let Some((w, a, b)) = prev[t] {
+                let other = if a as usize == t { b } else { a };
+                if comp[other as usize] != c {
+                    w_min = w_min.min(w);
+                }
+            }
             if w_min < f64::INFINITY {
                 bounds[c as usize].fetch_min(w_min.to_bits(), Ordering::Relaxed);
             }
@@ -249,6 +267,11 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
             .with_min_len(256)
             .map(|t| search.query(t))
             .collect();
+        for (p, f) in prev.iter_mut().zip(&found) {
+            if f.is_some() {
+                *p = *f;
+            }
+        }
         for b in best_of.iter_mut() {
             *b = (f64::INFINITY, u32::MAX, u32::MAX);
         }

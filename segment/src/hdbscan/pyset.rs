@@ -12,7 +12,11 @@ fn insert(table: &mut [Option<u64>], key: u64) {
     let mut perturb = key;
     let mut i = (key as usize) & mask;
     loop {
-        let probes = if i + LINEAR_PROBES <= mask { LINEAR_PROBES } else { 0 };
+        let probes = if i + LINEAR_PROBES <= mask {
+            LINEAR_PROBES
+        } else {
+            0
+        };
         for j in 0..=probes {
             if table[i + j].is_none() {
                 table[i + j] = Some(key);
@@ -20,7 +24,11 @@ fn insert(table: &mut [Option<u64>], key: u64) {
             }
         }
         perturb >>= PERTURB_SHIFT;
-        i = (i.wrapping_mul(5).wrapping_add(1).wrapping_add(perturb as usize)) & mask;
+        i = (i
+            .wrapping_mul(5)
+            .wrapping_add(1)
+            .wrapping_add(perturb as usize))
+            & mask;
     }
 }
 
@@ -69,7 +77,10 @@ mod tests {
     fn python_expected(items: &[u32]) -> Option<Vec<u32>> {
         let list: Vec<String> = items.iter().map(|x| x.to_string()).collect();
         let code = format!("print(' '.join(map(str, set([{}]))))", list.join(","));
-        let out = std::process::Command::new("python3").args(["-c", &code]).output().ok()?;
+        let out = std::process::Command::new("python3")
+            .args(["-c", &code])
+            .output()
+            .ok()?;
         if !out.status.success() {
             return None;
         }
@@ -86,7 +97,10 @@ mod tests {
         let mut cases = Vec::new();
         for len in [1usize, 3, 5, 6, 9, 17, 40, 130] {
             let base = 18432u32 + len as u32 * 7;
-            let items: Vec<u32> = (0..len as u32).rev().map(|i| base + i * 3 + (i % 4) * 31).collect();
+            let items: Vec<u32> = (0..len as u32)
+                .rev()
+                .map(|i| base + i * 3 + (i % 4) * 31)
+                .collect();
             cases.push(items);
         }
         for items in cases {

@@ -34,8 +34,7 @@ pub fn single_linkage(n: usize, sorted: &[MstEdge]) -> Vec<Merge> {
         root
     }
     let mut out = Vec::with_capacity(sorted.len());
-    let mut next = n as u32;
-    for e in sorted {
+    for (next, e) in (n as u32..).zip(sorted) {
         let aa = find(&mut parent, e.a);
         let bb = find(&mut parent, e.b);
         let s = size[aa as usize] + size[bb as usize];
@@ -48,7 +47,6 @@ pub fn single_linkage(n: usize, sorted: &[MstEdge]) -> Vec<Merge> {
         parent[aa as usize] = next;
         parent[bb as usize] = next;
         size[next as usize] = s;
-        next += 1;
     }
     out
 }
@@ -266,7 +264,16 @@ pub fn extract_labels(
                         Vec::new()
                     }
                 } else {
-                    epsilon_search(&eom, n, &parent_of, &child_lambda_c, &children, epsilon, allow_single_cluster, root)
+                    epsilon_search(
+                        &eom,
+                        n,
+                        &parent_of,
+                        &child_lambda_c,
+                        &children,
+                        epsilon,
+                        allow_single_cluster,
+                        root,
+                    )
                 };
                 for &c in &node_list {
                     is_cluster[c as usize - n] = false;
@@ -300,7 +307,16 @@ pub fn extract_labels(
                 // `set(leaves)` built from the stack-walk order.
                 let mut desc = leaves.clone();
                 desc.dedup();
-                epsilon_search(&desc, n, &parent_of, &child_lambda_c, &children, epsilon, allow_single_cluster, root)
+                epsilon_search(
+                    &desc,
+                    n,
+                    &parent_of,
+                    &child_lambda_c,
+                    &children,
+                    epsilon,
+                    allow_single_cluster,
+                    root,
+                )
             } else {
                 leaves.clone()
             };
@@ -397,7 +413,15 @@ fn epsilon_search(
         let eps = 1.0 / child_lambda[li];
         if eps < epsilon {
             if !processed[li] {
-                let up = traverse_upwards(leaf, n, parent_of, child_lambda, epsilon, allow_single_cluster, root);
+                let up = traverse_upwards(
+                    leaf,
+                    n,
+                    parent_of,
+                    child_lambda,
+                    epsilon,
+                    allow_single_cluster,
+                    root,
+                );
                 selected.push(up);
                 stack.clear();
                 stack.push(up);

@@ -21,7 +21,9 @@ pub fn python_has(module: &str) -> bool {
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !ok {
-        eprintln!("skipping: python3 module `{module}` is not available (bash .ci/install-oracles)");
+        eprintln!(
+            "skipping: python3 module `{module}` is not available (bash .ci/install-oracles)"
+        );
     }
     ok
 }
@@ -58,8 +60,15 @@ pub fn python_hdbscan(points: &[f64], dim: usize, p: &OracleParams, tmp: &Path) 
         .arg(if p.approx { "1" } else { "0" })
         .output()
         .expect("python3");
-    assert!(o.status.success(), "hdbscan oracle failed: {}", String::from_utf8_lossy(&o.stderr));
-    let secs: f64 = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap_or(f64::NAN);
+    assert!(
+        o.status.success(),
+        "hdbscan oracle failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let secs: f64 = String::from_utf8_lossy(&o.stdout)
+        .trim()
+        .parse()
+        .unwrap_or(f64::NAN);
     let labels = std::fs::read(&out)
         .unwrap()
         .chunks_exact(8)

@@ -1,0 +1,151 @@
+//! Speed of our HDBSCAN against the Python `hdbscan` package on the same points (10-dim
+//! blobs, 100k and 262k), and of the whole clustering of a synthetic 512 x 512 x 204 cube.
+//! Run: cargo run --release -p sherd-segment --example hsi_bench -- [--threads 2] [--skip-python]
+#![allow(clippy::needless_range_loop)]
+
+use std::process::Command;
+use std::time::Instant;
+
+use sherd_segment::hdbscan::{hdbscan_timed, HdbscanParams, Selection};
+use sherd_segment::metrics::adjusted_rand_index;
+use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
+use sherd_segment::synthetic::{generate, SyntheticSpec};
+
+fn blobs(n: usize, dim: usize, seed: u64) -> Vec<f64> {
+    // SplitMix-based normal blobs, 12 centres, 5 % uniform background.
+    let mut s = seed;
+    let mut next = move || {
+        s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = s;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let centres: Vec<f64> = (0..12 * dim).map(|_| next() * 20.0 - 10.0).collect();
+    let mut pts = Vec::with_capacity(n * dim);
+    for i in 0..n {
+        let c = (next() * 12.0) as usize % 12;
+        for k in 0..dim {
+            if i % 20 == 0 {
+                pts.push(next() * 24.0 - 12.0);
+            } else {
+                let z = (-2.0 * next().max(1e-300).ln()).sqrt()
+                    * (std::f64::consts::TAU * next()).cos();
+                pts.push(centres[c * dim + k] + z);
+            }
+        }
+    }
+    pts
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let threads = args
+        .iter()
+        .position(|a| a == "--threads")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2);
+    let skip_py = args.iter().any(|a| a == "--skip-python");
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/hdbscan_oracle.py");
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let params = HdbscanParams {
+        min_cluster_size: 30,
+        min_samples: Some(8),
+        selection: Selection::Eom,
+        cluster_selection_epsilon: 0.0,
+        allow_single_cluster: false,
+    };
+    let sizes: Vec<usize> = match args.iter().position(|a| a == "--n") {
+        Some(i) => vec![args
+            .get(i + 1)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(100_000)],
+        None => vec![100_000, 262_144],
+    };
+    let skip_cube = args.iter().any(|a| a == "--skip-cube");
+    for &n in &sizes {
+        let dim = 10;
+        let pts = blobs(n, dim, 11);
+        let t = Instant::now();
+        let (ours, tm) = hdbscan_timed(&pts, dim, &params).expect("hdbscan");
+        let secs = t.elapsed().as_secs_f64();
+        println!(
+            "ours   n={n} d={dim}: {secs:.2}s (tree {:.2}, core {:.2}, mst {:.2}, hierarchy {:.2}), {threads} threads",
+            tm.tree, tm.core, tm.mst, tm.hierarchy
+        );
+        if skip_py {
+            continue;
+        }
+        let p = tmp.path().join("pts.f64");
+        let out = tmp.path().join("labels.i64");
+        let bytes: Vec<u8> = pts.iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(&p, bytes).expect("write points");
+        for approx in ["0", "1"] {
+            let o = Command::new("python3")
+                .arg(script)
+                .arg(&p)
+                .arg(n.to_string())
+                .arg(dim.to_string())
+                .arg(&out)
+                .args(["30", "8", "eom", "0", "0", approx])
+                .output();
+            match o {
+                Ok(o) if o.status.success() => {
+                    let py: f64 = String::from_utf8_lossy(&o.stdout)
+                        .trim()
+                        .parse()
+                        .unwrap_or(f64::NAN);
+                    let labels: Vec<i32> = std::fs::read(&out)
+                        .unwrap_or_default()
+                        .chunks_exact(8)
+                        .map(|c| i64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as i32)
+                        .collect();
+                    println!(
+                        "python n={n} approx_min_span_tree={approx}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x, ARI vs ours {:.6}",
+                        py / secs,
+                        adjusted_rand_index(&ours, &labels)
+                    );
+                }
+                _ => println!("python hdbscan not available; skipped"),
+            }
+        }
+    }
+    if skip_cube {
+        return;
+    }
+    let t = Instant::now();
+    let syn = generate(&SyntheticSpec::default());
+    let gen = t.elapsed().as_secs_f64();
+    let s = &syn.spec;
+    let cube = CubeData {
+        bip: &syn.bip,
+        lines: s.lines,
+        samples: s.samples,
+        bands: s.bands,
+        bbl: None,
+        ignore_value: None,
+    };
+    let mask = sherd_segment::mask::mask_from_array(&syn.mask, s.lines, s.samples).expect("mask");
+    for recipe in [Recipe::Default, Recipe::Reference] {
+        let t = Instant::now();
+        let out =
+            cluster_cube(&cube, Some(&mask), &ClusterOptions::for_recipe(recipe)).expect("cluster");
+        let secs = t.elapsed().as_secs_f64();
+        let idx: Vec<usize> = (0..syn.mask.len()).filter(|&i| out.mask.data[i]).collect();
+        let a: Vec<i32> = idx
+            .iter()
+            .map(|&i| out.post.labels[i].map_or(-1, |v| v.max(-1)))
+            .collect();
+        let b: Vec<i32> = idx.iter().map(|&i| syn.truth[i] as i32).collect();
+        println!(
+            "cluster 512x512x204 {recipe:?}: {secs:.2}s for {} px ({} clusters, ARI vs painted regions {:.3}); cube generation {gen:.2}s",
+            out.n_masked,
+            out.post.n_clusters,
+            adjusted_rand_index(&a, &b)
+        );
+    }
+}
