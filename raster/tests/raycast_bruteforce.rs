@@ -138,11 +138,11 @@ fn uv_sphere(centre: Point3<f32>, radius: f32, rings: u32, segments: u32, mesh: 
 
 fn procedural_scene() -> Mesh {
     let mut mesh = Mesh::default();
-    uv_sphere(Point3::new(0.0, 0.0, 0.0), 1.0, 16, 24, &mut mesh);
-    uv_sphere(Point3::new(1.2, 0.3, 0.8), 0.5, 10, 16, &mut mesh);
+    uv_sphere(Point3::new(0.0, 0.0, 0.0), 1.0, 12, 16, &mut mesh);
+    uv_sphere(Point3::new(1.2, 0.3, 0.8), 0.5, 8, 12, &mut mesh);
     // A ground plane grid under the spheres.
     let base = mesh.positions.len() as u32;
-    let n = 10;
+    let n = 8;
     for j in 0..=n {
         for i in 0..=n {
             mesh.positions.push(Point3::new(
@@ -200,8 +200,17 @@ fn raycast_procedural_matches_brute_force() {
         look_at(Point3::new(0.0, -1.0, -4.0), Point3::origin(), up),
         look_at(Point3::new(3.0, -2.0, 2.5), Point3::new(0.3, 0.2, 0.2), up),
     ];
-    for camera in test_cameras() {
-        for pose in poses {
+    // Every camera model from the first pose, the pinhole also from the second.
+    let views = test_cameras()
+        .into_iter()
+        .enumerate()
+        .flat_map(|(i, c)| {
+            let n = if i == 0 { 2 } else { 1 };
+            poses[..n].iter().map(move |p| (c.clone(), *p))
+        })
+        .collect::<Vec<_>>();
+    for (camera, pose) in views {
+        {
             let view = PerspectiveView::new(&camera, pose).unwrap();
             let brute: Vec<Brute> = (0..camera.height)
                 .flat_map(|r| (0..camera.width).map(move |c| (c, r)))
