@@ -243,7 +243,7 @@ impl CameraJson {
             .map_err(|e| TargetsError::InvalidCamera(e.to_string()))?;
         let [w, x, y, z] = self.cam_from_world.rotation_wxyz;
         let q = nalgebra::Quaternion::new(w, x, y, z);
-        if !(q.norm() > 1e-12) {
+        if q.norm().is_nan() || q.norm() <= 1e-12 {
             return Err(TargetsError::InvalidCamera(
                 "rotation quaternion is zero".into(),
             ));

@@ -281,8 +281,8 @@ mod tests {
         let r = img.rot90(1);
         assert_eq!((r.width, r.height), (2, 3));
         assert_eq!(r.labels, vec![3, 6, 2, 5, 1, 4]);
-        for angle in [0, 90, 180, 270, -90, 45] {
-            let k = (-angle as i64).div_euclid(90).rem_euclid(4);
+        for angle in [0i64, 90, 180, 270, -90, 45] {
+            let k = (-angle).div_euclid(90).rem_euclid(4);
             let back = img.rot90(k).rot90(cube_to_viewfinder_turns(angle));
             assert_eq!(back, img, "angle {angle}");
         }

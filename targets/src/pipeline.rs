@@ -21,13 +21,14 @@ pub struct TargetOptions {
 impl TargetOptions {
     pub fn validate(&self) -> Result<(), TargetsError> {
         let bad = |m: &str| Err(TargetsError::InvalidOptions(m.to_string()));
-        if self.xrf.scales.is_empty() || self.xrf.scales.iter().any(|s| !(*s > 0.0)) {
+        if self.xrf.scales.is_empty() || self.xrf.scales.iter().any(|s| s.is_nan() || *s <= 0.0) {
             return bad("pXRF scales must be positive");
         }
-        if !(self.xrf.min_rim_dist_cm > 0.0) || !(self.raman.min_rim_dist_cm > 0.0) {
+        let positive = |v: f64| v > 0.0;
+        if !positive(self.xrf.min_rim_dist_cm) || !positive(self.raman.min_rim_dist_cm) {
             return bad("rim distance must be positive");
         }
-        if !(self.rim.rim_angle_deg > 0.0 && self.rim.rim_angle_deg < 180.0) {
+        if !positive(self.rim.rim_angle_deg) || self.rim.rim_angle_deg >= 180.0 {
             return bad("rim angle must be in (0, 180) degrees");
         }
         if self.raman.max_pixels_per_blob < 2 || self.xrf.max_candidates == 0 {

@@ -153,7 +153,7 @@ pub fn extract_clusters(labels: &LabelImage, min_blob_px: usize) -> Vec<(u16, Ma
 
 fn scaled_odd(k: usize, f: f64) -> usize {
     let s = (k as f64 * f).round().max(1.0) as usize;
-    if s % 2 == 0 {
+    if s.is_multiple_of(2) {
         s + 1
     } else {
         s
@@ -169,6 +169,9 @@ pub struct RamanContext<'a> {
     pub rim: &'a RimMap,
     pub options: &'a RamanOptions,
 }
+
+/// A chosen surface point: point, face, barycentrics, pixel (x, y), score.
+type Pick = (Point3<f64>, u32, [f64; 3], (f64, f64), Option<f64>);
 
 struct Candidate {
     pixels: Vec<(u32, u32)>,
@@ -371,7 +374,7 @@ impl RamanContext<'_> {
     /// axis when there are fewer blobs than targets needed.
     fn candidates(&self, mask: &Mask, n_points: usize) -> Vec<Candidate> {
         let mut blobs: Vec<Component> = components(mask);
-        blobs.sort_by(|a, b| b.pixels.len().cmp(&a.pixels.len()));
+        blobs.sort_by_key(|b| std::cmp::Reverse(b.pixels.len()));
         if blobs.is_empty() {
             return Vec::new();
         }
@@ -484,7 +487,7 @@ impl RamanContext<'_> {
                 chosen.iter().all(|t| (t.point_cm - p).norm() >= gap)
                     && excluded.iter().all(|e| (e - p).norm() >= gap)
             };
-            let mut pick: Option<(Point3<f64>, u32, [f64; 3], (f64, f64), Option<f64>)> = None;
+            let mut pick: Option<Pick> = None;
             if !scored.is_empty() {
                 let lo = scored.iter().map(|s| s.flat).fold(f64::INFINITY, f64::min);
                 let hi = scored

@@ -316,7 +316,7 @@ pub fn register(
         centre: 0.5 * (lo + hi),
         half: 0.5 * (hi - lo).max(),
     };
-    if !(frame.half > 0.0) {
+    if frame.half.is_nan() || frame.half <= 0.0 {
         return Err(TargetsError::Registration("the mesh has no extent".into()));
     }
     let norm: Vec<Point3<f64>> = pos

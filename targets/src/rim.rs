@@ -97,7 +97,7 @@ impl RimMap {
                 }
                 let (a, b) = (adj.offsets[v] as usize, adj.offsets[v + 1] as usize);
                 // An edge used by a single face is on the open boundary.
-                if adj.weights[a..b].iter().any(|&w| w == 1.0) {
+                if adj.weights[a..b].contains(&1.0) {
                     steep[v] = true;
                 }
             }
