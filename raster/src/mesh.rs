@@ -46,8 +46,14 @@ impl Mesh {
         if n == 0 || self.faces.is_empty() {
             return Err(RasterError::InvalidMesh("mesh is empty".into()));
         }
-        if let Some(i) = self.positions.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
-            return Err(RasterError::InvalidMesh(format!("vertex {i} is not finite")));
+        if let Some(i) = self
+            .positions
+            .iter()
+            .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+        {
+            return Err(RasterError::InvalidMesh(format!(
+                "vertex {i} is not finite"
+            )));
         }
         for (name, len) in [
             ("normals", self.normals.len()),
@@ -93,8 +99,10 @@ impl Mesh {
     /// Axis-aligned bounds (min, max); `None` for an empty mesh.
     pub fn bounds(&self) -> Option<(Point3<f32>, Point3<f32>)> {
         let first = *self.positions.first()?;
-        Some(self.positions.iter().fold((first, first), |(lo, hi), p| {
-            (lo.inf(p), hi.sup(p))
-        }))
+        Some(
+            self.positions
+                .iter()
+                .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
+        )
     }
 }
