@@ -3,8 +3,9 @@
 same thread count, and prints wall and CPU ratios plus peak memory.
 
 usage: bench_vs_pycolmap.py SHERD_BINARY IMAGE_DIR [THREADS]
-"pycolmap match" skips geometric verification (as sherd match, which has none);
-"pycolmap match+gv" is pycolmap's default match_exhaustive, verification included.
+"pycolmap match" skips geometric verification (as `sherd match --no-verify`);
+"pycolmap match+gv" is pycolmap's default match_exhaustive, verification included (as the
+default `sherd match`, which writes two_view_geometries too).
 """
 import os, resource, subprocess, sys, tempfile, time
 
@@ -51,8 +52,10 @@ import shutil
 shutil.copy(py_db, py_db + ".copy")
 rows.append(("pycolmap match", *timed([sys.executable, "-c", PYCOLMAP, py_db, images, str(threads), "match_only"])))
 rows.append(("pycolmap match+gv", *timed([sys.executable, "-c", PYCOLMAP, py_db + ".copy", images, str(threads), "match"])))
-rows.append(("sherd match", *timed([sherd, "--threads", str(threads), "match", "--database", our_db])))
+shutil.copy(our_db, our_db + ".copy")
+rows.append(("sherd match", *timed([sherd, "--threads", str(threads), "match", "--no-verify", "--database", our_db])))
+rows.append(("sherd match+gv", *timed([sherd, "--threads", str(threads), "match", "--database", our_db + ".copy"])))
 for name, wall, cpu, rss, msg in rows:
     print(f"{name:18s} wall {wall:7.2f} s  cpu {cpu:7.2f} s  peak {rss:7.0f} MiB  {msg}")
-for stage, a, b in (("extraction", 1, 0), ("matching", 4, 2), ("matching vs match+gv", 4, 3)):
+for stage, a, b in (("extraction", 1, 0), ("matching", 4, 2), ("matching+gv", 5, 3)):
     print(f"{stage}: sherd/pycolmap wall {rows[a][1] / rows[b][1]:.3f}, cpu {rows[a][2] / rows[b][2]:.3f}")

@@ -12,7 +12,6 @@
 )]
 
 mod blur;
-pub mod colmap_db;
 mod describe;
 mod detect;
 mod dot;

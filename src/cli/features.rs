@@ -1,5 +1,6 @@
 //! `sherd features` and `sherd match`: COLMAP-compatible SIFT features and matches in a
-//! COLMAP database.db.
+//! COLMAP database.db (via `sherd_sfm::database`), with COLMAP's two-view verification so that
+//! `sherd sfm` or `colmap mapper` can run on the database directly.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -8,7 +9,10 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use rayon::prelude::*;
-use sherd_sift::colmap_db::FeatureDb;
+use sherd_raster::Camera;
+use sherd_sfm::database::{Database, DbCamera, TwoViewGeometry};
+use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewGeometryOptions};
+use sherd_sfm::model::CameraId;
 use sherd_sift::pairs::{
     exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, RetrievalOptions,
 };
@@ -91,6 +95,9 @@ pub struct MatchArgs {
     /// Keep one-way best matches too (no cross-check).
     #[arg(long)]
     pub no_cross_check: bool,
+    /// Skip geometric verification (no two_view_geometries are written).
+    #[arg(long)]
+    pub no_verify: bool,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -123,6 +130,12 @@ fn temp_copy(db: &Path) -> anyhow::Result<PathBuf> {
         std::fs::remove_file(&tmp).with_context(|| format!("{}: cannot remove", tmp.display()))?;
     }
     Ok(tmp)
+}
+
+/// COLMAP's initial camera when nothing is known: SIMPLE_RADIAL, f = 1.2 max(w, h), principal
+/// point at the centre, no distortion.
+fn default_camera(width: u32, height: u32) -> Camera {
+    sherd::pipeline::sparse::default_camera(width, height)
 }
 
 pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
@@ -166,25 +179,30 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
     let secs = t0.elapsed().as_secs_f64();
 
     let tmp = temp_copy(&args.database)?;
-    let mut db = FeatureDb::open(&tmp)?;
-    let mut cameras: HashMap<(u32, u32), i64> = HashMap::new();
+    let db = Database::open_or_create(&tmp)?;
+    let mut cameras: HashMap<(u32, u32), CameraId> = HashMap::new();
     let mut failed = Vec::new();
     let mut total = 0usize;
     let mut written = 0usize;
-    db.transaction(|db| {
+    db.transaction(|db| -> anyhow::Result<()> {
         for (name, r) in &results {
             match r {
                 Ok((f, w, h)) => {
                     let cam = match cameras.get(&(*w, *h)) {
                         Some(&c) => c,
                         None => {
-                            let c = db.add_default_camera(*w, *h)?;
+                            let c = db.add_camera(&default_camera(*w, *h), false)?;
                             cameras.insert((*w, *h), c);
                             c
                         }
                     };
-                    let id = db.add_image(name, cam)?;
-                    db.write_features(id, f)?;
+                    // Re-running on the same database replaces an image's features.
+                    let id = match db.image_by_name(name)? {
+                        Some(image) => image.id,
+                        None => db.add_image(name, cam)?,
+                    };
+                    db.write_keypoints(id, &f.keypoints)?;
+                    db.write_descriptors(id, &f.descriptors)?;
                     total += f.keypoints.len();
                     written += 1;
                 }
@@ -234,13 +252,20 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
         args.database.display()
     );
     let tmp = temp_copy(&args.database)?;
-    let mut db = FeatureDb::open(&tmp)?;
+    let db = Database::open(&tmp)?;
     let mut images = db.images()?;
-    images.sort_by(|a, b| a.1.cmp(&b.1));
+    images.sort_by(|a, b| a.name.cmp(&b.name));
     let features: Vec<Features> = images
         .iter()
-        .map(|(id, _)| db.read_features(*id))
-        .collect::<Result<_, _>>()?;
+        .map(|image| {
+            Ok(Features {
+                keypoints: db.read_keypoints(image.id)?,
+                descriptors: db.read_descriptors(image.id)?,
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let cameras: HashMap<CameraId, DbCamera> =
+        db.cameras()?.into_iter().map(|c| (c.id, c)).collect();
     let n = images.len();
     let pairs = match args.strategy {
         Strategy::Exhaustive => exhaustive_pairs(n),
@@ -255,7 +280,7 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
             let index: HashMap<String, usize> = images
                 .iter()
                 .enumerate()
-                .map(|(i, (_, n))| (n.clone(), i))
+                .map(|(i, image)| (image.name.clone(), i))
                 .collect();
             read_pair_list(file, &index)?
         }
@@ -280,15 +305,58 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
         .collect();
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
-    let mut total = 0usize;
-    db.transaction(|db| {
-        for (&(a, b), r) in pairs.iter().zip(&results) {
-            match r {
-                Ok(m) => {
-                    total += m.len();
-                    db.write_matches(images[a].0, images[b].0, m)?;
-                }
-                Err(e) => return Err(sherd_sift::SiftError::InvalidFeatures(e.to_string())),
+    let matches: Vec<Vec<sherd_sift::FeatureMatch>> = pairs
+        .iter()
+        .zip(results)
+        .map(|(&(a, b), r)| {
+            r.with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
+        })
+        .collect::<anyhow::Result<_>>()?;
+
+    let t1 = Instant::now();
+    let geometries: Option<Vec<TwoViewGeometry>> = if args.no_verify {
+        None
+    } else {
+        let two_view = TwoViewGeometryOptions::default();
+        let camera_of = |i: usize| {
+            cameras.get(&images[i].camera_id).with_context(|| {
+                format!(
+                    "{}: image {} has no camera {}",
+                    args.database.display(),
+                    images[i].name,
+                    images[i].camera_id.0
+                )
+            })
+        };
+        let bar = super::progress(pairs.len() as u64, "verifying");
+        let g = pairs
+            .par_iter()
+            .zip(&matches)
+            .map(|(&(a, b), m)| {
+                let r = verify_pair(
+                    camera_of(a)?,
+                    &features[a],
+                    camera_of(b)?,
+                    &features[b],
+                    m,
+                    &two_view,
+                )
+                .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name));
+                bar.inc(1);
+                r
+            })
+            .collect::<anyhow::Result<_>>()?;
+        bar.finish_and_clear();
+        Some(g)
+    };
+    let verify_secs = t1.elapsed().as_secs_f64();
+
+    let total: usize = matches.iter().map(Vec::len).sum();
+    db.transaction(|db| -> anyhow::Result<()> {
+        for (i, (&(a, b), m)) in pairs.iter().zip(&matches).enumerate() {
+            db.write_matches(images[a].id, images[b].id, m)?;
+            if let Some(g) = &geometries {
+                db.write_two_view_geometry(images[a].id, images[b].id, &g[i])?;
             }
         }
         Ok(())
@@ -301,13 +369,74 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
             args.database.display()
         )
     })?;
+    let verified = geometries.as_ref().map(|g| {
+        let usable: Vec<&TwoViewGeometry> = g.iter().filter(|g| is_usable(g)).collect();
+        let inliers: usize = usable.iter().map(|g| g.inlier_matches.len()).sum();
+        (usable.len(), inliers)
+    });
     if args.json {
-        println!(
-            "{}",
-            serde_json::json!({"pairs": pairs.len(), "matches": total, "seconds": secs})
-        );
+        let mut summary =
+            serde_json::json!({"pairs": pairs.len(), "matches": total, "seconds": secs});
+        if let Some((pairs, inliers)) = verified {
+            summary["verified_pairs"] = pairs.into();
+            summary["inlier_matches"] = inliers.into();
+            summary["verification_seconds"] = verify_secs.into();
+        }
+        println!("{summary}");
     } else {
         println!("{} pairs, {total} matches in {secs:.2} s", pairs.len());
+        if let Some((n, inliers)) = verified {
+            println!("{n} verified pairs, {inliers} inlier matches in {verify_secs:.2} s");
+        }
     }
     Ok(())
+}
+
+/// Pairs the mapper uses (as `sherd_sfm::mapper::input_from_database` and COLMAP do).
+fn is_usable(g: &TwoViewGeometry) -> bool {
+    use sherd_sfm::database::TwoViewConfig;
+    !matches!(
+        g.config,
+        TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
+    )
+}
+
+/// COLMAP's two-view verification of one pair: uncalibrated (F and H) unless both cameras
+/// have a prior focal length; fewer than `min_num_inliers` matches give an undefined geometry,
+/// which COLMAP stores too.
+fn verify_pair(
+    camera1: &DbCamera,
+    features1: &Features,
+    camera2: &DbCamera,
+    features2: &Features,
+    matches: &[sherd_sift::FeatureMatch],
+    options: &TwoViewGeometryOptions,
+) -> anyhow::Result<TwoViewGeometry> {
+    if matches.len() < options.min_num_inliers {
+        return Ok(TwoViewGeometry::undefined());
+    }
+    let pixel = |f: &Features, i: u32| {
+        f.keypoints
+            .get(i as usize)
+            .map(|k| nalgebra::Vector2::new(k.x as f64, k.y as f64))
+            .with_context(|| format!("match to keypoint {i} of {}", f.keypoints.len()))
+    };
+    let p1 = matches
+        .iter()
+        .map(|m| pixel(features1, m.idx1))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let p2 = matches
+        .iter()
+        .map(|m| pixel(features2, m.idx2))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let calibrated = camera1.prior_focal_length && camera2.prior_focal_length;
+    let g = estimate_two_view_geometry(
+        &camera1.camera,
+        &p1,
+        &camera2.camera,
+        &p2,
+        calibrated,
+        options,
+    )?;
+    Ok(g.to_database(matches))
 }
