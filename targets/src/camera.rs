@@ -1,34 +1,27 @@
-//! The HSI camera: intrinsics (COLMAP conventions, pixel (c, r) spans [c, c+1) x [r, r+1)) and its
-//! pose `cam_from_world` in the mesh frame, in centimetres. The camera looks along +z.
+//! The HSI camera: a COLMAP camera (pixel (c, r) spans [c, c+1) x [r, r+1)) and its pose
+//! `cam_from_world` in the mesh frame, in centimetres. The camera looks along +z. Projection and
+//! rays are those of [`sherd_raster::Camera`], so every COLMAP model (distortion included) works.
 
 use std::path::Path;
 
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+use sherd_raster::raycast::PerspectiveView;
 use sherd_raster::{Camera, CameraModelId, Rigid3};
 
 use crate::TargetsError;
 
-/// A perspective camera with optional radial distortion (k1, k2; tangential p1, p2).
+/// A COLMAP camera posed in the mesh's cm frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HsiCamera {
-    pub width: u32,
-    pub height: u32,
-    /// Focal lengths in pixels; a negative `fx` is a mirrored image (from registration).
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub k1: f64,
-    pub k2: f64,
-    pub p1: f64,
-    pub p2: f64,
+    /// Intrinsics; a negative first focal length is a mirrored image (from registration).
+    pub camera: Camera,
     /// Pose in the mesh frame, translation in centimetres.
     pub cam_from_world: Rigid3,
 }
 
 impl HsiCamera {
-    /// A distortion-free pinhole camera.
+    /// A distortion-free `PINHOLE` camera. Not validated here: see [`HsiCamera::validate`].
     pub fn pinhole(
         width: u32,
         height: u32,
@@ -37,144 +30,70 @@ impl HsiCamera {
         cam_from_world: Rigid3,
     ) -> Self {
         Self {
-            width,
-            height,
-            fx: f[0],
-            fy: f[1],
-            cx: c[0],
-            cy: c[1],
-            k1: 0.0,
-            k2: 0.0,
-            p1: 0.0,
-            p2: 0.0,
+            camera: Camera {
+                model: CameraModelId::Pinhole,
+                width,
+                height,
+                params: vec![f[0], f[1], c[0], c[1]],
+            },
             cam_from_world,
         }
     }
 
     /// From a COLMAP camera and its pose. `units_per_cm` converts the pose translation (model units)
-    /// to centimetres. Supported: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV.
+    /// to centimetres. Any model sherd_raster supports.
     pub fn from_colmap(
         camera: &Camera,
         cam_from_world: &Rigid3,
         units_per_cm: f64,
     ) -> Result<Self, TargetsError> {
-        let p = &camera.params;
-        if p.len() != camera.model.num_params() {
-            return Err(TargetsError::InvalidCamera(format!(
-                "{} needs {} parameters, got {}",
-                camera.model.name(),
-                camera.model.num_params(),
-                p.len()
-            )));
-        }
-        let pose = Rigid3 {
-            rotation: cam_from_world.rotation,
-            translation: cam_from_world.translation / units_per_cm,
+        let c = Self {
+            camera: camera.clone(),
+            cam_from_world: Rigid3 {
+                rotation: cam_from_world.rotation,
+                translation: cam_from_world.translation / units_per_cm,
+            },
         };
-        let mut c = Self::pinhole(camera.width, camera.height, [0.0; 2], [0.0; 2], pose);
-        match camera.model {
-            CameraModelId::SimplePinhole => (c.fx, c.fy, c.cx, c.cy) = (p[0], p[0], p[1], p[2]),
-            CameraModelId::Pinhole => (c.fx, c.fy, c.cx, c.cy) = (p[0], p[1], p[2], p[3]),
-            CameraModelId::SimpleRadial => {
-                (c.fx, c.fy, c.cx, c.cy, c.k1) = (p[0], p[0], p[1], p[2], p[3])
-            }
-            CameraModelId::Radial => {
-                (c.fx, c.fy, c.cx, c.cy, c.k1, c.k2) = (p[0], p[0], p[1], p[2], p[3], p[4])
-            }
-            CameraModelId::OpenCv => {
-                (c.fx, c.fy, c.cx, c.cy) = (p[0], p[1], p[2], p[3]);
-                (c.k1, c.k2, c.p1, c.p2) = (p[4], p[5], p[6], p[7]);
-            }
-            other => {
-                return Err(TargetsError::InvalidCamera(format!(
-                    "camera model {} is not supported for the HSI camera",
-                    other.name()
-                )))
-            }
-        }
         c.validate()?;
         Ok(c)
     }
 
+    pub fn width(&self) -> u32 {
+        self.camera.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.camera.height
+    }
+
+    /// The checks of the ray caster's view: supported model, parameters, image size, pose.
     pub fn validate(&self) -> Result<(), TargetsError> {
-        let vals = [
-            self.fx, self.fy, self.cx, self.cy, self.k1, self.k2, self.p1, self.p2,
-        ];
-        if self.width == 0 || self.height == 0 {
-            return Err(TargetsError::InvalidCamera("image size is zero".into()));
-        }
-        if vals.iter().any(|v| !v.is_finite()) || self.fx == 0.0 || self.fy == 0.0 {
-            return Err(TargetsError::InvalidCamera(format!(
-                "invalid intrinsics {vals:?}"
-            )));
-        }
-        let t = self.cam_from_world.translation;
-        if !t.iter().all(|v| v.is_finite()) {
-            return Err(TargetsError::InvalidCamera("pose is not finite".into()));
-        }
-        Ok(())
+        self.view().map(|_| ())
     }
 
-    fn has_distortion(&self) -> bool {
-        self.k1 != 0.0 || self.k2 != 0.0 || self.p1 != 0.0 || self.p2 != 0.0
-    }
-
-    fn distort(&self, x: f64, y: f64) -> (f64, f64) {
-        if !self.has_distortion() {
-            return (x, y);
-        }
-        let r2 = x * x + y * y;
-        let radial = 1.0 + self.k1 * r2 + self.k2 * r2 * r2;
-        let dx = 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x);
-        let dy = self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y;
-        (x * radial + dx, y * radial + dy)
+    /// The per-pixel rays of this camera for [`sherd_raster::raycast::RayCaster`].
+    pub fn view(&self) -> Result<PerspectiveView<'_>, TargetsError> {
+        PerspectiveView::new(&self.camera, self.cam_from_world)
+            .map_err(|e| TargetsError::InvalidCamera(e.to_string()))
     }
 
     /// Camera-frame point to pixel; `None` behind the camera.
     pub fn project_in_cam(&self, p: &Point3<f64>) -> Option<(f64, f64)> {
-        if p.z <= 1e-9 {
-            return None;
-        }
-        let (x, y) = self.distort(p.x / p.z, p.y / p.z);
-        Some((self.fx * x + self.cx, self.fy * y + self.cy))
+        self.camera.project(&p.coords).map(|px| (px.x, px.y))
     }
 
     pub fn project(&self, point_in_world: &Point3<f64>) -> Option<(f64, f64)> {
         self.project_in_cam(&self.cam_from_world.transform_point(point_in_world))
     }
 
-    /// Unit ray direction in the camera frame through pixel (u, v) (Newton undistortion).
+    /// Unit ray direction in the camera frame through pixel (u, v).
     pub fn ray_in_cam(&self, u: f64, v: f64) -> Vector3<f64> {
-        let (xd, yd) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
-        let (mut x, mut y) = (xd, yd);
-        if self.has_distortion() {
-            for _ in 0..20 {
-                let (px, py) = self.distort(x, y);
-                let (ex, ey) = (px - xd, py - yd);
-                if ex.abs() + ey.abs() < 1e-12 {
-                    break;
-                }
-                // Numeric Jacobian: cheap enough for per-target use.
-                let h = 1e-7;
-                let (ax, ay) = self.distort(x + h, y);
-                let (bx, by) = self.distort(x, y + h);
-                let (j00, j10, j01, j11) =
-                    ((ax - px) / h, (ay - py) / h, (bx - px) / h, (by - py) / h);
-                let det = j00 * j11 - j01 * j10;
-                if det.abs() < 1e-15 {
-                    break;
-                }
-                x -= (j11 * ex - j01 * ey) / det;
-                y -= (-j10 * ex + j00 * ey) / det;
-            }
-        }
-        Vector3::new(x, y, 1.0).normalize()
+        self.camera.ray_in_cam(Point2::new(u, v)).into_inner()
     }
 
     /// Camera centre in the world (mesh, cm) frame.
     pub fn centre_in_world(&self) -> Point3<f64> {
-        let w = self.cam_from_world.inverse();
-        Point3::from(w.translation)
+        self.cam_from_world.centre()
     }
 
     /// World ray (origin, unit direction) through pixel (u, v).
@@ -192,12 +111,10 @@ impl HsiCamera {
     pub fn to_json(&self, units_per_cm: f64) -> CameraJson {
         let q = self.cam_from_world.rotation;
         CameraJson {
-            model: "OPENCV".into(),
-            width: self.width,
-            height: self.height,
-            params: vec![
-                self.fx, self.fy, self.cx, self.cy, self.k1, self.k2, self.p1, self.p2,
-            ],
+            model: self.camera.model.name().into(),
+            width: self.camera.width,
+            height: self.camera.height,
+            params: self.camera.params.clone(),
             cam_from_world: PoseJson {
                 rotation_wxyz: [q.w, q.i, q.j, q.k],
                 translation: (self.cam_from_world.translation * units_per_cm).into(),

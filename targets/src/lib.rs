@@ -2,7 +2,7 @@
 //! reference is the automata_crosshair step 3, spec `reference_targets.md` §3-8).
 //!
 //! Flow: [`MeshDescriptors::compute`] (cm) → HSI camera (given, or [`registration`] from
-//! silhouettes) → [`facebuffer::rasterize`] → [`RimMap`] → [`xrf::select_xrf`] →
+//! silhouettes) → [`facebuffer::face_buffer`] (shared BVH ray caster) → [`RimMap`] → [`xrf::select_xrf`] →
 //! [`raman::RamanContext::select`] → [`report`] / [`export`]. [`select_targets`] runs it all.
 
 pub mod camera;

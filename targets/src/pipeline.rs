@@ -3,7 +3,7 @@
 
 use crate::camera::HsiCamera;
 use crate::descriptors::MeshDescriptors;
-use crate::facebuffer::{rasterize, FaceBuffer};
+use crate::facebuffer::{face_buffer, ray_caster, visible_faces, FaceBuffer};
 use crate::labels::LabelImage;
 use crate::raman::{RamanCluster, RamanContext, RamanOptions};
 use crate::rim::{RimMap, RimOptions};
@@ -51,7 +51,7 @@ pub struct Selection {
 }
 
 /// Runs the selection. `camera` is in the cm frame of `descriptors`; `buffer` may be supplied by
-/// another producer (it must match the camera's size), otherwise it is rasterised here.
+/// another producer (it must match the camera's size), otherwise it is ray cast here.
 pub fn select_targets(
     descriptors: MeshDescriptors,
     camera: &HsiCamera,
@@ -62,24 +62,33 @@ pub fn select_targets(
     options.validate()?;
     camera.validate()?;
     if let Some(l) = labels {
-        if (l.width, l.height) != (camera.width, camera.height) {
+        if (l.width, l.height) != (camera.width(), camera.height()) {
             return Err(TargetsError::InvalidLabels(format!(
                 "label image is {}x{} but the HSI camera is {}x{}",
-                l.width, l.height, camera.width, camera.height
+                l.width,
+                l.height,
+                camera.width(),
+                camera.height()
             )));
         }
     }
     let buffer = match buffer {
-        Some(b) if (b.width, b.height) == (camera.width, camera.height) => b,
+        Some(b) if (b.width, b.height) == (camera.width(), camera.height()) => b,
         Some(b) => {
             return Err(TargetsError::InvalidOptions(format!(
                 "face buffer is {}x{} but the camera is {}x{}",
-                b.width, b.height, camera.width, camera.height
+                b.width,
+                b.height,
+                camera.width(),
+                camera.height()
             )))
         }
-        None => rasterize(camera, &descriptors.positions_cm, &descriptors.faces),
+        None => face_buffer(
+            &ray_caster(&descriptors.positions_cm, &descriptors.faces)?,
+            camera,
+        )?,
     };
-    let visible_face = buffer.visible_faces(descriptors.faces.len());
+    let visible_face = visible_faces(&buffer, descriptors.faces.len());
     let num_visible_faces = visible_face.iter().filter(|&&v| v).count();
     if num_visible_faces == 0 {
         return Err(TargetsError::NothingVisible(format!(

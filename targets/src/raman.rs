@@ -6,7 +6,7 @@ use nalgebra::{Point3, Vector3};
 
 use crate::camera::HsiCamera;
 use crate::descriptors::MeshDescriptors;
-use crate::facebuffer::{interpolate_scalar, interpolate_vector, FaceBuffer};
+use crate::facebuffer::{hit, interpolate_scalar, interpolate_vector, FaceBuffer};
 use crate::labels::{chamfer_distance, components, Component, LabelImage, Mask};
 use crate::rim::RimMap;
 use crate::xrf::XrfTarget;
@@ -192,7 +192,8 @@ impl RamanContext<'_> {
         face_in_cluster: &[bool],
         label_id: u16,
     ) -> Option<(Point3<f64>, u32, [f64; 3])> {
-        let hit = self.buffer.hit(
+        let hit = hit(
+            self.buffer,
             self.camera,
             &self.desc.positions_cm,
             &self.desc.faces,

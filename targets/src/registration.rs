@@ -6,11 +6,12 @@
 
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
+use sherd_raster::raycast::RayCaster;
 use sherd_raster::Rigid3;
 
 use crate::camera::HsiCamera;
 use crate::descriptors::MeshDescriptors;
-use crate::facebuffer::rasterize;
+use crate::facebuffer::ray_caster;
 use crate::labels::Mask;
 use crate::TargetsError;
 
@@ -176,13 +177,14 @@ fn render_camera(frame: &Frame, dir: &Vector3<f64>, dist: f64, w: u32, h: u32) -
     )
 }
 
-pub fn silhouette(cam: &HsiCamera, positions: &[Point3<f64>], faces: &[[u32; 3]]) -> Mask {
-    let buf = rasterize(cam, positions, faces);
-    Mask {
-        width: buf.width as usize,
-        height: buf.height as usize,
-        data: buf.face.iter().map(|&f| f >= 0).collect(),
-    }
+/// Where the mesh of `caster` covers the image of `cam`.
+pub fn silhouette(caster: &RayCaster, cam: &HsiCamera) -> Result<Mask, TargetsError> {
+    let mask = caster.mask(&cam.view()?, 0);
+    Ok(Mask {
+        width: mask.width as usize,
+        height: mask.height as usize,
+        data: mask.data.iter().map(|&m| m != 0).collect(),
+    })
 }
 
 /// The reference's PCA viewpoints: ±thin, then tilts 15° and 30° towards the other axes at four
@@ -304,7 +306,8 @@ pub fn register(
         )));
     }
     let pos = &desc.positions_cm;
-    let faces = &desc.faces;
+    // One BVH for the hundreds of renders below.
+    let caster = ray_caster(pos, &desc.faces)?;
     let (lo, hi) = pos.iter().fold(
         (
             Vector3::repeat(f64::INFINITY),
@@ -339,7 +342,7 @@ pub fn register(
         .par_iter()
         .enumerate()
         .filter_map(|(i, d)| {
-            let r = silhouette(&render_camera(&frame, d, dist0, w, h), pos, faces);
+            let r = silhouette(&caster, &render_camera(&frame, d, dist0, w, h)).ok()?;
             let direct = fit_render(
                 target,
                 &tm,
@@ -372,7 +375,7 @@ pub fn register(
     let mut dist = dist0;
     let mut fit = fit0;
     let eval = |dir: &Vector3<f64>, dist: f64, theta: f64, span: f64, step: f64| -> Option<Fit> {
-        let r = silhouette(&render_camera(&frame, dir, dist, w, h), pos, faces);
+        let r = silhouette(&caster, &render_camera(&frame, dir, dist, w, h)).ok()?;
         let rm = moments(&r)?;
         let s = (tm.m00 / rm.m00).sqrt();
         let mut best: Option<Fit> = None;
@@ -454,7 +457,7 @@ pub fn register(
     let rc = render_camera(&frame, &dir, dist, w, h);
     let camera = compose(&rc, &fit.sim);
     // The IoU of the camera actually returned, over every pixel.
-    let r = silhouette(&camera, pos, faces);
+    let r = silhouette(&caster, &camera)?;
     let iou_full = iou(
         target,
         &r,
@@ -487,18 +490,26 @@ fn compose(rc: &HsiCamera, sim: &Sim2) -> HsiCamera {
     let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), th);
     let (c, s) = (sim.theta.cos(), sim.theta.sin());
     // Principal point: where the render's principal point lands.
-    let (dx, dy) = (rc.cx - sim.cr.0, rc.cy - sim.cr.1);
+    let (fx, fy) = rc.camera.focal_lengths();
+    let centre = rc.camera.principal_point();
+    let (dx, dy) = (centre.x - sim.cr.0, centre.y - sim.cr.1);
     let dx = if sim.mirror { -dx } else { dx };
     let pp = (
         sim.ct.0 + sim.s * (c * dx - s * dy),
         sim.ct.1 + sim.s * (s * dx + c * dy),
     );
-    let fx = sim.s * rc.fx * if sim.mirror { -1.0 } else { 1.0 };
+    let fx = sim.s * fx * if sim.mirror { -1.0 } else { 1.0 };
     let pose = Rigid3 {
         rotation: rz * rc.cam_from_world.rotation,
         translation: rz * rc.cam_from_world.translation,
     };
-    HsiCamera::pinhole(rc.width, rc.height, [fx, sim.s * rc.fy], [pp.0, pp.1], pose)
+    HsiCamera::pinhole(
+        rc.width(),
+        rc.height(),
+        [fx, sim.s * fy],
+        [pp.0, pp.1],
+        pose,
+    )
 }
 
 /// Not used by default: on near-planar artefacts it made the tilt worse (the silhouette fixes
@@ -507,8 +518,10 @@ fn compose(rc: &HsiCamera, sim: &Sim2) -> HsiCamera {
 /// silhouette, and only the second is a property of the pose.
 #[allow(dead_code)]
 fn recentre(c: &HsiCamera) -> HsiCamera {
-    let (cx, cy) = (c.width as f64 / 2.0, c.height as f64 / 2.0);
-    let d = Vector3::new((cx - c.cx) / c.fx, (cy - c.cy) / c.fy, 1.0).normalize();
+    let (cx, cy) = (c.width() as f64 / 2.0, c.height() as f64 / 2.0);
+    let (fx, fy) = c.camera.focal_lengths();
+    let pp = c.camera.principal_point();
+    let d = Vector3::new((cx - pp.x) / fx, (cy - pp.y) / fy, 1.0).normalize();
     let Some(turn) = UnitQuaternion::rotation_between(&d, &Vector3::z()) else {
         return c.clone();
     };
@@ -516,7 +529,7 @@ fn recentre(c: &HsiCamera) -> HsiCamera {
         rotation: turn * c.cam_from_world.rotation,
         translation: turn * c.cam_from_world.translation,
     };
-    HsiCamera::pinhole(c.width, c.height, [c.fx, c.fy], [cx, cy], pose)
+    HsiCamera::pinhole(c.width(), c.height(), [fx, fy], [cx, cy], pose)
 }
 
 /// Silhouette of a label image: every labelled pixel.

@@ -86,7 +86,7 @@ fn reports_validate_against_the_schema_and_files_are_written() {
         let img = image::open(p).unwrap();
         assert_eq!(
             (img.width(), img.height()),
-            (scene.camera.width, scene.camera.height)
+            (scene.camera.width(), scene.camera.height())
         );
     }
     // The PLY header announces every vertex and face.

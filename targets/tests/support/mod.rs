@@ -5,7 +5,7 @@
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use sherd_raster::{Mesh, Rigid3};
-use sherd_targets::facebuffer::rasterize;
+use sherd_targets::facebuffer::{face_buffer, hit, ray_caster};
 use sherd_targets::{HsiCamera, LabelImage};
 
 pub struct Scene {
@@ -40,16 +40,18 @@ impl Scene {
             .iter()
             .map(|p| Point3::from(p.coords.cast::<f64>() / self.units_per_cm))
             .collect();
-        let buf = rasterize(&self.camera, &pos, &self.mesh.faces);
-        let mut labels = vec![0u16; (self.camera.width * self.camera.height) as usize];
-        for r in 0..self.camera.height {
-            for c in 0..self.camera.width {
-                if let Some(h) = buf.hit(&self.camera, &pos, &self.mesh.faces, c, r) {
-                    labels[(r * self.camera.width + c) as usize] = (self.region)(&h.point_in_world);
+        let caster = ray_caster(&pos, &self.mesh.faces).unwrap();
+        let buf = face_buffer(&caster, &self.camera).unwrap();
+        let (w, h) = (self.camera.width(), self.camera.height());
+        let mut labels = vec![0u16; (w * h) as usize];
+        for r in 0..h {
+            for c in 0..w {
+                if let Some(seen) = hit(&buf, &self.camera, &pos, &self.mesh.faces, c, r) {
+                    labels[(r * w + c) as usize] = (self.region)(&seen.point_in_world);
                 }
             }
         }
-        LabelImage::new(self.camera.width, self.camera.height, labels).unwrap()
+        LabelImage::new(w, h, labels).unwrap()
     }
 }
 
