@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use rayon::prelude::*;
-use sherd_raster::Camera;
+use sherd::pipeline::sparse::default_camera;
 use sherd_sfm::database::{Database, DbCamera, TwoViewGeometry};
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewGeometryOptions};
 use sherd_sfm::model::CameraId;
@@ -132,11 +132,8 @@ fn temp_copy(db: &Path) -> anyhow::Result<PathBuf> {
     Ok(tmp)
 }
 
-/// COLMAP's initial camera when nothing is known: SIMPLE_RADIAL, f = 1.2 max(w, h), principal
-/// point at the centre, no distortion.
-fn default_camera(width: u32, height: u32) -> Camera {
-    sherd::pipeline::sparse::default_camera(width, height)
-}
+/// Features of one image and its full size, or why it could not be read.
+type Extracted = Result<(Features, u32, u32), sherd_sift::SiftError>;
 
 pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
     let opts = SiftExtractionOptions {
@@ -166,7 +163,7 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
     };
     let t0 = Instant::now();
     let bar = super::progress(names.len() as u64, "features");
-    let results: Vec<(String, Result<(Features, u32, u32), sherd_sift::SiftError>)> = names
+    let results: Vec<(String, Extracted)> = names
         .par_iter()
         .map(|name| {
             let mask = mask_of(name);
