@@ -71,6 +71,17 @@ impl ExpnTable {
         let b = self.0[i + 1];
         a + r * (b - a)
     }
+
+    /// [`Self::expn`] for x in [0, EXPN_MAX), without its range branch.
+    #[inline(always)]
+    pub fn expn_in_range(&self, x: f32) -> f32 {
+        let x = x.max(0.0) * (EXPN_SZ as f32 / EXPN_MAX);
+        let i = (x as usize).min(EXPN_SZ - 1);
+        let r = x - i as f32;
+        let a = self.0[i];
+        let b = self.0[i + 1];
+        a + r * (b - a)
+    }
 }
 
 impl Default for ExpnTable {
@@ -242,6 +253,44 @@ pub fn accumulate_descriptor(
     padded: &mut [f32; PADDED_LEN],
     descr: &mut [f32; 128],
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected.
+        return unsafe {
+            accumulate_descriptor_avx2(grad, params, expn, k, angle0, scale_factor, padded, descr)
+        };
+    }
+    accumulate_descriptor_generic(grad, params, expn, k, angle0, scale_factor, padded, descr)
+}
+
+// The same code compiled for AVX2 (8 lanes for the per-sample weights); chosen at run time.
+// No FMA is enabled, so results are identical to the generic build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn accumulate_descriptor_avx2(
+    grad: &Gradients,
+    params: &ScaleSpaceParams,
+    expn: &ExpnTable,
+    k: &RawKeypoint,
+    angle0: f64,
+    scale_factor: f64,
+    padded: &mut [f32; PADDED_LEN],
+    descr: &mut [f32; 128],
+) {
+    accumulate_descriptor_generic(grad, params, expn, k, angle0, scale_factor, padded, descr)
+}
+
+#[inline(always)]
+fn accumulate_descriptor_generic(
+    grad: &Gradients,
+    params: &ScaleSpaceParams,
+    expn: &ExpnTable,
+    k: &RawKeypoint,
+    angle0: f64,
+    scale_factor: f64,
+    padded: &mut [f32; PADDED_LEN],
+    descr: &mut [f32; 128],
+) {
     descr.fill(0.0);
     padded.fill(0.0);
     let xper = 2f64.powf(k.o as f64);
@@ -264,13 +313,13 @@ pub fn accumulate_descriptor(
     let sbp = sbp as f32;
     let half = (NBP / 2) as f32;
     let (xf, yf) = (x as f32, y as f32);
-    let two_pi = (2.0 * PI) as f32;
     let angle0 = angle0 as f32;
     // Samples with |nx| or |ny| >= NBP/2 + 1/2 reach no bin; per row, only the dx interval
     // where both hold is visited (the test is still applied exactly inside).
     let reach = (half + 0.5) * sbp;
     let x_lo = (-big_w).max(1 - xi);
     let x_hi = big_w.min(w - xi - 2);
+    let mut chunk = Chunk::default();
     for dyi in (-big_w).max(1 - yi)..=big_w.min(h - yi - 2) {
         let row = ((yi + dyi) as usize) * grad.w;
         let dy = (yi + dyi) as f32 - yf;
@@ -292,46 +341,22 @@ pub fn accumulate_descriptor(
         let first = x_lo.max((lo + xf).floor() as i32 - xi - 1);
         let last = x_hi.min((hi + xf).ceil() as i32 - xi + 1);
         let mrow = &plane[2 * row..2 * (row + grad.w)];
-        for dxi in first..=last {
-            let dx = (xi + dxi) as f32 - xf;
-            let nx = (ct0 * dx + st0 * dy) / sbp;
-            let ny = (-st0 * dx + ct0 * dy) / sbp;
-            if nx.abs() >= half + 0.5 || ny.abs() >= half + 0.5 {
-                continue;
-            }
-            let px = 2 * (xi + dxi) as usize;
-            let m = mrow[px];
-            let mut theta = mrow[px + 1] - angle0;
-            if theta < 0.0 {
-                theta += two_pi;
-            }
-            let mut nt = theta * (NBO as f32 / two_pi);
-            if nt >= NBO as f32 {
-                nt -= NBO as f32;
-            }
-            let win = expn.expn((nx * nx + ny * ny) * (1.0 / (2.0 * WINDOW_SIZE * WINDOW_SIZE)));
-            let binx = fast_floor(nx - 0.5);
-            let biny = fast_floor(ny - 0.5);
-            let bint = fast_floor(nt);
-            let rbinx = nx - (binx as f32 + 0.5);
-            let rbiny = ny - (biny as f32 + 0.5);
-            let rbint = nt - bint as f32;
-            let wm = win * m;
-            // Padded histogram: all 8 neighbours exist, out-of-window bins are discarded
-            // when the descriptor is read out.
-            let base = (((biny + PAD) * SIDE + (binx + PAD)) * TSLOTS + bint) as usize;
-            let (wx0, wx1) = (wm * (1.0 - rbinx).abs(), wm * rbinx.abs());
-            let (wt0, wt1) = ((1.0 - rbint).abs(), rbint.abs());
-            for (wx, ox) in [(wx0, 0), (wx1, TSLOTS as usize)] {
-                for (wy, oy) in [
-                    (wx * (1.0 - rbiny).abs(), 0),
-                    (wx * rbiny.abs(), (SIDE * TSLOTS) as usize),
-                ] {
-                    let i = base + ox + oy;
-                    padded[i] += wy * wt0;
-                    padded[i + 1] += wy * wt1;
-                }
-            }
+        let mut dxi = first;
+        while dxi <= last {
+            let n = ((last - dxi + 1) as usize).min(CHUNK);
+            let px0 = 2 * (xi + dxi) as usize;
+            let x0 = xi + dxi;
+            sample_weights(
+                &mrow[px0..px0 + 2 * n],
+                x0,
+                xf,
+                dy,
+                [ct0, st0, sbp, angle0],
+                expn,
+                &mut chunk,
+            );
+            scatter(&chunk, n, padded);
+            dxi += n as i32;
         }
     }
     // Read out the 4x4 window; theta slot 8 wraps to 0. COLMAP 3.8's stored descriptors have
@@ -351,6 +376,106 @@ pub fn accumulate_descriptor(
                 descr[dst + (NBO as usize - t) % NBO as usize] = v;
             }
         }
+    }
+}
+
+/// Samples of one row segment processed together: their padded-histogram base index and
+/// the 8 trilinear weights, in the order (x, y, theta) offsets (0,0,0), (0,0,1), (0,1,0),
+/// (0,1,1), (1,0,0), (1,0,1), (1,1,0), (1,1,1).
+const CHUNK: usize = 64;
+
+struct Chunk {
+    base: [u32; CHUNK],
+    w: [[f32; CHUNK]; 8],
+}
+
+impl Default for Chunk {
+    fn default() -> Self {
+        Self {
+            base: [0; CHUNK],
+            w: [[0.0; CHUNK]; 8],
+        }
+    }
+}
+
+/// Bin indices and weights of the samples `x0 ..` of one row, whose (modulus, angle) pairs
+/// are `grad_row` (2 n floats). Branch-free so that it vectorises; a sample outside the
+/// window gets zero weights (and clamped, harmless bins) instead of being skipped, which
+/// adds +0 to bins that only hold non-negative sums: the result is bit-identical to VLFeat's
+/// skip. The arithmetic is VLFeat's, in its order.
+#[inline(always)]
+fn sample_weights(
+    grad_row: &[f32],
+    x0: i32,
+    xf: f32,
+    dy: f32,
+    [ct0, st0, sbp, angle0]: [f32; 4],
+    expn: &ExpnTable,
+    chunk: &mut Chunk,
+) {
+    let n = grad_row.len() / 2;
+    let two_pi = (2.0 * PI) as f32;
+    let half = (NBP / 2) as f32;
+    let base = &mut chunk.base[..n];
+    let [w0, w1, w2, w3, w4, w5, w6, w7] = &mut chunk.w;
+    let (w0, w1, w2, w3) = (&mut w0[..n], &mut w1[..n], &mut w2[..n], &mut w3[..n]);
+    let (w4, w5, w6, w7) = (&mut w4[..n], &mut w5[..n], &mut w6[..n], &mut w7[..n]);
+    for (i, g) in grad_row.chunks_exact(2).enumerate() {
+        let dx = (x0 + i as i32) as f32 - xf;
+        let nx = (ct0 * dx + st0 * dy) / sbp;
+        let ny = (-st0 * dx + ct0 * dy) / sbp;
+        let inside = nx.abs() < half + 0.5 && ny.abs() < half + 0.5;
+        let m = g[0];
+        let mut theta = g[1] - angle0;
+        if theta < 0.0 {
+            theta += two_pi;
+        }
+        let mut nt = theta * (NBO as f32 / two_pi);
+        if nt >= NBO as f32 {
+            nt -= NBO as f32;
+        }
+        // Inside the window the argument is below 2 * 2.5^2 / 8 < 25, so the clamp only
+        // keeps the table read of outside samples in range.
+        let r2 = ((nx * nx + ny * ny) * (1.0 / (2.0 * WINDOW_SIZE * WINDOW_SIZE))).min(24.0);
+        let win = expn.expn_in_range(r2);
+        let binx = fast_floor(nx - 0.5).clamp(-PAD, NBP / 2 - 1);
+        let biny = fast_floor(ny - 0.5).clamp(-PAD, NBP / 2 - 1);
+        let bint = fast_floor(nt).clamp(0, NBO - 1);
+        let rbinx = nx - (binx as f32 + 0.5);
+        let rbiny = ny - (biny as f32 + 0.5);
+        let rbint = nt - bint as f32;
+        let wm = if inside { win * m } else { 0.0 };
+        base[i] = (((biny + PAD) * SIDE + (binx + PAD)) * TSLOTS + bint) as u32;
+        let (wx0, wx1) = (wm * (1.0 - rbinx).abs(), wm * rbinx.abs());
+        let (wt0, wt1) = ((1.0 - rbint).abs(), rbint.abs());
+        let (wy00, wy01) = (wx0 * (1.0 - rbiny).abs(), wx0 * rbiny.abs());
+        let (wy10, wy11) = (wx1 * (1.0 - rbiny).abs(), wx1 * rbiny.abs());
+        w0[i] = wy00 * wt0;
+        w1[i] = wy00 * wt1;
+        w2[i] = wy01 * wt0;
+        w3[i] = wy01 * wt1;
+        w4[i] = wy10 * wt0;
+        w5[i] = wy10 * wt1;
+        w6[i] = wy11 * wt0;
+        w7[i] = wy11 * wt1;
+    }
+}
+
+/// Adds the first `n` samples of `chunk` to the padded histogram.
+#[inline(always)]
+fn scatter(chunk: &Chunk, n: usize, padded: &mut [f32; PADDED_LEN]) {
+    const OX: usize = TSLOTS as usize;
+    const OY: usize = (SIDE * TSLOTS) as usize;
+    for i in 0..n {
+        let b = chunk.base[i] as usize;
+        padded[b] += chunk.w[0][i];
+        padded[b + 1] += chunk.w[1][i];
+        padded[b + OY] += chunk.w[2][i];
+        padded[b + OY + 1] += chunk.w[3][i];
+        padded[b + OX] += chunk.w[4][i];
+        padded[b + OX + 1] += chunk.w[5][i];
+        padded[b + OX + OY] += chunk.w[6][i];
+        padded[b + OX + OY + 1] += chunk.w[7][i];
     }
 }
 
@@ -396,4 +521,189 @@ pub fn l1_root_to_u8(descr: &[f32; 128]) -> [u8; 128] {
         *o = (512.0 * r).round().min(255.0) as u8;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// VLFeat's sample-by-sample loop (the previous implementation), as the reference.
+    fn accumulate_reference(
+        grad: &Gradients,
+        params: &ScaleSpaceParams,
+        expn: &ExpnTable,
+        k: &RawKeypoint,
+        angle0: f64,
+        scale_factor: f64,
+        padded: &mut [f32; PADDED_LEN],
+        descr: &mut [f32; 128],
+    ) {
+        descr.fill(0.0);
+        padded.fill(0.0);
+        let xper = 2f64.powf(k.o as f64);
+        let (w, h) = (grad.w as i32, grad.h as i32);
+        let x = k.x / xper;
+        let y = k.y / xper;
+        let sigma = k.sigma / xper * scale_factor;
+        let xi = (x + 0.5) as i32;
+        let yi = (y + 0.5) as i32;
+        let si = k.is;
+        let st0 = angle0.sin() as f32;
+        let ct0 = angle0.cos() as f32;
+        let sbp = MAGNIF * sigma + f64::EPSILON;
+        let big_w = (2f64.sqrt() * sbp * (NBP + 1) as f64 / 2.0 + 0.5).floor() as i32;
+        if xi < 0
+            || xi >= w
+            || yi < 0
+            || yi >= h - 1
+            || si < params.s_min + 1
+            || si > params.s_max - 2
+        {
+            return;
+        }
+        let plane = &grad.planes[(si - params.s_min - 1) as usize];
+        let sbp = sbp as f32;
+        let half = (NBP / 2) as f32;
+        let (xf, yf) = (x as f32, y as f32);
+        let two_pi = (2.0 * PI) as f32;
+        let angle0 = angle0 as f32;
+        // Samples with |nx| or |ny| >= NBP/2 + 1/2 reach no bin; per row, only the dx interval
+        // where both hold is visited (the test is still applied exactly inside).
+        let reach = (half + 0.5) * sbp;
+        let x_lo = (-big_w).max(1 - xi);
+        let x_hi = big_w.min(w - xi - 2);
+        for dyi in (-big_w).max(1 - yi)..=big_w.min(h - yi - 2) {
+            let row = ((yi + dyi) as usize) * grad.w;
+            let dy = (yi + dyi) as f32 - yf;
+            // Interval of dx with |ct0 dx + st0 dy| < reach and |-st0 dx + ct0 dy| < reach,
+            // dx = xi + dxi - x.
+            let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+            for (a, b) in [(ct0, st0 * dy), (-st0, ct0 * dy)] {
+                if a.abs() > 1e-6 {
+                    let (p, q) = ((-reach - b) / a, (reach - b) / a);
+                    lo = lo.max(p.min(q));
+                    hi = hi.min(p.max(q));
+                } else if b.abs() >= reach {
+                    lo = f32::INFINITY;
+                }
+            }
+            if !(lo <= hi) {
+                continue;
+            }
+            let first = x_lo.max((lo + xf).floor() as i32 - xi - 1);
+            let last = x_hi.min((hi + xf).ceil() as i32 - xi + 1);
+            let mrow = &plane[2 * row..2 * (row + grad.w)];
+            for dxi in first..=last {
+                let dx = (xi + dxi) as f32 - xf;
+                let nx = (ct0 * dx + st0 * dy) / sbp;
+                let ny = (-st0 * dx + ct0 * dy) / sbp;
+                if nx.abs() >= half + 0.5 || ny.abs() >= half + 0.5 {
+                    continue;
+                }
+                let px = 2 * (xi + dxi) as usize;
+                let m = mrow[px];
+                let mut theta = mrow[px + 1] - angle0;
+                if theta < 0.0 {
+                    theta += two_pi;
+                }
+                let mut nt = theta * (NBO as f32 / two_pi);
+                if nt >= NBO as f32 {
+                    nt -= NBO as f32;
+                }
+                let win =
+                    expn.expn((nx * nx + ny * ny) * (1.0 / (2.0 * WINDOW_SIZE * WINDOW_SIZE)));
+                let binx = fast_floor(nx - 0.5);
+                let biny = fast_floor(ny - 0.5);
+                let bint = fast_floor(nt);
+                let rbinx = nx - (binx as f32 + 0.5);
+                let rbiny = ny - (biny as f32 + 0.5);
+                let rbint = nt - bint as f32;
+                let wm = win * m;
+                // Padded histogram: all 8 neighbours exist, out-of-window bins are discarded
+                // when the descriptor is read out.
+                let base = (((biny + PAD) * SIDE + (binx + PAD)) * TSLOTS + bint) as usize;
+                let (wx0, wx1) = (wm * (1.0 - rbinx).abs(), wm * rbinx.abs());
+                let (wt0, wt1) = ((1.0 - rbint).abs(), rbint.abs());
+                for (wx, ox) in [(wx0, 0), (wx1, TSLOTS as usize)] {
+                    for (wy, oy) in [
+                        (wx * (1.0 - rbiny).abs(), 0),
+                        (wx * rbiny.abs(), (SIDE * TSLOTS) as usize),
+                    ] {
+                        let i = base + ox + oy;
+                        padded[i] += wy * wt0;
+                        padded[i + 1] += wy * wt1;
+                    }
+                }
+            }
+        }
+        // Read out the 4x4 window; theta slot 8 wraps to 0. COLMAP 3.8's stored descriptors have
+        // the angle bins in the opposite order to VLFeat's accumulation (measured against its
+        // database: distance 0.65 as accumulated, 0.05 reversed).
+        for by in 0..NBP {
+            for bx in 0..NBP {
+                let src = (((by + PAD - NBP / 2) * SIDE + (bx + PAD - NBP / 2)) * TSLOTS) as usize;
+                let dst = ((by * NBP + bx) * NBO) as usize;
+                for t in 0..NBO as usize {
+                    let v = padded[src + t]
+                        + if t == 0 {
+                            padded[src + NBO as usize]
+                        } else {
+                            0.0
+                        };
+                    descr[dst + (NBO as usize - t) % NBO as usize] = v;
+                }
+            }
+        }
+    }
+
+    /// The chunked, branch-free accumulation is bit-identical to the sample-by-sample loop.
+    #[test]
+    fn chunked_descriptor_matches_sample_loop() {
+        let params = ScaleSpaceParams::new(3, -1);
+        let (w, h) = (97usize, 83usize);
+        let level: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                (0.31 * x).sin() * (0.17 * y).cos() + 0.01 * ((i * 7919) % 101) as f32
+            })
+            .collect();
+        let levels = vec![level.clone(), level.clone(), level];
+        let grad = gradients(&levels, &[true, true, true], w, h);
+        let expn = ExpnTable::new();
+        let mut padded = [0f32; PADDED_LEN];
+        let (mut got, mut want) = ([0f32; 128], [0f32; 128]);
+        let mut checked = 0;
+        for i in 0..60 {
+            let k = RawKeypoint {
+                o: -1 + (i % 3) as i32,
+                ix: 0,
+                iy: 0,
+                is: (i % 3) as i32,
+                s: 0.0,
+                x: 3.0 + (i as f64 * 13.37) % 90.0,
+                y: 2.0 + (i as f64 * 7.91) % 80.0,
+                sigma: 1.2 + (i as f64 * 0.37) % 4.0,
+            };
+            for angle in [0.0, 0.4 + i as f64 * 0.1, 6.2] {
+                accumulate_descriptor(&grad, &params, &expn, &k, angle, 1.0, &mut padded, &mut got);
+                accumulate_reference(
+                    &grad,
+                    &params,
+                    &expn,
+                    &k,
+                    angle,
+                    1.0,
+                    &mut padded,
+                    &mut want,
+                );
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    want.map(f32::to_bits),
+                    "keypoint {i}"
+                );
+                checked += want.iter().any(|&v| v > 0.0) as usize;
+            }
+        }
+        assert!(checked > 100, "only {checked} non-empty descriptors");
+    }
 }
