@@ -107,34 +107,55 @@ fn gradient_plane(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     }
     out.par_chunks_mut(2 * w)
         .enumerate()
-        .for_each(|(y, row_out)| {
-            let cur = &src[y * w..y * w + w];
-            let (up, down, sy) = if y == 0 {
-                (cur, &src[w..2 * w], 1.0)
-            } else if y == h - 1 {
-                (&src[(y - 1) * w..y * w], cur, 1.0)
-            } else {
-                (
-                    &src[(y - 1) * w..y * w],
-                    &src[(y + 1) * w..(y + 2) * w],
-                    0.5,
-                )
-            };
-            write_grad(&mut row_out[0..2], cur[1] - cur[0], sy * (down[0] - up[0]));
-            for ((o, x), (d, u)) in row_out[2..2 * w - 2]
-                .chunks_exact_mut(2)
-                .zip(1..w - 1)
-                .zip(down[1..w - 1].iter().zip(&up[1..w - 1]))
-            {
-                write_grad(o, 0.5 * (cur[x + 1] - cur[x - 1]), sy * (d - u));
-            }
-            write_grad(
-                &mut row_out[2 * w - 2..],
-                cur[w - 1] - cur[w - 2],
-                sy * (down[w - 1] - up[w - 1]),
-            );
-        });
+        .for_each(|(y, row_out)| gradient_row(src, w, h, y, row_out));
     out
+}
+
+fn gradient_row(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected.
+        return unsafe { gradient_row_avx2(src, w, h, y, row_out) };
+    }
+    gradient_row_generic(src, w, h, y, row_out)
+}
+
+// The same loop compiled for AVX2 (8 lanes; sqrt and division are exact, no FMA): identical
+// results, chosen at run time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gradient_row_avx2(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut [f32]) {
+    gradient_row_generic(src, w, h, y, row_out)
+}
+
+/// One row of [`gradient_plane`].
+#[inline(always)]
+fn gradient_row_generic(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut [f32]) {
+    let cur = &src[y * w..y * w + w];
+    let (up, down, sy) = if y == 0 {
+        (cur, &src[w..2 * w], 1.0)
+    } else if y == h - 1 {
+        (&src[(y - 1) * w..y * w], cur, 1.0)
+    } else {
+        (
+            &src[(y - 1) * w..y * w],
+            &src[(y + 1) * w..(y + 2) * w],
+            0.5,
+        )
+    };
+    write_grad(&mut row_out[0..2], cur[1] - cur[0], sy * (down[0] - up[0]));
+    for ((o, x), (d, u)) in row_out[2..2 * w - 2]
+        .chunks_exact_mut(2)
+        .zip(1..w - 1)
+        .zip(down[1..w - 1].iter().zip(&up[1..w - 1]))
+    {
+        write_grad(o, 0.5 * (cur[x + 1] - cur[x - 1]), sy * (d - u));
+    }
+    write_grad(
+        &mut row_out[2 * w - 2..],
+        cur[w - 1] - cur[w - 2],
+        sy * (down[w - 1] - up[w - 1]),
+    );
 }
 
 /// Gradients of the levels s_min+1..=s_max-2 given as `levels` (same order); only the

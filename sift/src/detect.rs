@@ -60,6 +60,17 @@ const NEIGHBOURS: [(u8, (isize, isize)); 26] = [
     (2, (1, 1)),
 ];
 
+/// Pixels per block of the threshold pre-test.
+const BLOCK: usize = 16;
+
+/// Whether some value v has v >= tp or v <= -tp (NaN never does).
+#[inline(always)]
+fn any_beyond(values: &[f32], tp: f32) -> bool {
+    values
+        .iter()
+        .fold(false, |acc, &v| acc | (v >= tp) | (v <= -tp))
+}
+
 /// Candidate extrema (x, y, s) in scan order (s, then y, then x).
 fn scan(
     dog: &[Vec<f32>],
@@ -79,7 +90,14 @@ fn scan(
             let li = (s - params.s_min) as usize;
             let (below, cur, above) = (&dog[li - 1], &dog[li], &dog[li + 1]);
             let mut found = Vec::new();
-            for x in 1..w - 1 {
+            let row = &cur[y * w..y * w + w];
+            // Most pixels fail the threshold: blocks where none passes are skipped after one
+            // branch-free test (the same test as below, so the candidates are unchanged).
+            let blocks = (1..w - 1).step_by(BLOCK).filter(|&x0| {
+                let end = (x0 + BLOCK).min(w - 1);
+                any_beyond(&row[x0..end], tp)
+            });
+            for x in blocks.flat_map(|x0| x0..(x0 + BLOCK).min(w - 1)) {
                 let c = y * w + x;
                 let v = cur[c];
                 let is_max = v >= tp;
