@@ -60,15 +60,25 @@ const NEIGHBOURS: [(u8, (isize, isize)); 26] = [
     (2, (1, 1)),
 ];
 
-/// Pixels per block of the threshold pre-test.
-const BLOCK: usize = 16;
+/// Pixels per block of the scan's pre-test (at most 32: one bit each).
+const BLOCK: usize = 32;
 
-/// Whether some value v has v >= tp or v <= -tp (NaN never does).
+/// Bit i set where pixel x0 + i (i < n <= 32) passes the threshold and is a strict extremum
+/// of its row neighbours in the same sense: v >= tp and above both, or v <= -tp and below.
 #[inline(always)]
-fn any_beyond(values: &[f32], tp: f32) -> bool {
-    values
-        .iter()
-        .fold(false, |acc, &v| acc | (v >= tp) | (v <= -tp))
+fn row_candidates(row: &[f32], x0: usize, n: usize, tp: f32) -> u32 {
+    let (c, l, r) = (
+        &row[x0..x0 + n],
+        &row[x0 - 1..x0 - 1 + n],
+        &row[x0 + 1..x0 + 1 + n],
+    );
+    let mut mask = 0u32;
+    for i in 0..n {
+        let (v, a, b) = (c[i], l[i], r[i]);
+        let pass = ((v >= tp) & (v > a) & (v > b)) | ((v <= -tp) & (v < a) & (v < b));
+        mask |= (pass as u32) << i;
+    }
+    mask
 }
 
 /// Candidate extrema (x, y, s) in scan order (s, then y, then x).
@@ -91,13 +101,21 @@ fn scan(
             let (below, cur, above) = (&dog[li - 1], &dog[li], &dog[li + 1]);
             let mut found = Vec::new();
             let row = &cur[y * w..y * w + w];
-            // Most pixels fail the threshold: blocks where none passes are skipped after one
-            // branch-free test (the same test as below, so the candidates are unchanged).
-            let blocks = (1..w - 1).step_by(BLOCK).filter(|&x0| {
-                let end = (x0 + BLOCK).min(w - 1);
-                any_beyond(&row[x0..end], tp)
+            // Most pixels fail the threshold or their two same-row neighbours: a branch-free
+            // pre-test over blocks keeps only the pixels that pass both (the full test below
+            // repeats them, so the candidates and their order are unchanged).
+            let blocks = (1..w - 1).step_by(BLOCK).flat_map(|x0| {
+                let n = BLOCK.min(w - 1 - x0);
+                let mut mask = row_candidates(row, x0, n, tp);
+                std::iter::from_fn(move || {
+                    (mask != 0).then(|| {
+                        let i = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        x0 + i
+                    })
+                })
             });
-            for x in blocks.flat_map(|x0| x0..(x0 + BLOCK).min(w - 1)) {
+            for x in blocks {
                 let c = y * w + x;
                 let v = cur[c];
                 let is_max = v >= tp;
@@ -288,5 +306,46 @@ mod tests {
         for i in 0..3 {
             assert!((got[i] - x[i]).abs() < 1e-12);
         }
+    }
+    /// The pre-tested scan finds exactly the strict 26-neighbour extrema beyond the
+    /// threshold, in scan order, of a brute-force search.
+    #[test]
+    fn scan_matches_brute_force_extrema() {
+        let params = ScaleSpaceParams::new(3, 0);
+        let (w, h) = (75usize, 9usize);
+        let mut state = 12345u32;
+        let dog: Vec<Vec<f32>> = (0..params.num_levels() - 1)
+            .map(|_| {
+                (0..w * h)
+                    .map(|_| {
+                        state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+                        (state >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+                    })
+                    .collect()
+            })
+            .collect();
+        let peak = 0.3;
+        let mut want = Vec::new();
+        for s in params.s_min + 1..=params.s_max - 2 {
+            let li = (s - params.s_min) as usize;
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    let v = dog[li][y * w + x];
+                    let others = (0..3)
+                        .flat_map(|l| (0..3).flat_map(move |dy| (0..3).map(move |dx| (l, dy, dx))));
+                    let (mut max, mut min) = (v >= 0.8 * peak, v <= -0.8 * peak);
+                    for (l, dy, dx) in others.filter(|&t| t != (1, 1, 1)) {
+                        let n = dog[li + l - 1][(y + dy - 1) * w + x + dx - 1];
+                        max &= v > n;
+                        min &= v < n;
+                    }
+                    if max || min {
+                        want.push((x as i32, y as i32, s));
+                    }
+                }
+            }
+        }
+        assert!(want.len() > 5, "only {} extrema", want.len());
+        assert_eq!(scan(&dog, w, h, &params, peak), want);
     }
 }
