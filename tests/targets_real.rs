@@ -47,7 +47,7 @@ fn kmeans_labels(photo: &Path, out: &Path) {
     let mut centres: Vec<[f32; 3]> = (0..4).map(|i| [40.0 + 60.0 * i as f32; 3]).collect();
     let mut assign = vec![0u16; px.len()];
     for _ in 0..8 {
-        let mut sum = vec![[0f64; 4]; 4];
+        let mut sum = [[0f64; 4]; 4];
         for (a, p) in assign.iter_mut().zip(&px) {
             let k = (0..4)
                 .min_by(|&i, &j| {

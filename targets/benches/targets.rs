@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use sherd_targets::export::{write_plys, write_pngs};
+use sherd_targets::facebuffer::{face_buffer, ray_caster};
 use sherd_targets::report::{raman_report, write_json, xrf_report, ReportContext};
 use sherd_targets::{select_targets, MeshDescriptors, TargetOptions};
 
@@ -64,6 +65,18 @@ fn bench(c: &mut Criterion) {
         n,
         t.elapsed().as_secs_f64(),
         rayon::current_num_threads()
+    );
+    let desc = MeshDescriptors::compute(&scene.mesh, scene.units_per_cm).unwrap();
+    let t = Instant::now();
+    let caster = ray_caster(&desc.positions_cm, &desc.faces).unwrap();
+    let built = t.elapsed().as_secs_f64();
+    let buffer = face_buffer(&caster, &scene.camera).unwrap();
+    eprintln!(
+        "face buffer: BVH {built:.3} s (of which obvhs build {:.3} s), {}x{} rays {:.3} s",
+        caster.build_time().as_secs_f64(),
+        buffer.width,
+        buffer.height,
+        t.elapsed().as_secs_f64() - built
     );
     let mut g = c.benchmark_group("targets");
     g.sample_size(10);
