@@ -184,6 +184,36 @@ pub fn orientations(
     k: &RawKeypoint,
     out: &mut [f64; 4],
 ) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected.
+        return unsafe { orientations_avx2(grad, params, expn, k, out) };
+    }
+    orientations_generic(grad, params, expn, k, out)
+}
+
+// Compiled for AVX2 mainly for SSE4.1's `roundsd`: the per-sample `floor` is then one
+// instruction instead of a libm call. Same IEEE operations, no FMA: identical results.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn orientations_avx2(
+    grad: &Gradients,
+    params: &ScaleSpaceParams,
+    expn: &ExpnTable,
+    k: &RawKeypoint,
+    out: &mut [f64; 4],
+) -> usize {
+    orientations_generic(grad, params, expn, k, out)
+}
+
+#[inline(always)]
+fn orientations_generic(
+    grad: &Gradients,
+    params: &ScaleSpaceParams,
+    expn: &ExpnTable,
+    k: &RawKeypoint,
+    out: &mut [f64; 4],
+) -> usize {
     let xper = 2f64.powf(k.o as f64);
     let (w, h) = (grad.w as i32, grad.h as i32);
     let x = k.x / xper;
