@@ -1,6 +1,6 @@
 //! Speed of our HDBSCAN against the Python `hdbscan` package on the same points (10-dim
 //! blobs, 100k and 262k), and of the whole clustering of a synthetic 512 x 512 x 204 cube.
-//! Run: cargo run --release -p sherd-segment --example hsi_bench -- [--threads 2] [--skip-python]
+//! Run: cargo run --release -p sherd-segment --example hsi_bench -- [--threads 2] [--skip-python] [--skip-cube] [--n N] [--dump-labels DIR]
 #![allow(clippy::needless_range_loop)]
 
 use std::process::Command;
@@ -77,6 +77,15 @@ fn main() {
             "ours   n={n} d={dim}: {secs:.2}s (tree {:.2}, core {:.2}, mst {:.2}, hierarchy {:.2}), {threads} threads",
             tm.tree, tm.core, tm.mst, tm.hierarchy
         );
+        if let Some(dir) = args
+            .iter()
+            .position(|a| a == "--dump-labels")
+            .and_then(|i| args.get(i + 1))
+        {
+            // Labels as text, to compare two builds.
+            let text: String = ours.iter().map(|l| format!("{l}\n")).collect();
+            std::fs::write(format!("{dir}/labels_{n}.txt"), text).expect("write labels");
+        }
         if skip_py {
             continue;
         }

@@ -81,6 +81,26 @@ impl KdTree {
         s
     }
 
+    /// Squared distance between the boxes of nodes `a` and `b` (0 if they overlap).
+    #[inline]
+    pub fn box_box_dist2(&self, a: usize, b: usize) -> f64 {
+        let d = self.dim;
+        let (alo, ahi) = (
+            &self.bbox[2 * d * a..2 * d * a + d],
+            &self.bbox[2 * d * a + d..2 * d * (a + 1)],
+        );
+        let (blo, bhi) = (
+            &self.bbox[2 * d * b..2 * d * b + d],
+            &self.bbox[2 * d * b + d..2 * d * (b + 1)],
+        );
+        let mut s = 0.0;
+        for k in 0..d {
+            let e = (alo[k] - bhi[k]).max(blo[k] - ahi[k]).max(0.0);
+            s += e * e;
+        }
+        s
+    }
+
     /// The `k` nearest tree points to tree point `t` (itself included, as sklearn's query
     /// does), as ascending squared distances and tree indices, written into `out_d2`/`out_i`.
     pub fn knn(&self, t: usize, k: usize, out_d2: &mut Vec<f64>, out_i: &mut Vec<u32>) {
@@ -97,8 +117,13 @@ impl KdTree {
         let nd = self.nodes[node];
         if nd.is_leaf() {
             for p in nd.start as usize..nd.end as usize {
-                let d2 = dist2(q, self.point(p));
-                if bd.len() < k || d2 < bd[bd.len() - 1] {
+                let worst = if bd.len() < k {
+                    f64::INFINITY
+                } else {
+                    bd[bd.len() - 1]
+                };
+                let d2 = dist2_within(q, self.point(p), worst);
+                if d2 < worst {
                     // Insert keeping ascending order (ties: earlier found first).
                     let mut pos = bd.len();
                     while pos > 0 && bd[pos - 1] > d2 {
@@ -129,6 +154,31 @@ impl KdTree {
             self.knn_rec(second, q, k, bd, bi);
         }
     }
+}
+
+/// [`dist2`], or any value above `bound` once the partial sum exceeds it: sums of
+/// non-negative terms only grow, so the exact sum would exceed `bound` as well, and sums
+/// not above `bound` are bit-identical to [`dist2`].
+#[inline]
+pub fn dist2_within(a: &[f64], b: &[f64], bound: f64) -> f64 {
+    let mut s = 0.0;
+    let d = a.len().min(b.len());
+    let mut k = 0;
+    while k + 4 <= d {
+        for j in k..k + 4 {
+            let e = a[j] - b[j];
+            s += e * e;
+        }
+        if s > bound {
+            return s;
+        }
+        k += 4;
+    }
+    for j in k..d {
+        let e = a[j] - b[j];
+        s += e * e;
+    }
+    s
 }
 
 /// Squared Euclidean distance, summed over dimensions in order (as sklearn's KDTree).

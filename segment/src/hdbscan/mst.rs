@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 
-use super::kdtree::{dist2, KdTree};
+use super::kdtree::{dist2_within, KdTree};
 
 /// An MST edge between input indices `a` and `b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,7 +22,9 @@ pub struct MstEdge {
 }
 
 /// Core distances (distance to the `min_samples`-th nearest other point) in tree order,
-/// plus the k-NN lists (k = min_samples + 1, self included) used to seed Boruvka.
+/// plus the k-NN lists used to seed and short-cut Boruvka: `k` entries per point (self
+/// included), a few more than the core distance needs, so that the lightest listed edge
+/// is often provably the lightest of all (see [`mutual_reachability_mst`]).
 pub struct CoreDistances {
     pub core: Vec<f64>,
     pub knn: Vec<u32>,
@@ -30,12 +32,24 @@ pub struct CoreDistances {
     pub k: usize,
 }
 
+/// Extra neighbours listed beyond the `min_samples + 1` the core distance needs.
+const EXTRA_NEIGHBOURS: usize = 2;
+
 pub fn core_distances(tree: &KdTree, min_samples: usize) -> CoreDistances {
     let n = tree.order.len();
-    let k = (min_samples + 1).min(n);
+    let k_core = (min_samples + 1).min(n);
+    let k = (k_core + EXTRA_NEIGHBOURS).min(n);
     let mut knn = vec![0u32; n * k];
     let mut knn_d2 = vec![0f64; n * k];
     let mut core = vec![0f64; n];
+    if k == 0 {
+        return CoreDistances {
+            core,
+            knn,
+            knn_d2,
+            k,
+        };
+    }
     knn.par_chunks_mut(k)
         .zip(knn_d2.par_chunks_mut(k))
         .zip(core.par_iter_mut())
@@ -46,7 +60,9 @@ pub fn core_distances(tree: &KdTree, min_samples: usize) -> CoreDistances {
                 tree.knn(t, k, bd, bi);
                 ki.copy_from_slice(bi);
                 kd.copy_from_slice(bd);
-                *c = bd[k - 1].sqrt();
+                // The k_core-th smallest distance does not depend on which tied points
+                // were kept.
+                *c = bd[k_core - 1].sqrt();
             },
         );
     CoreDistances {
@@ -110,20 +126,120 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
-    fn query(&self, t: usize) -> Option<Key> {
+    /// The lightest edge from `t` to another component if it is not heavier than the
+    /// component's bound, and a lower bound on every edge from `t` out of its component.
+    /// `lb` is such a lower bound from an earlier round: components only grow, so it stays
+    /// valid, and a point whose bound exceeds its component's best cannot improve it.
+    fn query(&self, t: usize, lb: f64) -> (Option<Key>, f64) {
         let c = self.comp[t];
         let bound = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
         let core2q = self.core2[t];
-        if core2q > bound {
-            return None;
+        let lb = lb.max(core2q);
+        if lb > bound {
+            return (None, lb);
         }
         let mut best: Key = (bound, u32::MAX, u32::MAX);
         self.rec(0, t, c, core2q, &mut best);
+        // Every edge not reported weighs at least best.0 (pruning drops only heavier ones).
+        let lb = lb.max(best.0);
         if best.1 == u32::MAX {
-            return None;
+            return (None, lb);
         }
         self.bounds[c as usize].fetch_min(best.0.to_bits(), Ordering::Relaxed);
-        Some(best)
+        (Some(best), lb)
+    }
+
+    /// Whether some point outside component `c` might have an edge to a point of `node`
+    /// (all of whose points are in `c`) not heavier than the component's current bound;
+    /// false proves that no point of `node` can improve the component's lightest edge.
+    fn node_may_reach(&self, node: usize, c: u32) -> bool {
+        let bound = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
+        let core2q = self.node_min_core2[node];
+        if core2q > bound {
+            return false;
+        }
+        self.reach_rec(0, node, c, core2q)
+    }
+
+    fn reach_rec(&self, m: usize, qn: usize, c: u32, core2q: f64) -> bool {
+        if self.node_comp[m] == c {
+            return false;
+        }
+        let bound = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
+        if core2q.max(self.node_min_core2[m]) > bound {
+            return false;
+        }
+        let nd = self.tree.nodes[m];
+        if nd.is_leaf() {
+            for p in nd.start as usize..nd.end as usize {
+                if self.comp[p] != c
+                    && core2q.max(self.core2[p]) <= bound
+                    && self.tree.box_dist2(qn, self.tree.point(p)) <= bound
+                {
+                    return true;
+                }
+            }
+            return false;
+        }
+        let (l, r) = (nd.left as usize, nd.right as usize);
+        let dl = self.tree.box_box_dist2(l, qn);
+        let dr = self.tree.box_box_dist2(r, qn);
+        let (first, df, second, ds) = if dl <= dr {
+            (l, dl, r, dr)
+        } else {
+            (r, dr, l, dl)
+        };
+        (df <= bound && self.reach_rec(first, qn, c, core2q))
+            || (ds <= bound && self.reach_rec(second, qn, c, core2q))
+    }
+
+    /// Per-point results for the points of `node` (tree order `node.start..`): resolved
+    /// ones as given, the others by [`Search::query`] unless the whole node is pruned.
+    fn process(
+        &self,
+        node: usize,
+        resolved: &[Option<Key>],
+        lower: &mut [f64],
+        out: &mut [Option<Key>],
+    ) {
+        let nd = self.tree.nodes[node];
+        let c = self.node_comp[node];
+        let start = nd.start as usize;
+        if c != u32::MAX && !self.node_may_reach(node, c) {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = resolved[start + i];
+            }
+            return;
+        }
+        if nd.is_leaf() {
+            for (i, (o, lb)) in out.iter_mut().zip(lower.iter_mut()).enumerate() {
+                let t = start + i;
+                *o = match resolved[t] {
+                    Some(key) => {
+                        *lb = lb.max(key.0);
+                        Some(key)
+                    }
+                    None => {
+                        let (f, l) = self.query(t, *lb);
+                        *lb = l;
+                        f
+                    }
+                };
+            }
+            return;
+        }
+        let split = self.tree.nodes[nd.left as usize].end as usize - start;
+        let (ol, or) = out.split_at_mut(split);
+        let (ll, lr) = lower.split_at_mut(split);
+        if nd.end - nd.start > 2048 {
+            rayon::join(
+                || self.process(nd.left as usize, resolved, ll, ol),
+                || self.process(nd.right as usize, resolved, lr, or),
+            );
+        } else {
+            self.process(nd.left as usize, resolved, ll, ol);
+            self.process(nd.right as usize, resolved, lr, or);
+        }
     }
 
     fn rec(&self, node: usize, t: usize, c: u32, core2q: f64, best: &mut Key) {
@@ -150,7 +266,7 @@ impl Search<'_> {
                 if w0 > best.0 {
                     continue;
                 }
-                let w = w0.max(dist2(q, self.tree.point(p)));
+                let w = w0.max(dist2_within(q, self.tree.point(p), best.0));
                 let key = (w, (t as u32).min(p as u32), (t as u32).max(p as u32));
                 if w < best.0 || (w == best.0 && (best.1 == u32::MAX || key_less(&key, best))) {
                     *best = key;
@@ -207,6 +323,7 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
     // Each point's edge found in the previous round: still a valid upper bound for its
     // component's lightest outgoing edge while its other end lies outside the component.
     let mut prev: Vec<Option<Key>> = vec![None; n];
+    let mut lower: Vec<f64> = vec![0.0; n];
     while tree_edges.len() < n - 1 {
         // Components per node (uniform or MAX), bottom-up: children have larger ids.
         for id in (0..nn).rev() {
@@ -233,27 +350,39 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
         bounds
             .par_iter()
             .for_each(|b| b.store(f64::INFINITY.to_bits(), Ordering::Relaxed));
-        // Seed each component's bound with its k-NN edges that leave it.
-        (0..n).into_par_iter().for_each(|t| {
-            let c = comp[t];
-            let mut w_min = f64::INFINITY;
-            for j in 0..cd.k {
-                let p = cd.knn[t * cd.k + j] as usize;
-                if comp[p] != c {
-                    let w = core2[t].max(core2[p]).max(cd.knn_d2[t * cd.k + j]);
-                    w_min = w_min.min(w);
+        // Seed each component's bound with its k-NN edges that leave it. Every unlisted
+        // point lies at least as far as the last listed one, so its edge weighs at least
+        // that squared distance: a listed edge strictly lighter is the point's lightest.
+        let resolved: Vec<Option<Key>> = (0..n)
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|t| {
+                let c = comp[t];
+                let mut best: Option<Key> = None;
+                for j in 0..cd.k {
+                    let p = cd.knn[t * cd.k + j] as usize;
+                    if comp[p] != c {
+                        let w = core2[t].max(core2[p]).max(cd.knn_d2[t * cd.k + j]);
+                        let key = (w, (t as u32).min(p as u32), (t as u32).max(p as u32));
+                        if best.is_none_or(|b| key_less(&key, &b)) {
+                            best = Some(key);
+                        }
+                    }
                 }
-            }
-            if let Some((w, a, b)) = prev[t] {
-                let other = if a as usize == t { b } else { a };
-                if comp[other as usize] != c {
-                    w_min = w_min.min(w);
+                let mut w_min = best.map_or(f64::INFINITY, |b| b.0);
+                if let Some((w, a, b)) = prev[t] {
+                    let other = if a as usize == t { b } else { a };
+                    if comp[other as usize] != c {
+                        w_min = w_min.min(w);
+                    }
                 }
-            }
-            if w_min < f64::INFINITY {
-                bounds[c as usize].fetch_min(w_min.to_bits(), Ordering::Relaxed);
-            }
-        });
+                if w_min < f64::INFINITY {
+                    bounds[c as usize].fetch_min(w_min.to_bits(), Ordering::Relaxed);
+                }
+                let last = cd.knn_d2[t * cd.k + cd.k - 1];
+                best.filter(|b| b.0 < last)
+            })
+            .collect();
         let search = Search {
             tree,
             core2: &core2,
@@ -262,11 +391,8 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
             node_min_core2: &node_min_core2,
             bounds: &bounds,
         };
-        let found: Vec<Option<Key>> = (0..n)
-            .into_par_iter()
-            .with_min_len(256)
-            .map(|t| search.query(t))
-            .collect();
+        let mut found: Vec<Option<Key>> = vec![None; n];
+        search.process(0, &resolved, &mut lower, &mut found);
         for (p, f) in prev.iter_mut().zip(&found) {
             if f.is_some() {
                 *p = *f;
