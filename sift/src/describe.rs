@@ -22,6 +22,10 @@ pub struct Gradients {
     pub w: usize,
     pub h: usize,
     pub planes: Vec<Vec<f32>>,
+    /// The Gaussian levels themselves: descriptors recompute the gradient of each sample
+    /// from them (the same arithmetic as the planes), which is cheaper than reading the
+    /// planes' scattered cache lines.
+    pub levels: Vec<Vec<f32>>,
 }
 
 /// VLFeat's `vl_fast_atan2_f`: a cubic rational approximation (error below 0.005 rad) that
@@ -160,7 +164,7 @@ fn gradient_row_generic(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut
 
 /// Gradients of the levels s_min+1..=s_max-2 given as `levels` (same order); only the
 /// levels with `needed[i]` are computed, the others are left empty.
-pub fn gradients(levels: &[Vec<f32>], needed: &[bool], w: usize, h: usize) -> Gradients {
+pub fn gradients(levels: Vec<Vec<f32>>, needed: &[bool], w: usize, h: usize) -> Gradients {
     let planes = levels
         .iter()
         .zip(needed)
@@ -172,7 +176,12 @@ pub fn gradients(levels: &[Vec<f32>], needed: &[bool], w: usize, h: usize) -> Gr
             }
         })
         .collect();
-    Gradients { w, h, planes }
+    Gradients {
+        w,
+        h,
+        planes,
+        levels,
+    }
 }
 
 /// Up to 4 dominant orientations (local maxima of the smoothed 36-bin histogram above 0.8 of
@@ -360,7 +369,7 @@ fn accumulate_descriptor_generic(
     {
         return;
     }
-    let plane = &grad.planes[(si - params.s_min - 1) as usize];
+    let level = &grad.levels[(si - params.s_min - 1) as usize];
     let sbp = sbp as f32;
     let half = (NBP / 2) as f32;
     let (xf, yf) = (x as f32, y as f32);
@@ -391,14 +400,19 @@ fn accumulate_descriptor_generic(
         }
         let first = x_lo.max((lo + xf).floor() as i32 - xi - 1);
         let last = x_hi.min((hi + xf).ceil() as i32 - xi + 1);
-        let mrow = &plane[2 * row..2 * (row + grad.w)];
+        // Rows above, at and below the samples (rows 1..h-2: central differences).
+        let (up, cur, down) = (
+            &level[row - grad.w..row],
+            &level[row..row + grad.w],
+            &level[row + grad.w..row + 2 * grad.w],
+        );
         let mut dxi = first;
         while dxi <= last {
             let n = ((last - dxi + 1) as usize).min(CHUNK);
-            let px0 = 2 * (xi + dxi) as usize;
             let x0 = xi + dxi;
+            let (a, b) = (x0 as usize - 1, x0 as usize + n + 1);
             sample_weights(
-                &mrow[px0..px0 + 2 * n],
+                [&up[a..b], &cur[a..b], &down[a..b]],
                 x0,
                 xf,
                 dy,
@@ -449,14 +463,14 @@ impl Default for Chunk {
     }
 }
 
-/// Bin indices and weights of the samples `x0 ..` of one row, whose (modulus, angle) pairs
-/// are `grad_row` (2 n floats). Branch-free so that it vectorises; a sample outside the
+/// Bin indices and weights of the samples `x0 ..` of one row, whose gradients come from
+/// the level rows `[up, cur, down]` (n + 2 pixels from x0 - 1). Branch-free so that it vectorises; a sample outside the
 /// window gets zero weights (and clamped, harmless bins) instead of being skipped, which
 /// adds +0 to bins that only hold non-negative sums: the result is bit-identical to VLFeat's
 /// skip. The arithmetic is VLFeat's, in its order.
 #[inline(always)]
 fn sample_weights(
-    grad_row: &[f32],
+    [up, cur, down]: [&[f32]; 3],
     x0: i32,
     xf: f32,
     dy: f32,
@@ -464,14 +478,19 @@ fn sample_weights(
     expn: &ExpnTable,
     chunk: &mut Chunk,
 ) {
-    let n = grad_row.len() / 2;
+    let n = cur.len() - 2;
+    let (up, down) = (&up[1..n + 1], &down[1..n + 1]);
     let two_pi = (2.0 * PI) as f32;
     let half = (NBP / 2) as f32;
     let base = &mut chunk.base[..n];
     let [w0, w1, w2, w3, w4, w5, w6, w7] = &mut chunk.w;
     let (w0, w1, w2, w3) = (&mut w0[..n], &mut w1[..n], &mut w2[..n], &mut w3[..n]);
     let (w4, w5, w6, w7) = (&mut w4[..n], &mut w5[..n], &mut w6[..n], &mut w7[..n]);
-    for (i, g) in grad_row.chunks_exact(2).enumerate() {
+    for i in 0..n {
+        // The sample's gradient exactly as `gradient_plane` computes it inside the image.
+        let (gx, gy) = (0.5 * (cur[i + 2] - cur[i]), 0.5 * (down[i] - up[i]));
+        let mut g = [0f32; 2];
+        write_grad(&mut g, gx, gy);
         let dx = (x0 + i as i32) as f32 - xf;
         let nx = (ct0 * dx + st0 * dy) / sbp;
         let ny = (-st0 * dx + ct0 * dy) / sbp;
@@ -719,7 +738,7 @@ mod tests {
             })
             .collect();
         let levels = vec![level.clone(), level.clone(), level];
-        let grad = gradients(&levels, &[true, true, true], w, h);
+        let grad = gradients(levels, &[true, true, true], w, h);
         let expn = ExpnTable::new();
         let mut padded = [0f32; PADDED_LEN];
         let (mut got, mut want) = ([0f32; 128], [0f32; 128]);
