@@ -3,8 +3,6 @@
 
 use std::f64::consts::PI;
 
-use rayon::prelude::*;
-
 use crate::detect::RawKeypoint;
 use crate::scale_space::ScaleSpaceParams;
 
@@ -16,15 +14,16 @@ const MAGNIF: f64 = 3.0;
 /// Gaussian window of the descriptor, in bins (VLFeat `windowSize` = NBP / 2).
 const WINDOW_SIZE: f32 = 2.0;
 
-/// Gradient (modulus, angle in [0, 2 pi)) of the levels s_min+1..=s_max-2, interleaved as
-/// VLFeat stores it: plane index s - s_min - 1, element 2 (y w + x) + {0, 1}.
+/// The Gaussian levels s_min+1..=s_max-2 (index s - s_min - 1) that gradients are taken
+/// from. VLFeat stores gradient planes (interleaved modulus and angle); orientations and
+/// descriptors here recompute each sample's gradient with the same arithmetic instead
+/// (see [`grad_at`]), which avoids 8 bytes per pixel of fresh memory and its cache misses.
 pub struct Gradients {
     pub w: usize,
     pub h: usize,
+    /// The planes, for the tests that compare with VLFeat's stored-plane code.
+    #[cfg(test)]
     pub planes: Vec<Vec<f32>>,
-    /// The Gaussian levels themselves: descriptors recompute the gradient of each sample
-    /// from them (the same arithmetic as the planes), which is cheaper than reading the
-    /// planes' scattered cache lines.
     pub levels: Vec<Vec<f32>>,
 }
 
@@ -102,6 +101,8 @@ fn write_grad(out: &mut [f32], gx: f32, gy: f32) {
     out[1] = if a > two_pi { a - two_pi } else { a };
 }
 
+// VLFeat's stored planes, kept as the reference that `grad_at` is tested against.
+#[cfg(test)]
 /// Gradient plane (interleaved modulus, angle) of one level: central differences inside,
 /// one-sided differences on the border, as VLFeat's `update_gradient`.
 fn gradient_plane(src: &[f32], w: usize, h: usize) -> Vec<f32> {
@@ -109,31 +110,14 @@ fn gradient_plane(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     if w < 2 || h < 2 {
         return out;
     }
-    out.par_chunks_mut(2 * w)
+    out.chunks_mut(2 * w)
         .enumerate()
-        .for_each(|(y, row_out)| gradient_row(src, w, h, y, row_out));
+        .for_each(|(y, row_out)| gradient_row_generic(src, w, h, y, row_out));
     out
 }
 
-fn gradient_row(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 was detected.
-        return unsafe { gradient_row_avx2(src, w, h, y, row_out) };
-    }
-    gradient_row_generic(src, w, h, y, row_out)
-}
-
-// The same loop compiled for AVX2 (8 lanes; sqrt and division are exact, no FMA): identical
-// results, chosen at run time.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn gradient_row_avx2(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut [f32]) {
-    gradient_row_generic(src, w, h, y, row_out)
-}
-
 /// One row of [`gradient_plane`].
-#[inline(always)]
+#[cfg(test)]
 fn gradient_row_generic(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut [f32]) {
     let cur = &src[y * w..y * w + w];
     let (up, down, sy) = if y == 0 {
@@ -164,24 +148,43 @@ fn gradient_row_generic(src: &[f32], w: usize, h: usize, y: usize, row_out: &mut
 
 /// Gradients of the levels s_min+1..=s_max-2 given as `levels` (same order); only the
 /// levels with `needed[i]` are computed, the others are left empty.
-pub fn gradients(levels: Vec<Vec<f32>>, needed: &[bool], w: usize, h: usize) -> Gradients {
-    let planes = levels
-        .iter()
-        .zip(needed)
-        .map(|(src, &need)| {
-            if need {
-                gradient_plane(src, w, h)
-            } else {
-                Vec::new()
-            }
-        })
-        .collect();
+pub fn gradients(levels: Vec<Vec<f32>>, w: usize, h: usize) -> Gradients {
     Gradients {
         w,
         h,
-        planes,
+        #[cfg(test)]
+        planes: levels.iter().map(|l| gradient_plane(l, w, h)).collect(),
         levels,
     }
+}
+
+/// (modulus, angle) at pixel (x, y) of a w x h level (w, h >= 2), exactly as
+/// `gradient_plane` stores it: central differences inside, one-sided on the border.
+#[inline(always)]
+fn grad_at(level: &[f32], w: usize, h: usize, x: usize, y: usize) -> (f32, f32) {
+    let cur = &level[y * w..y * w + w];
+    let (up, down, sy) = if y == 0 {
+        (cur, &level[w..2 * w], 1.0)
+    } else if y == h - 1 {
+        (&level[(y - 1) * w..y * w], cur, 1.0)
+    } else {
+        (
+            &level[(y - 1) * w..y * w],
+            &level[(y + 1) * w..(y + 2) * w],
+            0.5,
+        )
+    };
+    let gx = if x == 0 {
+        cur[1] - cur[0]
+    } else if x == w - 1 {
+        cur[w - 1] - cur[w - 2]
+    } else {
+        0.5 * (cur[x + 1] - cur[x - 1])
+    };
+    let gy = sy * (down[x] - up[x]);
+    let mut g = [0f32; 2];
+    write_grad(&mut g, gx, gy);
+    (g[0], g[1])
 }
 
 /// Up to 4 dominant orientations (local maxima of the smoothed 36-bin histogram above 0.8 of
@@ -242,7 +245,10 @@ fn orientations_generic(
     {
         return 0;
     }
-    let plane = &grad.planes[(si - params.s_min - 1) as usize];
+    if grad.w < 2 || grad.h < 2 {
+        return 0; // VLFeat's planes are all zero then: no orientation
+    }
+    let level = &grad.levels[(si - params.s_min - 1) as usize];
     let mut hist = [0f64; NBINS];
     let r2_max = (big_w * big_w) as f64 + 0.6;
     for ys in (-big_w).max(-yi)..=big_w.min(h - 1 - yi) {
@@ -254,9 +260,14 @@ fn orientations_generic(
                 continue;
             }
             let wgt = expn.expn((r2 / (2.0 * sigmaw * sigmaw)) as f32) as f64;
-            let idx = 2 * ((yi + ys) as usize * grad.w + (xi + xs) as usize);
-            let m = plane[idx] as f64;
-            let ang = plane[idx + 1] as f64;
+            let (m, ang) = grad_at(
+                level,
+                grad.w,
+                grad.h,
+                (xi + xs) as usize,
+                (yi + ys) as usize,
+            );
+            let (m, ang) = (m as f64, ang as f64);
             let fbin = NBINS as f64 * ang / (2.0 * PI);
             // Bilinear binning (VL_SIFT_BILINEAR_ORIENTATIONS).
             let bin = (fbin - 0.5).floor() as i32;
@@ -738,7 +749,7 @@ mod tests {
             })
             .collect();
         let levels = vec![level.clone(), level.clone(), level];
-        let grad = gradients(levels, &[true, true, true], w, h);
+        let grad = gradients(levels, w, h);
         let expn = ExpnTable::new();
         let mut padded = [0f32; PADDED_LEN];
         let (mut got, mut want) = ([0f32; 128], [0f32; 128]);
@@ -775,5 +786,22 @@ mod tests {
             }
         }
         assert!(checked > 100, "only {checked} non-empty descriptors");
+    }
+    /// Per-sample gradients equal VLFeat's stored planes bit for bit, borders included.
+    #[test]
+    fn grad_at_matches_gradient_plane() {
+        let (w, h) = (13usize, 7usize);
+        let level: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 17) as f32 / 17.0).collect();
+        let plane = gradient_plane(&level, w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let (m, a) = grad_at(&level, w, h, x, y);
+                let i = 2 * (y * w + x);
+                assert_eq!(
+                    (m.to_bits(), a.to_bits()),
+                    (plane[i].to_bits(), plane[i + 1].to_bits())
+                );
+            }
+        }
     }
 }

@@ -152,7 +152,7 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
         if !needed.iter().any(|&n| n) {
             continue;
         }
-        let grad = gradients(d.levels, &needed, d.w, d.h);
+        let grad = gradients(d.levels, d.w, d.h);
         let keypoints: Vec<&RawKeypoint> = d
             .keypoints
             .iter()
