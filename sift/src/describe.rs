@@ -754,12 +754,12 @@ mod tests {
         let mut padded = [0f32; PADDED_LEN];
         let (mut got, mut want) = ([0f32; 128], [0f32; 128]);
         let mut checked = 0;
-        for i in 0..60 {
+        for i in 0..60i32 {
             let k = RawKeypoint {
-                o: -1 + (i % 3) as i32,
+                o: -1 + i % 3,
                 ix: 0,
                 iy: 0,
-                is: (i % 3) as i32,
+                is: i % 3,
                 s: 0.0,
                 x: 3.0 + (i as f64 * 13.37) % 90.0,
                 y: 2.0 + (i as f64 * 7.91) % 80.0,
