@@ -37,6 +37,12 @@ pub struct MapperOptions {
     pub init_min_tri_angle_deg: f64,
     pub init_max_error_px: f64,
     pub abs_pose_min_num_inliers: usize,
+    /// When no image reaches `abs_pose_min_num_inliers`, images are tried once more with this
+    /// lower count (0 disables), provided that at least `relaxed_min_inlier_ratio` of their
+    /// 2D-3D correspondences are inliers. This registers views that join only by weak links
+    /// (COLMAP loses three of temple's 16 for lack of it).
+    pub abs_pose_relaxed_min_num_inliers: usize,
+    pub relaxed_min_inlier_ratio: f64,
     pub abs_pose_min_inlier_ratio: f64,
     pub abs_pose_max_error_px: f64,
     pub tri_min_angle_deg: f64,
@@ -61,6 +67,8 @@ impl Default for MapperOptions {
             init_min_tri_angle_deg: 16.0,
             init_max_error_px: 4.0,
             abs_pose_min_num_inliers: 30,
+            abs_pose_relaxed_min_num_inliers: 15,
+            relaxed_min_inlier_ratio: 0.5,
             abs_pose_min_inlier_ratio: 0.25,
             abs_pose_max_error_px: 12.0,
             tri_min_angle_deg: 1.5,
@@ -390,6 +398,17 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
         state.filter(options);
         let mut failed = vec![false; input.images.len()];
         let mut last_global = (2usize, state.points.iter().flatten().count());
+        let strict = Threshold {
+            min_num_inliers: options.abs_pose_min_num_inliers,
+            min_inlier_ratio: 0.0,
+        };
+        let relaxed = (options.abs_pose_relaxed_min_num_inliers > 0
+            && options.abs_pose_relaxed_min_num_inliers < options.abs_pose_min_num_inliers)
+            .then_some(Threshold {
+                min_num_inliers: options.abs_pose_relaxed_min_num_inliers,
+                min_inlier_ratio: options.relaxed_min_inlier_ratio,
+            });
+        let mut threshold = strict;
         loop {
             let mut candidates: Vec<(usize, usize, usize)> = (0..input.images.len())
                 .filter(|&i| state.poses[i].is_none() && !failed[i])
@@ -397,15 +416,12 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
                     let (score, count) = state.visibility_score(i);
                     (score, count, i)
                 })
-                .filter(|(_, count, _)| *count >= options.abs_pose_min_num_inliers)
+                .filter(|(_, count, _)| *count >= threshold.min_num_inliers)
                 .collect();
-            if candidates.is_empty() {
-                break;
-            }
             candidates.sort_by(|x, y| y.0.cmp(&x.0).then(x.2.cmp(&y.2)));
             let mut registered_any = false;
             for &(_, _, image) in &candidates {
-                if register(&mut state, image, options)? {
+                if register(&mut state, image, options, threshold)? {
                     order.push(image);
                     registered_any = true;
                     // A new view may make failed images registrable again.
@@ -415,8 +431,17 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
                 failed[image] = true;
             }
             if !registered_any {
-                break;
+                match relaxed {
+                    // Nothing reaches the strict count: one more round at the relaxed one.
+                    Some(r) if threshold == strict => {
+                        threshold = r;
+                        failed.iter_mut().for_each(|f| *f = false);
+                        continue;
+                    }
+                    _ => break,
+                }
             }
+            threshold = strict;
             state.triangulate(options);
             // COLMAP's schedule: global BA once the model has grown by 10% in images or
             // points since the last one, local BA around the new image otherwise.
@@ -445,7 +470,19 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
     })
 }
 
-fn register(state: &mut State, image: usize, options: &MapperOptions) -> Result<bool, BaError> {
+/// The acceptance rule of an image registration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Threshold {
+    min_num_inliers: usize,
+    min_inlier_ratio: f64,
+}
+
+fn register(
+    state: &mut State,
+    image: usize,
+    options: &MapperOptions,
+    threshold: Threshold,
+) -> Result<bool, BaError> {
     let mut pixels = Vec::new();
     let mut points = Vec::new();
     let mut refs = Vec::new();
@@ -471,7 +508,9 @@ fn register(state: &mut State, image: usize, options: &MapperOptions) -> Result<
     let Some(result) = estimate_absolute_pose(camera, &pixels, &points, &abs_options)? else {
         return Ok(false);
     };
-    if result.num_inliers < options.abs_pose_min_num_inliers {
+    if result.num_inliers < threshold.min_num_inliers
+        || (result.num_inliers as f64) < threshold.min_inlier_ratio * pixels.len() as f64
+    {
         return Ok(false);
     }
     state.poses[image] = Some(result.cam_from_world);

@@ -1,0 +1,77 @@
+//! The whole sparse chain (our SIFT, matching, verification, mapper) on real data, against
+//! COLMAP 3.8 and the ground-truth cameras.
+
+use std::path::{Path, PathBuf};
+
+use sherd::pipeline::sparse::{default_camera, run_sparse, SparseImage, SparseOptions};
+use sherd_sfm::model::{compare, read_middlebury, read_model, CompareOptions, Reconstruction};
+
+fn shared() -> Option<PathBuf> {
+    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
+    if p.exists() {
+        Some(p.to_path_buf())
+    } else {
+        eprintln!("skipping: ../shared not found");
+        None
+    }
+}
+
+fn sparse(dir: &Path, ext: &str) -> Reconstruction {
+    let mut paths: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == ext))
+        .collect();
+    paths.sort();
+    let images: Vec<SparseImage> = paths
+        .iter()
+        .map(|p| SparseImage {
+            name: p.file_name().unwrap().to_string_lossy().into_owned(),
+            grey: sherd_sift::grey::read_grey(p).unwrap(),
+        })
+        .collect();
+    let camera = default_camera(images[0].grey.width as u32, images[0].grey.height as u32);
+    run_sparse(&images, &camera, &SparseOptions::default())
+        .unwrap()
+        .reconstruction
+}
+
+#[test]
+fn sceaux_matches_colmap() {
+    let Some(shared) = shared() else { return };
+    let ours = sparse(&shared.join("data/sceaux_castle/images"), "JPG");
+    let colmap = read_model(&shared.join("oracles/sceaux_castle/colmap-3.8")).unwrap();
+    let cmp = compare(&colmap, &ours, &CompareOptions::default()).unwrap();
+    let reproj = ours.reprojection_stats().mean;
+    eprintln!(
+        "sceaux: {}/11, {:.3} px, centres max {:.2e} of extent, rotation max {:.3} deg",
+        ours.num_registered_images(),
+        reproj,
+        cmp.centre_error_rel_extent.max,
+        cmp.rotation_error_deg.max
+    );
+    assert_eq!(ours.num_registered_images(), 11);
+    assert!(reproj <= 0.45, "{reproj}");
+    assert!(cmp.centre_error_rel_extent.max < 1e-3);
+    assert!(cmp.rotation_error_deg.max < 0.1);
+}
+
+#[test]
+fn temple_registers_all_sixteen_with_default_options() {
+    let Some(shared) = shared() else { return };
+    let data = shared.join("data/temple_sparse_ring");
+    let ours = sparse(&data, "png");
+    let gt = read_middlebury(&data.join("templeSR_par.txt")).unwrap();
+    let cmp = compare(&gt, &ours, &CompareOptions::default()).unwrap();
+    eprintln!(
+        "temple: {}/16, rotation mean {:.3} deg, centres mean {:.2e} of extent",
+        ours.num_registered_images(),
+        cmp.rotation_error_deg.mean,
+        cmp.centre_error_rel_extent.mean
+    );
+    // COLMAP 3.8 and pycolmap 4.2.1 register 13 with default options.
+    assert_eq!(ours.num_registered_images(), 16);
+    // COLMAP (13 images): 0.79 deg, 1.9e-3; its run-to-run spread is 0.4 deg and 3e-3.
+    assert!(cmp.rotation_error_deg.mean < 1.2);
+    assert!(cmp.centre_error_rel_extent.mean < 5e-3);
+}
