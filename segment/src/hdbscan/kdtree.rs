@@ -81,6 +81,24 @@ impl KdTree {
         s
     }
 
+    /// [`KdTree::box_dist2`], or any value above `bound` once the partial sum exceeds it.
+    #[inline]
+    pub fn box_dist2_within(&self, node: usize, q: &[f64], bound: f64) -> f64 {
+        let d = self.dim;
+        let lo = &self.bbox[2 * d * node..2 * d * node + d];
+        let hi = &self.bbox[2 * d * node + d..2 * d * (node + 1)];
+        let mut s = 0.0;
+        for k in 0..d {
+            let x = q[k];
+            let e = (lo[k] - x).max(x - hi[k]).max(0.0);
+            s += e * e;
+            if s > bound {
+                return s;
+            }
+        }
+        s
+    }
+
     /// Squared distance between the boxes of nodes `a` and `b` (0 if they overlap).
     #[inline]
     pub fn box_box_dist2(&self, a: usize, b: usize) -> f64 {
@@ -140,8 +158,14 @@ impl KdTree {
             return;
         }
         let (l, r) = (nd.left as usize, nd.right as usize);
-        let dl = self.box_dist2(l, q);
-        let dr = self.box_dist2(r, q);
+        // Truncated distances only above the bound: same order and pruning as exact ones.
+        let worst = if bd.len() < k {
+            f64::INFINITY
+        } else {
+            bd[bd.len() - 1]
+        };
+        let dl = self.box_dist2_within(l, q, worst);
+        let dr = self.box_dist2_within(r, q, worst);
         let (first, df, second, ds) = if dl <= dr {
             (l, dl, r, dr)
         } else {

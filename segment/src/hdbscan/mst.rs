@@ -174,7 +174,7 @@ impl Search<'_> {
             for p in nd.start as usize..nd.end as usize {
                 if self.comp[p] != c
                     && core2q.max(self.core2[p]) <= bound
-                    && self.tree.box_dist2(qn, self.tree.point(p)) <= bound
+                    && self.tree.box_dist2_within(qn, self.tree.point(p), bound) <= bound
                 {
                     return true;
                 }
@@ -275,8 +275,8 @@ impl Search<'_> {
             return;
         }
         let (l, r) = (nd.left as usize, nd.right as usize);
-        let dl = self.tree.box_dist2(l, q);
-        let dr = self.tree.box_dist2(r, q);
+        let dl = self.tree.box_dist2_within(l, q, best.0);
+        let dr = self.tree.box_dist2_within(r, q, best.0);
         let (first, df, second, ds) = if dl <= dr {
             (l, dl, r, dr)
         } else {
