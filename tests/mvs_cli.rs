@@ -2,7 +2,9 @@
 
 use std::process::Command;
 
-use sherd_mvs::{write_ply, PointCloud};
+use nalgebra::Point3;
+use sherd_mvs::PointCloud;
+use sherd_raster::io::ply::{write_point_cloud_ply, PlyFormat};
 
 #[test]
 fn eval_cloud_reports_accuracy_and_completeness() {
@@ -10,20 +12,20 @@ fn eval_cloud_reports_accuracy_and_completeness() {
     // A: 4 points, 3 of them within 0.01 of B's points; B: 2 points, both near A.
     let a = PointCloud {
         positions: vec![
-            [0.0, 0.0, 0.0],
-            [1.0, 0.0, 0.0],
-            [1.005, 0.0, 0.0],
-            [5.0, 5.0, 5.0],
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(1.005, 0.0, 0.0),
+            Point3::new(5.0, 5.0, 5.0),
         ],
         ..Default::default()
     };
     let b = PointCloud {
-        positions: vec![[0.0, 0.0, 0.008], [1.0, 0.0, 0.0]],
+        positions: vec![Point3::new(0.0, 0.0, 0.008), Point3::new(1.0, 0.0, 0.0)],
         ..Default::default()
     };
     let (pa, pb) = (tmp.path().join("a.ply"), tmp.path().join("b.ply"));
-    write_ply(&pa, &a).unwrap();
-    write_ply(&pb, &b).unwrap();
+    write_point_cloud_ply(&pa, &a, PlyFormat::BinaryLittleEndian).unwrap();
+    write_point_cloud_ply(&pb, &b, PlyFormat::BinaryLittleEndian).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
         .args(["eval", "cloud"])
         .arg(&pa)

@@ -47,9 +47,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let densify_s = t0.elapsed().as_secs_f64();
     if let Some(out) = args.get(2) {
-        sherd_mvs::write_ply(Path::new(out), &dense.cloud)?;
+        sherd_raster::io::ply::write_point_cloud_ply(
+            Path::new(out),
+            &dense.cloud,
+            sherd_raster::io::ply::PlyFormat::BinaryLittleEndian,
+        )?;
     }
-    let reference = sherd_mvs::read_ply(&base.join("openmvs-2.3.0/scene_dense.ply"))?;
+    let reference =
+        sherd_raster::io::ply::read_point_cloud(base.join("openmvs-2.3.0/scene_dense.ply"))?;
     let scores =
         sherd_mvs::evaluate_clouds(&dense.cloud.positions, &reference.positions, &[0.02, 0.05])?;
     println!("threads {threads}: densify {densify_s:.1} s (OpenMVS DensifyPointCloud 245.8 s: ratio {:.3})", densify_s / 245.8);

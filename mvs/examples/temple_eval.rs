@@ -53,7 +53,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dense = sherd_mvs::densify(&scene, dir, None, &options)?;
     let seconds = t0.elapsed().as_secs_f64();
     if let Some(out) = args.get(2) {
-        sherd_mvs::write_ply(Path::new(out), &dense.cloud)?;
+        sherd_raster::io::ply::write_point_cloud_ply(
+            Path::new(out),
+            &dense.cloud,
+            sherd_raster::io::ply::PlyFormat::BinaryLittleEndian,
+        )?;
     }
     let margin = (hi - lo) * 0.05;
     let (elo, ehi) = (lo - margin, hi + margin);

@@ -2,6 +2,7 @@
 //! within tau of A) and their harmonic mean, the F-score (as in Tanks and Temples / ETH3D).
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::Point3;
 
 use crate::MvsError;
 
@@ -18,8 +19,8 @@ pub struct CloudScore {
 
 /// Distance from each point of `queries` to its nearest neighbour in `reference`.
 pub fn nearest_distances(
-    queries: &[[f32; 3]],
-    reference: &[[f32; 3]],
+    queries: &[Point3<f32>],
+    reference: &[Point3<f32>],
 ) -> Result<Vec<f64>, MvsError> {
     if reference.is_empty() {
         return Err(MvsError::InvalidOption(
@@ -50,8 +51,8 @@ pub fn nearest_distances(
 
 /// Accuracy, completeness and F-score of `evaluated` against `reference` at each `tau`.
 pub fn evaluate_clouds(
-    evaluated: &[[f32; 3]],
-    reference: &[[f32; 3]],
+    evaluated: &[Point3<f32>],
+    reference: &[Point3<f32>],
     taus: &[f64],
 ) -> Result<Vec<CloudScore>, MvsError> {
     if evaluated.is_empty() || reference.is_empty() {
@@ -92,7 +93,7 @@ pub fn evaluate_clouds(
 mod tests {
     use super::*;
 
-    fn lcg_points(n: usize, seed: u64, scale: f32) -> Vec<[f32; 3]> {
+    fn lcg_points(n: usize, seed: u64, scale: f32) -> Vec<Point3<f32>> {
         let mut s = seed;
         let mut next = || {
             s = s
@@ -100,7 +101,9 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             ((s >> 40) as f32 / (1u64 << 24) as f32) * scale
         };
-        (0..n).map(|_| [next(), next(), next()]).collect()
+        (0..n)
+            .map(|_| Point3::new(next(), next(), next()))
+            .collect()
     }
 
     #[test]
@@ -109,7 +112,7 @@ mod tests {
         let b = lcg_points(300, 2, 1.0);
         let taus = [0.03, 0.08];
         let scores = evaluate_clouds(&a, &b, &taus).unwrap();
-        let dist = |p: &[f32; 3], q: &[f32; 3]| {
+        let dist = |p: &Point3<f32>, q: &Point3<f32>| {
             ((p[0] - q[0]) as f64)
                 .hypot((p[1] - q[1]) as f64)
                 .hypot((p[2] - q[2]) as f64)
@@ -134,7 +137,8 @@ mod tests {
 
     #[test]
     fn empty_cloud_is_an_error() {
-        assert!(evaluate_clouds(&[], &[[0.0; 3]], &[0.1]).is_err());
-        assert!(evaluate_clouds(&[[0.0; 3]], &[[0.0; 3]], &[0.0]).is_err());
+        let origin = [Point3::origin()];
+        assert!(evaluate_clouds(&[], &origin, &[0.1]).is_err());
+        assert!(evaluate_clouds(&origin, &origin, &[0.0]).is_err());
     }
 }

@@ -3,9 +3,9 @@
 //! relative depth error and normal angle within bounds); the consistent estimates are averaged
 //! and marked as used, so each surface patch yields one point with its list of views.
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 
-use crate::{DepthMap, MvsError, PointCloud, View, ViewImage};
+use crate::{DepthMap, MvsError, PointCloud, PointViews, View, ViewImage};
 
 /// Options of fusion; defaults are COLMAP's StereoFusion ones.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,6 +75,11 @@ pub fn fuse(
             * Vector3::new(nc[0] as f64, nc[1] as f64, nc[2] as f64)
     };
     let mut cloud = PointCloud::default();
+    // Per-point view lists in CSR form (OpenMVS `view_indices`).
+    let mut views_csr = PointViews {
+        offsets: vec![0],
+        ..PointViews::default()
+    };
     let mut members: Vec<(usize, usize)> = Vec::with_capacity(n);
     for r in 0..n {
         let map = &maps[r];
@@ -147,17 +152,20 @@ pub fn fuse(
                 let count = members.len() as f64;
                 let p = sum_point / count;
                 let nrm = sum_normal.normalize();
-                cloud.positions.push([p.x as f32, p.y as f32, p.z as f32]);
                 cloud
-                    .normals
-                    .push([nrm.x as f32, nrm.y as f32, nrm.z as f32]);
-                cloud
-                    .colors
-                    .push(sum_color.map(|c| (c / count).round().clamp(0.0, 255.0) as u8));
+                    .positions
+                    .push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
+                cloud.normals.push(nrm.cast::<f32>());
+                let [r, g, b] = sum_color.map(|c| (c / count).round().clamp(0.0, 255.0) as u8);
+                cloud.colors.push([r, g, b, 255]);
                 member_views.sort_unstable();
-                cloud.views.push(member_views);
+                // PLY list counts are uchar (as OpenMVS writes them).
+                member_views.truncate(255);
+                views_csr.indices.extend_from_slice(&member_views);
+                views_csr.offsets.push(views_csr.indices.len() as u32);
             }
         }
     }
+    cloud.views = Some(views_csr);
     Ok(cloud)
 }

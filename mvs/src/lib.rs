@@ -4,7 +4,6 @@
 //! visibility, and cloud-to-cloud evaluation (accuracy, completeness, F-score).
 
 pub mod camera;
-pub mod cloud;
 pub mod dense;
 pub mod error;
 pub mod eval;
@@ -17,13 +16,15 @@ pub mod select;
 mod simd;
 
 pub use camera::{Pinhole, View};
-pub use cloud::{read_ply, write_ply, PointCloud};
 pub use dense::{densify, densify_images, load_images, DenseResult, DensifyOptions};
 pub use error::MvsError;
 pub use eval::{evaluate_clouds, nearest_distances, CloudScore};
 pub use fusion::{fuse, FusionOptions};
 pub use images::{load_view_image, working_size, ViewImage};
 pub use maps_io::write_depth_map;
+// One cloud type for the workspace: read and write it with `sherd_raster::io::ply`
+// (`read_point_cloud`, `write_point_cloud_ply`).
 pub use patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput};
 pub use scene::{read_scene, Scene, SparsePoint};
 pub use select::{depth_range_from_points, select_sources, ViewSelectionOptions};
+pub use sherd_raster::io::ply::{PointCloud, PointViews};

@@ -4,8 +4,16 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::cloud::tmp_path;
 use crate::{DepthMap, MvsError};
+
+fn tmp_path(path: &Path) -> std::path::PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|s| s.to_os_string())
+        .unwrap_or_default();
+    name.push(".tmp");
+    path.with_file_name(name)
+}
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MvsError> {
     let tmp = tmp_path(path);

@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use sherd_mvs::{densify_images, DensifyOptions, Pinhole, Scene, SparsePoint, View, ViewImage};
+use sherd_raster::io::ply::{read_point_cloud, write_point_cloud_ply, PlyFormat};
 
 const W: u32 = 160;
 const H: u32 = 120;
@@ -197,7 +198,14 @@ fn plane_depths_and_fused_points_match_truth() {
         aligned as f64 > 0.9 * len,
         "{aligned} of {len} normals within 15 degrees"
     );
-    assert!(cloud.views.iter().all(|v| v.len() >= 3));
+    let views = cloud.views.as_ref().expect("fusion records view lists");
+    assert!((0..cloud.len()).all(|i| views.views_of(i).len() >= 3));
+
+    // The written PLY (OpenMVS layout: xyz, normals, colours, view_indices) reads back whole.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dense.ply");
+    write_point_cloud_ply(&path, cloud, PlyFormat::BinaryLittleEndian).unwrap();
+    assert_eq!(&read_point_cloud(&path).unwrap(), cloud);
 }
 
 #[test]

@@ -100,7 +100,11 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
             sherd_mvs::write_depth_map(dir, &stem, map)?;
         }
     }
-    sherd_mvs::write_ply(&args.output, &dense.cloud)?;
+    sherd_raster::io::ply::write_point_cloud_ply(
+        &args.output,
+        &dense.cloud,
+        sherd_raster::io::ply::PlyFormat::BinaryLittleEndian,
+    )?;
     let seconds = start.elapsed().as_secs_f64();
     if args.json {
         let summary = serde_json::json!({
@@ -124,8 +128,8 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
 pub fn run_eval(cmd: EvalCommand) -> anyhow::Result<()> {
     match cmd {
         EvalCommand::Cloud { a, b, tau, json } => {
-            let cloud_a = sherd_mvs::read_ply(&a)?;
-            let cloud_b = sherd_mvs::read_ply(&b)?;
+            let cloud_a = sherd_raster::io::ply::read_point_cloud(&a)?;
+            let cloud_b = sherd_raster::io::ply::read_point_cloud(&b)?;
             let scores = sherd_mvs::evaluate_clouds(&cloud_a.positions, &cloud_b.positions, &tau)?;
             if json {
                 let rows: Vec<_> = scores
