@@ -36,8 +36,6 @@ pub enum SiftError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: database: {message}")]
-    Database { path: String, message: String },
     #[error("invalid features: {0}")]
     InvalidFeatures(String),
 }
