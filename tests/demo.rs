@@ -21,11 +21,11 @@ fn demo_stages_match_the_ground_truth() {
     .expect("demo runs");
     let table = report.table();
     eprintln!("{table}");
-    // Model I/O, ray casting and SIFT meet their bars exactly.
+    // Model I/O, ray casting, SIFT and HSI clustering meet their bars.
     for c in report
         .checks
         .iter()
-        .filter(|c| ["model", "raster", "sift"].contains(&c.stage))
+        .filter(|c| ["model", "raster", "sift", "hsi"].contains(&c.stage))
     {
         assert!(c.ok, "{} / {} missed its bar:\n{table}", c.stage, c.what);
     }

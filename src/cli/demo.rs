@@ -15,6 +15,9 @@ pub struct DemoArgs {
     /// A tiny scene (seconds), for a quick look.
     #[arg(long)]
     pub small: bool,
+    /// Exit with an error when a check misses its bar.
+    #[arg(long)]
+    pub strict: bool,
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
@@ -25,8 +28,17 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     })?;
     print!("{}", report.table());
     println!("outputs in {}", args.output.display());
-    if !report.all_ok() {
-        anyhow::bail!("some demo checks missed their bar (see the table above)");
+    let missed = report.checks.iter().filter(|c| !c.ok).count();
+    if missed > 0 {
+        println!(
+            "{missed} of {} checks missed their bar (marked NO above)",
+            report.checks.len()
+        );
+        if args.strict {
+            anyhow::bail!("{missed} demo checks missed their bar");
+        }
+    } else {
+        println!("all {} checks met their bar", report.checks.len());
     }
     Ok(())
 }

@@ -142,6 +142,7 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
     report.timed("truth", |checks| stages::write_truth(&scene, out, checks))?;
     report.timed("raster", |checks| stages::raster(&scene, checks))?;
     report.timed("sift", |checks| stages::sift(&scene, checks))?;
+    report.timed("hsi", |checks| stages::hsi(opts.seed, checks))?;
     let sparse = report.timed("sfm", |checks| stages::sfm(&scene, checks))?;
     let sparse_dir = out.join("sparse");
     std::fs::create_dir_all(&sparse_dir)

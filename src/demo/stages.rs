@@ -355,3 +355,52 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
     ));
     Ok(ours)
 }
+
+/// HSI clustering (default recipe) of a synthetic Specim-like cube; ARI of the clusters against
+/// the painted regions, over the clustered pixels.
+pub fn hsi(seed: u64, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+    use sherd_segment::metrics::adjusted_rand_index;
+    use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
+    use sherd_segment::synthetic::{generate, SyntheticSpec};
+    let spec = SyntheticSpec {
+        lines: 160,
+        samples: 160,
+        seed,
+        ..Default::default()
+    };
+    let syn = generate(&spec);
+    let cube = CubeData {
+        bip: &syn.bip,
+        lines: spec.lines,
+        samples: spec.samples,
+        bands: spec.bands,
+        bbl: None,
+        ignore_value: None,
+    };
+    // The artefact mask, as the silhouette from the registered mesh would give it.
+    let mask = sherd_segment::mask::mask_from_array(&syn.mask, spec.lines, spec.samples)?;
+    let out = cluster_cube(
+        &cube,
+        Some(&mask),
+        &ClusterOptions::for_recipe(Recipe::Default),
+    )?;
+    let (ours, truth): (Vec<i32>, Vec<i32>) = out
+        .post
+        .labels
+        .iter()
+        .zip(&syn.truth)
+        .zip(&out.mask.data)
+        .filter(|(_, inside)| **inside)
+        .map(|((label, t), _)| (label.map_or(-1, |v| v.max(-1)), *t as i32))
+        .unzip();
+    checks.push(Check::at_least(
+        "hsi",
+        format!(
+            "cluster ARI vs painted regions ({} clusters)",
+            out.post.n_clusters
+        ),
+        adjusted_rand_index(&ours, &truth),
+        0.9,
+    ));
+    Ok(())
+}
