@@ -17,6 +17,15 @@ fn shared() -> Option<PathBuf> {
 }
 
 fn sparse(dir: &Path, ext: &str) -> Reconstruction {
+    sparse_with(dir, ext, None, &SparseOptions::default())
+}
+
+fn sparse_with(
+    dir: &Path,
+    ext: &str,
+    camera: Option<sherd_raster::Camera>,
+    opts: &SparseOptions,
+) -> Reconstruction {
     let mut paths: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -30,10 +39,10 @@ fn sparse(dir: &Path, ext: &str) -> Reconstruction {
             grey: sherd_sift::grey::read_grey(p).unwrap(),
         })
         .collect();
-    let camera = default_camera(images[0].grey.width as u32, images[0].grey.height as u32);
-    run_sparse(&images, &camera, &SparseOptions::default())
-        .unwrap()
-        .reconstruction
+    let camera = camera.unwrap_or_else(|| {
+        default_camera(images[0].grey.width as u32, images[0].grey.height as u32)
+    });
+    run_sparse(&images, &camera, opts).unwrap().reconstruction
 }
 
 #[test]
@@ -74,4 +83,36 @@ fn temple_registers_all_sixteen_with_default_options() {
     // COLMAP (13 images): 0.79 deg, 1.9e-3; its run-to-run spread is 0.4 deg and 3e-3.
     assert!(cmp.rotation_error_deg.mean < 1.2);
     assert!(cmp.centre_error_rel_extent.mean < 5e-3);
+}
+
+#[test]
+fn fountain_with_known_intrinsics_matches_the_ground_truth() {
+    let Some(shared) = shared() else { return };
+    let data = shared.join("data/fountain_p11");
+    // The published K (images/K.txt), held fixed: COLMAP so reaches 0.030 deg and 1.7e-4.
+    let camera = sherd_raster::Camera::new(
+        sherd_raster::CameraModelId::Pinhole,
+        3072,
+        2048,
+        vec![2759.48, 2764.16, 1520.69, 1006.81],
+    )
+    .unwrap();
+    let mut opts = SparseOptions {
+        calibrated: true,
+        ..SparseOptions::default()
+    };
+    opts.mapper.ba_refine_focal_length = false;
+    opts.mapper.ba_refine_extra_params = false;
+    let ours = sparse_with(&data.join("images"), "jpg", Some(camera), &opts);
+    let gt = sherd_sfm::model::read_strecha(&data.join("gt_dense_cameras")).unwrap();
+    let cmp = compare(&gt, &ours, &CompareOptions::default()).unwrap();
+    eprintln!(
+        "fountain, known K: {}/11, rotation mean {:.4} deg, centres mean {:.2e} of extent",
+        ours.num_registered_images(),
+        cmp.rotation_error_deg.mean,
+        cmp.centre_error_rel_extent.mean
+    );
+    assert_eq!(ours.num_registered_images(), 11);
+    assert!(cmp.rotation_error_deg.mean < 0.045);
+    assert!(cmp.centre_error_rel_extent.mean < 3e-4);
 }

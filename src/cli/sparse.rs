@@ -33,6 +33,15 @@ pub struct SparseArgs {
     /// Initial focal length in pixels (as from EXIF); treated as known for verification.
     #[arg(long)]
     pub focal: Option<f64>,
+    /// Camera model of the initial camera (COLMAP name), with --camera-params.
+    #[arg(long, requires = "camera_params")]
+    pub camera_model: Option<String>,
+    /// Initial camera parameters in COLMAP's order, comma-separated (e.g. fx,fy,cx,cy for PINHOLE).
+    #[arg(long, value_delimiter = ',', requires = "camera_model")]
+    pub camera_params: Option<Vec<f64>>,
+    /// Keep the intrinsics fixed in bundle adjustment (known calibration).
+    #[arg(long)]
+    pub fix_intrinsics: bool,
     /// Pair selection.
     #[arg(long, value_enum, default_value = "exhaustive")]
     pub pairs: PairsArg,
@@ -144,9 +153,16 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
         );
     }
     let mut camera = default_camera(w, h);
+    if let (Some(name), Some(params)) = (&args.camera_model, &args.camera_params) {
+        let model = sherd_raster::CameraModelId::from_name(name)
+            .with_context(|| format!("unknown camera model {name}"))?;
+        camera = sherd_raster::Camera::new(model, w, h, params.clone())?;
+        camera.validate()?;
+    }
     if let Some(f) = args.focal {
         camera.params[0] = f;
     }
+    let known = args.focal.is_some() || args.camera_params.is_some();
     let opts = SparseOptions {
         pairs: match args.pairs {
             PairsArg::Exhaustive => PairStrategy::Exhaustive,
@@ -155,9 +171,11 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             },
             PairsArg::Retrieval => PairStrategy::Retrieval(Default::default()),
         },
-        calibrated: args.focal.is_some(),
+        calibrated: known,
         mapper: sherd_sfm::mapper::MapperOptions {
             abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,
+            ba_refine_focal_length: !args.fix_intrinsics,
+            ba_refine_extra_params: !args.fix_intrinsics,
             ..Default::default()
         },
         ..Default::default()
