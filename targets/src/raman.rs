@@ -105,21 +105,14 @@ pub struct RamanCluster {
     pub mask: Mask,
 }
 
-/// The tab10 palette (matplotlib), for cluster colours in reports and images.
-pub fn palette(i: usize) -> [u8; 3] {
-    const TAB10: [[u8; 3]; 10] = [
-        [31, 119, 180],
-        [255, 127, 14],
-        [44, 160, 44],
-        [214, 39, 40],
-        [148, 103, 189],
-        [140, 86, 75],
-        [227, 119, 194],
-        [127, 127, 127],
-        [188, 189, 34],
-        [23, 190, 207],
-    ];
-    TAB10[i % 10]
+/// The colour the cluster image gives label `label_id` (1-based) when `num_labels` clusters
+/// exist: the same palette as `sherd_segment`'s cluster PNG, so reports and images agree.
+pub fn label_color(label_id: u16, num_labels: usize) -> [u8; 3] {
+    let colors = sherd_segment::postprocess::palette(num_labels.max(label_id as usize));
+    colors
+        .get((label_id as usize).saturating_sub(1))
+        .copied()
+        .unwrap_or([0, 0, 0])
 }
 
 /// Extracted cluster masks, largest first (ties by id); components under `min_blob_px` dropped.
@@ -232,6 +225,11 @@ impl RamanContext<'_> {
         let f = self.scale();
         let (w, h) = (self.labels.width as usize, self.labels.height as usize);
         let clusters = extract_clusters(self.labels, opts.min_blob_px);
+        let num_labels = clusters
+            .iter()
+            .map(|(id, _)| *id as usize)
+            .max()
+            .unwrap_or(0);
         let reuse = self.assign_xrf(&clusters, xrf, scaled_odd(opts.xrf_close_px, f));
         let mut placed: Vec<Point3<f64>> = Vec::new();
         let mut out = Vec::new();
@@ -248,7 +246,7 @@ impl RamanContext<'_> {
             let mut rec = RamanCluster {
                 cluster: ci,
                 label_id: *id,
-                color: palette(ci),
+                color: label_color(*id, num_labels),
                 n_px: mask.count(),
                 skipped: true,
                 reason: None,
