@@ -39,6 +39,21 @@ enum Command {
     Hsi(cli::hsi::HsiCommand),
     /// Dense point cloud from a COLMAP model by PatchMatch stereo and fusion.
     Densify(cli::mvs::DensifyArgs),
+    /// Undistort images and model to PINHOLE (as COLMAP's image_undistorter).
+    Undistort(cli::prep::UndistortArgs),
+    /// Per-image masks from a coarse mesh of the (cropped) sparse cloud.
+    Masks(cli::prep::MasksArgs),
+    /// Surface mesh from a dense oriented point cloud.
+    Mesh(cli::mesh::MeshArgs),
+    /// Texture a mesh from the model's photos into a textured GLB.
+    Texture(cli::texture::TextureArgs),
+    /// Densify, mesh and texture in one go.
+    Dense(cli::run::DenseArgs),
+    /// An artefact folder (photos, HSI capture) to the enriched model, with resume.
+    Run(cli::run::RunArgs),
+    /// Pipeline options (sherd.toml).
+    #[command(subcommand)]
+    Config(cli::run::ConfigCommand),
     /// Evaluate results against references (point clouds).
     #[command(subcommand)]
     Eval(cli::mvs::EvalCommand),
@@ -69,6 +84,13 @@ fn main() -> std::process::ExitCode {
         Command::Sfm(a) => cli::sparse::run_sfm_cmd(a),
         Command::Hsi(c) => cli::hsi::run(c),
         Command::Densify(a) => cli::mvs::run_densify(a),
+        Command::Undistort(a) => cli::prep::run_undistort(a),
+        Command::Masks(a) => cli::prep::run_masks(a),
+        Command::Mesh(a) => cli::mesh::run_mesh(a),
+        Command::Texture(a) => cli::texture::run_texture(a),
+        Command::Dense(a) => cli::run::run_dense(a),
+        Command::Run(a) => cli::run::run_run(a),
+        Command::Config(c) => cli::run::run_config(c),
         Command::Eval(c) => cli::mvs::run_eval(c),
         Command::Targets(a) => cli::targets::run(a),
         Command::Demo(a) => cli::demo::run(a),

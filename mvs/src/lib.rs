@@ -10,9 +10,11 @@ pub mod eval;
 pub mod fusion;
 pub mod images;
 pub mod maps_io;
+pub mod mesh;
 pub mod patchmatch;
 pub mod scene;
 pub mod select;
+pub mod texture;
 mod simd;
 
 pub use camera::{Pinhole, View};

@@ -3,11 +3,15 @@
 pub mod demo;
 pub mod features;
 pub mod hsi;
+pub mod mesh;
 pub mod model;
+pub mod prep;
 pub mod mvs;
 pub mod raster;
+pub mod run;
 pub mod sparse;
 pub mod targets;
+pub mod texture;
 
 /// Sets up `tracing` to stderr; `RUST_LOG` overrides the level chosen by `-v`.
 pub fn init_logging(verbose: u8) {

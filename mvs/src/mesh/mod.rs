@@ -1,0 +1,1 @@
+//! Surface reconstruction from an oriented point cloud (work in progress).

@@ -1,0 +1,1 @@
+//! Texturing of a mesh from calibrated photos (work in progress).

@@ -1,0 +1,1 @@
+//! `sherd run`: the artefact folder through every stage, with resume (work in progress).
