@@ -37,6 +37,7 @@ fn sparse_with(
         .map(|p| SparseImage {
             name: p.file_name().unwrap().to_string_lossy().into_owned(),
             grey: sherd_sift::grey::read_grey(p).unwrap(),
+            own_camera: None,
         })
         .collect();
     let camera = camera.unwrap_or_else(|| {

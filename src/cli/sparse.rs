@@ -129,6 +129,7 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default(),
                 grey,
+                own_camera: None,
             }),
             Err(e) => eprintln!("warning: skipping {}: {e}", path.display()),
         }

@@ -300,6 +300,7 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
         .map(|(img, view)| SparseImage {
             name: image_file_name(&view.name),
             grey: sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone())),
+            own_camera: None,
         })
         .collect();
     let (w, h) = scene

@@ -59,6 +59,10 @@ pub struct SparseOptions {
 pub struct SparseImage {
     pub name: String,
     pub grey: sherd_sift::GreyImage,
+    /// `None`: the image shares the common camera. `Some`: it has its own camera (e.g. the HSI
+    /// pseudo-RGB image), with this initial estimate; its intrinsics are refined like the common
+    /// camera's and written to the model as a separate camera.
+    pub own_camera: Option<Camera>,
 }
 
 /// Seconds spent in each step.
@@ -95,7 +99,8 @@ pub fn default_camera(width: u32, height: u32) -> Camera {
     }
 }
 
-/// Runs the chain on images that share one camera (`camera` is its initial estimate).
+/// Runs the chain. Images share one camera (`camera` is its initial estimate) unless they carry
+/// their own ([`SparseImage::own_camera`]).
 pub fn run_sparse(
     images: &[SparseImage],
     camera: &Camera,
@@ -127,6 +132,20 @@ pub fn run_sparse(
         .collect::<anyhow::Result<_>>()?;
     timings.matching = start.elapsed().as_secs_f64();
 
+    // Camera 0 is the common one; each image with its own camera adds one.
+    let mut cameras = vec![camera.clone()];
+    let mut camera_of_image = Vec::with_capacity(images.len());
+    for img in images {
+        match &img.own_camera {
+            Some(own) => {
+                own.validate()
+                    .with_context(|| format!("camera of {}", img.name))?;
+                camera_of_image.push(cameras.len());
+                cameras.push(own.clone());
+            }
+            None => camera_of_image.push(0),
+        }
+    }
     let mapper_images: Vec<MapperImage> = images
         .iter()
         .zip(&features)
@@ -134,7 +153,7 @@ pub fn run_sparse(
         .map(|(i, (img, f))| MapperImage {
             id: ImageId(i as u32 + 1),
             name: img.name.clone(),
-            camera: 0,
+            camera: camera_of_image[i],
             keypoints: f
                 .keypoints
                 .iter()
@@ -160,9 +179,9 @@ pub fn run_sparse(
                 .map(|x| mapper_images[b].keypoints[x.idx2 as usize])
                 .collect();
             let g = estimate_two_view_geometry(
-                camera,
+                &cameras[camera_of_image[a]],
                 &p1,
-                camera,
+                &cameras[camera_of_image[b]],
                 &p2,
                 opts.calibrated,
                 &opts.two_view,
@@ -191,7 +210,7 @@ pub fn run_sparse(
 
     let num_verified_pairs = verified.len();
     let input = MapperInput {
-        cameras: vec![camera.clone()],
+        cameras,
         images: mapper_images,
         pairs: verified,
     };
