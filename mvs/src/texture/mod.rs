@@ -1,1 +1,251 @@
-//! Texturing of a mesh from calibrated photos (work in progress).
+//! Texturing of a mesh from calibrated photos, after OpenMVS TextureMesh and Waechter et al.
+//! 2014 ("Let there be color!"):
+//!
+//! 1. per-face visibility by ray casting (frustum, facing, occlusion of the centroid and the
+//!    corners) with a data term from the projected area in pixels (resolution and angle at once);
+//! 2. view selection on the face adjacency graph: Potts smoothness, ICM from the best views;
+//! 3. charts = connected faces with one view, UVs by projecting into that view;
+//! 4. atlas packing of the charts' image rectangles (shelf packing, scaled down to fit the
+//!    maximum texture size);
+//! 5. global seam levelling: per-vertex colour corrections that agree across seams and vary
+//!    smoothly inside charts, interpolated over every texel;
+//! 6. baking by bilinear sampling, gutters of real image content around each chart.
+//!
+//! Faces that no view sees get the mean colour (or their vertex colours' mean).
+
+mod atlas;
+mod bake;
+mod charts;
+mod labeling;
+mod levelling;
+mod visibility;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+use sherd_raster::raycast::RayCaster;
+use sherd_raster::Mesh;
+
+use crate::{load_view_image, working_size, MvsError, Scene, View, ViewImage};
+
+/// Options of texturing. Defaults follow OpenMVS TextureMesh where it has the option.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextureOptions {
+    /// Images at 1 / 2^level of their size (OpenMVS `--resolution-level`, default 0). Only used
+    /// by [`load_texture_images`]; `texture_mesh` takes images of any size.
+    pub resolution_level: u32,
+    /// Largest atlas side in texels (OpenMVS `--max-texture-size`, default 8192); a larger
+    /// atlas is scaled down uniformly.
+    pub max_texture_size: u32,
+    /// Views that see a face at a cosine below this (between face normal and the ray to the
+    /// camera) are not used for it. Default 0.1 (about 84 degrees).
+    pub min_view_cosine: f64,
+    /// Potts weight of a label change between adjacent faces, relative to the data cost in
+    /// [0, 1] (1 - quality / best quality of the face). Larger: fewer, larger charts. Default 0.3.
+    pub smoothness: f64,
+    /// Sweeps of iterated conditional modes over the faces. Default 10.
+    pub smoothness_iterations: u32,
+    /// Global seam levelling on or off (OpenMVS `--global-seam-leveling`, default on).
+    pub seam_levelling: bool,
+    /// Weight of the smoothness of the colour corrections inside a chart against agreement on
+    /// seams (1 / lambda of Waechter et al., who use lambda = 0.1). Default 10.
+    pub levelling_smoothness: f64,
+    /// Gutter around each chart, in texels, filled with the image around the chart (against
+    /// bleeding under bilinear filtering and mip-mapping). Default 4.
+    pub padding: u32,
+    /// Occlusion test tolerance, relative to the distance from the camera. Default 2e-3.
+    pub occlusion_tolerance: f64,
+}
+
+impl Default for TextureOptions {
+    fn default() -> Self {
+        Self {
+            resolution_level: 0,
+            max_texture_size: 8192,
+            min_view_cosine: 0.1,
+            smoothness: 0.3,
+            smoothness_iterations: 10,
+            seam_levelling: true,
+            levelling_smoothness: 10.0,
+            padding: 4,
+            occlusion_tolerance: 2e-3,
+        }
+    }
+}
+
+impl TextureOptions {
+    pub fn validate(&self) -> Result<(), MvsError> {
+        let bad = |m: String| Err(MvsError::InvalidOption(m));
+        if !(64..=32768).contains(&self.max_texture_size) {
+            return bad(format!(
+                "max_texture_size {} is not in 64..=32768",
+                self.max_texture_size
+            ));
+        }
+        if !(self.min_view_cosine.is_finite() && (0.0..1.0).contains(&self.min_view_cosine)) {
+            return bad(format!(
+                "min_view_cosine {} is not in [0, 1)",
+                self.min_view_cosine
+            ));
+        }
+        if !(self.smoothness.is_finite() && self.smoothness >= 0.0) {
+            return bad(format!("smoothness {} is negative", self.smoothness));
+        }
+        if !(self.levelling_smoothness.is_finite() && self.levelling_smoothness > 0.0) {
+            return bad(format!(
+                "levelling_smoothness {} is not positive",
+                self.levelling_smoothness
+            ));
+        }
+        if self.padding > 64 {
+            return bad(format!("padding {} is above 64 texels", self.padding));
+        }
+        if !(self.occlusion_tolerance.is_finite() && (0.0..0.5).contains(&self.occlusion_tolerance))
+        {
+            return bad(format!(
+                "occlusion_tolerance {} is not in [0, 0.5)",
+                self.occlusion_tolerance
+            ));
+        }
+        if self.resolution_level > 8 {
+            return bad(format!(
+                "resolution_level {} is above 8",
+                self.resolution_level
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What texturing did, besides the mesh: per-face view and chart, atlas figures and timings.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TextureReport {
+    /// View index per input face, `-1` for faces that no view sees.
+    pub face_view: Vec<i32>,
+    /// Chart per input face (faces no view sees share one chart, the last one).
+    pub face_chart: Vec<u32>,
+    pub num_charts: usize,
+    pub unseen_faces: usize,
+    pub atlas_width: u32,
+    pub atlas_height: u32,
+    /// Texels per image pixel (1 unless the atlas had to be scaled down).
+    pub texel_scale: f64,
+    /// Root mean square colour difference across seams before and after levelling (grey levels).
+    pub seam_rms_before: f64,
+    pub seam_rms_after: f64,
+    pub visibility_time: Duration,
+    pub labeling_time: Duration,
+    pub levelling_time: Duration,
+    pub bake_time: Duration,
+}
+
+/// Loads every view's colour image at `1 / 2^resolution_level` of its size.
+pub fn load_texture_images(
+    scene: &Scene,
+    image_dir: &Path,
+    options: &TextureOptions,
+) -> Result<Vec<ViewImage>, MvsError> {
+    options.validate()?;
+    scene
+        .views
+        .par_iter()
+        .map(|view| {
+            let c = &view.camera;
+            let size = working_size(c.width, c.height, options.resolution_level, u32::MAX, 0);
+            let path = image_dir.join(&view.name);
+            if !path.is_file() {
+                return Err(MvsError::bad_file(&path, "image of the model is missing"));
+            }
+            load_view_image(&path, (c.width, c.height), size, None)
+        })
+        .collect()
+}
+
+/// Textures `mesh` from the scene's images (`images[i]` belongs to `scene.views[i]`, at any
+/// size: the intrinsics are rescaled to it). The result has the same faces in the same order;
+/// vertices are split where charts meet, and it carries UVs and one atlas texture.
+pub fn texture_mesh(
+    mesh: &Mesh,
+    scene: &Scene,
+    images: &[ViewImage],
+    options: &TextureOptions,
+) -> Result<Mesh, MvsError> {
+    texture_mesh_with_report(mesh, scene, images, options).map(|(m, _)| m)
+}
+
+/// [`texture_mesh`] with its report.
+pub fn texture_mesh_with_report(
+    mesh: &Mesh,
+    scene: &Scene,
+    images: &[ViewImage],
+    options: &TextureOptions,
+) -> Result<(Mesh, TextureReport), MvsError> {
+    options.validate()?;
+    mesh.validate()
+        .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
+    if images.len() != scene.views.len() {
+        return Err(MvsError::InvalidScene(format!(
+            "{} images for {} views",
+            images.len(),
+            scene.views.len()
+        )));
+    }
+    for (view, img) in scene.views.iter().zip(images) {
+        view.camera
+            .validate()
+            .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
+        if img.width == 0 || img.height == 0 || img.rgb.len() != img.width as usize * img.height as usize
+        {
+            return Err(MvsError::InvalidScene(format!(
+                "image {}: {}x{} with {} pixels",
+                view.name,
+                img.width,
+                img.height,
+                img.rgb.len()
+            )));
+        }
+    }
+    let views: Vec<View> = scene
+        .views
+        .iter()
+        .zip(images)
+        .map(|(v, img)| v.resized(img.width, img.height))
+        .collect();
+    let mut report = TextureReport::default();
+
+    let start = Instant::now();
+    let caster = RayCaster::new(mesh)
+        .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
+    let face_views = visibility::face_views(mesh, &caster, &views, options);
+    report.visibility_time = start.elapsed();
+
+    let start = Instant::now();
+    let adjacency = labeling::face_adjacency(&mesh.faces);
+    let labels = labeling::select_views(&face_views, &adjacency, options);
+    let charts = charts::build_charts(mesh, &views, &labels, &adjacency, options.padding);
+    report.labeling_time = start.elapsed();
+
+    let start = Instant::now();
+    let corrections = if options.seam_levelling {
+        levelling::level_seams(&charts, images, options.levelling_smoothness)
+    } else {
+        levelling::Corrections::none(&charts, images)
+    };
+    report.seam_rms_before = corrections.seam_rms_before;
+    report.seam_rms_after = corrections.seam_rms_after;
+    report.levelling_time = start.elapsed();
+
+    let start = Instant::now();
+    let baked = bake::bake(mesh, &charts, images, &corrections, options)?;
+    report.bake_time = start.elapsed();
+
+    report.face_view = labels.iter().map(|l| l.map_or(-1, |v| v as i32)).collect();
+    report.face_chart = charts.face_chart.clone();
+    report.num_charts = charts.charts.len();
+    report.unseen_faces = labels.iter().filter(|l| l.is_none()).count();
+    report.atlas_width = baked.texture_width;
+    report.atlas_height = baked.texture_height;
+    report.texel_scale = baked.texel_scale;
+    Ok((baked.mesh, report))
+}

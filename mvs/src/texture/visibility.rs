@@ -1,0 +1,120 @@
+//! Which views see each face, and how well: the projected area in pixels (it falls with the
+//! distance squared and with the viewing angle, so it is OpenMVS's area term and Waechter's
+//! resolution term in one number).
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use sherd_raster::raycast::RayCaster;
+use sherd_raster::Mesh;
+
+use super::TextureOptions;
+use crate::View;
+
+/// Candidate views of every face, in CSR layout: face `f` has
+/// `entries[offsets[f]..offsets[f + 1]]`, each `(view, projected area in pixels)`.
+pub(crate) struct FaceViews {
+    pub offsets: Vec<usize>,
+    pub entries: Vec<(u32, f32)>,
+}
+
+impl FaceViews {
+    pub fn of(&self, face: usize) -> &[(u32, f32)] {
+        &self.entries[self.offsets[face]..self.offsets[face + 1]]
+    }
+}
+
+/// Faces this far inside the image border (pixels) at least, so bilinear samples and the gutter
+/// stay inside the image.
+const BORDER_PX: f64 = 1.0;
+
+pub(crate) fn face_views(
+    mesh: &Mesh,
+    caster: &RayCaster,
+    views: &[View],
+    options: &TextureOptions,
+) -> FaceViews {
+    let centres: Vec<Vector3<f64>> = views.iter().map(|v| v.centre_in_world()).collect();
+    let per_face: Vec<Vec<(u32, f32)>> = mesh
+        .faces
+        .par_iter()
+        .map(|f| {
+            let p = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
+            let normal = (p[1] - p[0]).cross(&(p[2] - p[0]));
+            let Some(normal) = normal.try_normalize(0.0) else {
+                return Vec::new();
+            };
+            let centroid = (p[0] + p[1] + p[2]) / 3.0;
+            let mut out = Vec::new();
+            for (vi, (view, centre)) in views.iter().zip(&centres).enumerate() {
+                let to_camera = centre - centroid;
+                let distance = to_camera.norm();
+                if distance <= 0.0 {
+                    continue;
+                }
+                // Either side may face outwards (meshes of thin or open objects).
+                let cosine = (normal.dot(&to_camera) / distance).abs();
+                if cosine < options.min_view_cosine {
+                    continue;
+                }
+                let Some(area) = projected_area(view, &p) else {
+                    continue;
+                };
+                if area <= 0.0 {
+                    continue;
+                }
+                if occluded(caster, centre, &p, &centroid, options.occlusion_tolerance) {
+                    continue;
+                }
+                out.push((vi as u32, area as f32));
+            }
+            out
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(per_face.len() + 1);
+    offsets.push(0);
+    let mut entries = Vec::with_capacity(per_face.iter().map(Vec::len).sum());
+    for list in per_face {
+        entries.extend(list);
+        offsets.push(entries.len());
+    }
+    FaceViews { offsets, entries }
+}
+
+/// Area in pixels of the face's projection; `None` if a corner is behind the camera or outside
+/// the image (less its border).
+fn projected_area(view: &View, p: &[Vector3<f64>; 3]) -> Option<f64> {
+    let (w, h) = (view.camera.width as f64, view.camera.height as f64);
+    let mut q = [(0.0, 0.0); 3];
+    for (qi, pi) in q.iter_mut().zip(p) {
+        let (u, v, _) = view.project(pi)?;
+        if !(u >= BORDER_PX && v >= BORDER_PX && u <= w - BORDER_PX && v <= h - BORDER_PX) {
+            return None;
+        }
+        *qi = (u, v);
+    }
+    let (a, b, c) = (q[0], q[1], q[2]);
+    Some(0.5 * ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs())
+}
+
+/// Whether something lies between the camera and the centroid or a corner (pulled a little
+/// towards the centroid, so the ray does not graze the neighbours) of the face.
+fn occluded(
+    caster: &RayCaster,
+    centre: &Vector3<f64>,
+    p: &[Vector3<f64>; 3],
+    centroid: &Vector3<f64>,
+    tolerance: f64,
+) -> bool {
+    let origin = Point3::from(*centre);
+    let targets = [
+        *centroid,
+        p[0] * 0.8 + centroid * 0.2,
+        p[1] * 0.8 + centroid * 0.2,
+        p[2] * 0.8 + centroid * 0.2,
+    ];
+    targets.iter().any(|target| {
+        // The target sits at t = 1 along `dir`.
+        let dir = target - centre;
+        caster.any_hit(&origin, &dir, 0.0, 1.0 - tolerance)
+    })
+}
