@@ -10,3 +10,4 @@ pub use sherd_synth as synthetic;
 pub use sherd_targets as targets;
 pub mod demo;
 pub mod pipeline;
+pub mod report;

@@ -1,1 +1,249 @@
-//! `sherd run`: the artefact folder through every stage, with resume (work in progress).
+//! `sherd run`: an artefact folder through every stage, each in its own resumable folder.
+//!
+//! ```text
+//! OUT/01_pseudo_rgb   HSI pseudo-RGB image (skipped without HSI)
+//! OUT/02_sparse       features, matching, SfM (photos + the HSI image as its own camera)
+//! OUT/03_undistort    PINHOLE images and model (skipped when the model is already pinhole)
+//! OUT/04_masks        bounding-box crop, coarse mesh, per-image masks
+//! OUT/05_densify      PatchMatch + fusion: fused.ply
+//! OUT/06_mesh         mesh.ply
+//! OUT/07_texture      textured.glb
+//! OUT/08_clustering   HSI cluster labels
+//! OUT/09_hsi_camera   HSI camera as COLMAP text files + JSON, HSI band projected on the mesh
+//! OUT/10_targets      pXRF and Raman targets
+//! OUT/11_report       report.html and its pictures
+//! ```
+//! Each folder has a `stage.json`; see [`stage`] for the resume rules.
+
+pub mod artefact;
+pub mod batch;
+pub mod config;
+mod hsi_stages;
+mod mvs_stages;
+mod sfm_stages;
+pub mod stage;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+
+pub use artefact::{Artefact, BoundingBox, HsiInput};
+pub use batch::{run_batch, BatchItem};
+pub use config::RunConfig;
+pub use stage::{StageReport, StageStatus};
+
+use stage::StageRunner;
+
+/// The stage folders in order.
+pub const STAGES: [&str; 11] = [
+    "01_pseudo_rgb",
+    "02_sparse",
+    "03_undistort",
+    "04_masks",
+    "05_densify",
+    "06_mesh",
+    "07_texture",
+    "08_clustering",
+    "09_hsi_camera",
+    "10_targets",
+    "11_report",
+];
+
+/// What a run produced: per-stage status and time, and the paths of the main outputs.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    pub artefact: String,
+    pub out_dir: PathBuf,
+    pub stages: Vec<StageReport>,
+    pub seconds: f64,
+    /// COLMAP model (binary) of the photos and the HSI image.
+    pub model_dir: Option<PathBuf>,
+    /// The HSI camera: a COLMAP text model folder (cameras.txt, images.txt, points3D.txt).
+    pub hsi_camera_dir: Option<PathBuf>,
+    pub fused_cloud: Option<PathBuf>,
+    pub mesh: Option<PathBuf>,
+    pub textured_glb: Option<PathBuf>,
+    /// 16-bit cluster label image (cube orientation).
+    pub label_image: Option<PathBuf>,
+    pub target_jsons: Vec<PathBuf>,
+    pub report_html: Option<PathBuf>,
+}
+
+impl RunSummary {
+    /// The stage timing table printed at the end of `sherd run`.
+    pub fn table(&self) -> String {
+        let mut s = format!("{:<15} {:>9} {:>9}  status\n", "stage", "this run", "work");
+        for st in &self.stages {
+            s.push_str(&format!(
+                "{:<15} {:>8.2}s {:>8.2}s  {}\n",
+                st.name,
+                st.seconds,
+                st.work_seconds,
+                st.status.label()
+            ));
+        }
+        s.push_str(&format!("{:<15} {:>8.2}s\n", "total", self.seconds));
+        s
+    }
+
+    pub fn stage(&self, name: &str) -> Option<&StageReport> {
+        self.stages
+            .iter()
+            .find(|s| s.name == name || stage::stage_name(&s.name) == name)
+    }
+}
+
+/// Reports progress of a run (the CLI draws bars; the library prints nothing).
+pub trait Progress: Sync {
+    fn stage_started(&self, _artefact: &str, _stage: &str) {}
+    fn stage_finished(&self, _artefact: &str, _report: &StageReport) {}
+}
+
+/// No progress output.
+pub struct Quiet;
+impl Progress for Quiet {}
+
+/// Runs every stage on an artefact folder into `out_dir` (resuming what is already done).
+pub fn run_artefact(
+    artefact_dir: &Path,
+    out_dir: &Path,
+    config: &RunConfig,
+) -> anyhow::Result<RunSummary> {
+    run_artefact_with(artefact_dir, out_dir, Some(config), &Quiet)
+}
+
+/// As [`run_artefact`]; `config` `None` reads the artefact's `sherd.toml` (or the defaults).
+pub fn run_artefact_with(
+    artefact_dir: &Path,
+    out_dir: &Path,
+    config: Option<&RunConfig>,
+    progress: &dyn Progress,
+) -> anyhow::Result<RunSummary> {
+    let start = Instant::now();
+    let artefact = Artefact::discover(artefact_dir, config)?;
+    artefact.config.validate()?;
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create the output folder {}", out_dir.display()))?;
+    let runner = StageRunner {
+        out_dir: out_dir.to_path_buf(),
+        fail_stage: artefact.config.fail_stage.clone(),
+    };
+    let threads = artefact.config.run.threads;
+    let mut summary = RunSummary {
+        artefact: artefact.name.clone(),
+        out_dir: out_dir.to_path_buf(),
+        ..Default::default()
+    };
+    let body = |summary: &mut RunSummary| -> anyhow::Result<()> {
+        let ctx = Ctx {
+            artefact: &artefact,
+            runner: &runner,
+        };
+        for name in STAGES {
+            progress.stage_started(&artefact.name, name);
+            let report = ctx.run_stage(name, summary).map_err(|e| {
+                e.context(format!(
+                    "stage {name} of {} failed; the stages before it are kept in {}. Fix the \
+                     problem and run `sherd run {} -o {}` again to resume from {name}",
+                    artefact.name,
+                    out_dir.display(),
+                    artefact_dir.display(),
+                    out_dir.display()
+                ))
+            })?;
+            progress.stage_finished(&artefact.name, &report);
+            summary.stages.push(report);
+            summary.seconds = start.elapsed().as_secs_f64();
+        }
+        Ok(())
+    };
+    if threads > 0 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .with_context(|| format!("cannot start {threads} worker threads"))?;
+        pool.install(|| body(&mut summary))?;
+    } else {
+        body(&mut summary)?;
+    }
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// What every stage needs.
+pub(crate) struct Ctx<'a> {
+    pub artefact: &'a Artefact,
+    pub runner: &'a StageRunner,
+}
+
+impl Ctx<'_> {
+    pub fn config(&self) -> &RunConfig {
+        &self.artefact.config
+    }
+
+    /// The committed folder of a stage when it produced `rel` (a done or reused stage).
+    pub fn output(&self, stage: &str, rel: &str) -> Option<PathBuf> {
+        let record = self.runner.record(stage)?;
+        record
+            .outputs
+            .contains_key(rel)
+            .then(|| self.runner.folder(stage).join(rel))
+    }
+
+    fn run_stage(&self, name: &str, summary: &mut RunSummary) -> anyhow::Result<StageReport> {
+        let report = match name {
+            "01_pseudo_rgb" => hsi_stages::pseudo_rgb(self)?,
+            "02_sparse" => sfm_stages::sparse(self)?,
+            "03_undistort" => sfm_stages::undistort(self)?,
+            "04_masks" => mvs_stages::masks(self)?,
+            "05_densify" => mvs_stages::densify(self)?,
+            "06_mesh" => mvs_stages::mesh(self)?,
+            "07_texture" => mvs_stages::texture(self)?,
+            "08_clustering" => hsi_stages::clustering(self)?,
+            "09_hsi_camera" => hsi_stages::hsi_camera(self)?,
+            "10_targets" => hsi_stages::targets(self)?,
+            "11_report" => crate::report::report_stage(self, summary)?,
+            other => anyhow::bail!("unknown stage {other}"),
+        };
+        let done = matches!(report.status, StageStatus::Done | StageStatus::Reused);
+        if done {
+            self.collect_outputs(name, summary);
+        }
+        Ok(report)
+    }
+
+    /// Fills the summary's output paths from a finished stage.
+    fn collect_outputs(&self, name: &str, summary: &mut RunSummary) {
+        match name {
+            "02_sparse" => summary.model_dir = self.model_dir(),
+            "05_densify" => summary.fused_cloud = self.output(name, "fused.ply"),
+            "06_mesh" => summary.mesh = self.output(name, "mesh.ply"),
+            "07_texture" => summary.textured_glb = self.output(name, "textured.glb"),
+            "08_clustering" => summary.label_image = self.output(name, "labels.png"),
+            "09_hsi_camera" => {
+                summary.hsi_camera_dir = self
+                    .output(name, "colmap/cameras.txt")
+                    .and_then(|p| p.parent().map(Path::to_path_buf))
+            }
+            "10_targets" => {
+                if let Some(record) = self.runner.record(name) {
+                    summary.target_jsons = record
+                        .outputs
+                        .keys()
+                        .filter(|k| k.ends_with(".json"))
+                        .map(|k| self.runner.folder(name).join(k))
+                        .collect();
+                }
+            }
+            "11_report" => summary.report_html = self.output(name, "report.html"),
+            _ => {}
+        }
+    }
+
+    /// The sparse model folder (binary), when the sparse stage is done.
+    pub fn model_dir(&self) -> Option<PathBuf> {
+        self.output("02_sparse", "model/images.bin")
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+    }
+}

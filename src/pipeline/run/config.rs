@@ -1,0 +1,347 @@
+//! `sherd.toml`: the options of `sherd run`, with documented defaults.
+//!
+//! Every section and key is optional in a file; missing ones take the defaults below. Unknown
+//! keys are an error (a typo must not silently fall back to a default).
+
+use serde::{Deserialize, Serialize};
+
+/// All options of `sherd run` (the schema of `sherd.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    pub run: RunSection,
+    pub camera: CameraSection,
+    pub sparse: SparseSection,
+    pub densify: DensifySection,
+    pub mesh: MeshSection,
+    pub texture: TextureSection,
+    pub hsi: HsiSection,
+    pub targets: TargetsSection,
+    pub report: ReportSection,
+    /// Test hook, never read from a file: the named stage fails after its work, before its
+    /// output is committed (simulates a crash in the middle of that stage).
+    #[serde(skip)]
+    pub fail_stage: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunSection {
+    /// Worker threads for this artefact (0: all cores, or the batch share).
+    pub threads: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraSection {
+    /// COLMAP camera model of the photos ("" = SIMPLE_RADIAL with COLMAP's initial guess).
+    pub model: String,
+    /// Its parameters in COLMAP's order (with `model`); treated as known in verification.
+    pub params: Vec<f64>,
+    /// Initial focal length from the photos' EXIF when no parameters are given.
+    pub exif_focal: bool,
+    /// Keep the intrinsics fixed in bundle adjustment.
+    pub fix_intrinsics: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SparseSection {
+    /// "exhaustive" or "sequential" pair selection.
+    pub pairs: String,
+    /// Neighbours per image for sequential matching.
+    pub overlap: usize,
+    /// Mapper: minimum inliers to register an image (COLMAP: 30).
+    pub abs_pose_min_num_inliers: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DensifySection {
+    /// Depth maps at 1/2^level of the image size (OpenMVS default 1).
+    pub resolution_level: u32,
+    /// Larger side of the depth maps at most this many pixels.
+    pub max_resolution: u32,
+    /// ... and at least this many (unless the image is smaller).
+    pub min_resolution: u32,
+    /// Source views per reference view.
+    pub num_views: usize,
+    /// Photometric PatchMatch iterations at the working size.
+    pub iterations: u32,
+    /// Photometric iterations at half the working size first.
+    pub coarse_iterations: u32,
+    /// Iterations with geometric consistency.
+    pub geometric_iterations: u32,
+    /// Fusion: views that must agree, reference included.
+    pub min_views: usize,
+    /// Random seed of PatchMatch.
+    pub seed: u64,
+    /// Use per-image masks from the coarse mesh when the masks stage produced them.
+    pub use_masks: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeshSection {
+    /// Skip meshing (and everything after it that needs a mesh).
+    pub skip: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct TextureSection {
+    /// Skip texturing.
+    pub skip: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HsiSection {
+    /// Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35).
+    pub rgb_wavelengths_nm: [f64; 3],
+    /// Band range [min, max] in nm averaged into the HSI texture projected on the mesh.
+    pub projection_range_nm: [f64; 2],
+    /// Clustering recipe: "default" or "reference".
+    pub recipe: String,
+    /// datacube_angle in degrees (-1: from the capture metadata, else 0).
+    pub datacube_angle: i64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TargetsSection {
+    /// Model units per centimetre (0: unknown, targets are skipped; 100 for metres).
+    pub units_per_cm: f64,
+    /// Approach standoff from the surface along the normal (cm).
+    pub standoff_cm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReportSection {
+    /// Size (pixels, larger side) of the pictures rendered for report.html.
+    pub picture_size: u32,
+    /// Number of views of the model rendered around it.
+    pub views: usize,
+}
+
+impl Default for RunSection {
+    fn default() -> Self {
+        Self { threads: 0 }
+    }
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        Self {
+            model: String::new(),
+            params: Vec::new(),
+            exif_focal: true,
+            fix_intrinsics: false,
+        }
+    }
+}
+
+impl Default for SparseSection {
+    fn default() -> Self {
+        Self {
+            pairs: "exhaustive".into(),
+            overlap: 10,
+            abs_pose_min_num_inliers: 30,
+        }
+    }
+}
+
+impl Default for DensifySection {
+    fn default() -> Self {
+        // The same defaults as `sherd densify` (OpenMVS DensifyPointCloud's where they exist).
+        Self {
+            resolution_level: 1,
+            max_resolution: 3200,
+            min_resolution: 640,
+            num_views: 5,
+            iterations: 2,
+            coarse_iterations: 4,
+            geometric_iterations: 1,
+            min_views: 3,
+            seed: 0,
+            use_masks: true,
+        }
+    }
+}
+
+impl Default for HsiSection {
+    fn default() -> Self {
+        Self {
+            rgb_wavelengths_nm: [598.60, 548.55, 449.35],
+            projection_range_nm: [540.0, 560.0],
+            recipe: "default".into(),
+            datacube_angle: -1,
+        }
+    }
+}
+
+impl Default for TargetsSection {
+    fn default() -> Self {
+        Self {
+            units_per_cm: 0.0,
+            standoff_cm: 2.0,
+        }
+    }
+}
+
+impl Default for ReportSection {
+    fn default() -> Self {
+        Self {
+            picture_size: 480,
+            views: 4,
+        }
+    }
+}
+
+/// One line of documentation per key, printed above it by `sherd config --print-defaults`
+/// (the doc comments above, kept in one table so the printed file stays self-describing).
+const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("run", "threads", "Worker threads for this artefact (0: all cores, or the batch share)."),
+    ("camera", "model", "COLMAP camera model of the photos (\"\": SIMPLE_RADIAL, f = 1.2 max(w, h) or EXIF)."),
+    ("camera", "params", "Its parameters in COLMAP's order (with model); treated as known in verification."),
+    ("camera", "exif_focal", "Initial focal length from the photos' EXIF when no parameters are given."),
+    ("camera", "fix_intrinsics", "Keep the intrinsics fixed in bundle adjustment."),
+    ("sparse", "pairs", "\"exhaustive\" or \"sequential\" pair selection."),
+    ("sparse", "overlap", "Neighbours per image for sequential matching."),
+    ("sparse", "abs_pose_min_num_inliers", "Mapper: minimum inliers to register an image (COLMAP: 30)."),
+    ("densify", "resolution_level", "Depth maps at 1/2^level of the image size (OpenMVS default 1)."),
+    ("densify", "max_resolution", "Larger side of the depth maps at most this many pixels."),
+    ("densify", "min_resolution", "... and at least this many (unless the image is smaller)."),
+    ("densify", "num_views", "Source views per reference view."),
+    ("densify", "iterations", "Photometric PatchMatch iterations at the working size."),
+    ("densify", "coarse_iterations", "Photometric iterations at half the working size first."),
+    ("densify", "geometric_iterations", "Iterations with geometric consistency."),
+    ("densify", "min_views", "Fusion: views that must agree, reference included."),
+    ("densify", "seed", "Random seed of PatchMatch."),
+    ("densify", "use_masks", "Use the per-image masks of the masks stage when it produced them."),
+    ("mesh", "skip", "Skip meshing (and the stages that need a mesh)."),
+    ("texture", "skip", "Skip texturing."),
+    ("hsi", "rgb_wavelengths_nm", "Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35)."),
+    ("hsi", "projection_range_nm", "Band range [min, max] in nm averaged into the HSI image projected on the mesh."),
+    ("hsi", "recipe", "Clustering recipe: \"default\" or \"reference\" (automata_crosshair's)."),
+    ("hsi", "datacube_angle", "datacube_angle in degrees (-1: from the capture metadata, else 0)."),
+    ("targets", "units_per_cm", "Model units per centimetre (0: unknown, targets are skipped; 100 for metres)."),
+    ("targets", "standoff_cm", "Approach standoff from the surface along the normal (cm)."),
+    ("report", "picture_size", "Size in pixels (larger side) of the pictures rendered for report.html."),
+    ("report", "views", "Number of views of the model rendered around it."),
+];
+
+impl RunConfig {
+    /// Reads a `sherd.toml`; the error names the file and the problem.
+    pub fn read(path: &std::path::Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+        let config: Self =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        config
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(config)
+    }
+
+    /// Checks values that serde cannot.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if !matches!(self.sparse.pairs.as_str(), "exhaustive" | "sequential") {
+            anyhow::bail!(
+                "sparse.pairs is {:?}; expected \"exhaustive\" or \"sequential\"",
+                self.sparse.pairs
+            );
+        }
+        if !matches!(self.hsi.recipe.as_str(), "default" | "reference") {
+            anyhow::bail!(
+                "hsi.recipe is {:?}; expected \"default\" or \"reference\"",
+                self.hsi.recipe
+            );
+        }
+        if self.camera.model.is_empty() != self.camera.params.is_empty() {
+            anyhow::bail!("camera.model and camera.params go together (both or neither)");
+        }
+        if !self.camera.model.is_empty()
+            && sherd_raster::CameraModelId::from_name(&self.camera.model).is_none()
+        {
+            anyhow::bail!("camera.model {:?} is not a COLMAP camera model", self.camera.model);
+        }
+        let [lo, hi] = self.hsi.projection_range_nm;
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            anyhow::bail!("hsi.projection_range_nm [{lo}, {hi}] is not [min, max]");
+        }
+        if !(self.targets.units_per_cm >= 0.0 && self.targets.units_per_cm.is_finite()) {
+            anyhow::bail!("targets.units_per_cm must be 0 (unknown) or positive");
+        }
+        if self.report.picture_size < 16 || self.report.picture_size > 4096 {
+            anyhow::bail!("report.picture_size must be within 16..=4096");
+        }
+        Ok(())
+    }
+
+    /// The default `sherd.toml`, every key preceded by its documentation.
+    pub fn defaults_toml() -> String {
+        let plain = toml::to_string(&Self::default()).unwrap_or_default();
+        let mut out = String::from(
+            "# sherd.toml: options of `sherd run` (put it in the artefact folder).\n\
+             # Every key is optional; these are the defaults.\n",
+        );
+        let mut section = String::new();
+        for line in plain.lines() {
+            let trimmed = line.trim();
+            if let Some(name) = trimmed.strip_prefix('[').and_then(|s| s.strip_suffix(']')) {
+                section = name.to_string();
+                out.push('\n');
+            } else if let Some((key, _)) = trimmed.split_once('=') {
+                let key = key.trim();
+                if let Some((_, _, doc)) =
+                    KEY_DOCS.iter().find(|(s, k, _)| *s == section && *k == key)
+                {
+                    out.push_str(&format!("# {doc}\n"));
+                }
+            }
+            if !trimmed.is_empty() {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn printed_defaults_parse_back_to_the_defaults_and_every_key_is_documented() {
+        let text = RunConfig::defaults_toml();
+        let back: RunConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, RunConfig::default());
+        let keys = text
+            .lines()
+            .filter(|l| !l.starts_with('#') && l.contains('='))
+            .count();
+        let docs = text.lines().filter(|l| l.starts_with("# ")).count();
+        // Two header lines, then one doc line per key.
+        assert_eq!(docs, keys + 2, "{text}");
+        assert_eq!(keys, KEY_DOCS.len());
+    }
+
+    #[test]
+    fn partial_files_fill_defaults_and_typos_are_errors() {
+        let c: RunConfig = toml::from_str("[densify]\nnum_views = 3\n").unwrap();
+        assert_eq!(c.densify.num_views, 3);
+        assert_eq!(c.densify.min_views, DensifySection::default().min_views);
+        assert!(toml::from_str::<RunConfig>("[densify]\nnum_view = 3\n").is_err());
+        let bad = RunConfig {
+            sparse: SparseSection {
+                pairs: "all".into(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+}

@@ -1,0 +1,360 @@
+//! Stages 01 (pseudo-RGB), 08 (clustering), 09 (HSI camera and projection), 10 (targets).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context;
+use sherd_segment::envi::{EnviCube, OpenOptions};
+use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKind};
+use sherd_sfm::model::{read_model, write_model, CameraRecord, ModelFormat, Reconstruction};
+
+use super::artefact::HsiInput;
+use super::sfm_stages::HSI_IMAGE_NAME;
+use super::stage::{hash_file, Plan, StageOutput, StageReport};
+use super::Ctx;
+
+fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
+    ctx.runner
+        .run(stage, &(), BTreeMap::new(), plan, |_| Ok(StageOutput::default()))
+}
+
+/// An opened cube, its values (BIP f32), what it is, and its datacube_angle.
+struct Cube {
+    cube: EnviCube,
+    bip: Vec<f32>,
+    kind: CubeKind,
+    angle: i64,
+}
+
+fn open_cube(hsi: &HsiInput) -> anyhow::Result<Cube> {
+    match hsi {
+        HsiInput::Specim(dir) => {
+            let files = find_capture(dir)?;
+            let (cube, bip, kind) = open_preferred(&files)?;
+            let angle = files.metadata_xml.as_deref().map_or(0, datacube_angle);
+            Ok(Cube {
+                cube,
+                bip,
+                kind,
+                angle,
+            })
+        }
+        HsiInput::Envi(hdr) => {
+            let cube = EnviCube::open(hdr, &OpenOptions::default())?;
+            let bip = cube.to_bip_f32();
+            Ok(Cube {
+                cube,
+                bip,
+                kind: CubeKind::Raw,
+                angle: 0,
+            })
+        }
+    }
+}
+
+/// The files of the HSI input, hashed (header and data of the cube actually used).
+fn hsi_inputs(hsi: &HsiInput) -> anyhow::Result<BTreeMap<String, String>> {
+    let mut inputs = BTreeMap::new();
+    let mut add = |p: &Path| -> anyhow::Result<()> {
+        inputs.insert(format!("hsi/{}", p.display()), hash_file(p)?);
+        Ok(())
+    };
+    match hsi {
+        HsiInput::Specim(dir) => {
+            let f = find_capture(dir)?;
+            for p in [&f.reflectance, &f.raw, &f.dark, &f.white, &f.metadata_xml]
+                .into_iter()
+                .flatten()
+            {
+                add(p)?;
+            }
+        }
+        HsiInput::Envi(hdr) => {
+            add(hdr)?;
+            let cube = EnviCube::open(hdr, &OpenOptions::default())?;
+            add(&cube.data_path)?;
+        }
+    }
+    Ok(inputs)
+}
+
+pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
+    let Some(hsi) = &ctx.artefact.hsi else {
+        return skip(ctx, "01_pseudo_rgb", Plan::Skip("no HSI capture in hsi/".into()));
+    };
+    let inputs = hsi_inputs(hsi)?;
+    let wavelengths = ctx.config().hsi.rgb_wavelengths_nm;
+    ctx.runner
+        .run("01_pseudo_rgb", &wavelengths, inputs, Plan::Run, |dir| {
+            let c = open_cube(hsi)?;
+            let opts = sherd_segment::rgb::RgbOptions {
+                wavelengths_nm: wavelengths,
+                ..Default::default()
+            };
+            let (rgb, bands) = sherd_segment::rgb::pseudo_rgb(&c.cube, &opts)?;
+            let img = image::RgbImage::from_raw(c.cube.samples() as u32, c.cube.lines() as u32, rgb)
+                .context("pseudo-RGB buffer size")?;
+            let path = dir.join(HSI_IMAGE_NAME);
+            img.save(&path)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            Ok(StageOutput {
+                files: vec![HSI_IMAGE_NAME.into()],
+                notes: serde_json::json!({"bands": bands, "cube": c.cube.header_path.display().to_string()}),
+            })
+        })
+}
+
+pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
+    use sherd_segment::output::{
+        cluster_summaries, write_colour_png, write_label_png, write_summary, Summary,
+    };
+    use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
+    let Some(hsi) = &ctx.artefact.hsi else {
+        return skip(ctx, "08_clustering", Plan::Skip("no HSI capture in hsi/".into()));
+    };
+    let inputs = hsi_inputs(hsi)?;
+    let recipe = ctx.config().hsi.recipe.clone();
+    ctx.runner
+        .run("08_clustering", &recipe, inputs, Plan::Run, |dir| {
+            let c = open_cube(hsi)?;
+            let opts = ClusterOptions::for_recipe(if recipe == "reference" {
+                Recipe::Reference
+            } else {
+                Recipe::Default
+            });
+            let data = CubeData {
+                bip: &c.bip,
+                lines: c.cube.lines(),
+                samples: c.cube.samples(),
+                bands: c.cube.bands(),
+                bbl: c.cube.header.bbl.as_deref(),
+                ignore_value: c.cube.header.data_ignore_value,
+            };
+            let out = cluster_cube(&data, None, &opts)?;
+            let (rows, cols) = (c.cube.lines(), c.cube.samples());
+            write_label_png(&dir.join("labels.png"), &out.post, rows, cols)?;
+            write_colour_png(&dir.join("clusters.png"), &out.post, rows, cols)?;
+            let summary = Summary {
+                cube: c.cube.header_path.display().to_string(),
+                cube_kind: format!("{:?}", c.kind),
+                recipe: recipe.clone(),
+                lines: rows,
+                samples: cols,
+                bands: c.cube.bands(),
+                wavelengths: c.cube.header.wavelength.clone(),
+                masked_pixels: out.n_masked,
+                specular_pixels: out.n_specular,
+                pca_components: out.pca_components,
+                feature_dim: out.feature_dim,
+                hdbscan_clusters: out.hdbscan_clusters,
+                clusters: cluster_summaries(&out.post, &c.bip, cols, c.cube.bands()),
+            };
+            write_summary(&dir.join("summary.json"), &summary)?;
+            Ok(StageOutput {
+                files: vec!["labels.png".into(), "clusters.png".into(), "summary.json".into()],
+                notes: serde_json::json!({"clusters": out.post.n_clusters, "datacube_angle": c.angle}),
+            })
+        })
+}
+
+/// The HSI image's camera and pose from the sparse model, if SfM registered it.
+fn hsi_from_model(model: &Path) -> anyhow::Result<Option<Reconstruction>> {
+    let rec = read_model(model)?;
+    let Some(image) = rec
+        .images
+        .values()
+        .find(|i| i.name == HSI_IMAGE_NAME && i.registered)
+    else {
+        return Ok(None);
+    };
+    let camera = rec
+        .cameras
+        .get(&image.camera_id)
+        .with_context(|| format!("{}: the HSI image has no camera", model.display()))?;
+    let mut out = Reconstruction::new();
+    let mut image = image.clone();
+    // Only the camera and its pose: the COLMAP text files D5.3 §3.5 lists for the HSI camera.
+    image.points2d.clear();
+    out.cameras.insert(
+        camera.id,
+        CameraRecord {
+            id: camera.id,
+            camera: camera.camera.clone(),
+        },
+    );
+    out.images.insert(image.id, image);
+    Ok(Some(out))
+}
+
+pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
+    if ctx.artefact.hsi.is_none() {
+        return skip(ctx, "09_hsi_camera", Plan::Skip("no HSI capture".into()));
+    }
+    let Some(model) = ctx.model_dir() else {
+        return skip(ctx, "09_hsi_camera", Plan::Skip("no sparse model".into()));
+    };
+    let Some(hsi_rec) = hsi_from_model(&model)? else {
+        return skip(
+            ctx,
+            "09_hsi_camera",
+            Plan::Skip(
+                "SfM did not register the HSI image; 10_targets registers it from the cluster silhouette"
+                    .into(),
+            ),
+        );
+    };
+    let mut inputs = BTreeMap::new();
+    ctx.runner.upstream("02_sparse", &mut inputs)?;
+    inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
+    ctx.runner.run("09_hsi_camera", &(), inputs, Plan::Run, |dir| {
+        let colmap = dir.join("colmap");
+        std::fs::create_dir_all(&colmap)
+            .with_context(|| format!("cannot create {}", colmap.display()))?;
+        write_model(&hsi_rec, &colmap, ModelFormat::Text)?;
+        let (image, camera) = hsi_rec
+            .images
+            .values()
+            .next()
+            .and_then(|i| hsi_rec.cameras.get(&i.camera_id).map(|c| (i, c)))
+            .context("HSI model without its image")?;
+        let q = image.cam_from_world.rotation;
+        let t = image.cam_from_world.translation;
+        let json = serde_json::json!({
+            "model": camera.camera.model.name(),
+            "width": camera.camera.width,
+            "height": camera.camera.height,
+            "params": camera.camera.params,
+            "cam_from_world": {"rotation_wxyz": [q.w, q.i, q.j, q.k], "translation": [t.x, t.y, t.z]},
+            "datacube_angle": 0,
+        });
+        std::fs::write(dir.join("hsi_camera.json"), serde_json::to_vec_pretty(&json)?)
+            .context("cannot write hsi_camera.json")?;
+        Ok(StageOutput {
+            files: vec![
+                "colmap/cameras.txt".into(),
+                "colmap/images.txt".into(),
+                "colmap/points3D.txt".into(),
+                "hsi_camera.json".into(),
+            ],
+            notes: serde_json::json!({"source": "sfm"}),
+        })
+    })
+}
+
+pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
+    use sherd_targets::export::{write_plys, write_pngs};
+    use sherd_targets::registration::{label_silhouette, register, RegistrationOptions};
+    use sherd_targets::report::{
+        raman_report, write_json, xrf_report, ReportContext, RobotFromModel,
+    };
+    use sherd_targets::{select_targets, HsiCamera, LabelImage, MeshDescriptors, TargetOptions};
+
+    if ctx.artefact.hsi.is_none() {
+        return skip(ctx, "10_targets", Plan::Skip("no HSI capture".into()));
+    }
+    let Some(mesh_path) = ctx.output("06_mesh", "mesh.ply") else {
+        return skip(ctx, "10_targets", Plan::Skip("no mesh".into()));
+    };
+    let cfg = ctx.config().targets.clone();
+    if cfg.units_per_cm <= 0.0 {
+        return skip(
+            ctx,
+            "10_targets",
+            Plan::Skip("model scale unknown: set targets.units_per_cm in sherd.toml".into()),
+        );
+    }
+    let camera_dir = ctx
+        .output("09_hsi_camera", "colmap/cameras.txt")
+        .and_then(|p| p.parent().map(Path::to_path_buf));
+    let labels_path = ctx.output("08_clustering", "labels.png");
+    if camera_dir.is_none() && labels_path.is_none() {
+        return skip(
+            ctx,
+            "10_targets",
+            Plan::Skip("no HSI camera and no cluster labels to register it".into()),
+        );
+    }
+    let mut inputs = BTreeMap::new();
+    ctx.runner.upstream("06_mesh", &mut inputs)?;
+    for stage in ["08_clustering", "09_hsi_camera"] {
+        if ctx.runner.record(stage).is_some() {
+            ctx.runner.upstream(stage, &mut inputs)?;
+        }
+    }
+    if let Some(p) = &ctx.artefact.robot_path {
+        inputs.insert("robot.json".into(), hash_file(p)?);
+    }
+    let name = ctx.artefact.name.clone();
+    let robot_path = ctx.artefact.robot_path.clone();
+    ctx.runner.run("10_targets", &cfg, inputs, Plan::Run, |dir| {
+        let mesh = sherd_raster::io::read_mesh(&mesh_path)
+            .with_context(|| format!("reading {}", mesh_path.display()))?;
+        let desc = MeshDescriptors::compute(&mesh, cfg.units_per_cm)?;
+        // Labels and the SfM camera are both in cube orientation (the pseudo-RGB image is).
+        let labels = labels_path.as_deref().map(LabelImage::read).transpose()?;
+        let (camera, source, iou) = match (&camera_dir, &labels) {
+            (Some(d), _) => {
+                let rec = read_model(d)?;
+                let (image, cam) = rec
+                    .images
+                    .values()
+                    .next()
+                    .and_then(|i| rec.cameras.get(&i.camera_id).map(|c| (i, c)))
+                    .context("HSI camera model is empty")?;
+                (
+                    HsiCamera::from_colmap(&cam.camera, &image.cam_from_world, cfg.units_per_cm)?,
+                    "model",
+                    None,
+                )
+            }
+            (None, Some(l)) => {
+                let reg = register(&desc, &label_silhouette(l), &RegistrationOptions::default())?;
+                (reg.camera, "registration", Some(reg.iou))
+            }
+            (None, None) => anyhow::bail!("no HSI camera"),
+        };
+        let options = TargetOptions::default();
+        let robot_from_model = robot_path.as_deref().map(RobotFromModel::read).transpose()?;
+        let sel = select_targets(desc, &camera, labels.as_ref(), None, &options)?;
+        let rctx = ReportContext {
+            artifact: name.clone(),
+            mesh: mesh_path.display().to_string(),
+            silhouette_iou: iou,
+            camera_source: source.into(),
+            camera: camera.to_json(cfg.units_per_cm),
+            units_per_cm: cfg.units_per_cm,
+            standoff_cm: cfg.standoff_cm,
+            robot_from_model,
+        };
+        let mut files = vec![format!("{name}_xrf_report.json")];
+        write_json(&dir.join(&files[0]), &xrf_report(&sel, &options, &rctx))?;
+        if labels.is_some() {
+            let f = format!("{name}_raman_targets.json");
+            write_json(&dir.join(&f), &raman_report(&sel, &options, &rctx))?;
+            files.push(f);
+        }
+        let f = format!("{name}_hsi_camera.json");
+        write_json(&dir.join(&f), &camera.to_json(cfg.units_per_cm))?;
+        files.push(f);
+        for p in write_plys(&sel, dir, &name)?
+            .into_iter()
+            .chain(write_pngs(&sel, &camera, dir, &name)?)
+        {
+            if let Some(n) = p.file_name() {
+                files.push(n.to_string_lossy().into_owned());
+            }
+        }
+        let kept = sel.raman.iter().filter(|c| !c.skipped).count();
+        Ok(StageOutput {
+            files,
+            notes: serde_json::json!({
+                "xrf_targets": sel.xrf.len(),
+                "clusters": sel.raman.len(),
+                "clusters_with_targets": kept,
+                "visible_faces": sel.num_visible_faces,
+                "camera_source": source,
+                "silhouette_iou": iou,
+            }),
+        })
+    })
+}

@@ -1,0 +1,206 @@
+//! Stages 02 (sparse: features, matching, SfM) and 03 (undistortion).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use sherd_raster::{Camera, CameraModelId};
+use sherd_sfm::model::{read_model, write_model, ModelFormat};
+
+use super::artefact::exif_focal_px;
+use super::stage::{hash_file, Plan, StageOutput, StageReport};
+use super::Ctx;
+use crate::pipeline::sparse::{default_camera, run_sparse, PairStrategy, SparseImage, SparseOptions};
+
+/// Name of the HSI pseudo-RGB image inside the sparse model.
+pub const HSI_IMAGE_NAME: &str = "hsi_rgb.png";
+
+fn file_name(p: &std::path::Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
+    let a = ctx.artefact;
+    let cfg = ctx.config();
+    let mut inputs = BTreeMap::new();
+    for p in &a.photos {
+        inputs.insert(format!("images/{}", file_name(p)), hash_file(p)?);
+    }
+    let hsi_rgb = ctx.output("01_pseudo_rgb", HSI_IMAGE_NAME);
+    if hsi_rgb.is_some() {
+        ctx.runner.upstream("01_pseudo_rgb", &mut inputs)?;
+    }
+    let options = (&cfg.camera, &cfg.sparse);
+    ctx.runner
+        .run("02_sparse", &options, inputs, Plan::Run, |dir| {
+            let mut images = Vec::with_capacity(a.photos.len() + 1);
+            for path in &a.photos {
+                let grey = sherd_sift::grey::read_grey(path)
+                    .with_context(|| format!("cannot decode {}", path.display()))?;
+                images.push(SparseImage {
+                    name: file_name(path),
+                    grey,
+                    own_camera: None,
+                });
+            }
+            let (w, h) = (images[0].grey.width as u32, images[0].grey.height as u32);
+            if let Some(bad) = images
+                .iter()
+                .find(|i| i.grey.width as u32 != w || i.grey.height as u32 != h)
+            {
+                anyhow::bail!(
+                    "{}: size {}x{} differs from {}x{}; the photos of an artefact share one camera",
+                    bad.name,
+                    bad.grey.width,
+                    bad.grey.height,
+                    w,
+                    h
+                );
+            }
+            let (camera, known, focal_source) = initial_camera(ctx, w, h)?;
+            if let Some(path) = &hsi_rgb {
+                let grey = sherd_sift::grey::read_grey(path)
+                    .with_context(|| format!("cannot decode {}", path.display()))?;
+                let own = default_camera(grey.width as u32, grey.height as u32);
+                images.push(SparseImage {
+                    name: HSI_IMAGE_NAME.into(),
+                    grey,
+                    own_camera: Some(own),
+                });
+            }
+            let opts = SparseOptions {
+                pairs: match cfg.sparse.pairs.as_str() {
+                    "sequential" => PairStrategy::Sequential {
+                        overlap: cfg.sparse.overlap,
+                    },
+                    _ => PairStrategy::Exhaustive,
+                },
+                calibrated: known,
+                mapper: sherd_sfm::mapper::MapperOptions {
+                    abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
+                    ba_refine_focal_length: !cfg.camera.fix_intrinsics,
+                    ba_refine_extra_params: !cfg.camera.fix_intrinsics,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let result = run_sparse(&images, &camera, &opts)?;
+            let rec = &result.reconstruction;
+            if rec.num_registered_images() < 2 {
+                anyhow::bail!(
+                    "SfM registered {} of {} images; nothing to densify",
+                    rec.num_registered_images(),
+                    images.len()
+                );
+            }
+            let model = dir.join("model");
+            let model_txt = dir.join("model_txt");
+            for (d, f) in [(&model, ModelFormat::Binary), (&model_txt, ModelFormat::Text)] {
+                std::fs::create_dir_all(d)
+                    .with_context(|| format!("cannot create {}", d.display()))?;
+                write_model(rec, d, f)?;
+            }
+            let hsi_registered = rec
+                .images
+                .values()
+                .any(|i| i.name == HSI_IMAGE_NAME && i.registered);
+            let stats = rec.reprojection_stats();
+            let t = result.timings;
+            let mut files = Vec::new();
+            for sub in ["model", "model_txt"] {
+                for e in std::fs::read_dir(dir.join(sub))? {
+                    let e = e?;
+                    files.push(format!("{sub}/{}", e.file_name().to_string_lossy()));
+                }
+            }
+            files.sort();
+            Ok(StageOutput {
+                files,
+                notes: serde_json::json!({
+                    "images": images.len(),
+                    "registered": rec.num_registered_images(),
+                    "points": rec.points3d.len(),
+                    "mean_reprojection_error_px": stats.mean,
+                    "initial_focal_px": camera.params[0],
+                    "initial_focal_from": focal_source,
+                    "hsi_image_in_sfm": hsi_rgb.is_some(),
+                    "hsi_image_registered": hsi_registered,
+                    "seconds": {"extraction": t.extraction, "matching": t.matching,
+                                "verification": t.verification, "mapping": t.mapping},
+                }),
+            })
+        })
+}
+
+/// The photos' initial camera: from sherd.toml, else EXIF focal, else COLMAP's guess. Returns
+/// whether the intrinsics count as known, and where the focal length came from.
+fn initial_camera(ctx: &Ctx, w: u32, h: u32) -> anyhow::Result<(Camera, bool, &'static str)> {
+    let cfg = &ctx.config().camera;
+    if !cfg.model.is_empty() {
+        let model = CameraModelId::from_name(&cfg.model)
+            .with_context(|| format!("unknown camera model {}", cfg.model))?;
+        let camera = Camera::new(model, w, h, cfg.params.clone())?;
+        camera.validate()?;
+        return Ok((camera, true, "sherd.toml"));
+    }
+    let mut camera = default_camera(w, h);
+    if cfg.exif_focal {
+        if let Some(f) = exif_focal_px(&ctx.artefact.photos[0], w, h) {
+            camera.params[0] = f;
+            // COLMAP keeps an EXIF focal as a prior, not as known intrinsics.
+            return Ok((camera, false, "exif"));
+        }
+    }
+    Ok((camera, false, "default 1.2 max(w, h)"))
+}
+
+/// Where densification finds its model and images: the undistorted ones when stage 03 ran,
+/// else the sparse model itself (it must then be pinhole) and the artefact's photos.
+pub fn dense_inputs(ctx: &Ctx) -> Option<(PathBuf, PathBuf, &'static str)> {
+    if let Some(model) = ctx
+        .output("03_undistort", "model/images.bin")
+        .and_then(|p| p.parent().map(|d| d.to_path_buf()))
+    {
+        let images = ctx.runner.folder("03_undistort").join("images");
+        return Some((model, images, "03_undistort"));
+    }
+    let model = ctx.model_dir()?;
+    pinhole_only(&model)
+        .unwrap_or(false)
+        .then(|| (model, ctx.artefact.image_dir.clone(), "02_sparse"))
+}
+
+fn pinhole_only(model: &std::path::Path) -> anyhow::Result<bool> {
+    let rec = read_model(model)?;
+    // The HSI image is not densified: only the photos' cameras matter.
+    Ok(rec
+        .images
+        .values()
+        .filter(|i| i.name != HSI_IMAGE_NAME)
+        .filter_map(|i| rec.cameras.get(&i.camera_id))
+        .all(|c| {
+            matches!(
+                c.camera.model,
+                CameraModelId::Pinhole | CameraModelId::SimplePinhole
+            )
+        }))
+}
+
+pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
+    let Some(model) = ctx.model_dir() else {
+        return ctx
+            .runner
+            .run("03_undistort", &(), BTreeMap::new(), Plan::Skip("no sparse model".into()), |_| {
+                Ok(StageOutput::default())
+            });
+    };
+    let plan = if pinhole_only(&model)? {
+        Plan::Skip("the model's cameras are already PINHOLE".into())
+    } else {
+        Plan::NotAvailable("sherd_mvs::undistort has not landed in this build".into())
+    };
+    ctx.runner
+        .run("03_undistort", &(), BTreeMap::new(), plan, |_| Ok(StageOutput::default()))
+}

@@ -1,0 +1,360 @@
+//! Resumable stages: each stage owns `OUT/NN_name/` with a `stage.json` (options, input hashes,
+//! output hashes, seconds). A stage whose record matches its current inputs and options, and
+//! whose outputs are still there unchanged in size, is skipped. A stage writes into
+//! `OUT/.NN_name.partial/` and renames it into place only when it succeeded, so a crash or an
+//! error never leaves a half-written stage folder that looks done.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// The record a finished stage leaves in its folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageRecord {
+    pub stage: String,
+    pub sherd_version: String,
+    /// Hash of the stage name, options and input hashes: equal means "same work".
+    pub fingerprint: String,
+    pub options: serde_json::Value,
+    /// Input name (a file, or an upstream stage output) -> SHA-256 of its content.
+    pub inputs: BTreeMap<String, String>,
+    /// Output path relative to the stage folder -> SHA-256 and size.
+    pub outputs: BTreeMap<String, OutputRecord>,
+    /// Free-form facts about the result (counts, chosen fallbacks).
+    pub notes: serde_json::Value,
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutputRecord {
+    pub sha256: String,
+    pub bytes: u64,
+}
+
+/// How a stage ended in this run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StageStatus {
+    /// Ran now.
+    Done,
+    /// Found done with the same inputs and options; not run again.
+    Reused,
+    /// Not run: its inputs are absent or it was switched off (the reason says which).
+    Skipped(String),
+    /// The API this stage needs has not landed in this build.
+    NotAvailable(String),
+}
+
+impl StageStatus {
+    pub fn label(&self) -> String {
+        match self {
+            Self::Done => "done".into(),
+            Self::Reused => "reused".into(),
+            Self::Skipped(r) => format!("skipped: {r}"),
+            Self::NotAvailable(r) => format!("not available: {r}"),
+        }
+    }
+}
+
+/// One stage's line in the summary.
+#[derive(Debug, Clone)]
+pub struct StageReport {
+    pub name: String,
+    pub folder: PathBuf,
+    pub status: StageStatus,
+    /// Seconds spent in this run (about 0 when reused).
+    pub seconds: f64,
+    /// Seconds the work took when it was done (the record's, for reused stages).
+    pub work_seconds: f64,
+    pub notes: serde_json::Value,
+}
+
+/// What a stage body returns: the outputs it wrote (relative to its folder) and notes.
+#[derive(Debug, Default)]
+pub struct StageOutput {
+    pub files: Vec<String>,
+    pub notes: serde_json::Value,
+}
+
+/// A stage body's verdict before doing any work.
+pub enum Plan {
+    Run,
+    Skip(String),
+    NotAvailable(String),
+}
+
+/// SHA-256 of a file's bytes, streamed.
+pub fn hash_file(path: &Path) -> anyhow::Result<String> {
+    use std::io::Read;
+    let mut file =
+        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = file
+            .read(&mut buf)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+    }
+    Ok(hex(&hasher.finalize()))
+}
+
+pub fn hash_bytes(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Runs stages in one output folder.
+pub struct StageRunner {
+    pub out_dir: PathBuf,
+    /// Name of a stage that must fail after its work (test hook, see `RunConfig::fail_stage`).
+    pub fail_stage: Option<String>,
+}
+
+impl StageRunner {
+    pub fn folder(&self, folder_name: &str) -> PathBuf {
+        self.out_dir.join(folder_name)
+    }
+
+    /// The committed record of a stage, if any.
+    pub fn record(&self, folder_name: &str) -> Option<StageRecord> {
+        let text = std::fs::read_to_string(self.folder(folder_name).join("stage.json")).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// Runs (or reuses) one stage. `inputs` are (name, content hash); `body` writes its outputs
+    /// into the folder it is given (a temporary one) and lists them.
+    pub fn run<O: Serialize>(
+        &self,
+        folder_name: &str,
+        options: &O,
+        inputs: BTreeMap<String, String>,
+        plan: Plan,
+        body: impl FnOnce(&Path) -> anyhow::Result<StageOutput>,
+    ) -> anyhow::Result<StageReport> {
+        let start = Instant::now();
+        let folder = self.folder(folder_name);
+        let report = |status, work_seconds, notes| StageReport {
+            name: folder_name.to_string(),
+            folder: folder.clone(),
+            status,
+            seconds: start.elapsed().as_secs_f64(),
+            work_seconds,
+            notes,
+        };
+        let status = match plan {
+            Plan::Run => None,
+            Plan::Skip(reason) => Some(StageStatus::Skipped(reason)),
+            Plan::NotAvailable(reason) => Some(StageStatus::NotAvailable(reason)),
+        };
+        if let Some(status) = status {
+            // A stage that does not run now must not leave an older result for later stages
+            // to pick up: the output folder reflects this run.
+            if folder.exists() {
+                std::fs::remove_dir_all(&folder)
+                    .with_context(|| format!("cannot remove the stale {}", folder.display()))?;
+            }
+            return Ok(report(status, 0.0, serde_json::Value::Null));
+        }
+        let options = serde_json::to_value(options).context("encoding stage options")?;
+        let fingerprint = fingerprint(folder_name, &options, &inputs);
+        if let Some(old) = self.record(folder_name) {
+            if old.fingerprint == fingerprint && outputs_intact(&folder, &old) {
+                return Ok(report(StageStatus::Reused, old.seconds, old.notes));
+            }
+        }
+        let partial = self.out_dir.join(format!(".{folder_name}.partial"));
+        if partial.exists() {
+            std::fs::remove_dir_all(&partial)
+                .with_context(|| format!("cannot remove the leftover {}", partial.display()))?;
+        }
+        std::fs::create_dir_all(&partial)
+            .with_context(|| format!("cannot create {}", partial.display()))?;
+        let output = body(&partial)?;
+        if self.fail_stage.as_deref() == Some(stage_name(folder_name)) {
+            anyhow::bail!("stage {folder_name} aborted on request (test hook)");
+        }
+        let mut outputs = BTreeMap::new();
+        for rel in &output.files {
+            let path = partial.join(rel);
+            let bytes = std::fs::metadata(&path)
+                .with_context(|| format!("stage {folder_name} did not write {rel}"))?
+                .len();
+            outputs.insert(
+                rel.clone(),
+                OutputRecord {
+                    sha256: hash_file(&path)?,
+                    bytes,
+                },
+            );
+        }
+        let record = StageRecord {
+            stage: folder_name.to_string(),
+            sherd_version: env!("CARGO_PKG_VERSION").to_string(),
+            fingerprint,
+            options,
+            inputs,
+            outputs,
+            notes: output.notes,
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        let json = serde_json::to_vec_pretty(&record).context("encoding stage.json")?;
+        let record_path = partial.join("stage.json");
+        std::fs::write(&record_path, json)
+            .with_context(|| format!("cannot write {}", record_path.display()))?;
+        // Replace the old folder: move it aside first so a crash between the two renames
+        // leaves either the old or the new stage, never a mix.
+        if folder.exists() {
+            let old = self.out_dir.join(format!(".{folder_name}.old"));
+            if old.exists() {
+                std::fs::remove_dir_all(&old)
+                    .with_context(|| format!("cannot remove {}", old.display()))?;
+            }
+            std::fs::rename(&folder, &old)
+                .with_context(|| format!("cannot move {} aside", folder.display()))?;
+            std::fs::rename(&partial, &folder)
+                .with_context(|| format!("cannot rename {} into place", partial.display()))?;
+            std::fs::remove_dir_all(&old)
+                .with_context(|| format!("cannot remove {}", old.display()))?;
+        } else {
+            std::fs::rename(&partial, &folder)
+                .with_context(|| format!("cannot rename {} into place", partial.display()))?;
+        }
+        Ok(report(StageStatus::Done, record.seconds, record.notes))
+    }
+
+    /// The input hashes a downstream stage takes from an upstream stage's outputs.
+    pub fn upstream(
+        &self,
+        folder_name: &str,
+        inputs: &mut BTreeMap<String, String>,
+    ) -> anyhow::Result<()> {
+        let record = self.record(folder_name).with_context(|| {
+            format!("stage {folder_name} has no stage.json; it must run first")
+        })?;
+        for (rel, out) in record.outputs {
+            inputs.insert(format!("{folder_name}/{rel}"), out.sha256);
+        }
+        Ok(())
+    }
+}
+
+/// "05_densify" -> "densify".
+pub fn stage_name(folder_name: &str) -> &str {
+    folder_name
+        .split_once('_')
+        .map(|(_, n)| n)
+        .unwrap_or(folder_name)
+}
+
+fn fingerprint(
+    folder_name: &str,
+    options: &serde_json::Value,
+    inputs: &BTreeMap<String, String>,
+) -> String {
+    let mut hasher = Sha256::new();
+    hasher.update(folder_name.as_bytes());
+    hasher.update([0]);
+    hasher.update(options.to_string().as_bytes());
+    for (k, v) in inputs {
+        hasher.update([0]);
+        hasher.update(k.as_bytes());
+        hasher.update([1]);
+        hasher.update(v.as_bytes());
+    }
+    hex(&hasher.finalize())
+}
+
+/// Every recorded output still exists with its recorded size (content is not rehashed:
+/// sizes catch truncation cheaply; a changed upstream is caught by the fingerprint).
+fn outputs_intact(folder: &Path, record: &StageRecord) -> bool {
+    record.outputs.iter().all(|(rel, out)| {
+        std::fs::metadata(folder.join(rel))
+            .map(|m| m.len() == out.bytes)
+            .unwrap_or(false)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_stage(dir: &Path, text: &str) -> anyhow::Result<StageOutput> {
+        std::fs::write(dir.join("a.txt"), text)?;
+        Ok(StageOutput {
+            files: vec!["a.txt".into()],
+            notes: serde_json::Value::Null,
+        })
+    }
+
+    #[test]
+    fn a_stage_is_reused_with_the_same_inputs_and_redone_when_they_change() {
+        let tmp = tempfile::tempdir().unwrap();
+        let runner = StageRunner {
+            out_dir: tmp.path().to_path_buf(),
+            fail_stage: None,
+        };
+        let inputs = BTreeMap::from([("x".to_string(), hash_bytes(b"x"))]);
+        let r = runner
+            .run("01_a", &1, inputs.clone(), Plan::Run, |d| write_stage(d, "one"))
+            .unwrap();
+        assert_eq!(r.status, StageStatus::Done);
+        let record = runner.record("01_a").unwrap();
+        assert_eq!(record.outputs["a.txt"].sha256, hash_bytes(b"one"));
+        // Same inputs and options: the body must not run.
+        let r = runner
+            .run("01_a", &1, inputs.clone(), Plan::Run, |_| {
+                panic!("must not rerun")
+            })
+            .unwrap();
+        assert_eq!(r.status, StageStatus::Reused);
+        // Another option value reruns it and replaces the output.
+        let r = runner
+            .run("01_a", &2, inputs.clone(), Plan::Run, |d| write_stage(d, "two"))
+            .unwrap();
+        assert_eq!(r.status, StageStatus::Done);
+        let text = std::fs::read_to_string(tmp.path().join("01_a/a.txt")).unwrap();
+        assert_eq!(text, "two");
+        // A truncated output reruns it too.
+        std::fs::write(tmp.path().join("01_a/a.txt"), "t").unwrap();
+        let r = runner
+            .run("01_a", &2, inputs, Plan::Run, |d| write_stage(d, "two"))
+            .unwrap();
+        assert_eq!(r.status, StageStatus::Done);
+    }
+
+    #[test]
+    fn a_failing_stage_leaves_the_committed_folder_untouched() {
+        let tmp = tempfile::tempdir().unwrap();
+        let runner = StageRunner {
+            out_dir: tmp.path().to_path_buf(),
+            fail_stage: None,
+        };
+        runner
+            .run("01_a", &1, BTreeMap::new(), Plan::Run, |d| write_stage(d, "one"))
+            .unwrap();
+        let before = std::fs::read(tmp.path().join("01_a/stage.json")).unwrap();
+        let err = runner.run("01_a", &2, BTreeMap::new(), Plan::Run, |d| {
+            write_stage(d, "half")?;
+            anyhow::bail!("boom")
+        });
+        assert!(err.is_err());
+        assert_eq!(
+            std::fs::read(tmp.path().join("01_a/stage.json")).unwrap(),
+            before
+        );
+        assert_eq!(
+            std::fs::read_to_string(tmp.path().join("01_a/a.txt")).unwrap(),
+            "one"
+        );
+    }
+}

@@ -1,0 +1,275 @@
+//! `report.html`: the stage table, pictures rendered with our ray caster (the model from
+//! several views, the cluster map, the targets) and, when the model-viewer web component is
+//! available, an interactive GLB viewer with the targets as hotspots.
+//!
+//! The pictures are plain `<img>` files, so the report shows them from `file://` with no
+//! script. The viewer needs `model-viewer.min.js` (npm `@google/model-viewer`, installed by
+//! `.ci/install-oracles` into `.ci/node`, or named by `SHERD_MODEL_VIEWER_JS`) and, because
+//! browsers block module scripts and GLB fetches from `file://`, the folder served over HTTP
+//! (`python3 -m http.server -d OUT/11_report`).
+
+pub mod html;
+pub mod render;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use nalgebra::{Point3, Vector3};
+
+use crate::pipeline::run::stage::{Plan, StageOutput, StageReport};
+use crate::pipeline::run::{Ctx, RunSummary};
+
+/// Where model-viewer's bundled script may be found.
+pub fn model_viewer_js() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("SHERD_MODEL_VIEWER_JS") {
+        let p = PathBuf::from(p);
+        return p.is_file().then_some(p);
+    }
+    let rel = ".ci/node/node_modules/@google/model-viewer/dist/model-viewer.min.js";
+    let mut roots = vec![PathBuf::from(env!("CARGO_MANIFEST_DIR"))];
+    if let Ok(cwd) = std::env::current_dir() {
+        roots.push(cwd);
+    }
+    roots.into_iter().map(|r| r.join(rel)).find(|p| p.is_file())
+}
+
+/// What the pictures show, best first: the textured mesh, the mesh, the dense cloud, the
+/// sparse points.
+enum Subject {
+    Mesh(sherd_raster::Mesh, &'static str),
+    Points(Vec<Point3<f32>>, Vec<[u8; 4]>, &'static str),
+}
+
+fn subject(ctx: &Ctx) -> anyhow::Result<Option<Subject>> {
+    for (stage, rel, what) in [
+        ("07_texture", "textured.glb", "textured mesh"),
+        ("06_mesh", "mesh.ply", "mesh"),
+    ] {
+        if let Some(p) = ctx.output(stage, rel) {
+            let mesh = sherd_raster::io::read_mesh(&p)
+                .with_context(|| format!("reading {}", p.display()))?;
+            return Ok(Some(Subject::Mesh(mesh, what)));
+        }
+    }
+    if let Some(p) = ctx.output("05_densify", "fused.ply") {
+        let cloud = sherd_raster::io::ply::read_point_cloud(&p)?;
+        return Ok(Some(Subject::Points(cloud.positions, cloud.colors, "dense cloud")));
+    }
+    if let Some(dir) = ctx.model_dir() {
+        let rec = sherd_sfm::model::read_model(&dir)?;
+        let (pts, cols) = rec
+            .points3d
+            .values()
+            .map(|p| {
+                (
+                    p.xyz.cast::<f32>(),
+                    [p.color[0], p.color[1], p.color[2], 255],
+                )
+            })
+            .unzip();
+        return Ok(Some(Subject::Points(pts, cols, "sparse points")));
+    }
+    Ok(None)
+}
+
+/// The first photo's viewing direction (centre to eye) and its up vector, so the first picture
+/// looks like the first photo; else a default.
+fn first_view(ctx: &Ctx, centre: &Point3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let fallback = (Vector3::new(0.0, -1.0, 0.5).normalize(), Vector3::z());
+    let Some(dir) = ctx.model_dir() else {
+        return fallback;
+    };
+    let Ok(rec) = sherd_sfm::model::read_model(&dir) else {
+        return fallback;
+    };
+    let Some(image) = rec.registered_images().next() else {
+        return fallback;
+    };
+    let world_from_cam = image.cam_from_world.inverse();
+    let eye = Point3::from(world_from_cam.translation);
+    // Average up of all photos: the turntable axis, or the sky for a facade.
+    let up: Vector3<f64> = rec
+        .registered_images()
+        .map(|i| i.cam_from_world.inverse().rotation * -Vector3::y())
+        .sum();
+    let d = (eye - centre).try_normalize(1e-12).unwrap_or(fallback.0);
+    (d, up.try_normalize(1e-12).unwrap_or(fallback.1))
+}
+
+/// A target for the viewer and the report's list.
+#[derive(Debug, Clone)]
+pub struct Hotspot {
+    pub label: String,
+    pub kind: &'static str,
+    pub position_in_model: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+/// Targets from the reports of stage 10 (points are in cm there; the model is in model units).
+fn hotspots(ctx: &Ctx) -> Vec<Hotspot> {
+    let mut out = Vec::new();
+    let Some(record) = ctx.runner.record("10_targets") else {
+        return out;
+    };
+    let units = ctx.config().targets.units_per_cm;
+    let folder = ctx.runner.folder("10_targets");
+    let arr3 = |v: &serde_json::Value| -> Option<[f64; 3]> {
+        let a = v.as_array()?;
+        Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?, a.get(2)?.as_f64()?])
+    };
+    let mut push = |t: &serde_json::Value, kind: &'static str| {
+        if let (Some(p), Some(n)) = (arr3(&t["point"]), arr3(&t["normal"])) {
+            out.push(Hotspot {
+                label: t["label"].as_str().unwrap_or("").to_string(),
+                kind,
+                position_in_model: p.map(|x| x * units),
+                normal: n,
+            });
+        }
+    };
+    for rel in record.outputs.keys().filter(|k| k.ends_with(".json")) {
+        let Ok(text) = std::fs::read_to_string(folder.join(rel)) else {
+            continue;
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+            continue;
+        };
+        if rel.ends_with("_xrf_report.json") {
+            for t in v["targets"].as_array().into_iter().flatten() {
+                push(t, "pXRF");
+            }
+        } else if rel.ends_with("_raman_targets.json") {
+            for c in v["results"].as_array().into_iter().flatten() {
+                for t in c["targets"].as_array().into_iter().flatten() {
+                    push(t, "Raman");
+                }
+            }
+        }
+    }
+    out
+}
+
+fn save_png(img: &image::RgbImage, path: &Path) -> anyhow::Result<()> {
+    img.save(path)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Stage 11: writes `report.html` and its pictures. It reruns whenever the run's stage table
+/// changes (it is the report of this run) and is cheap.
+pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<StageReport> {
+    let cfg = ctx.config().report.clone();
+    let table: Vec<html::StageRow> = summary
+        .stages
+        .iter()
+        .map(|s| html::StageRow {
+            name: s.name.clone(),
+            status: s.status.label(),
+            seconds: s.seconds,
+            work_seconds: s.work_seconds,
+            notes: s.notes.clone(),
+        })
+        .collect();
+    let mut inputs = BTreeMap::new();
+    for s in &summary.stages {
+        if ctx.runner.record(&s.name).is_some() {
+            ctx.runner.upstream(&s.name, &mut inputs)?;
+        }
+    }
+    let options = serde_json::json!({"report": cfg, "table": table.iter().map(|r| (&r.name, &r.status)).collect::<Vec<_>>()});
+    ctx.runner
+        .run("11_report", &options, inputs, Plan::Run, |dir| {
+            let pictures = dir.join("pictures");
+            std::fs::create_dir_all(&pictures)
+                .with_context(|| format!("cannot create {}", pictures.display()))?;
+            let mut files = Vec::new();
+            let mut figures = Vec::new();
+            if let Some(subject) = subject(ctx)? {
+                let (positions, what) = match &subject {
+                    Subject::Mesh(m, what) => (&m.positions, *what),
+                    Subject::Points(p, _, what) => (p, *what),
+                };
+                if let Some((centre, radius)) = render::extent(positions) {
+                    let (first, up) = first_view(ctx, &centre);
+                    let views =
+                        render::orbit_views(centre, radius, first, up, cfg.views, cfg.picture_size);
+                    let caster = match &subject {
+                        Subject::Mesh(m, _) => Some(sherd_raster::raycast::RayCaster::new(m)?),
+                        Subject::Points(..) => None,
+                    };
+                    for (i, view) in views.iter().enumerate() {
+                        let img = match (&subject, &caster) {
+                            (Subject::Mesh(m, _), Some(c)) => render::render_mesh(m, c, view),
+                            (Subject::Points(p, col, _), _) => render::render_points(p, col, view),
+                            _ => continue,
+                        };
+                        let rel = format!("pictures/model_{i}.png");
+                        save_png(&img, &dir.join(&rel))?;
+                        figures.push(html::Figure {
+                            src: rel.clone(),
+                            caption: format!(
+                                "{what}, view {} of {} (ray cast by sherd)",
+                                i + 1,
+                                views.len()
+                            ),
+                        });
+                        files.push(rel);
+                    }
+                }
+            }
+            let mut copy = |stage: &str, rel: &str, caption: String| -> anyhow::Result<()> {
+                if let Some(src) = ctx.output(stage, rel) {
+                    let name = format!("pictures/{}", rel.replace('/', "_"));
+                    std::fs::copy(&src, dir.join(&name))
+                        .with_context(|| format!("cannot copy {}", src.display()))?;
+                    figures.push(html::Figure {
+                        src: name.clone(),
+                        caption,
+                    });
+                    files.push(name);
+                }
+                Ok(())
+            };
+            copy("01_pseudo_rgb", "hsi_rgb.png", "HSI pseudo-RGB".into())?;
+            copy("08_clustering", "clusters.png", "HSI cluster map".into())?;
+            if let Some(record) = ctx.runner.record("10_targets") {
+                for rel in record.outputs.keys().filter(|k| k.ends_with(".png")) {
+                    copy("10_targets", rel, format!("targets: {rel}"))?;
+                }
+            }
+            let spots = hotspots(ctx);
+            let glb = ctx.output("07_texture", "textured.glb");
+            let viewer = match (&glb, model_viewer_js()) {
+                (Some(g), Some(js)) => {
+                    std::fs::copy(g, dir.join("model.glb"))
+                        .with_context(|| format!("cannot copy {}", g.display()))?;
+                    std::fs::copy(&js, dir.join("model-viewer.min.js"))
+                        .with_context(|| format!("cannot copy {}", js.display()))?;
+                    files.push("model.glb".into());
+                    files.push("model-viewer.min.js".into());
+                    html::Viewer::ModelViewer {
+                        glb: "model.glb".into(),
+                    }
+                }
+                (Some(_), None) => html::Viewer::Missing(
+                    "the 3D viewer needs @google/model-viewer: run .ci/install-oracles (npm) or set SHERD_MODEL_VIEWER_JS".into(),
+                ),
+                (None, _) => html::Viewer::Missing("no textured GLB in this run".into()),
+            };
+            let page = html::page(&html::Page {
+                artefact: &summary.artefact,
+                stages: &table,
+                total_seconds: summary.seconds,
+                figures: &figures,
+                hotspots: &spots,
+                viewer: &viewer,
+            });
+            std::fs::write(dir.join("report.html"), page).context("cannot write report.html")?;
+            files.push("report.html".into());
+            Ok(StageOutput {
+                files,
+                notes: serde_json::json!({"pictures": figures.len(), "hotspots": spots.len(),
+                    "viewer": matches!(viewer, html::Viewer::ModelViewer { .. })}),
+            })
+        })
+}
