@@ -1,1 +1,276 @@
-//! Surface reconstruction from an oriented point cloud (work in progress).
+//! Surface reconstruction from an oriented point cloud: screened Poisson (Kazhdan & Hoppe 2013)
+//! on a regular grid solved by multigrid, marching cubes at the mean indicator value of the
+//! samples, trimming of the parts far from the samples, connected components, vertex colours.
+//!
+//! Also [`estimate_normals`] for clouds without normals (sparse SfM points for coarse meshes).
+
+mod grid;
+mod iso;
+mod multigrid;
+mod normals;
+mod post;
+mod splat;
+
+use std::time::Instant;
+
+use nalgebra::{Point3, Vector3};
+use sherd_raster::Mesh;
+
+pub use normals::estimate_normals;
+
+use crate::{MvsError, PointCloud};
+use grid::Grid;
+use multigrid::SolveOptions;
+
+/// How to remove the parts of the Poisson surface that no sample supports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Trim {
+    /// Keep the whole (watertight) surface.
+    None,
+    /// Drop faces with a vertex farther than `max_cells` grid cells from the nearest sample.
+    Distance { max_cells: f64 },
+}
+
+/// Options of [`reconstruct_surface`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshOptions {
+    /// The grid has `2^depth` cells along the longest side of the padded bounding box. Default 8.
+    pub depth: u32,
+    /// Screening weight alpha (PoissonRecon's `--pointWeight`). Default 4.
+    pub point_weight: f64,
+    /// Padding of the bounding box on each side, as a share of its size. Default 0.1.
+    pub padding: f64,
+    /// Default: faces more than 2 cells from the samples are dropped.
+    pub trim: Trim,
+    /// Keep only this many of the largest connected components (by face count). Default: all.
+    pub keep_largest_components: Option<usize>,
+    /// Drop components with fewer faces. Default 0 (keep all).
+    pub min_component_faces: usize,
+    /// Multigrid V-cycles at most, and the relative residual that stops them. Defaults 30, 1e-4.
+    pub max_cycles: usize,
+    pub tolerance: f64,
+    /// Refuse grids of more nodes than this (about 20 bytes per node are needed). Default 100 M.
+    pub max_nodes: usize,
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        Self {
+            depth: 8,
+            point_weight: 4.0,
+            padding: 0.1,
+            trim: Trim::Distance { max_cells: 2.0 },
+            keep_largest_components: None,
+            min_component_faces: 0,
+            max_cycles: 30,
+            tolerance: 1e-4,
+            max_nodes: 100_000_000,
+        }
+    }
+}
+
+impl MeshOptions {
+    pub fn validate(&self) -> Result<(), MvsError> {
+        let bad = |m: String| Err(MvsError::InvalidOption(m));
+        if !(4..=11).contains(&self.depth) {
+            return bad(format!("mesh depth {} must be in 4..=11", self.depth));
+        }
+        if !(self.point_weight.is_finite() && self.point_weight >= 0.0) {
+            return bad(format!("point weight {} must be >= 0", self.point_weight));
+        }
+        if !(self.padding.is_finite() && (0.05..=1.0).contains(&self.padding)) {
+            return bad(format!("padding {} must be in [0.05, 1]", self.padding));
+        }
+        if let Trim::Distance { max_cells } = self.trim {
+            if !(max_cells.is_finite() && max_cells > 0.0) {
+                return bad(format!("trim distance {max_cells} cells must be > 0"));
+            }
+        }
+        if self.keep_largest_components == Some(0) {
+            return bad("keep_largest_components must be at least 1".into());
+        }
+        if self.max_cycles == 0 || !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return bad("max_cycles must be >= 1 and tolerance > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// What [`reconstruct_surface_with_report`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshReport {
+    /// Node counts of the grid and its cell size (scene units).
+    pub grid_dims: [usize; 3],
+    pub cell_size: f64,
+    pub samples_used: usize,
+    pub cycles: usize,
+    pub relative_residual: f64,
+    pub iso_value: f64,
+    /// Faces of the raw iso-surface, and after trimming and component filtering.
+    pub faces_extracted: usize,
+    pub faces_kept: usize,
+    /// Seconds: system assembly, solve, extraction, clean-up.
+    pub seconds: [f64; 4],
+}
+
+/// Screened Poisson surface of an oriented cloud (see the module docs). Vertex colours come from
+/// the nearest sample when the cloud has colours; vertex normals from the faces.
+pub fn reconstruct_surface(cloud: &PointCloud, options: &MeshOptions) -> Result<Mesh, MvsError> {
+    reconstruct_surface_with_report(cloud, options).map(|(mesh, _)| mesh)
+}
+
+/// [`reconstruct_surface`] with sizes, convergence and timings.
+pub fn reconstruct_surface_with_report(
+    cloud: &PointCloud,
+    options: &MeshOptions,
+) -> Result<(Mesh, MeshReport), MvsError> {
+    options.validate()?;
+    let (points, normals) = oriented_samples(cloud)?;
+    let t0 = Instant::now();
+    let (lo, hi) = points.iter().fold(
+        (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN)),
+        |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)),
+    );
+    let grid = Grid::around(lo, hi, options.depth, options.padding);
+    if grid.len() > options.max_nodes {
+        return Err(MvsError::InvalidOption(format!(
+            "a depth-{} grid of {:?} nodes exceeds the limit of {} nodes; lower the depth",
+            options.depth, grid.dims, options.max_nodes
+        )));
+    }
+    let system = splat::assemble(&grid, &points, &normals, options.point_weight);
+    let t1 = Instant::now();
+    let weights = system.weights;
+    let (chi, solved) = multigrid::solve(
+        grid.dims,
+        system.s,
+        system.b,
+        vec![0.0; grid.len()],
+        SolveOptions {
+            max_cycles: options.max_cycles,
+            tolerance: options.tolerance,
+        },
+    );
+    let t2 = Instant::now();
+    // The iso-value: the weighted mean of the indicator at the samples.
+    let (sum, total) = points
+        .iter()
+        .zip(&weights)
+        .filter(|(_, &w)| w > 0.0)
+        .filter_map(|(p, &w)| splat::interpolate(&grid, &chi, p).map(|v| (v * w, w)))
+        .fold((0.0, 0.0), |(s, t), (v, w)| (s + v, t + w));
+    if total <= 0.0 {
+        return Err(MvsError::InvalidOption(
+            "no sample contributes to the surface".into(),
+        ));
+    }
+    let iso = sum / total;
+    let values: Vec<f32> = chi.iter().map(|&v| (v as f64 - iso) as f32).collect();
+    drop(chi);
+    let (mut positions, mut faces) = iso::extract(&grid, &values);
+    drop(values);
+    let faces_extracted = faces.len();
+    let t3 = Instant::now();
+
+    let nearest = if positions.is_empty() {
+        Vec::new()
+    } else {
+        post::nearest_samples(&cloud.positions, &positions)?
+    };
+    let mut keep: Vec<bool> = match options.trim {
+        Trim::None => vec![true; faces.len()],
+        Trim::Distance { max_cells } => {
+            let limit = (max_cells * grid.h) as f32;
+            faces
+                .iter()
+                .map(|f| f.iter().all(|&v| nearest[v as usize].1 <= limit))
+                .collect()
+        }
+    };
+    if options.keep_largest_components.is_some() || options.min_component_faces > 0 {
+        let trimmed: Vec<[u32; 3]> = faces
+            .iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|(f, _)| *f)
+            .collect();
+        let by_component = post::keep_components(
+            positions.len(),
+            &trimmed,
+            options.keep_largest_components,
+            options.min_component_faces,
+        );
+        let mut it = by_component.into_iter();
+        for k in keep.iter_mut().filter(|k| **k) {
+            *k = it.next().unwrap_or(false);
+        }
+    }
+    let old_of_new = post::compact(&mut positions, &mut faces, &keep);
+    let colors = if cloud.colors.len() == cloud.len() && !cloud.colors.is_empty() {
+        old_of_new
+            .iter()
+            .map(|&o| cloud.colors[nearest[o as usize].0 as usize])
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let normals = post::vertex_normals(&positions, &faces);
+    let t4 = Instant::now();
+    let secs = |a: Instant, b: Instant| (b - a).as_secs_f64();
+    let report = MeshReport {
+        grid_dims: grid.dims,
+        cell_size: grid.h,
+        samples_used: weights.iter().filter(|&&w| w > 0.0).count(),
+        cycles: solved.cycles,
+        relative_residual: solved.relative_residual,
+        iso_value: iso,
+        faces_extracted,
+        faces_kept: faces.len(),
+        seconds: [secs(t0, t1), secs(t1, t2), secs(t2, t3), secs(t3, t4)],
+    };
+    let mesh = Mesh {
+        positions,
+        faces,
+        normals,
+        colors,
+        ..Mesh::default()
+    };
+    Ok((mesh, report))
+}
+
+/// Positions and unit normals of the samples, in f64; errors on unusable clouds.
+fn oriented_samples(cloud: &PointCloud) -> Result<(Vec<Point3<f64>>, Vec<Vector3<f64>>), MvsError> {
+    if cloud.is_empty() {
+        return Err(MvsError::InvalidOption("cannot mesh an empty cloud".into()));
+    }
+    if cloud.normals.len() != cloud.len() {
+        return Err(MvsError::InvalidOption(format!(
+            "the cloud has {} normals for {} points; meshing needs oriented normals \
+             (estimate them with estimate_normals)",
+            cloud.normals.len(),
+            cloud.len()
+        )));
+    }
+    let mut points = Vec::with_capacity(cloud.len());
+    let mut normals = Vec::with_capacity(cloud.len());
+    for (i, (p, n)) in cloud.positions.iter().zip(&cloud.normals).enumerate() {
+        if !(p.coords.iter().all(|c| c.is_finite()) && n.iter().all(|c| c.is_finite())) {
+            return Err(MvsError::InvalidOption(format!(
+                "point {i} has a non-finite position or normal"
+            )));
+        }
+        let n = n.cast::<f64>();
+        let len = n.norm();
+        // Zero normals carry no orientation: skip those samples.
+        if len > 1e-12 {
+            points.push(p.cast::<f64>());
+            normals.push(n / len);
+        }
+    }
+    if points.is_empty() {
+        return Err(MvsError::InvalidOption(
+            "every normal of the cloud is zero".into(),
+        ));
+    }
+    Ok((points, normals))
+}
