@@ -1,27 +1,267 @@
-//! `sherd run`, `sherd dense` and `sherd config` (work in progress).
+//! `sherd run`, `sherd dense` and `sherd config`.
 
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::Context;
 use clap::{Args, Subcommand};
+use sherd::pipeline::run::{
+    batch::batch_out_dir, run_artefact_with, run_batch, Progress, RunConfig, RunSummary,
+    StageReport, STAGES,
+};
 
 #[derive(Args)]
-pub struct DenseArgs {}
+pub struct DenseArgs {
+    /// COLMAP model folder (undistorted PINHOLE model, text or binary).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Folder of the model's images.
+    #[arg(long)]
+    pub images: PathBuf,
+    /// Output folder: fused.ply, mesh.ply, textured.glb.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Options file (the [densify], [mesh] and [texture] sections of sherd.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
 
 #[derive(Args)]
-pub struct RunArgs {}
+pub struct RunArgs {
+    /// Artefact folder(s): photos in images/ (or the folder), optional hsi/, sherd.toml,
+    /// bbox.json, robot.json.
+    #[arg(required = true)]
+    pub artefacts: Vec<PathBuf>,
+    /// Output folder (default ARTEFACT/sherd_out). With several artefacts: one sub-folder per
+    /// artefact, named after it.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Options for every artefact instead of each one's sherd.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Artefacts processed at the same time; the threads (--threads or all cores) are shared.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Make the named stage fail after its work (for resume tests; also SHERD_FAIL_STAGE).
+    #[arg(long, hide = true)]
+    pub fail_stage: Option<String>,
+}
 
 #[derive(Subcommand)]
 pub enum ConfigCommand {
     /// Print the default sherd.toml.
     PrintDefaults,
+    /// Check a sherd.toml and print it with every default filled in.
+    Check { file: PathBuf },
 }
 
-pub fn run_dense(_args: DenseArgs) -> anyhow::Result<()> {
-    anyhow::bail!("sherd dense is not implemented yet")
+/// One bar per artefact, advancing a step per stage.
+struct Bars {
+    bars: Mutex<HashMap<String, indicatif::ProgressBar>>,
+    multi: indicatif::MultiProgress,
 }
 
-pub fn run_run(_args: RunArgs) -> anyhow::Result<()> {
-    anyhow::bail!("sherd run is not implemented yet")
+impl Bars {
+    fn new() -> Self {
+        Self {
+            bars: Mutex::new(HashMap::new()),
+            multi: indicatif::MultiProgress::new(),
+        }
+    }
+
+    fn with_bar(&self, artefact: &str, f: impl FnOnce(&indicatif::ProgressBar)) {
+        if let Ok(mut bars) = self.bars.lock() {
+            let bar = bars.entry(artefact.to_string()).or_insert_with(|| {
+                let bar = super::progress(STAGES.len() as u64, artefact);
+                self.multi.add(bar)
+            });
+            f(bar);
+        }
+    }
+
+    fn finish(&self) {
+        if let Ok(bars) = self.bars.lock() {
+            for bar in bars.values() {
+                bar.finish_and_clear();
+            }
+        }
+    }
 }
 
-pub fn run_config(_c: ConfigCommand) -> anyhow::Result<()> {
-    anyhow::bail!("sherd config is not implemented yet")
+impl Progress for Bars {
+    fn stage_started(&self, artefact: &str, stage: &str) {
+        self.with_bar(artefact, |b| b.set_message(format!("{artefact}: {stage}")));
+    }
+    fn stage_finished(&self, artefact: &str, _report: &StageReport) {
+        self.with_bar(artefact, |b| b.inc(1));
+    }
+}
+
+fn summary_json(s: &RunSummary) -> serde_json::Value {
+    let p = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string());
+    serde_json::json!({
+        "artefact": s.artefact,
+        "output": s.out_dir.display().to_string(),
+        "seconds": s.seconds,
+        "stages": s.stages.iter().map(|st| serde_json::json!({
+            "stage": st.name, "status": st.status.label(), "seconds": st.seconds,
+            "work_seconds": st.work_seconds, "notes": st.notes,
+        })).collect::<Vec<_>>(),
+        "model": p(&s.model_dir),
+        "hsi_camera": p(&s.hsi_camera_dir),
+        "fused_cloud": p(&s.fused_cloud),
+        "mesh": p(&s.mesh),
+        "textured_glb": p(&s.textured_glb),
+        "labels": p(&s.label_image),
+        "targets": s.target_jsons.iter().map(|t| t.display().to_string()).collect::<Vec<_>>(),
+        "report": p(&s.report_html),
+    })
+}
+
+fn print_summary(s: &RunSummary) {
+    println!("{} -> {}", s.artefact, s.out_dir.display());
+    print!("{}", s.table());
+    if let Some(r) = &s.report_html {
+        println!("report: {}", r.display());
+    }
+}
+
+pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
+    let mut config = args.config.as_deref().map(RunConfig::read).transpose()?;
+    let fail_stage = args
+        .fail_stage
+        .clone()
+        .or_else(|| std::env::var("SHERD_FAIL_STAGE").ok());
+    if fail_stage.is_some() {
+        // The hook lives in the config; without --config use each artefact's own file.
+        let mut c = match config.take() {
+            Some(c) => c,
+            None if args.artefacts.len() == 1 => {
+                sherd::pipeline::run::Artefact::discover(&args.artefacts[0], None)?.config
+            }
+            None => anyhow::bail!("--fail-stage with several artefacts needs --config"),
+        };
+        c.fail_stage = fail_stage;
+        config = Some(c);
+    }
+    let bars = Bars::new();
+    if args.artefacts.len() == 1 {
+        let dir = &args.artefacts[0];
+        let out = args.output.clone().unwrap_or_else(|| dir.join("sherd_out"));
+        let result = run_artefact_with(dir, &out, config.as_ref(), &bars);
+        bars.finish();
+        let summary = result?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&summary_json(&summary))?);
+        } else {
+            print_summary(&summary);
+        }
+        return Ok(());
+    }
+    let threads = rayon::current_num_threads();
+    let pairs: Vec<(PathBuf, PathBuf)> = args
+        .artefacts
+        .iter()
+        .map(|dir| {
+            let out = match &args.output {
+                Some(root) => batch_out_dir(root, dir),
+                None => dir.join("sherd_out"),
+            };
+            (dir.clone(), out)
+        })
+        .collect();
+    let items = run_batch(&pairs, config.as_ref(), args.jobs, threads, &bars);
+    bars.finish();
+    let mut failed = 0;
+    let mut json = Vec::new();
+    for item in &items {
+        match &item.result {
+            Ok(s) => {
+                if args.json {
+                    json.push(summary_json(s));
+                } else {
+                    print_summary(s);
+                    println!();
+                }
+            }
+            Err(e) => {
+                failed += 1;
+                eprintln!("error: {}: {e:#}", item.artefact_dir.display());
+                json.push(serde_json::json!({"artefact": item.artefact_dir.display().to_string(),
+                    "output": item.out_dir.display().to_string(), "error": format!("{e:#}")}));
+            }
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&json)?);
+    }
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} artefacts failed", items.len());
+    }
+    Ok(())
+}
+
+pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
+    let config = match &args.config {
+        Some(p) => RunConfig::read(p)?,
+        None => RunConfig::default(),
+    };
+    let start = Instant::now();
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("cannot create {}", args.output.display()))?;
+    let scene = sherd_mvs::read_scene(&args.model)?;
+    let c = &config.densify;
+    let mut options = sherd_mvs::DensifyOptions {
+        resolution_level: c.resolution_level,
+        max_resolution: c.max_resolution,
+        min_resolution: c.min_resolution,
+        coarse_iterations: c.coarse_iterations,
+        ..Default::default()
+    };
+    options.view_selection.num_sources = c.num_views;
+    options.patch_match.iterations = c.iterations;
+    options.patch_match.geometric_iterations = c.geometric_iterations;
+    options.patch_match.seed = c.seed;
+    options.fusion.min_views = c.min_views;
+    let dense = sherd_mvs::densify(&scene, &args.images, None, &options)?;
+    let cloud_path = args.output.join("fused.ply");
+    sherd_raster::io::ply::write_point_cloud_ply(
+        &cloud_path,
+        &dense.cloud,
+        sherd_raster::io::ply::PlyFormat::BinaryLittleEndian,
+    )?;
+    println!(
+        "densify: {} points from {} views in {:.1} s -> {}",
+        dense.cloud.len(),
+        dense.views.len(),
+        start.elapsed().as_secs_f64(),
+        cloud_path.display()
+    );
+    dense_rest(&args.output)
+}
+
+/// Meshing and texturing of `sherd dense`: reported as not available until their APIs land.
+fn dense_rest(_out: &Path) -> anyhow::Result<()> {
+    eprintln!("mesh: not available in this build (sherd_mvs::mesh has not landed)");
+    eprintln!("texture: not available in this build (sherd_mvs::texture has not landed)");
+    Ok(())
+}
+
+pub fn run_config(c: ConfigCommand) -> anyhow::Result<()> {
+    match c {
+        ConfigCommand::PrintDefaults => print!("{}", RunConfig::defaults_toml()),
+        ConfigCommand::Check { file } => {
+            let config = RunConfig::read(&file)?;
+            print!(
+                "{}",
+                toml::to_string(&config).context("encoding the configuration")?
+            );
+        }
+    }
+    Ok(())
 }

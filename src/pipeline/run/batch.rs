@@ -26,11 +26,11 @@ pub fn batch_out_dir(out_root: &Path, artefact_dir: &Path) -> PathBuf {
     out_root.join(name)
 }
 
-/// Runs every artefact (in input order of the results); one failing artefact does not stop the
-/// others. `threads` 0 means all cores. `config` `None` reads each artefact's own sherd.toml.
+/// Runs every (artefact folder, output folder) pair; results in input order. One failing
+/// artefact does not stop the others. `threads` 0 means all cores. `config` `None` reads each
+/// artefact's own sherd.toml.
 pub fn run_batch(
-    artefacts: &[PathBuf],
-    out_root: &Path,
+    artefacts: &[(PathBuf, PathBuf)],
     config: Option<&RunConfig>,
     jobs: usize,
     threads: usize,
@@ -50,20 +50,21 @@ pub fn run_batch(
         for _ in 0..jobs {
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(dir) = artefacts.get(i) else { break };
-                let out_dir = batch_out_dir(out_root, dir);
+                let Some((dir, out_dir)) = artefacts.get(i) else {
+                    break;
+                };
                 let result = (|| {
                     let mut cfg = match config {
                         Some(c) => c.clone(),
                         None => super::Artefact::discover(dir, None)?.config,
                     };
                     cfg.run.threads = per_job;
-                    run_artefact_with(dir, &out_dir, Some(&cfg), progress)
+                    run_artefact_with(dir, out_dir, Some(&cfg), progress)
                 })();
                 if let Ok(mut r) = results.lock() {
                     r[i] = Some(BatchItem {
                         artefact_dir: dir.clone(),
-                        out_dir,
+                        out_dir: out_dir.clone(),
                         result,
                     });
                 }
