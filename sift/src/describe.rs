@@ -62,6 +62,7 @@ impl ExpnTable {
         }))
     }
 
+    #[cfg(test)]
     #[inline(always)]
     pub fn expn(&self, x: f32) -> f32 {
         if !(x < EXPN_MAX) {
@@ -249,33 +250,83 @@ fn orientations_generic(
         return 0; // VLFeat's planes are all zero then: no orientation
     }
     let level = &grad.levels[(si - params.s_min - 1) as usize];
-    let mut hist = [0f64; NBINS];
-    let r2_max = (big_w * big_w) as f64 + 0.6;
+    // Binned in f32, two histograms used alternately (neighbouring samples share bins, so one
+    // histogram would chain every add through memory). Index j holds bin j - 1 (mod 36):
+    // the bilinear split of a sample reaches bins -1..=36.
+    let mut hh = [[0f32; NBINS + 2]; 2];
+    let r2_max = (big_w * big_w) as f32 + 0.6;
+    let inv_2s2 = (1.0 / (2.0 * sigmaw * sigmaw)) as f32;
+    let (xf, yf) = (x as f32, y as f32);
+    let bin_scale = NBINS as f32 / (2.0 * PI) as f32;
+    // One sample through `grad_at` (image borders: one-sided differences).
+    let border_sample = |hh: &mut [[f32; NBINS + 2]; 2], xx: i32, yy: i32| {
+        let (dx, dy) = (xx as f32 - xf, yy as f32 - yf);
+        let r2 = dx * dx + dy * dy;
+        if r2 >= r2_max {
+            return;
+        }
+        let (m, ang) = grad_at(level, grad.w, grad.h, xx as usize, yy as usize);
+        let wm = expn.expn_in_range((r2 * inv_2s2).min(24.0)) * m;
+        let fbin = ang * bin_scale;
+        let bin = fast_floor(fbin - 0.5).clamp(-1, NBINS as i32 - 1);
+        let rbin = fbin - bin as f32 - 0.5;
+        let j = (bin + 1) as usize;
+        hh[0][j] += (1.0 - rbin) * wm;
+        hh[0][j + 1] += rbin * wm;
+    };
+    let mut chunk = OriChunk::default();
     for ys in (-big_w).max(-yi)..=big_w.min(h - 1 - yi) {
-        for xs in (-big_w).max(-xi)..=big_w.min(w - 1 - xi) {
-            let dx = (xi + xs) as f64 - x;
-            let dy = (yi + ys) as f64 - y;
-            let r2 = dx * dx + dy * dy;
-            if r2 >= r2_max {
-                continue;
+        let yy = yi + ys;
+        let x_first = xi + (-big_w).max(-xi);
+        let x_last = xi + big_w.min(w - 1 - xi);
+        if yy == 0 || yy == h - 1 {
+            for xx in x_first..=x_last {
+                border_sample(&mut hh, xx, yy);
             }
-            let wgt = expn.expn((r2 / (2.0 * sigmaw * sigmaw)) as f32) as f64;
-            let (m, ang) = grad_at(
-                level,
-                grad.w,
-                grad.h,
-                (xi + xs) as usize,
-                (yi + ys) as usize,
+            continue;
+        }
+        let mut xa = x_first;
+        if xa == 0 {
+            border_sample(&mut hh, 0, yy);
+            xa = 1;
+        }
+        let xb = x_last.min(w - 2);
+        let row = yy as usize * grad.w;
+        let (up, cur, down) = (
+            &level[row - grad.w..row],
+            &level[row..row + grad.w],
+            &level[row + grad.w..row + 2 * grad.w],
+        );
+        let dy = yy as f32 - yf;
+        let mut x0 = xa;
+        while x0 <= xb {
+            let n = ((xb - x0 + 1) as usize).min(CHUNK);
+            let (a, b) = (x0 as usize - 1, x0 as usize + n + 1);
+            orientation_weights(
+                [&up[a..b], &cur[a..b], &down[a..b]],
+                x0,
+                [xf, dy, r2_max, inv_2s2, bin_scale],
+                expn,
+                &mut chunk,
             );
-            let (m, ang) = (m as f64, ang as f64);
-            let fbin = NBINS as f64 * ang / (2.0 * PI);
-            // Bilinear binning (VL_SIFT_BILINEAR_ORIENTATIONS).
-            let bin = (fbin - 0.5).floor() as i32;
-            let rbin = fbin - bin as f64 - 0.5;
-            hist[((bin + NBINS as i32) % NBINS as i32) as usize] += (1.0 - rbin) * m * wgt;
-            hist[((bin + 1) % NBINS as i32) as usize] += rbin * m * wgt;
+            for i in 0..n {
+                let hist = &mut hh[i & 1];
+                let j = chunk.bin[i] as usize;
+                hist[j] += chunk.w[0][i];
+                hist[j + 1] += chunk.w[1][i];
+            }
+            x0 += n as i32;
+        }
+        if x_last == w - 1 {
+            border_sample(&mut hh, w - 1, yy);
         }
     }
+    let mut hist = [0f64; NBINS];
+    for (b, v) in hist.iter_mut().enumerate() {
+        *v = (hh[0][b + 1] + hh[1][b + 1]) as f64;
+    }
+    hist[NBINS - 1] += (hh[0][0] + hh[1][0]) as f64;
+    hist[0] += (hh[0][NBINS + 1] + hh[1][NBINS + 1]) as f64;
     for _ in 0..6 {
         let mut prev = hist[NBINS - 1];
         let first = hist[0];
@@ -304,6 +355,55 @@ fn orientations_generic(
     n
 }
 
+/// Per-sample orientation histogram contributions of one row segment: the first of the
+/// two bins (index as in `orientations_generic`) and the two bilinear weights.
+struct OriChunk {
+    bin: [u32; CHUNK],
+    w: [[f32; CHUNK]; 2],
+}
+
+impl Default for OriChunk {
+    fn default() -> Self {
+        Self {
+            bin: [0; CHUNK],
+            w: [[0.0; CHUNK]; 2],
+        }
+    }
+}
+
+/// Weights of the interior samples `x0 ..` of one row (rows `[up, cur, down]`, n + 2 pixels
+/// from x0 - 1); branch-free so that it vectorises: a sample outside the circular window
+/// gets zero weights.
+#[inline(always)]
+fn orientation_weights(
+    [up, cur, down]: [&[f32]; 3],
+    x0: i32,
+    [xf, dy, r2_max, inv_2s2, bin_scale]: [f32; 5],
+    expn: &ExpnTable,
+    chunk: &mut OriChunk,
+) {
+    let n = cur.len() - 2;
+    let (up, down) = (&up[1..n + 1], &down[1..n + 1]);
+    let bins = &mut chunk.bin[..n];
+    let [w0, w1] = &mut chunk.w;
+    let (w0, w1) = (&mut w0[..n], &mut w1[..n]);
+    for i in 0..n {
+        let (gx, gy) = (0.5 * (cur[i + 2] - cur[i]), 0.5 * (down[i] - up[i]));
+        let mut g = [0f32; 2];
+        write_grad(&mut g, gx, gy);
+        let dx = (x0 + i as i32) as f32 - xf;
+        let r2 = dx * dx + dy * dy;
+        let wgt = expn.expn_in_range((r2 * inv_2s2).min(24.0));
+        let wm = if r2 < r2_max { wgt * g[0] } else { 0.0 };
+        let fbin = g[1] * bin_scale;
+        let bin = fast_floor(fbin - 0.5).clamp(-1, NBINS as i32 - 1);
+        let rbin = fbin - bin as f32 - 0.5;
+        bins[i] = (bin + 1) as u32;
+        w0[i] = (1.0 - rbin) * wm;
+        w1[i] = rbin * wm;
+    }
+}
+
 fn normalize_l2(d: &mut [f32; 128]) {
     let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt() + f32::EPSILON;
     for v in d.iter_mut() {
@@ -321,17 +421,27 @@ pub fn accumulate_descriptor(
     k: &RawKeypoint,
     angle0: f64,
     scale_factor: f64,
-    padded: &mut [f32; PADDED_LEN],
+    scratch: &mut DescriptorScratch,
     descr: &mut [f32; 128],
 ) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 was detected.
         return unsafe {
-            accumulate_descriptor_avx2(grad, params, expn, k, angle0, scale_factor, padded, descr)
+            accumulate_descriptor_avx2(grad, params, expn, k, angle0, scale_factor, scratch, descr)
         };
     }
-    accumulate_descriptor_generic(grad, params, expn, k, angle0, scale_factor, padded, descr)
+    accumulate_descriptor_generic(
+        grad,
+        params,
+        expn,
+        k,
+        angle0,
+        scale_factor,
+        scratch,
+        descr,
+        scatter_generic,
+    )
 }
 
 // The same code compiled for AVX2 (8 lanes for the per-sample weights); chosen at run time.
@@ -345,10 +455,21 @@ fn accumulate_descriptor_avx2(
     k: &RawKeypoint,
     angle0: f64,
     scale_factor: f64,
-    padded: &mut [f32; PADDED_LEN],
+    scratch: &mut DescriptorScratch,
     descr: &mut [f32; 128],
 ) {
-    accumulate_descriptor_generic(grad, params, expn, k, angle0, scale_factor, padded, descr)
+    accumulate_descriptor_generic(
+        grad,
+        params,
+        expn,
+        k,
+        angle0,
+        scale_factor,
+        scratch,
+        descr,
+        // Safe to call: this function runs only where AVX2 was detected.
+        |chunk, n, acc| scatter_avx2(chunk, n, acc),
+    )
 }
 
 #[inline(always)]
@@ -359,10 +480,12 @@ fn accumulate_descriptor_generic(
     k: &RawKeypoint,
     angle0: f64,
     scale_factor: f64,
-    padded: &mut [f32; PADDED_LEN],
+    scratch: &mut DescriptorScratch,
     descr: &mut [f32; 128],
+    scatter: impl Fn(&Chunk, usize, &mut [[[f32; 8]; NBASES]; 2]),
 ) {
     descr.fill(0.0);
+    let DescriptorScratch { padded, acc } = scratch;
     padded.fill(0.0);
     let xper = 2f64.powf(k.o as f64);
     let (w, h) = (grad.w as i32, grad.h as i32);
@@ -431,10 +554,11 @@ fn accumulate_descriptor_generic(
                 expn,
                 &mut chunk,
             );
-            scatter(&chunk, n, padded);
+            scatter(&chunk, n, acc);
             dxi += n as i32;
         }
     }
+    resolve(acc, padded);
     // Read out the 4x4 window; theta slot 8 wraps to 0. COLMAP 3.8's stored descriptors have
     // the angle bins in the opposite order to VLFeat's accumulation (measured against its
     // database: distance 0.65 as accumulated, 0.05 reversed).
@@ -460,7 +584,7 @@ fn accumulate_descriptor_generic(
 /// (0,1,1), (1,0,0), (1,0,1), (1,1,0), (1,1,1).
 const CHUNK: usize = 64;
 
-struct Chunk {
+pub struct Chunk {
     base: [u32; CHUNK],
     w: [[f32; CHUNK]; 8],
 }
@@ -542,21 +666,113 @@ fn sample_weights(
     }
 }
 
-/// Adds the first `n` samples of `chunk` to the padded histogram.
-#[inline(always)]
-fn scatter(chunk: &Chunk, n: usize, padded: &mut [f32; PADDED_LEN]) {
+/// Offsets from a sample's base bin of its 8 trilinear bins, in the order of `Chunk::w`.
+const BIN_OFFSETS: [usize; 8] = {
     const OX: usize = TSLOTS as usize;
     const OY: usize = (SIDE * TSLOTS) as usize;
+    [0, 1, OY, OY + 1, OX, OX + 1, OX + OY, OX + OY + 1]
+};
+
+/// Largest base bin index + 1 (bin coordinates clamped to -PAD..NBP/2-1, theta 0..NBO-1).
+pub const NBASES: usize =
+    (((NBP / 2 - 1 + PAD) * SIDE + (NBP / 2 - 1 + PAD)) * TSLOTS + NBO) as usize;
+
+/// Scratch of [`accumulate_descriptor`]. Samples are first summed per *base* bin as 8-float
+/// vectors (one 32-byte add per sample instead of 8 scattered adds that chain through
+/// memory when neighbouring samples share bins), into two copies used alternately, and
+/// spread to the padded histogram once per descriptor.
+pub struct DescriptorScratch {
+    padded: [f32; PADDED_LEN],
+    acc: [[[f32; 8]; NBASES]; 2],
+}
+
+impl Default for DescriptorScratch {
+    fn default() -> Self {
+        Self {
+            padded: [0.0; PADDED_LEN],
+            acc: [[[0.0; 8]; NBASES]; 2],
+        }
+    }
+}
+
+/// Adds the first `n` samples of `chunk` to the per-base sums.
+#[inline(always)]
+fn scatter_generic(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
     for i in 0..n {
         let b = chunk.base[i] as usize;
-        padded[b] += chunk.w[0][i];
-        padded[b + 1] += chunk.w[1][i];
-        padded[b + OY] += chunk.w[2][i];
-        padded[b + OY + 1] += chunk.w[3][i];
-        padded[b + OX] += chunk.w[4][i];
-        padded[b + OX + 1] += chunk.w[5][i];
-        padded[b + OX + OY] += chunk.w[6][i];
-        padded[b + OX + OY + 1] += chunk.w[7][i];
+        let a = &mut acc[i & 1][b];
+        for k in 0..8 {
+            a[k] += chunk.w[k][i];
+        }
+    }
+}
+
+/// [`scatter_generic`] with the weights of 8 samples transposed in registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn scatter_avx2(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
+    use std::arch::x86_64::*;
+    let mut i = 0;
+    while i + 8 <= n {
+        // SAFETY: i + 8 <= n <= CHUNK, so every 8-float load is inside `chunk.w[k]`; every
+        // base is < NBASES (clamped bins), so every store is inside `acc`.
+        unsafe {
+            let r: [__m256; 8] =
+                std::array::from_fn(|k| _mm256_loadu_ps(chunk.w[k].as_ptr().add(i)));
+            // 8x8 transpose: column j of the result is sample i + j.
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let cols = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for (j, c) in cols.into_iter().enumerate() {
+                let b = chunk.base[i + j] as usize;
+                let p = acc[j & 1][b].as_mut_ptr();
+                _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), c));
+            }
+        }
+        i += 8;
+    }
+    for i in i..n {
+        let b = chunk.base[i] as usize;
+        let a = &mut acc[i & 1][b];
+        for k in 0..8 {
+            a[k] += chunk.w[k][i];
+        }
+    }
+}
+
+/// Spreads the per-base sums to the padded histogram and clears them for the next use.
+#[inline(always)]
+fn resolve(acc: &mut [[[f32; 8]; NBASES]; 2], padded: &mut [f32; PADDED_LEN]) {
+    let [a0, a1] = acc;
+    for b in 0..NBASES {
+        for k in 0..8 {
+            padded[b + BIN_OFFSETS[k]] += a0[b][k] + a1[b][k];
+        }
+        a0[b] = [0.0; 8];
+        a1[b] = [0.0; 8];
     }
 }
 
@@ -737,7 +953,7 @@ mod tests {
         }
     }
 
-    /// The chunked, branch-free accumulation is bit-identical to the sample-by-sample loop.
+    /// The chunked, branch-free accumulation equals the sample-by-sample loop (up to rounding).
     #[test]
     fn chunked_descriptor_matches_sample_loop() {
         let params = ScaleSpaceParams::new(3, -1);
@@ -752,6 +968,7 @@ mod tests {
         let grad = gradients(levels, w, h);
         let expn = ExpnTable::new();
         let mut padded = [0f32; PADDED_LEN];
+        let mut scratch = DescriptorScratch::default();
         let (mut got, mut want) = ([0f32; 128], [0f32; 128]);
         let mut checked = 0;
         for i in 0..60i32 {
@@ -766,7 +983,16 @@ mod tests {
                 sigma: 1.2 + (i as f64 * 0.37) % 4.0,
             };
             for angle in [0.0, 0.4 + i as f64 * 0.1, 6.2] {
-                accumulate_descriptor(&grad, &params, &expn, &k, angle, 1.0, &mut padded, &mut got);
+                accumulate_descriptor(
+                    &grad,
+                    &params,
+                    &expn,
+                    &k,
+                    angle,
+                    1.0,
+                    &mut scratch,
+                    &mut got,
+                );
                 accumulate_reference(
                     &grad,
                     &params,
@@ -777,15 +1003,146 @@ mod tests {
                     &mut padded,
                     &mut want,
                 );
-                assert_eq!(
-                    got.map(f32::to_bits),
-                    want.map(f32::to_bits),
-                    "keypoint {i}"
-                );
+                // Same samples and weights; only the summation order differs.
+                let scale = want.iter().fold(0f32, |m, &v| m.max(v));
+                for (g, w) in got.iter().zip(&want) {
+                    assert!((g - w).abs() <= 1e-5 * scale, "keypoint {i}: {g} vs {w}");
+                }
                 checked += want.iter().any(|&v| v > 0.0) as usize;
             }
         }
         assert!(checked > 100, "only {checked} non-empty descriptors");
+    }
+    /// The previous f64, sample-by-sample orientation histogram, as the reference.
+    fn orientations_reference(
+        grad: &Gradients,
+        params: &ScaleSpaceParams,
+        expn: &ExpnTable,
+        k: &RawKeypoint,
+        out: &mut [f64; 4],
+    ) -> usize {
+        let xper = 2f64.powf(k.o as f64);
+        let (w, h) = (grad.w as i32, grad.h as i32);
+        let x = k.x / xper;
+        let y = k.y / xper;
+        let sigma = k.sigma / xper;
+        let xi = (x + 0.5) as i32;
+        let yi = (y + 0.5) as i32;
+        let si = k.is;
+        let sigmaw = 1.5 * sigma;
+        let big_w = (3.0 * sigmaw).floor() as i32;
+        if xi < 0
+            || xi > w - 1
+            || yi < 0
+            || yi > h - 1
+            || si < params.s_min + 1
+            || si > params.s_max - 2
+        {
+            return 0;
+        }
+        if grad.w < 2 || grad.h < 2 {
+            return 0; // VLFeat's planes are all zero then: no orientation
+        }
+        let level = &grad.levels[(si - params.s_min - 1) as usize];
+        let mut hist = [0f64; NBINS];
+        let r2_max = (big_w * big_w) as f64 + 0.6;
+        for ys in (-big_w).max(-yi)..=big_w.min(h - 1 - yi) {
+            for xs in (-big_w).max(-xi)..=big_w.min(w - 1 - xi) {
+                let dx = (xi + xs) as f64 - x;
+                let dy = (yi + ys) as f64 - y;
+                let r2 = dx * dx + dy * dy;
+                if r2 >= r2_max {
+                    continue;
+                }
+                let wgt = expn.expn((r2 / (2.0 * sigmaw * sigmaw)) as f32) as f64;
+                let (m, ang) = grad_at(
+                    level,
+                    grad.w,
+                    grad.h,
+                    (xi + xs) as usize,
+                    (yi + ys) as usize,
+                );
+                let (m, ang) = (m as f64, ang as f64);
+                let fbin = NBINS as f64 * ang / (2.0 * PI);
+                // Bilinear binning (VL_SIFT_BILINEAR_ORIENTATIONS).
+                let bin = (fbin - 0.5).floor() as i32;
+                let rbin = fbin - bin as f64 - 0.5;
+                hist[((bin + NBINS as i32) % NBINS as i32) as usize] += (1.0 - rbin) * m * wgt;
+                hist[((bin + 1) % NBINS as i32) as usize] += rbin * m * wgt;
+            }
+        }
+        for _ in 0..6 {
+            let mut prev = hist[NBINS - 1];
+            let first = hist[0];
+            for i in 0..NBINS - 1 {
+                let newh = (prev + hist[i] + hist[i + 1]) / 3.0;
+                prev = hist[i];
+                hist[i] = newh;
+            }
+            hist[NBINS - 1] = (prev + hist[NBINS - 1] + first) / 3.0;
+        }
+        let maxh = hist.iter().cloned().fold(0.0, f64::max);
+        let mut n = 0;
+        for i in 0..NBINS {
+            let h0 = hist[i];
+            let hm = hist[(i + NBINS - 1) % NBINS];
+            let hp = hist[(i + 1) % NBINS];
+            if h0 > 0.8 * maxh && h0 > hm && h0 > hp {
+                let di = -0.5 * (hp - hm) / (hp + hm - 2.0 * h0);
+                out[n] = 2.0 * PI * (i as f64 + di + 0.5) / NBINS as f64;
+                n += 1;
+                if n == 4 {
+                    break;
+                }
+            }
+        }
+        n
+    }
+
+    /// The chunked f32 orientation histogram finds the orientations of the f64 sample loop.
+    #[test]
+    fn chunked_orientations_match_sample_loop() {
+        let params = ScaleSpaceParams::new(3, -1);
+        let (w, h) = (97usize, 83usize);
+        let level: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                (0.31 * x).sin() * (0.17 * y).cos() + 0.01 * ((i * 7919) % 101) as f32
+            })
+            .collect();
+        let grad = gradients(vec![level.clone(), level.clone(), level], w, h);
+        let expn = ExpnTable::new();
+        let (mut checked, mut same) = (0, 0);
+        for i in 0..200i32 {
+            let k = RawKeypoint {
+                o: -1 + i % 3,
+                ix: 0,
+                iy: 0,
+                is: i % 3,
+                s: 0.0,
+                // Some keypoints near the borders, where one-sided differences apply.
+                x: (i as f64 * 13.37) % 96.0,
+                y: (i as f64 * 7.91) % 82.0,
+                sigma: 1.2 + (i as f64 * 0.37) % 4.0,
+            };
+            let (mut got, mut want) = ([0f64; 4], [0f64; 4]);
+            let n = orientations(&grad, &params, &expn, &k, &mut got);
+            let m = orientations_reference(&grad, &params, &expn, &k, &mut want);
+            checked += (m > 0) as usize;
+            // A peak within rounding of 0.8 of the maximum may appear in one only.
+            if n == m {
+                same += 1;
+                for (g, w) in got[..n].iter().zip(&want[..m]) {
+                    assert!((g - w).abs() < 1e-4, "keypoint {i}: {g} vs {w}");
+                }
+            }
+        }
+        assert!(checked > 150, "only {checked} keypoints with orientations");
+        assert!(
+            same >= 198,
+            "orientation counts differ for {} keypoints",
+            200 - same
+        );
     }
     /// Per-sample gradients equal VLFeat's stored planes bit for bit, borders included.
     #[test]

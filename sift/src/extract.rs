@@ -7,8 +7,8 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use crate::describe::{
-    accumulate_descriptor, gradients, l1_root_to_u8, orientations, vlfeat_normalize, ExpnTable,
-    PADDED_LEN,
+    accumulate_descriptor, gradients, l1_root_to_u8, orientations, vlfeat_normalize,
+    DescriptorScratch, ExpnTable,
 };
 use crate::detect::{detect, difference_of_gaussians, RawKeypoint};
 use crate::grey::{downscale, read_grey, GreyImage};
@@ -161,7 +161,7 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
         let per_keypoint: Vec<Vec<(Keypoint, Descriptor)>> = keypoints
             .par_iter()
             .map_init(
-                || ([0f32; 128], [0f32; PADDED_LEN]),
+                || ([0f32; 128], Box::<DescriptorScratch>::default()),
                 |(acc, padded), k| {
                     let mut angles = [0f64; 4];
                     let n = if opts.upright {
