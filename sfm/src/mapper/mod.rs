@@ -15,7 +15,9 @@ mod tracks;
 pub use input::{input_from_database, MapperImage, MapperInput, MapperPair};
 
 use crate::ba::camera_model::unproject;
-use crate::ba::{solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem};
+use crate::ba::{
+    solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, LossFunction,
+};
 use crate::estimators::ransac::{lo_ransac, RansacOptions};
 use crate::estimators::two_view::EssentialFivePoint;
 use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
@@ -46,12 +48,32 @@ pub struct MapperOptions {
     pub abs_pose_min_inlier_ratio: f64,
     pub abs_pose_max_error_px: f64,
     pub tri_min_angle_deg: f64,
+    /// Do not triangulate tracks seen by only two images in the whole view graph, except those
+    /// of the initial pair (COLMAP's `tri_ignore_two_view_tracks`: they add little and pull the
+    /// shared intrinsics towards their noise).
+    pub tri_ignore_two_view_tracks: bool,
     pub tri_max_error_px: f64,
     pub filter_max_reproj_error_px: f64,
     pub filter_min_tri_angle_deg: f64,
     pub ba_refine_focal_length: bool,
+    /// Refine the principal point too (COLMAP's default: no; worth it only when the views
+    /// constrain it, e.g. fountain_p11's true principal point is 15-18 px off the centre).
+    pub ba_refine_principal_point: bool,
     pub ba_refine_extra_params: bool,
+    /// Iterations of each global BA.
     pub ba_max_iterations: usize,
+    /// Iterations of each local BA (COLMAP: 25).
+    pub ba_local_max_iterations: usize,
+    /// Loss of the local BA (COLMAP: soft L1 with a 1 px scale); global BA is least squares.
+    pub ba_local_loss: LossFunction,
+    /// Global BA is repeated (with filtering and retriangulation in between) up to this many
+    /// times while the fraction of changed observations exceeds `ba_global_max_refinement_change`
+    /// (COLMAP: 5 and 0.0005).
+    pub ba_global_max_refinements: usize,
+    pub ba_global_max_refinement_change: f64,
+    /// The same for local BA (COLMAP: 2 and 0.001).
+    pub ba_local_max_refinements: usize,
+    pub ba_local_max_refinement_change: f64,
     /// Images in a local BA window (the new image and its best-connected neighbours).
     pub ba_local_num_images: usize,
     /// Global BA when the images (or points) grew by this factor since the last one.
@@ -72,12 +94,20 @@ impl Default for MapperOptions {
             abs_pose_min_inlier_ratio: 0.25,
             abs_pose_max_error_px: 12.0,
             tri_min_angle_deg: 1.5,
+            tri_ignore_two_view_tracks: true,
             tri_max_error_px: 4.0,
             filter_max_reproj_error_px: 4.0,
             filter_min_tri_angle_deg: 1.5,
             ba_refine_focal_length: true,
+            ba_refine_principal_point: false,
             ba_refine_extra_params: true,
             ba_max_iterations: 50,
+            ba_local_max_iterations: 25,
+            ba_local_loss: LossFunction::SoftL1(1.0),
+            ba_global_max_refinements: 5,
+            ba_global_max_refinement_change: 0.0005,
+            ba_local_max_refinements: 2,
+            ba_local_max_refinement_change: 0.001,
             ba_local_num_images: 6,
             ba_global_images_ratio: 1.1,
             ba_global_points_ratio: 1.1,
@@ -140,9 +170,10 @@ impl State<'_> {
     }
 
     /// Triangulates every untriangulated track with >= 2 registered views, and extends the
-    /// triangulated ones with newly registered views.
-    fn triangulate(&mut self, options: &MapperOptions) {
+    /// triangulated ones with newly registered views. Returns the observations added.
+    fn triangulate(&mut self, options: &MapperOptions) -> usize {
         let min_angle = options.tri_min_angle_deg.to_radians();
+        let mut added = 0;
         for t in 0..self.tracks.len() {
             let registered: Vec<(usize, u32)> = self.tracks[t]
                 .iter()
@@ -150,6 +181,15 @@ impl State<'_> {
                 .filter(|(i, _)| self.poses[*i].is_some())
                 .collect();
             if registered.len() < 2 {
+                continue;
+            }
+            if options.tri_ignore_two_view_tracks
+                && self.tracks[t].len() == 2
+                && self.points[t].is_none()
+                && !self.tracks[t]
+                    .iter()
+                    .all(|(i, _)| *i == self.gauge.0 || *i == self.gauge.1)
+            {
                 continue;
             }
             if let Some((point, used)) = &self.points[t] {
@@ -160,6 +200,7 @@ impl State<'_> {
                         && self.reprojection_error(i, k, &point) <= options.tri_max_error_px
                     {
                         used.push((i, k));
+                        added += 1;
                     }
                 }
                 self.points[t] = Some((point, used));
@@ -188,34 +229,79 @@ impl State<'_> {
             if used.len() < 2 || self.max_tri_angle(&used, &point) < min_angle {
                 continue;
             }
+            added += used.len();
             self.points[t] = Some((point, used));
         }
+        added
     }
 
     /// Drops observations with a large reprojection error and points that are left with fewer
-    /// than two views or too small a triangulation angle. Returns the number of points dropped.
+    /// than two views or too small a triangulation angle. Returns the observations removed.
     fn filter(&mut self, options: &MapperOptions) -> usize {
         let min_angle = options.filter_min_tri_angle_deg.to_radians();
-        let mut dropped = 0;
+        let mut removed = 0;
         for t in 0..self.points.len() {
             let Some((point, used)) = self.points[t].take() else {
                 continue;
             };
+            let used_len = used.len();
             let kept: Vec<(usize, u32)> = used
                 .into_iter()
                 .filter(|&(i, k)| {
                     self.reprojection_error(i, k, &point) <= options.filter_max_reproj_error_px
                 })
                 .collect();
+            let before = used_len;
             if kept.len() >= 2 && self.max_tri_angle(&kept, &point) >= min_angle {
+                removed += before - kept.len();
                 self.points[t] = Some((point, kept));
             } else {
                 // Allow a fresh triangulation from the current poses.
                 self.attempted_views[t] = 0;
-                dropped += 1;
+                removed += before;
             }
         }
-        dropped
+        removed
+    }
+
+    fn num_observations(&self) -> usize {
+        self.points
+            .iter()
+            .flatten()
+            .map(|(_, used)| used.len())
+            .sum()
+    }
+
+    /// COLMAP's iterative global refinement: global BA, then filtering and retriangulation,
+    /// repeated while they still change more than a small fraction of the observations.
+    fn global_refinement(
+        &mut self,
+        options: &MapperOptions,
+        max_iterations: usize,
+    ) -> Result<(), BaError> {
+        for _ in 0..options.ba_global_max_refinements.max(1) {
+            let before = self.num_observations();
+            self.bundle_adjust(options, max_iterations)?;
+            let changed = self.filter(options) + self.triangulate(options);
+            if (changed as f64) < options.ba_global_max_refinement_change * before as f64 {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// COLMAP's iterative local refinement around a new image.
+    fn local_refinement(&mut self, options: &MapperOptions, image: usize) -> Result<(), BaError> {
+        for _ in 0..options.ba_local_max_refinements.max(1) {
+            let before = self.num_observations();
+            let window = self.local_window(image, options.ba_local_num_images);
+            self.bundle_adjust_window(options, options.ba_local_max_iterations, Some(&window))?;
+            let changed = self.filter(options) + self.triangulate(options);
+            if (changed as f64) < options.ba_local_max_refinement_change * before as f64 {
+                break;
+            }
+        }
+        Ok(())
     }
 
     /// The image and the registered images sharing the most points with it (COLMAP's local
@@ -292,9 +378,13 @@ impl State<'_> {
         let mut ba_options = BundleOptions {
             max_iterations,
             refine_focal_length: options.ba_refine_focal_length,
+            refine_principal_point: options.ba_refine_principal_point,
             refine_extra_params: options.ba_refine_extra_params,
             ..Default::default()
         };
+        if local.is_some() {
+            ba_options.loss = options.ba_local_loss;
+        }
         match local {
             None => {
                 if let (Some(a), Some(b)) = (pose_index[self.gauge.0], pose_index[self.gauge.1]) {
@@ -302,6 +392,16 @@ impl State<'_> {
                 }
             }
             Some(window) => {
+                // As COLMAP: a camera with registered images outside the window keeps its
+                // intrinsics (a few images would otherwise pull the shared camera their way).
+                for c in 0..problem.cameras.len() {
+                    let outside = image_of_pose
+                        .iter()
+                        .any(|&i| self.input.images[i].camera == c && !window.contains(&i));
+                    if outside {
+                        ba_options.constant_cameras.push(c);
+                    }
+                }
                 // Poses outside the window fix the gauge; the gauge pair stays fixed too.
                 for (p, &i) in image_of_pose.iter().enumerate() {
                     if !window.contains(&i) || i == self.gauge.0 {
@@ -450,19 +550,13 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
             if num_images as f64 >= options.ba_global_images_ratio * last_global.0 as f64
                 || num_points as f64 >= options.ba_global_points_ratio * last_global.1 as f64
             {
-                state.bundle_adjust(options, options.ba_max_iterations)?;
+                state.global_refinement(options, options.ba_max_iterations)?;
                 last_global = (num_images, state.points.iter().flatten().count());
             } else {
-                let newest = order[order.len() - 1];
-                let window = state.local_window(newest, options.ba_local_num_images);
-                state.bundle_adjust_window(options, options.ba_max_iterations, Some(&window))?;
+                state.local_refinement(options, order[order.len() - 1])?;
             }
-            state.filter(options);
-            state.triangulate(options);
         }
-        state.bundle_adjust(options, 100)?;
-        state.filter(options);
-        state.bundle_adjust(options, 100)?;
+        state.global_refinement(options, 100)?;
     }
     Ok(MapperResult {
         reconstruction: to_reconstruction(&state),
