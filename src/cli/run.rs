@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use sherd::pipeline::run::{
-    batch::batch_out_dir, run_artefact_with, run_batch, Progress, RunConfig, RunSummary,
+    batch::batch_out_dir, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig, RunSummary,
     StageReport, STAGES,
 };
 
@@ -215,19 +215,7 @@ pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create {}", args.output.display()))?;
     let scene = sherd_mvs::read_scene(&args.model)?;
-    let c = &config.densify;
-    let mut options = sherd_mvs::DensifyOptions {
-        resolution_level: c.resolution_level,
-        max_resolution: c.max_resolution,
-        min_resolution: c.min_resolution,
-        coarse_iterations: c.coarse_iterations,
-        ..Default::default()
-    };
-    options.view_selection.num_sources = c.num_views;
-    options.patch_match.iterations = c.iterations;
-    options.patch_match.geometric_iterations = c.geometric_iterations;
-    options.patch_match.seed = c.seed;
-    options.fusion.min_views = c.min_views;
+    let options = mvs_stages::densify_options(&config.densify);
     let dense = sherd_mvs::densify(&scene, &args.images, None, &options)?;
     let cloud_path = args.output.join("fused.ply");
     sherd_raster::io::ply::write_point_cloud_ply(
@@ -242,13 +230,33 @@ pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
         start.elapsed().as_secs_f64(),
         cloud_path.display()
     );
-    dense_rest(&args.output)
-}
-
-/// Meshing and texturing of `sherd dense`: reported as not available until their APIs land.
-fn dense_rest(_out: &Path) -> anyhow::Result<()> {
-    eprintln!("mesh: not available in this build (sherd_mvs::mesh has not landed)");
-    eprintln!("texture: not available in this build (sherd_mvs::texture has not landed)");
+    if config.mesh.skip {
+        return Ok(());
+    }
+    let t = Instant::now();
+    let mut cloud = dense.cloud;
+    let (mesh, notes) =
+        mvs_stages::mesh_cloud(&mut cloud, &config.mesh, &mvs_stages::camera_centres(&scene))?;
+    let mesh_path = args.output.join("mesh.ply");
+    sherd_raster::io::write_mesh(&mesh_path, &mesh)?;
+    println!(
+        "mesh: {notes} in {:.1} s -> {}",
+        t.elapsed().as_secs_f64(),
+        mesh_path.display()
+    );
+    if config.texture.skip {
+        return Ok(());
+    }
+    let t = Instant::now();
+    let (textured, notes) = mvs_stages::texture_with(&mesh, &scene, &args.images, &config.texture)?;
+    let glb = args.output.join("textured.glb");
+    sherd_raster::io::write_glb(&glb, &textured, &sherd_raster::io::GlbOptions::default())?;
+    println!(
+        "texture: {notes} in {:.1} s -> {}",
+        t.elapsed().as_secs_f64(),
+        glb.display()
+    );
+    println!("total {:.1} s", start.elapsed().as_secs_f64());
     Ok(())
 }
 

@@ -80,18 +80,54 @@ pub struct DensifySection {
     pub use_masks: bool,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeshSection {
     /// Skip meshing (and everything after it that needs a mesh).
     pub skip: bool,
+    /// Poisson grid: 2^depth cells along the longest side.
+    pub depth: u32,
+    /// Screening weight (PoissonRecon --pointWeight).
+    pub point_weight: f64,
+    /// Drop faces farther than this many grid cells from the samples (0: keep all).
+    pub trim_cells: f64,
+    /// Keep only the largest N connected components (0: all).
+    pub keep_largest_components: usize,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TextureSection {
     /// Skip texturing.
     pub skip: bool,
+    /// Texture from the images at 1/2^level of their size.
+    pub resolution_level: u32,
+    /// Largest atlas side in pixels.
+    pub max_texture_size: u32,
+}
+
+impl Default for MeshSection {
+    fn default() -> Self {
+        // sherd_mvs::mesh::MeshOptions defaults.
+        Self {
+            skip: false,
+            depth: 8,
+            point_weight: 4.0,
+            trim_cells: 2.0,
+            keep_largest_components: 0,
+        }
+    }
+}
+
+impl Default for TextureSection {
+    fn default() -> Self {
+        // sherd_mvs::texture::TextureOptions defaults.
+        Self {
+            skip: false,
+            resolution_level: 0,
+            max_texture_size: 8192,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -221,7 +257,13 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("densify", "seed", "Random seed of PatchMatch."),
     ("densify", "use_masks", "Use the per-image masks of the masks stage when it produced them."),
     ("mesh", "skip", "Skip meshing (and the stages that need a mesh)."),
+    ("mesh", "depth", "Poisson grid: 2^depth cells along the longest side (4..=11)."),
+    ("mesh", "point_weight", "Screening weight (PoissonRecon --pointWeight)."),
+    ("mesh", "trim_cells", "Drop faces farther than this many grid cells from the samples (0: keep all)."),
+    ("mesh", "keep_largest_components", "Keep only the largest N connected components (0: all)."),
     ("texture", "skip", "Skip texturing."),
+    ("texture", "resolution_level", "Texture from the images at 1/2^level of their size."),
+    ("texture", "max_texture_size", "Largest atlas side in pixels."),
     ("hsi", "rgb_wavelengths_nm", "Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35)."),
     ("hsi", "projection_range_nm", "Band range [min, max] in nm averaged into the HSI image projected on the mesh."),
     ("hsi", "recipe", "Clustering recipe: \"default\" or \"reference\" (automata_crosshair's)."),

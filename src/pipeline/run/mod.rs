@@ -19,7 +19,7 @@ pub mod artefact;
 pub mod batch;
 pub mod config;
 mod hsi_stages;
-mod mvs_stages;
+pub mod mvs_stages;
 mod sfm_stages;
 pub mod stage;
 

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use sherd_raster::io::ply::{write_point_cloud_ply, PlyFormat};
 use sherd_sfm::model::read_model;
 
+use super::config::{DensifySection, MeshSection, TextureSection};
 use super::sfm_stages::{dense_inputs, HSI_IMAGE_NAME};
 use super::stage::{Plan, StageOutput, StageReport};
 use super::Ctx;
@@ -56,18 +57,7 @@ pub fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     }
     ctx.runner.run("05_densify", cfg, inputs, Plan::Run, |dir| {
         let scene = dense_scene(&model)?;
-        let mut options = sherd_mvs::DensifyOptions {
-            resolution_level: cfg.resolution_level,
-            max_resolution: cfg.max_resolution,
-            min_resolution: cfg.min_resolution,
-            coarse_iterations: cfg.coarse_iterations,
-            ..Default::default()
-        };
-        options.view_selection.num_sources = cfg.num_views;
-        options.patch_match.iterations = cfg.iterations;
-        options.patch_match.geometric_iterations = cfg.geometric_iterations;
-        options.patch_match.seed = cfg.seed;
-        options.fusion.min_views = cfg.min_views;
+        let options = densify_options(cfg);
         let dense = sherd_mvs::densify(&scene, &images, mask_dir.as_deref(), &options)?;
         if dense.cloud.is_empty() {
             anyhow::bail!("fusion kept no points from {} views", dense.views.len());
@@ -89,30 +79,148 @@ pub fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     })
 }
 
+/// DensifyOptions from the [densify] section.
+pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
+    let mut options = sherd_mvs::DensifyOptions {
+        resolution_level: cfg.resolution_level,
+        max_resolution: cfg.max_resolution,
+        min_resolution: cfg.min_resolution,
+        coarse_iterations: cfg.coarse_iterations,
+        ..Default::default()
+    };
+    options.view_selection.num_sources = cfg.num_views;
+    options.patch_match.iterations = cfg.iterations;
+    options.patch_match.geometric_iterations = cfg.geometric_iterations;
+    options.patch_match.seed = cfg.seed;
+    options.fusion.min_views = cfg.min_views;
+    options
+}
+
+/// Meshes a fused cloud with the [mesh] section's options; normals are estimated (oriented
+/// towards `camera_centres`) when the cloud has none. Returns the mesh and facts about it.
+pub fn mesh_cloud(
+    cloud: &mut sherd_mvs::PointCloud,
+    cfg: &MeshSection,
+    camera_centres: &[nalgebra::Vector3<f64>],
+) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
+    use sherd_mvs::mesh::{estimate_normals, reconstruct_surface_with_report, MeshOptions, Trim};
+    let mut estimated = false;
+    if cloud.normals.len() != cloud.positions.len() {
+        estimate_normals(cloud, 16, camera_centres)?;
+        estimated = true;
+    }
+    let options = MeshOptions {
+        depth: cfg.depth,
+        point_weight: cfg.point_weight,
+        trim: if cfg.trim_cells > 0.0 {
+            Trim::Distance {
+                max_cells: cfg.trim_cells,
+            }
+        } else {
+            Trim::None
+        },
+        keep_largest_components: (cfg.keep_largest_components > 0)
+            .then_some(cfg.keep_largest_components),
+        ..Default::default()
+    };
+    let (mesh, report) = reconstruct_surface_with_report(cloud, &options)?;
+    if mesh.faces.is_empty() {
+        anyhow::bail!("surface reconstruction kept no faces");
+    }
+    let notes = serde_json::json!({
+        "vertices": mesh.positions.len(),
+        "faces": mesh.faces.len(),
+        "normals_estimated": estimated,
+        "grid": report.grid_dims,
+        "cycles": report.cycles,
+    });
+    Ok((mesh, notes))
+}
+
+/// Textures a mesh from the scene's images with the [texture] section's options.
+pub fn texture_with(
+    mesh: &sherd_raster::Mesh,
+    scene: &sherd_mvs::Scene,
+    image_dir: &std::path::Path,
+    cfg: &TextureSection,
+) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
+    use sherd_mvs::texture::{load_texture_images, texture_mesh_with_report, TextureOptions};
+    let options = TextureOptions {
+        resolution_level: cfg.resolution_level,
+        max_texture_size: cfg.max_texture_size,
+        ..Default::default()
+    };
+    let views = load_texture_images(scene, image_dir, &options)?;
+    let (textured, report) = texture_mesh_with_report(mesh, scene, &views, &options)?;
+    let notes = serde_json::json!({
+        "charts": report.num_charts,
+        "unseen_faces": report.unseen_faces,
+        "atlas": [report.atlas_width, report.atlas_height],
+    });
+    Ok((textured, notes))
+}
+
+/// Camera centres of a scene's views (world frame).
+pub fn camera_centres(scene: &sherd_mvs::Scene) -> Vec<nalgebra::Vector3<f64>> {
+    scene
+        .views
+        .iter()
+        .map(|v| -(v.rotation_cam_from_world.transpose() * v.translation_cam_from_world))
+        .collect()
+}
+
 pub fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
-    if ctx.config().mesh.skip {
+    let cfg = ctx.config().mesh.clone();
+    if cfg.skip {
         return skip(ctx, "06_mesh", Plan::Skip("mesh.skip = true".into()));
     }
-    if ctx.output("05_densify", "fused.ply").is_none() {
+    let Some(cloud_path) = ctx.output("05_densify", "fused.ply") else {
         return skip(ctx, "06_mesh", Plan::Skip("no dense cloud".into()));
-    }
-    skip(
-        ctx,
-        "06_mesh",
-        Plan::NotAvailable("sherd_mvs::mesh::reconstruct_surface has not landed in this build".into()),
-    )
+    };
+    let mut inputs = BTreeMap::new();
+    ctx.runner.upstream("05_densify", &mut inputs)?;
+    let centres = dense_inputs(ctx).map(|(model, _, _)| model);
+    ctx.runner.run("06_mesh", &cfg, inputs, Plan::Run, |dir| {
+        let mut cloud = sherd_raster::io::ply::read_point_cloud(&cloud_path)?;
+        let centres = match &centres {
+            Some(m) => camera_centres(&dense_scene(m)?),
+            None => Vec::new(),
+        };
+        let (mesh, notes) = mesh_cloud(&mut cloud, &cfg, &centres)?;
+        sherd_raster::io::write_mesh(dir.join("mesh.ply"), &mesh)?;
+        Ok(StageOutput {
+            files: vec!["mesh.ply".into()],
+            notes,
+        })
+    })
 }
 
 pub fn texture(ctx: &Ctx) -> anyhow::Result<StageReport> {
-    if ctx.config().texture.skip {
+    let cfg = ctx.config().texture.clone();
+    if cfg.skip {
         return skip(ctx, "07_texture", Plan::Skip("texture.skip = true".into()));
     }
-    if ctx.output("06_mesh", "mesh.ply").is_none() {
+    let Some(mesh_path) = ctx.output("06_mesh", "mesh.ply") else {
         return skip(ctx, "07_texture", Plan::Skip("no mesh".into()));
-    }
-    skip(
-        ctx,
-        "07_texture",
-        Plan::NotAvailable("sherd_mvs::texture::texture_mesh has not landed in this build".into()),
-    )
+    };
+    let Some((model, images, from)) = dense_inputs(ctx) else {
+        return skip(ctx, "07_texture", Plan::Skip("no undistorted model".into()));
+    };
+    let mut inputs = BTreeMap::new();
+    ctx.runner.upstream("06_mesh", &mut inputs)?;
+    ctx.runner.upstream(from, &mut inputs)?;
+    ctx.runner.run("07_texture", &cfg, inputs, Plan::Run, |dir| {
+        let mesh = sherd_raster::io::read_mesh(&mesh_path)?;
+        let scene = dense_scene(&model)?;
+        let (textured, notes) = texture_with(&mesh, &scene, &images, &cfg)?;
+        sherd_raster::io::write_glb(
+            dir.join("textured.glb"),
+            &textured,
+            &sherd_raster::io::GlbOptions::default(),
+        )?;
+        Ok(StageOutput {
+            files: vec!["textured.glb".into()],
+            notes,
+        })
+    })
 }
