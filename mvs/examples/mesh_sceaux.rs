@@ -1,0 +1,106 @@
+//! Meshes OpenMVS's fused Sceaux cloud with our screened Poisson and compares the surface with
+//! OpenMVS ReconstructMesh's (both surfaces sampled uniformly by area, accuracy / completeness /
+//! F at 0.02 and 0.05 scene units). Prints our time beside OpenMVS's stored 12.6 s.
+//!
+//! `cargo run --release -p sherd-mvs --example mesh_sceaux -- [DEPTH] [TRIM_CELLS|none] [OUT.ply]`
+
+use std::time::Instant;
+
+use nalgebra::Point3;
+use sherd_mvs::mesh::{reconstruct_surface_with_report, MeshOptions, Trim};
+
+/// Samples on the faces, `per_unit_area` per unit of area (at least one per face), placed
+/// deterministically (a fixed low-discrepancy sequence in barycentric coordinates).
+fn sample_surface(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f32>> {
+    let mut out = Vec::new();
+    let mut carry = 0.0;
+    let mut seq = 0u64;
+    for f in &mesh.faces {
+        let [a, b, c] = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
+        let area = 0.5 * (b - a).cross(&(c - a)).norm();
+        carry += area * per_unit_area;
+        let n = carry.floor() as usize;
+        carry -= n as f64;
+        for _ in 0..n.max(1) {
+            seq += 1;
+            let (mut u, mut v) = (
+                (seq as f64 * 0.754_877_666).fract(),
+                (seq as f64 * 0.569_840_291).fract(),
+            );
+            if u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            let p = a + (b - a) * u + (c - a) * v;
+            out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
+        }
+    }
+    out
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let depth: u32 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(9);
+    let trim = match args.get(2).map(String::as_str) {
+        Some("none") => Trim::None,
+        Some(t) => Trim::Distance {
+            max_cells: t.parse()?,
+        },
+        None => MeshOptions::default().trim,
+    };
+    let shared = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/oracles/sceaux_castle/openmvs-2.3.0"
+    );
+    let cloud = sherd_raster::io::ply::read_point_cloud(format!("{shared}/scene_dense.ply"))?;
+    let reference = sherd_raster::io::read_mesh(format!("{shared}/scene_dense_mesh.ply"))?;
+    println!(
+        "threads {}, cloud {} points (normals: {})",
+        rayon::current_num_threads(),
+        cloud.len(),
+        cloud.normals.len() == cloud.len()
+    );
+    let options = MeshOptions {
+        depth,
+        trim,
+        ..MeshOptions::default()
+    };
+    let start = Instant::now();
+    let (mesh, report) = reconstruct_surface_with_report(&cloud, &options)?;
+    let seconds = start.elapsed().as_secs_f64();
+    println!(
+        "ours: depth {depth}, grid {:?} (cell {:.4}), {} cycles (residual {:.1e}), {} vertices, {} faces ({} before trim)",
+        report.grid_dims, report.cell_size, report.cycles, report.relative_residual,
+        mesh.num_vertices(), mesh.num_faces(), report.faces_extracted
+    );
+    println!(
+        "time {seconds:.2} s (assemble {:.2}, solve {:.2}, extract {:.2}, clean {:.2}); OpenMVS ReconstructMesh 12.57 s (stored, 2 threads): ratio {:.3}",
+        report.seconds[0], report.seconds[1], report.seconds[2], report.seconds[3], seconds / 12.57
+    );
+    println!(
+        "OpenMVS mesh: {} vertices, {} faces",
+        reference.num_vertices(),
+        reference.num_faces()
+    );
+    let density = 2000.0;
+    let ours = sample_surface(&mesh, density);
+    let theirs = sample_surface(&reference, density);
+    let scores = sherd_mvs::evaluate_clouds(&ours, &theirs, &[0.02, 0.05])?;
+    for s in &scores {
+        println!(
+            "surface vs OpenMVS mesh tau {:.2}: accuracy {:.3} completeness {:.3} F {:.3}",
+            s.tau, s.accuracy, s.completeness, s.f_score
+        );
+    }
+    let to_cloud = sherd_mvs::evaluate_clouds(&ours, &cloud.positions, &[0.02, 0.05])?;
+    for s in &to_cloud {
+        println!(
+            "surface vs input cloud  tau {:.2}: accuracy {:.3} completeness {:.3} F {:.3}",
+            s.tau, s.accuracy, s.completeness, s.f_score
+        );
+    }
+    if let Some(out) = args.get(3) {
+        sherd_raster::io::write_mesh(out, &mesh)?;
+        println!("wrote {out}");
+    }
+    Ok(())
+}
