@@ -41,19 +41,20 @@ pub(crate) fn bilinear(img: &ViewImage, u: f64, v: f64) -> [f32; 3] {
     })
 }
 
-/// Mean of a 3 x 3 grid of bilinear samples one pixel apart: a colour at a vertex that one
-/// pixel of misregistration does not change much.
+/// Mean of a 5 x 5 grid of bilinear samples one pixel apart: a colour at a vertex that a pixel
+/// of misregistration or a different image resolution does not change much.
 pub(crate) fn box_sample(img: &ViewImage, u: f64, v: f64) -> [f32; 3] {
+    const STEPS: [f64; 5] = [-2.0, -1.0, 0.0, 1.0, 2.0];
     let mut sum = [0.0f32; 3];
-    for dy in [-1.0, 0.0, 1.0] {
-        for dx in [-1.0, 0.0, 1.0] {
+    for dy in STEPS {
+        for dx in STEPS {
             let c = bilinear(img, u + dx, v + dy);
             for k in 0..3 {
                 sum[k] += c[k];
             }
         }
     }
-    sum.map(|s| s / 9.0)
+    sum.map(|s| s / 25.0)
 }
 
 fn chart_size(chart: &Chart, scale: f64) -> (u32, u32) {
@@ -67,7 +68,10 @@ fn chart_size(chart: &Chart, scale: f64) -> (u32, u32) {
 }
 
 /// Packs the charts at full resolution, or scaled down until the atlas fits.
-fn pack_charts(charts: &Charts, max_size: u32) -> Result<(Packing, f64, Vec<(u32, u32)>), MvsError> {
+fn pack_charts(
+    charts: &Charts,
+    max_size: u32,
+) -> Result<(Packing, f64, Vec<(u32, u32)>), MvsError> {
     let mut scale = 1.0f64;
     for _ in 0..30 {
         let sizes: Vec<(u32, u32)> = charts.charts.iter().map(|c| chart_size(c, scale)).collect();
@@ -93,7 +97,7 @@ fn texel_of(charts: &Charts, chart: &Chart, vertex: u32, scale: f64) -> [f64; 2]
     ]
 }
 
-/// The correction at every texel of a chart's patch: interpolated over its triangles (a texel
+/// The (log gain) correction at every texel of a chart's patch: interpolated over its triangles (a texel
 /// within 0.75 texel of a triangle counts as covered), then spread outwards into the gutter.
 fn correction_patch(
     charts: &Charts,
@@ -109,15 +113,14 @@ fn correction_patch(
         let corners = charts.faces[f as usize];
         let t = corners.map(|v| texel_of(charts, chart, v, scale));
         let g = corners.map(|v| corrections.per_vertex[v as usize]);
-        let area2 = (t[1][0] - t[0][0]) * (t[2][1] - t[0][1])
-            - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
+        let area2 =
+            (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
         if area2.abs() < 1e-12 {
             continue;
         }
         // Edge lengths opposite each corner, to turn barycentrics into distances.
-        let len = |a: usize, b: usize| {
-            ((t[a][0] - t[b][0]).powi(2) + (t[a][1] - t[b][1]).powi(2)).sqrt()
-        };
+        let len =
+            |a: usize, b: usize| ((t[a][0] - t[b][0]).powi(2) + (t[a][1] - t[b][1]).powi(2)).sqrt();
         let opposite = [len(1, 2), len(2, 0), len(0, 1)];
         let margin = 0.75;
         let lo_x = (t.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min) - 1.0).floor();
@@ -134,7 +137,8 @@ fn correction_patch(
                         / area2
                 };
                 let bary = [edge(1, 2), edge(2, 0), edge(0, 1)];
-                let inside = (0..3).all(|k| bary[k] * area2.abs() / opposite[k].max(1e-12) >= -margin);
+                let inside =
+                    (0..3).all(|k| bary[k] * area2.abs() / opposite[k].max(1e-12) >= -margin);
                 if !inside {
                     continue;
                 }
@@ -237,7 +241,8 @@ fn chart_patch(
             let u = chart.rect[0] as f64 + (i as f64 + 0.5) / scale;
             let c = bilinear(image, u, v);
             let g = correction[j * w + i];
-            out[j * w + i] = [0, 1, 2].map(|k| (c[k] + g[k]).round().clamp(0.0, 255.0) as u8);
+            out[j * w + i] = [0, 1, 2]
+                .map(|k| ((c[k] + 1.0) * g[k].exp() - 1.0).round().clamp(0.0, 255.0) as u8);
         }
     }
     out
@@ -258,7 +263,14 @@ pub(crate) fn bake(
         .zip(&sizes)
         .map(|(chart, &size)| {
             chart.view.map(|view| {
-                chart_patch(charts, chart, &images[view as usize], corrections, scale, size)
+                chart_patch(
+                    charts,
+                    chart,
+                    &images[view as usize],
+                    corrections,
+                    scale,
+                    size,
+                )
             })
         })
         .collect();
@@ -328,12 +340,18 @@ pub(crate) fn bake(
         .collect();
     let originals: Vec<u32> = charts.vertices.iter().map(|v| v.original).collect();
     let out = Mesh {
-        positions: originals.iter().map(|&v| mesh.positions[v as usize]).collect(),
+        positions: originals
+            .iter()
+            .map(|&v| mesh.positions[v as usize])
+            .collect(),
         faces: charts.faces.clone(),
         normals: if mesh.normals.is_empty() {
             Vec::new()
         } else {
-            originals.iter().map(|&v| mesh.normals[v as usize]).collect()
+            originals
+                .iter()
+                .map(|&v| mesh.normals[v as usize])
+                .collect()
         },
         colors: if mesh.colors.is_empty() {
             Vec::new()

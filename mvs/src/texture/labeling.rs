@@ -69,13 +69,7 @@ pub(crate) fn select_views(
 ) -> Vec<Option<u32>> {
     let num_faces = face_views.offsets.len() - 1;
     let best_quality: Vec<f32> = (0..num_faces)
-        .map(|f| {
-            face_views
-                .of(f)
-                .iter()
-                .map(|e| e.1)
-                .fold(0.0f32, f32::max)
-        })
+        .map(|f| face_views.of(f).iter().map(|e| e.1).fold(0.0f32, f32::max))
         .collect();
     let mut labels: Vec<Option<u32>> = (0..num_faces)
         .map(|f| {

@@ -1,12 +1,15 @@
-//! Global seam levelling (Waechter et al. 2014, section 4.3): an additive colour correction `g`
-//! per split vertex minimising
+//! Global seam levelling (Waechter et al. 2014, section 4.3), in the log domain: a gain
+//! `exp(g)` per split vertex and channel, where `g` minimises
 //!
 //! `sum over seam pairs (f_a + g_a - f_b - g_b)^2 + w * sum over chart edges (g_i - g_j)^2
 //!  + eps * sum g^2`,
 //!
-//! where a seam pair is two copies of one input vertex in different charts, `f` the colour
-//! its chart's view sees there, and `w` the smoothness (1 / lambda). The small `eps` pins the
-//! free constant. Solved per channel by Jacobi-preconditioned conjugate gradients, matrix-free.
+//! where a seam pair is two copies of one input vertex in different charts, `f` the log of the
+//! colour its chart's view sees there, and `w` the smoothness (1 / lambda). Waechter et al. level
+//! additively; exposure and white-balance differences between photos are multiplicative, so
+//! an additive offset leaves seams wherever the albedo varies along them. The small `eps` pins
+//! the free constant. Solved per channel by Jacobi-preconditioned conjugate gradients,
+//! matrix-free.
 
 use rayon::prelude::*;
 
@@ -15,7 +18,7 @@ use super::charts::Charts;
 use crate::ViewImage;
 
 pub(crate) struct Corrections {
-    /// Additive RGB correction per split vertex, in grey levels.
+    /// Log gain per split vertex and channel: a colour `c` becomes `(c + 1) exp(g) - 1`.
     pub per_vertex: Vec<[f32; 3]>,
     pub seam_rms_before: f64,
     pub seam_rms_after: f64,
@@ -29,6 +32,8 @@ const TOLERANCE: f64 = 1e-5;
 struct System {
     /// Colour each split vertex's view sees at it (zero for unseen charts).
     colours: Vec<[f64; 3]>,
+    /// `ln(1 + colour)`.
+    logs: Vec<[f64; 3]>,
     seam_pairs: Vec<(u32, u32)>,
     edges: Vec<(u32, u32)>,
 }
@@ -65,6 +70,7 @@ fn system(charts: &Charts, images: &[ViewImage]) -> System {
         }
         i = j;
     }
+    let logs = colours.iter().map(|c| c.map(f64::ln_1p)).collect();
     let mut edges = Vec::new();
     for (fi, f) in charts.faces.iter().enumerate() {
         if charts.charts[charts.face_chart[fi] as usize].view.is_none() {
@@ -76,6 +82,7 @@ fn system(charts: &Charts, images: &[ViewImage]) -> System {
     }
     System {
         colours,
+        logs,
         seam_pairs,
         edges,
     }
@@ -92,9 +99,9 @@ fn seam_rms(system: &System, g: &[[f32; 3]]) -> f64 {
             let (a, b) = (a as usize, b as usize);
             (0..3)
                 .map(|c| {
-                    let d = system.colours[a][c] + g[a][c] as f64
-                        - system.colours[b][c]
-                        - g[b][c] as f64;
+                    let level =
+                        |k: usize| (system.colours[k][c] + 1.0) * (g[k][c] as f64).exp() - 1.0;
+                    let d = level(a) - level(b);
                     d * d
                 })
                 .sum::<f64>()
@@ -136,7 +143,7 @@ pub(crate) fn level_seams(charts: &Charts, images: &[ViewImage], smoothness: f64
         .map(|c| {
             let mut rhs = vec![0.0; n];
             for &(a, b) in &s.seam_pairs {
-                let d = s.colours[a as usize][c] - s.colours[b as usize][c];
+                let d = s.logs[a as usize][c] - s.logs[b as usize][c];
                 rhs[a as usize] -= d;
                 rhs[b as usize] += d;
             }

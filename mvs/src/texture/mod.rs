@@ -42,7 +42,7 @@ pub struct TextureOptions {
     /// camera) are not used for it. Default 0.1 (about 84 degrees).
     pub min_view_cosine: f64,
     /// Potts weight of a label change between adjacent faces, relative to the data cost in
-    /// [0, 1] (1 - quality / best quality of the face). Larger: fewer, larger charts. Default 0.3.
+    /// [0, 1] (1 - quality / best quality of the face). Larger: fewer, larger charts. Default 0.5.
     pub smoothness: f64,
     /// Sweeps of iterated conditional modes over the faces. Default 10.
     pub smoothness_iterations: u32,
@@ -64,7 +64,7 @@ impl Default for TextureOptions {
             resolution_level: 0,
             max_texture_size: 8192,
             min_view_cosine: 0.1,
-            smoothness: 0.3,
+            smoothness: 0.5,
             smoothness_iterations: 10,
             seam_levelling: true,
             levelling_smoothness: 10.0,
@@ -195,7 +195,9 @@ pub fn texture_mesh_with_report(
         view.camera
             .validate()
             .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
-        if img.width == 0 || img.height == 0 || img.rgb.len() != img.width as usize * img.height as usize
+        if img.width == 0
+            || img.height == 0
+            || img.rgb.len() != img.width as usize * img.height as usize
         {
             return Err(MvsError::InvalidScene(format!(
                 "image {}: {}x{} with {} pixels",
