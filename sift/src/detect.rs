@@ -22,12 +22,12 @@ pub struct RawKeypoint {
     pub sigma: f64,
 }
 
-/// DoG levels s_min..=s_max-1 (index s - s_min): level s is gauss(s+1) - gauss(s).
-pub fn difference_of_gaussians(oct: &Octave) -> Vec<Vec<f32>> {
-    oct.gauss
-        .windows(2)
-        .map(|pair| pair[1].iter().zip(&pair[0]).map(|(b, a)| b - a).collect())
-        .collect()
+/// DoG level `li` (s - s_min; level s is gauss(s+1) - gauss(s)) at pixel index `c`. DoG
+/// planes are never stored: the scan and the refinement read few values of each, and five
+/// whole planes would add memory traffic and, for large images, hundreds of megabytes.
+#[inline(always)]
+fn dog_at(gauss: &[Vec<f32>], li: usize, c: usize) -> f32 {
+    gauss[li + 1][c] - gauss[li][c]
 }
 
 /// The 26 neighbours as (level 0 below / 1 same / 2 above, (dy, dx)), same level first.
@@ -63,27 +63,96 @@ const NEIGHBOURS: [(u8, (isize, isize)); 26] = [
 /// Pixels per block of the scan's pre-test (at most 32: one bit each).
 const BLOCK: usize = 32;
 
-/// Bit i set where pixel x0 + i (i < n <= 32) passes the threshold and is a strict extremum
-/// of its row neighbours in the same sense: v >= tp and above both, or v <= -tp and below.
+/// The four Gaussian levels li-1..=li+2 around DoG level li (whole images, w wide).
+type Quad<'a> = [&'a [f32]; 4];
+
+/// Whether the pixel at index c passes the pre-test: |DoG| >= tp and a strict extremum (in
+/// the same sense) of its 4 in-level neighbours and the same pixel one level below and above.
 #[inline(always)]
-fn row_candidates(row: &[f32], x0: usize, n: usize, tp: f32) -> u32 {
-    let (c, l, r) = (
-        &row[x0..x0 + n],
-        &row[x0 - 1..x0 - 1 + n],
-        &row[x0 + 1..x0 + 1 + n],
-    );
+fn pretest(g: Quad, w: usize, c: usize, tp: f32) -> bool {
+    let d = |l: usize, i: usize| g[l + 1][i] - g[l][i];
+    let v = d(1, c);
+    let n = [
+        d(1, c - 1),
+        d(1, c + 1),
+        d(1, c - w),
+        d(1, c + w),
+        d(0, c),
+        d(2, c),
+    ];
+    let above = n.iter().fold(true, |acc, &x| acc & (v > x));
+    let below = n.iter().fold(true, |acc, &x| acc & (v < x));
+    ((v >= tp) & above) | ((v <= -tp) & below)
+}
+
+/// Bit i set where pixel c0 + i (i < n <= 32) passes [`pretest`].
+#[inline(always)]
+fn block_candidates_generic(g: Quad, w: usize, c0: usize, n: usize, tp: f32) -> u32 {
     let mut mask = 0u32;
     for i in 0..n {
-        let (v, a, b) = (c[i], l[i], r[i]);
-        let pass = ((v >= tp) & (v > a) & (v > b)) | ((v <= -tp) & (v < a) & (v < b));
-        mask |= (pass as u32) << i;
+        mask |= (pretest(g, w, c0 + i, tp) as u32) << i;
     }
     mask
 }
 
-/// Candidate extrema (x, y, s) in scan order (s, then y, then x).
+/// [`block_candidates_generic`] 8 pixels at a time with AVX2 compares and movemask.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn block_candidates_avx2(g: Quad, w: usize, c0: usize, n: usize, tp: f32) -> u32 {
+    use std::arch::x86_64::*;
+    // The callers' pixels are inside the image, off its border rows and columns: every
+    // index c - w .. c + w + 8 read below stays inside the levels (checked once here).
+    let len = g.iter().map(|l| l.len()).min().unwrap_or(0);
+    if c0 < w || c0 + n + w + 1 > len {
+        return block_candidates_generic(g, w, c0, n, tp);
+    }
+    let mut mask = 0u32;
+    let mut i = 0;
+    while i + 8 <= n {
+        let c = c0 + i;
+        // SAFETY: c - w >= 0 and c + w + 8 <= len (checked above, i + 8 <= n).
+        let m = unsafe {
+            let ld = |l: usize, j: usize| _mm256_loadu_ps(g[l].as_ptr().add(j));
+            let d = |l: usize, j: usize| _mm256_sub_ps(ld(l + 1, j), ld(l, j));
+            let v = d(1, c);
+            let nb = [
+                d(1, c - 1),
+                d(1, c + 1),
+                d(1, c - w),
+                d(1, c + w),
+                d(0, c),
+                d(2, c),
+            ];
+            let tpv = _mm256_set1_ps(tp);
+            let mut hi = _mm256_cmp_ps::<_CMP_GE_OQ>(v, tpv);
+            let mut lo = _mm256_cmp_ps::<_CMP_LE_OQ>(v, _mm256_set1_ps(-tp));
+            for x in nb {
+                hi = _mm256_and_ps(hi, _mm256_cmp_ps::<_CMP_GT_OQ>(v, x));
+                lo = _mm256_and_ps(lo, _mm256_cmp_ps::<_CMP_LT_OQ>(v, x));
+            }
+            _mm256_movemask_ps(_mm256_or_ps(hi, lo)) as u32
+        };
+        mask |= m << i;
+        i += 8;
+    }
+    for i in i..n {
+        mask |= (pretest(g, w, c0 + i, tp) as u32) << i;
+    }
+    mask
+}
+
+fn block_candidates(g: Quad, w: usize, c0: usize, n: usize, tp: f32) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected.
+        return unsafe { block_candidates_avx2(g, w, c0, n, tp) };
+    }
+    block_candidates_generic(g, w, c0, n, tp)
+}
+
+/// Candidate extrema (x, y, s) in scan order (s, then y, then x), on the DoG of `gauss`.
 fn scan(
-    dog: &[Vec<f32>],
+    gauss: &[Vec<f32>],
     w: usize,
     h: usize,
     params: &ScaleSpaceParams,
@@ -98,15 +167,14 @@ fn scan(
     rows.par_iter()
         .map(|&(s, y)| {
             let li = (s - params.s_min) as usize;
-            let (below, cur, above) = (&dog[li - 1], &dog[li], &dog[li + 1]);
+            let quad: Quad = [&gauss[li - 1], &gauss[li], &gauss[li + 1], &gauss[li + 2]];
             let mut found = Vec::new();
-            let row = &cur[y * w..y * w + w];
-            // Most pixels fail the threshold or their two same-row neighbours: a branch-free
-            // pre-test over blocks keeps only the pixels that pass both (the full test below
-            // repeats them, so the candidates and their order are unchanged).
+            // Most pixels fail the threshold or one of 6 neighbours: a branch-free pre-test
+            // over blocks keeps only the pixels that pass (the full test below repeats
+            // them, so the candidates and their order are unchanged).
             let blocks = (1..w - 1).step_by(BLOCK).flat_map(|x0| {
                 let n = BLOCK.min(w - 1 - x0);
-                let mut mask = row_candidates(row, x0, n, tp);
+                let mut mask = block_candidates(quad, w, y * w + x0, n, tp);
                 std::iter::from_fn(move || {
                     (mask != 0).then(|| {
                         let i = mask.trailing_zeros() as usize;
@@ -117,22 +185,15 @@ fn scan(
             });
             for x in blocks {
                 let c = y * w + x;
-                let v = cur[c];
-                let is_max = v >= tp;
-                let is_min = v <= -tp;
-                if !is_max && !is_min {
-                    continue;
-                }
-                let mut ok_max = is_max;
-                let mut ok_min = is_min;
-                // Same-level horizontal neighbours first: most candidates fail there.
+                let v = dog_at(gauss, li, c);
+                let mut ok_max = v >= tp;
+                let mut ok_min = v <= -tp;
                 for &(plane, off) in NEIGHBOURS.iter() {
-                    let p = match plane {
-                        0 => below,
-                        1 => cur,
-                        _ => above,
-                    };
-                    let n = p[(c as isize + off.0 * w as isize + off.1) as usize];
+                    let n = dog_at(
+                        gauss,
+                        li + plane as usize - 1,
+                        (c as isize + off.0 * w as isize + off.1) as usize,
+                    );
                     ok_max &= v > n;
                     ok_min &= v < n;
                     if !ok_max && !ok_min {
@@ -197,7 +258,6 @@ fn solve3(mut a: [[f64; 3]; 3], mut b: [f64; 3]) -> [f64; 3] {
 /// Detects and refines keypoints of one octave.
 pub fn detect(
     oct: &Octave,
-    dog: &[Vec<f32>],
     params: &ScaleSpaceParams,
     peak_threshold: f64,
     edge_threshold: f64,
@@ -206,7 +266,8 @@ pub fn detect(
     if w < 3 || h < 3 {
         return Vec::new();
     }
-    let candidates = scan(dog, w, h, params, peak_threshold as f32);
+    let candidates = scan(&oct.gauss, w, h, params, peak_threshold as f32);
+    let gauss = &oct.gauss;
     let xper = 2f64.powf(oct.o as f64);
     let edge_limit = (edge_threshold + 1.0) * (edge_threshold + 1.0) / edge_threshold;
     candidates
@@ -214,7 +275,11 @@ pub fn detect(
         .filter_map(|&(x0, y0, s)| {
             let li = (s - params.s_min) as usize;
             let at = |x: i32, y: i32, ds: i32| -> f64 {
-                dog[(li as i32 + ds) as usize][y as usize * w + x as usize] as f64
+                dog_at(
+                    gauss,
+                    (li as i32 + ds) as usize,
+                    y as usize * w + x as usize,
+                ) as f64
             };
             let (mut x, mut y) = (x0, y0);
             let (mut dx, mut dy) = (0, 0);
@@ -314,7 +379,7 @@ mod tests {
         let params = ScaleSpaceParams::new(3, 0);
         let (w, h) = (75usize, 9usize);
         let mut state = 12345u32;
-        let dog: Vec<Vec<f32>> = (0..params.num_levels() - 1)
+        let gauss: Vec<Vec<f32>> = (0..params.num_levels())
             .map(|_| {
                 (0..w * h)
                     .map(|_| {
@@ -323,6 +388,10 @@ mod tests {
                     })
                     .collect()
             })
+            .collect();
+        let dog: Vec<Vec<f32>> = gauss
+            .windows(2)
+            .map(|p| p[1].iter().zip(&p[0]).map(|(b, a)| b - a).collect())
             .collect();
         let peak = 0.3;
         let mut want = Vec::new();
@@ -346,6 +415,6 @@ mod tests {
             }
         }
         assert!(want.len() > 5, "only {} extrema", want.len());
-        assert_eq!(scan(&dog, w, h, &params, peak), want);
+        assert_eq!(scan(&gauss, w, h, &params, peak), want);
     }
 }

@@ -10,7 +10,7 @@ use crate::describe::{
     accumulate_descriptor, gradients, l1_root_to_u8, orientations, vlfeat_normalize,
     DescriptorScratch, ExpnTable,
 };
-use crate::detect::{detect, difference_of_gaussians, RawKeypoint};
+use crate::detect::{detect, RawKeypoint};
 use crate::grey::{downscale, read_grey, GreyImage};
 use crate::options::SiftExtractionOptions;
 use crate::scale_space::{first_octave, next_octave, octave_size, ScaleSpaceParams};
@@ -94,15 +94,7 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
     let mut octave = Some(first_octave(&params, &pixels, width, height));
     drop(pixels);
     while let Some(mut oct) = octave.take() {
-        let dog = difference_of_gaussians(&oct);
-        let keypoints = detect(
-            &oct,
-            &dog,
-            &params,
-            opts.peak_threshold,
-            opts.edge_threshold,
-        );
-        drop(dog);
+        let keypoints = detect(&oct, &params, opts.peak_threshold, opts.edge_threshold);
         if detected.len() + 1 < opts.num_octaves {
             octave = next_octave(&params, &oct, width, height, MIN_OCTAVE_SIDE);
         }
