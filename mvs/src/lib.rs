@@ -14,8 +14,9 @@ pub mod mesh;
 pub mod patchmatch;
 pub mod scene;
 pub mod select;
-pub mod texture;
 mod simd;
+pub mod texture;
+pub mod undistort;
 
 pub use camera::{Pinhole, View};
 pub use dense::{densify, densify_images, load_images, DenseResult, DensifyOptions};
@@ -30,3 +31,7 @@ pub use patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput};
 pub use scene::{read_scene, Scene, SparsePoint};
 pub use select::{depth_range_from_points, select_sources, ViewSelectionOptions};
 pub use sherd_raster::io::ply::{PointCloud, PointViews};
+pub use undistort::{
+    undistort_camera, undistort_folder, undistort_model, UndistortMap, UndistortOptions,
+    UndistortSummary, UndistortedModel,
+};
