@@ -39,6 +39,10 @@ pub struct TargetsArgs {
     /// Register the HSI camera from the label silhouette even if a camera is given.
     #[arg(long)]
     pub register: bool,
+    /// Registration: the HSI camera's focal length in pixels of the label image, when known
+    /// (fixed optics). It pins the distance the silhouette barely constrains.
+    #[arg(long)]
+    pub hsi_focal_px: Option<f64>,
     /// robot_from_model JSON ({scale, rotation_wxyz, translation}, model units in): adds robot-frame poses.
     #[arg(long)]
     pub robot_from_model: Option<PathBuf>,
@@ -108,7 +112,11 @@ pub fn run(args: TargetsArgs) -> anyhow::Result<()> {
             let Some(l) = &labels else {
                 bail!("silhouette registration needs --labels (no --model/--image or --camera-json given)");
             };
-            let reg = register(&desc, &label_silhouette(l), &RegistrationOptions::default())?;
+            let reg_options = RegistrationOptions {
+                known_focal_px: args.hsi_focal_px,
+                ..RegistrationOptions::default()
+            };
+            let reg = register(&desc, &label_silhouette(l), &reg_options)?;
             tracing::info!("registered: IoU {:.4}, mirrored {}", reg.iou, reg.mirrored);
             (reg.camera, "registration", Some(reg.iou))
         }

@@ -26,6 +26,14 @@ pub struct RegistrationOptions {
     pub refine: bool,
     /// Pixel stride of the IoU evaluation during the search (the final IoU uses every pixel).
     pub iou_stride: usize,
+    /// Finish with a continuous search over the full pose and the focal length (principal point
+    /// at the image centre) on the full-resolution IoU.
+    pub refine_pose: bool,
+    /// Silhouette evaluations of that search at most.
+    pub max_pose_evaluations: usize,
+    /// The HSI camera's focal length in pixels when known (fixed optics, e.g. the Specim IQ):
+    /// it fixes the distance, which the silhouette alone barely constrains.
+    pub known_focal_px: Option<f64>,
 }
 
 impl Default for RegistrationOptions {
@@ -35,6 +43,9 @@ impl Default for RegistrationOptions {
             mirror_margin: 0.02,
             refine: true,
             iou_stride: 2,
+            refine_pose: true,
+            max_pose_evaluations: 600,
+            known_focal_px: None,
         }
     }
 }
@@ -455,21 +466,24 @@ pub fn register(
     }
     // Final IoU on every pixel and the camera that reproduces the fit exactly.
     let rc = render_camera(&frame, &dir, dist, w, h);
-    let camera = compose(&rc, &fit.sim);
+    let mut camera = compose(&rc, &fit.sim);
     // The IoU of the camera actually returned, over every pixel.
-    let r = silhouette(&caster, &camera)?;
-    let iou_full = iou(
-        target,
-        &r,
-        &Sim2 {
-            s: 1.0,
-            theta: 0.0,
-            mirror: false,
-            cr: (0.0, 0.0),
-            ct: (0.0, 0.0),
-        },
-        1,
-    );
+    let mut iou_full = camera_iou(&caster, target, &camera)?;
+    if options.refine_pose {
+        let centred = recentre(&camera);
+        let (refined, v) = refine_pose(
+            &caster,
+            target,
+            &centred,
+            &frame.centre,
+            options.max_pose_evaluations,
+            options.known_focal_px,
+        )?;
+        if v >= iou_full {
+            camera = refined;
+            iou_full = v;
+        }
+    }
     Ok(Registration {
         camera,
         iou: iou_full,
@@ -481,6 +495,193 @@ pub fn register(
         coarse_view: view_idx,
         coarse_iou: fit0.iou,
     })
+}
+
+/// IoU of the target with the silhouette `camera` renders, over every pixel.
+fn camera_iou(caster: &RayCaster, target: &Mask, camera: &HsiCamera) -> Result<f64, TargetsError> {
+    let r = silhouette(caster, camera)?;
+    let identity = Sim2 {
+        s: 1.0,
+        theta: 0.0,
+        mirror: false,
+        cr: (0.0, 0.0),
+        ct: (0.0, 0.0),
+    };
+    Ok(iou(target, &r, &identity, 1))
+}
+
+/// `camera` moved in the parameters a silhouette responds to separately: an orbit about the object
+/// centre `x[0..2]` (rad, about the camera's x and y axes), roll and pan `x[2..5]` (rad, about the
+/// camera's own centre), a dolly zoom `x[5]` (distance scaled by `exp(x[5])` and the focal length
+/// with it, so the object keeps its size) and a zoom `exp(x[6])`.
+fn perturbed(camera: &HsiCamera, x: &[f64; 7], object_centre: &Vector3<f64>) -> HsiCamera {
+    let rot = camera.cam_from_world.rotation;
+    let (ax, ay) = (rot.inverse() * Vector3::x(), rot.inverse() * Vector3::y());
+    let orbit = UnitQuaternion::from_scaled_axis(x[0] * ax + x[1] * ay);
+    let centre =
+        object_centre + x[5].exp() * (orbit * (camera.centre_in_world().coords - object_centre));
+    let turn = UnitQuaternion::from_scaled_axis(Vector3::new(x[3], x[4], x[2]));
+    let rotation = turn * rot * orbit.inverse();
+    let translation = -(rotation * centre);
+    let (fx, fy) = camera.camera.focal_lengths();
+    let pp = camera.camera.principal_point();
+    let k = (x[5] + x[6]).exp();
+    HsiCamera::pinhole(
+        camera.width(),
+        camera.height(),
+        [fx * k, fy * k],
+        [pp.x, pp.y],
+        Rigid3 {
+            rotation,
+            translation,
+        },
+    )
+}
+
+/// Nelder-Mead on 1 - IoU over pose and focal length, restarted from the best point with a
+/// smaller simplex. The silhouette constrains the tilt of a shallow artefact only through
+/// perspective, which the similarity search above ignores.
+fn refine_pose(
+    caster: &RayCaster,
+    target: &Mask,
+    start: &HsiCamera,
+    object_centre: &Vector3<f64>,
+    max_evaluations: usize,
+    known_focal_px: Option<f64>,
+) -> Result<(HsiCamera, f64), TargetsError> {
+    // With a known focal length the zoom is pinned: x[6] = -x[5] keeps it.
+    let pin = |x: &[f64; 7]| -> [f64; 7] {
+        let mut y = *x;
+        if known_focal_px.is_some() {
+            y[6] = -y[5];
+        }
+        y
+    };
+    let start_factors: Vec<f64> = match known_focal_px {
+        Some(f) => vec![f / start.camera.focal_lengths().0.abs()],
+        None => vec![0.6, 1.0, 1.6, 2.5, 4.0],
+    };
+    // Distance and focal length trade off almost exactly (the silhouette changes only through
+    // perspective), so scan the distance first and refine each start a little.
+    let budget = (max_evaluations / 12).max(20);
+    let starts: Vec<(HsiCamera, f64)> = start_factors
+        .par_iter()
+        .map(|&k| {
+            let mut x0 = [0.0; 7];
+            x0[5] = k.ln();
+            let c0 = perturbed(start, &x0, object_centre);
+            let cost = |x: &[f64; 7]| -> f64 {
+                camera_iou(caster, target, &perturbed(&c0, &pin(x), object_centre))
+                    .map_or(1.0, |v| 1.0 - v)
+            };
+            let d = 1f64.to_radians();
+            let steps = [4.0 * d, 4.0 * d, d, 0.5 * d, 0.5 * d, 0.1, 0.02];
+            let (x, v) = nelder_mead(cost, steps, budget);
+            (perturbed(&c0, &pin(&x), object_centre), 1.0 - v)
+        })
+        .collect();
+    let (mut camera, mut best) = starts
+        .into_iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap_or((start.clone(), 0.0));
+    let mut scale = 1.0;
+    for _ in 0..3 {
+        let cost = |x: &[f64; 7]| -> f64 {
+            camera_iou(caster, target, &perturbed(&camera, &pin(x), object_centre))
+                .map_or(1.0, |v| 1.0 - v)
+        };
+        let d = scale * 1f64.to_radians();
+        let steps = [
+            4.0 * d,
+            4.0 * d,
+            d,
+            0.5 * d,
+            0.5 * d,
+            0.2 * scale,
+            0.02 * scale,
+        ];
+        let (x, v) = nelder_mead(cost, steps, budget * 2);
+        if 1.0 - v > best {
+            best = 1.0 - v;
+            camera = perturbed(&camera, &pin(&x), object_centre);
+        }
+        scale *= 0.5;
+    }
+    Ok((camera, best))
+}
+
+/// A plain Nelder-Mead minimiser from the origin (standard coefficients), parallel over the
+/// shrink step only; returns the best point and its value.
+fn nelder_mead<F: Fn(&[f64; 7]) -> f64 + Sync>(
+    f: F,
+    steps: [f64; 7],
+    max_evaluations: usize,
+) -> ([f64; 7], f64) {
+    const N: usize = 7;
+    let mut simplex: Vec<([f64; N], f64)> = (0..=N)
+        .into_par_iter()
+        .map(|i| {
+            let mut x = [0.0; N];
+            if i > 0 {
+                x[i - 1] = steps[i - 1];
+            }
+            let v = f(&x);
+            (x, v)
+        })
+        .collect();
+    let mut evaluations = N + 1;
+    let lerp = |a: &[f64; N], b: &[f64; N], t: f64| -> [f64; N] {
+        std::array::from_fn(|k| a[k] + t * (b[k] - a[k]))
+    };
+    while evaluations < max_evaluations {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        if simplex[N].1 - simplex[0].1 < 1e-7 && evaluations > 4 * N {
+            break;
+        }
+        let centroid: [f64; N] =
+            std::array::from_fn(|k| simplex[..N].iter().map(|p| p.0[k]).sum::<f64>() / N as f64);
+        let worst = simplex[N];
+        let reflected = lerp(&centroid, &worst.0, -1.0);
+        let fr = f(&reflected);
+        evaluations += 1;
+        if fr < simplex[0].1 {
+            let expanded = lerp(&centroid, &worst.0, -2.0);
+            let fe = f(&expanded);
+            evaluations += 1;
+            simplex[N] = if fe < fr {
+                (expanded, fe)
+            } else {
+                (reflected, fr)
+            };
+        } else if fr < simplex[N - 1].1 {
+            simplex[N] = (reflected, fr);
+        } else {
+            let contracted = if fr < worst.1 {
+                lerp(&centroid, &reflected, 0.5)
+            } else {
+                lerp(&centroid, &worst.0, 0.5)
+            };
+            let fc = f(&contracted);
+            evaluations += 1;
+            if fc < worst.1.min(fr) {
+                simplex[N] = (contracted, fc);
+            } else {
+                let best = simplex[0].0;
+                let shrunk: Vec<([f64; N], f64)> = simplex[1..]
+                    .par_iter()
+                    .map(|p| {
+                        let x = lerp(&best, &p.0, 0.5);
+                        let v = f(&x);
+                        (x, v)
+                    })
+                    .collect();
+                evaluations += N;
+                simplex.splice(1.., shrunk);
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    simplex[0]
 }
 
 /// The pinhole camera whose image is the render followed by the similarity: x_t = s f R(θ) D p +
@@ -512,11 +713,9 @@ fn compose(rc: &HsiCamera, sim: &Sim2) -> HsiCamera {
     )
 }
 
-/// Not used by default: on near-planar artefacts it made the tilt worse (the silhouette fixes
-/// the tilt only through weak perspective). Turns the camera so that its principal point is the image centre (the usual assumption for an
-/// uncalibrated camera): a principal-point shift and a small pan/tilt give nearly the same
+/// The start of the pose refinement. Turns the camera so that its principal point is the image
+/// centre (the usual assumption for an uncalibrated camera): a principal-point shift and a small pan/tilt give nearly the same
 /// silhouette, and only the second is a property of the pose.
-#[allow(dead_code)]
 fn recentre(c: &HsiCamera) -> HsiCamera {
     let (cx, cy) = (c.width() as f64 / 2.0, c.height() as f64 / 2.0);
     let (fx, fy) = c.camera.focal_lengths();
