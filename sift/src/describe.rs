@@ -540,6 +540,18 @@ fn accumulate_descriptor_generic(
             &level[row..row + grad.w],
             &level[row + grad.w..row + 2 * grad.w],
         );
+        // Round the segment up to whole 8-sample vectors (no scalar remainder loop): the extra
+        // samples lie outside the window, so they get zero weights; they must stay off the
+        // image's border columns, where gradients are one-sided.
+        if first > last {
+            continue;
+        }
+        let (mut first, mut last) = (first, last);
+        let mut pad = (8 - (last - first + 1) % 8) % 8;
+        let right = pad.min(w - 2 - xi - last);
+        last += right;
+        pad -= right;
+        first -= pad.min(xi + first - 1);
         let mut dxi = first;
         while dxi <= last {
             let n = ((last - dxi + 1) as usize).min(CHUNK);
