@@ -87,7 +87,26 @@ pub(crate) fn solve(
             r: vec![0.0; len(coarse)],
         });
     }
+    // Full multigrid start: the right-hand side on every level, solved coarsest first, each
+    // solution interpolated as the next finer level's initial guess and improved by one V-cycle.
+    for l in 1..levels.len() {
+        let (fine, coarse) = levels.split_at_mut(l);
+        let (f, c) = (&fine[l - 1], &mut coarse[0]);
+        restrict(&f.b, f.dims, &mut c.b, c.dims);
+    }
     let b_norm = norm(&levels[0].b).max(f64::MIN_POSITIVE);
+    // Coarse levels first; a V-cycle at level l only overwrites the right-hand sides of the
+    // coarser levels, which are done by then.
+    for l in (1..levels.len()).rev() {
+        v_cycle(&mut levels, l);
+        let (fine, coarse) = levels.split_at_mut(l);
+        prolong_add(
+            &coarse[0].x,
+            coarse[0].dims,
+            &mut fine[l - 1].x,
+            fine[l - 1].dims,
+        );
+    }
     let mut report = SolveReport {
         cycles: 0,
         relative_residual: 1.0,
@@ -183,12 +202,27 @@ fn neighbours(x: *const f32, d: [usize; 3], i: usize, j: usize, k: usize) -> (f3
     (sum, deg)
 }
 
+/// Sum of the 6 neighbours of an interior node (no bounds tests: the caller checked).
+#[inline]
+fn interior_sum(x: *const f32, idx: usize, sy: usize, sz: usize) -> f32 {
+    // SAFETY: idx is an interior node, so all six neighbours are inside the grid.
+    unsafe {
+        *x.add(idx - 1)
+            + *x.add(idx + 1)
+            + *x.add(idx - sy)
+            + *x.add(idx + sy)
+            + *x.add(idx - sz)
+            + *x.add(idx + sz)
+    }
+}
+
 /// One red-black Gauss-Seidel sweep (both colours; `reverse` visits black first).
 fn smooth(level: &mut Level, reverse: bool) {
     let d = level.dims;
     let lap = level.lap;
     let (s, b) = (&level.s, &level.b);
     let x = SharedMut(level.x.as_mut_ptr());
+    let (sy, sz) = (d[0], d[0] * d[1]);
     let colours: [usize; 2] = if reverse { [1, 0] } else { [0, 1] };
     for colour in colours {
         (0..d[2]).into_par_iter().for_each(|k| {
@@ -196,9 +230,14 @@ fn smooth(level: &mut Level, reverse: bool) {
             for j in 0..d[1] {
                 let start = (colour + j + k) % 2;
                 let row = d[0] * (j + d[1] * k);
+                let interior_row = j > 0 && j + 1 < d[1] && k > 0 && k + 1 < d[2];
                 for i in (start..d[0]).step_by(2) {
                     let idx = row + i;
-                    let (sum, deg) = neighbours(xp, d, i, j, k);
+                    let (sum, deg) = if interior_row && i > 0 && i + 1 < d[0] {
+                        (interior_sum(xp, idx, sy, sz), 6.0)
+                    } else {
+                        neighbours(xp, d, i, j, k)
+                    };
                     let diag = lap * deg + s[idx];
                     // SAFETY: idx is in range and has this colour (written by this task only).
                     unsafe {
@@ -221,9 +260,14 @@ fn residual(level: &mut Level) {
         .enumerate()
         .for_each(|(k, r_plane)| {
             for j in 0..d[1] {
+                let interior_row = j > 0 && j + 1 < d[1] && k > 0 && k + 1 < d[2];
                 for i in 0..d[0] {
                     let idx = i + d[0] * (j + d[1] * k);
-                    let (sum, deg) = neighbours(x.as_ptr(), d, i, j, k);
+                    let (sum, deg) = if interior_row && i > 0 && i + 1 < d[0] {
+                        (interior_sum(x.as_ptr(), idx, d[0], d[0] * d[1]), 6.0)
+                    } else {
+                        neighbours(x.as_ptr(), d, i, j, k)
+                    };
                     let ax = (lap * deg + s[idx]) * x[idx] - lap * sum;
                     r_plane[i + d[0] * j] = b[idx] - ax;
                 }

@@ -1,0 +1,89 @@
+//! Real data: our screened Poisson mesh of OpenMVS's fused Sceaux cloud against OpenMVS
+//! ReconstructMesh's mesh of the same cloud (both surfaces sampled by area). The cloud is
+//! subsampled and the grid coarse (depth 7, cell about 0.1) to keep the test fast; the full
+//! cloud at depth 8 is `cargo run --release -p sherd-mvs --example mesh_sceaux -- 8`.
+
+use nalgebra::Point3;
+use sherd_mvs::mesh::{reconstruct_surface_with_report, MeshOptions};
+use sherd_mvs::PointCloud;
+
+fn sample_surface(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f32>> {
+    let mut out = Vec::new();
+    let mut carry = 0.0;
+    let mut seq = 0u64;
+    for f in &mesh.faces {
+        let [a, b, c] = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
+        carry += 0.5 * (b - a).cross(&(c - a)).norm() * per_unit_area;
+        let n = carry.floor() as usize;
+        carry -= n as f64;
+        for _ in 0..n {
+            seq += 1;
+            let (mut u, mut v) = (
+                (seq as f64 * 0.754_877_666).fract(),
+                (seq as f64 * 0.569_840_291).fract(),
+            );
+            if u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            let p = a + (b - a) * u + (c - a) * v;
+            out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
+        }
+    }
+    out
+}
+
+#[test]
+fn sceaux_mesh_matches_openmvs() {
+    let dir = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/oracles/sceaux_castle/openmvs-2.3.0"
+    );
+    if !std::path::Path::new(dir).exists() {
+        eprintln!("skipping: {dir} is absent");
+        return;
+    }
+    let full = sherd_raster::io::ply::read_point_cloud(format!("{dir}/scene_dense.ply")).unwrap();
+    assert_eq!(
+        full.normals.len(),
+        full.len(),
+        "OpenMVS's cloud carries normals"
+    );
+    // Every third point keeps the density well above one sample per cell.
+    let keep = |i: &usize| i % 3 == 0;
+    let cloud = PointCloud {
+        positions: (0..full.len())
+            .filter(keep)
+            .map(|i| full.positions[i])
+            .collect(),
+        normals: (0..full.len())
+            .filter(keep)
+            .map(|i| full.normals[i])
+            .collect(),
+        colors: (0..full.len())
+            .filter(keep)
+            .map(|i| full.colors[i])
+            .collect(),
+        views: None,
+    };
+    let options = MeshOptions {
+        depth: 7,
+        ..MeshOptions::default()
+    };
+    let (mesh, report) = reconstruct_surface_with_report(&cloud, &options).unwrap();
+    mesh.validate().unwrap();
+    assert_eq!(mesh.colors.len(), mesh.num_vertices());
+    assert!(report.relative_residual < options.tolerance, "{report:?}");
+    let reference = sherd_raster::io::read_mesh(format!("{dir}/scene_dense_mesh.ply")).unwrap();
+    let ours = sample_surface(&mesh, 500.0);
+    let theirs = sample_surface(&reference, 500.0);
+    let scores = sherd_mvs::evaluate_clouds(&ours, &theirs, &[0.02, 0.05, 0.1]).unwrap();
+    for s in &scores {
+        eprintln!(
+            "depth 7 (cell {:.3}): tau {:.2} accuracy {:.3} completeness {:.3} F {:.3}",
+            report.cell_size, s.tau, s.accuracy, s.completeness, s.f_score
+        );
+    }
+    // Bars at this coarse grid (measured F 0.88 at 0.05, 0.94 at 0.1; the full run at depth 8 reaches F 0.87 / 0.94 at 0.02 / 0.05).
+    assert!(scores[1].f_score > 0.85, "{:?}", scores[1]);
+    assert!(scores[2].f_score > 0.92, "{:?}", scores[2]);
+}
