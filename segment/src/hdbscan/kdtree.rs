@@ -28,9 +28,30 @@ pub struct KdTree {
     pub nodes: Vec<Node>,
     /// Per node: lower corner then upper corner (2 * dim values).
     pub bbox: Vec<f64>,
+    /// Points again, dimension-major within each leaf, each leaf padded to a multiple of
+    /// [`LANES`] points (far-away padding): coordinate `k` of point `j` of a leaf is at
+    /// `soa_start[leaf] + k * padded_len + j`, so that distances to a whole leaf vectorise.
+    pub soa: Vec<f64>,
+    /// Per node: where its block starts in `soa` (leaves only).
+    pub soa_start: Vec<usize>,
+    /// Ids of the leaf nodes, in tree order.
+    pub leaves: Vec<u32>,
 }
 
-const LEAF_SIZE: usize = 24;
+const LEAF_SIZE: usize = 32;
+
+/// Vector width the leaf blocks are padded to.
+pub const LANES: usize = 8;
+
+/// Padding coordinate: squared differences stay finite (about 1e300 per dimension) and
+/// exceed every real distance; padded lanes are never read back as candidates anyway.
+const PAD: f64 = 1e150;
+
+/// Number of values a leaf of `len` points holds per dimension in `soa`.
+#[inline]
+pub fn padded(len: usize) -> usize {
+    len.div_ceil(LANES) * LANES
+}
 
 impl KdTree {
     /// Builds the tree; `points` is n x dim row-major.
@@ -46,13 +67,62 @@ impl KdTree {
         for &i in &order {
             reordered.extend_from_slice(&points[i as usize * dim..(i as usize + 1) * dim]);
         }
+        let mut leaves: Vec<u32> = (0..nodes.len() as u32)
+            .filter(|&id| nodes[id as usize].is_leaf())
+            .collect();
+        leaves.sort_unstable_by_key(|&id| nodes[id as usize].start);
+        let mut soa_start = vec![0usize; nodes.len()];
+        let mut soa = Vec::new();
+        for &id in &leaves {
+            let nd = nodes[id as usize];
+            let (s, e) = (nd.start as usize, nd.end as usize);
+            let (len, pl) = (e - s, padded(e - s));
+            soa_start[id as usize] = soa.len();
+            for k in 0..dim {
+                soa.extend((0..len).map(|j| reordered[(s + j) * dim + k]));
+                soa.extend(std::iter::repeat_n(PAD, pl - len));
+            }
+        }
         KdTree {
             dim,
             points: reordered,
             order,
             nodes,
             bbox,
+            soa,
+            soa_start,
+            leaves,
         }
+    }
+
+    /// The `soa` block of leaf `leaf` and its padded length.
+    #[inline]
+    fn block(&self, leaf: usize) -> (&[f64], usize) {
+        let nd = self.nodes[leaf];
+        let pl = padded((nd.end - nd.start) as usize);
+        let s = self.soa_start[leaf];
+        (&self.soa[s..s + pl * self.dim], pl)
+    }
+
+    /// Squared distances from every point of leaf `leaf` to the box of `node`, into `out`
+    /// (at least [`padded`] of the leaf's size long; padded lanes get huge values).
+    #[inline]
+    pub fn leaf_box_dist2(&self, leaf: usize, node: usize, out: &mut [f64]) {
+        let d = self.dim;
+        let lo = &self.bbox[2 * d * node..2 * d * node + d];
+        let hi = &self.bbox[2 * d * node + d..2 * d * (node + 1)];
+        let (block, pl) = self.block(leaf);
+        simd::box_dist2(lo, hi, block, &mut out[..pl]);
+    }
+
+    /// Squared distances from `q` to every point of leaf `node`, into `out` (one per point,
+    /// in tree order, then huge values for the padding: `out` must be at least [`padded`]
+    /// of the leaf's size long), returning their minimum. Each equals [`dist2`] bit for bit: per point
+    /// the sum runs over the dimensions in order, only the points are processed side by side.
+    #[inline]
+    pub fn leaf_dist2(&self, node: usize, q: &[f64], out: &mut [f64]) -> f64 {
+        let (block, pl) = self.block(node);
+        simd::leaf_dist2(q, block, &mut out[..pl])
     }
 
     #[inline]
@@ -267,4 +337,101 @@ fn build_rec(
     nodes[id].left = left;
     nodes[id].right = right;
     id as u32
+}
+
+/// The vectorised leaf kernel, compiled for AVX2 when the CPU has it. Multiplications and
+/// additions stay separate (Rust does not fuse them), so results do not depend on the path.
+mod simd {
+    use super::LANES;
+
+    /// Distances into `out` (length a multiple of LANES); returns their minimum.
+    #[inline(always)]
+    fn kernel(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
+        let len = out.len();
+        let mut m = [f64::INFINITY; LANES];
+        // Accumulators for LANES points stay in registers across the dimensions.
+        for j0 in (0..len).step_by(LANES) {
+            let mut acc = [0.0f64; LANES];
+            for (k, &qk) in q.iter().enumerate() {
+                let row = &block[k * len + j0..k * len + j0 + LANES];
+                for (a, &p) in acc.iter_mut().zip(row) {
+                    let e = qk - p;
+                    *a += e * e;
+                }
+            }
+            out[j0..j0 + LANES].copy_from_slice(&acc);
+            for (x, &a) in m.iter_mut().zip(&acc) {
+                *x = x.min(a);
+            }
+        }
+        m.iter().fold(f64::INFINITY, |a, &b| a.min(b))
+    }
+
+    /// Squared distances from each of the points of a dimension-major `block` to the box
+    /// `lo..hi`, into `out`.
+    #[inline(always)]
+    fn box_kernel(lo: &[f64], hi: &[f64], block: &[f64], out: &mut [f64]) {
+        let len = out.len();
+        out.fill(0.0);
+        for k in 0..lo.len() {
+            let (l, h) = (lo[k], hi[k]);
+            let row = &block[k * len..(k + 1) * len];
+            for (o, &x) in out.iter_mut().zip(row) {
+                let e = (l - x).max(x - h).max(0.0);
+                *o += e * e;
+            }
+        }
+    }
+
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn box_kernel_avx512(lo: &[f64], hi: &[f64], block: &[f64], out: &mut [f64]) {
+        box_kernel(lo, hi, block, out)
+    }
+
+    #[inline]
+    pub fn box_dist2(lo: &[f64], hi: &[f64], block: &[f64], out: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F (checked just above).
+                return unsafe { box_kernel_avx512(lo, hi, block, out) };
+            }
+        }
+        box_kernel(lo, hi, block, out)
+    }
+
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn kernel_avx512(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
+        kernel(q, block, out)
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn kernel_avx2(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
+        kernel(q, block, out)
+    }
+
+    #[inline]
+    pub fn leaf_dist2(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F (checked just above).
+                return unsafe { kernel_avx512(q, block, out) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                return unsafe { kernel_avx2(q, block, out) };
+            }
+        }
+        kernel(q, block, out)
+    }
 }

@@ -6,6 +6,7 @@
 //! `approx_min_span_tree=False`, which equals the default whenever the default is minimal.
 
 pub mod kdtree;
+pub mod knn;
 pub mod mst;
 mod pyset;
 pub mod tree;

@@ -1,6 +1,7 @@
 //! Exact minimum spanning tree of the mutual-reachability graph, without O(n^2) work:
 //! core distances from k-NN queries on a k-d tree, then Boruvka rounds in which every
-//! component finds its lightest outgoing edge with pruned k-d tree queries.
+//! component finds its lightest outgoing edge with pruned k-d tree queries, the queries of
+//! one leaf sharing a traversal.
 //!
 //! Ties are broken by the total order (weight, lower index, higher index), so the tree is
 //! deterministic whatever the thread count. Weights mimic the Python package's arithmetic:
@@ -11,7 +12,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 
-use super::kdtree::{dist2_within, KdTree};
+use super::kdtree::{padded, KdTree};
+use super::knn::all_knn;
 
 /// An MST edge between input indices `a` and `b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,32 +41,13 @@ pub fn core_distances(tree: &KdTree, min_samples: usize) -> CoreDistances {
     let n = tree.order.len();
     let k_core = (min_samples + 1).min(n);
     let k = (k_core + EXTRA_NEIGHBOURS).min(n);
-    let mut knn = vec![0u32; n * k];
-    let mut knn_d2 = vec![0f64; n * k];
-    let mut core = vec![0f64; n];
-    if k == 0 {
-        return CoreDistances {
-            core,
-            knn,
-            knn_d2,
-            k,
-        };
-    }
-    knn.par_chunks_mut(k)
-        .zip(knn_d2.par_chunks_mut(k))
-        .zip(core.par_iter_mut())
-        .enumerate()
-        .for_each_init(
-            || (Vec::with_capacity(k + 1), Vec::with_capacity(k + 1)),
-            |(bd, bi), (t, ((ki, kd), c))| {
-                tree.knn(t, k, bd, bi);
-                ki.copy_from_slice(bi);
-                kd.copy_from_slice(bd);
-                // The k_core-th smallest distance does not depend on which tied points
-                // were kept.
-                *c = bd[k_core - 1].sqrt();
-            },
-        );
+    let (knn, knn_d2) = all_knn(tree, k);
+    // The k_core-th smallest distance does not depend on which tied points were kept.
+    let core = if k == 0 {
+        vec![0.0; n]
+    } else {
+        knn_d2.par_chunks(k).map(|d| d[k_core - 1].sqrt()).collect()
+    };
     CoreDistances {
         core,
         knn,
@@ -116,39 +99,103 @@ fn key_less(a: &Key, b: &Key) -> bool {
     a.0 < b.0 || (a.0 == b.0 && (a.1, a.2) < (b.1, b.2))
 }
 
+/// Per node: the smallest squared core distance `m1` (of a point in component `c1`) and the
+/// smallest over the points of other components `m2`, so that the smallest core distance
+/// outside any one component is known: edges into the node from a point of component c
+/// weigh at least that, which prunes nodes shared with the query's own component.
+#[derive(Debug, Clone, Copy)]
+struct CoreSummary {
+    c1: u32,
+    m1: f64,
+    m2: f64,
+}
+
+impl CoreSummary {
+    const EMPTY: CoreSummary = CoreSummary {
+        c1: u32::MAX,
+        m1: f64::INFINITY,
+        m2: f64::INFINITY,
+    };
+
+    /// Smallest squared core distance of the node's points not in component `c`.
+    #[inline]
+    fn outside(&self, c: u32) -> f64 {
+        if self.c1 == c {
+            self.m2
+        } else {
+            self.m1
+        }
+    }
+
+    fn add_point(&mut self, c: u32, m: f64) {
+        if m < self.m1 {
+            if c != self.c1 {
+                self.m2 = self.m1;
+            }
+            self.c1 = c;
+            self.m1 = m;
+        } else if c != self.c1 && m < self.m2 {
+            self.m2 = m;
+        }
+    }
+
+    fn merge(a: &CoreSummary, b: &CoreSummary) -> CoreSummary {
+        let (lo, hi) = if a.m1 <= b.m1 { (a, b) } else { (b, a) };
+        CoreSummary {
+            c1: lo.c1,
+            m1: lo.m1,
+            m2: lo.m2.min(hi.outside(lo.c1)),
+        }
+    }
+}
+
+/// Fills `out` with every node's [`CoreSummary`], bottom-up (children have larger ids).
+fn summarise_cores(tree: &KdTree, comp: &[u32], core2: &[f64], out: &mut [CoreSummary]) {
+    for id in (0..tree.nodes.len()).rev() {
+        let nd = tree.nodes[id];
+        out[id] = if nd.is_leaf() {
+            let mut s = CoreSummary::EMPTY;
+            for p in nd.start as usize..nd.end as usize {
+                s.add_point(comp[p], core2[p]);
+            }
+            s
+        } else {
+            CoreSummary::merge(&out[nd.left as usize], &out[nd.right as usize])
+        };
+    }
+}
+
+/// One unresolved query point of a leaf group.
+struct Active {
+    /// Index within the leaf.
+    slot: u32,
+    t: u32,
+    c: u32,
+    core2q: f64,
+    best: Key,
+}
+
+/// The queries of one leaf, searched together.
+struct Group<'a> {
+    leaf: usize,
+    /// The leaf's component if all its points share one, else `u32::MAX`.
+    uniform: u32,
+    min_core2: f64,
+    active: &'a mut Vec<Active>,
+    scratch: &'a mut Vec<f64>,
+}
+
 struct Search<'a> {
     tree: &'a KdTree,
     core2: &'a [f64],
     comp: &'a [u32],
     node_comp: &'a [u32],
     node_min_core2: &'a [f64],
+    node_core: &'a [CoreSummary],
     bounds: &'a [AtomicU64],
 }
 
 impl Search<'_> {
-    /// The lightest edge from `t` to another component if it is not heavier than the
-    /// component's bound, and a lower bound on every edge from `t` out of its component.
-    /// `lb` is such a lower bound from an earlier round: components only grow, so it stays
-    /// valid, and a point whose bound exceeds its component's best cannot improve it.
-    fn query(&self, t: usize, lb: f64) -> (Option<Key>, f64) {
-        let c = self.comp[t];
-        let bound = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
-        let core2q = self.core2[t];
-        let lb = lb.max(core2q);
-        if lb > bound {
-            return (None, lb);
-        }
-        let mut best: Key = (bound, u32::MAX, u32::MAX);
-        self.rec(0, t, c, core2q, &mut best);
-        // Every edge not reported weighs at least best.0 (pruning drops only heavier ones).
-        let lb = lb.max(best.0);
-        if best.1 == u32::MAX {
-            return (None, lb);
-        }
-        self.bounds[c as usize].fetch_min(best.0.to_bits(), Ordering::Relaxed);
-        (Some(best), lb)
-    }
-
     /// Whether some point outside component `c` might have an edge to a point of `node`
     /// (all of whose points are in `c`) not heavier than the component's current bound;
     /// false proves that no point of `node` can improve the component's lightest edge.
@@ -166,7 +213,7 @@ impl Search<'_> {
             return false;
         }
         let bound = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
-        if core2q.max(self.node_min_core2[m]) > bound {
+        if core2q.max(self.node_core[m].outside(c)) > bound {
             return false;
         }
         let nd = self.tree.nodes[m];
@@ -193,6 +240,171 @@ impl Search<'_> {
             || (ds <= bound && self.reach_rec(second, qn, c, core2q))
     }
 
+    /// [`Search::query`] for every unresolved point of leaf `leaf` at once: one traversal
+    /// shared by the leaf's queries (a node is skipped when it cannot improve any of them),
+    /// and each reference leaf scanned with the vectorised kernel. Same results as one
+    /// query per point: every query keeps its own best key and pruning test.
+    fn query_leaf(
+        &self,
+        leaf: usize,
+        resolved: &[Option<Key>],
+        lower: &mut [f64],
+        out: &mut [Option<Key>],
+    ) {
+        let start = self.tree.nodes[leaf].start as usize;
+        let mut active: Vec<Active> = Vec::new();
+        for (i, (o, lb)) in out.iter_mut().zip(lower.iter_mut()).enumerate() {
+            let t = start + i;
+            if let Some(key) = resolved[t] {
+                *lb = lb.max(key.0);
+                *o = Some(key);
+                continue;
+            }
+            let c = self.comp[t];
+            let bound = self.bound(c);
+            let core2q = self.core2[t];
+            *lb = lb.max(core2q);
+            *o = None;
+            if *lb > bound {
+                continue;
+            }
+            active.push(Active {
+                slot: i as u32,
+                t: t as u32,
+                c,
+                core2q,
+                best: (bound, u32::MAX, u32::MAX),
+            });
+        }
+        if active.is_empty() {
+            return;
+        }
+        let uniform = self.node_comp[leaf];
+        let min_core2 = active.iter().fold(f64::INFINITY, |m, a| m.min(a.core2q));
+        let mut scratch = Vec::with_capacity(64);
+        let mut group = Group {
+            leaf,
+            uniform,
+            min_core2,
+            active: &mut active,
+            scratch: &mut scratch,
+        };
+        self.visit(0, &mut group);
+        for a in active {
+            let i = a.slot as usize;
+            // Every edge not reported weighs at least best.0 (pruning drops only heavier ones).
+            lower[i] = lower[i].max(a.best.0);
+            if a.best.1 != u32::MAX {
+                self.bounds[a.c as usize].fetch_min(a.best.0.to_bits(), Ordering::Relaxed);
+                out[i] = Some(a.best);
+            }
+        }
+    }
+
+    #[inline]
+    fn bound(&self, c: u32) -> f64 {
+        f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed))
+    }
+
+    /// The group's largest current best weight (each refreshed from its component bound).
+    fn group_bound(&self, g: &mut Group) -> f64 {
+        let mut m: f64 = 0.0;
+        for a in g.active.iter_mut() {
+            let shared = self.bound(a.c);
+            if shared < a.best.0 {
+                a.best = (shared, u32::MAX, u32::MAX);
+            }
+            m = m.max(a.best.0);
+        }
+        m
+    }
+
+    fn visit(&self, node: usize, g: &mut Group) {
+        if g.uniform != u32::MAX && self.node_comp[node] == g.uniform {
+            return;
+        }
+        let outside = if g.uniform != u32::MAX {
+            self.node_core[node].outside(g.uniform)
+        } else {
+            self.node_core[node].m1
+        };
+        let bound = self.group_bound(g);
+        if g.min_core2.max(outside) > bound {
+            return;
+        }
+        let nd = self.tree.nodes[node];
+        if nd.is_leaf() {
+            self.scan(node, g);
+            return;
+        }
+        let (l, r) = (nd.left as usize, nd.right as usize);
+        let dl = self.tree.box_box_dist2(l, g.leaf);
+        let dr = self.tree.box_box_dist2(r, g.leaf);
+        let (first, df, second, ds) = if dl <= dr {
+            (l, dl, r, dr)
+        } else {
+            (r, dr, l, dl)
+        };
+        if df <= bound {
+            self.visit(first, g);
+        }
+        if ds <= self.group_bound(g) {
+            self.visit(second, g);
+        }
+    }
+
+    fn scan(&self, node: usize, g: &mut Group) {
+        let tree = self.tree;
+        let nd = tree.nodes[node];
+        let start = nd.start as usize;
+        let rc = self.node_comp[node];
+        let summary = self.node_core[node];
+        for a in g.active.iter_mut() {
+            if rc == a.c {
+                continue;
+            }
+            let shared = self.bound(a.c);
+            if shared < a.best.0 {
+                a.best = (shared, u32::MAX, u32::MAX);
+            }
+            let lb = a.core2q.max(summary.outside(a.c));
+            if lb > a.best.0 {
+                continue;
+            }
+            let q = tree.point(a.t as usize);
+            if tree.box_dist2_within(node, q, a.best.0) > a.best.0 {
+                continue;
+            }
+            g.scratch.resize(padded((nd.end - nd.start) as usize), 0.0);
+            let min = tree.leaf_dist2(node, q, g.scratch);
+            if min > a.best.0 {
+                continue;
+            }
+            let t = a.t;
+            let before = a.best;
+            for (j, &d) in g.scratch[..(nd.end - nd.start) as usize].iter().enumerate() {
+                let p = start + j;
+                if self.comp[p] == a.c {
+                    continue;
+                }
+                let w0 = a.core2q.max(self.core2[p]);
+                if w0 > a.best.0 {
+                    continue;
+                }
+                let w = w0.max(d);
+                let key = (w, t.min(p as u32), t.max(p as u32));
+                if w < a.best.0
+                    || (w == a.best.0 && (a.best.1 == u32::MAX || key_less(&key, &a.best)))
+                {
+                    a.best = key;
+                }
+            }
+            if a.best != before && a.best.1 != u32::MAX {
+                self.bounds[a.c as usize].fetch_min(a.best.0.to_bits(), Ordering::Relaxed);
+            }
+        }
+    }
+
     /// Per-point results for the points of `node` (tree order `node.start..`): resolved
     /// ones as given, the others by [`Search::query`] unless the whole node is pruned.
     fn process(
@@ -212,20 +424,7 @@ impl Search<'_> {
             return;
         }
         if nd.is_leaf() {
-            for (i, (o, lb)) in out.iter_mut().zip(lower.iter_mut()).enumerate() {
-                let t = start + i;
-                *o = match resolved[t] {
-                    Some(key) => {
-                        *lb = lb.max(key.0);
-                        Some(key)
-                    }
-                    None => {
-                        let (f, l) = self.query(t, *lb);
-                        *lb = l;
-                        f
-                    }
-                };
-            }
+            self.query_leaf(node, resolved, lower, out);
             return;
         }
         let split = self.tree.nodes[nd.left as usize].end as usize - start;
@@ -239,54 +438,6 @@ impl Search<'_> {
         } else {
             self.process(nd.left as usize, resolved, ll, ol);
             self.process(nd.right as usize, resolved, lr, or);
-        }
-    }
-
-    fn rec(&self, node: usize, t: usize, c: u32, core2q: f64, best: &mut Key) {
-        if self.node_comp[node] == c {
-            return;
-        }
-        // Another point of the component may have found a lighter edge meanwhile.
-        let shared = f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed));
-        if shared < best.0 {
-            *best = (shared, u32::MAX, u32::MAX);
-        }
-        let lb0 = core2q.max(self.node_min_core2[node]);
-        if lb0 > best.0 {
-            return;
-        }
-        let q = self.tree.point(t);
-        let nd = self.tree.nodes[node];
-        if nd.is_leaf() {
-            for p in nd.start as usize..nd.end as usize {
-                if self.comp[p] == c {
-                    continue;
-                }
-                let w0 = core2q.max(self.core2[p]);
-                if w0 > best.0 {
-                    continue;
-                }
-                let w = w0.max(dist2_within(q, self.tree.point(p), best.0));
-                let key = (w, (t as u32).min(p as u32), (t as u32).max(p as u32));
-                if w < best.0 || (w == best.0 && (best.1 == u32::MAX || key_less(&key, best))) {
-                    *best = key;
-                }
-            }
-            return;
-        }
-        let (l, r) = (nd.left as usize, nd.right as usize);
-        let dl = self.tree.box_dist2_within(l, q, best.0);
-        let dr = self.tree.box_dist2_within(r, q, best.0);
-        let (first, df, second, ds) = if dl <= dr {
-            (l, dl, r, dr)
-        } else {
-            (r, dr, l, dl)
-        };
-        if df.max(lb0) <= best.0 {
-            self.rec(first, t, c, core2q, best);
-        }
-        if ds.max(lb0) <= best.0 {
-            self.rec(second, t, c, core2q, best);
         }
     }
 }
@@ -314,6 +465,7 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
     let mut uf = UnionFind::new(n);
     let mut comp: Vec<u32> = (0..n as u32).collect();
     let mut node_comp = vec![u32::MAX; nn];
+    let mut node_core = vec![CoreSummary::EMPTY; nn];
     let bounds: Vec<AtomicU64> = (0..n)
         .map(|_| AtomicU64::new(f64::INFINITY.to_bits()))
         .collect();
@@ -347,6 +499,7 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
                 }
             };
         }
+        summarise_cores(tree, &comp, &core2, &mut node_core);
         bounds
             .par_iter()
             .for_each(|b| b.store(f64::INFINITY.to_bits(), Ordering::Relaxed));
@@ -389,6 +542,7 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
             comp: &comp,
             node_comp: &node_comp,
             node_min_core2: &node_min_core2,
+            node_core: &node_core,
             bounds: &bounds,
         };
         let mut found: Vec<Option<Key>> = vec![None; n];
