@@ -132,3 +132,83 @@ fn domain_size_pooling_pools_descriptors_only() {
     assert_eq!(pooled.keypoints, plain.keypoints);
     assert_ne!(pooled.descriptors, plain.descriptors);
 }
+
+/// The remaining cases of the list: empty files, truncated PNG, corrupt JPEG data,
+/// a PNG header declaring 0x0 pixels, a directory in place of an image, a 16-bit RGB image,
+/// and images one pixel under / at the minimum side.
+#[test]
+fn empty_truncated_png_corrupt_jpeg_zero_size_and_edge_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty.jpg");
+    std::fs::write(&empty, b"").unwrap();
+    let e = err_of(&empty);
+    assert!(e.contains("empty.jpg"), "{e}");
+
+    let good_png = dir.path().join("good.png");
+    blobs(200, 150).save(&good_png).unwrap();
+    let bytes = std::fs::read(&good_png).unwrap();
+    let truncated = dir.path().join("truncated.png");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let e = err_of(&truncated);
+    assert!(e.contains("truncated.png"), "{e}");
+
+    // A JPEG whose entropy-coded data is overwritten by garbage (headers and EOI intact).
+    let good_jpg = dir.path().join("good.jpg");
+    blobs(200, 150).save(&good_jpg).unwrap();
+    let mut bytes = std::fs::read(&good_jpg).unwrap();
+    let n = bytes.len();
+    for (i, b) in bytes[n / 4..n - 2].iter_mut().enumerate() {
+        *b = if i % 7 == 0 {
+            0xFF
+        } else {
+            (i * 131 % 251) as u8
+        };
+    }
+    let corrupt = dir.path().join("corrupt.jpg");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    // Either a decoder error naming the file or (when the decoder resynchronises) a valid
+    // result: never a panic.
+    if let Err(e) = extract_file(&corrupt, None, &SiftExtractionOptions::default()) {
+        assert!(e.to_string().contains("corrupt.jpg"), "{e}");
+    }
+
+    // PNG signature + IHDR with width = height = 0 (invalid per the PNG spec).
+    let mut zero = b"\x89PNG\r\n\x1a\n\x00\x00\x00\x0dIHDR".to_vec();
+    zero.extend_from_slice(&[0, 0, 0, 0, 0, 0, 0, 0, 8, 0, 0, 0, 0]);
+    zero.extend_from_slice(&[0, 0, 0, 0]); // CRC (wrong, as everything else here)
+    let zero_path = dir.path().join("zero.png");
+    std::fs::write(&zero_path, &zero).unwrap();
+    let e = err_of(&zero_path);
+    assert!(e.contains("zero.png"), "{e}");
+
+    let sub = dir.path().join("folder.png");
+    std::fs::create_dir(&sub).unwrap();
+    let e = err_of(&sub);
+    assert!(e.contains("folder.png"), "{e}");
+
+    // 16-bit RGB: reduced to 8 bits as the 8-bit version.
+    let rgb8 = blobs(160, 120);
+    let rgb16: ImageBuffer<Rgb<u16>, Vec<u16>> = ImageBuffer::from_fn(160, 120, |x, y| {
+        let p = rgb8.get_pixel(x, y);
+        Rgb([p[0] as u16 * 257, p[1] as u16 * 257, p[2] as u16 * 257])
+    });
+    let (p8, p16) = (dir.path().join("rgb8.png"), dir.path().join("rgb16.png"));
+    rgb8.save(&p8).unwrap();
+    rgb16.save(&p16).unwrap();
+    let opts = SiftExtractionOptions::default();
+    let (f8, f16) = (
+        extract_file(&p8, None, &opts).unwrap(),
+        extract_file(&p16, None, &opts).unwrap(),
+    );
+    assert!(!f8.keypoints.is_empty());
+    assert_eq!(f8, f16);
+
+    let side = sherd_sift::MIN_IMAGE_SIDE;
+    let under = dir.path().join("under.png");
+    blobs(side - 1, 100).save(&under).unwrap();
+    let e = extract_file(&under, None, &opts).unwrap_err();
+    assert!(matches!(e, SiftError::TooSmall { .. }), "{e}");
+    let at = dir.path().join("at.png");
+    blobs(side, side).save(&at).unwrap();
+    assert!(extract_file(&at, None, &opts).is_ok());
+}
