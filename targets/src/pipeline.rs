@@ -19,6 +19,15 @@ pub struct TargetOptions {
 }
 
 impl TargetOptions {
+    /// The reference's rules for rim and pXRF (for comparisons with it).
+    pub fn reference() -> Self {
+        Self {
+            rim: RimOptions::reference(),
+            xrf: crate::xrf::XrfOptions::reference(),
+            raman: RamanOptions::default(),
+        }
+    }
+
     pub fn validate(&self) -> Result<(), TargetsError> {
         let bad = |m: &str| Err(TargetsError::InvalidOptions(m.to_string()));
         if self.xrf.scales.is_empty() || self.xrf.scales.iter().any(|s| s.is_nan() || *s <= 0.0) {
@@ -105,7 +114,7 @@ pub fn select_targets(
     );
     let tree = vertex_tree(&descriptors)
         .ok_or_else(|| TargetsError::InvalidMesh("cannot index the vertices".into()))?;
-    let cands = candidates(&descriptors, &visible_face, options.xrf.max_candidates);
+    let cands = candidates(&descriptors, &visible_face, &options.xrf);
     let xrf = select_xrf(&descriptors, &tree, &cands, &rim, &[], &options.xrf);
     let raman = match labels {
         Some(labels) => RamanContext {

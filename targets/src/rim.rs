@@ -23,6 +23,9 @@ pub struct RimOptions {
     /// visible faces as rim: the cut edge of a sherd or bowl, whose smoothed normal averages the
     /// two sides back towards the camera and escapes the normal test.
     pub crease_is_rim: bool,
+    /// Only vertices of visible faces and their one-ring can be steep (the reference tests
+    /// every vertex, so the far side's flanks count as rim too).
+    pub visible_only: bool,
 }
 
 impl Default for RimOptions {
@@ -33,6 +36,21 @@ impl Default for RimOptions {
             perspective_view: true,
             boundary_is_rim: true,
             crease_is_rim: true,
+            visible_only: true,
+        }
+    }
+}
+
+impl RimOptions {
+    /// The reference: one view direction from the bounding-box centre, every vertex, no
+    /// boundaries or creases.
+    pub fn reference() -> Self {
+        Self {
+            perspective_view: false,
+            boundary_is_rim: false,
+            crease_is_rim: false,
+            visible_only: false,
+            ..Self::default()
         }
     }
 }
@@ -67,16 +85,19 @@ impl RimMap {
                 near_visible[j as usize] = true;
             }
         }
-        let mean = desc
-            .positions_cm
-            .iter()
-            .fold(Vector3::zeros(), |a, p| a + p.coords)
-            / n.max(1) as f64;
-        let object_dir = (camera_centre.coords - mean).normalize();
+        // The reference's object centre is the bounding-box centre (its mesh_norm origin).
+        let (lo, hi) = desc.positions_cm.iter().fold(
+            (
+                Vector3::repeat(f64::INFINITY),
+                Vector3::repeat(f64::NEG_INFINITY),
+            ),
+            |(l, h), p| (l.inf(&p.coords), h.sup(&p.coords)),
+        );
+        let object_dir = (camera_centre.coords - 0.5 * (lo + hi)).normalize();
         let cos_rim = options.rim_angle_deg.to_radians().cos();
         let mut steep = vec![false; n];
         for v in 0..n {
-            if !seed[v] && !near_visible[v] {
+            if options.visible_only && !seed[v] && !near_visible[v] {
                 continue;
             }
             let dir = if options.perspective_view {

@@ -22,6 +22,16 @@ pub enum RimPolicy {
     SafeFirst,
 }
 
+/// How the visible vertices are thinned to candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CandidateSampling {
+    /// One vertex per voxel of a grid sized for `max_candidates`: uniform over the surface.
+    Voxel,
+    /// The reference: every (n / max_candidates)-th vertex id, which follows the mesh's vertex
+    /// order rather than the surface.
+    Stride,
+}
+
 /// pXRF options; defaults are the reference's except where noted.
 #[derive(Debug, Clone, PartialEq)]
 pub struct XrfOptions {
@@ -40,6 +50,7 @@ pub struct XrfOptions {
     /// (spec §11.13; the reference has no limit, `None`). Keeps the back of a thin sherd out.
     pub max_height_factor: Option<f64>,
     pub rim_policy: RimPolicy,
+    pub sampling: CandidateSampling,
 }
 
 impl Default for XrfOptions {
@@ -55,6 +66,19 @@ impl Default for XrfOptions {
             max_candidates: 1500,
             max_height_factor: Some(0.5),
             rim_policy: RimPolicy::SafeFirst,
+            sampling: CandidateSampling::Voxel,
+        }
+    }
+}
+
+impl XrfOptions {
+    /// Exactly the reference's rules, bugs included (for comparisons with it).
+    pub fn reference() -> Self {
+        Self {
+            max_height_factor: None,
+            rim_policy: RimPolicy::Graded,
+            sampling: CandidateSampling::Stride,
+            ..Self::default()
         }
     }
 }
@@ -104,13 +128,10 @@ pub fn tangent_frame(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     (tx, n.cross(&tx))
 }
 
-/// Candidate vertices: those of visible faces, thinned by a voxel grid so that they cover the
-/// visible surface uniformly (one vertex, the lowest id, per voxel).
-pub fn candidates(
-    desc: &MeshDescriptors,
-    visible_face: &[bool],
-    max_candidates: usize,
-) -> Vec<u32> {
+/// Candidate vertices: those of visible faces (all vertices if none is visible, as the
+/// reference), thinned as `opts.sampling` says; the voxel grid keeps the lowest id per voxel.
+pub fn candidates(desc: &MeshDescriptors, visible_face: &[bool], opts: &XrfOptions) -> Vec<u32> {
+    let max_candidates = opts.max_candidates;
     let mut is_cand = vec![false; desc.num_vertices()];
     let mut area = 0.0;
     for (f, _) in desc.faces.iter().zip(visible_face).filter(|(_, v)| **v) {
@@ -123,8 +144,15 @@ pub fn candidates(
     let all: Vec<u32> = (0..is_cand.len() as u32)
         .filter(|&v| is_cand[v as usize])
         .collect();
+    if all.is_empty() {
+        return (0..desc.num_vertices() as u32).collect();
+    }
     if all.len() <= max_candidates || area <= 0.0 {
         return all;
+    }
+    if opts.sampling == CandidateSampling::Stride {
+        let step = all.len() / max_candidates;
+        return all.into_iter().step_by(step).collect();
     }
     let cell = (area / max_candidates as f64).sqrt();
     let mut seen: HashMap<[i64; 3], ()> = HashMap::with_capacity(max_candidates * 2);
