@@ -55,6 +55,9 @@ pub struct TargetsArgs {
     /// Use the reference's pure graded rim penalty for pXRF (default: safe places first).
     #[arg(long)]
     pub graded_rim: bool,
+    /// The Python reference's rim and pXRF rules exactly, bugs included (for comparisons).
+    #[arg(long)]
+    pub reference_rules: bool,
     /// Output folder.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -121,7 +124,11 @@ pub fn run(args: TargetsArgs) -> anyhow::Result<()> {
             (reg.camera, "registration", Some(reg.iou))
         }
     };
-    let mut options = TargetOptions::default();
+    let mut options = if args.reference_rules {
+        TargetOptions::reference()
+    } else {
+        TargetOptions::default()
+    };
     if args.graded_rim {
         options.xrf.rim_policy = sherd_targets::xrf::RimPolicy::Graded;
     }
