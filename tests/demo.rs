@@ -13,12 +13,12 @@ fn value(report: &sherd::demo::DemoReport, stage: &str, what: &str) -> f64 {
 #[test]
 fn demo_stages_match_the_ground_truth() {
     let dir = tempfile::tempdir().expect("temp dir");
+    // The stage checks and the standalone SfM stage (the full pipeline is `sherd demo`'s
+    // default, minutes long; tests/run_resume.rs covers `sherd run`).
     let report = sherd::demo::run(&sherd::demo::DemoOptions {
-        output: dir.path().to_path_buf(),
-        seed: 1,
-        small: false,
-    })
-    .expect("demo runs");
+        pipeline: false,
+        ..sherd::demo::DemoOptions::new(dir.path())
+    }).expect("demo runs");
     let table = report.table();
     eprintln!("{table}");
     // Model I/O, ray casting, SIFT and HSI clustering meet their bars.
@@ -35,6 +35,13 @@ fn demo_stages_match_the_ground_truth() {
     assert!(views >= 48.0, "{table}");
     assert!(value(&report, "sfm", "max rotation error") < 1.5, "{table}");
     assert!(value(&report, "sfm", "max centre error") < 0.02, "{table}");
-    assert!(dir.path().join("truth/sparse/cameras.bin").exists());
+    assert!(dir.path().join("checks/truth/sparse/cameras.bin").exists());
+    // The artefact folder that `sherd run` discovers.
+    let artefact = dir.path().join("artefact");
+    let capture = sherd::segment::specim::find_capture(&artefact.join("hsi")).expect("capture");
+    assert!(capture.raw.is_some() && capture.dark.is_some() && capture.white.is_some());
+    assert!(capture.reflectance.is_some() && capture.viewfinder.is_some());
+    assert!(artefact.join("truth/sparse/images.txt").exists());
+    assert!(artefact.join("truth/hsi_camera/cameras.txt").exists());
     assert!(dir.path().join("sparse/images.bin").exists());
 }

@@ -3,13 +3,16 @@
 //!
 //! Each stage returns [`Check`]s: a measured figure, the bar it must meet and whether it does.
 
+mod pipeline_checks;
 mod stages;
+mod truth_tracks;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use sherd_synth::{SceneSpec, SyntheticScene};
+use nalgebra::Vector3;
+use sherd_synth::{ArtefactSpec, HsiSpec, SceneSpec, SyntheticArtefact};
 
 pub use stages::ground_truth_model;
 
@@ -20,6 +23,48 @@ pub struct DemoOptions {
     pub seed: u64,
     /// Scene size: `false` is the turntable ring used by default, `true` a tiny scene for tests.
     pub small: bool,
+    /// Turntable rings and views per ring (`None`: the demo's default).
+    pub elevations: Option<u32>,
+    pub azimuths: Option<u32>,
+    /// Elevation range of the rings, degrees (`None`: the demo's default).
+    pub elevation_range_deg: Option<(f64, f64)>,
+    /// Image width in pixels (height is 3/4 of it; `None`: the demo's default).
+    pub width: Option<u32>,
+    /// Distance of the cameras from the object centre (`None`: the demo's default).
+    pub camera_distance: Option<f64>,
+    /// Light fixed to the object (world) instead of the camera rig.
+    pub world_light: bool,
+    /// Give SfM the true intrinsics as a known, fixed camera (as with a calibrated camera);
+    /// otherwise only the focal length, as from EXIF, with focal and distortion refined.
+    pub known_intrinsics: bool,
+    /// HSI image size (samples = lines; `None`: the demo's default).
+    pub hsi_size: Option<u32>,
+    /// Run the whole pipeline (`sherd run`) on the artefact and check it against the truth;
+    /// otherwise the standalone SfM stage.
+    pub pipeline: bool,
+    /// Worker threads of the pipeline (0: all cores).
+    pub threads: usize,
+}
+
+impl DemoOptions {
+    /// The defaults with this output folder.
+    pub fn new(output: impl Into<PathBuf>) -> Self {
+        Self {
+            output: output.into(),
+            seed: 1,
+            small: false,
+            elevations: None,
+            azimuths: None,
+            elevation_range_deg: None,
+            width: None,
+            camera_distance: None,
+            world_light: false,
+            known_intrinsics: true,
+            hsi_size: None,
+            pipeline: true,
+            threads: 0,
+        }
+    }
 }
 
 /// One measured figure against its bar.
@@ -66,6 +111,8 @@ pub struct StageTime {
 pub struct DemoReport {
     pub checks: Vec<Check>,
     pub times: Vec<StageTime>,
+    /// The pipeline's stage table, when it ran.
+    pub run_table: Option<String>,
 }
 
 impl DemoReport {
@@ -90,6 +137,10 @@ impl DemoReport {
                 if c.ok { "yes" } else { "NO" }
             ));
         }
+        if let Some(t) = &self.run_table {
+            s.push_str("\nsherd run stages:\n");
+            s.push_str(t);
+        }
         s.push_str("\nstage times:\n");
         for t in &self.times {
             s.push_str(&format!("  {:<9} {:>8.2} s\n", t.stage, t.seconds));
@@ -113,8 +164,8 @@ impl DemoReport {
 }
 
 /// The scene the demo uses.
-pub fn demo_scene_spec(seed: u64, small: bool) -> SceneSpec {
-    let mut spec = if small {
+pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
+    let mut spec = if opts.small {
         SceneSpec::tiny()
     } else {
         // Two rings of 12 views: enough overlap for matching and SfM, fast on 2 cores.
@@ -125,28 +176,102 @@ pub fn demo_scene_spec(seed: u64, small: bool) -> SceneSpec {
         s.turntable.max_elevation_deg = 40.0;
         s
     };
-    spec.seed = seed;
+    spec.seed = opts.seed;
+    if let Some(e) = opts.elevations {
+        spec.turntable.elevations = e;
+    }
+    if let Some(a) = opts.azimuths {
+        spec.turntable.azimuths = a;
+    }
+    if let Some((lo, hi)) = opts.elevation_range_deg {
+        spec.turntable.min_elevation_deg = lo;
+        spec.turntable.max_elevation_deg = hi;
+    }
+    if let Some(d) = opts.camera_distance {
+        spec.turntable.radius = d;
+    }
+    if opts.world_light {
+        if let sherd_synth::Light::CameraFixed(l) = spec.render.light {
+            spec.render.light = sherd_synth::Light::World(Vector3::new(l.x, l.y, -l.z));
+        }
+    }
+    if let Some(w) = opts.width {
+        let cam = &mut spec.turntable.camera;
+        let scale = w as f64 / cam.width as f64;
+        cam.focal_px *= scale;
+        cam.width = w;
+        cam.height = (w * 3).div_ceil(4);
+    }
     spec
 }
 
-/// Runs the demo: builds the scene, writes its ground truth under `output`, runs each stage.
+/// The artefact the demo uses: the scene, and an HSI camera near the upper photo ring (D5.3
+/// asks for a photo close to the HSI viewpoint).
+pub fn demo_artefact_spec(opts: &DemoOptions) -> ArtefactSpec {
+    let scene = demo_scene_spec(opts);
+    let size = opts.hsi_size.unwrap_or(if opts.small { 96 } else { 256 });
+    let hsi = HsiSpec {
+        samples: size,
+        lines: size,
+        bands: if opts.small { 60 } else { 204 },
+        distance: scene.turntable.radius * 1.6,
+        elevation_deg: scene.turntable.max_elevation_deg.clamp(10.0, 60.0) + 5.0,
+        azimuth_deg: 360.0 / scene.turntable.azimuths.max(1) as f64 * 0.5,
+        seed: opts.seed,
+        ..HsiSpec::default()
+    };
+    ArtefactSpec {
+        name: "synthetic_sherd".into(),
+        scene,
+        hsi,
+    }
+}
+
+/// Runs the demo: builds and writes the artefact (`OUTPUT/artefact`), checks the stages on it,
+/// then runs the pipeline (`OUTPUT/run`) and compares its result with the truth.
 pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
     std::fs::create_dir_all(&opts.output)
         .with_context(|| format!("cannot create {}", opts.output.display()))?;
     let mut report = DemoReport::default();
-    let spec = demo_scene_spec(opts.seed, opts.small);
-    let scene = report.timed("scene", |_| {
-        SyntheticScene::generate(&spec).context("synthetic scene generation")
+    let spec = demo_artefact_spec(opts);
+    let artefact = report.timed("scene", |_| {
+        SyntheticArtefact::generate(&spec).context("synthetic artefact generation")
     })?;
     let out: &Path = &opts.output;
-    report.timed("truth", |checks| stages::write_truth(&scene, out, checks))?;
-    report.timed("raster", |checks| stages::raster(&scene, checks))?;
-    report.timed("sift", |checks| stages::sift(&scene, checks))?;
-    report.timed("hsi", |checks| stages::hsi(opts.seed, checks))?;
-    let sparse = report.timed("sfm", |checks| stages::sfm(&scene, checks))?;
-    let sparse_dir = out.join("sparse");
-    std::fs::create_dir_all(&sparse_dir)
-        .with_context(|| format!("cannot create {}", sparse_dir.display()))?;
-    sherd_sfm::model::write_model(&sparse, &sparse_dir, sherd_sfm::model::ModelFormat::Binary)?;
+    let artefact_dir = out.join("artefact");
+    report.timed("artefact", |_| {
+        artefact
+            .write_artefact(&artefact_dir)
+            .with_context(|| format!("cannot write the artefact to {}", artefact_dir.display()))
+    })?;
+    let scene = &artefact.scene;
+    report.timed("truth", |checks| {
+        stages::write_truth(scene, &out.join("checks"), checks)
+    })?;
+    report.timed("raster", |checks| stages::raster(scene, checks))?;
+    report.timed("sift", |checks| stages::sift(scene, checks))?;
+    report.timed("hsi", |checks| stages::hsi(&artefact, checks))?;
+    if !opts.pipeline {
+        let sparse = report.timed("sfm", |checks| {
+            stages::sfm(scene, opts.known_intrinsics, checks)
+        })?;
+        let sparse_dir = out.join("sparse");
+        std::fs::create_dir_all(&sparse_dir)
+            .with_context(|| format!("cannot create {}", sparse_dir.display()))?;
+        sherd_sfm::model::write_model(&sparse, &sparse_dir, sherd_sfm::model::ModelFormat::Binary)?;
+        return Ok(report);
+    }
+    let config = pipeline_checks::demo_run_config(&artefact, opts.threads);
+    let summary = report.timed("run", |_| {
+        pipeline_checks::run_pipeline(&artefact_dir, &out.join("run"), &config)
+    })?;
+    report.run_table = Some(summary.table());
+    report.timed("compare", |checks| {
+        if let Some(truth_from_model) = pipeline_checks::check_poses(&artefact, &summary, checks)? {
+            pipeline_checks::check_mesh(&artefact, &summary, &truth_from_model, checks)?;
+            pipeline_checks::check_targets(&artefact, &summary, &truth_from_model, checks)?;
+        }
+        Ok(())
+    })?;
     Ok(report)
 }

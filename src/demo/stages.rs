@@ -54,25 +54,13 @@ pub fn ground_truth_model(scene: &SyntheticScene) -> Reconstruction {
     rec
 }
 
-/// Writes the images, the true model (binary and text) and the mesh; checks the model reads
-/// back identically.
+/// Writes the true model (binary and text) and the mesh; checks the model reads back
+/// identically.
 pub fn write_truth(
     scene: &SyntheticScene,
     out: &Path,
     checks: &mut Vec<Check>,
 ) -> anyhow::Result<()> {
-    let images_dir = out.join("images");
-    std::fs::create_dir_all(&images_dir)
-        .with_context(|| format!("cannot create {}", images_dir.display()))?;
-    scene
-        .images
-        .par_iter()
-        .zip(&scene.views)
-        .try_for_each(|(img, view)| {
-            let path = images_dir.join(image_file_name(&view.name));
-            img.save(&path)
-                .with_context(|| format!("cannot write {}", path.display()))
-        })?;
     let truth = ground_truth_model(scene);
     let bin_dir = out.join("truth").join("sparse");
     let txt_dir = out.join("truth").join("sparse_txt");
@@ -281,7 +269,7 @@ fn point_at_pixel(
 }
 
 /// The file name of a view's image: its name, with `.png` unless it already has an extension.
-fn image_file_name(view_name: &str) -> String {
+pub(super) fn image_file_name(view_name: &str) -> String {
     if Path::new(view_name).extension().is_some() {
         view_name.to_string()
     } else {
@@ -291,7 +279,11 @@ fn image_file_name(view_name: &str) -> String {
 
 /// The sparse chain (SIFT, matching, verification, mapping) on the rendered views, compared with
 /// the true cameras after a similarity alignment.
-pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Reconstruction> {
+pub fn sfm(
+    scene: &SyntheticScene,
+    known_intrinsics: bool,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<Reconstruction> {
     use crate::pipeline::sparse::{default_camera, run_sparse, SparseImage, SparseOptions};
     let images: Vec<SparseImage> = scene
         .images
@@ -303,19 +295,30 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
             own_camera: None,
         })
         .collect();
-    let (w, h) = scene
-        .images
-        .first()
-        .map(|i| i.dimensions())
-        .unwrap_or((0, 0));
-    // As with an EXIF focal length: the initial focal is the true one, distortion unknown.
-    let mut camera = default_camera(w, h);
-    if let Some(v) = scene.views.first() {
-        camera.params[0] = v.camera.focal_lengths().0;
-    }
-    let opts = SparseOptions {
-        calibrated: true,
-        ..SparseOptions::default()
+    let Some(first) = scene.views.first() else {
+        anyhow::bail!("the scene has no views");
+    };
+    let (camera, opts) = if known_intrinsics {
+        // The true intrinsics as a known, fixed camera (as a calibrated camera would give).
+        let opts = SparseOptions {
+            calibrated: true,
+            mapper: sherd_sfm::mapper::MapperOptions {
+                ba_refine_focal_length: false,
+                ba_refine_extra_params: false,
+                ..Default::default()
+            },
+            ..SparseOptions::default()
+        };
+        (first.camera.clone(), opts)
+    } else {
+        // As with an EXIF focal length: the initial focal is the true one, distortion unknown.
+        let mut camera = default_camera(first.camera.width, first.camera.height);
+        camera.params[0] = first.camera.focal_lengths().0;
+        let opts = SparseOptions {
+            calibrated: true,
+            ..SparseOptions::default()
+        };
+        (camera, opts)
     };
     let result = run_sparse(&images, &camera, &opts)?;
     tracing::info!(
@@ -347,6 +350,53 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
         cmp.centre_error_rel_extent.max,
         1e-2,
     ));
+    let mut worst: Vec<_> = cmp.per_image.iter().collect();
+    worst.sort_by(|a, b| b.rotation_error_deg.total_cmp(&a.rotation_error_deg));
+    for e in worst.iter().take(3) {
+        tracing::info!(
+            "sfm: {} rotation error {:.3} deg, centre error {:.4} of extent",
+            e.name,
+            e.rotation_error_deg,
+            e.centre_error_rel_extent
+        );
+    }
+    checks.push(Check::at_most(
+        "sfm",
+        "mean rotation error vs truth (deg)",
+        cmp.rotation_error_deg.mean,
+        0.1,
+    ));
+    let true_tracks = super::truth_tracks::true_track_stats(scene, &ours);
+    tracing::info!("sfm: tracks re-triangulated with the true cameras: {true_tracks:?}");
+    checks.push(Check::at_most(
+        "sfm",
+        "keypoint error vs true cameras, mean (px)",
+        true_tracks.mean_px,
+        0.5,
+    ));
+    checks.push(Check::at_most(
+        "sfm",
+        "keypoint bias vs true cameras, |mean signed| (px)",
+        true_tracks.mean_signed_px.norm(),
+        0.05,
+    ));
+    // Where bundle adjustment of the same tracks goes when it starts from the truth: the
+    // pose error that the keypoint noise alone implies (a lower bound for the mapper).
+    let mut from_truth = super::truth_tracks::with_true_cameras(scene, &ours);
+    let ba = sherd_sfm::ba::BundleOptions {
+        refine_focal_length: !known_intrinsics,
+        refine_extra_params: !known_intrinsics,
+        ..Default::default()
+    };
+    sherd_sfm::ba::adjust_reconstruction(&mut from_truth, &ba)?;
+    let cmp_truth = compare(&truth, &from_truth, &CompareOptions::default())?;
+    tracing::info!(
+        "sfm: BA started from the true cameras: rotation error max {:.3} mean {:.3} deg, reprojection rms {:.3} px (ours {:.3} px)",
+        cmp_truth.rotation_error_deg.max,
+        cmp_truth.rotation_error_deg.mean,
+        from_truth.reprojection_stats().rms,
+        ours.reprojection_stats().rms
+    );
     let reproj = ours.reprojection_stats();
     checks.push(Check::at_most(
         "sfm",
@@ -357,29 +407,32 @@ pub fn sfm(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<Re
     Ok(ours)
 }
 
-/// HSI clustering (default recipe) of a synthetic Specim-like cube; ARI of the clusters against
-/// the painted regions, over the clustered pixels.
-pub fn hsi(seed: u64, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+/// HSI clustering (default recipe) of the artefact's reflectance cube; ARI of the clusters
+/// against the painted regions seen by the HSI camera, over the artefact's pixels.
+pub fn hsi(
+    artefact: &sherd_synth::SyntheticArtefact,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
     use sherd_segment::metrics::adjusted_rand_index;
     use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
-    use sherd_segment::synthetic::{generate, SyntheticSpec};
-    let spec = SyntheticSpec {
-        lines: 160,
-        samples: 160,
-        seed,
-        ..Default::default()
-    };
-    let syn = generate(&spec);
+    let cap = &artefact.hsi;
+    let (lines, samples) = (cap.lines() as usize, cap.samples() as usize);
     let cube = CubeData {
-        bip: &syn.bip,
-        lines: spec.lines,
-        samples: spec.samples,
-        bands: spec.bands,
+        bip: &cap.reflectance,
+        lines,
+        samples,
+        bands: cap.bands(),
         bbl: None,
         ignore_value: None,
     };
-    // The artefact mask, as the silhouette from the registered mesh would give it.
-    let mask = sherd_segment::mask::mask_from_array(&syn.mask, spec.lines, spec.samples)?;
+    // The artefact mask, as the silhouette of the registered mesh would give it.
+    let inside: Vec<bool> = cap
+        .labels
+        .as_raw()
+        .iter()
+        .map(|&l| l != sherd_synth::render::BACKGROUND_LABEL)
+        .collect();
+    let mask = sherd_segment::mask::mask_from_array(&inside, lines, samples)?;
     let out = cluster_cube(
         &cube,
         Some(&mask),
@@ -389,7 +442,7 @@ pub fn hsi(seed: u64, checks: &mut Vec<Check>) -> anyhow::Result<()> {
         .post
         .labels
         .iter()
-        .zip(&syn.truth)
+        .zip(cap.labels.as_raw())
         .zip(&out.mask.data)
         .filter(|(_, inside)| **inside)
         .map(|((label, t), _)| (label.map_or(-1, |v| v.max(-1)), *t as i32))

@@ -6,15 +6,20 @@
 //! # Ok::<(), sherd_synth::SynthError>(())
 //! ```
 
+pub mod artefact;
 pub mod cameras;
 pub mod correspondences;
+pub mod hsi;
 pub mod render;
 pub mod scene;
 pub mod shapes;
+pub mod surface;
 pub mod texture;
 
+pub use artefact::{ArtefactSpec, SyntheticArtefact};
 pub use cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
-pub use render::{render_view, Light, RenderOptions, RenderedView, Renderer};
+pub use hsi::{render_hsi, HsiCapture, HsiSpec};
+pub use render::{render_view, Light, RenderOptions, RenderedView, Renderer, ViewLayers};
 pub use scene::{SceneSpec, Shape, SyntheticScene};
 pub use texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
 

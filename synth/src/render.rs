@@ -84,6 +84,21 @@ pub struct RenderedView {
     pub faces: Vec<u32>,
 }
 
+/// Unshaded per-pixel layers of a view, row-major ([`Renderer::render_layers`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewLayers {
+    pub width: u32,
+    pub height: u32,
+    /// Surface albedo in [0, 1] per channel (the prefiltered texture); zero on background.
+    pub albedo: Vec<[f32; 3]>,
+    /// Lambert shading factor (ambient + diffuse * cos); zero on background.
+    pub shading: Vec<f32>,
+    /// Region label (0 = unpainted), `BACKGROUND_LABEL` where the ray misses.
+    pub labels: Vec<u8>,
+    /// Face hit, `u32::MAX` where the ray misses.
+    pub faces: Vec<u32>,
+}
+
 /// Label value of background pixels in `RenderedView::labels`.
 pub const BACKGROUND_LABEL: u8 = 255;
 
@@ -221,6 +236,57 @@ impl<'a> Renderer<'a> {
         })
     }
 
+    /// The unshaded layers of one view at the pixel centres (no supersampling, blur or noise):
+    /// what a spectral renderer needs to build its own pixel values.
+    pub fn render_layers(
+        &self,
+        view: &SynthView,
+        options: &RenderOptions,
+    ) -> Result<ViewLayers, SynthError> {
+        options.validate()?;
+        view.camera.validate()?;
+        let scene = scene_for(self, view, options)?;
+        let (w, h) = (view.camera.width as usize, view.camera.height as usize);
+        let rows: Vec<Vec<Option<([f64; 3], f64, Hit, u8)>>> = (0..h)
+            .into_par_iter()
+            .map(|row| {
+                (0..w)
+                    .map(|col| {
+                        let centre = Point2::new(col as f64 + 0.5, row as f64 + 0.5);
+                        scene
+                            .surface(&scene.ray(centre))
+                            .map(|(a, s, hit)| (a, s, hit, scene.label(&hit)))
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut layers = ViewLayers {
+            width: w as u32,
+            height: h as u32,
+            albedo: Vec::with_capacity(w * h),
+            shading: Vec::with_capacity(w * h),
+            labels: Vec::with_capacity(w * h),
+            faces: Vec::with_capacity(w * h),
+        };
+        for px in rows.into_iter().flatten() {
+            match px {
+                Some((a, s, hit, label)) => {
+                    layers.albedo.push(a.map(|v| (v / 255.0) as f32));
+                    layers.shading.push(s as f32);
+                    layers.labels.push(label);
+                    layers.faces.push(hit.face);
+                }
+                None => {
+                    layers.albedo.push([0.0; 3]);
+                    layers.shading.push(0.0);
+                    layers.labels.push(BACKGROUND_LABEL);
+                    layers.faces.push(u32::MAX);
+                }
+            }
+        }
+        Ok(layers)
+    }
+
     /// Renders one view; `view_index` seeds the noise so that every view gets its own,
     /// reproducible noise.
     pub fn render(
@@ -287,8 +353,8 @@ impl Scene<'_> {
         [180.0; 3]
     }
 
-    /// Shaded colour along one ray, or `None` if it misses.
-    fn shade(&self, dir: &Vector3<f64>) -> Option<([f64; 3], Hit)> {
+    /// Albedo and shading factor along one ray, or `None` if it misses.
+    fn surface(&self, dir: &Vector3<f64>) -> Option<([f64; 3], f64, Hit)> {
         let hit = self
             .caster
             .closest_hit(&self.origin, dir, 0.0, f64::INFINITY)?;
@@ -298,7 +364,12 @@ impl Scene<'_> {
         }
         let lambert = n.dot(&self.light_in_world).max(0.0);
         let s = self.options.ambient + self.options.diffuse * lambert;
-        let a = self.albedo(&hit, dir, &n);
+        Some((self.albedo(&hit, dir, &n), s, hit))
+    }
+
+    /// Shaded colour along one ray, or `None` if it misses.
+    fn shade(&self, dir: &Vector3<f64>) -> Option<([f64; 3], Hit)> {
+        let (a, s, hit) = self.surface(dir)?;
         Some(([a[0] * s, a[1] * s, a[2] * s], hit))
     }
 
@@ -414,14 +485,11 @@ pub fn render_view(
     Renderer::new(caster, mesh, regions)?.render(view, options, view_index)
 }
 
-fn render_impl(
-    renderer: &Renderer<'_>,
-    view: &SynthView,
-    options: &RenderOptions,
-    view_index: u64,
-) -> Result<RenderedView, SynthError> {
-    options.validate()?;
-    view.camera.validate()?;
+fn scene_for<'a>(
+    renderer: &'a Renderer<'a>,
+    view: &'a SynthView,
+    options: &'a RenderOptions,
+) -> Result<Scene<'a>, SynthError> {
     let (caster, mesh, regions) = (renderer.caster, renderer.mesh, renderer.regions);
     let (fx, fy) = view.camera.focal_lengths();
     let world_from_cam = view.cam_from_world.inverse();
@@ -431,7 +499,7 @@ fn render_impl(
     }
     .try_normalize(1e-12)
     .ok_or_else(|| SynthError::InvalidSpec("light direction is zero".into()))?;
-    let scene = Scene {
+    Ok(Scene {
         renderer,
         pixel_angle: 1.0 / (fx.abs().min(fy.abs()).max(1e-9) * options.supersampling as f64),
         caster,
@@ -442,7 +510,19 @@ fn render_impl(
         origin: Point3::from(world_from_cam.translation),
         world_from_cam: world_from_cam.rotation,
         light_in_world,
-    };
+    })
+}
+
+fn render_impl(
+    renderer: &Renderer<'_>,
+    view: &SynthView,
+    options: &RenderOptions,
+    view_index: u64,
+) -> Result<RenderedView, SynthError> {
+    options.validate()?;
+    view.camera.validate()?;
+    let scene = scene_for(renderer, view, options)?;
+    let mesh = renderer.mesh;
     let (w, h) = (view.camera.width as usize, view.camera.height as usize);
     let (c0, r0, c1, r1) = footprint(mesh, view);
     let s = options.supersampling;

@@ -23,6 +23,8 @@ pub enum Shape {
     },
     Sherd,
     BowlFragment,
+    /// A flat decorated slab ([`ShellSpec::flat_slab`]).
+    FlatSlab,
     Box {
         size: Vector3<f64>,
     },
@@ -91,6 +93,7 @@ impl SceneSpec {
             Shape::Sphere { radius } => uv_sphere(*radius, 48, 96),
             Shape::Sherd => shell(&ShellSpec::sherd(self.seed)),
             Shape::BowlFragment => shell(&ShellSpec::bowl_fragment(self.seed)),
+            Shape::FlatSlab => shell(&ShellSpec::flat_slab(self.seed)),
             Shape::Box { size } => box_mesh(*size),
             Shape::Shell(spec) => shell(spec),
         };

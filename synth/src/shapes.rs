@@ -126,6 +126,21 @@ impl ShellSpec {
         }
     }
 
+    /// A flat decorated slab (a tile or plaque) about 0.12 units across, 12 mm thick: a cap of a
+    /// 2-unit sphere, so its faces are flat to within a millimetre.
+    pub fn flat_slab(seed: u64) -> Self {
+        Self {
+            radii: Vector3::new(2.0, 2.0, 2.0),
+            cap_angle: 0.03,
+            outline_irregularity: 0.15,
+            thickness: 0.012,
+            rings: 16,
+            segments: 96,
+            relief: 0.05,
+            seed,
+        }
+    }
+
     /// A deep, strongly concave bowl fragment.
     pub fn bowl_fragment(seed: u64) -> Self {
         Self {
@@ -166,9 +181,22 @@ impl Harmonics {
     }
 }
 
+/// Face index ranges of a shell's parts (outer face, inner face, rim), in mesh face order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ShellParts {
+    pub outer: std::ops::Range<usize>,
+    pub inner: std::ops::Range<usize>,
+    pub rim: std::ops::Range<usize>,
+}
+
 /// Builds a shell piece. UVs: outer face in the left half of the texture, inner face in the
 /// right half (planar projections, no seams), rim along the bottom 10%.
 pub fn shell(spec: &ShellSpec) -> Mesh {
+    shell_with_parts(spec).0
+}
+
+/// As [`shell`], with the face ranges of its parts (the true rim, for target checks).
+pub fn shell_with_parts(spec: &ShellSpec) -> (Mesh, ShellParts) {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let outline = Harmonics::new(&mut rng, 7);
     let relief_u = Harmonics::new(&mut rng, 5);
@@ -266,7 +294,12 @@ pub fn shell(spec: &ShellSpec) -> Mesh {
     }
     orient_faces(&mut m, rim_faces);
     centre(&mut m);
-    m
+    let parts = ShellParts {
+        outer: 0..inner_start,
+        inner: inner_start..rim_faces,
+        rim: rim_faces..m.faces.len(),
+    };
+    (m, parts)
 }
 
 /// Flips the faces from `start` on if their winding disagrees with the vertex normals (the

@@ -1,0 +1,331 @@
+//! The full pipeline (`sherd run`) on the synthetic artefact, and its result against the truth:
+//! camera poses after a similarity alignment, the HSI camera, the mesh surface, the targets.
+
+use std::path::Path;
+
+use anyhow::Context;
+use nalgebra::Point3;
+use sherd_raster::raycast::RayCaster;
+use sherd_raster::Sim3;
+use sherd_sfm::model::{compare, read_model, CompareOptions, Reconstruction};
+use sherd_synth::surface::{sample_surface, SurfaceDistance};
+use sherd_synth::SyntheticArtefact;
+
+use super::Check;
+use crate::pipeline::run::{run_artefact, RunConfig, RunSummary};
+
+/// The run options the demo uses: the true intrinsics as a known, fixed PINHOLE camera (as a
+/// calibrated camera gives), two threads.
+pub fn demo_run_config(artefact: &SyntheticArtefact, threads: usize) -> RunConfig {
+    let mut config = RunConfig::default();
+    if let Some(v) = artefact.scene.views.first() {
+        config.camera.model = v.camera.model.name().to_string();
+        config.camera.params = v.camera.params.clone();
+        config.camera.fix_intrinsics = true;
+    }
+    config.run.threads = threads;
+    config
+}
+
+/// Runs the pipeline on `artefact_dir` into `out_dir`.
+pub fn run_pipeline(
+    artefact_dir: &Path,
+    out_dir: &Path,
+    config: &RunConfig,
+) -> anyhow::Result<RunSummary> {
+    run_artefact(artefact_dir, out_dir, config).context("sherd run on the synthetic artefact")
+}
+
+/// The truth's photo cameras as a reconstruction (for `compare`).
+fn truth_model(artefact: &SyntheticArtefact) -> Reconstruction {
+    super::stages::ground_truth_model(&artefact.scene)
+}
+
+/// Pose checks; returns the similarity that maps the run's model frame onto the truth's.
+pub fn check_poses(
+    artefact: &SyntheticArtefact,
+    summary: &RunSummary,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<Option<Sim3>> {
+    let Some(model_dir) = &summary.model_dir else {
+        checks.push(Check::at_least("run", "sparse model produced", 0.0, 1.0));
+        return Ok(None);
+    };
+    let ours = read_model(model_dir)?;
+    let truth = truth_model(artefact);
+    let cmp = compare(&truth, &ours, &CompareOptions::default())?;
+    checks.push(Check::at_least(
+        "run",
+        "photos registered",
+        cmp.common as f64,
+        truth.images.len() as f64,
+    ));
+    checks.push(Check::at_most(
+        "run",
+        "max photo rotation error vs truth (deg)",
+        cmp.rotation_error_deg.max,
+        0.1,
+    ));
+    checks.push(Check::at_most(
+        "run",
+        "mean photo rotation error vs truth (deg)",
+        cmp.rotation_error_deg.mean,
+        0.1,
+    ));
+    checks.push(Check::at_most(
+        "run",
+        "max photo centre error vs truth (of extent)",
+        cmp.centre_error_rel_extent.max,
+        1e-2,
+    ));
+    // The HSI camera: the model image that is not a photo, aligned with the same similarity.
+    let hsi_truth = &artefact.hsi.view;
+    let hsi_ours = ours
+        .registered_images()
+        .find(|i| truth.image_by_name(&i.name).is_none());
+    match hsi_ours {
+        Some(image) => {
+            let aligned = cmp.alignment.transform_rigid(&image.cam_from_world);
+            let rot = sherd_raster::pose::rotation_angle(
+                &aligned.rotation,
+                &hsi_truth.cam_from_world.rotation,
+            )
+            .to_degrees();
+            let centre = (aligned.centre() - hsi_truth.centre_in_world()).norm();
+            checks.push(Check::at_most(
+                "run",
+                "HSI camera rotation error vs truth (deg)",
+                rot,
+                0.1,
+            ));
+            checks.push(Check::at_most(
+                "run",
+                "HSI camera centre error (of object size)",
+                centre / artefact.object_size(),
+                1e-2,
+            ));
+        }
+        None => checks.push(Check::at_least("run", "HSI image registered", 0.0, 1.0)),
+    }
+    Ok(Some(cmp.alignment))
+}
+
+/// Surface accuracy: samples of the reconstructed mesh (aligned to the truth) within 1 % of the
+/// object size of the true surface; completeness the other way round.
+pub fn check_mesh(
+    artefact: &SyntheticArtefact,
+    summary: &RunSummary,
+    truth_from_model: &Sim3,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
+    let Some(path) = &summary.mesh else {
+        checks.push(Check::at_least("run", "mesh produced", 0.0, 1.0));
+        return Ok(());
+    };
+    let mut mesh = sherd_raster::io::read_mesh(path)?;
+    for p in &mut mesh.positions {
+        *p = truth_from_model
+            .transform_point(&p.cast::<f64>())
+            .cast::<f32>();
+    }
+    let size = artefact.object_size();
+    let tolerance = 0.01 * size;
+    let within = |samples: &[Point3<f64>], surface: &SurfaceDistance| {
+        let n = samples
+            .iter()
+            .filter(|p| surface.distance(p) <= tolerance)
+            .count();
+        n as f64 / samples.len().max(1) as f64
+    };
+    let truth_surface = SurfaceDistance::new(&artefact.scene.mesh, 2.0 * tolerance)
+        .context("true mesh has no extent")?;
+    let ours = sample_surface(&mesh, 20_000, 1);
+    checks.push(Check::at_least(
+        "run",
+        "mesh samples within 1% of size of the true surface",
+        within(&ours, &truth_surface),
+        0.95,
+    ));
+    if let Some(our_surface) = SurfaceDistance::new(&mesh, 2.0 * tolerance) {
+        let truth = sample_surface(&artefact.scene.mesh, 20_000, 2);
+        // Informative: the underside and the inside of the rim may not be seen by any photo.
+        checks.push(Check::at_least(
+            "run",
+            "true surface within 1% of size of the mesh (completeness)",
+            within(&truth, &our_surface),
+            0.0,
+        ));
+    }
+    Ok(())
+}
+
+/// A target read from the run's JSON reports, in the model frame.
+struct Target {
+    kind: &'static str,
+    point_in_model: Point3<f64>,
+    /// The cluster label of a Raman target.
+    label_id: Option<u16>,
+}
+
+fn read_targets(summary: &RunSummary) -> anyhow::Result<Vec<Target>> {
+    use sherd_targets::report::{RamanReport, XrfReport};
+    let mut units_per_cm = 1.0;
+    let mut out = Vec::new();
+    let read = |p: &Path| -> anyhow::Result<String> {
+        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))
+    };
+    for p in summary
+        .target_jsons
+        .iter()
+        .filter(|p| p.to_string_lossy().ends_with("_xrf_report.json"))
+    {
+        let r: XrfReport = serde_json::from_str(&read(p)?)
+            .with_context(|| format!("{}: not an XRF report", p.display()))?;
+        if r.units_per_cm > 0.0 {
+            units_per_cm = r.units_per_cm;
+        }
+        out.extend(r.targets.iter().map(|t| Target {
+            kind: "xrf",
+            point_in_model: Point3::from(t.point) * units_per_cm,
+            label_id: None,
+        }));
+    }
+    for p in summary
+        .target_jsons
+        .iter()
+        .filter(|p| p.to_string_lossy().ends_with("_raman_targets.json"))
+    {
+        let r: RamanReport = serde_json::from_str(&read(p)?)
+            .with_context(|| format!("{}: not a Raman report", p.display()))?;
+        for c in r.results.iter().filter(|c| !c.skipped) {
+            out.extend(c.targets.iter().map(|t| Target {
+                kind: "raman",
+                point_in_model: Point3::from(t.point) * units_per_cm,
+                label_id: Some(c.label_id),
+            }));
+        }
+    }
+    Ok(out)
+}
+
+/// The true region that most pixels of each cluster label cover (cluster label image and the
+/// true HSI label image have the cube's orientation, datacube_angle 0).
+fn cluster_regions(
+    artefact: &SyntheticArtefact,
+    label_png: &Path,
+) -> anyhow::Result<std::collections::HashMap<u16, u8>> {
+    let img = image::open(label_png)
+        .with_context(|| format!("cannot read {}", label_png.display()))?
+        .into_luma16();
+    let truth = &artefact.hsi.labels;
+    if img.dimensions() != truth.dimensions() {
+        anyhow::bail!(
+            "{}: {:?} labels for a {:?} HSI image",
+            label_png.display(),
+            img.dimensions(),
+            truth.dimensions()
+        );
+    }
+    let mut votes: std::collections::HashMap<u16, std::collections::HashMap<u8, usize>> =
+        Default::default();
+    for (c, t) in img.as_raw().iter().zip(truth.as_raw()) {
+        *votes.entry(*c).or_default().entry(*t).or_default() += 1;
+    }
+    Ok(votes
+        .into_iter()
+        .filter_map(|(c, v)| v.into_iter().max_by_key(|(_, n)| *n).map(|(t, _)| (c, t)))
+        .collect())
+}
+
+/// Every target must lie on the true surface, be seen by the HSI camera, lie inside the true
+/// region of its cluster (Raman) and away from the rim.
+pub fn check_targets(
+    artefact: &SyntheticArtefact,
+    summary: &RunSummary,
+    truth_from_model: &Sim3,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
+    let targets = read_targets(summary)?;
+    checks.push(Check::at_least(
+        "run",
+        "targets produced",
+        targets.len() as f64,
+        1.0,
+    ));
+    if targets.is_empty() {
+        return Ok(());
+    }
+    let size = artefact.object_size();
+    let mesh = &artefact.scene.mesh;
+    let surface = SurfaceDistance::new(mesh, 0.05 * size).context("true mesh has no extent")?;
+    let rim = artefact.parts.as_ref().map(|parts| {
+        let mut m = mesh.clone();
+        m.faces = m.faces[parts.rim.clone()].to_vec();
+        m
+    });
+    let rim_distance = rim
+        .as_ref()
+        .and_then(|m| SurfaceDistance::new(m, 0.05 * size));
+    let caster = RayCaster::new(mesh)?;
+    let hsi = &artefact.hsi.view;
+    let centre = hsi.centre_in_world();
+    let regions = match &summary.label_image {
+        Some(p) => Some(cluster_regions(artefact, p)?),
+        None => None,
+    };
+    let mut counts = [0usize; 4]; // on surface, visible, in region, off rim
+    let mut raman = 0usize;
+    for t in &targets {
+        let p = truth_from_model.transform_point(&t.point_in_model);
+        if surface.distance(&p) <= 0.01 * size {
+            counts[0] += 1;
+        }
+        let dir = p - centre;
+        let visible = caster
+            .closest_hit(&centre, &dir, 0.0, f64::INFINITY)
+            .is_some_and(|hit| (hit.t - 1.0).abs() * dir.norm() <= 0.01 * size);
+        counts[1] += visible as usize;
+        if rim_distance
+            .as_ref()
+            .is_none_or(|r| r.distance(&p) > 0.01 * size)
+        {
+            counts[3] += 1;
+        }
+        if let (Some(label), Some(regions)) = (t.label_id, &regions) {
+            raman += 1;
+            let in_cam = hsi.cam_from_world.transform_point(&p);
+            let truth_label = hsi.camera.project(&in_cam.coords).and_then(|px| {
+                let (c, r) = (px.x.floor(), px.y.floor());
+                (c >= 0.0
+                    && r >= 0.0
+                    && (c as u32) < hsi.camera.width
+                    && (r as u32) < hsi.camera.height)
+                    .then(|| artefact.hsi.labels.get_pixel(c as u32, r as u32)[0])
+            });
+            if truth_label.is_some() && truth_label == regions.get(&label).copied() {
+                counts[2] += 1;
+            }
+        } else if t.kind == "xrf" {
+            counts[2] += 1; // XRF squares are not tied to a region
+        }
+    }
+    let n = targets.len() as f64;
+    for (k, what) in [
+        "targets on the true surface (within 1% of size)",
+        "targets seen by the true HSI camera",
+        "targets inside the true region of their cluster",
+        "targets off the true rim (more than 1% of size)",
+    ]
+    .iter()
+    .enumerate()
+    {
+        checks.push(Check::at_least("run", *what, counts[k] as f64 / n, 1.0));
+    }
+    tracing::info!(
+        "targets: {} ({} Raman), valid counts {:?}",
+        targets.len(),
+        raman,
+        counts
+    );
+    Ok(())
+}

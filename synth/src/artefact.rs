@@ -1,0 +1,354 @@
+//! A complete synthetic artefact: the turntable photos, a Specim-IQ-like HSI capture, and the
+//! ground truth, written as the folder `sherd run` discovers.
+//!
+//! ```text
+//! ARTEFACT/images/*.png                                  the photos
+//! ARTEFACT/hsi/capture/NAME.{hdr,raw}                    raw cube, BIL uint16
+//! ARTEFACT/hsi/capture/{DARKREF,WHITEREF}_NAME.{hdr,raw} references
+//! ARTEFACT/hsi/results/REFLECTANCE_NAME.{hdr,dat}        reflectance, BIL float32
+//! ARTEFACT/hsi/results/RGBVIEWFINDER_NAME.png            viewfinder
+//! ARTEFACT/hsi/metadata/NAME.xml                         datacube_angle
+//! ARTEFACT/truth/sparse/*.txt                            true photo cameras (COLMAP text)
+//! ARTEFACT/truth/hsi_camera/*.txt                        true HSI camera (COLMAP text)
+//! ARTEFACT/truth/mesh.ply, texture_regions.png, hsi_labels.png, artefact.json
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use sherd_raster::raycast::{write_atomic, RayCaster};
+use sherd_raster::{Camera, RasterError, Rigid3};
+
+use crate::hsi::{render_hsi, HsiCapture, HsiSpec, MATERIALS};
+use crate::scene::{SceneSpec, Shape, SyntheticScene};
+use crate::shapes::{shell_with_parts, ShellParts, ShellSpec};
+use crate::SynthError;
+
+/// What defines an artefact.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArtefactSpec {
+    /// The folder and capture name.
+    pub name: String,
+    pub scene: SceneSpec,
+    pub hsi: HsiSpec,
+}
+
+impl ArtefactSpec {
+    /// The D5.3 capture (8 x 24 photos at 640 x 480) and a 512 x 512 x 204 Specim IQ cube.
+    pub fn d53_default(seed: u64) -> Self {
+        let mut scene = SceneSpec::turntable_default();
+        scene.seed = seed;
+        Self {
+            name: "synthetic_sherd".into(),
+            scene,
+            hsi: HsiSpec {
+                seed,
+                ..HsiSpec::default()
+            },
+        }
+    }
+}
+
+/// A generated artefact.
+#[derive(Debug, Clone)]
+pub struct SyntheticArtefact {
+    pub spec: ArtefactSpec,
+    pub scene: SyntheticScene,
+    pub hsi: HsiCapture,
+    /// Face ranges of the shell's outer face, inner face and rim (`None` for other shapes).
+    pub parts: Option<ShellParts>,
+}
+
+/// The spec of the shell a scene shape is built from, if it is one.
+fn shell_spec(spec: &SceneSpec) -> Option<ShellSpec> {
+    match &spec.shape {
+        Shape::Sherd => Some(ShellSpec::sherd(spec.seed)),
+        Shape::BowlFragment => Some(ShellSpec::bowl_fragment(spec.seed)),
+        Shape::FlatSlab => Some(ShellSpec::flat_slab(spec.seed)),
+        Shape::Shell(s) => Some(s.clone()),
+        Shape::Sphere { .. } | Shape::Box { .. } => None,
+    }
+}
+
+impl SyntheticArtefact {
+    pub fn generate(spec: &ArtefactSpec) -> Result<Self, SynthError> {
+        if spec.name.is_empty() || spec.name.contains(['/', '\\']) {
+            return Err(SynthError::InvalidSpec(format!(
+                "artefact name {:?} must be a plain file name",
+                spec.name
+            )));
+        }
+        let scene = SyntheticScene::generate(&spec.scene)?;
+        let caster = RayCaster::new(&scene.mesh)?;
+        let hsi = render_hsi(
+            &caster,
+            &scene.mesh,
+            &scene.region_labels,
+            &spec.hsi,
+            &spec.name,
+        )?;
+        let parts = shell_spec(&spec.scene).map(|s| shell_with_parts(&s).1);
+        Ok(Self {
+            spec: spec.clone(),
+            scene,
+            hsi,
+            parts,
+        })
+    }
+
+    /// Largest extent of the true mesh's bounding box.
+    pub fn object_size(&self) -> f64 {
+        self.scene
+            .mesh
+            .bounds()
+            .map(|(lo, hi)| (hi - lo).map(|v| v as f64).max())
+            .unwrap_or(0.0)
+    }
+
+    /// Writes the artefact folder (layout in the module docs); returns `dir`.
+    pub fn write_artefact(&self, dir: &Path) -> Result<PathBuf, SynthError> {
+        let name = &self.spec.name;
+        let images = dir.join("images");
+        let capture = dir.join("hsi").join("capture");
+        let results = dir.join("hsi").join("results");
+        let metadata = dir.join("hsi").join("metadata");
+        let truth = dir.join("truth");
+        for d in [&images, &capture, &results, &metadata, &truth] {
+            create_dir(d)?;
+        }
+        for (view, img) in self.scene.views.iter().zip(&self.scene.images) {
+            write_png(&images.join(&view.name), img.clone().into())?;
+        }
+        let hsi = &self.hsi;
+        let (ss, ls, bs) = (hsi.samples() as usize, hsi.lines() as usize, hsi.bands());
+        let refs = self.spec.hsi.reference_lines as usize;
+        let header = |lines: usize, data_type: u8, what: &str| {
+            envi_header(ss, lines, bs, data_type, &hsi.wavelengths, what)
+        };
+        let u16_bil = |cube: &[u16], lines: usize| {
+            bil_bytes(cube, lines, ss, bs, |v: &u16, out: &mut Vec<u8>| {
+                out.extend_from_slice(&v.to_le_bytes())
+            })
+        };
+        let f32_bil = |cube: &[f32], lines: usize| {
+            bil_bytes(cube, lines, ss, bs, |v: &f32, out: &mut Vec<u8>| {
+                out.extend_from_slice(&v.to_le_bytes())
+            })
+        };
+        for (stem, cube, lines, what) in [
+            (name.clone(), &hsi.raw, ls, "raw"),
+            (format!("DARKREF_{name}"), &hsi.dark, refs, "dark reference"),
+            (
+                format!("WHITEREF_{name}"),
+                &hsi.white,
+                refs,
+                "white reference",
+            ),
+        ] {
+            write_atomic(&capture.join(format!("{stem}.raw")), &u16_bil(cube, lines))?;
+            write_atomic(
+                &capture.join(format!("{stem}.hdr")),
+                header(lines, 12, what).as_bytes(),
+            )?;
+        }
+        let stem = format!("REFLECTANCE_{name}");
+        write_atomic(
+            &results.join(format!("{stem}.dat")),
+            &f32_bil(&hsi.reflectance, ls),
+        )?;
+        write_atomic(
+            &results.join(format!("{stem}.hdr")),
+            header(ls, 4, "reflectance").as_bytes(),
+        )?;
+        write_png(
+            &results.join(format!("RGBVIEWFINDER_{name}.png")),
+            hsi.viewfinder.clone().into(),
+        )?;
+        write_atomic(
+            &metadata.join(format!("{name}.xml")),
+            metadata_xml(name, ss, ls, bs).as_bytes(),
+        )?;
+        self.write_truth(&truth)?;
+        Ok(dir.to_path_buf())
+    }
+
+    fn write_truth(&self, truth: &Path) -> Result<(), SynthError> {
+        let photos: Vec<(String, &Camera, Rigid3)> = self
+            .scene
+            .views
+            .iter()
+            .map(|v| (v.name.clone(), &v.camera, v.cam_from_world))
+            .collect();
+        write_colmap_text(&truth.join("sparse"), &photos)?;
+        let hsi_view = &self.hsi.view;
+        write_colmap_text(
+            &truth.join("hsi_camera"),
+            &[(
+                format!("{}.png", hsi_view.name),
+                &hsi_view.camera,
+                hsi_view.cam_from_world,
+            )],
+        )?;
+        sherd_raster::io::write_mesh(truth.join("mesh.ply"), &self.scene.mesh)?;
+        let r = &self.scene.region_labels;
+        let regions = image::GrayImage::from_raw(r.width, r.height, r.labels.clone())
+            .ok_or_else(|| SynthError::InvalidSpec("region map size mismatch".into()))?;
+        write_png(&truth.join("texture_regions.png"), regions.into())?;
+        write_png(
+            &truth.join("hsi_labels.png"),
+            self.hsi.labels.clone().into(),
+        )?;
+        let range = |r: &std::ops::Range<usize>| serde_json::json!([r.start, r.end]);
+        let json = serde_json::json!({
+            "name": self.spec.name,
+            "object_size": self.object_size(),
+            "num_regions": self.scene.region_labels.num_regions,
+            "materials": MATERIALS[..=(self.scene.region_labels.num_regions as usize).min(MATERIALS.len() - 1)],
+            "num_photos": self.scene.views.len(),
+            "hsi": {
+                "samples": self.hsi.samples(),
+                "lines": self.hsi.lines(),
+                "bands": self.hsi.bands(),
+                "datacube_angle": 0,
+                "label_image": "hsi_labels.png (0 = body, 255 = background)",
+            },
+            "mesh_faces": self.parts.as_ref().map(|p| serde_json::json!({
+                "outer": range(&p.outer), "inner": range(&p.inner), "rim": range(&p.rim),
+            })),
+        });
+        let bytes = serde_json::to_vec_pretty(&json)
+            .map_err(|e| SynthError::InvalidSpec(format!("cannot encode artefact.json: {e}")))?;
+        write_atomic(&truth.join("artefact.json"), &bytes)?;
+        Ok(())
+    }
+}
+
+fn create_dir(d: &Path) -> Result<(), SynthError> {
+    std::fs::create_dir_all(d).map_err(|e| {
+        SynthError::Raster(RasterError::Io {
+            path: d.display().to_string(),
+            source: e,
+        })
+    })
+}
+
+fn write_png(path: &Path, img: image::DynamicImage) -> Result<(), SynthError> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|e| RasterError::File {
+            path: path.display().to_string(),
+            message: format!("cannot encode PNG: {e}"),
+        })?;
+    write_atomic(path, bytes.get_ref())?;
+    Ok(())
+}
+
+/// BIP (line, sample, band) values to BIL bytes (line, band, sample).
+fn bil_bytes<T>(
+    bip: &[T],
+    lines: usize,
+    samples: usize,
+    bands: usize,
+    mut encode: impl FnMut(&T, &mut Vec<u8>),
+) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bip.len() * std::mem::size_of::<T>());
+    for l in 0..lines {
+        for b in 0..bands {
+            for s in 0..samples {
+                encode(&bip[(l * samples + s) * bands + b], &mut out);
+            }
+        }
+    }
+    out
+}
+
+/// An ENVI header as the Specim IQ writes one (the keys readers use).
+fn envi_header(
+    samples: usize,
+    lines: usize,
+    bands: usize,
+    data_type: u8,
+    wavelengths: &[f64],
+    what: &str,
+) -> String {
+    // 1-based bands nearest the Specim IQ's RGB visualisation wavelengths.
+    let nearest = |nm: f64| {
+        wavelengths
+            .iter()
+            .enumerate()
+            .min_by(|a, b| (a.1 - nm).abs().total_cmp(&(b.1 - nm).abs()))
+            .map_or(1, |(i, _)| i + 1)
+    };
+    let wl: Vec<String> = wavelengths.iter().map(|w| format!("{w:.2}")).collect();
+    format!(
+        "ENVI\ndescription = {{sherd synthetic Specim IQ-like {what}}}\nsamples = {samples}\n\
+         lines = {lines}\nbands = {bands}\nheader offset = 0\nfile type = ENVI Standard\n\
+         data type = {data_type}\ninterleave = bil\nbyte order = 0\n\
+         default bands = {{{}, {}, {}}}\nwavelength units = Nanometers\nwavelength = {{{}}}\n",
+        nearest(598.60),
+        nearest(548.55),
+        nearest(449.35),
+        wl.join(", ")
+    )
+}
+
+fn metadata_xml(name: &str, samples: usize, lines: usize, bands: usize) -> String {
+    format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<properties>\n  <key field=\"name\">{name}</key>\n  \
+         <key field=\"camera\">sherd synthetic Specim IQ</key>\n  <key field=\"samples\">{samples}</key>\n  \
+         <key field=\"lines\">{lines}</key>\n  <key field=\"bands\">{bands}</key>\n  \
+         <key field=\"datacube_angle\">0</key>\n</properties>\n"
+    )
+}
+
+/// A COLMAP text model (cameras.txt, images.txt, empty points3D.txt); images with equal
+/// cameras share one.
+fn write_colmap_text(dir: &Path, images: &[(String, &Camera, Rigid3)]) -> Result<(), SynthError> {
+    create_dir(dir)?;
+    let mut cameras: Vec<&Camera> = Vec::new();
+    let mut image_lines = String::new();
+    for (i, (name, camera, pose)) in images.iter().enumerate() {
+        let id = match cameras.iter().position(|c| *c == *camera) {
+            Some(k) => k + 1,
+            None => {
+                cameras.push(camera);
+                cameras.len()
+            }
+        };
+        let (q, t) = (pose.rotation, pose.translation);
+        image_lines.push_str(&format!(
+            "{} {} {} {} {} {} {} {} {id} {name}\n\n",
+            i + 1,
+            q.w,
+            q.i,
+            q.j,
+            q.k,
+            t.x,
+            t.y,
+            t.z
+        ));
+    }
+    let mut cams = format!(
+        "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n# Number of cameras: {}\n",
+        cameras.len()
+    );
+    for (k, c) in cameras.iter().enumerate() {
+        let params: Vec<String> = c.params.iter().map(|p| p.to_string()).collect();
+        cams.push_str(&format!(
+            "{} {} {} {} {}\n",
+            k + 1,
+            c.model.name(),
+            c.width,
+            c.height,
+            params.join(" ")
+        ));
+    }
+    let imgs = format!(
+        "# Image list with two lines of data per image:\n#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n#   POINTS2D[] as (X, Y, POINT3D_ID)\n# Number of images: {}, mean observations per image: 0\n{image_lines}",
+        images.len()
+    );
+    let points = "# 3D point list with one line of data per point:\n#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n# Number of points: 0, mean track length: 0\n";
+    write_atomic(&dir.join("cameras.txt"), cams.as_bytes())?;
+    write_atomic(&dir.join("images.txt"), imgs.as_bytes())?;
+    write_atomic(&dir.join("points3D.txt"), points.as_bytes())?;
+    Ok(())
+}
