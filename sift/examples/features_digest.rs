@@ -1,11 +1,13 @@
 //! Extracts every image of a folder and prints, per image, the feature count, a hash of all
 //! keypoint and descriptor bits (to check that an optimisation leaves results bit-identical)
-//! and the extraction time: `features_digest IMAGE_DIR [THREADS]`.
+//! and the extraction time: `features_digest IMAGE_DIR [THREADS]`. Images run in parallel;
+//! the total is the wall time of all of them.
 
 use std::hash::{DefaultHasher, Hash, Hasher};
 use std::path::PathBuf;
 use std::time::Instant;
 
+use rayon::prelude::*;
 use sherd_sift::{extract_file, SiftExtractionOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -28,12 +30,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     names.sort();
     let opts = SiftExtractionOptions::default();
-    let mut total = 0.0;
-    for name in &names {
-        let t = Instant::now();
-        let f = extract_file(&dir.join(name), None, &opts)?;
-        let secs = t.elapsed().as_secs_f64();
-        total += secs;
+    // Images in parallel (as `sherd features` and COLMAP's extractor threads), each image's
+    // work also split over rows and keypoints.
+    let t = Instant::now();
+    let results: Vec<_> = names
+        .par_iter()
+        .map(|name| {
+            let t = Instant::now();
+            extract_file(&dir.join(name), None, &opts).map(|f| (f, t.elapsed().as_secs_f64()))
+        })
+        .collect();
+    let total = t.elapsed().as_secs_f64();
+    for (name, r) in names.iter().zip(results) {
+        let (f, secs) = r?;
         let mut hasher = DefaultHasher::new();
         for k in &f.keypoints {
             [k.x, k.y, k.a11, k.a12, k.a21, k.a22]

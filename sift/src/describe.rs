@@ -441,6 +441,7 @@ pub fn accumulate_descriptor(
         scratch,
         descr,
         scatter_generic,
+        resolve_generic,
     )
 }
 
@@ -469,6 +470,7 @@ fn accumulate_descriptor_avx2(
         descr,
         // Safe to call: this function runs only where AVX2 was detected.
         |chunk, n, acc| scatter_avx2(chunk, n, acc),
+        |acc, shifted, padded| resolve_avx2(acc, shifted, padded),
     )
 }
 
@@ -482,11 +484,15 @@ fn accumulate_descriptor_generic(
     scale_factor: f64,
     scratch: &mut DescriptorScratch,
     descr: &mut [f32; 128],
-    scatter: impl Fn(&Chunk, usize, &mut [[[f32; 8]; NBASES]; 2]),
+    scatter: impl Fn(&Chunk, usize, &mut Acc),
+    resolve: impl Fn(&mut Acc, &mut Shifted, &mut [f32; PADDED_LEN]),
 ) {
     descr.fill(0.0);
-    let DescriptorScratch { padded, acc } = scratch;
-    padded.fill(0.0);
+    let DescriptorScratch {
+        padded,
+        acc,
+        shifted,
+    } = scratch;
     let xper = 2f64.powf(k.o as f64);
     let (w, h) = (grad.w as i32, grad.h as i32);
     let x = k.x / xper;
@@ -570,7 +576,7 @@ fn accumulate_descriptor_generic(
             dxi += n as i32;
         }
     }
-    resolve(acc, padded);
+    resolve(acc, shifted, padded);
     // Read out the 4x4 window; theta slot 8 wraps to 0. COLMAP 3.8's stored descriptors have
     // the angle bins in the opposite order to VLFeat's accumulation (measured against its
     // database: distance 0.65 as accumulated, 0.05 reversed).
@@ -685,9 +691,19 @@ const BIN_OFFSETS: [usize; 8] = {
     [0, 1, OY, OY + 1, OX, OX + 1, OX + OY, OX + OY + 1]
 };
 
-/// Largest base bin index + 1 (bin coordinates clamped to -PAD..NBP/2-1, theta 0..NBO-1).
+/// Base bins: largest base bin index + 1 (bin coordinates clamped to -PAD..NBP/2-1, theta
+/// 0..NBO-1), rounded up to whole 8-float vectors.
 pub const NBASES: usize =
-    (((NBP / 2 - 1 + PAD) * SIDE + (NBP / 2 - 1 + PAD)) * TSLOTS + NBO) as usize;
+    ((((NBP / 2 - 1 + PAD) * SIDE + (NBP / 2 - 1 + PAD)) * TSLOTS + NBO) as usize).div_ceil(8) * 8;
+/// Zeros in front of each row of [`Shifted`]: the largest bin offset, rounded up to 8.
+const SHIFT_PAD: usize = 64;
+const SHIFTED_LEN: usize = SHIFT_PAD + PADDED_LEN.div_ceil(8) * 8;
+
+/// Per-base sums, two copies used alternately.
+type Acc = [[[f32; 8]; NBASES]; 2];
+/// Component k of the per-base sums at SHIFT_PAD + base: the padded histogram is then
+/// `padded[i] = sum_k shifted[k][SHIFT_PAD + i - BIN_OFFSETS[k]]`, 8 bins at a time.
+type Shifted = [[f32; SHIFTED_LEN]; 8];
 
 /// Scratch of [`accumulate_descriptor`]. Samples are first summed per *base* bin as 8-float
 /// vectors (one 32-byte add per sample instead of 8 scattered adds that chain through
@@ -695,7 +711,8 @@ pub const NBASES: usize =
 /// spread to the padded histogram once per descriptor.
 pub struct DescriptorScratch {
     padded: [f32; PADDED_LEN],
-    acc: [[[f32; 8]; NBASES]; 2],
+    acc: Acc,
+    shifted: Shifted,
 }
 
 impl Default for DescriptorScratch {
@@ -703,13 +720,14 @@ impl Default for DescriptorScratch {
         Self {
             padded: [0.0; PADDED_LEN],
             acc: [[[0.0; 8]; NBASES]; 2],
+            shifted: [[0.0; SHIFTED_LEN]; 8],
         }
     }
 }
 
 /// Adds the first `n` samples of `chunk` to the per-base sums.
 #[inline(always)]
-fn scatter_generic(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
+fn scatter_generic(chunk: &Chunk, n: usize, acc: &mut Acc) {
     for i in 0..n {
         let b = chunk.base[i] as usize;
         let a = &mut acc[i & 1][b];
@@ -722,7 +740,7 @@ fn scatter_generic(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
 /// [`scatter_generic`] with the weights of 8 samples transposed in registers.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn scatter_avx2(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
+fn scatter_avx2(chunk: &Chunk, n: usize, acc: &mut Acc) {
     use std::arch::x86_64::*;
     let mut i = 0;
     while i + 8 <= n {
@@ -731,33 +749,8 @@ fn scatter_avx2(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
         unsafe {
             let r: [__m256; 8] =
                 std::array::from_fn(|k| _mm256_loadu_ps(chunk.w[k].as_ptr().add(i)));
-            // 8x8 transpose: column j of the result is sample i + j.
-            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
-            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
-            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
-            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
-            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
-            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
-            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
-            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
-            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
-            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
-            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
-            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
-            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
-            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
-            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
-            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
-            let cols = [
-                _mm256_permute2f128_ps::<0x20>(u0, u4),
-                _mm256_permute2f128_ps::<0x20>(u1, u5),
-                _mm256_permute2f128_ps::<0x20>(u2, u6),
-                _mm256_permute2f128_ps::<0x20>(u3, u7),
-                _mm256_permute2f128_ps::<0x31>(u0, u4),
-                _mm256_permute2f128_ps::<0x31>(u1, u5),
-                _mm256_permute2f128_ps::<0x31>(u2, u6),
-                _mm256_permute2f128_ps::<0x31>(u3, u7),
-            ];
+            // Column j of the transpose is sample i + j.
+            let cols = transpose8(r);
             for (j, c) in cols.into_iter().enumerate() {
                 let b = chunk.base[i + j] as usize;
                 let p = acc[j & 1][b].as_mut_ptr();
@@ -776,16 +769,92 @@ fn scatter_avx2(chunk: &Chunk, n: usize, acc: &mut [[[f32; 8]; NBASES]; 2]) {
 }
 
 /// Spreads the per-base sums to the padded histogram and clears them for the next use.
+/// `shifted` keeps zeros outside SHIFT_PAD..SHIFT_PAD + NBASES between calls.
 #[inline(always)]
-fn resolve(acc: &mut [[[f32; 8]; NBASES]; 2], padded: &mut [f32; PADDED_LEN]) {
+fn resolve_generic(acc: &mut Acc, shifted: &mut Shifted, padded: &mut [f32; PADDED_LEN]) {
     let [a0, a1] = acc;
     for b in 0..NBASES {
         for k in 0..8 {
-            padded[b + BIN_OFFSETS[k]] += a0[b][k] + a1[b][k];
+            shifted[k][SHIFT_PAD + b] = a0[b][k] + a1[b][k];
         }
         a0[b] = [0.0; 8];
         a1[b] = [0.0; 8];
     }
+    spread(shifted, padded);
+}
+
+#[inline(always)]
+fn spread(shifted: &Shifted, padded: &mut [f32; PADDED_LEN]) {
+    for (i, p) in padded.iter_mut().enumerate() {
+        let mut v = 0.0;
+        for k in 0..8 {
+            v += shifted[k][SHIFT_PAD + i - BIN_OFFSETS[k]];
+        }
+        *p = v;
+    }
+}
+
+/// [`resolve_generic`] with 8 bases transposed in registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn resolve_avx2(acc: &mut Acc, shifted: &mut Shifted, padded: &mut [f32; PADDED_LEN]) {
+    use std::arch::x86_64::*;
+    let [a0, a1] = acc;
+    for b in (0..NBASES).step_by(8) {
+        // SAFETY: b + 8 <= NBASES (a multiple of 8): loads and stores stay inside `acc`
+        // and inside each row of `shifted` (SHIFT_PAD + NBASES <= SHIFTED_LEN).
+        unsafe {
+            let rows: [__m256; 8] = std::array::from_fn(|j| {
+                _mm256_add_ps(
+                    _mm256_loadu_ps(a0[b + j].as_ptr()),
+                    _mm256_loadu_ps(a1[b + j].as_ptr()),
+                )
+            });
+            let cols = transpose8(rows);
+            for (k, c) in cols.into_iter().enumerate() {
+                _mm256_storeu_ps(shifted[k].as_mut_ptr().add(SHIFT_PAD + b), c);
+            }
+            let zero = _mm256_setzero_ps();
+            for j in 0..8 {
+                _mm256_storeu_ps(a0[b + j].as_mut_ptr(), zero);
+                _mm256_storeu_ps(a1[b + j].as_mut_ptr(), zero);
+            }
+        }
+    }
+    spread(shifted, padded);
+}
+
+/// 8x8 transpose: element k of result j is element j of input k.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
+    use std::arch::x86_64::*;
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(u0, u4),
+        _mm256_permute2f128_ps::<0x20>(u1, u5),
+        _mm256_permute2f128_ps::<0x20>(u2, u6),
+        _mm256_permute2f128_ps::<0x20>(u3, u7),
+        _mm256_permute2f128_ps::<0x31>(u0, u4),
+        _mm256_permute2f128_ps::<0x31>(u1, u5),
+        _mm256_permute2f128_ps::<0x31>(u2, u6),
+        _mm256_permute2f128_ps::<0x31>(u3, u7),
+    ]
 }
 
 /// Padded spatial bins per side (-3..=2 around the centre) and theta slots (0..=8).
@@ -1020,6 +1089,21 @@ mod tests {
                 for (g, w) in got.iter().zip(&want) {
                     assert!((g - w).abs() <= 1e-5 * scale, "keypoint {i}: {g} vs {w}");
                 }
+                // The portable kernels (used without AVX2) agree with the dispatched ones.
+                let mut portable = [0f32; 128];
+                accumulate_descriptor_generic(
+                    &grad,
+                    &params,
+                    &expn,
+                    &k,
+                    angle,
+                    1.0,
+                    &mut scratch,
+                    &mut portable,
+                    scatter_generic,
+                    resolve_generic,
+                );
+                assert_eq!(portable.map(f32::to_bits), got.map(f32::to_bits));
                 checked += want.iter().any(|&v| v > 0.0) as usize;
             }
         }
