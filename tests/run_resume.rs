@@ -6,9 +6,19 @@ use std::path::Path;
 use sherd::pipeline::run::{run_artefact, RunConfig, StageStatus};
 use sherd_synth::{SceneSpec, SyntheticScene};
 
-/// Writes the tiny turntable scene as an artefact folder (photos only, known PINHOLE camera).
+/// Writes a small turntable scene (one ring of 16 views, 400 x 300, close to the object) as an
+/// artefact folder: photos only, known PINHOLE camera.
 fn tiny_artefact(root: &Path) -> RunConfig {
-    let scene = SyntheticScene::generate(&SceneSpec::tiny()).unwrap();
+    let mut spec = SceneSpec::tiny();
+    spec.turntable.elevations = 1;
+    spec.turntable.azimuths = 16;
+    spec.turntable.min_elevation_deg = 25.0;
+    spec.turntable.max_elevation_deg = 25.0;
+    spec.turntable.radius = 0.16;
+    spec.turntable.camera.width = 400;
+    spec.turntable.camera.height = 300;
+    spec.turntable.camera.focal_px = 200.0 / 25f64.to_radians().tan();
+    let scene = SyntheticScene::generate(&spec).unwrap();
     let images = root.join("images");
     std::fs::create_dir_all(&images).unwrap();
     for (img, view) in scene.images.iter().zip(&scene.views) {
@@ -35,6 +45,9 @@ fn tiny_artefact(root: &Path) -> RunConfig {
 fn a_crash_during_densify_resumes_without_redoing_sfm() {
     let tmp = tempfile::tempdir().unwrap();
     let artefact = tmp.path().join("sherd_tiny");
+    if let Some(keep) = std::env::var_os("SHERD_TEST_KEEP") {
+        let _ = tiny_artefact(Path::new(&keep));
+    }
     let out = tmp.path().join("out");
     let mut config = tiny_artefact(&artefact);
 
@@ -57,17 +70,17 @@ fn a_crash_during_densify_resumes_without_redoing_sfm() {
     let sparse = summary.stage("sparse").unwrap();
     assert_eq!(sparse.status, StageStatus::Reused, "{}", summary.table());
     // Reusing is hashing the photos and reading a record, not matching and mapping again.
-    assert!(
-        sparse.seconds < sparse.work_seconds,
-        "{}",
-        summary.table()
-    );
+    assert!(sparse.seconds < sparse.work_seconds, "{}", summary.table());
     assert_eq!(std::fs::read(&sparse_record).unwrap(), before);
     assert_eq!(summary.stage("densify").unwrap().status, StageStatus::Done);
     assert!(!out.join(".05_densify.partial").exists());
-    let cloud = sherd_raster::io::ply::read_point_cloud(summary.fused_cloud.as_ref().unwrap()).unwrap();
+    let cloud =
+        sherd_raster::io::ply::read_point_cloud(summary.fused_cloud.as_ref().unwrap()).unwrap();
     assert!(cloud.len() > 100, "{} points", cloud.len());
-    assert_eq!(summary.model_dir.as_deref(), Some(out.join("02_sparse/model").as_path()));
+    assert_eq!(
+        summary.model_dir.as_deref(),
+        Some(out.join("02_sparse/model").as_path())
+    );
 
     // The report exists and references pictures that exist and are not blank.
     let html_path = summary.report_html.clone().unwrap();
@@ -90,6 +103,8 @@ fn a_crash_during_densify_resumes_without_redoing_sfm() {
         );
     }
 
+    screenshot_is_not_blank(&html_path, tmp.path());
+
     // A third run with nothing changed redoes nothing but the report.
     let again = run_artefact(&artefact, &out, &config).unwrap();
     for st in &again.stages {
@@ -104,4 +119,44 @@ fn a_crash_during_densify_resumes_without_redoing_sfm() {
     let changed = run_artefact(&artefact, &out, &config).unwrap();
     assert_eq!(changed.stage("sparse").unwrap().status, StageStatus::Reused);
     assert_eq!(changed.stage("densify").unwrap().status, StageStatus::Done);
+}
+
+/// Opens the report in headless Chromium (Debian `chromium`), takes a screenshot and checks
+/// that it shows more than a blank page: the ray-cast pictures are drawn.
+fn screenshot_is_not_blank(html: &Path, tmp: &Path) {
+    let chromium = Path::new("/usr/bin/chromium");
+    if !chromium.is_file() {
+        eprintln!("skipping the report screenshot: /usr/bin/chromium is absent (apt-get install chromium)");
+        return;
+    }
+    let shot = tmp.join("report.png");
+    let status = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=1000,1400",
+            "--virtual-time-budget=3000",
+        ])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}", html.display()))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "chromium failed: {status}");
+    let img = image::open(&shot).unwrap().to_rgb8();
+    let background = img.get_pixel(0, 0).0;
+    let drawn = img.pixels().filter(|p| p.0 != background).count();
+    let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    colours.sort_unstable();
+    colours.dedup();
+    // Text alone draws a few percent of the page in a handful of greys; the pictures add
+    // thousands of shaded colours.
+    assert!(
+        drawn * 20 > img.pixels().count(),
+        "only {drawn} drawn pixels"
+    );
+    assert!(colours.len() > 200, "only {} colours", colours.len());
 }

@@ -1,15 +1,15 @@
 //! `sherd run`, `sherd dense` and `sherd config`.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use sherd::pipeline::run::{
-    batch::batch_out_dir, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig, RunSummary,
-    StageReport, STAGES,
+    batch::batch_out_dir, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig,
+    RunSummary, StageReport, STAGES,
 };
 
 #[derive(Args)]
@@ -192,8 +192,10 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
             Err(e) => {
                 failed += 1;
                 eprintln!("error: {}: {e:#}", item.artefact_dir.display());
-                json.push(serde_json::json!({"artefact": item.artefact_dir.display().to_string(),
-                    "output": item.out_dir.display().to_string(), "error": format!("{e:#}")}));
+                json.push(
+                    serde_json::json!({"artefact": item.artefact_dir.display().to_string(),
+                    "output": item.out_dir.display().to_string(), "error": format!("{e:#}")}),
+                );
             }
         }
     }
@@ -235,8 +237,11 @@ pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
     }
     let t = Instant::now();
     let mut cloud = dense.cloud;
-    let (mesh, notes) =
-        mvs_stages::mesh_cloud(&mut cloud, &config.mesh, &mvs_stages::camera_centres(&scene))?;
+    let (mesh, notes) = mvs_stages::mesh_cloud(
+        &mut cloud,
+        &config.mesh,
+        &mvs_stages::camera_centres(&scene),
+    )?;
     let mesh_path = args.output.join("mesh.ply");
     sherd_raster::io::write_mesh(&mesh_path, &mesh)?;
     println!(

@@ -78,7 +78,7 @@ pub fn page(p: &Page) -> String {
         escape(p.artefact)
     ));
     if matches!(p.viewer, Viewer::ModelViewer { .. }) {
-        s.push_str("<script type=\"module\" src=\"model-viewer.min.js\"></script>\n");
+        s.push_str("<script src=\"model-viewer.min.js\"></script>\n");
     }
     s.push_str("</head><body>\n");
     s.push_str(&format!("<h1>sherd report: {}</h1>\n", escape(p.artefact)));
@@ -126,10 +126,16 @@ pub fn page(p: &Page) -> String {
                     escape(&h.label)
                 ));
             }
-            s.push_str("</model-viewer>\n<p class=\"note\">The viewer needs this folder served over HTTP (for example <code>python3 -m http.server</code> in it); the pictures above work from a file.</p>\n");
+            s.push_str("</model-viewer>\n");
+            if !glb.starts_with("data:") {
+                s.push_str("<p class=\"note\">The model is too large to embed: serve this folder over HTTP (for example <code>python3 -m http.server</code> in it) for the viewer; the pictures above work from a file.</p>\n");
+            }
         }
         Viewer::Missing(why) => {
-            s.push_str(&format!("<p class=\"note\">No 3D viewer: {}.</p>\n", escape(why)));
+            s.push_str(&format!(
+                "<p class=\"note\">No 3D viewer: {}.</p>\n",
+                escape(why)
+            ));
         }
     }
     if !p.hotspots.is_empty() {

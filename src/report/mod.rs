@@ -3,9 +3,11 @@
 //! available, an interactive GLB viewer with the targets as hotspots.
 //!
 //! The pictures are plain `<img>` files, so the report shows them from `file://` with no
-//! script. The viewer needs `model-viewer.min.js` (npm `@google/model-viewer`, installed by
-//! `.ci/install-oracles` into `.ci/node`, or named by `SHERD_MODEL_VIEWER_JS`) and, because
-//! browsers block module scripts and GLB fetches from `file://`, the folder served over HTTP
+//! script. The viewer needs model-viewer's bundled script (npm `@google/model-viewer`,
+//! `dist/model-viewer-umd.min.js`, installed by `.ci/install-oracles` into `.ci/node`, or named
+//! by `SHERD_MODEL_VIEWER_JS`), copied next to the report. Browsers refuse to fetch a GLB from
+//! `file://`, so a GLB up to [`MAX_INLINE_GLB`] bytes is embedded as a data URI; a larger one is
+//! copied beside the report and needs the folder served over HTTP
 //! (`python3 -m http.server -d OUT/11_report`).
 
 pub mod html;
@@ -20,13 +22,39 @@ use nalgebra::{Point3, Vector3};
 use crate::pipeline::run::stage::{Plan, StageOutput, StageReport};
 use crate::pipeline::run::{Ctx, RunSummary};
 
+/// GLBs up to this size are embedded in report.html (base64) so the viewer works from a file.
+pub const MAX_INLINE_GLB: u64 = 16 << 20;
+
+/// Standard base64 (RFC 4648, with padding).
+pub fn base64(bytes: &[u8]) -> String {
+    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for i in 0..4 {
+            if i <= chunk.len() {
+                out.push(ALPHABET[(n >> (18 - 6 * i) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
 /// Where model-viewer's bundled script may be found.
 pub fn model_viewer_js() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("SHERD_MODEL_VIEWER_JS") {
         let p = PathBuf::from(p);
         return p.is_file().then_some(p);
     }
-    let rel = ".ci/node/node_modules/@google/model-viewer/dist/model-viewer.min.js";
+    // The UMD build bundles three.js and loads as a classic script, so it also runs from file://.
+    let rel = ".ci/node/node_modules/@google/model-viewer/dist/model-viewer-umd.min.js";
     let mut roots = vec![PathBuf::from(env!("CARGO_MANIFEST_DIR"))];
     if let Ok(cwd) = std::env::current_dir() {
         roots.push(cwd);
@@ -54,7 +82,11 @@ fn subject(ctx: &Ctx) -> anyhow::Result<Option<Subject>> {
     }
     if let Some(p) = ctx.output("05_densify", "fused.ply") {
         let cloud = sherd_raster::io::ply::read_point_cloud(&p)?;
-        return Ok(Some(Subject::Points(cloud.positions, cloud.colors, "dense cloud")));
+        return Ok(Some(Subject::Points(
+            cloud.positions,
+            cloud.colors,
+            "dense cloud",
+        )));
     }
     if let Some(dir) = ctx.model_dir() {
         let rec = sherd_sfm::model::read_model(&dir)?;
@@ -116,7 +148,11 @@ fn hotspots(ctx: &Ctx) -> Vec<Hotspot> {
     let folder = ctx.runner.folder("10_targets");
     let arr3 = |v: &serde_json::Value| -> Option<[f64; 3]> {
         let a = v.as_array()?;
-        Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?, a.get(2)?.as_f64()?])
+        Some([
+            a.first()?.as_f64()?,
+            a.get(1)?.as_f64()?,
+            a.get(2)?.as_f64()?,
+        ])
     };
     let mut push = |t: &serde_json::Value, kind: &'static str| {
         if let (Some(p), Some(n)) = (arr3(&t["point"]), arr3(&t["normal"])) {
@@ -241,15 +277,21 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
             let glb = ctx.output("07_texture", "textured.glb");
             let viewer = match (&glb, model_viewer_js()) {
                 (Some(g), Some(js)) => {
-                    std::fs::copy(g, dir.join("model.glb"))
-                        .with_context(|| format!("cannot copy {}", g.display()))?;
                     std::fs::copy(&js, dir.join("model-viewer.min.js"))
                         .with_context(|| format!("cannot copy {}", js.display()))?;
-                    files.push("model.glb".into());
                     files.push("model-viewer.min.js".into());
-                    html::Viewer::ModelViewer {
-                        glb: "model.glb".into(),
-                    }
+                    let size = std::fs::metadata(g).map(|m| m.len()).unwrap_or(u64::MAX);
+                    let src = if size <= MAX_INLINE_GLB {
+                        let bytes = std::fs::read(g)
+                            .with_context(|| format!("cannot read {}", g.display()))?;
+                        format!("data:model/gltf-binary;base64,{}", base64(&bytes))
+                    } else {
+                        std::fs::copy(g, dir.join("model.glb"))
+                            .with_context(|| format!("cannot copy {}", g.display()))?;
+                        files.push("model.glb".into());
+                        "model.glb".into()
+                    };
+                    html::Viewer::ModelViewer { glb: src }
                 }
                 (Some(_), None) => html::Viewer::Missing(
                     "the 3D viewer needs @google/model-viewer: run .ci/install-oracles (npm) or set SHERD_MODEL_VIEWER_JS".into(),
@@ -272,4 +314,22 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                     "viewer": matches!(viewer, html::Viewer::ModelViewer { .. })}),
             })
         })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn base64_matches_rfc4648_vectors() {
+        for (plain, encoded) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(super::base64(plain.as_bytes()), encoded);
+        }
+    }
 }

@@ -51,7 +51,9 @@ pub fn orbit_views(
 
 /// cam_from_world of a camera at `eye` looking at `target` (COLMAP: x right, y down, z ahead).
 fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Rigid3 {
-    let z = (target - eye).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+    let z = (target - eye)
+        .try_normalize(1e-12)
+        .unwrap_or_else(Vector3::z);
     let mut x = z.cross(&-up);
     if x.norm() < 1e-9 {
         x = z.cross(&Vector3::x());

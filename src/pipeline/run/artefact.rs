@@ -94,10 +94,7 @@ fn find_hsi(root: &Path) -> anyhow::Result<Option<HsiInput>> {
     let mut headers: Vec<PathBuf> = std::fs::read_dir(&dir)
         .with_context(|| format!("cannot read {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension()
-                .is_some_and(|x| x.eq_ignore_ascii_case("hdr"))
-        })
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("hdr")))
         .collect();
     headers.sort();
     match headers.len() {
@@ -116,8 +113,12 @@ fn find_hsi(root: &Path) -> anyhow::Result<Option<HsiInput>> {
 fn read_bbox(path: &Path) -> anyhow::Result<BoundingBox> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let b: BoundingBox = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a {{\"min\":[x,y,z],\"max\":[x,y,z]}} box", path.display()))?;
+    let b: BoundingBox = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: not a {{\"min\":[x,y,z],\"max\":[x,y,z]}} box",
+            path.display()
+        )
+    })?;
     let ok = (0..3).all(|i| b.min[i].is_finite() && b.max[i].is_finite() && b.min[i] < b.max[i]);
     if !ok {
         anyhow::bail!("{}: min must be below max on every axis", path.display());

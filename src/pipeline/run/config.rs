@@ -238,40 +238,164 @@ impl Default for ReportSection {
 /// One line of documentation per key, printed above it by `sherd config --print-defaults`
 /// (the doc comments above, kept in one table so the printed file stays self-describing).
 const KEY_DOCS: &[(&str, &str, &str)] = &[
-    ("run", "threads", "Worker threads for this artefact (0: all cores, or the batch share)."),
-    ("camera", "model", "COLMAP camera model of the photos (\"\": SIMPLE_RADIAL, f = 1.2 max(w, h) or EXIF)."),
-    ("camera", "params", "Its parameters in COLMAP's order (with model); treated as known in verification."),
-    ("camera", "exif_focal", "Initial focal length from the photos' EXIF when no parameters are given."),
-    ("camera", "fix_intrinsics", "Keep the intrinsics fixed in bundle adjustment."),
-    ("sparse", "pairs", "\"exhaustive\" or \"sequential\" pair selection."),
-    ("sparse", "overlap", "Neighbours per image for sequential matching."),
-    ("sparse", "abs_pose_min_num_inliers", "Mapper: minimum inliers to register an image (COLMAP: 30)."),
-    ("densify", "resolution_level", "Depth maps at 1/2^level of the image size (OpenMVS default 1)."),
-    ("densify", "max_resolution", "Larger side of the depth maps at most this many pixels."),
-    ("densify", "min_resolution", "... and at least this many (unless the image is smaller)."),
+    (
+        "run",
+        "threads",
+        "Worker threads for this artefact (0: all cores, or the batch share).",
+    ),
+    (
+        "camera",
+        "model",
+        "COLMAP camera model of the photos (\"\": SIMPLE_RADIAL, f = 1.2 max(w, h) or EXIF).",
+    ),
+    (
+        "camera",
+        "params",
+        "Its parameters in COLMAP's order (with model); treated as known in verification.",
+    ),
+    (
+        "camera",
+        "exif_focal",
+        "Initial focal length from the photos' EXIF when no parameters are given.",
+    ),
+    (
+        "camera",
+        "fix_intrinsics",
+        "Keep the intrinsics fixed in bundle adjustment.",
+    ),
+    (
+        "sparse",
+        "pairs",
+        "\"exhaustive\" or \"sequential\" pair selection.",
+    ),
+    (
+        "sparse",
+        "overlap",
+        "Neighbours per image for sequential matching.",
+    ),
+    (
+        "sparse",
+        "abs_pose_min_num_inliers",
+        "Mapper: minimum inliers to register an image (COLMAP: 30).",
+    ),
+    (
+        "densify",
+        "resolution_level",
+        "Depth maps at 1/2^level of the image size (OpenMVS default 1).",
+    ),
+    (
+        "densify",
+        "max_resolution",
+        "Larger side of the depth maps at most this many pixels.",
+    ),
+    (
+        "densify",
+        "min_resolution",
+        "... and at least this many (unless the image is smaller).",
+    ),
     ("densify", "num_views", "Source views per reference view."),
-    ("densify", "iterations", "Photometric PatchMatch iterations at the working size."),
-    ("densify", "coarse_iterations", "Photometric iterations at half the working size first."),
-    ("densify", "geometric_iterations", "Iterations with geometric consistency."),
-    ("densify", "min_views", "Fusion: views that must agree, reference included."),
+    (
+        "densify",
+        "iterations",
+        "Photometric PatchMatch iterations at the working size.",
+    ),
+    (
+        "densify",
+        "coarse_iterations",
+        "Photometric iterations at half the working size first.",
+    ),
+    (
+        "densify",
+        "geometric_iterations",
+        "Iterations with geometric consistency.",
+    ),
+    (
+        "densify",
+        "min_views",
+        "Fusion: views that must agree, reference included.",
+    ),
     ("densify", "seed", "Random seed of PatchMatch."),
-    ("densify", "use_masks", "Use the per-image masks of the masks stage when it produced them."),
-    ("mesh", "skip", "Skip meshing (and the stages that need a mesh)."),
-    ("mesh", "depth", "Poisson grid: 2^depth cells along the longest side (4..=11)."),
-    ("mesh", "point_weight", "Screening weight (PoissonRecon --pointWeight)."),
-    ("mesh", "trim_cells", "Drop faces farther than this many grid cells from the samples (0: keep all)."),
-    ("mesh", "keep_largest_components", "Keep only the largest N connected components (0: all)."),
+    (
+        "densify",
+        "use_masks",
+        "Use the per-image masks of the masks stage when it produced them.",
+    ),
+    (
+        "mesh",
+        "skip",
+        "Skip meshing (and the stages that need a mesh).",
+    ),
+    (
+        "mesh",
+        "depth",
+        "Poisson grid: 2^depth cells along the longest side (4..=11).",
+    ),
+    (
+        "mesh",
+        "point_weight",
+        "Screening weight (PoissonRecon --pointWeight).",
+    ),
+    (
+        "mesh",
+        "trim_cells",
+        "Drop faces farther than this many grid cells from the samples (0: keep all).",
+    ),
+    (
+        "mesh",
+        "keep_largest_components",
+        "Keep only the largest N connected components (0: all).",
+    ),
     ("texture", "skip", "Skip texturing."),
-    ("texture", "resolution_level", "Texture from the images at 1/2^level of their size."),
-    ("texture", "max_texture_size", "Largest atlas side in pixels."),
-    ("hsi", "rgb_wavelengths_nm", "Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35)."),
-    ("hsi", "projection_range_nm", "Band range [min, max] in nm averaged into the HSI image projected on the mesh."),
-    ("hsi", "recipe", "Clustering recipe: \"default\" or \"reference\" (automata_crosshair's)."),
-    ("hsi", "datacube_angle", "datacube_angle in degrees (-1: from the capture metadata, else 0)."),
-    ("targets", "units_per_cm", "Model units per centimetre (0: unknown, targets are skipped; 100 for metres)."),
-    ("targets", "standoff_cm", "Approach standoff from the surface along the normal (cm)."),
-    ("report", "picture_size", "Size in pixels (larger side) of the pictures rendered for report.html."),
-    ("report", "views", "Number of views of the model rendered around it."),
+    (
+        "texture",
+        "resolution_level",
+        "Texture from the images at 1/2^level of their size.",
+    ),
+    (
+        "texture",
+        "max_texture_size",
+        "Largest atlas side in pixels.",
+    ),
+    (
+        "hsi",
+        "rgb_wavelengths_nm",
+        "Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35).",
+    ),
+    (
+        "hsi",
+        "projection_range_nm",
+        "Band range [min, max] in nm averaged into the HSI image projected on the mesh.",
+    ),
+    (
+        "hsi",
+        "recipe",
+        "Clustering recipe: \"default\" or \"reference\" (automata_crosshair's).",
+    ),
+    (
+        "hsi",
+        "datacube_angle",
+        "datacube_angle in degrees (-1: from the capture metadata, else 0).",
+    ),
+    (
+        "targets",
+        "units_per_cm",
+        "Model units per centimetre (0: unknown, targets are skipped; 100 for metres).",
+    ),
+    (
+        "targets",
+        "standoff_cm",
+        "Approach standoff from the surface along the normal (cm).",
+    ),
+    (
+        "report",
+        "picture_size",
+        "Size in pixels (larger side) of the pictures rendered for report.html.",
+    ),
+    (
+        "report",
+        "views",
+        "Number of views of the model rendered around it.",
+    ),
 ];
 
 impl RunConfig {
@@ -307,7 +431,10 @@ impl RunConfig {
         if !self.camera.model.is_empty()
             && sherd_raster::CameraModelId::from_name(&self.camera.model).is_none()
         {
-            anyhow::bail!("camera.model {:?} is not a COLMAP camera model", self.camera.model);
+            anyhow::bail!(
+                "camera.model {:?} is not a COLMAP camera model",
+                self.camera.model
+            );
         }
         let [lo, hi] = self.hsi.projection_range_nm;
         if !(lo.is_finite() && hi.is_finite() && lo <= hi) {

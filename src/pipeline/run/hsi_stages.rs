@@ -14,8 +14,9 @@ use super::stage::{hash_file, Plan, StageOutput, StageReport};
 use super::Ctx;
 
 fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
-    ctx.runner
-        .run(stage, &(), BTreeMap::new(), plan, |_| Ok(StageOutput::default()))
+    ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
+        Ok(StageOutput::default())
+    })
 }
 
 /// An opened cube, its values (BIP f32), what it is, and its datacube_angle.
@@ -80,7 +81,11 @@ fn hsi_inputs(hsi: &HsiInput) -> anyhow::Result<BTreeMap<String, String>> {
 
 pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(hsi) = &ctx.artefact.hsi else {
-        return skip(ctx, "01_pseudo_rgb", Plan::Skip("no HSI capture in hsi/".into()));
+        return skip(
+            ctx,
+            "01_pseudo_rgb",
+            Plan::Skip("no HSI capture in hsi/".into()),
+        );
     };
     let inputs = hsi_inputs(hsi)?;
     let wavelengths = ctx.config().hsi.rgb_wavelengths_nm;
@@ -110,7 +115,11 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     };
     use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
     let Some(hsi) = &ctx.artefact.hsi else {
-        return skip(ctx, "08_clustering", Plan::Skip("no HSI capture in hsi/".into()));
+        return skip(
+            ctx,
+            "08_clustering",
+            Plan::Skip("no HSI capture in hsi/".into()),
+        );
     };
     let inputs = hsi_inputs(hsi)?;
     let recipe = ctx.config().hsi.recipe.clone();
@@ -206,7 +215,17 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream("02_sparse", &mut inputs)?;
     inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
-    ctx.runner.run("09_hsi_camera", &(), inputs, Plan::Run, |dir| {
+    // With a mesh, a band range of the cube is projected onto it (D5.3 §3.5).
+    let mesh_path = ctx.output("06_mesh", "mesh.ply");
+    let hsi = ctx.artefact.hsi.clone();
+    if mesh_path.is_some() {
+        ctx.runner.upstream("06_mesh", &mut inputs)?;
+        if let Some(h) = &hsi {
+            inputs.extend(hsi_inputs(h)?);
+        }
+    }
+    let range = ctx.config().hsi.projection_range_nm;
+    ctx.runner.run("09_hsi_camera", &range, inputs, Plan::Run, |dir| {
         let colmap = dir.join("colmap");
         std::fs::create_dir_all(&colmap)
             .with_context(|| format!("cannot create {}", colmap.display()))?;
@@ -229,15 +248,50 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
         });
         std::fs::write(dir.join("hsi_camera.json"), serde_json::to_vec_pretty(&json)?)
             .context("cannot write hsi_camera.json")?;
-        Ok(StageOutput {
-            files: vec![
-                "colmap/cameras.txt".into(),
-                "colmap/images.txt".into(),
-                "colmap/points3D.txt".into(),
-                "hsi_camera.json".into(),
-            ],
-            notes: serde_json::json!({"source": "sfm"}),
-        })
+        let mut files = vec![
+            "colmap/cameras.txt".to_string(),
+            "colmap/images.txt".into(),
+            "colmap/points3D.txt".into(),
+            "hsi_camera.json".into(),
+        ];
+        let mut notes = serde_json::json!({"source": "sfm"});
+        if let (Some(mesh_path), Some(h)) = (&mesh_path, &hsi) {
+            use super::projection::{bands_in_range, coloured, project_bands};
+            let mesh = sherd_raster::io::read_mesh(mesh_path)?;
+            let caster = sherd_raster::raycast::RayCaster::new(&mesh)?;
+            let c = open_cube(h)?;
+            let bands = bands_in_range(
+                c.cube.header.wavelength.as_deref(),
+                c.cube.bands(),
+                range[0],
+                range[1],
+            );
+            let p = project_bands(
+                &mesh,
+                &caster,
+                &camera.camera,
+                &image.cam_from_world,
+                &c.bip,
+                c.cube.samples(),
+                c.cube.lines(),
+                c.cube.bands(),
+                &bands,
+            );
+            sherd_raster::io::write_mesh(dir.join("hsi_projection.ply"), &coloured(&mesh, &p.values))?;
+            let values = serde_json::json!({
+                "bands": p.bands,
+                "wavelengths_nm": c.cube.header.wavelength.as_ref().map(|w| p.bands.iter().filter_map(|&b| w.get(b).copied()).collect::<Vec<_>>()),
+                "vertices_seen": p.seen,
+                "values": p.values.iter().map(|v| if v.is_finite() { Some(*v) } else { None }).collect::<Vec<_>>(),
+            });
+            std::fs::write(dir.join("hsi_projection.json"), serde_json::to_vec(&values)?)
+                .context("cannot write hsi_projection.json")?;
+            files.push("hsi_projection.ply".into());
+            files.push("hsi_projection.json".into());
+            notes["projected_vertices"] = p.seen.into();
+            notes["bands"] = serde_json::json!(p.bands);
+        }
+        Ok(StageOutput { files, notes })
     })
 }
 
@@ -286,75 +340,84 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
     }
     let name = ctx.artefact.name.clone();
     let robot_path = ctx.artefact.robot_path.clone();
-    ctx.runner.run("10_targets", &cfg, inputs, Plan::Run, |dir| {
-        let mesh = sherd_raster::io::read_mesh(&mesh_path)
-            .with_context(|| format!("reading {}", mesh_path.display()))?;
-        let desc = MeshDescriptors::compute(&mesh, cfg.units_per_cm)?;
-        // Labels and the SfM camera are both in cube orientation (the pseudo-RGB image is).
-        let labels = labels_path.as_deref().map(LabelImage::read).transpose()?;
-        let (camera, source, iou) = match (&camera_dir, &labels) {
-            (Some(d), _) => {
-                let rec = read_model(d)?;
-                let (image, cam) = rec
-                    .images
-                    .values()
-                    .next()
-                    .and_then(|i| rec.cameras.get(&i.camera_id).map(|c| (i, c)))
-                    .context("HSI camera model is empty")?;
-                (
-                    HsiCamera::from_colmap(&cam.camera, &image.cam_from_world, cfg.units_per_cm)?,
-                    "model",
-                    None,
-                )
+    ctx.runner
+        .run("10_targets", &cfg, inputs, Plan::Run, |dir| {
+            let mesh = sherd_raster::io::read_mesh(&mesh_path)
+                .with_context(|| format!("reading {}", mesh_path.display()))?;
+            let desc = MeshDescriptors::compute(&mesh, cfg.units_per_cm)?;
+            // Labels and the SfM camera are both in cube orientation (the pseudo-RGB image is).
+            let labels = labels_path.as_deref().map(LabelImage::read).transpose()?;
+            let (camera, source, iou) = match (&camera_dir, &labels) {
+                (Some(d), _) => {
+                    let rec = read_model(d)?;
+                    let (image, cam) = rec
+                        .images
+                        .values()
+                        .next()
+                        .and_then(|i| rec.cameras.get(&i.camera_id).map(|c| (i, c)))
+                        .context("HSI camera model is empty")?;
+                    (
+                        HsiCamera::from_colmap(
+                            &cam.camera,
+                            &image.cam_from_world,
+                            cfg.units_per_cm,
+                        )?,
+                        "model",
+                        None,
+                    )
+                }
+                (None, Some(l)) => {
+                    let reg =
+                        register(&desc, &label_silhouette(l), &RegistrationOptions::default())?;
+                    (reg.camera, "registration", Some(reg.iou))
+                }
+                (None, None) => anyhow::bail!("no HSI camera"),
+            };
+            let options = TargetOptions::default();
+            let robot_from_model = robot_path
+                .as_deref()
+                .map(RobotFromModel::read)
+                .transpose()?;
+            let sel = select_targets(desc, &camera, labels.as_ref(), None, &options)?;
+            let rctx = ReportContext {
+                artifact: name.clone(),
+                mesh: mesh_path.display().to_string(),
+                silhouette_iou: iou,
+                camera_source: source.into(),
+                camera: camera.to_json(cfg.units_per_cm),
+                units_per_cm: cfg.units_per_cm,
+                standoff_cm: cfg.standoff_cm,
+                robot_from_model,
+            };
+            let mut files = vec![format!("{name}_xrf_report.json")];
+            write_json(&dir.join(&files[0]), &xrf_report(&sel, &options, &rctx))?;
+            if labels.is_some() {
+                let f = format!("{name}_raman_targets.json");
+                write_json(&dir.join(&f), &raman_report(&sel, &options, &rctx))?;
+                files.push(f);
             }
-            (None, Some(l)) => {
-                let reg = register(&desc, &label_silhouette(l), &RegistrationOptions::default())?;
-                (reg.camera, "registration", Some(reg.iou))
-            }
-            (None, None) => anyhow::bail!("no HSI camera"),
-        };
-        let options = TargetOptions::default();
-        let robot_from_model = robot_path.as_deref().map(RobotFromModel::read).transpose()?;
-        let sel = select_targets(desc, &camera, labels.as_ref(), None, &options)?;
-        let rctx = ReportContext {
-            artifact: name.clone(),
-            mesh: mesh_path.display().to_string(),
-            silhouette_iou: iou,
-            camera_source: source.into(),
-            camera: camera.to_json(cfg.units_per_cm),
-            units_per_cm: cfg.units_per_cm,
-            standoff_cm: cfg.standoff_cm,
-            robot_from_model,
-        };
-        let mut files = vec![format!("{name}_xrf_report.json")];
-        write_json(&dir.join(&files[0]), &xrf_report(&sel, &options, &rctx))?;
-        if labels.is_some() {
-            let f = format!("{name}_raman_targets.json");
-            write_json(&dir.join(&f), &raman_report(&sel, &options, &rctx))?;
+            let f = format!("{name}_hsi_camera.json");
+            write_json(&dir.join(&f), &camera.to_json(cfg.units_per_cm))?;
             files.push(f);
-        }
-        let f = format!("{name}_hsi_camera.json");
-        write_json(&dir.join(&f), &camera.to_json(cfg.units_per_cm))?;
-        files.push(f);
-        for p in write_plys(&sel, dir, &name)?
-            .into_iter()
-            .chain(write_pngs(&sel, &camera, dir, &name)?)
-        {
-            if let Some(n) = p.file_name() {
-                files.push(n.to_string_lossy().into_owned());
+            for p in write_plys(&sel, dir, &name)?
+                .into_iter()
+                .chain(write_pngs(&sel, &camera, dir, &name)?)
+            {
+                if let Some(n) = p.file_name() {
+                    files.push(n.to_string_lossy().into_owned());
+                }
             }
-        }
-        let kept = sel.raman.iter().filter(|c| !c.skipped).count();
-        Ok(StageOutput {
-            files,
-            notes: serde_json::json!({
-                "xrf_targets": sel.xrf.len(),
-                "clusters": sel.raman.len(),
-                "clusters_with_targets": kept,
-                "visible_faces": sel.num_visible_faces,
-                "camera_source": source,
-                "silhouette_iou": iou,
-            }),
+            let kept = sel.raman.iter().filter(|c| !c.skipped).count();
+            Ok(StageOutput {
+                files,
+                notes: serde_json::json!({
+                    "xrf_targets": sel.xrf.len(),
+                    "clusters": sel.raman.len(),
+                    "clusters_with_targets": kept,
+                    "visible_faces": sel.num_visible_faces,
+                    "camera_source": source,
+                    "silhouette_iou": iou,
+                }),
+            })
         })
-    })
 }

@@ -20,6 +20,7 @@ pub mod batch;
 pub mod config;
 mod hsi_stages;
 pub mod mvs_stages;
+pub mod projection;
 mod sfm_stages;
 pub mod stage;
 

@@ -11,11 +11,12 @@ use super::stage::{Plan, StageOutput, StageReport};
 use super::Ctx;
 
 fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
-    ctx.runner
-        .run(stage, &(), BTreeMap::new(), plan, |_| Ok(StageOutput::default()))
+    ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
+        Ok(StageOutput::default())
+    })
 }
 
-pub fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
+pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
     if dense_inputs(ctx).is_none() {
         return skip(ctx, "04_masks", Plan::Skip("no undistorted model".into()));
     }
@@ -33,7 +34,7 @@ fn dense_scene(model: &std::path::Path) -> anyhow::Result<sherd_mvs::Scene> {
     Ok(sherd_mvs::Scene::from_reconstruction(&rec)?)
 }
 
-pub fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
+pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some((model, images, from)) = dense_inputs(ctx) else {
         return skip(
             ctx,
@@ -169,7 +170,7 @@ pub fn camera_centres(scene: &sherd_mvs::Scene) -> Vec<nalgebra::Vector3<f64>> {
         .collect()
 }
 
-pub fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
+pub(crate) fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let cfg = ctx.config().mesh.clone();
     if cfg.skip {
         return skip(ctx, "06_mesh", Plan::Skip("mesh.skip = true".into()));
@@ -195,7 +196,7 @@ pub fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
     })
 }
 
-pub fn texture(ctx: &Ctx) -> anyhow::Result<StageReport> {
+pub(crate) fn texture(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let cfg = ctx.config().texture.clone();
     if cfg.skip {
         return skip(ctx, "07_texture", Plan::Skip("texture.skip = true".into()));
@@ -209,18 +210,19 @@ pub fn texture(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream("06_mesh", &mut inputs)?;
     ctx.runner.upstream(from, &mut inputs)?;
-    ctx.runner.run("07_texture", &cfg, inputs, Plan::Run, |dir| {
-        let mesh = sherd_raster::io::read_mesh(&mesh_path)?;
-        let scene = dense_scene(&model)?;
-        let (textured, notes) = texture_with(&mesh, &scene, &images, &cfg)?;
-        sherd_raster::io::write_glb(
-            dir.join("textured.glb"),
-            &textured,
-            &sherd_raster::io::GlbOptions::default(),
-        )?;
-        Ok(StageOutput {
-            files: vec!["textured.glb".into()],
-            notes,
+    ctx.runner
+        .run("07_texture", &cfg, inputs, Plan::Run, |dir| {
+            let mesh = sherd_raster::io::read_mesh(&mesh_path)?;
+            let scene = dense_scene(&model)?;
+            let (textured, notes) = texture_with(&mesh, &scene, &images, &cfg)?;
+            sherd_raster::io::write_glb(
+                dir.join("textured.glb"),
+                &textured,
+                &sherd_raster::io::GlbOptions::default(),
+            )?;
+            Ok(StageOutput {
+                files: vec!["textured.glb".into()],
+                notes,
+            })
         })
-    })
 }

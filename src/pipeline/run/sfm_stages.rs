@@ -10,7 +10,9 @@ use sherd_sfm::model::{read_model, write_model, ModelFormat};
 use super::artefact::exif_focal_px;
 use super::stage::{hash_file, Plan, StageOutput, StageReport};
 use super::Ctx;
-use crate::pipeline::sparse::{default_camera, run_sparse, PairStrategy, SparseImage, SparseOptions};
+use crate::pipeline::sparse::{
+    default_camera, run_sparse, PairStrategy, SparseImage, SparseOptions,
+};
 
 /// Name of the HSI pseudo-RGB image inside the sparse model.
 pub const HSI_IMAGE_NAME: &str = "hsi_rgb.png";
@@ -97,7 +99,10 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
             }
             let model = dir.join("model");
             let model_txt = dir.join("model_txt");
-            for (d, f) in [(&model, ModelFormat::Binary), (&model_txt, ModelFormat::Text)] {
+            for (d, f) in [
+                (&model, ModelFormat::Binary),
+                (&model_txt, ModelFormat::Text),
+            ] {
                 std::fs::create_dir_all(d)
                     .with_context(|| format!("cannot create {}", d.display()))?;
                 write_model(rec, d, f)?;
@@ -160,7 +165,7 @@ fn initial_camera(ctx: &Ctx, w: u32, h: u32) -> anyhow::Result<(Camera, bool, &'
 /// else the sparse model itself (it must then be pinhole) and the artefact's photos.
 pub fn dense_inputs(ctx: &Ctx) -> Option<(PathBuf, PathBuf, &'static str)> {
     if let Some(model) = ctx
-        .output("03_undistort", "model/images.bin")
+        .output("03_undistort", "sparse/images.bin")
         .and_then(|p| p.parent().map(|d| d.to_path_buf()))
     {
         let images = ctx.runner.folder("03_undistort").join("images");
@@ -190,17 +195,54 @@ fn pinhole_only(model: &std::path::Path) -> anyhow::Result<bool> {
 
 pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(model) = ctx.model_dir() else {
-        return ctx
-            .runner
-            .run("03_undistort", &(), BTreeMap::new(), Plan::Skip("no sparse model".into()), |_| {
-                Ok(StageOutput::default())
-            });
+        return ctx.runner.run(
+            "03_undistort",
+            &(),
+            BTreeMap::new(),
+            Plan::Skip("no sparse model".into()),
+            |_| Ok(StageOutput::default()),
+        );
     };
-    let plan = if pinhole_only(&model)? {
-        Plan::Skip("the model's cameras are already PINHOLE".into())
-    } else {
-        Plan::NotAvailable("sherd_mvs::undistort has not landed in this build".into())
-    };
+    if pinhole_only(&model)? {
+        return ctx.runner.run(
+            "03_undistort",
+            &(),
+            BTreeMap::new(),
+            Plan::Skip("the model's cameras are already PINHOLE".into()),
+            |_| Ok(StageOutput::default()),
+        );
+    }
+    let mut inputs = BTreeMap::new();
+    ctx.runner.upstream("02_sparse", &mut inputs)?;
+    inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
+    // The photos are inputs too: the sparse stage recorded their hashes.
+    if let Some(record) = ctx.runner.record("02_sparse") {
+        inputs.extend(
+            record
+                .inputs
+                .into_iter()
+                .filter(|(k, _)| k.starts_with("images/")),
+        );
+    }
+    let image_dir = ctx.artefact.image_dir.clone();
     ctx.runner
-        .run("03_undistort", &(), BTreeMap::new(), plan, |_| Ok(StageOutput::default()))
+        .run("03_undistort", &(), inputs, Plan::Run, |dir| {
+            let mut rec = read_model(&model)?;
+            // The HSI image is not densified (and its pseudo-RGB file is not among the photos).
+            rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);
+            let options = sherd_mvs::undistort::UndistortOptions::default();
+            let summary = sherd_mvs::undistort::undistort_folder(&rec, &image_dir, dir, &options)?;
+            let mut files = Vec::new();
+            for sub in ["images", "sparse"] {
+                for e in std::fs::read_dir(dir.join(sub))? {
+                    let e = e?;
+                    files.push(format!("{sub}/{}", e.file_name().to_string_lossy()));
+                }
+            }
+            files.sort();
+            Ok(StageOutput {
+                files,
+                notes: serde_json::json!({"images": summary.images, "cameras": summary.cameras}),
+            })
+        })
 }

@@ -238,9 +238,9 @@ impl StageRunner {
         folder_name: &str,
         inputs: &mut BTreeMap<String, String>,
     ) -> anyhow::Result<()> {
-        let record = self.record(folder_name).with_context(|| {
-            format!("stage {folder_name} has no stage.json; it must run first")
-        })?;
+        let record = self
+            .record(folder_name)
+            .with_context(|| format!("stage {folder_name} has no stage.json; it must run first"))?;
         for (rel, out) in record.outputs {
             inputs.insert(format!("{folder_name}/{rel}"), out.sha256);
         }
@@ -305,7 +305,9 @@ mod tests {
         };
         let inputs = BTreeMap::from([("x".to_string(), hash_bytes(b"x"))]);
         let r = runner
-            .run("01_a", &1, inputs.clone(), Plan::Run, |d| write_stage(d, "one"))
+            .run("01_a", &1, inputs.clone(), Plan::Run, |d| {
+                write_stage(d, "one")
+            })
             .unwrap();
         assert_eq!(r.status, StageStatus::Done);
         let record = runner.record("01_a").unwrap();
@@ -319,7 +321,9 @@ mod tests {
         assert_eq!(r.status, StageStatus::Reused);
         // Another option value reruns it and replaces the output.
         let r = runner
-            .run("01_a", &2, inputs.clone(), Plan::Run, |d| write_stage(d, "two"))
+            .run("01_a", &2, inputs.clone(), Plan::Run, |d| {
+                write_stage(d, "two")
+            })
             .unwrap();
         assert_eq!(r.status, StageStatus::Done);
         let text = std::fs::read_to_string(tmp.path().join("01_a/a.txt")).unwrap();
@@ -340,7 +344,9 @@ mod tests {
             fail_stage: None,
         };
         runner
-            .run("01_a", &1, BTreeMap::new(), Plan::Run, |d| write_stage(d, "one"))
+            .run("01_a", &1, BTreeMap::new(), Plan::Run, |d| {
+                write_stage(d, "one")
+            })
             .unwrap();
         let before = std::fs::read(tmp.path().join("01_a/stage.json")).unwrap();
         let err = runner.run("01_a", &2, BTreeMap::new(), Plan::Run, |d| {
