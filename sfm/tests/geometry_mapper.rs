@@ -172,6 +172,7 @@ fn temple_full_chain_registers_all_images() {
         cameras: vec![camera],
         images,
         pairs,
+        ..Default::default()
     };
     let options = MapperOptions {
         abs_pose_min_num_inliers: 15,

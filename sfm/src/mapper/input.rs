@@ -30,6 +30,17 @@ pub struct MapperInput {
     pub cameras: Vec<Camera>,
     pub images: Vec<MapperImage>,
     pub pairs: Vec<MapperPair>,
+    /// Per camera: is its focal length known (COLMAP's `prior_focal_length`)? If not, the
+    /// first image of that camera to register searches the focal length (the common camera's
+    /// is fixed by the initial pair). Missing entries count as known.
+    pub prior_focal_length: Vec<bool>,
+}
+
+impl MapperInput {
+    /// Whether camera `camera` has a known focal length.
+    pub fn has_prior_focal_length(&self, camera: usize) -> bool {
+        self.prior_focal_length.get(camera).copied().unwrap_or(true)
+    }
 }
 
 impl MapperInput {
@@ -79,6 +90,7 @@ pub fn input_from_database(db: &Database) -> Result<MapperInput, DatabaseError> 
     for camera in db.cameras()? {
         camera_index.insert(camera.id, input.cameras.len());
         input.cameras.push(camera.camera);
+        input.prior_focal_length.push(camera.prior_focal_length);
     }
     let mut image_index = HashMap::new();
     for image in db.images()? {

@@ -79,6 +79,12 @@ pub struct MapperOptions {
     /// Global BA when the images (or points) grew by this factor since the last one.
     pub ba_global_images_ratio: f64,
     pub ba_global_points_ratio: f64,
+    /// Start new models from the images left over when a model stops growing (COLMAP: true).
+    pub multiple_models: bool,
+    pub max_num_models: usize,
+    /// Models with fewer images (capped at 80% of the images) are dropped, except the largest
+    /// (COLMAP: 10, and it keeps the first model whatever its size).
+    pub min_model_size: usize,
     pub seed: u64,
 }
 
@@ -111,8 +117,63 @@ impl Default for MapperOptions {
             ba_local_num_images: 6,
             ba_global_images_ratio: 1.1,
             ba_global_points_ratio: 1.1,
+            multiple_models: true,
+            max_num_models: 50,
+            min_model_size: 10,
             seed: 0,
         }
+    }
+}
+
+impl MapperOptions {
+    pub fn validate(&self) -> Result<(), BaError> {
+        let positive = [
+            ("init_max_error_px", self.init_max_error_px),
+            ("abs_pose_max_error_px", self.abs_pose_max_error_px),
+            ("tri_max_error_px", self.tri_max_error_px),
+            (
+                "filter_max_reproj_error_px",
+                self.filter_max_reproj_error_px,
+            ),
+            ("ba_global_images_ratio", self.ba_global_images_ratio),
+            ("ba_global_points_ratio", self.ba_global_points_ratio),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(BaError::InvalidOptions(format!(
+                    "mapper option {name} must be finite and > 0, got {v}"
+                )));
+            }
+        }
+        for (name, v) in [
+            ("init_min_tri_angle_deg", self.init_min_tri_angle_deg),
+            ("tri_min_angle_deg", self.tri_min_angle_deg),
+            ("filter_min_tri_angle_deg", self.filter_min_tri_angle_deg),
+            ("relaxed_min_inlier_ratio", self.relaxed_min_inlier_ratio),
+            ("abs_pose_min_inlier_ratio", self.abs_pose_min_inlier_ratio),
+            (
+                "ba_global_max_refinement_change",
+                self.ba_global_max_refinement_change,
+            ),
+            (
+                "ba_local_max_refinement_change",
+                self.ba_local_max_refinement_change,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(BaError::InvalidOptions(format!(
+                    "mapper option {name} must be finite and >= 0, got {v}"
+                )));
+            }
+        }
+        if self.init_min_num_inliers < 5 || self.abs_pose_min_num_inliers < 4 {
+            return Err(BaError::InvalidOptions(
+                "mapper needs init_min_num_inliers >= 5 and abs_pose_min_num_inliers >= 4".into(),
+            ));
+        }
+        self.ba_local_loss
+            .validate()
+            .map_err(BaError::InvalidOptions)
     }
 }
 
@@ -133,9 +194,30 @@ struct State<'a> {
     /// (retrying only pays off once a new view joins).
     attempted_views: Vec<usize>,
     gauge: (usize, usize),
+    /// Per image: registered in an earlier model (not available to this one).
+    taken: Vec<bool>,
 }
 
-impl State<'_> {
+impl<'a> State<'a> {
+    fn new(
+        input: &'a MapperInput,
+        tracks: Vec<Vec<(usize, u32)>>,
+        feature_track: Vec<Vec<Option<u32>>>,
+        taken: Vec<bool>,
+    ) -> Self {
+        Self {
+            input,
+            cameras: input.cameras.clone(),
+            poses: vec![None; input.images.len()],
+            points: vec![None; tracks.len()],
+            attempted_views: vec![0; tracks.len()],
+            tracks,
+            feature_track,
+            gauge: (0, 0),
+            taken,
+        }
+    }
+
     fn pixel(&self, image: usize, kp: u32) -> Vector2<f64> {
         self.input.images[image].keypoints[kp as usize]
     }
@@ -472,23 +554,93 @@ pub struct MapperResult {
     pub registration_order: Vec<usize>,
 }
 
-/// Runs incremental reconstruction. Errors only for invalid input or a failing BA; a scene that
-/// cannot be initialised gives an empty reconstruction.
+/// Runs incremental reconstruction and returns the largest model (see [`run_mapper_models`]).
+/// Errors only for invalid input or a failing BA; a scene that cannot be initialised gives an
+/// empty reconstruction (all images unregistered).
 pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<MapperResult, BaError> {
-    input.validate()?;
-    let (tracks, feature_track) = build_tracks(input);
-    let mut state = State {
+    let mut models = run_mapper_models(input, options)?;
+    if models.is_empty() {
+        return Ok(MapperResult {
+            reconstruction: unregistered_reconstruction(input),
+            registration_order: Vec::new(),
+        });
+    }
+    Ok(models.swap_remove(0))
+}
+
+/// The input's cameras and images, none registered, no points: the valid model of a scene that
+/// could not be initialised.
+pub fn unregistered_reconstruction(input: &MapperInput) -> Reconstruction {
+    let state = State::new(
         input,
-        cameras: input.cameras.clone(),
-        poses: vec![None; input.images.len()],
-        points: vec![None; tracks.len()],
-        attempted_views: vec![0; tracks.len()],
-        tracks,
-        feature_track,
-        gauge: (0, 0),
-    };
+        Vec::new(),
+        Vec::new(),
+        vec![false; input.images.len()],
+    );
+    to_reconstruction(&state)
+}
+
+/// Runs incremental reconstruction as COLMAP does with `multiple_models`: when a model stops
+/// growing, a new one starts from the images no model has taken, until no initial pair is
+/// left. Models are returned largest first; each lists every input image (those of other
+/// models unregistered). Models with fewer than `min(min_model_size, 0.8 * images)` images are
+/// dropped, except the largest. An empty vector: no initial pair at all.
+pub fn run_mapper_models(
+    input: &MapperInput,
+    options: &MapperOptions,
+) -> Result<Vec<MapperResult>, BaError> {
+    input.validate()?;
+    options.validate()?;
+    let (tracks, feature_track) = build_tracks(input);
+    let mut taken = vec![false; input.images.len()];
+    let mut models: Vec<MapperResult> = Vec::new();
+    let min_size = (options.min_model_size as f64)
+        .min(0.8 * input.images.len() as f64)
+        .max(2.0);
+    loop {
+        let mut state = State::new(input, tracks.clone(), feature_track.clone(), taken.clone());
+        let grown = grow_model(&mut state, options);
+        let order = match grown {
+            Ok(order) => order,
+            // A failing BA in a later model leaves the earlier ones as they are.
+            Err(_) if !models.is_empty() => break,
+            Err(e) => return Err(e),
+        };
+        if order.is_empty() {
+            break;
+        }
+        for &i in &order {
+            taken[i] = true;
+        }
+        models.push(MapperResult {
+            reconstruction: to_reconstruction(&state),
+            registration_order: order,
+        });
+        let kept = models
+            .iter()
+            .filter(|m| m.registration_order.len() as f64 >= min_size)
+            .count();
+        if !options.multiple_models || kept >= options.max_num_models {
+            break;
+        }
+    }
+    // Largest first; ties keep the order of discovery.
+    models.sort_by_key(|m| std::cmp::Reverse(m.registration_order.len()));
+    // Small models go, except the largest when nothing else is left.
+    let mut rank = 0;
+    models.retain(|m| {
+        rank += 1;
+        rank == 1 || m.registration_order.len() as f64 >= min_size
+    });
+    Ok(models)
+}
+
+/// Grows one model from the best initial pair among the images not taken by earlier models.
+/// Returns the registration order (empty: no initial pair).
+fn grow_model(state: &mut State, options: &MapperOptions) -> Result<Vec<usize>, BaError> {
+    let input = state.input;
     let mut order = Vec::new();
-    if let Some((a, b, pose)) = initial_pair(&state, options) {
+    if let Some((a, b, pose)) = initial_pair(state, options) {
         state.poses[a] = Some(Rigid3::identity());
         state.poses[b] = Some(pose);
         state.gauge = (a, b);
@@ -511,7 +663,7 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
         let mut threshold = strict;
         loop {
             let mut candidates: Vec<(usize, usize, usize)> = (0..input.images.len())
-                .filter(|&i| state.poses[i].is_none() && !failed[i])
+                .filter(|&i| state.poses[i].is_none() && !state.taken[i] && !failed[i])
                 .map(|i| {
                     let (score, count) = state.visibility_score(i);
                     (score, count, i)
@@ -521,7 +673,7 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
             candidates.sort_by(|x, y| y.0.cmp(&x.0).then(x.2.cmp(&y.2)));
             let mut registered_any = false;
             for &(_, _, image) in &candidates {
-                if register(&mut state, image, options, threshold)? {
+                if register(state, image, options, threshold)? {
                     order.push(image);
                     registered_any = true;
                     // A new view may make failed images registrable again.
@@ -558,10 +710,7 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
         }
         state.global_refinement(options, 100)?;
     }
-    Ok(MapperResult {
-        reconstruction: to_reconstruction(&state),
-        registration_order: order,
-    })
+    Ok(order)
 }
 
 /// The acceptance rule of an image registration.
@@ -588,8 +737,17 @@ fn register(
             refs.push((*t as usize, k as u32));
         }
     }
-    let camera = &state.cameras[state.input.images[image].camera];
-    let abs_options = AbsolutePoseOptions {
+    let camera_index = state.input.images[image].camera;
+    let camera = &state.cameras[camera_index];
+    // As COLMAP: the first image of a camera without a known focal length searches it, and
+    // refines it with the distortion; later images of that camera keep the camera as is.
+    let first_of_camera = !state
+        .poses
+        .iter()
+        .enumerate()
+        .any(|(i, p)| p.is_some() && state.input.images[i].camera == camera_index);
+    let new_camera = first_of_camera && !state.input.has_prior_focal_length(camera_index);
+    let mut abs_options = AbsolutePoseOptions {
         ransac: RansacOptions {
             max_error: options.abs_pose_max_error_px,
             min_inlier_ratio: options.abs_pose_min_inlier_ratio,
@@ -597,8 +755,13 @@ fn register(
             seed: options.seed ^ image as u64,
             ..Default::default()
         },
+        estimate_focal_length: new_camera,
         ..Default::default()
     };
+    if first_of_camera {
+        abs_options.refinement.refine_focal_length = new_camera && options.ba_refine_focal_length;
+        abs_options.refinement.refine_extra_params = options.ba_refine_extra_params;
+    }
     let Some(result) = estimate_absolute_pose(camera, &pixels, &points, &abs_options)? else {
         return Ok(false);
     };
@@ -606,6 +769,9 @@ fn register(
         || (result.num_inliers as f64) < threshold.min_inlier_ratio * pixels.len() as f64
     {
         return Ok(false);
+    }
+    if first_of_camera {
+        state.cameras[camera_index] = result.camera.clone();
     }
     state.poses[image] = Some(result.cam_from_world);
     for (m, (t, k)) in result.inlier_mask.iter().zip(refs) {
@@ -623,7 +789,11 @@ fn initial_pair(state: &State, options: &MapperOptions) -> Option<(usize, usize,
     let mut pairs: Vec<&MapperPair> = input
         .pairs
         .iter()
-        .filter(|p| p.matches.len() >= options.init_min_num_inliers)
+        .filter(|p| {
+            p.matches.len() >= options.init_min_num_inliers
+                && !state.taken[p.image1]
+                && !state.taken[p.image2]
+        })
         .collect();
     pairs.sort_by_key(|p| std::cmp::Reverse(p.matches.len()));
     let mut fallback: Option<(f64, usize, usize, Rigid3)> = None;
@@ -698,7 +868,11 @@ fn initial_pair(state: &State, options: &MapperOptions) -> Option<(usize, usize,
         if median >= options.init_min_tri_angle_deg {
             return Some((i1, i2, pose.cam2_from_cam1));
         }
-        if fallback.as_ref().is_none_or(|f| median > f.0) {
+        // COLMAP relaxes the angle at most twice by half; below that the pair is degenerate
+        // (e.g. duplicate images).
+        if median >= options.init_min_tri_angle_deg / 4.0
+            && fallback.as_ref().is_none_or(|f| median > f.0)
+        {
             fallback = Some((median, i1, i2, pose.cam2_from_cam1));
         }
     }

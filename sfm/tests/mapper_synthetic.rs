@@ -1,0 +1,359 @@
+//! Incremental mapper on synthetic scenes with known truth (sherd_synth's bundle scenes, exact
+//! correspondences): several models for a disconnected view graph, an image with its own
+//! camera, bad input (no overlap, no valid initial pair, duplicate images) and determinism.
+
+use nalgebra::Vector2;
+use sherd_raster::{Camera, Rigid3};
+use sherd_sfm::mapper::{run_mapper, run_mapper_models, MapperImage, MapperInput, MapperPair};
+use sherd_sfm::mapper::{MapperOptions, MapperResult};
+use sherd_sfm::model::{
+    compare, CameraId, CameraRecord, CompareOptions, Image, ImageId, Point2d, Reconstruction,
+};
+use sherd_synth::correspondences::{bundle_scene, BundleScene, BundleSceneOptions};
+
+fn scene(num_images: usize, points_per_image: usize, seed: u64) -> BundleScene {
+    bundle_scene(&BundleSceneOptions {
+        num_images,
+        points_per_image,
+        noise_px: 0.3,
+        seed,
+        ..Default::default()
+    })
+}
+
+/// The scene as mapper input: one keypoint per observation, every pair of images that share
+/// points matched through them (exact correspondences). Image names carry `prefix`.
+fn input_from_scene(scene: &BundleScene, prefix: &str) -> MapperInput {
+    let n = scene.cam_from_world.len();
+    let mut keypoints: Vec<Vec<Vector2<f64>>> = vec![Vec::new(); n];
+    // Per point: (image, keypoint) of each observation.
+    let mut seen: Vec<Vec<(usize, u32)>> = vec![Vec::new(); scene.points_in_world.len()];
+    for obs in &scene.observations {
+        seen[obs.point].push((obs.image, keypoints[obs.image].len() as u32));
+        keypoints[obs.image].push(obs.pixel);
+    }
+    let mut matches = std::collections::BTreeMap::<(usize, usize), Vec<(u32, u32)>>::new();
+    for views in &seen {
+        for a in 0..views.len() {
+            for b in a + 1..views.len() {
+                let ((ia, ka), (ib, kb)) = (views[a], views[b]);
+                let (key, m) = if ia < ib {
+                    ((ia, ib), (ka, kb))
+                } else {
+                    ((ib, ia), (kb, ka))
+                };
+                matches.entry(key).or_default().push(m);
+            }
+        }
+    }
+    MapperInput {
+        cameras: scene.cameras.clone(),
+        images: keypoints
+            .into_iter()
+            .enumerate()
+            .map(|(i, kps)| MapperImage {
+                id: ImageId(i as u32 + 1),
+                name: format!("{prefix}{i:03}"),
+                camera: scene.image_camera[i],
+                keypoints: kps,
+            })
+            .collect(),
+        pairs: matches
+            .into_iter()
+            .filter(|(_, m)| m.len() >= 15)
+            .map(|((a, b), m)| MapperPair {
+                image1: a,
+                image2: b,
+                matches: m,
+            })
+            .collect(),
+        prior_focal_length: Vec::new(),
+    }
+}
+
+/// Two inputs side by side, no matches between them.
+fn disjoint_union(a: MapperInput, b: MapperInput) -> MapperInput {
+    let (na, ca) = (a.images.len(), a.cameras.len());
+    let mut out = a;
+    out.cameras.extend(b.cameras);
+    for mut image in b.images {
+        image.id = ImageId(out.images.len() as u32 + 1);
+        image.camera += ca;
+        out.images.push(image);
+    }
+    out.pairs.extend(b.pairs.into_iter().map(|mut p| {
+        p.image1 += na;
+        p.image2 += na;
+        p
+    }));
+    out
+}
+
+/// The true cameras as a reconstruction (names as in [`input_from_scene`]).
+fn truth(scene: &BundleScene, prefix: &str) -> Reconstruction {
+    let mut rec = Reconstruction::new();
+    for (c, camera) in scene.cameras.iter().enumerate() {
+        let id = CameraId(c as u32 + 1);
+        rec.cameras.insert(
+            id,
+            CameraRecord {
+                id,
+                camera: camera.clone(),
+            },
+        );
+    }
+    for (i, pose) in scene.cam_from_world.iter().enumerate() {
+        let id = ImageId(i as u32 + 1);
+        rec.images.insert(
+            id,
+            Image {
+                id,
+                name: format!("{prefix}{i:03}"),
+                camera_id: CameraId(scene.image_camera[i] as u32 + 1),
+                cam_from_world: *pose,
+                registered: true,
+                points2d: Vec::<Point2d>::new(),
+            },
+        );
+    }
+    rec
+}
+
+/// Rotation (deg) and centre (fraction of extent) mean errors against the truth.
+fn errors(truth: &Reconstruction, ours: &Reconstruction) -> (f64, f64) {
+    let cmp = compare(truth, ours, &CompareOptions::default()).unwrap();
+    (
+        cmp.rotation_error_deg.mean,
+        cmp.centre_error_rel_extent.mean,
+    )
+}
+
+fn registered_names(result: &MapperResult) -> Vec<String> {
+    let mut names: Vec<String> = result
+        .reconstruction
+        .registered_images()
+        .map(|i| i.name.clone())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn disconnected_view_graph_gives_one_model_per_component() {
+    let (sa, sb) = (scene(9, 250, 1), scene(6, 250, 2));
+    let input = disjoint_union(input_from_scene(&sa, "a"), input_from_scene(&sb, "b"));
+    let options = MapperOptions {
+        min_model_size: 3,
+        ..Default::default()
+    };
+    let models = run_mapper_models(&input, &options).unwrap();
+    assert_eq!(models.len(), 2);
+    let (first, second) = (registered_names(&models[0]), registered_names(&models[1]));
+    // Largest first; each model holds exactly one component.
+    assert_eq!(first.len(), 9);
+    assert!(first.iter().all(|n| n.starts_with('a')));
+    assert_eq!(second.len(), 6);
+    assert!(second.iter().all(|n| n.starts_with('b')));
+    for (model, (scene, prefix)) in models.iter().zip([(&sa, "a"), (&sb, "b")]) {
+        let (rot, centre) = errors(&truth(scene, prefix), &model.reconstruction);
+        eprintln!("model {prefix}: rotation {rot:.4} deg, centres {centre:.2e} of extent");
+        assert!(rot < 0.1, "{rot}");
+        assert!(centre < 2e-3, "{centre}");
+    }
+    // COLMAP's rule: a later model smaller than min_model_size is dropped.
+    let strict = MapperOptions {
+        min_model_size: 7,
+        ..Default::default()
+    };
+    let models = run_mapper_models(&input, &strict).unwrap();
+    assert_eq!(models.len(), 1);
+    assert_eq!(registered_names(&models[0]).len(), 9);
+    // And with multiple models off, only the first grows.
+    let single = MapperOptions {
+        multiple_models: false,
+        ..options
+    };
+    assert_eq!(run_mapper_models(&input, &single).unwrap().len(), 1);
+}
+
+#[test]
+fn images_without_overlap_give_a_valid_empty_model() {
+    let mut input = input_from_scene(&scene(6, 250, 3), "a");
+    input.pairs.clear();
+    assert!(run_mapper_models(&input, &MapperOptions::default())
+        .unwrap()
+        .is_empty());
+    let result = run_mapper(&input, &MapperOptions::default()).unwrap();
+    let rec = &result.reconstruction;
+    assert_eq!(rec.num_registered_images(), 0);
+    assert_eq!(rec.images.len(), 6);
+    assert_eq!(rec.cameras.len(), 1);
+    assert!(rec.points3d.is_empty());
+}
+
+#[test]
+fn no_valid_initial_pair_gives_a_valid_empty_model() {
+    let sc = scene(6, 250, 4);
+    // Every pair below the initial pair's inlier count.
+    let mut input = input_from_scene(&sc, "a");
+    for pair in &mut input.pairs {
+        pair.matches.truncate(60);
+    }
+    let result = run_mapper(&input, &MapperOptions::default()).unwrap();
+    assert_eq!(result.reconstruction.num_registered_images(), 0);
+    assert!(result.registration_order.is_empty());
+    // Every pair a pure rotation (zero baseline): matches exist but no pair has parallax.
+    let mut rotation_only = input_from_scene(&sc, "a");
+    let first = rotation_only.images[0].clone();
+    let mut twin = first.clone();
+    twin.id = ImageId(2);
+    twin.name = "twin".into();
+    rotation_only.images = vec![first.clone(), twin];
+    rotation_only.pairs = vec![MapperPair {
+        image1: 0,
+        image2: 1,
+        matches: (0..first.keypoints.len() as u32).map(|k| (k, k)).collect(),
+    }];
+    let result = run_mapper(&rotation_only, &MapperOptions::default()).unwrap();
+    assert_eq!(result.reconstruction.num_registered_images(), 0);
+}
+
+#[test]
+fn duplicate_image_registers_at_the_pose_of_its_original() {
+    let sc = scene(9, 250, 5);
+    let mut input = input_from_scene(&sc, "a");
+    // Image 9 is a copy of image 4: the same keypoints, matched one to one with it and with
+    // all of image 4's partners.
+    let original = 4usize;
+    let mut copy = input.images[original].clone();
+    copy.id = ImageId(input.images.len() as u32 + 1);
+    copy.name = "a004_copy".into();
+    let copy_index = input.images.len();
+    input.images.push(copy);
+    let mut extra = vec![MapperPair {
+        image1: original,
+        image2: copy_index,
+        matches: (0..input.images[original].keypoints.len() as u32)
+            .map(|k| (k, k))
+            .collect(),
+    }];
+    for pair in &input.pairs {
+        if pair.image1 == original {
+            extra.push(MapperPair {
+                image1: pair.image2,
+                image2: copy_index,
+                matches: pair.matches.iter().map(|&(a, b)| (b, a)).collect(),
+            });
+        } else if pair.image2 == original {
+            extra.push(MapperPair {
+                image1: pair.image1,
+                image2: copy_index,
+                matches: pair.matches.clone(),
+            });
+        }
+    }
+    input.pairs.extend(extra);
+    let result = run_mapper(&input, &MapperOptions::default()).unwrap();
+    let rec = &result.reconstruction;
+    assert_eq!(rec.num_registered_images(), 10);
+    let pose = |name: &str| -> Rigid3 {
+        rec.images
+            .values()
+            .find(|i| i.name == name)
+            .unwrap()
+            .cam_from_world
+    };
+    let (a, b) = (pose("a004"), pose("a004_copy"));
+    let extent = rec.camera_extent();
+    let centre = |p: &Rigid3| -(p.rotation.inverse() * p.translation);
+    assert!((centre(&a) - centre(&b)).norm() < 1e-3 * extent);
+    assert!(a.rotation.angle_to(&b.rotation).to_degrees() < 0.05);
+    let (rot, centre_err) = errors(&truth(&sc, "a"), rec);
+    assert!(rot < 0.1 && centre_err < 2e-3, "{rot} {centre_err}");
+}
+
+#[test]
+fn image_with_its_own_camera_registers_and_gets_its_intrinsics() {
+    let sc = scene(9, 250, 6);
+    let mut input = input_from_scene(&sc, "a");
+    // Image 7 is seen through a camera with 0.7 times the focal length: its pixels shrink
+    // about the principal point (exact for SIMPLE_RADIAL, whose distortion acts before f).
+    let special = 7usize;
+    let common = sc.cameras[0].clone();
+    let (cx, cy) = (common.params[1], common.params[2]);
+    for p in &mut input.images[special].keypoints {
+        *p = Vector2::new(cx + 0.7 * (p.x - cx), cy + 0.7 * (p.y - cy));
+    }
+    let mut true_own = common.clone();
+    true_own.params[0] *= 0.7;
+    // Its initial estimate: COLMAP's default for an unknown camera (1.2 max(w, h)).
+    let initial = Camera {
+        params: vec![1.2 * common.width.max(common.height) as f64, cx, cy, 0.0],
+        ..common.clone()
+    };
+    input.cameras.push(initial);
+    input.images[special].camera = 1;
+    input.prior_focal_length = vec![true, false];
+    let result = run_mapper(&input, &MapperOptions::default()).unwrap();
+    let rec = &result.reconstruction;
+    assert_eq!(rec.num_registered_images(), 9);
+    assert_eq!(rec.cameras.len(), 2);
+    let image = rec.images.values().find(|i| i.name == "a007").unwrap();
+    let own = &rec.cameras[&image.camera_id].camera;
+    let shared = &rec.cameras[&rec
+        .images
+        .values()
+        .find(|i| i.name == "a000")
+        .unwrap()
+        .camera_id];
+    assert_ne!(image.camera_id, shared.id);
+    let focal_error = (own.params[0] - true_own.params[0]).abs() / true_own.params[0];
+    eprintln!(
+        "own camera: f = {:.2} (truth {:.2}), shared f = {:.2} (truth {:.2})",
+        own.params[0], true_own.params[0], shared.camera.params[0], common.params[0]
+    );
+    assert!(focal_error < 5e-3, "{focal_error}");
+    let (rot, centre) = errors(&truth(&sc, "a"), rec);
+    assert!(rot < 0.1 && centre < 2e-3, "{rot} {centre}");
+}
+
+#[test]
+fn mapping_is_deterministic_for_a_seed_and_thread_count() {
+    let input = input_from_scene(&scene(12, 200, 7), "a");
+    let options = MapperOptions {
+        seed: 42,
+        ..Default::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let runs: Vec<MapperResult> = (0..2)
+        .map(|_| pool.install(|| run_mapper(&input, &options).unwrap()))
+        .collect();
+    let (a, b) = (&runs[0], &runs[1]);
+    assert_eq!(a.registration_order, b.registration_order);
+    assert_eq!(
+        a.reconstruction.points3d.len(),
+        b.reconstruction.points3d.len()
+    );
+    for (ia, ib) in a
+        .reconstruction
+        .images
+        .values()
+        .zip(b.reconstruction.images.values())
+    {
+        // Bit-identical poses.
+        assert_eq!(ia.cam_from_world, ib.cam_from_world);
+        let xy = |i: &Image| i.points2d.iter().map(|p| p.point3d_id).collect::<Vec<_>>();
+        assert_eq!(xy(ia), xy(ib));
+    }
+    for (pa, pb) in a
+        .reconstruction
+        .points3d
+        .values()
+        .zip(b.reconstruction.points3d.values())
+    {
+        assert_eq!(pa.xyz, pb.xyz);
+    }
+}
