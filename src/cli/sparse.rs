@@ -24,7 +24,7 @@ pub enum FormatArg {
 
 #[derive(Args)]
 pub struct SparseArgs {
-    /// Folder of images (JPEG, PNG, TIFF); all share one camera.
+    /// Folder of images (JPEG, PNG, TIFF); all share one camera (see --extra-image).
     #[arg(long)]
     pub images: PathBuf,
     /// Output folder for the COLMAP model.
@@ -51,6 +51,20 @@ pub struct SparseArgs {
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
+    /// Refine the principal point in bundle adjustment (COLMAP's default: fixed at the centre).
+    #[arg(long)]
+    pub refine_principal_point: bool,
+    /// An image with its own camera (e.g. the HSI pseudo-RGB image), repeatable:
+    /// `PATH` (initial camera as for unknown images) or `PATH:MODEL:p1,p2,...` (COLMAP model
+    /// name and parameters as its initial estimate).
+    #[arg(long, value_name = "PATH[:MODEL:PARAMS]")]
+    pub extra_image: Vec<String>,
+    /// Further models (when the images fall apart into groups) with fewer images are dropped.
+    #[arg(long, default_value_t = 10)]
+    pub min_model_size: usize,
+    /// Random seed of the estimators (results are reproducible for a seed and thread count).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Output format.
     #[arg(long, value_enum, default_value = "bin")]
     pub output_type: FormatArg,
@@ -67,6 +81,14 @@ pub struct SfmArgs {
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
+    /// Refine the principal point in bundle adjustment.
+    #[arg(long)]
+    pub refine_principal_point: bool,
+    /// Further models with fewer images are dropped.
+    #[arg(long, default_value_t = 10)]
+    pub min_model_size: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     #[arg(long, value_enum, default_value = "bin")]
     pub output_type: FormatArg,
 }
@@ -104,6 +126,21 @@ fn write(rec: &Reconstruction, dir: &Path, format: FormatArg) -> anyhow::Result<
     Ok(())
 }
 
+/// Writes the largest model to `dir` and further ones to `dir/1`, `dir/2`, ... (COLMAP numbers
+/// its models 0, 1, ...; model 0 stays at `dir` so that `--model dir` finds it).
+fn write_models(
+    first: &Reconstruction,
+    others: &[Reconstruction],
+    dir: &Path,
+    format: FormatArg,
+) -> anyhow::Result<()> {
+    write(first, dir, format)?;
+    for (k, rec) in others.iter().enumerate() {
+        write(rec, &dir.join((k + 1).to_string()), format)?;
+    }
+    Ok(())
+}
+
 fn summary(rec: &Reconstruction) {
     let stats = rec.reprojection_stats();
     println!(
@@ -116,6 +153,46 @@ fn summary(rec: &Reconstruction) {
     );
 }
 
+fn summaries(first: &Reconstruction, others: &[Reconstruction], dir: &Path) {
+    summary(first);
+    if first.num_registered_images() == 0 {
+        eprintln!(
+            "warning: no initial image pair (too few verified matches or too small a baseline); \
+             the model written has cameras but no registered image"
+        );
+    }
+    for (k, rec) in others.iter().enumerate() {
+        print!(
+            "model {} ({}): ",
+            k + 1,
+            dir.join((k + 1).to_string()).display()
+        );
+        summary(rec);
+    }
+}
+
+/// Parses `PATH` or `PATH:MODEL:p1,p2,...` of `--extra-image`.
+fn parse_extra_image(spec: &str) -> anyhow::Result<(PathBuf, Option<(String, Vec<f64>)>)> {
+    let parts: Vec<&str> = spec.rsplitn(3, ':').collect();
+    if let [params, model, path] = parts[..] {
+        if sherd_raster::CameraModelId::from_name(model).is_some() {
+            let params = params
+                .split(',')
+                .map(|p| p.trim().parse::<f64>())
+                .collect::<Result<Vec<_>, _>>()
+                .with_context(|| format!("--extra-image {spec}: bad camera parameters"))?;
+            return Ok((PathBuf::from(path), Some((model.to_string(), params))));
+        }
+    }
+    Ok((PathBuf::from(spec), None))
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
 pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
     let paths = image_paths(&args.images)?;
     let bar = super::progress(paths.len() as u64, "decoding");
@@ -124,10 +201,7 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
         // One bad image is reported and skipped; the others go on.
         match sherd_sift::grey::read_grey(path) {
             Ok(grey) => images.push(SparseImage {
-                name: path
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
+                name: file_name(path),
                 grey,
                 own_camera: None,
             }),
@@ -164,6 +238,36 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
         camera.params[0] = f;
     }
     let known = args.focal.is_some() || args.camera_params.is_some();
+    for spec in &args.extra_image {
+        let (path, camera_spec) = parse_extra_image(spec)?;
+        let grey = sherd_sift::grey::read_grey(&path)
+            .with_context(|| format!("cannot read --extra-image {}", path.display()))?;
+        let name = file_name(&path);
+        if images.iter().any(|i| i.name == name) {
+            anyhow::bail!(
+                "--extra-image {}: an image named {name} is already in --images",
+                path.display()
+            );
+        }
+        let (w, h) = (grey.width as u32, grey.height as u32);
+        let own = match camera_spec {
+            Some((model, params)) => {
+                let model = sherd_raster::CameraModelId::from_name(&model)
+                    .with_context(|| format!("unknown camera model {model}"))?;
+                let c = sherd_raster::Camera::new(model, w, h, params)
+                    .with_context(|| format!("camera of --extra-image {}", path.display()))?;
+                c.validate()
+                    .with_context(|| format!("camera of --extra-image {}", path.display()))?;
+                c
+            }
+            None => default_camera(w, h),
+        };
+        images.push(SparseImage {
+            name,
+            grey,
+            own_camera: Some(own),
+        });
+    }
     let opts = SparseOptions {
         pairs: match args.pairs {
             PairsArg::Exhaustive => PairStrategy::Exhaustive,
@@ -177,13 +281,21 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,
             ba_refine_focal_length: !args.fix_intrinsics,
             ba_refine_extra_params: !args.fix_intrinsics,
+            ba_refine_principal_point: args.refine_principal_point,
+            min_model_size: args.min_model_size,
+            seed: args.seed,
             ..Default::default()
         },
         ..Default::default()
     };
     let result = run_sparse(&images, &camera, &opts)?;
-    write(&result.reconstruction, &args.output, args.output_type)?;
-    summary(&result.reconstruction);
+    write_models(
+        &result.reconstruction,
+        &result.other_models,
+        &args.output,
+        args.output_type,
+    )?;
+    summaries(&result.reconstruction, &result.other_models, &args.output);
     let t = result.timings;
     println!(
         "stages: extraction {:.2} s, matching {:.2} s ({} pairs), verification {:.2} s ({} verified), mapping {:.2} s",
@@ -194,15 +306,26 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
 }
 
 pub fn run_sfm_cmd(args: SfmArgs) -> anyhow::Result<()> {
-    let db = sherd_sfm::database::Database::open_read_only(&args.database)?;
-    let input = sherd_sfm::mapper::input_from_database(&db)?;
+    let db = sherd_sfm::database::Database::open_read_only(&args.database)
+        .with_context(|| format!("cannot open the database {}", args.database.display()))?;
+    let input = sherd_sfm::mapper::input_from_database(&db)
+        .with_context(|| format!("cannot read the database {}", args.database.display()))?;
     let options = sherd_sfm::mapper::MapperOptions {
         abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,
+        ba_refine_principal_point: args.refine_principal_point,
+        min_model_size: args.min_model_size,
+        seed: args.seed,
         ..Default::default()
     };
-    let result = sherd_sfm::mapper::run_mapper(&input, &options)?;
-    write(&result.reconstruction, &args.output, args.output_type)?;
-    summary(&result.reconstruction);
+    let mut models = sherd_sfm::mapper::run_mapper_models(&input, &options)?
+        .into_iter()
+        .map(|m| m.reconstruction);
+    let first = models
+        .next()
+        .unwrap_or_else(|| sherd_sfm::mapper::unregistered_reconstruction(&input));
+    let others: Vec<Reconstruction> = models.collect();
+    write_models(&first, &others, &args.output, args.output_type)?;
+    summaries(&first, &others, &args.output);
     println!("model written to {}", args.output.display());
     Ok(())
 }

@@ -9,7 +9,7 @@ use nalgebra::Vector2;
 use rayon::prelude::*;
 use sherd_raster::{Camera, CameraModelId};
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
-use sherd_sfm::mapper::{run_mapper, MapperImage, MapperInput, MapperOptions, MapperPair};
+use sherd_sfm::mapper::{run_mapper_models, MapperImage, MapperInput, MapperOptions, MapperPair};
 use sherd_sfm::model::{ImageId, Reconstruction};
 use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
 
@@ -51,7 +51,8 @@ pub struct SparseOptions {
     pub matching: SiftMatchingOptions,
     pub two_view: TwoViewGeometryOptions,
     pub mapper: MapperOptions,
-    /// Treat the initial focal length as known (COLMAP: a prior focal length from EXIF).
+    /// Treat the initial focal lengths as known (COLMAP: a prior focal length from EXIF). When
+    /// false, an image with its own camera searches its focal length when it registers.
     pub calibrated: bool,
 }
 
@@ -76,7 +77,11 @@ pub struct SparseTimings {
 
 /// The result: the reconstruction, the features (in input order) and the timings.
 pub struct SparseResult {
+    /// The largest model (all images unregistered when nothing could be initialised).
     pub reconstruction: Reconstruction,
+    /// Further models, largest first, when the view graph falls apart (COLMAP's multiple
+    /// models); empty when one model holds everything.
+    pub other_models: Vec<Reconstruction>,
     pub features: Vec<Features>,
     pub num_matched_pairs: usize,
     pub num_verified_pairs: usize,
@@ -209,16 +214,28 @@ pub fn run_sparse(
     timings.verification = start.elapsed().as_secs_f64();
 
     let num_verified_pairs = verified.len();
+    // The common camera's focal length is fixed by the initial pair; an own camera's is searched
+    // at its first registration unless the calibration is known.
+    let prior_focal_length = (0..cameras.len())
+        .map(|c| c == 0 || opts.calibrated)
+        .collect();
     let input = MapperInput {
         cameras,
         images: mapper_images,
         pairs: verified,
+        prior_focal_length,
     };
     let start = Instant::now();
-    let result = run_mapper(&input, &opts.mapper).context("incremental mapping")?;
+    let models = run_mapper_models(&input, &opts.mapper).context("incremental mapping")?;
+    let mut models = models.into_iter().map(|m| m.reconstruction);
+    let reconstruction = match models.next() {
+        Some(first) => first,
+        None => sherd_sfm::mapper::unregistered_reconstruction(&input),
+    };
     timings.mapping = start.elapsed().as_secs_f64();
     Ok(SparseResult {
-        reconstruction: result.reconstruction,
+        reconstruction,
+        other_models: models.collect(),
         features,
         num_matched_pairs: pairs.len(),
         num_verified_pairs,
