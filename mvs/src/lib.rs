@@ -10,6 +10,7 @@ pub mod eval;
 pub mod fusion;
 pub mod images;
 pub mod maps_io;
+pub mod masks;
 pub mod mesh;
 pub mod patchmatch;
 pub mod scene;
