@@ -2,7 +2,7 @@
 //! OpenMVS ReconstructMesh's (both surfaces sampled uniformly by area, accuracy / completeness /
 //! F at 0.02 and 0.05 scene units). Prints our time beside OpenMVS's stored 12.6 s.
 //!
-//! `cargo run --release -p sherd-mvs --example mesh_sceaux -- [DEPTH] [TRIM_CELLS|none] [OUT.ply]`
+//! `cargo run --release -p sherd-mvs --example mesh_sceaux -- [DEPTH] [TRIM_CELLS|none] [TOLERANCE] [OUT.ply]`
 
 use std::time::Instant;
 
@@ -59,7 +59,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cloud.len(),
         cloud.normals.len() == cloud.len()
     );
+    let tolerance: f64 = args
+        .get(3)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(MeshOptions::default().tolerance);
     let options = MeshOptions {
+        tolerance,
         depth,
         trim,
         ..MeshOptions::default()
@@ -98,7 +104,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s.tau, s.accuracy, s.completeness, s.f_score
         );
     }
-    if let Some(out) = args.get(3) {
+    if let Some(out) = args.get(4) {
         sherd_raster::io::write_mesh(out, &mesh)?;
         println!("wrote {out}");
     }

@@ -47,7 +47,7 @@ impl Grid {
 
     /// Continuous grid coordinates (in cells) of a point.
     #[inline]
-    pub fn to_grid(&self, p: &Point3<f64>) -> Vector3<f64> {
+    pub fn grid_coords(&self, p: &Point3<f64>) -> Vector3<f64> {
         (p.coords - self.origin) / self.h
     }
 
@@ -64,7 +64,7 @@ impl Grid {
         let mut base = [0usize; 3];
         let mut frac = [0f64; 3];
         for a in 0..3 {
-            if !(g[a] >= 0.0) || extent[a] < 2 {
+            if g[a].is_nan() || g[a] < 0.0 || extent[a] < 2 {
                 return None;
             }
             let f = g[a].floor();

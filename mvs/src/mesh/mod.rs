@@ -46,7 +46,9 @@ pub struct MeshOptions {
     pub keep_largest_components: Option<usize>,
     /// Drop components with fewer faces. Default 0 (keep all).
     pub min_component_faces: usize,
-    /// Multigrid V-cycles at most, and the relative residual that stops them. Defaults 30, 1e-4.
+    /// Conjugate-gradient iterations (each preconditioned by a multigrid V-cycle) at most, and
+    /// the relative residual that stops them. Defaults 30 and 1e-3 (on Sceaux, 1e-4 gives the
+    /// same surface to 0.001 in F).
     pub max_cycles: usize,
     pub tolerance: f64,
     /// Refuse grids of more nodes than this (about 20 bytes per node are needed). Default 100 M.
@@ -63,7 +65,7 @@ impl Default for MeshOptions {
             keep_largest_components: None,
             min_component_faces: 0,
             max_cycles: 30,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             max_nodes: 100_000_000,
         }
     }
@@ -238,8 +240,11 @@ pub fn reconstruct_surface_with_report(
     Ok((mesh, report))
 }
 
-/// Positions and unit normals of the samples, in f64; errors on unusable clouds.
-fn oriented_samples(cloud: &PointCloud) -> Result<(Vec<Point3<f64>>, Vec<Vector3<f64>>), MvsError> {
+/// Positions and unit normals of the usable samples, in f64.
+type Samples = (Vec<Point3<f64>>, Vec<Vector3<f64>>);
+
+/// The samples of the cloud; errors on unusable clouds.
+fn oriented_samples(cloud: &PointCloud) -> Result<Samples, MvsError> {
     if cloud.is_empty() {
         return Err(MvsError::InvalidOption("cannot mesh an empty cloud".into()));
     }

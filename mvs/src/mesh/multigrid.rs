@@ -111,20 +111,65 @@ pub(crate) fn solve(
         cycles: 0,
         relative_residual: 1.0,
     };
+    // Conjugate gradients preconditioned by one V-cycle (symmetric: the post-smoother is the
+    // adjoint of the pre-smoother). Plain V-cycles converge slowly where the screening weights
+    // jump from sample to sample; CG removes the few slow modes.
+    let n = len(dims);
+    let mut x = std::mem::take(&mut levels[0].x);
+    let b = std::mem::take(&mut levels[0].b);
+    let mut r = vec![0f32; n];
+    apply(&levels[0], &x, &mut r);
+    r.par_iter_mut().zip(&b).for_each(|(r, b)| *r = b - *r);
+    drop(b);
+    levels[0].x = vec![0f32; n];
+    levels[0].b = vec![0f32; n];
+    let mut z = vec![0f32; n];
+    precondition(&mut levels, &r, &mut z);
+    let mut p = z.clone();
+    let mut ap = vec![0f32; n];
+    let mut rz = dot(&r, &z);
     for cycle in 0..options.max_cycles {
-        v_cycle(&mut levels, 0);
-        let top = &mut levels[0];
-        residual(top);
+        apply(&levels[0], &p, &mut ap);
+        let pap = dot(&p, &ap);
+        if pap.is_nan() || pap <= 0.0 {
+            break;
+        }
+        let alpha = (rz / pap) as f32;
+        x.par_iter_mut().zip(&p).for_each(|(x, p)| *x += alpha * p);
+        r.par_iter_mut()
+            .zip(&ap)
+            .for_each(|(r, ap)| *r -= alpha * ap);
         report = SolveReport {
             cycles: cycle + 1,
-            relative_residual: norm(&top.r) / b_norm,
+            relative_residual: norm(&r) / b_norm,
         };
         if report.relative_residual < options.tolerance {
             break;
         }
+        precondition(&mut levels, &r, &mut z);
+        let rz_next = dot(&r, &z);
+        let beta = (rz_next / rz) as f32;
+        rz = rz_next;
+        p.par_iter_mut()
+            .zip(&z)
+            .for_each(|(p, z)| *p = z + beta * *p);
     }
-    let top = levels.swap_remove(0);
-    (top.x, report)
+    (x, report)
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f64 {
+    a.par_iter()
+        .zip(b)
+        .map(|(&a, &b)| a as f64 * b as f64)
+        .sum()
+}
+
+/// `z = V-cycle(r)` starting from zero.
+fn precondition(levels: &mut [Level], r: &[f32], z: &mut [f32]) {
+    levels[0].b.copy_from_slice(r);
+    levels[0].x.iter_mut().for_each(|v| *v = 0.0);
+    v_cycle(levels, 0);
+    z.copy_from_slice(&levels[0].x);
 }
 
 fn norm(v: &[f32]) -> f64 {
@@ -250,15 +295,23 @@ fn smooth(level: &mut Level, reverse: bool) {
 }
 
 fn residual(level: &mut Level) {
+    let mut r = std::mem::take(&mut level.r);
+    apply(level, &level.x, &mut r);
+    r.par_iter_mut()
+        .zip(&level.b)
+        .for_each(|(r, b)| *r = b - *r);
+    level.r = r;
+}
+
+/// `out = A x` with the operator of `level`.
+fn apply(level: &Level, x: &[f32], out: &mut [f32]) {
     let d = level.dims;
     let lap = level.lap;
-    let (s, b, x) = (&level.s, &level.b, &level.x);
+    let s = &level.s;
     let plane = d[0] * d[1];
-    level
-        .r
-        .par_chunks_mut(plane)
+    out.par_chunks_mut(plane)
         .enumerate()
-        .for_each(|(k, r_plane)| {
+        .for_each(|(k, o_plane)| {
             for j in 0..d[1] {
                 let interior_row = j > 0 && j + 1 < d[1] && k > 0 && k + 1 < d[2];
                 for i in 0..d[0] {
@@ -268,8 +321,7 @@ fn residual(level: &mut Level) {
                     } else {
                         neighbours(x.as_ptr(), d, i, j, k)
                     };
-                    let ax = (lap * deg + s[idx]) * x[idx] - lap * sum;
-                    r_plane[i + d[0] * j] = b[idx] - ax;
+                    o_plane[i + d[0] * j] = (lap * deg + s[idx]) * x[idx] - lap * sum;
                 }
             }
         });

@@ -24,7 +24,7 @@ pub(crate) fn nearest_samples(
                 .query(&[q.x, q.y, q.z])
                 .nearest_one::<SquaredEuclidean<f32>>()
                 .execute();
-            (nn.item as u32, nn.distance.max(0.0).sqrt())
+            (nn.item, nn.distance.max(0.0).sqrt())
         })
         .collect())
 }

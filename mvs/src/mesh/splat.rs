@@ -44,7 +44,7 @@ pub(crate) fn assemble(
     let mut counts = vec![0f32; n];
     let cells: Vec<Option<([usize; 3], [f64; 3])>> = points
         .iter()
-        .map(|p| grid.trilinear(grid.to_grid(p), d))
+        .map(|p| grid.trilinear(grid.grid_coords(p), d))
         .collect();
     for cell in cells.iter().flatten() {
         let (base, t) = *cell;
@@ -81,7 +81,7 @@ pub(crate) fn assemble(
         for c in 0..8 {
             s[corner_node(grid, *base, c)] += (point_weight * w * corner_weight(c, *t)) as f32;
         }
-        let g = grid.to_grid(p);
+        let g = grid.grid_coords(p);
         for axis in 0..3 {
             // The axis-edge lattice: nodes at the edge midpoints, one fewer along `axis`.
             let mut extent = d;
@@ -105,7 +105,7 @@ pub(crate) fn assemble(
 
 /// Trilinear interpolation of node values at a point (`None` outside the grid).
 pub(crate) fn interpolate(grid: &Grid, values: &[f32], p: &Point3<f64>) -> Option<f64> {
-    let (base, t) = grid.trilinear(grid.to_grid(p), grid.dims)?;
+    let (base, t) = grid.trilinear(grid.grid_coords(p), grid.dims)?;
     Some(
         (0..8)
             .map(|c| corner_weight(c, t) * values[corner_node(grid, base, c)] as f64)
