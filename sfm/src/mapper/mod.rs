@@ -1,13 +1,16 @@
 //! Incremental mapper (a compact version of COLMAP's): feature tracks from verified matches,
 //! initial pair by inliers and triangulation angle, next-best-view by COLMAP's visibility
-//! pyramid score, registration by P3P LO-RANSAC + refinement, multi-view triangulation and
-//! retriangulation, local BA around each new image and global BA on COLMAP's growth schedule,
-//! filtering by reprojection error and triangulation angle.
+//! pyramid score, registration by P3P LO-RANSAC + refinement (with a focal length search for
+//! the first image of a camera without a known focal), multi-view triangulation and
+//! retriangulation, COLMAP's BA schedule (soft-L1 local BA around each new image with the shared
+//! intrinsics held, global BA when the model grew by 10%, both iterated with filtering and
+//! retriangulation until they change little), filtering by reprojection error and triangulation
+//! angle, and several models when the view graph falls apart.
 //!
 //! Simplifications against COLMAP (honest list): tracks are fixed up front (union-find over all
 //! verified matches; features that would put two keypoints of one image in a track are dropped
-//! from it); local BA holds the intrinsics as refined as the global flags say; no track
-//! merging/completion beyond re-checking every track after each registration.
+//! from it); no track merging/completion beyond re-checking every track after each change; an
+//! image belongs to at most one model; no image filtering by bogus camera parameters.
 
 mod input;
 mod tracks;
