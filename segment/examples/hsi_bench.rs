@@ -156,5 +156,10 @@ fn main() {
             out.post.n_clusters,
             adjusted_rand_index(&a, &b)
         );
+        let tm = &out.timings;
+        println!(
+            "  steps: select {:.2}s, features {:.2}s ({} dims), hdbscan {:.2}s, merge {:.2}s, post {:.2}s",
+            tm.select, tm.features, out.feature_dim, tm.hdbscan, tm.merge, tm.post
+        );
     }
 }

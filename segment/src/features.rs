@@ -150,23 +150,25 @@ pub fn pca(data: &[f32], d: usize, max_comp: usize, variance: f64, min_keep: usi
     for m in mean.iter_mut() {
         *m /= n as f64;
     }
-    let mut cov = vec![0.0f64; d * d];
-    let mut centred = vec![0.0f64; d];
-    for row in data.chunks_exact(d) {
-        for k in 0..d {
-            centred[k] = row[k] as f64 - mean[k];
-        }
-        for i in 0..d {
-            let ci = centred[i];
-            for j in 0..=i {
-                cov[i * d + j] += ci * centred[j];
-            }
-        }
+    // Covariance as X^T X over blocks of centred rows (GEMM on faer, in parallel).
+    const BLOCK: usize = 8192;
+    let mut gram = faer::Mat::<f64>::zeros(d, d);
+    for chunk in data.chunks(BLOCK * d) {
+        let rows = chunk.len() / d;
+        let xc = faer::Mat::<f64>::from_fn(rows, d, |r, k| chunk[r * d + k] as f64 - mean[k]);
+        faer::linalg::matmul::matmul(
+            gram.as_mut(),
+            faer::Accum::Add,
+            xc.transpose(),
+            xc.as_ref(),
+            1.0,
+            faer::Par::rayon(0),
+        );
     }
     let denom = (n - 1) as f64;
     let m = faer::Mat::<f64>::from_fn(d, d, |i, j| {
-        let (a, b) = if i >= j { (i, j) } else { (j, i) };
-        cov[a * d + b] / denom
+        // Symmetrise against rounding.
+        0.5 * (gram[(i, j)] + gram[(j, i)]) / denom
     });
     let eig = m
         .self_adjoint_eigen(faer::Side::Lower)
@@ -193,18 +195,25 @@ pub fn pca(data: &[f32], d: usize, max_comp: usize, variance: f64, min_keep: usi
         }
     }
     let kept = (idx + 1).max(min_keep).min(n_comp);
+    // Eigenvectors of the kept components, descending: column c is eigenvector d - 1 - c.
+    let basis = faer::Mat::<f64>::from_fn(d, kept, |k, c| u[(k, d - 1 - c)]);
     let mut scores = vec![0.0f64; n * kept];
-    for (r, row) in data.chunks_exact(d).enumerate() {
-        for k in 0..d {
-            centred[k] = row[k] as f64 - mean[k];
-        }
-        for c in 0..kept {
-            let col = d - 1 - c;
-            let mut acc = 0.0;
-            for k in 0..d {
-                acc += centred[k] * u[(k, col)];
+    for (chunk, out) in data.chunks(BLOCK * d).zip(scores.chunks_mut(BLOCK * kept)) {
+        let rows = chunk.len() / d;
+        let xc = faer::Mat::<f64>::from_fn(rows, d, |r, k| chunk[r * d + k] as f64 - mean[k]);
+        let mut sc = faer::Mat::<f64>::zeros(rows, kept);
+        faer::linalg::matmul::matmul(
+            sc.as_mut(),
+            faer::Accum::Replace,
+            xc.as_ref(),
+            basis.as_ref(),
+            1.0,
+            faer::Par::rayon(0),
+        );
+        for r in 0..rows {
+            for c in 0..kept {
+                out[r * kept + c] = sc[(r, c)];
             }
-            scores[r * kept + c] = acc;
         }
     }
     Ok(Pca {

@@ -5,6 +5,9 @@
 
 use crate::error::{Result, SegmentError};
 use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
+use rayon::prelude::*;
+
+use crate::hdbscan::kdtree::KdTree;
 use crate::hdbscan::{hdbscan, HdbscanParams, Selection};
 use crate::mask::{erode_cross, Mask};
 use crate::postprocess::{postprocess, PostOptions, PostResult};
@@ -14,6 +17,13 @@ pub enum Recipe {
     Reference,
     Default,
 }
+
+/// Default recipe: at most this many principal components (plus brightness). Chosen for
+/// speed (the k-d tree searches degrade with dimension); measured quality in recipe docs.
+pub const DEFAULT_MAX_COMPONENTS: usize = 8;
+
+/// Default recipe: pixels given to HDBSCAN at most (see `max_cluster_points`).
+pub const DEFAULT_MAX_CLUSTER_POINTS: usize = 40_000;
 
 /// Options; `for_recipe` gives each recipe's documented values.
 #[derive(Debug, Clone)]
@@ -29,6 +39,10 @@ pub struct ClusterOptions {
     pub smoothing_sigma: f64,
     /// Use only bands marked good in the header's `bbl` (reference: all bands).
     pub use_bbl: bool,
+    /// Default recipe only: HDBSCAN on at most this many pixels (a regular subsample in
+    /// raster order, i.e. spread evenly over the object), the others taking the label of
+    /// their nearest subsampled pixel in feature space. `None`: every pixel (reference).
+    pub max_cluster_points: Option<usize>,
     pub post: PostOptions,
 }
 
@@ -42,15 +56,17 @@ impl ClusterOptions {
                 pca_max_components: 25,
                 smoothing_sigma: 0.0,
                 use_bbl: false,
+                max_cluster_points: None,
                 post: PostOptions::default(),
             },
             Recipe::Default => ClusterOptions {
                 recipe,
                 mask_erosion: 5,
                 pca_variance: 0.99,
-                pca_max_components: 25,
+                pca_max_components: DEFAULT_MAX_COMPONENTS,
                 smoothing_sigma: 0.0,
                 use_bbl: true,
+                max_cluster_points: Some(DEFAULT_MAX_CLUSTER_POINTS),
                 post: PostOptions::default(),
             },
         }
@@ -87,6 +103,19 @@ pub struct CubeData<'a> {
     pub ignore_value: Option<f64>,
 }
 
+/// Seconds per step of [`cluster_cube`].
+#[derive(Debug, Clone, Default)]
+pub struct StepTimings {
+    /// Mask erosion, pixel selection, specular exclusion.
+    pub select: f64,
+    /// Smoothing, normalisation, PCA, scaling.
+    pub features: f64,
+    pub hdbscan: f64,
+    /// Default recipe: assignment of the unclustered pixels and cluster merging.
+    pub merge: f64,
+    pub post: f64,
+}
+
 /// What came out, with the intermediate facts worth reporting.
 pub struct ClusterOutcome {
     pub post: PostResult,
@@ -100,6 +129,7 @@ pub struct ClusterOutcome {
     /// Features per valid pixel (n_valid x feature_dim) and their mask-pixel indices.
     pub features: Vec<f64>,
     pub valid_index: Vec<usize>,
+    pub timings: StepTimings,
 }
 
 /// Runs a recipe. `mask`: cube-space mask before erosion (None: every pixel that is finite
@@ -110,6 +140,13 @@ pub fn cluster_cube(
     opts: &ClusterOptions,
 ) -> Result<ClusterOutcome> {
     opts.validate()?;
+    let mut timings = StepTimings::default();
+    let clock = std::time::Instant::now();
+    let lap = |t: &mut f64, since: &mut std::time::Instant| {
+        *t = since.elapsed().as_secs_f64();
+        *since = std::time::Instant::now();
+    };
+    let mut since = clock;
     let (rows, cols, bands) = (cube.lines, cube.samples, cube.bands);
     if cube.bip.len() != rows * cols * bands {
         return Err(SegmentError::InvalidInput(
@@ -188,15 +225,24 @@ pub fn cluster_cube(
         spectra.extend_from_slice(&work[i * bsel..(i + 1) * bsel]);
     }
     drop(work);
+    lap(&mut timings.select, &mut since);
     let (features, dim, pcs, hd) = match opts.recipe {
         Recipe::Reference => reference_features(&spectra, bsel, n_valid, opts)?,
         Recipe::Default => default_features(&spectra, bsel, n_valid, opts)?,
     };
+    lap(&mut timings.features, &mut since);
     let labels = match opts.recipe {
-        Recipe::Reference => hdbscan(&features, dim, &hd)?,
-        Recipe::Default => {
+        Recipe::Reference => {
             let l = hdbscan(&features, dim, &hd)?;
-            merge_default(&features, dim, l)
+            lap(&mut timings.hdbscan, &mut since);
+            l
+        }
+        Recipe::Default => {
+            let l = hdbscan_subsampled(&features, dim, &hd, opts.max_cluster_points)?;
+            lap(&mut timings.hdbscan, &mut since);
+            let l = merge_default(&features, dim, l);
+            lap(&mut timings.merge, &mut since);
+            l
         }
     };
     let hdbscan_clusters = labels.iter().copied().max().map_or(0, |m| (m + 1) as usize);
@@ -205,6 +251,7 @@ pub fn cluster_cube(
         full[i] = labels[k];
     }
     let post = postprocess(&m, &full, &opts.post);
+    lap(&mut timings.post, &mut since);
     Ok(ClusterOutcome {
         post,
         mask: m,
@@ -215,6 +262,7 @@ pub fn cluster_cube(
         hdbscan_clusters,
         features,
         valid_index,
+        timings,
     })
 }
 
@@ -294,13 +342,58 @@ fn default_features(
         f.push((logm[r] - lm) / ls);
     }
     let hd = HdbscanParams {
-        min_cluster_size: (n / 600).clamp(30, 400),
+        min_cluster_size: default_min_cluster_size(n),
         min_samples: Some(8),
         selection: Selection::Leaf,
         cluster_selection_epsilon: 0.0,
         allow_single_cluster: true,
     };
     Ok((f, dim, k, hd))
+}
+
+/// HDBSCAN on every `stride`-th point (at most `max_points`), the others labelled as their
+/// nearest subsampled point (exact 1-NN; noise stays noise). The cluster-size parameters
+/// follow the subsample size, as they would for a smaller image of the same object.
+fn hdbscan_subsampled(
+    f: &[f64],
+    d: usize,
+    hd: &HdbscanParams,
+    max_points: Option<usize>,
+) -> Result<Vec<i32>> {
+    let n = f.len() / d;
+    let Some(m) = max_points.filter(|&m| m >= 2 && n > m) else {
+        return hdbscan(f, d, hd);
+    };
+    let stride = n.div_ceil(m);
+    let sub: Vec<f64> = (0..n)
+        .step_by(stride)
+        .flat_map(|r| f[r * d..(r + 1) * d].iter().copied())
+        .collect();
+    let ns = sub.len() / d;
+    let mut hs = hd.clone();
+    hs.min_cluster_size = default_min_cluster_size(ns);
+    let ls = hdbscan(&sub, d, &hs)?;
+    let tree = KdTree::build(&sub, d);
+    let labels = (0..n)
+        .into_par_iter()
+        .map_init(
+            || (Vec::with_capacity(1), Vec::with_capacity(1)),
+            |(bd, bi), r| {
+                if r % stride == 0 {
+                    return ls[r / stride];
+                }
+                tree.knn_point(&f[r * d..(r + 1) * d], 1, bd, bi);
+                bi.first()
+                    .map_or(-1, |&t| ls[tree.order[t as usize] as usize])
+            },
+        )
+        .collect();
+    Ok(labels)
+}
+
+/// The default recipe's `min_cluster_size` for n clustered points.
+fn default_min_cluster_size(n: usize) -> usize {
+    (n / 600).clamp(30, 400)
 }
 
 /// Cluster counts the default recipe chooses between by silhouette. The floor of 4 was set

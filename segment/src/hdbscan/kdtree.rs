@@ -201,6 +201,16 @@ impl KdTree {
         self.knn_rec(0, q, k, out_d2, out_i);
     }
 
+    /// The `k` nearest tree points to any point `q` (same conventions as [`KdTree::knn`]).
+    pub fn knn_point(&self, q: &[f64], k: usize, out_d2: &mut Vec<f64>, out_i: &mut Vec<u32>) {
+        out_d2.clear();
+        out_i.clear();
+        if self.nodes.is_empty() || k == 0 {
+            return;
+        }
+        self.knn_rec(0, q, k, out_d2, out_i);
+    }
+
     fn knn_rec(&self, node: usize, q: &[f64], k: usize, bd: &mut Vec<f64>, bi: &mut Vec<u32>) {
         let nd = self.nodes[node];
         if nd.is_leaf() {
