@@ -209,6 +209,45 @@ pub fn retrieval_pairs(features: &[Features], opts: &RetrievalOptions) -> Vec<(u
     set.into_iter().collect()
 }
 
+/// Pairs of a turntable capture: `rings` elevation rings of `azimuths` images each, stored
+/// ring by ring in azimuth order (image `r * azimuths + a`). Each image is paired with the
+/// next `ring_overlap` images of its own ring (wrapping around), and with the images of the
+/// next `ring_reach` rings whose azimuth is within `cross_overlap` steps (wrapping). Between
+/// neighbouring rings the same azimuth sees most of the same surface; far rings and far
+/// azimuths rarely verify, and retrieval pairs can be added for the rest.
+pub fn turntable_pairs(
+    rings: usize,
+    azimuths: usize,
+    ring_overlap: usize,
+    ring_reach: usize,
+    cross_overlap: usize,
+) -> Vec<(usize, usize)> {
+    let mut set = BTreeSet::new();
+    let index = |r: usize, a: usize| r * azimuths + a % azimuths;
+    for r in 0..rings {
+        for a in 0..azimuths {
+            let i = index(r, a);
+            for d in 1..=ring_overlap.min(azimuths.saturating_sub(1)) {
+                let j = index(r, a + d);
+                if j != i {
+                    set.insert((i.min(j), i.max(j)));
+                }
+            }
+            for dr in 1..=ring_reach {
+                if r + dr >= rings {
+                    break;
+                }
+                let reach = cross_overlap.min(azimuths / 2);
+                for da in 0..=2 * reach {
+                    let j = index(r + dr, a + azimuths - reach + da);
+                    set.insert((i.min(j), i.max(j)));
+                }
+            }
+        }
+    }
+    set.into_iter().collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -251,6 +290,37 @@ mod tests {
         assert!(
             e.contains("pairs.txt") && e.contains("line 1") && e.contains("zz.jpg"),
             "{e}"
+        );
+    }
+
+    /// The turntable pairs are exactly the brute-force neighbourhood: same ring within
+    /// `ring_overlap` azimuth steps (circular), or rings up to `ring_reach` apart within
+    /// `cross_overlap` steps.
+    #[test]
+    fn turntable_pairs_are_the_ring_neighbourhood() {
+        let (rings, az) = (4, 10);
+        let got = turntable_pairs(rings, az, 3, 2, 1);
+        let circ = |a: usize, b: usize| {
+            let d = a.abs_diff(b);
+            d.min(az - d)
+        };
+        let mut want = Vec::new();
+        for i in 0..rings * az {
+            for j in i + 1..rings * az {
+                let (ri, ai, rj, aj) = (i / az, i % az, j / az, j % az);
+                let dr = ri.abs_diff(rj);
+                let keep =
+                    (dr == 0 && circ(ai, aj) <= 3) || (dr >= 1 && dr <= 2 && circ(ai, aj) <= 1);
+                if keep {
+                    want.push((i, j));
+                }
+            }
+        }
+        assert_eq!(got, want);
+        // 8 x 24 with the defaults of the CLI: far fewer than the 18336 exhaustive pairs.
+        assert_eq!(
+            turntable_pairs(8, 24, 3, 1, 1).len(),
+            8 * 24 * 3 + 7 * 24 * 3
         );
     }
 }
