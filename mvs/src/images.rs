@@ -67,6 +67,18 @@ pub fn load_view_image(
     size: (u32, u32),
     mask_path: Option<&Path>,
 ) -> Result<ViewImage, MvsError> {
+    // The header first: a wrong or huge size is refused before anything is decoded.
+    let header_size =
+        crate::undistort::image_size(path, crate::undistort::DEFAULT_MAX_INPUT_PIXELS)?;
+    if header_size != expected_size {
+        return Err(MvsError::bad_file(
+            path,
+            format!(
+                "image is {}x{} but its camera is {}x{}",
+                header_size.0, header_size.1, expected_size.0, expected_size.1
+            ),
+        ));
+    }
     let img = image::open(path)
         .map_err(|e| MvsError::bad_file(path, format!("cannot read image: {e}")))?
         .to_rgb8();
@@ -90,6 +102,17 @@ pub fn load_view_image(
     let rgb: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
     let mut view = ViewImage::from_rgb(size.0, size.1, rgb);
     if let Some(mask_path) = mask_path {
+        let mask_size =
+            crate::undistort::image_size(mask_path, crate::undistort::DEFAULT_MAX_INPUT_PIXELS)?;
+        if mask_size != expected_size {
+            return Err(MvsError::bad_file(
+                mask_path,
+                format!(
+                    "mask is {}x{} but its image is {}x{}",
+                    mask_size.0, mask_size.1, expected_size.0, expected_size.1
+                ),
+            ));
+        }
         let m = image::open(mask_path)
             .map_err(|e| MvsError::bad_file(mask_path, format!("cannot read mask: {e}")))?
             .to_luma8();

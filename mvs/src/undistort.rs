@@ -256,13 +256,23 @@ impl UndistortMap {
     }
 }
 
-/// An undistorted model and, per camera, the map its images are resampled with.
+/// An undistorted model and, per camera, the original (distorted) camera.
 #[derive(Debug, Clone)]
 pub struct UndistortedModel {
     /// The same images, poses and 3D points, with PINHOLE cameras and undistorted 2D points.
     /// Only registered images (and the cameras they use) are kept.
     pub reconstruction: Reconstruction,
-    pub maps: BTreeMap<CameraId, UndistortMap>,
+    pub distorted_cameras: BTreeMap<CameraId, Camera>,
+}
+
+impl UndistortedModel {
+    /// The resampling map of a camera's images (computed on demand: it holds one entry per
+    /// undistorted pixel).
+    pub fn map(&self, id: CameraId) -> Option<UndistortMap> {
+        let distorted = self.distorted_cameras.get(&id)?;
+        let undistorted = &self.reconstruction.cameras.get(&id)?.camera;
+        Some(UndistortMap::new(distorted, undistorted))
+    }
 }
 
 /// Undistorts the cameras and 2D points of a model.
@@ -295,28 +305,38 @@ pub fn undistort_model(
             }
         }
     }
-    let mut maps = BTreeMap::new();
+    let mut distorted_cameras = BTreeMap::new();
     for (id, record) in out.cameras.iter_mut() {
         let undistorted = undistort_camera(&record.camera, options)
             .map_err(|e| MvsError::InvalidScene(format!("camera {id}: {e}")))?;
-        maps.insert(*id, UndistortMap::new(&record.camera, &undistorted));
-        record.camera = undistorted;
+        if undistorted.width as u64 * undistorted.height as u64 > options.max_input_pixels {
+            return Err(MvsError::InvalidScene(format!(
+                "camera {id}: undistorted images of {}x{} exceed the limit of {:.0} Mpx",
+                undistorted.width,
+                undistorted.height,
+                options.max_input_pixels as f64 / 1e6
+            )));
+        }
+        distorted_cameras.insert(*id, std::mem::replace(&mut record.camera, undistorted));
     }
     for image in out.images.values_mut() {
-        let map = maps.get(&image.camera_id).ok_or_else(|| {
-            MvsError::InvalidScene(format!(
+        let (Some(distorted), Some(undistorted)) = (
+            distorted_cameras.get(&image.camera_id),
+            out.cameras.get(&image.camera_id),
+        ) else {
+            return Err(MvsError::InvalidScene(format!(
                 "image {} uses unknown camera {}",
                 image.name, image.camera_id
-            ))
-        })?;
+            )));
+        };
         for p in &mut image.points2d {
-            let xy = map.distorted.cam_from_img(p.xy);
-            p.xy = map.undistorted.img_from_cam(xy);
+            let xy = distorted.cam_from_img(p.xy);
+            p.xy = undistorted.camera.img_from_cam(xy);
         }
     }
     Ok(UndistortedModel {
         reconstruction: out,
-        maps,
+        distorted_cameras,
     })
 }
 
@@ -389,8 +409,8 @@ pub fn undistort_folder(
     for image in &images {
         let path = images_dir.join(&image.name);
         let size = image_size(&path, options.max_input_pixels)?;
-        let map = &model.maps[&image.camera_id];
-        let expected = (map.distorted.width, map.distorted.height);
+        let distorted = &model.distorted_cameras[&image.camera_id];
+        let expected = (distorted.width, distorted.height);
         if size != expected {
             return Err(MvsError::bad_file(
                 &path,
@@ -406,6 +426,8 @@ pub fn undistort_folder(
     for dir in [&out_images, &out_model] {
         std::fs::create_dir_all(dir).map_err(|e| MvsError::io(dir, e))?;
     }
+    // One map at a time: a map holds 8 bytes per pixel, and cameras may be per image.
+    let mut cached: Option<(CameraId, UndistortMap)> = None;
     // Images one at a time (each warp is parallel over rows), so memory stays at one image.
     for image in &images {
         let src_path = images_dir.join(&image.name);
@@ -413,7 +435,13 @@ pub fn undistort_folder(
         if let Some(parent) = dst_path.parent() {
             std::fs::create_dir_all(parent).map_err(|e| MvsError::io(parent, e))?;
         }
-        let map = &model.maps[&image.camera_id];
+        if cached.as_ref().map(|c| c.0) != Some(image.camera_id) {
+            let map = model.map(image.camera_id).ok_or_else(|| {
+                MvsError::InvalidScene(format!("image {}: unknown camera", image.name))
+            })?;
+            cached = Some((image.camera_id, map));
+        }
+        let Some((_, map)) = &cached else { continue };
         if map.distorted == map.undistorted {
             // Already pinhole at its size: the bytes are the undistorted image.
             let bytes = std::fs::read(&src_path).map_err(|e| MvsError::io(&src_path, e))?;
@@ -432,7 +460,7 @@ pub fn undistort_folder(
     sherd_sfm::model::write_model(&model.reconstruction, &out_model, options.model_format)?;
     Ok(UndistortSummary {
         images: images.len(),
-        cameras: model.maps.len(),
+        cameras: model.distorted_cameras.len(),
         images_dir: out_images,
         model_dir: out_model,
     })
