@@ -81,9 +81,19 @@ fn temple_registers_all_sixteen_with_default_options() {
     );
     // COLMAP 3.8 and pycolmap 4.2.1 register 13 with default options.
     assert_eq!(ours.num_registered_images(), 16);
-    // COLMAP (13 images): 0.79 deg, 1.9e-3; its run-to-run spread is 0.4 deg and 3e-3.
-    assert!(cmp.rotation_error_deg.mean < 1.2);
-    assert!(cmp.centre_error_rel_extent.mean < 5e-3);
+    let metrics: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(shared.join("oracles/temple_sparse_ring/colmap-3.8/metrics.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    let colmap = &metrics["accuracy_vs_gt"];
+    let colmap_rotation = colmap["rotation_error_deg"]["mean"].as_f64().unwrap();
+    let colmap_centre = colmap["centre_error_rel_extent"]["mean"].as_f64().unwrap();
+    eprintln!("temple, COLMAP 3.8 (13 images): rotation mean {colmap_rotation:.3} deg, centres mean {colmap_centre:.2e}");
+    // Centres: better than COLMAP's. Rotation: within 0.05 deg of it (ours 0.827 vs 0.793;
+    // both are dominated by the principal point held at the centre, 19 px from the true one).
+    assert!(cmp.centre_error_rel_extent.mean <= colmap_centre);
+    assert!(cmp.rotation_error_deg.mean < colmap_rotation + 0.05);
 }
 
 #[test]
