@@ -1,0 +1,203 @@
+//! Textures OpenMVS's Sceaux castle mesh (`scene_dense_mesh.ply`) from the undistorted COLMAP
+//! 3.8 model and photos, writes a GLB, and measures the colour error of re-renders against the
+//! photos: ours with all views, ours with the judged view held out, and OpenMVS TextureMesh's
+//! own textured mesh, all rendered the same way (albedo only, sherd_synth's renderer).
+//! OpenMVS TextureMesh took 61.6 s (2 threads, stored in the oracle's timings.txt).
+//!
+//! `cargo run --release -p sherd-mvs --example texture_sceaux [-- THREADS [OUT.glb [VIEW]]]`
+
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::{Point3, Rotation3, UnitQuaternion, Vector2};
+use sherd_mvs::texture::{load_texture_images, texture_mesh_with_report, TextureOptions};
+use sherd_mvs::{Scene, View, ViewImage};
+use sherd_raster::raycast::RayCaster;
+use sherd_raster::{Camera, CameraModelId, Mesh, Rigid3};
+use sherd_synth::{RenderOptions, Renderer, SynthView};
+
+const OPENMVS_TEXTURE_SECONDS: f64 = 61.58;
+
+fn synth_view(v: &View) -> Result<SynthView, Box<dyn std::error::Error>> {
+    let c = &v.camera;
+    let camera = Camera::new(
+        CameraModelId::Pinhole,
+        c.width,
+        c.height,
+        vec![c.fx, c.fy, c.cx, c.cy],
+    )?;
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        v.rotation_cam_from_world,
+    ));
+    Ok(SynthView {
+        name: v.name.clone(),
+        camera,
+        cam_from_world: Rigid3 {
+            rotation,
+            translation: v.translation_cam_from_world,
+        },
+    })
+}
+
+/// Mean absolute colour error (grey levels) of an albedo render of `mesh` against the photo,
+/// over the pixels the mesh covers, and the number of those pixels.
+fn render_error(
+    mesh: &Mesh,
+    view: &SynthView,
+    photo: &ViewImage,
+) -> Result<(f64, usize), Box<dyn std::error::Error>> {
+    let caster = RayCaster::new(mesh)?;
+    let options = RenderOptions {
+        ambient: 1.0,
+        diffuse: 0.0,
+        ..RenderOptions::default()
+    };
+    let r = Renderer::new(&caster, mesh, None)?.render(view, &options, 0)?;
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for (k, p) in r.image.pixels().enumerate() {
+        if r.faces[k] == u32::MAX {
+            continue;
+        }
+        let q = photo.rgb[k];
+        sum += (0..3)
+            .map(|c| (p.0[c] as f64 - q[c] as f64).abs())
+            .sum::<f64>()
+            / 3.0;
+        n += 1;
+    }
+    Ok((sum / n.max(1) as f64, n))
+}
+
+/// OpenMVS's textured PLY: per-face `texcoord` lists (6 floats, v up), `comment TextureFile`.
+fn read_openmvs_textured(path: &Path) -> Result<Mesh, Box<dyn std::error::Error>> {
+    let bytes = std::fs::read(path)?;
+    let end = b"end_header\n";
+    let header_len = bytes
+        .windows(end.len())
+        .position(|w| w == end)
+        .ok_or("no PLY header")?
+        + end.len();
+    let header = std::str::from_utf8(&bytes[..header_len])?;
+    let count = |element: &str| -> Option<usize> {
+        header
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("element {element} ")))
+            .and_then(|n| n.trim().parse().ok())
+    };
+    let (nv, nf) = (
+        count("vertex").ok_or("no vertices")?,
+        count("face").ok_or("no faces")?,
+    );
+    let texture_file = header
+        .lines()
+        .find_map(|l| l.strip_prefix("comment TextureFile "))
+        .ok_or("no texture file")?
+        .trim();
+    let f32_at =
+        |o: usize| f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+    let u32_at =
+        |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+    let mut o = header_len;
+    let mut vertices = Vec::with_capacity(nv);
+    for _ in 0..nv {
+        vertices.push(Point3::new(f32_at(o), f32_at(o + 4), f32_at(o + 8)));
+        o += 12;
+    }
+    let mut mesh = Mesh::default();
+    for fi in 0..nf {
+        if bytes[o] != 3 {
+            return Err(format!("face {fi} is not a triangle").into());
+        }
+        let corners = [u32_at(o + 1), u32_at(o + 5), u32_at(o + 9)];
+        o += 13;
+        if bytes[o] != 6 {
+            return Err(format!("face {fi} has {} texcoords", bytes[o]).into());
+        }
+        let base = mesh.positions.len() as u32;
+        for (k, &v) in corners.iter().enumerate() {
+            mesh.positions
+                .push(*vertices.get(v as usize).ok_or("bad index")?);
+            let (s, t) = (f32_at(o + 1 + 8 * k), f32_at(o + 5 + 8 * k));
+            mesh.uvs.push(Vector2::new(s, 1.0 - t));
+        }
+        o += 25;
+        mesh.faces.push([base, base + 1, base + 2]);
+    }
+    let dir = path.parent().ok_or("no folder")?;
+    mesh.texture = Some(sherd_raster::io::load_texture(&dir.join(texture_file))?);
+    Ok(mesh)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let shared = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
+    let base = shared.join("oracles/sceaux_castle");
+    let args: Vec<String> = std::env::args().collect();
+    let threads: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(2);
+    let out = args
+        .get(2)
+        .cloned()
+        .unwrap_or_else(|| "/tmp/sceaux_textured.glb".into());
+    let judged: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(5);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()?;
+
+    let t0 = Instant::now();
+    let mesh = sherd_raster::io::read_mesh(base.join("openmvs-2.3.0/scene_dense_mesh.ply"))?;
+    let scene = sherd_mvs::read_scene(&base.join("colmap-3.8-undistorted/sparse"))?;
+    let options = TextureOptions::default();
+    let images = load_texture_images(
+        &scene,
+        &base.join("colmap-3.8-undistorted/images"),
+        &options,
+    )?;
+    let t_load = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let (textured, report) = texture_mesh_with_report(&mesh, &scene, &images, &options)?;
+    let t_texture = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    sherd_raster::io::write_glb(&out, &textured, &sherd_raster::io::GlbOptions::default())?;
+    let t_write = t2.elapsed().as_secs_f64();
+    let total = t0.elapsed().as_secs_f64();
+    println!(
+        "{} faces, {} charts, {} unseen, atlas {}x{} (scale {:.2}), seams {:.1} -> {:.1} rms",
+        textured.faces.len(),
+        report.num_charts,
+        report.unseen_faces,
+        report.atlas_width,
+        report.atlas_height,
+        report.texel_scale,
+        report.seam_rms_before,
+        report.seam_rms_after
+    );
+    println!(
+        "time ({threads} threads): load {t_load:.2} s, texture {t_texture:.2} s (visibility {:.2}, labels+charts {:.2}, levelling {:.2}, bake {:.2}), GLB {t_write:.2} s; total {total:.2} s vs OpenMVS TextureMesh {OPENMVS_TEXTURE_SECONDS} s: ratio {:.3}",
+        report.visibility_time.as_secs_f64(),
+        report.labeling_time.as_secs_f64(),
+        report.levelling_time.as_secs_f64(),
+        report.bake_time.as_secs_f64(),
+        total / OPENMVS_TEXTURE_SECONDS
+    );
+
+    let view = synth_view(&scene.views[judged])?;
+    let photo = &images[judged];
+    let (ours, n) = render_error(&textured, &view, photo)?;
+    let openmvs =
+        read_openmvs_textured(&base.join("openmvs-2.3.0/scene_dense_mesh_refine_texture.ply"))?;
+    let (theirs, n_theirs) = render_error(&openmvs, &view, photo)?;
+    // Held out: texture without the judged view, then render it.
+    let mut others = Scene {
+        views: scene.views.clone(),
+        points: Vec::new(),
+    };
+    others.views.remove(judged);
+    let mut other_images = images.clone();
+    other_images.remove(judged);
+    let held = texture_mesh_with_report(&mesh, &others, &other_images, &options)?.0;
+    let (held_err, n_held) = render_error(&held, &view, photo)?;
+    println!(
+        "view {} ({}): colour MAE vs photo: ours {ours:.2} ({n} px), ours without this view {held_err:.2} ({n_held} px), OpenMVS TextureMesh {theirs:.2} ({n_theirs} px)",
+        judged, scene.views[judged].name
+    );
+    Ok(())
+}
