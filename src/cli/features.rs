@@ -14,7 +14,8 @@ use sherd_sfm::database::{Database, DbCamera, TwoViewGeometry};
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewGeometryOptions};
 use sherd_sfm::model::CameraId;
 use sherd_sift::pairs::{
-    exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, RetrievalOptions,
+    exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, turntable_pairs,
+    RetrievalOptions,
 };
 use sherd_sift::{
     extract_file_sized, match_descriptors, Features, SiftExtractionOptions, SiftMatchingOptions,
@@ -64,6 +65,10 @@ pub enum Strategy {
     Pairs,
     /// Top `--neighbors` images by global-descriptor similarity, plus `--overlap` sequential.
     Retrieval,
+    /// A turntable capture of `--rings` rings, images sorted ring by ring in azimuth order:
+    /// each image with the next `--overlap` (default 3) of its ring and the 3 nearest azimuths
+    /// of the next ring, plus the top `--neighbors` by retrieval (0: none).
+    Turntable,
 }
 
 #[derive(Args)]
@@ -83,9 +88,12 @@ pub struct MatchArgs {
     /// Pair list for `--strategy pairs`.
     #[arg(long)]
     pub pairs: Option<PathBuf>,
-    /// Retrieved neighbours per image for `--strategy retrieval`.
+    /// Retrieved neighbours per image for `--strategy retrieval` and `turntable`.
     #[arg(long, default_value_t = 10)]
     pub neighbors: usize,
+    /// Elevation rings of `--strategy turntable` (the image count must be a multiple).
+    #[arg(long, default_value_t = 8)]
+    pub rings: usize,
     /// Lowe's ratio.
     #[arg(long, default_value_t = 0.8)]
     pub max_ratio: f32,
@@ -289,6 +297,29 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
                 ..Default::default()
             },
         ),
+        Strategy::Turntable => {
+            if args.rings == 0 || n % args.rings != 0 {
+                anyhow::bail!(
+                    "--strategy turntable: {n} images are not {} rings of equal size",
+                    args.rings
+                );
+            }
+            let mut set: std::collections::BTreeSet<(usize, usize)> =
+                turntable_pairs(args.rings, n / args.rings, args.overlap.unwrap_or(3), 1, 1)
+                    .into_iter()
+                    .collect();
+            if args.neighbors > 0 {
+                set.extend(retrieval_pairs(
+                    &features,
+                    &RetrievalOptions {
+                        num_neighbors: args.neighbors,
+                        sequential_overlap: 0,
+                        ..Default::default()
+                    },
+                ));
+            }
+            set.into_iter().collect()
+        }
     };
     let t0 = Instant::now();
     let bar = super::progress(pairs.len() as u64, "matching");
