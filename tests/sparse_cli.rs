@@ -36,7 +36,11 @@ fn text(out: &Output) -> String {
 fn corrupt_database_is_refused_with_its_name() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("broken.db");
-    std::fs::write(&db, b"this is not an sqlite file, just some bytes\n".repeat(100)).unwrap();
+    std::fs::write(
+        &db,
+        b"this is not an sqlite file, just some bytes\n".repeat(100),
+    )
+    .unwrap();
     let out = sherd(&[
         "sfm".as_ref(),
         "--database".as_ref(),

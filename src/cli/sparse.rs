@@ -171,8 +171,11 @@ fn summaries(first: &Reconstruction, others: &[Reconstruction], dir: &Path) {
     }
 }
 
+/// A COLMAP camera model name and its parameters.
+type CameraSpec = (String, Vec<f64>);
+
 /// Parses `PATH` or `PATH:MODEL:p1,p2,...` of `--extra-image`.
-fn parse_extra_image(spec: &str) -> anyhow::Result<(PathBuf, Option<(String, Vec<f64>)>)> {
+fn parse_extra_image(spec: &str) -> anyhow::Result<(PathBuf, Option<CameraSpec>)> {
     let parts: Vec<&str> = spec.rsplitn(3, ':').collect();
     if let [params, model, path] = parts[..] {
         if sherd_raster::CameraModelId::from_name(model).is_some() {
