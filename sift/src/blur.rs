@@ -4,7 +4,8 @@
 //! The horizontal pass works on one clamped, padded row at a time; the vertical pass is a sum
 //! of whole scaled rows. Both inner loops run over contiguous f32 and auto-vectorise; rows are
 //! split over rayon. (A transposed horizontal pass was not needed: the row-AXPY vertical pass
-//! streams rows through cache just as well.)
+//! streams rows through cache just as well. An AVX-512 build of the same loops measured no
+//! faster on Sceaux: the passes are bound by memory traffic, not arithmetic.)
 
 use rayon::prelude::*;
 
