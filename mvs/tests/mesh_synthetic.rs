@@ -348,3 +348,41 @@ fn bad_clouds_are_clear_errors() {
     let mut cloud = cloud_of(&sphere(100, 1.0));
     assert!(estimate_normals(&mut cloud, 2, &[]).is_err());
 }
+
+#[test]
+fn estimated_normals_face_the_cameras_that_see_them() {
+    // A flat grid of points at z = 0; the first half is seen by a camera above, the second half
+    // by a camera below, and a nearest-camera fallback for points without views.
+    let positions: Vec<Point3<f32>> = (0..400)
+        .map(|i| Point3::new((i % 20) as f32 * 0.05, (i / 20) as f32 * 0.05, 0.0))
+        .collect();
+    let n = positions.len();
+    let mut offsets = vec![0u32];
+    let mut indices = Vec::new();
+    for i in 0..n {
+        indices.push(if i < n / 2 { 0 } else { 1 });
+        offsets.push(indices.len() as u32);
+    }
+    let mut cloud = PointCloud {
+        positions,
+        views: Some(sherd_mvs::PointViews {
+            offsets,
+            indices,
+            weights: Vec::new(),
+        }),
+        ..PointCloud::default()
+    };
+    let cameras = [Vector3::new(0.5, 0.5, 5.0), Vector3::new(0.5, 0.5, -5.0)];
+    estimate_normals(&mut cloud, 8, &cameras).unwrap();
+    for (i, normal) in cloud.normals.iter().enumerate() {
+        let expected = if i < n / 2 { 1.0 } else { -1.0 };
+        assert!((normal.z - expected).abs() < 1e-4, "point {i}: {normal:?}");
+    }
+    // A view index beyond the camera list is an error, not a panic.
+    let mut bad = cloud.clone();
+    assert!(estimate_normals(&mut bad, 8, &cameras[..1]).is_err());
+    // Without view lists: the nearest camera (the one above for every point).
+    cloud.views = None;
+    estimate_normals(&mut cloud, 8, &cameras[..1]).unwrap();
+    assert!(cloud.normals.iter().all(|n| n.z > 0.999));
+}

@@ -97,6 +97,10 @@ pub fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
             args.input.display()
         );
     }
+    if let Some(parent) = args.output.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
     sherd_raster::io::write_mesh(&args.output, &mesh)?;
     let seconds = start.elapsed().as_secs_f64();
     if args.json {
@@ -118,7 +122,7 @@ pub fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     } else {
         println!(
             "{} points -> {} vertices, {} faces ({} before trimming) on a {:?} grid (cell {:.4}), \
-             {} V-cycles, residual {:.1e}, in {seconds:.1} s -> {}",
+             {} CG iterations, residual {:.1e}, in {seconds:.1} s -> {}",
             cloud.len(),
             mesh.num_vertices(),
             mesh.num_faces(),
