@@ -1,6 +1,9 @@
 //! Speed of our HDBSCAN against the Python `hdbscan` package on the same points (10-dim
 //! blobs, 100k and 262k), and of the whole clustering of a synthetic 512 x 512 x 204 cube.
-//! Run: cargo run --release -p sherd-segment --example hsi_bench -- [--threads 2] [--skip-python] [--skip-cube] [--n N] [--dump-labels DIR]
+//! Run: cargo run --release -p sherd-segment --example hsi_bench -- [--threads 2] [--skip-python] [--skip-cube] [--n N] [--approx 0|1] [--dump-labels DIR]
+//! `--write-cube DIR`: also write the synthetic cube (ENVI BIL float32) and its mask PNG to
+//! DIR, to time the whole `sherd hsi cluster DIR/synthetic.hdr --mask DIR/mask.png`.
+//! `--approx`: only that `approx_min_span_tree` mode of the package (default both).
 #![allow(clippy::needless_range_loop)]
 
 use std::process::Command;
@@ -36,6 +39,18 @@ fn blobs(n: usize, dim: usize, seed: u64) -> Vec<f64> {
         }
     }
     pts
+}
+
+/// VmHWM of this process (Linux), e.g. "123456 kB".
+fn peak_rss() -> String {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .map(|l| l["VmHWM:".len()..].trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
 }
 
 fn main() {
@@ -77,6 +92,7 @@ fn main() {
             "ours   n={n} d={dim}: {secs:.2}s (tree {:.2}, core {:.2}, mst {:.2}, hierarchy {:.2}), {threads} threads",
             tm.tree, tm.core, tm.mst, tm.hierarchy
         );
+        println!("ours peak RSS so far: {}", peak_rss());
         if let Some(dir) = args
             .iter()
             .position(|a| a == "--dump-labels")
@@ -93,7 +109,12 @@ fn main() {
         let out = tmp.path().join("labels.i64");
         let bytes: Vec<u8> = pts.iter().flat_map(|v| v.to_le_bytes()).collect();
         std::fs::write(&p, bytes).expect("write points");
-        for approx in ["0", "1"] {
+        let modes: Vec<&str> = match args.iter().position(|a| a == "--approx") {
+            Some(i) if args.get(i + 1).map(String::as_str) == Some("0") => vec!["0"],
+            Some(i) if args.get(i + 1).map(String::as_str) == Some("1") => vec!["1"],
+            _ => vec!["0", "1"],
+        };
+        for approx in modes {
             let o = Command::new("python3")
                 .arg(script)
                 .arg(&p)
@@ -113,10 +134,16 @@ fn main() {
                         .chunks_exact(8)
                         .map(|c| i64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as i32)
                         .collect();
+                    let noise_diff = ours
+                        .iter()
+                        .zip(&labels)
+                        .filter(|(a, b)| (**a == -1) != (**b == -1))
+                        .count();
                     println!(
-                        "python n={n} approx_min_span_tree={approx}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x, ARI vs ours {:.6}",
+                        "python n={n} approx_min_span_tree={approx}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x, ARI vs ours {:.6}, noise differs at {noise_diff}; {}",
                         py / secs,
-                        adjusted_rand_index(&ours, &labels)
+                        adjusted_rand_index(&ours, &labels),
+                        String::from_utf8_lossy(&o.stderr).trim()
                     );
                 }
                 _ => println!("python hdbscan not available; skipped"),
@@ -139,6 +166,25 @@ fn main() {
         ignore_value: None,
     };
     let mask = sherd_segment::mask::mask_from_array(&syn.mask, s.lines, s.samples).expect("mask");
+    if let Some(dir) = args
+        .iter()
+        .position(|a| a == "--write-cube")
+        .and_then(|i| args.get(i + 1))
+    {
+        use sherd_segment::envi::{write_envi, DataType, EnviHeader, Interleave};
+        let dir = std::path::Path::new(dir);
+        let mut h = EnviHeader::new(s.samples, s.lines, s.bands, DataType::F32);
+        h.interleave = Interleave::Bil;
+        h.wavelength = Some(syn.wavelengths.clone());
+        let v: Vec<f64> = syn.bip.iter().map(|&x| x as f64).collect();
+        write_envi(&dir.join("synthetic.hdr"), &dir.join("synthetic.raw"), &h, &v).expect("write cube");
+        let png: Vec<u8> = syn.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+        image::GrayImage::from_raw(s.samples as u32, s.lines as u32, png)
+            .expect("mask image")
+            .save(dir.join("mask.png"))
+            .expect("write mask");
+        println!("wrote {}", dir.join("synthetic.hdr").display());
+    }
     for recipe in [Recipe::Default, Recipe::Reference] {
         let t = Instant::now();
         let out =

@@ -22,4 +22,10 @@ labels = hdbscan.HDBSCAN(
     core_dist_n_jobs=2,
 ).fit_predict(X)
 print(time.perf_counter() - t)
+try:
+    import resource
+    # Peak resident memory of this process (KiB on Linux), for benchmarks.
+    print("python peak RSS %.0f MiB" % (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024), file=sys.stderr)
+except Exception:
+    pass
 labels.astype("<i8").tofile(out)
