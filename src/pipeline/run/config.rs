@@ -24,7 +24,7 @@ pub struct RunConfig {
     pub fail_stage: Option<String>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunSection {
     /// Worker threads for this artefact (0: all cores, or the batch share).
@@ -159,12 +159,6 @@ pub struct ReportSection {
     pub picture_size: u32,
     /// Number of views of the model rendered around it.
     pub views: usize,
-}
-
-impl Default for RunSection {
-    fn default() -> Self {
-        Self { threads: 0 }
-    }
 }
 
 impl Default for CameraSection {

@@ -64,7 +64,7 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
             anyhow::bail!("fusion kept no points from {} views", dense.views.len());
         }
         write_point_cloud_ply(
-            &dir.join("fused.ply"),
+            dir.join("fused.ply"),
             &dense.cloud,
             PlyFormat::BinaryLittleEndian,
         )?;
