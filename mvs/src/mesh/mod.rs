@@ -51,7 +51,8 @@ pub struct MeshOptions {
     /// same surface to 0.001 in F).
     pub max_cycles: usize,
     pub tolerance: f64,
-    /// Refuse grids of more nodes than this (about 20 bytes per node are needed). Default 100 M.
+    /// Refuse grids of more nodes than this (the solver needs about 40 bytes per node: 0.4 GB
+    /// for Sceaux at depth 8, about 3.4 GB at depth 9). Default 100 M.
     pub max_nodes: usize,
 }
 
@@ -105,6 +106,7 @@ pub struct MeshReport {
     pub grid_dims: [usize; 3],
     pub cell_size: f64,
     pub samples_used: usize,
+    /// Conjugate-gradient iterations, each preconditioned by one multigrid V-cycle.
     pub cycles: usize,
     pub relative_residual: f64,
     pub iso_value: f64,

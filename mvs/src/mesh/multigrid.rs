@@ -4,7 +4,8 @@
 //!
 //! Vertex-centred hierarchy (coarse node I = fine node 2I), trilinear prolongation `P`,
 //! restriction `P^T / 8`, coarse operator `L_H / 4 + P^T S P / 8` with the screening lumped to
-//! its diagonal, red-black Gauss-Seidel smoothing (parallel within a colour), V(2,2) cycles.
+//! its diagonal, red-black Gauss-Seidel smoothing (parallel within a colour). A full-multigrid
+//! pass gives the start, then conjugate gradients preconditioned by one V(2,2) cycle.
 
 use rayon::prelude::*;
 
@@ -22,6 +23,7 @@ struct Level {
 /// Convergence report of [`solve`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SolveReport {
+    /// Conjugate-gradient iterations (one V-cycle each).
     pub cycles: usize,
     /// `|b - A x| / |b|` at the end.
     pub relative_residual: f64,
