@@ -177,7 +177,13 @@ fn main() {
         h.interleave = Interleave::Bil;
         h.wavelength = Some(syn.wavelengths.clone());
         let v: Vec<f64> = syn.bip.iter().map(|&x| x as f64).collect();
-        write_envi(&dir.join("synthetic.hdr"), &dir.join("synthetic.raw"), &h, &v).expect("write cube");
+        write_envi(
+            &dir.join("synthetic.hdr"),
+            &dir.join("synthetic.raw"),
+            &h,
+            &v,
+        )
+        .expect("write cube");
         let png: Vec<u8> = syn.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
         image::GrayImage::from_raw(s.samples as u32, s.lines as u32, png)
             .expect("mask image")
