@@ -232,6 +232,7 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 bbl: c.header.bbl.as_deref(),
                 ignore_value: c.header.data_ignore_value,
             };
+            let read_s = t0.elapsed().as_secs_f64();
             let out = cluster_cube(&data, m.as_ref(), &opts)?;
             std::fs::create_dir_all(&output)
                 .with_context(|| format!("creating {}", output.display()))?;
@@ -258,6 +259,11 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 clusters: cluster_summaries(&out.post, &bip, cols, c.bands()),
             };
             write_summary(&output.join("summary.json"), &summary)?;
+            let tm = &out.timings;
+            eprintln!(
+                "steps: read {read_s:.2}s, select {:.2}s, features {:.2}s ({} dims), hdbscan {:.2}s, merge {:.2}s, post {:.2}s",
+                tm.select, tm.features, out.feature_dim, tm.hdbscan, tm.merge, tm.post
+            );
             eprintln!(
                 "{} clusters ({} masked px, {} specular) in {:.2}s -> {}",
                 out.post.n_clusters,
