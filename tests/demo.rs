@@ -18,7 +18,8 @@ fn demo_stages_match_the_ground_truth() {
     let report = sherd::demo::run(&sherd::demo::DemoOptions {
         pipeline: false,
         ..sherd::demo::DemoOptions::new(dir.path())
-    }).expect("demo runs");
+    })
+    .expect("demo runs");
     let table = report.table();
     eprintln!("{table}");
     // Model I/O, ray casting, SIFT and HSI clustering meet their bars.

@@ -168,12 +168,20 @@ pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
     let mut spec = if opts.small {
         SceneSpec::tiny()
     } else {
-        // Two rings of 12 views: enough overlap for matching and SfM, fast on 2 cores.
+        // Two rings of 24 views, 800 x 600, the object filling most of the frame: the sparse
+        // and dense stages fit the 5-minute budget on 2 cores (D5.3's 8 x 24 is
+        // `--elevations 8`). Higher rings see the sherd's face less obliquely, which is what
+        // constrains the poses (see README: pose accuracy).
         let mut s = SceneSpec::turntable_default();
         s.turntable.elevations = 2;
         s.turntable.azimuths = 24;
-        s.turntable.min_elevation_deg = 15.0;
-        s.turntable.max_elevation_deg = 40.0;
+        s.turntable.min_elevation_deg = 25.0;
+        s.turntable.max_elevation_deg = 50.0;
+        s.turntable.radius = 0.22;
+        let cam = &mut s.turntable.camera;
+        cam.focal_px *= 800.0 / cam.width as f64;
+        cam.width = 800;
+        cam.height = 600;
         s
     };
     spec.seed = opts.seed;
@@ -261,17 +269,29 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
         sherd_sfm::model::write_model(&sparse, &sparse_dir, sherd_sfm::model::ModelFormat::Binary)?;
         return Ok(report);
     }
-    let config = pipeline_checks::demo_run_config(&artefact, opts.threads);
-    let summary = report.timed("run", |_| {
-        pipeline_checks::run_pipeline(&artefact_dir, &out.join("run"), &config)
+    let mut config = pipeline_checks::demo_run_config(&artefact, opts.threads);
+    let run_dir = out.join("run");
+    let mut summary = report.timed("run", |_| {
+        pipeline_checks::run_pipeline(&artefact_dir, &run_dir, &config)
     })?;
-    report.run_table = Some(summary.table());
-    report.timed("compare", |checks| {
-        if let Some(truth_from_model) = pipeline_checks::check_poses(&artefact, &summary, checks)? {
-            pipeline_checks::check_mesh(&artefact, &summary, &truth_from_model, checks)?;
-            pipeline_checks::check_targets(&artefact, &summary, &truth_from_model, checks)?;
+    let truth_from_model = report.timed("compare", |checks| {
+        pipeline_checks::check_poses(&artefact, &summary, checks)
+    })?;
+    if let Some(truth_from_model) = truth_from_model {
+        if summary.target_jsons.is_empty() && truth_from_model.scale > 0.0 {
+            // Targets need the model's scale: the truth's unit is a metre, so a robot's
+            // calibration would give this. The rerun resumes: only the targets and the report
+            // are computed again.
+            config.targets.units_per_cm = 0.01 / truth_from_model.scale;
+            summary = report.timed("targets", |_| {
+                pipeline_checks::run_pipeline(&artefact_dir, &run_dir, &config)
+            })?;
         }
-        Ok(())
-    })?;
+        report.timed("compare", |checks| {
+            pipeline_checks::check_mesh(&artefact, &summary, &truth_from_model, checks)?;
+            pipeline_checks::check_targets(&artefact, &summary, &truth_from_model, checks)
+        })?;
+    }
+    report.run_table = Some(summary.table());
     Ok(report)
 }

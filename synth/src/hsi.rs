@@ -222,11 +222,12 @@ pub fn render_hsi(
     spec.validate()?;
     let view = spec.view(name)?;
     let renderer = Renderer::new(caster, mesh, Some(regions))?;
-    // Lamps on the HSI camera's tripod, above it.
+    // Diffuse halogen lamps on the HSI camera's tripod, above it: mild shading, as clustering
+    // uses brightness as a feature.
     let options = RenderOptions {
         light: Light::CameraFixed(Vector3::new(0.0, -0.6, -1.0)),
-        ambient: 0.3,
-        diffuse: 0.7,
+        ambient: 0.55,
+        diffuse: 0.45,
         ..RenderOptions::default()
     };
     let layers = renderer.render_layers(&view, &options)?;
@@ -255,10 +256,10 @@ pub fn render_hsi(
             }
             continue;
         }
-        // Brightness of the texture scales the material's spectrum: the pattern stays visible in
-        // the pseudo-RGB image, the spectral shape stays the material's.
+        // Brightness of the texture scales the material's spectrum (+-15 %): the pattern stays
+        // visible in the pseudo-RGB image, the spectral shape stays the material's.
         let [r, g, b] = layers.albedo[i];
-        let brightness = 0.6 + 0.6 * (0.299 * r + 0.587 * g + 0.114 * b) as f64;
+        let brightness = 0.8 + 0.4 * (0.299 * r + 0.587 * g + 0.114 * b) as f64;
         let gain = brightness * layers.shading[i] as f64;
         let material = &materials[label as usize % MATERIALS.len()];
         for (resp, refl) in resp.iter().zip(material) {
