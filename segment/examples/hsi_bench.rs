@@ -2,7 +2,7 @@
 //! blobs, 100k and 262k), and of the whole clustering of a synthetic 512 x 512 x 204 cube.
 //! Run: cargo run --release -p sherd-segment --example hsi_bench -- [--threads 2] [--skip-python] [--skip-cube] [--n N] [--approx 0|1] [--dump-labels DIR]
 //! `--write-cube DIR`: also write the synthetic cube (ENVI BIL float32) and its mask PNG to
-//! DIR, to time the whole `sherd hsi cluster DIR/synthetic.hdr --mask DIR/mask.png`.
+//! DIR and stop, to time the whole `sherd hsi cluster DIR/synthetic.hdr --mask DIR/mask.png`.
 //! `--approx`: only that `approx_min_span_tree` mode of the package (default both).
 #![allow(clippy::needless_range_loop)]
 
@@ -190,6 +190,7 @@ fn main() {
             .save(dir.join("mask.png"))
             .expect("write mask");
         println!("wrote {}", dir.join("synthetic.hdr").display());
+        return;
     }
     for recipe in [Recipe::Default, Recipe::Reference] {
         let t = Instant::now();

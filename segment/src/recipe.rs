@@ -1,7 +1,10 @@
 //! The clustering recipes: the reference's (automata_crosshair A.run_clustering, §2.1-2.6)
 //! and our default, which keeps brightness (no SNV), uses the bad-band list, selects leaf
 //! clusters, gives unclustered pixels their nearest cluster centroid and merges clusters
-//! (Ward) to the count with the best silhouette.
+//! (Ward) to the count with the best silhouette. For speed the default keeps at most 8
+//! principal components and runs HDBSCAN on a regular subsample of at most 40k pixels, the
+//! others taking their nearest subsampled pixel's label (synthetic cube ARI 0.996 either
+//! way; Potsdam ARI 0.284 with 8 components, 0.293 with 25). The reference stays exact.
 
 use crate::error::{Result, SegmentError};
 use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
