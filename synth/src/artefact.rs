@@ -250,7 +250,7 @@ fn bil_bytes<T>(
     bands: usize,
     mut encode: impl FnMut(&T, &mut Vec<u8>),
 ) -> Vec<u8> {
-    let mut out = Vec::with_capacity(bip.len() * std::mem::size_of::<T>());
+    let mut out = Vec::with_capacity(std::mem::size_of_val(bip));
     for l in 0..lines {
         for b in 0..bands {
             for s in 0..samples {

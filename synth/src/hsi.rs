@@ -396,8 +396,9 @@ mod tests {
             let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
             v.iter().map(|x| (x - mean) / sd).collect()
         };
-        for a in 0..MATERIALS.len() {
-            for b in a + 1..MATERIALS.len() {
+        let n = MATERIALS.len();
+        for (a, name_a) in MATERIALS.iter().enumerate() {
+            for (b, name_b) in MATERIALS.iter().enumerate().skip(a + 1).take(n) {
                 let (va, vb) = (snv(a), snv(b));
                 let d = (va
                     .iter()
@@ -406,12 +407,7 @@ mod tests {
                     .sum::<f64>()
                     / va.len() as f64)
                     .sqrt();
-                assert!(
-                    d > 0.2,
-                    "{} vs {}: SNV distance {d}",
-                    MATERIALS[a],
-                    MATERIALS[b]
-                );
+                assert!(d > 0.2, "{name_a} vs {name_b}: SNV distance {d}");
             }
         }
     }

@@ -84,6 +84,9 @@ pub struct RenderedView {
     pub faces: Vec<u32>,
 }
 
+/// Albedo, shading factor, hit and region label of one pixel-centre ray.
+type LayerSample = ([f64; 3], f64, Hit, u8);
+
 /// Unshaded per-pixel layers of a view, row-major ([`Renderer::render_layers`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewLayers {
@@ -247,7 +250,7 @@ impl<'a> Renderer<'a> {
         view.camera.validate()?;
         let scene = scene_for(self, view, options)?;
         let (w, h) = (view.camera.width as usize, view.camera.height as usize);
-        let rows: Vec<Vec<Option<([f64; 3], f64, Hit, u8)>>> = (0..h)
+        let rows: Vec<Vec<Option<LayerSample>>> = (0..h)
             .into_par_iter()
             .map(|row| {
                 (0..w)
