@@ -34,7 +34,13 @@ fn tiny_artefact(root: &Path) -> RunConfig {
     config.camera.model = camera.model.name().to_string();
     config.camera.params = camera.params.clone();
     config.camera.fix_intrinsics = true;
+    // Small depth maps and grids: the test is about resuming, not about quality.
+    config.densify.resolution_level = 1;
+    config.densify.min_resolution = 0;
+    config.densify.num_views = 3;
+    config.densify.coarse_iterations = 2;
     config.mesh.depth = 6;
+    config.texture.resolution_level = 1;
     config.report.picture_size = 96;
     config.report.views = 2;
     config.run.threads = 2;
@@ -45,9 +51,6 @@ fn tiny_artefact(root: &Path) -> RunConfig {
 fn a_crash_during_densify_resumes_without_redoing_sfm() {
     let tmp = tempfile::tempdir().unwrap();
     let artefact = tmp.path().join("sherd_tiny");
-    if let Some(keep) = std::env::var_os("SHERD_TEST_KEEP") {
-        let _ = tiny_artefact(Path::new(&keep));
-    }
     let out = tmp.path().join("out");
     let mut config = tiny_artefact(&artefact);
 

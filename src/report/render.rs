@@ -54,7 +54,8 @@ fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Rigid3
     let z = (target - eye)
         .try_normalize(1e-12)
         .unwrap_or_else(Vector3::z);
-    let mut x = z.cross(&-up);
+    // Right-handed with y = down: x = y × z = z × up, then y = z × x.
+    let mut x = z.cross(up);
     if x.norm() < 1e-9 {
         x = z.cross(&Vector3::x());
     }
