@@ -54,7 +54,8 @@ pub struct RunArgs {
 
 #[derive(Subcommand)]
 pub enum ConfigCommand {
-    /// Print the default sherd.toml.
+    /// Print the default sherd.toml (also `sherd config --print-defaults`).
+    #[command(long_flag = "print-defaults")]
     PrintDefaults,
     /// Check a sherd.toml and print it with every default filled in.
     Check { file: PathBuf },
