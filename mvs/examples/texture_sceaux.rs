@@ -69,7 +69,7 @@ fn render_error(
 }
 
 /// OpenMVS's textured PLY: per-face `texcoord` lists (6 floats, v up), `comment TextureFile`.
-fn read_openmvs_textured(path: &Path) -> Result<Mesh, Box<dyn std::error::Error>> {
+fn read_openmvs_textured(path: &Path) -> Result<(Mesh, Mesh), Box<dyn std::error::Error>> {
     let bytes = std::fs::read(path)?;
     let end = b"end_header\n";
     let header_len = bytes
@@ -104,12 +104,17 @@ fn read_openmvs_textured(path: &Path) -> Result<Mesh, Box<dyn std::error::Error>
         o += 12;
     }
     let mut mesh = Mesh::default();
+    let mut geometry = Mesh {
+        positions: vertices.clone(),
+        ..Mesh::default()
+    };
     for fi in 0..nf {
         if bytes[o] != 3 {
             return Err(format!("face {fi} is not a triangle").into());
         }
         let corners = [u32_at(o + 1), u32_at(o + 5), u32_at(o + 9)];
         o += 13;
+        geometry.faces.push(corners);
         if bytes[o] != 6 {
             return Err(format!("face {fi} has {} texcoords", bytes[o]).into());
         }
@@ -125,7 +130,7 @@ fn read_openmvs_textured(path: &Path) -> Result<Mesh, Box<dyn std::error::Error>
     }
     let dir = path.parent().ok_or("no folder")?;
     mesh.texture = Some(sherd_raster::io::load_texture(&dir.join(texture_file))?);
-    Ok(mesh)
+    Ok((mesh, geometry))
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -182,9 +187,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let view = synth_view(&scene.views[judged])?;
     let photo = &images[judged];
     let (ours, n) = render_error(&textured, &view, photo)?;
-    let openmvs =
+    let (openmvs, refined) =
         read_openmvs_textured(&base.join("openmvs-2.3.0/scene_dense_mesh_refine_texture.ply"))?;
     let (theirs, n_theirs) = render_error(&openmvs, &view, photo)?;
+    // The same geometry OpenMVS textured (its refined mesh), textured by us.
+    let t3 = Instant::now();
+    let on_refined = texture_mesh_with_report(&refined, &scene, &images, &options)?.0;
+    let t_refined = t3.elapsed().as_secs_f64();
+    let (refined_err, n_refined) = render_error(&on_refined, &view, photo)?;
+    println!(
+        "OpenMVS's refined mesh ({} faces) textured by us in {t_refined:.2} s: colour MAE vs photo {refined_err:.2} ({n_refined} px)",
+        refined.faces.len()
+    );
     // Held out: texture without the judged view, then render it.
     let mut others = Scene {
         views: scene.views.clone(),
