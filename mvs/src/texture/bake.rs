@@ -67,11 +67,11 @@ fn chart_size(chart: &Chart, scale: f64) -> (u32, u32) {
     (w.max(1), h.max(1))
 }
 
+/// A packing, the texel scale it needs and the chart sizes at that scale.
+type ScaledPacking = (Packing, f64, Vec<(u32, u32)>);
+
 /// Packs the charts at full resolution, or scaled down until the atlas fits.
-fn pack_charts(
-    charts: &Charts,
-    max_size: u32,
-) -> Result<(Packing, f64, Vec<(u32, u32)>), MvsError> {
+fn pack_charts(charts: &Charts, max_size: u32) -> Result<ScaledPacking, MvsError> {
     let mut scale = 1.0f64;
     for _ in 0..30 {
         let sizes: Vec<(u32, u32)> = charts.charts.iter().map(|c| chart_size(c, scale)).collect();
