@@ -1,4 +1,4 @@
 //! The pipeline stages that chain several crates (each crate stays usable on its own).
 
-pub mod sparse;
 pub mod run;
+pub mod sparse;
