@@ -49,7 +49,7 @@ fn sceaux_mesh_matches_openmvs() {
         "OpenMVS's cloud carries normals"
     );
     // Every third point keeps the density well above one sample per cell.
-    let keep = |i: &usize| i % 3 == 0;
+    let keep = |i: &usize| i.is_multiple_of(3);
     let cloud = PointCloud {
         positions: (0..full.len())
             .filter(keep)

@@ -310,7 +310,7 @@ mod tests {
                 let (ri, ai, rj, aj) = (i / az, i % az, j / az, j % az);
                 let dr = ri.abs_diff(rj);
                 let keep =
-                    (dr == 0 && circ(ai, aj) <= 3) || (dr >= 1 && dr <= 2 && circ(ai, aj) <= 1);
+                    (dr == 0 && circ(ai, aj) <= 3) || ((1..=2).contains(&dr) && circ(ai, aj) <= 1);
                 if keep {
                     want.push((i, j));
                 }
