@@ -17,14 +17,50 @@ fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
 }
 
 pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
-    if dense_inputs(ctx).is_none() {
+    let Some((model, _, from)) = dense_inputs(ctx) else {
         return skip(ctx, "04_masks", Plan::Skip("no undistorted model".into()));
+    };
+    if !ctx.config().densify.use_masks {
+        return skip(ctx, "04_masks", Plan::Skip("densify.use_masks is off".into()));
     }
-    skip(
-        ctx,
-        "04_masks",
-        Plan::NotAvailable("sherd_mvs::masks has not landed in this build".into()),
-    )
+    let mut inputs = BTreeMap::new();
+    ctx.runner.upstream(from, &mut inputs)?;
+    if from == "02_sparse" {
+        inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
+    }
+    // The box (bbox.json, or estimated from the points) is the stage's option.
+    let bbox = ctx.artefact.bbox;
+    ctx.runner.run("04_masks", &bbox, inputs, Plan::Run, |dir| {
+        let mut rec = read_model(&model)?;
+        rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);
+        let options = sherd_mvs::masks::MaskOptions {
+            bbox: bbox.map(|b| (b.min, b.max)),
+            ..Default::default()
+        };
+        let coarse = sherd_mvs::masks::coarse_masks_of_model(&rec, &options)?;
+        let mask_dir = dir.join("masks");
+        sherd_mvs::masks::write_masks(&mask_dir, &coarse.masks)?;
+        let coverage: f64 = coarse
+            .masks
+            .iter()
+            .map(|(_, m)| {
+                m.data.iter().filter(|&&v| v != 0).count() as f64 / m.data.len().max(1) as f64
+            })
+            .sum::<f64>()
+            / coarse.masks.len().max(1) as f64;
+        let notes = serde_json::json!({
+            "bbox": {"min": coarse.bbox.0, "max": coarse.bbox.1},
+            "bbox_given": bbox.is_some(),
+            "points_kept": coarse.points_kept,
+            "points_total": coarse.points_total,
+            "masks": coarse.masks.len(),
+            "mean_coverage": coverage,
+        });
+        std::fs::write(dir.join("masks.json"), serde_json::to_vec_pretty(&notes)?)?;
+        let mut files = vec!["masks.json".to_string()];
+        files.extend(coarse.masks.iter().map(|(name, _)| format!("masks/{name}.png")));
+        Ok(StageOutput { files, notes })
+    })
 }
 
 /// The photos' views of a model (the HSI image is left out: it is not densified).
