@@ -21,7 +21,11 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
         return skip(ctx, "04_masks", Plan::Skip("no undistorted model".into()));
     };
     if !ctx.config().densify.use_masks {
-        return skip(ctx, "04_masks", Plan::Skip("densify.use_masks is off".into()));
+        return skip(
+            ctx,
+            "04_masks",
+            Plan::Skip("densify.use_masks is off".into()),
+        );
     }
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream(from, &mut inputs)?;
@@ -58,7 +62,12 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
         });
         std::fs::write(dir.join("masks.json"), serde_json::to_vec_pretty(&notes)?)?;
         let mut files = vec!["masks.json".to_string()];
-        files.extend(coarse.masks.iter().map(|(name, _)| format!("masks/{name}.png")));
+        files.extend(
+            coarse
+                .masks
+                .iter()
+                .map(|(name, _)| format!("masks/{name}.png")),
+        );
         Ok(StageOutput { files, notes })
     })
 }
