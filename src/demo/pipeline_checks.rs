@@ -24,6 +24,8 @@ pub fn demo_run_config(artefact: &SyntheticArtefact, threads: usize) -> RunConfi
         config.camera.fix_intrinsics = true;
     }
     config.run.threads = threads;
+    // The HSI camera's fixed optics are known to its user (as the Specim IQ's).
+    config.targets.hsi_focal_px = artefact.hsi.view.camera.params[0];
     config
 }
 

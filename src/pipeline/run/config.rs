@@ -150,6 +150,9 @@ pub struct TargetsSection {
     pub units_per_cm: f64,
     /// Approach standoff from the surface along the normal (cm).
     pub standoff_cm: f64,
+    /// HSI focal length in pixels of the cube (0: unknown), for the silhouette registration used
+    /// when SfM did not register the HSI image: fixed optics pin the distance.
+    pub hsi_focal_px: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -216,6 +219,7 @@ impl Default for TargetsSection {
         Self {
             units_per_cm: 0.0,
             standoff_cm: 2.0,
+            hsi_focal_px: 0.0,
         }
     }
 }
@@ -381,6 +385,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "Approach standoff from the surface along the normal (cm).",
     ),
     (
+        "targets",
+        "hsi_focal_px",
+        "HSI focal length in cube pixels for silhouette registration (0: unknown).",
+    ),
+    (
         "report",
         "picture_size",
         "Size in pixels (larger side) of the pictures rendered for report.html.",
@@ -436,6 +445,9 @@ impl RunConfig {
         }
         if !(self.targets.units_per_cm >= 0.0 && self.targets.units_per_cm.is_finite()) {
             anyhow::bail!("targets.units_per_cm must be 0 (unknown) or positive");
+        }
+        if !(self.targets.hsi_focal_px >= 0.0 && self.targets.hsi_focal_px.is_finite()) {
+            anyhow::bail!("targets.hsi_focal_px must be 0 (unknown) or positive");
         }
         if self.report.picture_size < 16 || self.report.picture_size > 4096 {
             anyhow::bail!("report.picture_size must be within 16..=4096");

@@ -367,8 +367,11 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     )
                 }
                 (None, Some(l)) => {
-                    let reg =
-                        register(&desc, &label_silhouette(l), &RegistrationOptions::default())?;
+                    let options = RegistrationOptions {
+                        known_focal_px: (cfg.hsi_focal_px > 0.0).then_some(cfg.hsi_focal_px),
+                        ..RegistrationOptions::default()
+                    };
+                    let reg = register(&desc, &label_silhouette(l), &options)?;
                     (reg.camera, "registration", Some(reg.iou))
                 }
                 (None, None) => anyhow::bail!("no HSI camera"),
