@@ -34,7 +34,7 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
     if hsi_rgb.is_some() {
         ctx.runner.upstream("01_pseudo_rgb", &mut inputs)?;
     }
-    let options = (&cfg.camera, &cfg.sparse);
+    let options = (&cfg.camera, &cfg.sparse, cfg.targets.hsi_focal_px);
     ctx.runner
         .run("02_sparse", &options, inputs, Plan::Run, |dir| {
             let mut images = Vec::with_capacity(a.photos.len() + 1);
@@ -65,7 +65,12 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
             if let Some(path) = &hsi_rgb {
                 let grey = sherd_sift::grey::read_grey(path)
                     .with_context(|| format!("cannot decode {}", path.display()))?;
-                let own = default_camera(grey.width as u32, grey.height as u32);
+                let mut own = default_camera(grey.width as u32, grey.height as u32);
+                // Known HSI optics give its focal length; the photos' fixed intrinsics would
+                // otherwise hold the HSI camera at the default guess too.
+                if cfg.targets.hsi_focal_px > 0.0 {
+                    own.params[0] = cfg.targets.hsi_focal_px;
+                }
                 images.push(SparseImage {
                     name: HSI_IMAGE_NAME.into(),
                     grey,
