@@ -128,20 +128,7 @@ impl MaskInput {
                 cam_from_world: image.cam_from_world,
             });
         }
-        let points = rec
-            .points3d
-            .values()
-            .map(|p| {
-                let mut track: Vec<u32> = p
-                    .track
-                    .iter()
-                    .filter_map(|t| index.get(&t.image_id).copied())
-                    .collect();
-                track.sort_unstable();
-                track.dedup();
-                (p.xyz, track)
-            })
-            .collect();
+        let points = crate::scene::tracks_in_views(rec, &index);
         Ok(Self { views, points })
     }
 

@@ -103,25 +103,36 @@ impl Scene {
                 translation_cam_from_world: image.cam_from_world.translation,
             });
         }
-        let points = rec
-            .points3d
-            .values()
-            .map(|p| {
-                let mut track: Vec<u32> = p
-                    .track
-                    .iter()
-                    .filter_map(|t| view_of_image.get(&t.image_id).copied())
-                    .collect();
-                track.sort_unstable();
-                track.dedup();
-                SparsePoint {
-                    position_in_world: p.xyz.coords,
-                    views: track,
-                }
+        let points = tracks_in_views(rec, &view_of_image)
+            .into_iter()
+            .map(|(xyz, views)| SparsePoint {
+                position_in_world: xyz.coords,
+                views,
             })
             .collect();
         Ok(Self { views, points })
     }
+}
+
+/// Every 3D point of `rec` with its track as sorted, unique view indices (`view_of_image` maps
+/// an image id to its view; observations in other images are dropped).
+pub(crate) fn tracks_in_views(
+    rec: &sherd_sfm::model::Reconstruction,
+    view_of_image: &std::collections::HashMap<sherd_sfm::model::ImageId, u32>,
+) -> Vec<(nalgebra::Point3<f64>, Vec<u32>)> {
+    rec.points3d
+        .values()
+        .map(|p| {
+            let mut track: Vec<u32> = p
+                .track
+                .iter()
+                .filter_map(|t| view_of_image.get(&t.image_id).copied())
+                .collect();
+            track.sort_unstable();
+            track.dedup();
+            (p.xyz, track)
+        })
+        .collect()
 }
 
 /// Reads a COLMAP model folder (text or binary) as a scene.

@@ -118,14 +118,7 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 .any(|i| i.name == HSI_IMAGE_NAME && i.registered);
             let stats = rec.reprojection_stats();
             let t = result.timings;
-            let mut files = Vec::new();
-            for sub in ["model", "model_txt"] {
-                for e in std::fs::read_dir(dir.join(sub))? {
-                    let e = e?;
-                    files.push(format!("{sub}/{}", e.file_name().to_string_lossy()));
-                }
-            }
-            files.sort();
+            let files = files_in(dir, &["model", "model_txt"])?;
             Ok(StageOutput {
                 files,
                 notes: serde_json::json!({
@@ -180,6 +173,18 @@ pub fn dense_inputs(ctx: &Ctx) -> Option<(PathBuf, PathBuf, &'static str)> {
     pinhole_only(&model)
         .unwrap_or(false)
         .then(|| (model, ctx.artefact.image_dir.clone(), "02_sparse"))
+}
+
+/// The files of a stage's sub-folders, as `sub/name`, sorted.
+fn files_in(dir: &std::path::Path, subs: &[&str]) -> anyhow::Result<Vec<String>> {
+    let mut files = Vec::new();
+    for sub in subs {
+        for e in std::fs::read_dir(dir.join(sub))? {
+            files.push(format!("{sub}/{}", e?.file_name().to_string_lossy()));
+        }
+    }
+    files.sort();
+    Ok(files)
 }
 
 fn pinhole_only(model: &std::path::Path) -> anyhow::Result<bool> {
@@ -237,14 +242,7 @@ pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
             rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);
             let options = sherd_mvs::undistort::UndistortOptions::default();
             let summary = sherd_mvs::undistort::undistort_folder(&rec, &image_dir, dir, &options)?;
-            let mut files = Vec::new();
-            for sub in ["images", "sparse"] {
-                for e in std::fs::read_dir(dir.join(sub))? {
-                    let e = e?;
-                    files.push(format!("{sub}/{}", e.file_name().to_string_lossy()));
-                }
-            }
-            files.sort();
+            let files = files_in(dir, &["images", "sparse"])?;
             Ok(StageOutput {
                 files,
                 notes: serde_json::json!({"images": summary.images, "cameras": summary.cameras}),
