@@ -16,6 +16,7 @@ pub mod raman;
 pub mod registration;
 pub mod report;
 pub mod rim;
+mod silhouette;
 pub mod xrf;
 
 pub use camera::HsiCamera;

@@ -188,6 +188,24 @@ fn render_camera(frame: &Frame, dir: &Vector3<f64>, dist: f64, w: u32, h: u32) -
     )
 }
 
+/// The mesh and its BVH, for silhouettes from any camera.
+pub struct Renderer<'a> {
+    pub caster: RayCaster,
+    pub positions: &'a [Point3<f64>],
+    pub faces: &'a [[u32; 3]],
+}
+
+impl Renderer<'_> {
+    /// Where the mesh covers the image of `cam`: projected triangles for a pinhole camera with the
+    /// mesh in front of it, ray casting otherwise (the same pixel-centre coverage).
+    pub fn silhouette(&self, cam: &HsiCamera) -> Result<Mask, TargetsError> {
+        match crate::silhouette::project_silhouette(self.positions, self.faces, cam) {
+            Some(m) => Ok(m),
+            None => silhouette(&self.caster, cam),
+        }
+    }
+}
+
 /// Where the mesh of `caster` covers the image of `cam`.
 pub fn silhouette(caster: &RayCaster, cam: &HsiCamera) -> Result<Mask, TargetsError> {
     let mask = caster.mask(&cam.view()?, 0);
@@ -318,7 +336,11 @@ pub fn register(
     }
     let pos = &desc.positions_cm;
     // One BVH for the hundreds of renders below.
-    let caster = ray_caster(pos, &desc.faces)?;
+    let renderer = Renderer {
+        caster: ray_caster(pos, &desc.faces)?,
+        positions: pos,
+        faces: &desc.faces,
+    };
     let (lo, hi) = pos.iter().fold(
         (
             Vector3::repeat(f64::INFINITY),
@@ -353,7 +375,9 @@ pub fn register(
         .par_iter()
         .enumerate()
         .filter_map(|(i, d)| {
-            let r = silhouette(&caster, &render_camera(&frame, d, dist0, w, h)).ok()?;
+            let r = renderer
+                .silhouette(&render_camera(&frame, d, dist0, w, h))
+                .ok()?;
             let direct = fit_render(
                 target,
                 &tm,
@@ -386,7 +410,9 @@ pub fn register(
     let mut dist = dist0;
     let mut fit = fit0;
     let eval = |dir: &Vector3<f64>, dist: f64, theta: f64, span: f64, step: f64| -> Option<Fit> {
-        let r = silhouette(&caster, &render_camera(&frame, dir, dist, w, h)).ok()?;
+        let r = renderer
+            .silhouette(&render_camera(&frame, dir, dist, w, h))
+            .ok()?;
         let rm = moments(&r)?;
         let s = (tm.m00 / rm.m00).sqrt();
         let mut best: Option<Fit> = None;
@@ -468,11 +494,11 @@ pub fn register(
     let rc = render_camera(&frame, &dir, dist, w, h);
     let mut camera = compose(&rc, &fit.sim);
     // The IoU of the camera actually returned, over every pixel.
-    let mut iou_full = camera_iou(&caster, target, &camera)?;
+    let mut iou_full = camera_iou(&renderer, target, &camera)?;
     if options.refine_pose {
         let centred = recentre(&camera);
         let (refined, v) = refine_pose(
-            &caster,
+            &renderer,
             target,
             &centred,
             &frame.centre,
@@ -498,16 +524,20 @@ pub fn register(
 }
 
 /// IoU of the target with the silhouette `camera` renders, over every pixel.
-fn camera_iou(caster: &RayCaster, target: &Mask, camera: &HsiCamera) -> Result<f64, TargetsError> {
-    let r = silhouette(caster, camera)?;
-    let identity = Sim2 {
-        s: 1.0,
-        theta: 0.0,
-        mirror: false,
-        cr: (0.0, 0.0),
-        ct: (0.0, 0.0),
-    };
-    Ok(iou(target, &r, &identity, 1))
+fn camera_iou(renderer: &Renderer, target: &Mask, camera: &HsiCamera) -> Result<f64, TargetsError> {
+    let r = renderer.silhouette(camera)?;
+    if (r.width, r.height) != (target.width, target.height) {
+        return Err(TargetsError::Registration(format!(
+            "render is {}x{} but the target is {}x{}",
+            r.width, r.height, target.width, target.height
+        )));
+    }
+    let (mut inter, mut uni) = (0usize, 0usize);
+    for (&a, &b) in target.data.iter().zip(&r.data) {
+        inter += (a && b) as usize;
+        uni += (a || b) as usize;
+    }
+    Ok(inter as f64 / (uni as f64 + 1e-8))
 }
 
 /// `camera` moved in the parameters a silhouette responds to separately: an orbit about the object
@@ -538,76 +568,133 @@ fn perturbed(camera: &HsiCamera, x: &[f64; 7], object_centre: &Vector3<f64>) -> 
     )
 }
 
-/// Nelder-Mead on 1 - IoU over pose and focal length, restarted from the best point with a
-/// smaller simplex. The silhouette constrains the tilt of a shallow artefact only through
-/// perspective, which the similarity search above ignores.
+/// Nelder-Mead on 1 - IoU over the pose (and the focal length when it is unknown). The
+/// silhouette constrains the tilt of a shallow artefact only through perspective, which the
+/// similarity search above ignores, and perspective is what separates the distance from the
+/// focal length (a dolly zoom keeps the size): with the focal length unknown, the pose is
+/// searched at each focal length of a coarse geometric scan, then on a golden-section search
+/// of the best bracket, and the best fit over all of them wins.
 fn refine_pose(
-    caster: &RayCaster,
+    renderer: &Renderer,
     target: &Mask,
     start: &HsiCamera,
     object_centre: &Vector3<f64>,
     max_evaluations: usize,
     known_focal_px: Option<f64>,
 ) -> Result<(HsiCamera, f64), TargetsError> {
-    // With a known focal length the zoom is pinned: x[6] = -x[5] keeps it.
-    let pin = |x: &[f64; 7]| -> [f64; 7] {
-        let mut y = *x;
-        if known_focal_px.is_some() {
-            y[6] = -y[5];
-        }
-        y
+    let f0 = start.camera.focal_lengths().0.abs();
+    let budget = (max_evaluations / 4).max(40);
+    // The pose at a fixed focal length `f0 * exp(log_k)`, reached by a dolly zoom from `start`.
+    let pose_at = |log_k: f64, evaluations: usize| -> (HsiCamera, f64) {
+        let mut x0 = [0.0; 7];
+        x0[5] = log_k;
+        let c0 = perturbed(start, &x0, object_centre);
+        polish_pinned(renderer, target, c0, object_centre, evaluations)
     };
-    let start_factors: Vec<f64> = match known_focal_px {
-        Some(f) => vec![f / start.camera.focal_lengths().0.abs()],
-        None => vec![0.6, 1.0, 1.6, 2.5, 4.0],
-    };
-    // Distance and focal length trade off almost exactly (the silhouette changes only through
-    // perspective), so scan the distance first and refine each start a little.
-    let budget = (max_evaluations / 12).max(20);
-    let starts: Vec<(HsiCamera, f64)> = start_factors
-        .par_iter()
-        .map(|&k| {
-            let mut x0 = [0.0; 7];
-            x0[5] = k.ln();
-            let c0 = perturbed(start, &x0, object_centre);
+    let (camera, best) = match known_focal_px {
+        Some(f) => pose_at((f / f0).ln(), 3 * budget),
+        None => {
+            // Coarse scan of the focal length over a factor of 16, ratio sqrt 2.
+            let scan: Vec<f64> = (0..9).map(|i| (i as f64 - 3.0) * 0.5 * 2f64.ln()).collect();
+            let fits: Vec<(f64, HsiCamera, f64)> = scan
+                .par_iter()
+                .map(|&lk| {
+                    let (c, v) = pose_at(lk, budget);
+                    (lk, c, v)
+                })
+                .collect();
+            let Some(i_best) = (0..fits.len()).max_by(|&a, &b| fits[a].2.total_cmp(&fits[b].2))
+            else {
+                return Ok((start.clone(), 0.0));
+            };
+            // Golden-section search on log focal inside the best bracket, each point a pose fit.
+            let step = 0.5 * 2f64.ln();
+            let (mut lo, mut hi) = (fits[i_best].0 - step, fits[i_best].0 + step);
+            let mut best = (fits[i_best].1.clone(), fits[i_best].2);
+            let g = 0.5 * (5f64.sqrt() - 1.0);
+            let probe = |lk: f64, best: &mut (HsiCamera, f64)| -> f64 {
+                let (c, v) = pose_at(lk, budget);
+                if v > best.1 {
+                    *best = (c, v);
+                }
+                v
+            };
+            let (mut a, mut b) = (hi - g * (hi - lo), lo + g * (hi - lo));
+            let (mut va, mut vb) = (probe(a, &mut best), probe(b, &mut best));
+            for _ in 0..4 {
+                if va >= vb {
+                    hi = b;
+                    b = a;
+                    vb = va;
+                    a = hi - g * (hi - lo);
+                    va = probe(a, &mut best);
+                } else {
+                    lo = a;
+                    a = b;
+                    va = vb;
+                    b = lo + g * (hi - lo);
+                    vb = probe(b, &mut best);
+                }
+            }
+            let (c, v) = polish_pinned(renderer, target, best.0.clone(), object_centre, budget);
+            let (mut camera, mut best_v) = if v > best.1 { (c, v) } else { best };
+            // A last free-focal polish from there.
             let cost = |x: &[f64; 7]| -> f64 {
-                camera_iou(caster, target, &perturbed(&c0, &pin(x), object_centre))
+                camera_iou(renderer, target, &perturbed(&camera, x, object_centre))
                     .map_or(1.0, |v| 1.0 - v)
             };
-            let d = 1f64.to_radians();
-            let steps = [4.0 * d, 4.0 * d, d, 0.5 * d, 0.5 * d, 0.1, 0.02];
-            let (x, v) = nelder_mead(cost, steps, budget);
-            (perturbed(&c0, &pin(&x), object_centre), 1.0 - v)
-        })
-        .collect();
-    let (mut camera, mut best) = starts
-        .into_iter()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap_or((start.clone(), 0.0));
+            let d = 0.25f64.to_radians();
+            let (x, v) = nelder_mead(
+                cost,
+                [d, d, 0.25 * d, 0.1 * d, 0.1 * d, 0.02, 0.005],
+                budget,
+            );
+            if 1.0 - v > best_v {
+                best_v = 1.0 - v;
+                camera = perturbed(&camera, &x, object_centre);
+            }
+            (camera, best_v)
+        }
+    };
+    Ok((camera, best))
+}
+
+/// Pose-only Nelder-Mead (the focal length kept: the dolly axis moves the camera only), restarted
+/// from the best point with a halved simplex.
+fn polish_pinned(
+    renderer: &Renderer,
+    target: &Mask,
+    start: HsiCamera,
+    object_centre: &Vector3<f64>,
+    evaluations: usize,
+) -> (HsiCamera, f64) {
+    let pin = |x: &[f64; 7]| -> [f64; 7] {
+        let mut y = *x;
+        y[6] = -y[5];
+        y
+    };
+    let mut camera = start;
+    let mut best = camera_iou(renderer, target, &camera).unwrap_or(0.0);
     let mut scale = 1.0;
     for _ in 0..3 {
         let cost = |x: &[f64; 7]| -> f64 {
-            camera_iou(caster, target, &perturbed(&camera, &pin(x), object_centre))
-                .map_or(1.0, |v| 1.0 - v)
+            camera_iou(
+                renderer,
+                target,
+                &perturbed(&camera, &pin(x), object_centre),
+            )
+            .map_or(1.0, |v| 1.0 - v)
         };
         let d = scale * 1f64.to_radians();
-        let steps = [
-            4.0 * d,
-            4.0 * d,
-            d,
-            0.5 * d,
-            0.5 * d,
-            0.2 * scale,
-            0.02 * scale,
-        ];
-        let (x, v) = nelder_mead(cost, steps, budget * 2);
+        let steps = [4.0 * d, 4.0 * d, d, 0.5 * d, 0.5 * d, 0.1 * scale, 0.0];
+        let (x, v) = nelder_mead(cost, steps, evaluations / 3);
         if 1.0 - v > best {
             best = 1.0 - v;
             camera = perturbed(&camera, &pin(&x), object_centre);
         }
         scale *= 0.5;
     }
-    Ok((camera, best))
+    (camera, best)
 }
 
 /// A plain Nelder-Mead minimiser from the origin (standard coefficients), parallel over the

@@ -311,3 +311,42 @@ pub fn curved_sherd_asymmetric() -> Scene {
         thickness: 0.6,
     }
 }
+
+/// The concave bowl fragment with an irregular outline (a skewed patch of the inside of a 6 cm
+/// sphere, so no symmetry of the outline hides the rotation), in cm, seen from above.
+pub fn bowl_fragment_asymmetric() -> Scene {
+    fn surface(u: f64, v: f64) -> (Point3<f64>, Vector3<f64>) {
+        let r = 6.0;
+        let corners = [(-0.9, -0.6), (0.75, -0.85), (0.95, 0.7), (-0.5, 0.8)];
+        let (a, b) = (0.5 * (u + 1.0), 0.5 * (v + 1.0));
+        let x = (1.0 - a) * (1.0 - b) * corners[0].0
+            + a * (1.0 - b) * corners[1].0
+            + a * b * corners[2].0
+            + (1.0 - a) * b * corners[3].0;
+        let y = (1.0 - a) * (1.0 - b) * corners[0].1
+            + a * (1.0 - b) * corners[1].1
+            + a * b * corners[2].1
+            + (1.0 - a) * b * corners[3].1;
+        let d = Vector3::new(x, y, 1.0).normalize();
+        (Point3::new(0.0, 0.0, r) - r * d, d)
+    }
+    fn region(p: &Point3<f64>) -> u16 {
+        if p.x.hypot(p.y) < 1.5 {
+            1
+        } else if p.y > 0.0 {
+            2
+        } else {
+            3
+        }
+    }
+    Scene {
+        name: "skewed bowl fragment",
+        mesh: thick_sheet(surface, 51, 0.5, 1.0),
+        units_per_cm: 1.0,
+        camera: camera_above(40.0, 16.0, 256, 6.0),
+        rim_samples: rim_samples(surface),
+        region,
+        surface,
+        thickness: 0.5,
+    }
+}
