@@ -21,7 +21,9 @@ pub use cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
 pub use hsi::{render_hsi, HsiCapture, HsiSpec};
 pub use render::{render_view, Light, RenderOptions, RenderedView, Renderer, ViewLayers};
 pub use scene::{SceneSpec, Shape, SyntheticScene};
-pub use texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
+pub use texture::{
+    paint_regions, paint_regions_in, procedural_texture, RegionArea, RegionMap, TextureSpec,
+};
 
 /// Errors of scene generation (bad specs, or a raster error from cameras / ray casting).
 #[derive(Debug, thiserror::Error)]

@@ -12,7 +12,7 @@ use sherd_raster::{Mesh, RasterError};
 use crate::cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
 use crate::render::{RenderOptions, Renderer};
 use crate::shapes::{box_mesh, shell, uv_sphere, ShellSpec};
-use crate::texture::{paint_regions, procedural_texture, RegionMap, TextureSpec};
+use crate::texture::{paint_regions_in, procedural_texture, RegionArea, RegionMap, TextureSpec};
 use crate::SynthError;
 
 /// The object on the turntable.
@@ -41,6 +41,8 @@ pub struct SceneSpec {
     pub texture: TextureSpec,
     /// Number of painted regions (labels 1..=n), 0 for none.
     pub num_regions: u8,
+    /// Where on the texture the regions are painted.
+    pub region_area: RegionArea,
     pub turntable: TurntableSpec,
     pub render: RenderOptions,
 }
@@ -53,6 +55,7 @@ impl SceneSpec {
             seed: 1,
             texture: TextureSpec::default(),
             num_regions: 4,
+            region_area: RegionArea::default(),
             turntable: TurntableSpec::default(),
             render: RenderOptions::default(),
         }
@@ -102,7 +105,8 @@ impl SceneSpec {
             seed: self.seed,
             ..self.texture.clone()
         });
-        let regions = paint_regions(&mut texture, self.num_regions, self.seed);
+        let regions =
+            paint_regions_in(&mut texture, self.num_regions, self.seed, &self.region_area);
         mesh.texture = Some(texture);
         Ok((mesh, regions))
     }

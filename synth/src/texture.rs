@@ -234,17 +234,71 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
     }
 }
 
+/// Where [`paint_regions_in`] puts the painted regions: ranges of the disc centres (UV) and
+/// radii (UV units, before the warp).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegionArea {
+    pub u: (f32, f32),
+    pub v: (f32, f32),
+    pub radius: (f32, f32),
+}
+
+impl Default for RegionArea {
+    /// Anywhere on the texture: centres in 0.1..0.9, radii 0.08..0.16.
+    fn default() -> Self {
+        Self {
+            u: (0.1, 0.9),
+            v: (0.1, 0.9),
+            radius: (0.08, 0.16),
+        }
+    }
+}
+
+impl RegionArea {
+    /// The inner (concave) face of a [`crate::shapes::shell`], which its UV layout puts in the
+    /// right half of the texture: the decorated face that the turntable rings and the HSI
+    /// camera look at (regions on the outer face would never be seen from above).
+    pub fn shell_inner_face() -> Self {
+        // The face spans u 0.52..0.98, v 0.02..0.88; the warp moves edges by up to 0.06.
+        Self {
+            u: (0.66, 0.84),
+            v: (0.2, 0.7),
+            radius: (0.05, 0.09),
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        let ordered = |(a, b): (f32, f32)| a.is_finite() && b.is_finite() && a < b;
+        ordered(self.u) && ordered(self.v) && ordered(self.radius) && self.radius.0 > 0.0
+    }
+}
+
 /// Paints `num_regions` blobby regions (noise-warped discs) onto the texture, each with its own
 /// tint (a distinct "spectral" signature), and returns the texel labels.
 pub fn paint_regions(texture: &mut Texture, num_regions: u8, seed: u64) -> RegionMap {
+    paint_regions_in(texture, num_regions, seed, &RegionArea::default())
+}
+
+/// As [`paint_regions`], with the regions inside `area` (an invalid area means the default).
+pub fn paint_regions_in(
+    texture: &mut Texture,
+    num_regions: u8,
+    seed: u64,
+    area: &RegionArea,
+) -> RegionMap {
+    let default_area = RegionArea::default();
+    let area = if area.is_valid() { area } else { &default_area };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4e61_0000);
     let (w, h) = (texture.width, texture.height);
     let warp = Fbm::new(&mut rng, 3, 3);
     let warp2 = Fbm::new(&mut rng, 3, 3);
     let regions: Vec<([f32; 2], f32, [f32; 3])> = (0..num_regions)
         .map(|_| {
-            let centre = [rng.random_range(0.1..0.9f32), rng.random_range(0.1..0.9f32)];
-            let radius = rng.random_range(0.08..0.16f32);
+            let centre = [
+                rng.random_range(area.u.0..area.u.1),
+                rng.random_range(area.v.0..area.v.1),
+            ];
+            let radius = rng.random_range(area.radius.0..area.radius.1);
             let tint = [
                 rng.random_range(0.5..1.5f32),
                 rng.random_range(0.5..1.5f32),
@@ -358,5 +412,30 @@ mod tests {
             }
         }
         assert_eq!(map.label_at(Vector2::new(0.0, 0.0)), map.labels[0]);
+    }
+
+    #[test]
+    fn regions_stay_inside_their_area() {
+        let mut t = procedural_texture(&small());
+        let area = RegionArea::shell_inner_face();
+        let map = paint_regions_in(&mut t, 4, 9, &area);
+        let w = map.width as usize;
+        let mut painted = 0;
+        for (i, &l) in map.labels.iter().enumerate() {
+            if l > 0 {
+                painted += 1;
+                let u = ((i % w) as f32 + 0.5) / w as f32;
+                // The shell's inner face is the right half of the texture.
+                assert!(u > 0.5, "texel {i} (u {u}) of region {l} left of the inner face");
+            }
+        }
+        assert!(painted > 1000, "{painted} texels painted");
+        // The default area is the old behaviour: identical labels to paint_regions.
+        let (mut a, mut b) = (procedural_texture(&small()), procedural_texture(&small()));
+        assert_eq!(
+            paint_regions(&mut a, 4, 9),
+            paint_regions_in(&mut b, 4, 9, &RegionArea::default())
+        );
+        assert_eq!(a, b);
     }
 }
