@@ -430,7 +430,10 @@ impl RamanContext<'_> {
                 .cloned()
                 .filter(|d| d.is_finite())
                 .fold(0.0f32, f32::max) as f64;
-            let thr = max_depth.min((1.0f64).max(opts.interior_fraction * max_depth));
+            // Chamfer depths are sums of the two step lengths, so `0.4 * max` often equals a
+            // depth exactly (e.g. 4a = 0.4 * 10a); a small tolerance decides such ties the same
+            // way whatever the float rounding of the sums.
+            let thr = max_depth.min((1.0f64).max(opts.interior_fraction * max_depth)) - 1e-3;
             let mut core: Vec<(u32, u32)> = cand
                 .pixels
                 .iter()
@@ -588,14 +591,13 @@ fn split_along_axis(blob: &Component, need: usize) -> Vec<Candidate> {
         .collect();
     let lo = proj.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = proj.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    // Bin edges as numpy's linspace computes them (k * step + lo), compared as the reference
+    // does (edges[k] <= x < edges[k + 1]), so pixels on an edge go to the same piece.
     let step = (hi - lo) / need as f64;
+    let edges: Vec<f64> = (0..need).map(|k| k as f64 * step + lo).collect();
     let mut pieces: Vec<Vec<(u32, u32)>> = vec![Vec::new(); need];
     for (p, &x) in blob.pixels.iter().zip(&proj) {
-        let k = if step > 0.0 {
-            (((x - lo) / step) as usize).min(need - 1)
-        } else {
-            0
-        };
+        let k = edges.iter().rposition(|&e| e <= x).unwrap_or(0);
         pieces[k].push(*p);
     }
     pieces
