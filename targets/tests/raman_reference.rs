@@ -90,12 +90,15 @@ fn colmap_text_camera(dir: &Path, name: &str) -> (Camera, Rigid3) {
 // sources, pXRF ranks, blob sizes, and points to 1e-6 cm), so every difference from the
 // reference's rules is one of the listed deviations; the size of that difference is printed.
 
+/// (source, pXRF rank, blob pixels, point in cm).
+type RamanPoint = (String, Option<u64>, Option<u64>, [f64; 3]);
+
 #[derive(Debug, Clone, PartialEq)]
 struct RamanRow {
     label_id: u16,
     skipped: bool,
     reason: Option<String>,
-    targets: Vec<(String, Option<u64>, Option<u64>, [f64; 3])>,
+    targets: Vec<RamanPoint>,
 }
 
 fn rows_from_port(path: &Path) -> Vec<RamanRow> {
