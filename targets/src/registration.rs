@@ -1,7 +1,9 @@
 //! HSI-to-mesh registration from silhouettes when no SfM camera is known (reference spec §3.2-3.6,
 //! improved as §11.8 suggests): perspective silhouettes from the mesh's PCA viewpoints, an
 //! in-plane similarity from image moments, a ±180° and mirror check, a finer rotation search,
-//! then a local refinement of the view direction and distance. The result is a full camera
+//! then a local refinement of the view direction and distance, and a Nelder-Mead search of the
+//! pose on the full-resolution IoU, at each focal length of a scan when the focal length is
+//! unknown (silhouettes are projected triangles, see `silhouette`). The result is a full camera
 //! (pose + intrinsics) in the mesh's cm frame, so the transform is saved, not only the IoU.
 
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
@@ -29,7 +31,8 @@ pub struct RegistrationOptions {
     /// Finish with a continuous search over the full pose and the focal length (principal point
     /// at the image centre) on the full-resolution IoU.
     pub refine_pose: bool,
-    /// Silhouette evaluations of that search at most.
+    /// Silhouette evaluations of that search with the focal length known; with it unknown,
+    /// each of the about 16 pose fits of the focal search gets a quarter of this.
     pub max_pose_evaluations: usize,
     /// The HSI camera's focal length in pixels when known (fixed optics, e.g. the Specim IQ):
     /// it fixes the distance, which the silhouette alone barely constrains.

@@ -33,8 +33,8 @@ pub fn project_silhouette(
         }
         uv.push([fx * c.x / c.z + cx, fy * c.y / c.z + cy]);
     }
-    // Rows in parallel bands; each band rasterises the triangles overlapping it.
-    let band = 32usize;
+    // Rows in a few parallel bands (each band tests every triangle's rows against its own).
+    let band = h.div_ceil(2 * rayon::current_num_threads()).max(16);
     let mut data = vec![false; w * h];
     data.par_chunks_mut(band * w)
         .enumerate()
