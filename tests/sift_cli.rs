@@ -182,3 +182,91 @@ fn truncated_jpeg_is_reported_and_skipped() {
         assert!(db.num_keypoints(image.id).unwrap() > 100);
     }
 }
+
+/// Verified pairs of a database, as image-name pairs.
+fn verified_pairs(db_path: &Path) -> std::collections::BTreeSet<(String, String)> {
+    let db = Database::open_read_only(db_path).unwrap();
+    let names: std::collections::HashMap<_, _> = db
+        .images()
+        .unwrap()
+        .into_iter()
+        .map(|i| (i.id, i.name))
+        .collect();
+    db.two_view_geometries()
+        .unwrap()
+        .into_iter()
+        .filter(|(_, _, g)| {
+            !matches!(
+                g.config,
+                TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
+            )
+        })
+        .map(|(a, b, _)| {
+            let (a, b) = (names[&a].clone(), names[&b].clone());
+            (a.clone().min(b.clone()), a.max(b))
+        })
+        .collect()
+}
+
+/// Track rounds from a chain of neighbours (each image with the next only) find the pairs that
+/// exhaustive matching verifies on all eleven Sceaux photos.
+#[test]
+fn track_rounds_find_the_exhaustively_verified_pairs() {
+    let Some(src) = sceaux_images() else { return };
+    let names: Vec<String> = std::fs::read_dir(&src)
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".JPG"))
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let images = dir.path().join("images");
+    std::fs::create_dir(&images).unwrap();
+    copy_images(
+        &src,
+        &images,
+        &names.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    let all_db = dir.path().join("all.db");
+    sherd(&[
+        "features".as_ref(),
+        "--images".as_ref(),
+        images.as_os_str(),
+        "--database".as_ref(),
+        all_db.as_os_str(),
+        "--max-image-size".as_ref(),
+        "640".as_ref(),
+    ]);
+    let chain_db = dir.path().join("chain.db");
+    std::fs::copy(&all_db, &chain_db).unwrap();
+    sherd(&["match".as_ref(), "--database".as_ref(), all_db.as_os_str()]);
+    let (out, _) = sherd(&[
+        "match".as_ref(),
+        "--database".as_ref(),
+        chain_db.as_os_str(),
+        "--strategy".as_ref(),
+        "sequential".as_ref(),
+        "--overlap".as_ref(),
+        "1".as_ref(),
+        "--no-loop-closure".as_ref(),
+        "--track-rounds".as_ref(),
+        "3".as_ref(),
+        "--json".as_ref(),
+    ]);
+    let summary = json(&out);
+    let exhaustive = verified_pairs(&all_db);
+    let chain = verified_pairs(&chain_db);
+    let found = exhaustive.intersection(&chain).count();
+    eprintln!(
+        "Sceaux: chain + track rounds matched {} pairs, verified {}; exhaustive verified {}, found {found}",
+        summary["pairs"],
+        chain.len(),
+        exhaustive.len()
+    );
+    let pairs = summary["pairs"].as_u64().unwrap();
+    assert!(pairs > names.len() as u64 - 1, "no pair was predicted");
+    assert!(
+        found as f64 >= 0.95 * exhaustive.len() as f64,
+        "found {found} of {}",
+        exhaustive.len()
+    );
+}

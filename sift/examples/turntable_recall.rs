@@ -15,7 +15,10 @@ use sherd_sift::grey::to_grey;
 use sherd_sift::pairs::{
     exhaustive_pairs, retrieval_pairs, sequential_pairs, turntable_pairs, RetrievalOptions,
 };
-use sherd_sift::{extract_grey, match_descriptors, SiftExtractionOptions, SiftMatchingOptions};
+use sherd_sift::track_pairs::pairs_from_tracks;
+use sherd_sift::{
+    extract_grey, match_descriptors, FeatureMatch, SiftExtractionOptions, SiftMatchingOptions,
+};
 use sherd_synth::{SceneSpec, SyntheticScene};
 
 fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
@@ -72,13 +75,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     let mopts = SiftMatchingOptions::default();
     let all = exhaustive_pairs(features.len());
-    let verified: Vec<(usize, usize, usize)> = all
+    let verified_matches: Vec<(usize, usize, Vec<FeatureMatch>)> = all
         .par_iter()
         .filter_map(|&(i, j)| {
             let m = match_descriptors(&features[i].descriptors, &features[j].descriptors, &mopts)
                 .ok()?;
             let f = fundamental(i, j);
-            let inliers = m
+            let inliers: Vec<FeatureMatch> = m
                 .iter()
                 .filter(|mm| {
                     let (p, q) = (
@@ -92,9 +95,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     let den = fx1.x.powi(2) + fx1.y.powi(2) + ftx2.x.powi(2) + ftx2.y.powi(2);
                     den > 0.0 && num * num / den < 4.0
                 })
-                .count();
-            (inliers >= 15 && 4 * inliers >= m.len()).then_some((i, j, inliers))
+                .copied()
+                .collect();
+            (inliers.len() >= 15 && 4 * inliers.len() >= m.len()).then_some((i, j, inliers))
         })
+        .collect();
+    let verified: Vec<(usize, usize, usize)> = verified_matches
+        .iter()
+        .map(|v| (v.0, v.1, v.2.len()))
         .collect();
     eprintln!(
         "matched {} pairs in {:.1} s: {} verified",
@@ -119,6 +127,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let s: HashSet<_> = a.iter().chain(b).copied().collect();
         s.into_iter().collect::<Vec<_>>()
     };
+    // Rounds of matching the pairs predicted by the tracks of what verified so far (a pair that
+    // was tested and did not verify contributes nothing, as in the real pipeline).
+    let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
+    let expand = |initial: &[(usize, usize)], min_shared: usize, rounds: usize| {
+        let mut tested: HashSet<(usize, usize)> = initial.iter().copied().collect();
+        for _ in 0..rounds {
+            let so_far: Vec<_> = verified_matches
+                .iter()
+                .filter(|v| tested.contains(&(v.0, v.1)))
+                .map(|v| ((v.0, v.1), v.2.iter().map(|m| (m.idx1, m.idx2))))
+                .collect();
+            let new = pairs_from_tracks(&num_features, so_far, &tested, min_shared);
+            if new.is_empty() {
+                break;
+            }
+            tested.extend(new.into_iter().map(|p| p.0));
+        }
+        tested.into_iter().collect::<Vec<_>>()
+    };
+    let tt_r5 = union(&tt, &retrieval(5));
     let strategies: Vec<(String, Vec<(usize, usize)>)> = vec![
         (
             "sequential 3, loop".into(),
@@ -145,6 +173,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (
             "turntable 3/1/1 + retrieval 10".into(),
             union(&tt, &retrieval(10)),
+        ),
+        (
+            "turntable 3/1/1 + tracks 15, 1 round".into(),
+            expand(&tt, 15, 1),
+        ),
+        (
+            "turntable 3/1/1 + tracks 15, 3 rounds".into(),
+            expand(&tt, 15, 3),
+        ),
+        (
+            "turntable 3/1/1 + tracks 40, 3 rounds".into(),
+            expand(&tt, 40, 3),
+        ),
+        (
+            "tt 3/1/1 + retr 5 + tracks 15, 3 rounds".into(),
+            expand(&tt_r5, 15, 3),
         ),
     ];
     println!(

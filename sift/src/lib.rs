@@ -23,6 +23,7 @@ mod options;
 pub mod oracle;
 pub mod pairs;
 mod scale_space;
+pub mod track_pairs;
 
 pub use error::SiftError;
 pub use extract::{apply_mask, extract_file, extract_file_sized, extract_grey, MIN_IMAGE_SIDE};

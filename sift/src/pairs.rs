@@ -248,6 +248,45 @@ pub fn turntable_pairs(
     set.into_iter().collect()
 }
 
+/// [`turntable_pairs`] of `rings` rings (ring overlap `ring_overlap`, the next ring's three
+/// nearest azimuths) plus `retrieval_neighbors` pairs per image by [`retrieval_pairs`]
+/// (0: none). Images with `in_rings[i] == false` (an HSI image with its own camera, say) are
+/// not part of the rings and are paired with every other image; `None` means all are in the
+/// rings. Returns `None` when the ring images are not `rings` rings of equal size.
+pub fn turntable_retrieval_pairs(
+    features: &[Features],
+    in_rings: Option<&[bool]>,
+    rings: usize,
+    ring_overlap: usize,
+    retrieval_neighbors: usize,
+) -> Option<Vec<(usize, usize)>> {
+    let n = features.len();
+    let ring = |i: usize| in_rings.is_none_or(|r| r.get(i).copied().unwrap_or(true));
+    let ring_images: Vec<usize> = (0..n).filter(|&i| ring(i)).collect();
+    let m = ring_images.len();
+    if rings == 0 || m == 0 || !m.is_multiple_of(rings) {
+        return None;
+    }
+    let mut set: BTreeSet<(usize, usize)> = turntable_pairs(rings, m / rings, ring_overlap, 1, 1)
+        .into_iter()
+        .map(|(a, b)| (ring_images[a], ring_images[b]))
+        .collect();
+    for i in (0..n).filter(|&i| !ring(i)) {
+        set.extend((0..n).filter(|&j| j != i).map(|j| (i.min(j), i.max(j))));
+    }
+    if retrieval_neighbors > 0 {
+        set.extend(retrieval_pairs(
+            features,
+            &RetrievalOptions {
+                num_neighbors: retrieval_neighbors,
+                sequential_overlap: 0,
+                ..Default::default()
+            },
+        ));
+    }
+    Some(set.into_iter().collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -291,6 +330,31 @@ mod tests {
             e.contains("pairs.txt") && e.contains("line 1") && e.contains("zz.jpg"),
             "{e}"
         );
+    }
+
+    /// An image outside the rings is paired with every image; the ring images keep their
+    /// neighbourhood under the index mapping.
+    #[test]
+    fn images_outside_the_rings_pair_with_all() {
+        let features = vec![Features::default(); 7];
+        // Image 3 is outside two rings of three.
+        let in_rings = [true, true, true, false, true, true, true];
+        let got = turntable_retrieval_pairs(&features, Some(&in_rings), 2, 1, 0).unwrap();
+        let ring_pairs: Vec<_> = turntable_pairs(2, 3, 1, 1, 1)
+            .into_iter()
+            .map(|(a, b)| {
+                let map = |x: usize| if x >= 3 { x + 1 } else { x };
+                (map(a), map(b))
+            })
+            .collect();
+        for p in &ring_pairs {
+            assert!(got.contains(p), "{p:?}");
+        }
+        for j in [0, 1, 2, 4, 5, 6] {
+            assert!(got.contains(&(j.min(3), j.max(3))));
+        }
+        assert_eq!(got.len(), ring_pairs.len() + 6);
+        assert!(turntable_retrieval_pairs(&features, None, 2, 1, 0).is_none());
     }
 
     /// The turntable pairs are exactly the brute-force neighbourhood: same ring within

@@ -14,9 +14,10 @@ use sherd_sfm::database::{Database, DbCamera, TwoViewGeometry};
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewGeometryOptions};
 use sherd_sfm::model::CameraId;
 use sherd_sift::pairs::{
-    exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, turntable_pairs,
+    exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, turntable_retrieval_pairs,
     RetrievalOptions,
 };
+use sherd_sift::track_pairs::pairs_from_tracks;
 use sherd_sift::{
     extract_file_sized, match_descriptors, Features, SiftExtractionOptions, SiftMatchingOptions,
 };
@@ -94,6 +95,14 @@ pub struct MatchArgs {
     /// Elevation rings of `--strategy turntable` (the image count must be a multiple).
     #[arg(long, default_value_t = 8)]
     pub rings: usize,
+    /// Rounds of matching the untested pairs that share at least `--track-min-shared` feature
+    /// tracks of the pairs verified so far (finds the weak pairs a neighbourhood misses).
+    #[arg(long, default_value_t = 0)]
+    pub track_rounds: usize,
+    /// Shared tracks that make a predicted pair (`--track-rounds`; COLMAP verifies a pair from
+    /// 15 inliers).
+    #[arg(long, default_value_t = 15)]
+    pub track_min_shared: usize,
     /// Lowe's ratio.
     #[arg(long, default_value_t = 0.8)]
     pub max_ratio: f32,
@@ -272,7 +281,7 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
     let cameras: HashMap<CameraId, DbCamera> =
         db.cameras()?.into_iter().map(|c| (c.id, c)).collect();
     let n = images.len();
-    let pairs = match args.strategy {
+    let initial_pairs = match args.strategy {
         Strategy::Exhaustive => exhaustive_pairs(n),
         Strategy::Sequential => {
             sequential_pairs(n, args.overlap.unwrap_or(10), !args.no_loop_closure)
@@ -297,87 +306,108 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
                 ..Default::default()
             },
         ),
-        Strategy::Turntable => {
-            if args.rings == 0 || n % args.rings != 0 {
-                anyhow::bail!(
-                    "--strategy turntable: {n} images are not {} rings of equal size",
-                    args.rings
-                );
-            }
-            let mut set: std::collections::BTreeSet<(usize, usize)> =
-                turntable_pairs(args.rings, n / args.rings, args.overlap.unwrap_or(3), 1, 1)
-                    .into_iter()
-                    .collect();
-            if args.neighbors > 0 {
-                set.extend(retrieval_pairs(
-                    &features,
-                    &RetrievalOptions {
-                        num_neighbors: args.neighbors,
-                        sequential_overlap: 0,
-                        ..Default::default()
-                    },
-                ));
-            }
-            set.into_iter().collect()
-        }
+        Strategy::Turntable => turntable_retrieval_pairs(
+            &features,
+            None,
+            args.rings,
+            args.overlap.unwrap_or(3),
+            args.neighbors,
+        )
+        .with_context(|| {
+            format!(
+                "--strategy turntable: {n} images are not {} rings of equal size",
+                args.rings
+            )
+        })?,
     };
-    let t0 = Instant::now();
-    let bar = super::progress(pairs.len() as u64, "matching");
-    let results: Vec<Result<Vec<sherd_sift::FeatureMatch>, sherd_sift::SiftError>> = pairs
-        .par_iter()
-        .map(|&(a, b)| {
-            let r = match_descriptors(&features[a].descriptors, &features[b].descriptors, &opts);
-            bar.inc(1);
-            r
+    anyhow::ensure!(
+        args.track_rounds == 0 || !args.no_verify,
+        "--track-rounds needs verified pairs: drop --no-verify"
+    );
+    let camera_of = |i: usize| {
+        cameras.get(&images[i].camera_id).with_context(|| {
+            format!(
+                "{}: image {} has no camera {}",
+                args.database.display(),
+                images[i].name,
+                images[i].camera_id.0
+            )
         })
-        .collect();
-    bar.finish_and_clear();
-    let secs = t0.elapsed().as_secs_f64();
-    let matches: Vec<Vec<sherd_sift::FeatureMatch>> = pairs
-        .iter()
-        .zip(results)
-        .map(|(&(a, b), r)| {
-            r.with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
-        })
-        .collect::<anyhow::Result<_>>()?;
-
-    let t1 = Instant::now();
-    let geometries: Option<Vec<TwoViewGeometry>> = if args.no_verify {
-        None
-    } else {
-        let two_view = TwoViewGeometryOptions::default();
-        let camera_of = |i: usize| {
-            cameras.get(&images[i].camera_id).with_context(|| {
-                format!(
-                    "{}: image {} has no camera {}",
-                    args.database.display(),
-                    images[i].name,
-                    images[i].camera_id.0
-                )
-            })
-        };
-        let bar = super::progress(pairs.len() as u64, "verifying");
-        let g = pairs
+    };
+    let two_view = TwoViewGeometryOptions::default();
+    let (mut secs, mut verify_secs) = (0.0, 0.0);
+    let mut pairs = initial_pairs;
+    let mut tested: std::collections::HashSet<(usize, usize)> = pairs.iter().copied().collect();
+    let mut matches: Vec<Vec<sherd_sift::FeatureMatch>> = Vec::new();
+    let mut geometries: Option<Vec<TwoViewGeometry>> = (!args.no_verify).then(Vec::new);
+    let mut batch = pairs.clone();
+    let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
+    for round in 0..=args.track_rounds {
+        let t0 = Instant::now();
+        let bar = super::progress(batch.len() as u64, "matching");
+        let results: Vec<_> = batch
             .par_iter()
-            .zip(&matches)
-            .map(|(&(a, b), m)| {
-                let r = verify_pair(
-                    camera_of(a)?,
-                    &features[a],
-                    camera_of(b)?,
-                    &features[b],
-                    m,
-                    &two_view,
-                )
-                .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name));
+            .map(|&(a, b)| {
+                let r =
+                    match_descriptors(&features[a].descriptors, &features[b].descriptors, &opts);
                 bar.inc(1);
-                r
+                r.with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
             })
-            .collect::<anyhow::Result<_>>()?;
+            .collect();
         bar.finish_and_clear();
-        Some(g)
-    };
-    let verify_secs = t1.elapsed().as_secs_f64();
+        let batch_matches: Vec<Vec<sherd_sift::FeatureMatch>> =
+            results.into_iter().collect::<anyhow::Result<_>>()?;
+        secs += t0.elapsed().as_secs_f64();
+
+        if let Some(geometries) = geometries.as_mut() {
+            let t1 = Instant::now();
+            let bar = super::progress(batch.len() as u64, "verifying");
+            let g: Vec<TwoViewGeometry> = batch
+                .par_iter()
+                .zip(&batch_matches)
+                .map(|(&(a, b), m)| {
+                    let r = verify_pair(
+                        camera_of(a)?,
+                        &features[a],
+                        camera_of(b)?,
+                        &features[b],
+                        m,
+                        &two_view,
+                    )
+                    .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name));
+                    bar.inc(1);
+                    r
+                })
+                .collect::<anyhow::Result<_>>()?;
+            bar.finish_and_clear();
+            geometries.extend(g);
+            verify_secs += t1.elapsed().as_secs_f64();
+        }
+        matches.extend(batch_matches);
+        if round == args.track_rounds {
+            break;
+        }
+        let Some(geometries) = geometries.as_ref() else {
+            break;
+        };
+        let predicted = pairs_from_tracks(
+            &num_features,
+            pairs
+                .iter()
+                .zip(geometries)
+                .filter(|(_, g)| is_usable(g))
+                .map(|(&p, g)| (p, g.inlier_matches.iter().map(|m| (m.idx1, m.idx2)))),
+            &tested,
+            args.track_min_shared,
+        );
+        if predicted.is_empty() {
+            break;
+        }
+        batch = predicted.into_iter().map(|(p, _)| p).collect();
+        batch.sort_unstable();
+        tested.extend(batch.iter().copied());
+        pairs.extend(batch.iter().copied());
+    }
 
     let total: usize = matches.iter().map(Vec::len).sum();
     db.transaction(|db| -> anyhow::Result<()> {

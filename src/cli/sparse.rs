@@ -14,6 +14,9 @@ pub enum PairsArg {
     Exhaustive,
     Sequential,
     Retrieval,
+    /// `--rings` rings sorted ring by ring in azimuth order (`--overlap` in the ring, default 3)
+    /// plus `--neighbors` by retrieval; `--extra-image`s pair with every photo.
+    Turntable,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -45,9 +48,23 @@ pub struct SparseArgs {
     /// Pair selection.
     #[arg(long, value_enum, default_value = "exhaustive")]
     pub pairs: PairsArg,
-    /// Neighbours for sequential matching.
-    #[arg(long, default_value_t = 10)]
-    pub overlap: usize,
+    /// Neighbours for sequential matching (turntable: in the ring; default 10, turntable 3).
+    #[arg(long)]
+    pub overlap: Option<usize>,
+    /// Elevation rings of `--pairs turntable`.
+    #[arg(long, default_value_t = 8)]
+    pub rings: usize,
+    /// Retrieved neighbours per image of `--pairs turntable`.
+    #[arg(long, default_value_t = 5)]
+    pub neighbors: usize,
+    /// Rounds of matching the untested pairs that share at least `--track-min-shared` feature
+    /// tracks of the pairs verified so far (finds the weak pairs a neighbourhood misses).
+    #[arg(long, default_value_t = 0)]
+    pub track_rounds: usize,
+    /// Shared tracks that make a predicted pair (`--track-rounds`; COLMAP verifies a pair from
+    /// 15 inliers).
+    #[arg(long, default_value_t = 15)]
+    pub track_min_shared: usize,
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
@@ -275,10 +292,17 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
         pairs: match args.pairs {
             PairsArg::Exhaustive => PairStrategy::Exhaustive,
             PairsArg::Sequential => PairStrategy::Sequential {
-                overlap: args.overlap,
+                overlap: args.overlap.unwrap_or(10),
             },
             PairsArg::Retrieval => PairStrategy::Retrieval(Default::default()),
+            PairsArg::Turntable => PairStrategy::Turntable {
+                rings: args.rings,
+                ring_overlap: args.overlap.unwrap_or(3),
+                retrieval_neighbors: args.neighbors,
+            },
         },
+        track_rounds: args.track_rounds,
+        track_min_shared: args.track_min_shared,
         calibrated: known,
         mapper: sherd_sfm::mapper::MapperOptions {
             abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,

@@ -2,6 +2,7 @@
 //!
 //! Images in, a reconstruction out; each step is timed. Used by `sherd sparse` and the demo.
 
+use std::collections::HashSet;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -11,7 +12,7 @@ use sherd_raster::{Camera, CameraModelId};
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
 use sherd_sfm::mapper::{run_mapper_models, MapperImage, MapperInput, MapperOptions, MapperPair};
 use sherd_sfm::model::{ImageId, Reconstruction};
-use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
+use sherd_sift::{FeatureMatch, Features, SiftExtractionOptions, SiftMatchingOptions};
 
 /// Which image pairs are matched.
 #[derive(Debug, Clone, Default)]
@@ -25,20 +26,44 @@ pub enum PairStrategy {
     Retrieval(sherd_sift::pairs::RetrievalOptions),
     /// Given pairs of input indices.
     List(Vec<(usize, usize)>),
+    /// A turntable capture stored ring by ring ([`sherd_sift::pairs::turntable_pairs`]: each
+    /// image with the next `ring_overlap` of its ring and the nearest azimuths of the next ring),
+    /// plus `retrieval_neighbors` pairs per image by global similarity. Images with their own
+    /// camera (the HSI image) are not part of the rings: they are paired with every photo.
+    /// Falls back to exhaustive when the photos are not `rings` rings of equal size.
+    Turntable {
+        rings: usize,
+        ring_overlap: usize,
+        retrieval_neighbors: usize,
+    },
 }
 
 impl PairStrategy {
-    fn pairs(&self, features: &[Features]) -> Vec<(usize, usize)> {
+    /// The pairs to match; `in_rings[i]` is false for an image outside a turntable's rings.
+    fn pairs(&self, features: &[Features], in_rings: &[bool]) -> Vec<(usize, usize)> {
         use sherd_sift::pairs;
+        let n = features.len();
         match self {
-            Self::Exhaustive => pairs::exhaustive_pairs(features.len()),
-            Self::Sequential { overlap } => pairs::sequential_pairs(features.len(), *overlap, true),
+            Self::Exhaustive => pairs::exhaustive_pairs(n),
+            Self::Sequential { overlap } => pairs::sequential_pairs(n, *overlap, true),
             Self::Retrieval(opts) => pairs::retrieval_pairs(features, opts),
             Self::List(list) => list
                 .iter()
                 .copied()
-                .filter(|&(a, b)| a != b && a < features.len() && b < features.len())
+                .filter(|&(a, b)| a != b && a < n && b < n)
                 .collect(),
+            Self::Turntable {
+                rings,
+                ring_overlap,
+                retrieval_neighbors,
+            } => pairs::turntable_retrieval_pairs(
+                features,
+                Some(in_rings),
+                *rings,
+                *ring_overlap,
+                *retrieval_neighbors,
+            )
+            .unwrap_or_else(|| pairs::exhaustive_pairs(n)),
         }
     }
 }
@@ -54,6 +79,12 @@ pub struct SparseOptions {
     /// Treat the initial focal lengths as known (COLMAP: a prior focal length from EXIF). When
     /// false, an image with its own camera searches its focal length when it registers.
     pub calibrated: bool,
+    /// Rounds of matching the untested pairs that share at least `track_min_shared` tracks of
+    /// the pairs verified so far ([`sherd_sift::track_pairs::pairs_from_tracks`]); 0: only the
+    /// strategy's pairs. Finds the weak pairs a neighbourhood strategy misses.
+    pub track_rounds: usize,
+    /// Shared tracks that make a predicted pair (at least 1).
+    pub track_min_shared: usize,
 }
 
 /// One input image, already decoded to grey.
@@ -122,21 +153,6 @@ pub fn run_sparse(
         .collect::<anyhow::Result<_>>()?;
     timings.extraction = start.elapsed().as_secs_f64();
 
-    let start = Instant::now();
-    let pairs = opts.pairs.pairs(&features);
-    let matches: Vec<Vec<sherd_sift::FeatureMatch>> = pairs
-        .iter()
-        .map(|&(a, b)| {
-            sherd_sift::match_descriptors(
-                &features[a].descriptors,
-                &features[b].descriptors,
-                &opts.matching,
-            )
-            .with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    timings.matching = start.elapsed().as_secs_f64();
-
     // Camera 0 is the common one; each image with its own camera adds one.
     let mut cameras = vec![camera.clone()];
     let mut camera_of_image = Vec::with_capacity(images.len());
@@ -167,51 +183,73 @@ pub fn run_sparse(
         })
         .collect();
 
-    let start = Instant::now();
-    let verified: Vec<Option<MapperPair>> = pairs
-        .par_iter()
-        .zip(&matches)
-        .map(|(&(a, b), m)| {
-            if m.len() < opts.two_view.min_num_inliers {
-                return Ok(None);
-            }
-            let p1: Vec<_> = m
+    let match_pairs = |pairs: &[(usize, usize)]| -> anyhow::Result<Vec<Vec<FeatureMatch>>> {
+        pairs
+            .iter()
+            .map(|&(a, b)| {
+                sherd_sift::match_descriptors(
+                    &features[a].descriptors,
+                    &features[b].descriptors,
+                    &opts.matching,
+                )
+                .with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
+            })
+            .collect()
+    };
+    let verify_pairs = |pairs: &[(usize, usize)],
+                        matches: &[Vec<FeatureMatch>]|
+     -> anyhow::Result<Vec<MapperPair>> {
+        let verified: Vec<Option<MapperPair>> = pairs
+            .par_iter()
+            .zip(matches)
+            .map(|(&(a, b), m)| {
+                verify_pair(
+                    &cameras[camera_of_image[a]],
+                    &mapper_images[a].keypoints,
+                    &cameras[camera_of_image[b]],
+                    &mapper_images[b].keypoints,
+                    (a, b),
+                    m,
+                    opts,
+                )
+                .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok(verified.into_iter().flatten().collect())
+    };
+
+    let in_rings: Vec<bool> = images.iter().map(|i| i.own_camera.is_none()).collect();
+    let mut batch = opts.pairs.pairs(&features, &in_rings);
+    let mut tested: HashSet<(usize, usize)> = batch.iter().copied().collect();
+    let mut verified: Vec<MapperPair> = Vec::new();
+    let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
+    for round in 0..=opts.track_rounds {
+        let start = Instant::now();
+        let matches = match_pairs(&batch)?;
+        timings.matching += start.elapsed().as_secs_f64();
+        let start = Instant::now();
+        verified.extend(verify_pairs(&batch, &matches)?);
+        timings.verification += start.elapsed().as_secs_f64();
+        if round == opts.track_rounds {
+            break;
+        }
+        let predicted = sherd_sift::track_pairs::pairs_from_tracks(
+            &num_features,
+            verified
                 .iter()
-                .map(|x| mapper_images[a].keypoints[x.idx1 as usize])
-                .collect();
-            let p2: Vec<_> = m
-                .iter()
-                .map(|x| mapper_images[b].keypoints[x.idx2 as usize])
-                .collect();
-            let g = estimate_two_view_geometry(
-                &cameras[camera_of_image[a]],
-                &p1,
-                &cameras[camera_of_image[b]],
-                &p2,
-                opts.calibrated,
-                &opts.two_view,
-            )
-            .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name))?;
-            if matches!(
-                g.config,
-                TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
-            ) {
-                return Ok(None);
-            }
-            Ok(Some(MapperPair {
-                image1: a,
-                image2: b,
-                matches: m
-                    .iter()
-                    .zip(&g.inlier_mask)
-                    .filter(|(_, keep)| **keep)
-                    .map(|(x, _)| (x.idx1, x.idx2))
-                    .collect(),
-            }))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let verified: Vec<MapperPair> = verified.into_iter().flatten().collect();
-    timings.verification = start.elapsed().as_secs_f64();
+                .map(|p| ((p.image1, p.image2), p.matches.iter().copied())),
+            &tested,
+            opts.track_min_shared,
+        );
+        if predicted.is_empty() {
+            break;
+        }
+        batch = predicted.into_iter().map(|(pair, _)| pair).collect();
+        batch.sort_unstable();
+        tested.extend(batch.iter().copied());
+    }
+    // The mapper's result does not depend on the order the rounds found the pairs in.
+    verified.sort_by_key(|p| (p.image1, p.image2));
 
     let num_verified_pairs = verified.len();
     // The common camera's focal length is fixed by the initial pair; an own camera's is searched
@@ -237,8 +275,50 @@ pub fn run_sparse(
         reconstruction,
         other_models: models.collect(),
         features,
-        num_matched_pairs: pairs.len(),
+        num_matched_pairs: tested.len(),
         num_verified_pairs,
         timings,
     })
+}
+
+/// Two-view verification of one matched pair: its inlier matches, or `None` when the pair has
+/// too few matches or no usable geometry.
+fn verify_pair(
+    camera1: &Camera,
+    keypoints1: &[Vector2<f64>],
+    camera2: &Camera,
+    keypoints2: &[Vector2<f64>],
+    (image1, image2): (usize, usize),
+    matches: &[FeatureMatch],
+    opts: &SparseOptions,
+) -> anyhow::Result<Option<MapperPair>> {
+    if matches.len() < opts.two_view.min_num_inliers {
+        return Ok(None);
+    }
+    let p1: Vec<_> = matches
+        .iter()
+        .map(|x| keypoints1[x.idx1 as usize])
+        .collect();
+    let p2: Vec<_> = matches
+        .iter()
+        .map(|x| keypoints2[x.idx2 as usize])
+        .collect();
+    let g =
+        estimate_two_view_geometry(camera1, &p1, camera2, &p2, opts.calibrated, &opts.two_view)?;
+    if matches!(
+        g.config,
+        TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
+    ) {
+        return Ok(None);
+    }
+    Ok(Some(MapperPair {
+        image1,
+        image2,
+        matches: matches
+            .iter()
+            .zip(&g.inlier_mask)
+            .filter(|(_, keep)| **keep)
+            .map(|(x, _)| (x.idx1, x.idx2))
+            .collect(),
+    }))
 }

@@ -47,10 +47,20 @@ pub struct CameraSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SparseSection {
-    /// "exhaustive" or "sequential" pair selection.
+    /// "exhaustive", "sequential" or "turntable" pair selection.
     pub pairs: String,
     /// Neighbours per image for sequential matching.
     pub overlap: usize,
+    /// Turntable: elevation rings, photos sorted ring by ring in azimuth order.
+    pub rings: usize,
+    /// Turntable: neighbours per image in its ring.
+    pub ring_overlap: usize,
+    /// Turntable: pairs per image by global image similarity.
+    pub retrieval_neighbors: usize,
+    /// Rounds of matching the pairs that share feature tracks with verified ones (0: none).
+    pub track_rounds: usize,
+    /// Shared tracks that make a predicted pair.
+    pub track_min_shared: usize,
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     pub abs_pose_min_num_inliers: usize,
 }
@@ -180,6 +190,11 @@ impl Default for SparseSection {
         Self {
             pairs: "exhaustive".into(),
             overlap: 10,
+            rings: 8,
+            ring_overlap: 3,
+            retrieval_neighbors: 5,
+            track_rounds: 3,
+            track_min_shared: 15,
             abs_pose_min_num_inliers: 30,
         }
     }
@@ -264,12 +279,37 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "sparse",
         "pairs",
-        "\"exhaustive\" or \"sequential\" pair selection.",
+        "\"exhaustive\", \"sequential\" or \"turntable\" pair selection.",
     ),
     (
         "sparse",
         "overlap",
         "Neighbours per image for sequential matching.",
+    ),
+    (
+        "sparse",
+        "rings",
+        "Turntable: elevation rings, photos sorted ring by ring in azimuth order.",
+    ),
+    (
+        "sparse",
+        "ring_overlap",
+        "Turntable: neighbours per image in its ring.",
+    ),
+    (
+        "sparse",
+        "retrieval_neighbors",
+        "Turntable: pairs per image by global image similarity.",
+    ),
+    (
+        "sparse",
+        "track_rounds",
+        "Rounds of matching the pairs that share feature tracks with verified ones (0: none).",
+    ),
+    (
+        "sparse",
+        "track_min_shared",
+        "Shared tracks that make a predicted pair.",
     ),
     (
         "sparse",
@@ -416,11 +456,17 @@ impl RunConfig {
 
     /// Checks values that serde cannot.
     pub fn validate(&self) -> anyhow::Result<()> {
-        if !matches!(self.sparse.pairs.as_str(), "exhaustive" | "sequential") {
+        if !matches!(
+            self.sparse.pairs.as_str(),
+            "exhaustive" | "sequential" | "turntable"
+        ) {
             anyhow::bail!(
-                "sparse.pairs is {:?}; expected \"exhaustive\" or \"sequential\"",
+                "sparse.pairs is {:?}; expected \"exhaustive\", \"sequential\" or \"turntable\"",
                 self.sparse.pairs
             );
+        }
+        if self.sparse.pairs == "turntable" && self.sparse.rings == 0 {
+            anyhow::bail!("sparse.rings is 0; a turntable capture has at least one ring");
         }
         if !matches!(self.hsi.recipe.as_str(), "default" | "reference") {
             anyhow::bail!(

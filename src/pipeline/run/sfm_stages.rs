@@ -82,8 +82,20 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     "sequential" => PairStrategy::Sequential {
                         overlap: cfg.sparse.overlap,
                     },
+                    "turntable" => PairStrategy::Turntable {
+                        rings: cfg.sparse.rings,
+                        ring_overlap: cfg.sparse.ring_overlap,
+                        retrieval_neighbors: cfg.sparse.retrieval_neighbors,
+                    },
                     _ => PairStrategy::Exhaustive,
                 },
+                // Exhaustive matching has nothing left to predict.
+                track_rounds: if cfg.sparse.pairs == "exhaustive" {
+                    0
+                } else {
+                    cfg.sparse.track_rounds
+                },
+                track_min_shared: cfg.sparse.track_min_shared,
                 calibrated: known,
                 mapper: sherd_sfm::mapper::MapperOptions {
                     abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
