@@ -30,16 +30,18 @@ fn demo_stages_match_the_ground_truth() {
     {
         assert!(c.ok, "{} / {} missed its bar:\n{table}", c.stage, c.what);
     }
-    // SfM: every view registered; pose accuracy within a regression guard (the demo bar is
-    // 0.1 deg, not yet met: see the issue notes).
-    // HSI clustering of the artefact's cube: a regression guard only (bar 0.9 not met yet:
-    // the default recipe's brightness feature splits the textured body).
-    assert!(value(&report, "hsi", "cluster ARI") > 0.2, "{table}");
+    // SfM: every view registered, rotations within the demo's 0.1 deg bar.
+    // HSI clustering of the artefact's cube: the painted regions the HSI camera sees are
+    // recovered (ARI bar 0.9).
+    assert!(value(&report, "hsi", "cluster ARI") >= 0.9, "{table}");
     // Keypoints carry no convention bias against the true cameras.
     assert!(value(&report, "sfm", "keypoint bias") < 0.05, "{table}");
     let views = value(&report, "sfm", "registered views");
     assert!(views >= 48.0, "{table}");
-    assert!(value(&report, "sfm", "max rotation error") < 1.5, "{table}");
+    assert!(
+        value(&report, "sfm", "max rotation error") <= 0.1,
+        "{table}"
+    );
     assert!(value(&report, "sfm", "max centre error") < 0.02, "{table}");
     assert!(dir.path().join("checks/truth/sparse/cameras.bin").exists());
     // The artefact folder that `sherd run` discovers.

@@ -168,20 +168,37 @@ pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
     let mut spec = if opts.small {
         SceneSpec::tiny()
     } else {
-        // Two rings of 24 views, 800 x 600, the object filling most of the frame: the sparse
-        // and dense stages fit the 5-minute budget on 2 cores (D5.3's 8 x 24 is
-        // `--elevations 8`). Higher rings see the sherd's face less obliquely, which is what
-        // constrains the poses (see README: pose accuracy).
+        // Two rings of 24 views at 1024 x 768, the object filling most of the frame: the
+        // sparse and dense stages fit the 5-minute budget on 2 cores (D5.3's 8 x 24 is
+        // `--elevations 8`). What the pose errors (SfM alone, seed 1) measured, before -> after:
+        // the 800 x 600 scene with 1024-texel texture had max 0.224 / mean 0.073 deg; a
+        // 2048-texel texture with grain down to a few pixels (7 octaves) 0.130 / 0.067;
+        // supersampling x2 did not help (0.355 / 0.071, the texture is already mip-filtered);
+        // a third ring 0.137 / 0.063; 1024 px wide 0.102 / 0.044; and rings at 35 and 60
+        // instead of 25 and 50 deg 0.083 / 0.045 (with the pigment-coloured regions below,
+        // in `sherd run`: 0.082 / 0.041). The remaining error is a per-view rotation
+        // coupled with a sideways shift of the centre (the shallow sherd constrains it
+        // weakly), so pixels and less oblique rings are what help.
         let mut s = SceneSpec::turntable_default();
         s.turntable.elevations = 2;
         s.turntable.azimuths = 24;
-        s.turntable.min_elevation_deg = 25.0;
-        s.turntable.max_elevation_deg = 50.0;
+        s.turntable.min_elevation_deg = 35.0;
+        s.turntable.max_elevation_deg = 60.0;
         s.turntable.radius = 0.22;
+        s.texture.width = 2048;
+        s.texture.height = 2048;
+        s.texture.octaves = 7;
+        // The painted decoration on the face the rings and the HSI camera see.
+        // Its photo colours are the pigments' (random tints would contradict the HSI
+        // capture, whose pseudo-RGB image SfM matches to the photos).
+        s.region_area = sherd_synth::RegionArea {
+            tints: Some(sherd_synth::pigment_tints(s.num_regions)),
+            ..sherd_synth::RegionArea::shell_inner_face()
+        };
         let cam = &mut s.turntable.camera;
-        cam.focal_px *= 800.0 / cam.width as f64;
-        cam.width = 800;
-        cam.height = 600;
+        cam.focal_px *= 1024.0 / cam.width as f64;
+        cam.width = 1024;
+        cam.height = 768;
         s
     };
     spec.seed = opts.seed;
@@ -217,7 +234,9 @@ pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
 /// asks for a photo close to the HSI viewpoint).
 pub fn demo_artefact_spec(opts: &DemoOptions) -> ArtefactSpec {
     let scene = demo_scene_spec(opts);
-    let size = opts.hsi_size.unwrap_or(if opts.small { 96 } else { 256 });
+    // The Specim IQ's own 512 x 512 (at 256 the HSI image had 133 keypoints, 65 in tracks, and
+    // its pose was off by 0.6 deg).
+    let size = opts.hsi_size.unwrap_or(if opts.small { 96 } else { 512 });
     let hsi = HsiSpec {
         samples: size,
         lines: size,

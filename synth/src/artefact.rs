@@ -8,6 +8,7 @@
 //! ARTEFACT/hsi/results/REFLECTANCE_NAME.{hdr,dat}        reflectance, BIL float32
 //! ARTEFACT/hsi/results/RGBVIEWFINDER_NAME.png            viewfinder
 //! ARTEFACT/hsi/metadata/NAME.xml                         datacube_angle
+//! ARTEFACT/hsi/mask.png                                  the artefact's HSI pixels (white)
 //! ARTEFACT/truth/sparse/*.txt                            true photo cameras (COLMAP text)
 //! ARTEFACT/truth/hsi_camera/*.txt                        true HSI camera (COLMAP text)
 //! ARTEFACT/truth/mesh.ply, texture_regions.png, hsi_labels.png, artefact.json
@@ -163,6 +164,13 @@ impl SyntheticArtefact {
             &results.join(format!("RGBVIEWFINDER_{name}.png")),
             hsi.viewfinder.clone().into(),
         )?;
+        // The artefact mask a user draws (or background subtraction on the dark cloth gives);
+        // datacube_angle is 0, so viewfinder and cube orientation agree.
+        let mask = image::GrayImage::from_fn(hsi.samples(), hsi.lines(), |x, y| {
+            let inside = hsi.labels.get_pixel(x, y)[0] != crate::render::BACKGROUND_LABEL;
+            image::Luma([if inside { 255 } else { 0 }])
+        });
+        write_png(&dir.join("hsi").join("mask.png"), mask.into())?;
         write_atomic(
             &metadata.join(format!("{name}.xml")),
             metadata_xml(name, ss, ls, bs).as_bytes(),

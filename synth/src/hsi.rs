@@ -92,6 +92,19 @@ pub fn material_reflectance(m: usize, nm: f64) -> f64 {
     }
 }
 
+/// Photo tints of painted regions 1..=`num_regions` (factors on the body's texture) that match
+/// their materials: each material's reflectance over the body's at the pseudo-RGB bands
+/// (598.60 / 548.55 / 449.35 nm), so a red ochre region is red in the photos as in the HSI
+/// pseudo-RGB image.
+pub fn pigment_tints(num_regions: u8) -> Vec<[f32; 3]> {
+    const RGB_NM: [f64; 3] = [598.60, 548.55, 449.35];
+    (1..=num_regions as usize)
+        .map(|m| {
+            RGB_NM.map(|nm| (material_reflectance(m, nm) / material_reflectance(0, nm)) as f32)
+        })
+        .collect()
+}
+
 /// Specim IQ band centres: `bands` evenly over 397-1004 nm.
 pub fn specim_wavelengths(bands: usize) -> Vec<f64> {
     (0..bands)
@@ -385,6 +398,18 @@ mod tests {
         seen.sort();
         seen.dedup();
         assert!(seen.len() >= 3, "labels {seen:?}");
+    }
+
+    #[test]
+    fn pigment_tints_follow_the_material_colours() {
+        let t = pigment_tints(4);
+        assert_eq!(t.len(), 4);
+        // Black slip darkens every channel; red ochre is redder than blue; calcite brightens.
+        assert!(t[0].iter().all(|&c| c < 0.5), "slip {:?}", t[0]);
+        assert!(t[1][0] > 1.0 && t[1][2] < 0.5, "ochre {:?}", t[1]);
+        assert!(t[2].iter().all(|&c| c > 1.5), "calcite {:?}", t[2]);
+        // Malachite: green over red.
+        assert!(t[3][1] > t[3][0], "malachite {:?}", t[3]);
     }
 
     #[test]

@@ -18,7 +18,7 @@ pub mod texture;
 
 pub use artefact::{ArtefactSpec, SyntheticArtefact};
 pub use cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
-pub use hsi::{render_hsi, HsiCapture, HsiSpec};
+pub use hsi::{pigment_tints, render_hsi, HsiCapture, HsiSpec};
 pub use render::{render_view, Light, RenderOptions, RenderedView, Renderer, ViewLayers};
 pub use scene::{SceneSpec, Shape, SyntheticScene};
 pub use texture::{

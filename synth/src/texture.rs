@@ -235,12 +235,16 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
 }
 
 /// Where [`paint_regions_in`] puts the painted regions: ranges of the disc centres (UV) and
-/// radii (UV units, before the warp).
+/// radii (UV units, before the warp); and their colours.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionArea {
     pub u: (f32, f32),
     pub v: (f32, f32),
     pub radius: (f32, f32),
+    /// Tint (RGB factors on the texture) of region `i + 1`; random tints where `None` or
+    /// for regions past the end. Giving the pigments' colours keeps the photos consistent
+    /// with an HSI capture of the same materials.
+    pub tints: Option<Vec<[f32; 3]>>,
 }
 
 impl Default for RegionArea {
@@ -250,6 +254,7 @@ impl Default for RegionArea {
             u: (0.1, 0.9),
             v: (0.1, 0.9),
             radius: (0.08, 0.16),
+            tints: None,
         }
     }
 }
@@ -264,6 +269,7 @@ impl RegionArea {
             u: (0.66, 0.84),
             v: (0.2, 0.7),
             radius: (0.05, 0.09),
+            tints: None,
         }
     }
 
@@ -293,7 +299,7 @@ pub fn paint_regions_in(
     let warp = Fbm::new(&mut rng, 3, 3);
     let warp2 = Fbm::new(&mut rng, 3, 3);
     let regions: Vec<([f32; 2], f32, [f32; 3])> = (0..num_regions)
-        .map(|_| {
+        .map(|r| {
             let centre = [
                 rng.random_range(area.u.0..area.u.1),
                 rng.random_range(area.v.0..area.v.1),
@@ -304,7 +310,9 @@ pub fn paint_regions_in(
                 rng.random_range(0.5..1.5f32),
                 rng.random_range(0.5..1.5f32),
             ];
-            (centre, radius, tint)
+            // The random tint is drawn either way so that the regions stay where they were.
+            let given = area.tints.as_ref().and_then(|t| t.get(r as usize));
+            (centre, radius, given.copied().unwrap_or(tint))
         })
         .collect();
     let mut labels = vec![0u8; w as usize * h as usize];
@@ -426,7 +434,10 @@ mod tests {
                 painted += 1;
                 let u = ((i % w) as f32 + 0.5) / w as f32;
                 // The shell's inner face is the right half of the texture.
-                assert!(u > 0.5, "texel {i} (u {u}) of region {l} left of the inner face");
+                assert!(
+                    u > 0.5,
+                    "texel {i} (u {u}) of region {l} left of the inner face"
+                );
             }
         }
         assert!(painted > 1000, "{painted} texels painted");

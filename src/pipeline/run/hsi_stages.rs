@@ -79,6 +79,18 @@ fn hsi_inputs(hsi: &HsiInput) -> anyhow::Result<BTreeMap<String, String>> {
     Ok(inputs)
 }
 
+/// The optional artefact mask beside the capture, `mask.png` (white where the artefact is, in
+/// the viewfinder's orientation). Without one every pixel is clustered, the background too,
+/// and the background cluster gets Raman targets along the mesh's edge.
+fn hsi_mask(hsi: &HsiInput) -> Option<std::path::PathBuf> {
+    let dir = match hsi {
+        HsiInput::Specim(dir) => dir.as_path(),
+        HsiInput::Envi(hdr) => hdr.parent()?,
+    };
+    let p = dir.join("mask.png");
+    p.is_file().then_some(p)
+}
+
 pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(hsi) = &ctx.artefact.hsi else {
         return skip(
@@ -121,7 +133,11 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
             Plan::Skip("no HSI capture in hsi/".into()),
         );
     };
-    let inputs = hsi_inputs(hsi)?;
+    let mut inputs = hsi_inputs(hsi)?;
+    let mask_path = hsi_mask(hsi);
+    if let Some(p) = &mask_path {
+        inputs.insert("hsi/mask.png".into(), hash_file(p)?);
+    }
     let recipe = ctx.config().hsi.recipe.clone();
     ctx.runner
         .run("08_clustering", &recipe, inputs, Plan::Run, |dir| {
@@ -139,7 +155,19 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 bbl: c.cube.header.bbl.as_deref(),
                 ignore_value: c.cube.header.data_ignore_value,
             };
-            let out = cluster_cube(&data, None, &opts)?;
+            let mask = mask_path
+                .as_deref()
+                .map(|p| {
+                    sherd_segment::mask::load_mask_png(
+                        p,
+                        sherd_segment::mask::quarter_turns(c.angle),
+                        c.cube.lines(),
+                        c.cube.samples(),
+                    )
+                    .with_context(|| format!("cannot use the HSI mask {}", p.display()))
+                })
+                .transpose()?;
+            let out = cluster_cube(&data, mask.as_ref(), &opts)?;
             let (rows, cols) = (c.cube.lines(), c.cube.samples());
             write_label_png(&dir.join("labels.png"), &out.post, rows, cols)?;
             write_colour_png(&dir.join("clusters.png"), &out.post, rows, cols)?;
@@ -160,8 +188,16 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
             };
             write_summary(&dir.join("summary.json"), &summary)?;
             Ok(StageOutput {
-                files: vec!["labels.png".into(), "clusters.png".into(), "summary.json".into()],
-                notes: serde_json::json!({"clusters": out.post.n_clusters, "datacube_angle": c.angle}),
+                files: vec![
+                    "labels.png".into(),
+                    "clusters.png".into(),
+                    "summary.json".into(),
+                ],
+                notes: serde_json::json!({
+                    "clusters": out.post.n_clusters,
+                    "datacube_angle": c.angle,
+                    "mask": mask_path.is_some(),
+                }),
             })
         })
 }
