@@ -39,6 +39,33 @@ fn synth_view(v: &View) -> Result<SynthView, Box<dyn std::error::Error>> {
     })
 }
 
+/// Albedo render of `mesh`: RGB and face per pixel.
+fn render(
+    mesh: &Mesh,
+    view: &SynthView,
+) -> Result<(Vec<[u8; 3]>, Vec<u32>), Box<dyn std::error::Error>> {
+    let caster = RayCaster::new(mesh)?;
+    let options = RenderOptions {
+        ambient: 1.0,
+        diffuse: 0.0,
+        ..RenderOptions::default()
+    };
+    let r = Renderer::new(&caster, mesh, None)?.render(view, &options, 0)?;
+    Ok((r.image.pixels().map(|p| p.0).collect(), r.faces))
+}
+
+fn save_png(
+    path: &Path,
+    w: u32,
+    h: u32,
+    rgb: &[[u8; 3]],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let img = image::RgbImage::from_raw(w, h, rgb.iter().flatten().copied().collect())
+        .ok_or("bad image size")?;
+    img.save(path)?;
+    Ok(())
+}
+
 /// Mean absolute colour error (grey levels) of an albedo render of `mesh` against the photo,
 /// over the pixels the mesh covers, and the number of those pixels.
 fn render_error(
@@ -150,7 +177,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t0 = Instant::now();
     let mesh = sherd_raster::io::read_mesh(base.join("openmvs-2.3.0/scene_dense_mesh.ply"))?;
     let scene = sherd_mvs::read_scene(&base.join("colmap-3.8-undistorted/sparse"))?;
-    let options = TextureOptions::default();
+    // Overrides for parameter studies: SHERD_TEX_<FIELD>=value.
+    let env = |name: &str| std::env::var(format!("SHERD_TEX_{name}")).ok();
+    let mut options = TextureOptions::default();
+    if let Some(v) = env("SMOOTHNESS") {
+        options.smoothness = v.parse()?;
+    }
+    if let Some(v) = env("OUTLIER_THRESHOLD") {
+        options.outlier_threshold = v.parse()?;
+    }
+    if let Some(v) = env("MIN_VIEW_COSINE") {
+        options.min_view_cosine = v.parse()?;
+    }
+    if let Some(v) = env("DATA_TERM") {
+        options.data_term = match v.as_str() {
+            "area" => sherd_mvs::texture::DataTerm::Area,
+            _ => sherd_mvs::texture::DataTerm::GradientMagnitude,
+        };
+    }
+    if let Some(v) = env("COSINE_EXPONENT") {
+        options.cosine_exponent = v.parse()?;
+    }
+    if let Some(v) = env("SEAM_LEVELLING") {
+        options.seam_levelling = v != "0";
+    }
+    if let Some(v) = env("LEVELLING_SMOOTHNESS") {
+        options.levelling_smoothness = v.parse()?;
+    }
     let images = load_texture_images(
         &scene,
         &base.join("colmap-3.8-undistorted/images"),
@@ -190,6 +243,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (openmvs, refined) =
         read_openmvs_textured(&base.join("openmvs-2.3.0/scene_dense_mesh_refine_texture.ply"))?;
     let (theirs, n_theirs) = render_error(&openmvs, &view, photo)?;
+    println!(
+        "view {} ({}): colour MAE vs photo: ours {ours:.2} ({n} px), OpenMVS TextureMesh {theirs:.2} ({n_theirs} px)",
+        judged, scene.views[judged].name
+    );
+    // SHERD_TEX_QUICK=1: the main figure only (parameter studies).
+    if env("QUICK").is_some_and(|v| v != "0") {
+        return Ok(());
+    }
     // The same geometry OpenMVS textured (its refined mesh), textured by us.
     let t3 = Instant::now();
     let on_refined = texture_mesh_with_report(&refined, &scene, &images, &options)?.0;
@@ -199,6 +260,124 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "OpenMVS's refined mesh ({} faces) textured by us in {t_refined:.2} s: colour MAE vs photo {refined_err:.2} ({n_refined} px)",
         refined.faces.len()
     );
+    if let Some(dir) = args.get(4) {
+        let dir = Path::new(dir);
+        std::fs::create_dir_all(dir)?;
+        let (w, h) = (photo.width, photo.height);
+        save_png(&dir.join("photo.png"), w, h, &photo.rgb)?;
+        let (ours_rgb, ours_faces) = render(&textured, &view)?;
+        save_png(&dir.join("ours.png"), w, h, &ours_rgb)?;
+        let (theirs_rgb, _) = render(&openmvs, &view)?;
+        save_png(&dir.join("openmvs.png"), w, h, &theirs_rgb)?;
+        // Error maps: 4x the mean absolute difference, only where the mesh covers the pixel.
+        let error_map = |rgb: &[[u8; 3]]| -> Vec<[u8; 3]> {
+            rgb.iter()
+                .zip(&photo.rgb)
+                .zip(&ours_faces)
+                .map(|((p, q), &f)| {
+                    if f == u32::MAX {
+                        return [0, 0, 64];
+                    }
+                    let e: f64 = (0..3)
+                        .map(|c| (p[c] as f64 - q[c] as f64).abs())
+                        .sum::<f64>()
+                        / 3.0;
+                    let e = (4.0 * e).min(255.0) as u8;
+                    [e, e, e]
+                })
+                .collect()
+        };
+        // Side-by-side crops (photo | ours | OpenMVS), for looking at details.
+        let crop = |name: &str, x0: u32, y0: u32, cw: u32, ch: u32| {
+            let layers = [&photo.rgb, &ours_rgb, &theirs_rgb];
+            let mut out = Vec::with_capacity((3 * cw * ch) as usize);
+            for y in y0..(y0 + ch).min(h) {
+                for layer in layers {
+                    for x in x0..(x0 + cw).min(w) {
+                        out.push(layer[(y * w + x) as usize]);
+                    }
+                }
+            }
+            let rows = (y0 + ch).min(h) - y0;
+            let cols = (x0 + cw).min(w) - x0;
+            save_png(&dir.join(name), 3 * cols, rows, &out)
+        };
+        crop("crop_centre.png", 600, 480, 400, 400)?;
+        crop("crop_sky_left.png", 250, 220, 400, 300)?;
+        crop("crop_right.png", 1100, 400, 371, 450)?;
+        save_png(&dir.join("error_ours.png"), w, h, &error_map(&ours_rgb))?;
+        save_png(
+            &dir.join("error_openmvs.png"),
+            w,
+            h,
+            &error_map(&theirs_rgb),
+        )?;
+        let palette = |v: i32| -> [u8; 3] {
+            if v < 0 {
+                return [0, 0, 0];
+            }
+            let x = (v as u32).wrapping_mul(2654435761);
+            [(x >> 24) as u8, (x >> 16) as u8 | 64, (x >> 8) as u8 | 32]
+        };
+        let labels: Vec<[u8; 3]> = ours_faces
+            .iter()
+            .map(|&f| {
+                if f == u32::MAX {
+                    [255, 255, 255]
+                } else if report.face_view[f as usize] == judged as i32 {
+                    [255, 0, 0]
+                } else {
+                    palette(report.face_view[f as usize])
+                }
+            })
+            .collect();
+        save_png(&dir.join("labels.png"), w, h, &labels)?;
+        let mut counts = vec![0usize; scene.views.len() + 1];
+        for &f in ours_faces.iter().filter(|&&f| f != u32::MAX) {
+            let v = report.face_view[f as usize];
+            counts[if v < 0 { scene.views.len() } else { v as usize }] += 1;
+        }
+        println!("pixels of view {judged}'s render per texturing view (last: unseen): {counts:?}");
+        // Only the judged view: isolates projection, UV and baking from view selection.
+        let alone = Scene {
+            views: vec![scene.views[judged].clone()],
+            points: Vec::new(),
+        };
+        let single = texture_mesh_with_report(&mesh, &alone, &images[judged..=judged], &options)?;
+        let (single_err, n_single) = render_error(&single.0, &view, photo)?;
+        let (single_rgb, _) = render(&single.0, &view)?;
+        save_png(&dir.join("single.png"), w, h, &single_rgb)?;
+        // Where the error is large: does the judged view see the face at all (by itself)?
+        let (mut big, mut big_seen, mut big_err, mut all_err) = (0usize, 0usize, 0.0f64, 0.0f64);
+        let mut big_hist = std::collections::BTreeMap::new();
+        for (k, &f) in ours_faces.iter().enumerate() {
+            if f == u32::MAX {
+                continue;
+            }
+            let e: f64 = (0..3)
+                .map(|c| (ours_rgb[k][c] as f64 - photo.rgb[k][c] as f64).abs())
+                .sum::<f64>()
+                / 3.0;
+            all_err += e;
+            if e > 50.0 {
+                let fu = f as usize;
+                let key = (
+                    report.face_candidates[fu].min(9),
+                    report.face_rejected[fu].min(9),
+                );
+                *big_hist.entry(key).or_insert(0usize) += 1;
+                big += 1;
+                big_err += e;
+                big_seen += (single.1.face_view[f as usize] == 0) as usize;
+            }
+        }
+        println!(
+            "pixels with error > 50: {big} carry {:.1} % of the error; view {judged} alone sees {big_seen} of them",
+            100.0 * big_err / all_err
+        );
+        println!("  their (candidates, rejected) counts: {big_hist:?}");
+        println!("textured from view {judged} alone: colour MAE {single_err:.2} ({n_single} px, {} faces unseen)", single.1.unseen_faces);
+    }
     // Held out: texture without the judged view, then render it.
     let mut others = Scene {
         views: scene.views.clone(),
@@ -209,9 +388,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     other_images.remove(judged);
     let held = texture_mesh_with_report(&mesh, &others, &other_images, &options)?.0;
     let (held_err, n_held) = render_error(&held, &view, photo)?;
-    println!(
-        "view {} ({}): colour MAE vs photo: ours {ours:.2} ({n} px), ours without this view {held_err:.2} ({n_held} px), OpenMVS TextureMesh {theirs:.2} ({n_theirs} px)",
-        judged, scene.views[judged].name
-    );
+    println!("ours without view {judged}: colour MAE vs photo {held_err:.2} ({n_held} px)");
     Ok(())
 }

@@ -151,6 +151,7 @@ mod tests {
         let fv = FaceViews {
             offsets: vec![0, 1, 3, 4, 5],
             entries: vec![(0, 10.0), (0, 9.0), (1, 10.0), (0, 10.0), (0, 10.0)],
+            rejected: vec![0; 4],
         };
         let labels = select_views(&fv, &adj, &TextureOptions::default());
         assert_eq!(labels, vec![Some(0); 4]);

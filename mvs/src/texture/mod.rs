@@ -2,7 +2,9 @@
 //! 2014 ("Let there be color!"):
 //!
 //! 1. per-face visibility by ray casting (frustum, facing, occlusion of the centroid and the
-//!    corners) with a data term from the projected area in pixels (resolution and angle at once);
+//!    corners) with a data term from the projected area in pixels (resolution and angle at once),
+//!    less the views whose colour of the face disagrees with the others' (photo-consistency:
+//!    occluders that the mesh lacks);
 //! 2. view selection on the face adjacency graph: Potts smoothness, ICM from the best views;
 //! 3. charts = connected faces with one view, UVs by projecting into that view;
 //! 4. atlas packing of the charts' image rectangles (shelf packing, scaled down to fit the
@@ -16,9 +18,13 @@
 mod atlas;
 mod bake;
 mod charts;
+mod consistency;
 mod labeling;
 mod levelling;
+mod quality;
 mod visibility;
+
+pub use quality::DataTerm;
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -56,6 +62,18 @@ pub struct TextureOptions {
     pub padding: u32,
     /// Occlusion test tolerance, relative to the distance from the camera. Default 2e-3.
     pub occlusion_tolerance: f64,
+    /// What measures how well a view sees a face. Default: the gradient magnitude integral
+    /// (Waechter et al., OpenMVS).
+    pub data_term: DataTerm,
+    /// The data term is multiplied by cos^k of the viewing angle: frontal views are least
+    /// sensitive to geometric error (a depth error shifts the texture by about its size times
+    /// the tangent of the angle). Default 0 (the data term alone).
+    pub cosine_exponent: f64,
+    /// Photo-consistency: a view whose mean colour of a face has an unnormalised Gaussian
+    /// value below this, under the colours of the face's other views, is not used for it (an
+    /// occluder the mesh lacks, a reflection). OpenMVS `--outlier-threshold`, default 6e-2;
+    /// 0 turns it off.
+    pub outlier_threshold: f64,
 }
 
 impl Default for TextureOptions {
@@ -70,6 +88,9 @@ impl Default for TextureOptions {
             levelling_smoothness: 10.0,
             padding: 4,
             occlusion_tolerance: 2e-3,
+            outlier_threshold: 6e-2,
+            data_term: DataTerm::GradientMagnitude,
+            cosine_exponent: 0.0,
         }
     }
 }
@@ -108,6 +129,18 @@ impl TextureOptions {
                 self.occlusion_tolerance
             ));
         }
+        if !(self.outlier_threshold.is_finite() && (0.0..1.0).contains(&self.outlier_threshold)) {
+            return bad(format!(
+                "outlier_threshold {} is not in [0, 1)",
+                self.outlier_threshold
+            ));
+        }
+        if !(self.cosine_exponent.is_finite() && (0.0..=16.0).contains(&self.cosine_exponent)) {
+            return bad(format!(
+                "cosine_exponent {} is not in [0, 16]",
+                self.cosine_exponent
+            ));
+        }
         if self.resolution_level > 8 {
             return bad(format!(
                 "resolution_level {} is above 8",
@@ -127,6 +160,10 @@ pub struct TextureReport {
     pub face_chart: Vec<u32>,
     pub num_charts: usize,
     pub unseen_faces: usize,
+    /// Candidate views per input face after the photo-consistency test.
+    pub face_candidates: Vec<u8>,
+    /// Views per input face dropped by the photo-consistency test.
+    pub face_rejected: Vec<u8>,
     pub atlas_width: u32,
     pub atlas_height: u32,
     /// Texels per image pixel (1 unless the atlas had to be scaled down).
@@ -219,8 +256,12 @@ pub fn texture_mesh_with_report(
     let start = Instant::now();
     let caster = RayCaster::new(mesh)
         .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
-    let face_views = visibility::face_views(mesh, &caster, &views, options);
+    let face_views = visibility::face_views(mesh, &caster, &views, images, options);
     report.visibility_time = start.elapsed();
+    report.face_candidates = (0..mesh.faces.len())
+        .map(|f| face_views.of(f).len().min(255) as u8)
+        .collect();
+    report.face_rejected = face_views.rejected.clone();
 
     let start = Instant::now();
     let adjacency = labeling::face_adjacency(&mesh.faces);

@@ -1,20 +1,25 @@
 //! Which views see each face, and how well: the projected area in pixels (it falls with the
-//! distance squared and with the viewing angle, so it is OpenMVS's area term and Waechter's
-//! resolution term in one number).
+//! distance squared and with the viewing angle), or the gradient magnitude integrated over it
+//! (see `quality`); views that disagree with the others on the face's colour are dropped (see
+//! `consistency`).
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use sherd_raster::raycast::RayCaster;
 use sherd_raster::Mesh;
 
+use super::consistency::{face_colour, inliers};
+use super::quality::{face_quality, gradient_images};
 use super::TextureOptions;
-use crate::View;
+use crate::{View, ViewImage};
 
 /// Candidate views of every face, in CSR layout: face `f` has
-/// `entries[offsets[f]..offsets[f + 1]]`, each `(view, projected area in pixels)`.
+/// `entries[offsets[f]..offsets[f + 1]]`, each `(view, quality)`.
 pub(crate) struct FaceViews {
     pub offsets: Vec<usize>,
     pub entries: Vec<(u32, f32)>,
+    /// Views per face dropped by the photo-consistency test.
+    pub rejected: Vec<u8>,
 }
 
 impl FaceViews {
@@ -31,20 +36,23 @@ pub(crate) fn face_views(
     mesh: &Mesh,
     caster: &RayCaster,
     views: &[View],
+    images: &[ViewImage],
     options: &TextureOptions,
 ) -> FaceViews {
     let centres: Vec<Vector3<f64>> = views.iter().map(|v| v.centre_in_world()).collect();
-    let per_face: Vec<Vec<(u32, f32)>> = mesh
+    let gradients = gradient_images(images, options);
+    let per_face: Vec<(Vec<(u32, f32)>, u8)> = mesh
         .faces
         .par_iter()
         .map(|f| {
             let p = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
             let normal = (p[1] - p[0]).cross(&(p[2] - p[0]));
             let Some(normal) = normal.try_normalize(0.0) else {
-                return Vec::new();
+                return (Vec::new(), 0);
             };
             let centroid = (p[0] + p[1] + p[2]) / 3.0;
             let mut out = Vec::new();
+            let mut colours = Vec::new();
             for (vi, (view, centre)) in views.iter().zip(&centres).enumerate() {
                 let to_camera = centre - centroid;
                 let distance = to_camera.norm();
@@ -56,7 +64,7 @@ pub(crate) fn face_views(
                 if cosine < options.min_view_cosine {
                     continue;
                 }
-                let Some(area) = projected_area(view, &p) else {
+                let Some((area, q)) = projected_area(view, &p) else {
                     continue;
                 };
                 if area <= 0.0 {
@@ -65,24 +73,46 @@ pub(crate) fn face_views(
                 if occluded(caster, centre, &p, &centroid, options.occlusion_tolerance) {
                     continue;
                 }
-                out.push((vi as u32, area as f32));
+                let gradient = gradients
+                    .get(vi)
+                    .map(|g| (g.as_slice(), images[vi].width, images[vi].height));
+                let quality = face_quality(options, gradient, area, &q)
+                    * (cosine as f32).powf(options.cosine_exponent as f32);
+                out.push((vi as u32, quality));
+                colours.push(face_colour(&images[vi], &q));
             }
-            out
+            let keep = inliers(&colours, options.outlier_threshold);
+            let rejected = keep.iter().filter(|k| !**k).count();
+            if rejected > 0 {
+                out = out
+                    .into_iter()
+                    .zip(keep)
+                    .filter(|x| x.1)
+                    .map(|x| x.0)
+                    .collect();
+            }
+            (out, rejected.min(255) as u8)
         })
         .collect();
     let mut offsets = Vec::with_capacity(per_face.len() + 1);
     offsets.push(0);
-    let mut entries = Vec::with_capacity(per_face.iter().map(Vec::len).sum());
-    for list in per_face {
+    let mut entries = Vec::with_capacity(per_face.iter().map(|x| x.0.len()).sum());
+    let mut rejected = Vec::with_capacity(per_face.len());
+    for (list, r) in per_face {
         entries.extend(list);
         offsets.push(entries.len());
+        rejected.push(r);
     }
-    FaceViews { offsets, entries }
+    FaceViews {
+        offsets,
+        entries,
+        rejected,
+    }
 }
 
-/// Area in pixels of the face's projection; `None` if a corner is behind the camera or outside
-/// the image (less its border).
-fn projected_area(view: &View, p: &[Vector3<f64>; 3]) -> Option<f64> {
+/// Area in pixels of the face's projection and its corners in pixels; `None` if a corner is
+/// behind the camera or outside the image (less its border).
+fn projected_area(view: &View, p: &[Vector3<f64>; 3]) -> Option<(f64, [(f64, f64); 3])> {
     let (w, h) = (view.camera.width as f64, view.camera.height as f64);
     let mut q = [(0.0, 0.0); 3];
     for (qi, pi) in q.iter_mut().zip(p) {
@@ -93,7 +123,8 @@ fn projected_area(view: &View, p: &[Vector3<f64>; 3]) -> Option<f64> {
         *qi = (u, v);
     }
     let (a, b, c) = (q[0], q[1], q[2]);
-    Some(0.5 * ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs())
+    let area = 0.5 * ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs();
+    Some((area, q))
 }
 
 /// Whether something lies between the camera and the centroid or a corner (pulled a little
