@@ -181,8 +181,13 @@ struct Group<'a> {
     /// The leaf's component if all its points share one, else `u32::MAX`.
     uniform: u32,
     min_core2: f64,
+    /// Bounding box of the active queries (tighter than the leaf's box when few are).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
     active: &'a mut Vec<Active>,
     scratch: &'a mut Vec<f64>,
+    /// Per point of the leaf: squared distance to the box being scanned.
+    boxd: Vec<f64>,
 }
 
 struct Search<'a> {
@@ -205,10 +210,18 @@ impl Search<'_> {
         if core2q > bound {
             return false;
         }
-        self.reach_rec(0, node, c, core2q)
+        let mut scratch = Vec::new();
+        self.reach_rec(0, node, c, core2q, &mut scratch)
     }
 
-    fn reach_rec(&self, m: usize, qn: usize, c: u32, core2q: f64) -> bool {
+    fn reach_rec(
+        &self,
+        m: usize,
+        qn: usize,
+        c: u32,
+        core2q: f64,
+        scratch: &mut Vec<f64>,
+    ) -> bool {
         if self.node_comp[m] == c {
             return false;
         }
@@ -218,15 +231,15 @@ impl Search<'_> {
         }
         let nd = self.tree.nodes[m];
         if nd.is_leaf() {
-            for p in nd.start as usize..nd.end as usize {
-                if self.comp[p] != c
-                    && core2q.max(self.core2[p]) <= bound
-                    && self.tree.box_dist2_within(qn, self.tree.point(p), bound) <= bound
-                {
-                    return true;
-                }
-            }
-            return false;
+            let len = (nd.end - nd.start) as usize;
+            scratch.resize(padded(len), 0.0);
+            // Distances from each point of leaf m to the box of qn, side by side.
+            self.tree.leaf_box_dist2(m, qn, scratch);
+            let start = nd.start as usize;
+            return (0..len).any(|j| {
+                let p = start + j;
+                self.comp[p] != c && core2q.max(self.core2[p]) <= bound && scratch[j] <= bound
+            });
         }
         let (l, r) = (nd.left as usize, nd.right as usize);
         let dl = self.tree.box_box_dist2(l, qn);
@@ -236,8 +249,8 @@ impl Search<'_> {
         } else {
             (r, dr, l, dl)
         };
-        (df <= bound && self.reach_rec(first, qn, c, core2q))
-            || (ds <= bound && self.reach_rec(second, qn, c, core2q))
+        (df <= bound && self.reach_rec(first, qn, c, core2q, scratch))
+            || (ds <= bound && self.reach_rec(second, qn, c, core2q, scratch))
     }
 
     /// [`Search::query`] for every unresolved point of leaf `leaf` at once: one traversal
@@ -281,13 +294,25 @@ impl Search<'_> {
         }
         let uniform = self.node_comp[leaf];
         let min_core2 = active.iter().fold(f64::INFINITY, |m, a| m.min(a.core2q));
+        let dim = self.tree.dim;
+        let mut lo = vec![f64::INFINITY; dim];
+        let mut hi = vec![f64::NEG_INFINITY; dim];
+        for a in &active {
+            for (k, &x) in self.tree.point(a.t as usize).iter().enumerate() {
+                lo[k] = lo[k].min(x);
+                hi[k] = hi[k].max(x);
+            }
+        }
         let mut scratch = Vec::with_capacity(64);
         let mut group = Group {
             leaf,
             uniform,
             min_core2,
+            lo,
+            hi,
             active: &mut active,
             scratch: &mut scratch,
+            boxd: vec![0.0; padded(out.len())],
         };
         self.visit(0, &mut group);
         for a in active {
@@ -338,8 +363,8 @@ impl Search<'_> {
             return;
         }
         let (l, r) = (nd.left as usize, nd.right as usize);
-        let dl = self.tree.box_box_dist2(l, g.leaf);
-        let dr = self.tree.box_box_dist2(r, g.leaf);
+        let dl = self.tree.box_to_box_dist2(l, &g.lo, &g.hi);
+        let dr = self.tree.box_to_box_dist2(r, &g.lo, &g.hi);
         let (first, df, second, ds) = if dl <= dr {
             (l, dl, r, dr)
         } else {
@@ -359,6 +384,8 @@ impl Search<'_> {
         let start = nd.start as usize;
         let rc = self.node_comp[node];
         let summary = self.node_core[node];
+        // Distances of all the group leaf's points to this leaf's box, side by side.
+        tree.leaf_box_dist2(g.leaf, node, &mut g.boxd);
         for a in g.active.iter_mut() {
             if rc == a.c {
                 continue;
@@ -371,10 +398,10 @@ impl Search<'_> {
             if lb > a.best.0 {
                 continue;
             }
-            let q = tree.point(a.t as usize);
-            if tree.box_dist2_within(node, q, a.best.0) > a.best.0 {
+            if g.boxd[a.slot as usize] > a.best.0 {
                 continue;
             }
+            let q = tree.point(a.t as usize);
             g.scratch.resize(padded((nd.end - nd.start) as usize), 0.0);
             let min = tree.leaf_dist2(node, q, g.scratch);
             if min > a.best.0 {
@@ -590,4 +617,79 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
         });
     }
     edges
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hdbscan::kdtree::dist2;
+
+    /// Clustered points with exact duplicates and a uniform background.
+    fn points(n: usize, dim: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64) / (1u64 << 53) as f64
+        };
+        let mut pts = Vec::with_capacity(n * dim);
+        for i in 0..n {
+            let c = (i % 6) as f64 * 2.5;
+            for _ in 0..dim {
+                pts.push(if i % 89 == 0 {
+                    0.5
+                } else if i % 13 == 0 {
+                    next() * 20.0 - 5.0
+                } else {
+                    c + next()
+                });
+            }
+        }
+        pts
+    }
+
+    /// Kruskal over all pairs with the same total edge order (weight, lower tree index,
+    /// higher tree index): that MST is unique, so ours must be exactly it.
+    fn brute_force_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<(u32, u32, f64)> {
+        let n = tree.order.len();
+        let core2: Vec<f64> = cd.core.iter().map(|c| c * c).collect();
+        let mut all = Vec::with_capacity(n * (n - 1) / 2);
+        for t in 0..n {
+            for p in t + 1..n {
+                let w = core2[t]
+                    .max(core2[p])
+                    .max(dist2(tree.point(t), tree.point(p)));
+                all.push((w, t as u32, p as u32));
+            }
+        }
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+        let mut uf = UnionFind::new(n);
+        let mut out = Vec::new();
+        for (w, t, p) in all {
+            if uf.union(t, p) {
+                let (a, b) = (tree.order[t as usize], tree.order[p as usize]);
+                out.push((a.min(b), a.max(b), w.sqrt()));
+            }
+        }
+        out.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        out
+    }
+
+    #[test]
+    fn mst_equals_brute_force_kruskal() {
+        for (n, dim, ms, seed) in [(1200usize, 3usize, 4usize, 7u64), (1500, 10, 8, 8), (900, 17, 2, 9)] {
+            let pts = points(n, dim, seed);
+            let tree = KdTree::build(&pts, dim);
+            let cd = core_distances(&tree, ms);
+            let mut ours: Vec<(u32, u32, f64)> = mutual_reachability_mst(&tree, &cd)
+                .iter()
+                .map(|e| (e.a.min(e.b), e.a.max(e.b), e.weight))
+                .collect();
+            ours.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+            let want = brute_force_mst(&tree, &cd);
+            assert_eq!(ours.len(), n - 1, "n {n} dim {dim}");
+            assert_eq!(ours, want, "n {n} dim {dim}");
+        }
+    }
 }
