@@ -39,11 +39,11 @@ fn synth_view(v: &View) -> Result<SynthView, Box<dyn std::error::Error>> {
     })
 }
 
-/// Albedo render of `mesh`: RGB and face per pixel.
-fn render(
-    mesh: &Mesh,
-    view: &SynthView,
-) -> Result<(Vec<[u8; 3]>, Vec<u32>), Box<dyn std::error::Error>> {
+/// RGB and face per pixel of a render.
+type RenderedPixels = (Vec<[u8; 3]>, Vec<u32>);
+
+/// Albedo render of `mesh`.
+fn render(mesh: &Mesh, view: &SynthView) -> Result<RenderedPixels, Box<dyn std::error::Error>> {
     let caster = RayCaster::new(mesh)?;
     let options = RenderOptions {
         ambient: 1.0,

@@ -239,16 +239,20 @@ fn textured_sherd_rerenders_like_the_truth_from_held_out_views() {
         c.seam_jump, c.interior_jump, c.seam_pairs, c.border_mae, c.interior_mae
     );
     assert!(c.mae < 0.3 * flat, "MAE {} vs flat {}", c.mae, flat);
-    assert!(c.mae < 9.0, "MAE {}", c.mae);
+    // 7.16 before photo-consistency and the frontal preference (cosine_exponent), 5.5 after.
+    assert!(c.mae < 6.5, "MAE {}", c.mae);
     assert!(c.psnr > 24.0, "PSNR {}", c.psnr);
     assert!(
         c.seam_pairs > 50,
         "too few seam pixels to judge: {}",
         c.seam_pairs
     );
-    // Pixels next to a chart border are not much worse than the others.
+    // Pixels next to a chart border are not much worse than the others. (The frontal
+    // preference took the interior error from 6.5 to 5.1 and the border error from 7.8 to 7.0:
+    // the ratio grew because the interior got better.)
+    assert!(c.border_mae < 7.5, "border MAE {}", c.border_mae);
     assert!(
-        c.border_mae < 1.3 * c.interior_mae,
+        c.border_mae < 1.45 * c.interior_mae,
         "border MAE {} vs interior {}",
         c.border_mae,
         c.interior_mae

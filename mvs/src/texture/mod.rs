@@ -62,12 +62,15 @@ pub struct TextureOptions {
     pub padding: u32,
     /// Occlusion test tolerance, relative to the distance from the camera. Default 2e-3.
     pub occlusion_tolerance: f64,
-    /// What measures how well a view sees a face. Default: the gradient magnitude integral
-    /// (Waechter et al., OpenMVS).
+    /// What measures how well a view sees a face. Default: the projected area (on Sceaux the
+    /// gradient magnitude integral of Waechter et al. and OpenMVS gave a slightly larger colour
+    /// error and three times as many charts).
     pub data_term: DataTerm,
     /// The data term is multiplied by cos^k of the viewing angle: frontal views are least
     /// sensitive to geometric error (a depth error shifts the texture by about its size times
-    /// the tangent of the angle). Default 0 (the data term alone).
+    /// the tangent of the angle), and view-dependent shading differs least from a frontal
+    /// look. Default 8 (Sceaux, colour error of re-renders in three photos, held out or not:
+    /// k = 0, 4, 8 gave 20.9, 17.8, 16.5 in 100_7105).
     pub cosine_exponent: f64,
     /// Photo-consistency: a view whose mean colour of a face has an unnormalised Gaussian
     /// value below this, under the colours of the face's other views, is not used for it (an
@@ -89,8 +92,8 @@ impl Default for TextureOptions {
             padding: 4,
             occlusion_tolerance: 2e-3,
             outlier_threshold: 6e-2,
-            data_term: DataTerm::GradientMagnitude,
-            cosine_exponent: 0.0,
+            data_term: DataTerm::Area,
+            cosine_exponent: 8.0,
         }
     }
 }
