@@ -1,5 +1,9 @@
 //! Densifies Middlebury templeSparseRing with its ground-truth cameras and reports the share
-//! of fused points inside the published bounding box expanded by 5 % per side.
+//! of fused points inside the published bounding box expanded by 5 % per side; then meshes
+//! the cloud (screened Poisson, defaults) and measures how the mesh covers the temple: in
+//! every view, the mesh's ray-cast silhouette against the temple's pixels (the white plaster
+//! on a dark cloth: grey level >= 70), as coverage (temple pixels the mesh covers), precision
+//! (mesh pixels on the temple) and IoU; and the share of mesh area inside the box + 5 %.
 //!
 //! `cargo run --release -p sherd-mvs --example temple_eval [-- THREADS [OUT.ply]]`
 
@@ -72,6 +76,92 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         dense.views.len(),
         dense.cloud.len(),
         100.0 * inside as f64 / dense.cloud.len().max(1) as f64
+    );
+
+    // The defaults, then coarser grids and looser trimming for a cloud this sparse.
+    let configs: Vec<sherd_mvs::mesh::MeshOptions> = [(8, 2.0), (7, 2.0), (8, 4.0), (7, 4.0)]
+        .into_iter()
+        .map(|(depth, max_cells)| sherd_mvs::mesh::MeshOptions {
+            depth,
+            trim: sherd_mvs::mesh::Trim::Distance { max_cells },
+            ..Default::default()
+        })
+        .collect();
+    for mesh_options in &configs {
+        mesh_coverage(&rec, dir, &dense.cloud, mesh_options, (elo, ehi))?;
+    }
+    Ok(())
+}
+
+/// Meshes `cloud` and prints how the mesh covers the temple (see the module's comment).
+fn mesh_coverage(
+    rec: &sherd_sfm::model::Reconstruction,
+    dir: &Path,
+    cloud: &sherd_raster::io::ply::PointCloud,
+    mesh_options: &sherd_mvs::mesh::MeshOptions,
+    (elo, ehi): (Vector3<f64>, Vector3<f64>),
+) -> Result<(), Box<dyn std::error::Error>> {
+    let t0 = Instant::now();
+    let mesh = sherd_mvs::mesh::reconstruct_surface(cloud, mesh_options)?;
+    let mesh_seconds = t0.elapsed().as_secs_f64();
+    let inside_point = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= elo[k] && p[k] <= ehi[k]);
+    let (mut area, mut area_inside) = (0.0, 0.0);
+    for f in &mesh.faces {
+        let v = |i: u32| mesh.positions[i as usize].coords.cast::<f64>();
+        let (a, b, c) = (v(f[0]), v(f[1]), v(f[2]));
+        let da = 0.5 * (b - a).cross(&(c - a)).norm();
+        area += da;
+        if inside_point(&((a + b + c) / 3.0)) {
+            area_inside += da;
+        }
+    }
+    let caster = sherd_raster::raycast::RayCaster::new(&mesh)?;
+    let (mut covered, mut temple, mut silhouette) = (0usize, 0usize, 0usize);
+    let mut per_view_iou = Vec::new();
+    for image in rec.images.values() {
+        let camera = &rec.cameras[&image.camera_id].camera;
+        let view = sherd_raster::raycast::PerspectiveView::new(camera, image.cam_from_world)?;
+        let mask = caster.mask(&view, 0);
+        let grey = image::open(dir.join(&image.name))?.to_luma8();
+        let (mut c, mut t, mut s) = (0usize, 0usize, 0usize);
+        for (m, g) in mask.data.iter().zip(grey.as_raw()) {
+            let on_temple = *g >= 70;
+            let on_mesh = *m > 0;
+            c += (on_temple && on_mesh) as usize;
+            t += on_temple as usize;
+            s += on_mesh as usize;
+        }
+        per_view_iou.push(c as f64 / (t + s - c).max(1) as f64);
+        // TEMPLE_OVERLAY_DIR: red = temple only, green = mesh only, white = both.
+        if let Ok(dir) = std::env::var("TEMPLE_OVERLAY_DIR") {
+            let overlay = image::RgbImage::from_fn(grey.width(), grey.height(), |x, y| {
+                let i = (y * grey.width() + x) as usize;
+                let (t, m) = (grey.as_raw()[i] >= 70, mask.data[i] > 0);
+                let g = grey.as_raw()[i] / 3;
+                image::Rgb(match (t, m) {
+                    (true, true) => [255, 255, 255],
+                    (true, false) => [255, g, g],
+                    (false, true) => [g, 255, g],
+                    (false, false) => [g, g, g],
+                })
+            });
+            overlay.save(Path::new(&dir).join(&image.name))?;
+        }
+        covered += c;
+        temple += t;
+        silhouette += s;
+    }
+    let min_iou = per_view_iou.iter().copied().fold(f64::INFINITY, f64::min);
+    println!(
+        "mesh (depth {}, trim {:?}): {} faces in {mesh_seconds:.1} s; area inside the box + 5 %: {:.2} %; silhouettes over {} views: coverage {:.2} %, precision {:.2} %, IoU {:.3} (worst view {min_iou:.3})",
+        mesh_options.depth,
+        mesh_options.trim,
+        mesh.faces.len(),
+        100.0 * area_inside / area.max(f64::MIN_POSITIVE),
+        per_view_iou.len(),
+        100.0 * covered as f64 / temple.max(1) as f64,
+        100.0 * covered as f64 / silhouette.max(1) as f64,
+        covered as f64 / (temple + silhouette - covered).max(1) as f64,
     );
     Ok(())
 }
