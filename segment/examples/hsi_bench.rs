@@ -4,6 +4,9 @@
 //! `--write-cube DIR`: also write the synthetic cube (ENVI BIL float32) and its mask PNG to
 //! DIR and stop, to time the whole `sherd hsi cluster DIR/synthetic.hdr --mask DIR/mask.png`.
 //! `--approx`: only that `approx_min_span_tree` mode of the package (default both).
+//! `--repeat R`: run ours R times (default 1) and take the median for the ratio: one run of
+//! ours lasts a few seconds, so on a shared machine a load spike can double it, while the
+//! package's run lasts long enough to average the load out.
 #![allow(clippy::needless_range_loop)]
 
 use std::process::Command;
@@ -85,13 +88,35 @@ fn main() {
     for &n in &sizes {
         let dim = 10;
         let pts = blobs(n, dim, 11);
-        let t = Instant::now();
-        let (ours, tm) = hdbscan_timed(&pts, dim, &params).expect("hdbscan");
-        let secs = t.elapsed().as_secs_f64();
-        println!(
-            "ours   n={n} d={dim}: {secs:.2}s (tree {:.2}, core {:.2}, mst {:.2}, hierarchy {:.2}), {threads} threads",
-            tm.tree, tm.core, tm.mst, tm.hierarchy
-        );
+        let repeat: usize = args
+            .iter()
+            .position(|a| a == "--repeat")
+            .and_then(|i| args.get(i + 1))
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1)
+            .max(1);
+        let mut runs = Vec::with_capacity(repeat);
+        let mut ours = Vec::new();
+        for _ in 0..repeat {
+            let t = Instant::now();
+            let (labels, tm) = hdbscan_timed(&pts, dim, &params).expect("hdbscan");
+            let secs = t.elapsed().as_secs_f64();
+            println!(
+                "ours   n={n} d={dim}: {secs:.2}s (tree {:.2}, core {:.2}, mst {:.2}, hierarchy {:.2}), {threads} threads",
+                tm.tree, tm.core, tm.mst, tm.hierarchy
+            );
+            runs.push(secs);
+            ours = labels;
+        }
+        runs.sort_by(f64::total_cmp);
+        let secs = runs[runs.len() / 2];
+        if repeat > 1 {
+            println!(
+                "ours   n={n}: median {secs:.2}s, min {:.2}s, max {:.2}s of {repeat} runs",
+                runs[0],
+                runs[runs.len() - 1]
+            );
+        }
         println!("ours peak RSS so far: {}", peak_rss());
         if let Some(dir) = args
             .iter()
@@ -140,8 +165,9 @@ fn main() {
                         .filter(|(a, b)| (**a == -1) != (**b == -1))
                         .count();
                     println!(
-                        "python n={n} approx_min_span_tree={approx}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x, ARI vs ours {:.6}, noise differs at {noise_diff}; {}",
+                        "python n={n} approx_min_span_tree={approx}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x (to ours' median; {:.1}x to our min), ARI vs ours {:.6}, noise differs at {noise_diff}; {}",
                         py / secs,
+                        py / runs[0],
                         adjusted_rand_index(&ours, &labels),
                         String::from_utf8_lossy(&o.stderr).trim()
                     );

@@ -92,6 +92,12 @@ fn potsdam_quality_and_hdbscan_vs_python() {
             out.n_masked, out.post.n_clusters, out.hdbscan_clusters, out.pca_components
         );
         scores.push(ari);
+        if let (Recipe::Reference, Ok(dir)) = (recipe, std::env::var("SHERD_DUMP")) {
+            // The reference features, to study the package's tie handling outside this test.
+            let bytes: Vec<u8> = out.features.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let path = format!("{dir}/potsdam_features_{}d.f64", out.feature_dim);
+            std::fs::write(path, bytes).unwrap();
+        }
         if recipe == Recipe::Reference
             && common::python_has("hdbscan")
             && std::env::var("SHERD_SKIP_PY").is_err()

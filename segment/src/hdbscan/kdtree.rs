@@ -125,17 +125,6 @@ impl KdTree {
         simd::leaf_dist2(q, block, &mut out[..pl])
     }
 
-    /// [`KdTree::leaf_dist2`], except that a block of [`LANES`] points may stop early once
-    /// all its partial sums exceed `bound`: such entries hold a partial sum (above `bound`),
-    /// all others the exact [`dist2`]. Partial sums over the leading dimensions never
-    /// exceed the full sum in floating point (adding a non-negative term cannot round
-    /// down below the previous sum), so every entry not above `bound` is exact.
-    #[inline]
-    pub fn leaf_dist2_bounded(&self, node: usize, q: &[f64], bound: f64, out: &mut [f64]) -> f64 {
-        let (block, pl) = self.block(node);
-        simd::leaf_dist2_bounded(q, block, bound, &mut out[..pl])
-    }
-
     /// Squared distance between the box of node `a` and the box `lo..hi` (0 if they overlap).
     #[inline]
     pub fn box_to_box_dist2(&self, a: usize, lo: &[f64], hi: &[f64]) -> f64 {
@@ -148,16 +137,6 @@ impl KdTree {
             s += e * e;
         }
         s
-    }
-
-    /// Lower then upper corner of the box of `node`.
-    #[inline]
-    pub fn node_box(&self, node: usize) -> (&[f64], &[f64]) {
-        let d = self.dim;
-        (
-            &self.bbox[2 * d * node..2 * d * node + d],
-            &self.bbox[2 * d * node + d..2 * d * (node + 1)],
-        )
     }
 
     #[inline]
@@ -410,71 +389,6 @@ mod simd {
             }
         }
         m.iter().fold(f64::INFINITY, |a, &b| a.min(b))
-    }
-
-    /// [`kernel`] that abandons a block of LANES points once all its partial sums exceed
-    /// `bound` (checked after 4 dimensions, then every 2): those lanes keep the partial sum.
-    #[inline(always)]
-    fn kernel_bounded(q: &[f64], block: &[f64], bound: f64, out: &mut [f64]) -> f64 {
-        let len = out.len();
-        let d = q.len();
-        let mut m = [f64::INFINITY; LANES];
-        for j0 in (0..len).step_by(LANES) {
-            let mut acc = [0.0f64; LANES];
-            let mut k = 0;
-            while k < d {
-                let stop = if k == 0 { d.min(4) } else { (k + 2).min(d) };
-                for kk in k..stop {
-                    let qk = q[kk];
-                    let row = &block[kk * len + j0..kk * len + j0 + LANES];
-                    for (a, &p) in acc.iter_mut().zip(row) {
-                        let e = qk - p;
-                        *a += e * e;
-                    }
-                }
-                k = stop;
-                if k < d && acc.iter().fold(f64::INFINITY, |x, &a| x.min(a)) > bound {
-                    break;
-                }
-            }
-            out[j0..j0 + LANES].copy_from_slice(&acc);
-            for (x, &a) in m.iter_mut().zip(&acc) {
-                *x = x.min(a);
-            }
-        }
-        m.iter().fold(f64::INFINITY, |a, &b| a.min(b))
-    }
-
-    /// # Safety
-    /// The CPU must support AVX-512F.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn kernel_bounded_avx512(q: &[f64], block: &[f64], bound: f64, out: &mut [f64]) -> f64 {
-        kernel_bounded(q, block, bound, out)
-    }
-
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn kernel_bounded_avx2(q: &[f64], block: &[f64], bound: f64, out: &mut [f64]) -> f64 {
-        kernel_bounded(q, block, bound, out)
-    }
-
-    #[inline]
-    pub fn leaf_dist2_bounded(q: &[f64], block: &[f64], bound: f64, out: &mut [f64]) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports AVX-512F (checked just above).
-                return unsafe { kernel_bounded_avx512(q, block, bound, out) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                return unsafe { kernel_bounded_avx2(q, block, bound, out) };
-            }
-        }
-        kernel_bounded(q, block, bound, out)
     }
 
     /// Squared distances from each of the points of a dimension-major `block` to the box

@@ -4,6 +4,17 @@
 //! `allow_single_cluster`. The package's default Boruvka tree is approximate
 //! (`approx_min_span_tree=True`); ours is exact, i.e. it matches
 //! `approx_min_span_tree=False`, which equals the default whenever the default is minimal.
+//!
+//! Ties: mutual-reachability MSTs have many equal-weight edges (a point's edges to nearer
+//! neighbours all weigh its core distance), and single linkage depends on their order.
+//! We order them by (weight, lower index, higher index). The package takes the order its
+//! Boruvka emits them in, then `np.argsort` (numpy's default unstable sort, which on
+//! AVX-512 CPUs is x86-simd-sort, so the order even depends on the CPU). That order is not
+//! reproducible without re-implementing both, so labels can differ at tied splits. Measured
+//! on the Potsdam reference features (18063 points, 1838 of 18062 MST edges tied,
+//! `tests/hdbscan_ties.py`): the package's own MST relabelled with our tie order gives ARI
+//! 0.99884 against the package, random tie orders 0.99828 to 0.99997, i.e. differences of
+//! the size we see (0.99881) are within the package's own tie-order spread.
 
 pub mod kdtree;
 pub mod knn;

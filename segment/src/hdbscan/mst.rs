@@ -214,14 +214,7 @@ impl Search<'_> {
         self.reach_rec(0, node, c, core2q, &mut scratch)
     }
 
-    fn reach_rec(
-        &self,
-        m: usize,
-        qn: usize,
-        c: u32,
-        core2q: f64,
-        scratch: &mut Vec<f64>,
-    ) -> bool {
+    fn reach_rec(&self, m: usize, qn: usize, c: u32, core2q: f64, scratch: &mut Vec<f64>) -> bool {
         if self.node_comp[m] == c {
             return false;
         }
@@ -672,13 +665,17 @@ mod tests {
                 out.push((a.min(b), a.max(b), w.sqrt()));
             }
         }
-        out.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        out.sort_by_key(|e| (e.0, e.1));
         out
     }
 
     #[test]
     fn mst_equals_brute_force_kruskal() {
-        for (n, dim, ms, seed) in [(1200usize, 3usize, 4usize, 7u64), (1500, 10, 8, 8), (900, 17, 2, 9)] {
+        for (n, dim, ms, seed) in [
+            (1200usize, 3usize, 4usize, 7u64),
+            (1500, 10, 8, 8),
+            (900, 17, 2, 9),
+        ] {
             let pts = points(n, dim, seed);
             let tree = KdTree::build(&pts, dim);
             let cd = core_distances(&tree, ms);
@@ -686,7 +683,7 @@ mod tests {
                 .iter()
                 .map(|e| (e.a.min(e.b), e.a.max(e.b), e.weight))
                 .collect();
-            ours.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+            ours.sort_by_key(|e| (e.0, e.1));
             let want = brute_force_mst(&tree, &cd);
             assert_eq!(ours.len(), n - 1, "n {n} dim {dim}");
             assert_eq!(ours, want, "n {n} dim {dim}");
