@@ -4,7 +4,13 @@
 //! own textured mesh, all rendered the same way (albedo only, sherd_synth's renderer).
 //! OpenMVS TextureMesh took 61.6 s (2 threads, stored in the oracle's timings.txt).
 //!
-//! `cargo run --release -p sherd-mvs --example texture_sceaux [-- THREADS [OUT.glb [VIEW]]]`
+//! `cargo run --release -p sherd-mvs --example texture_sceaux [-- THREADS [OUT.glb [VIEW [DIAG_DIR]]]]`
+//!
+//! DIAG_DIR: PNGs of the photo, both renders, error maps, crops and the per-view label map,
+//! plus the error of texturing from the judged view alone (checks projection and baking).
+//! Options for parameter studies: `SHERD_TEX_<FIELD>=value` (SMOOTHNESS, OUTLIER_THRESHOLD,
+//! MIN_VIEW_COSINE, DATA_TERM=area|gmi, COSINE_EXPONENT, SEAM_LEVELLING=0|1,
+//! LEVELLING_SMOOTHNESS); `SHERD_TEX_QUICK=1` prints the main figure only.
 
 use std::path::Path;
 use std::time::Instant;
