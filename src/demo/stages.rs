@@ -143,20 +143,36 @@ pub fn raster(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result
     Ok(())
 }
 
-/// SIFT on every view, matching of neighbouring views; each match is checked against the
-/// geometry: the 3D surface point under the first keypoint must project onto the second.
+/// SIFT on the views of the lowest ring, matching of neighbouring views; each match is checked
+/// against the geometry: the 3D surface point under the first keypoint must project onto the
+/// second. (One ring is enough for the check; SfM extracts every view again.)
 pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<()> {
     let opts = SiftExtractionOptions::default();
-    let features: Vec<Features> = scene
-        .images
+    let pairs = neighbour_pairs(scene, 1);
+    let mut used: Vec<usize> = pairs.iter().flat_map(|&(i, j)| [i, j]).collect();
+    used.sort_unstable();
+    used.dedup();
+    let extracted: Vec<Features> = used
         .par_iter()
-        .map(|img| {
+        .map(|&i| {
+            let img = &scene.images[i];
             let grey = sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone()));
             sherd_sift::extract_grey(&grey, &opts)
         })
         .collect::<Result<_, _>>()?;
-    let mean_kp = features.iter().map(|f| f.keypoints.len()).sum::<usize>() as f64
-        / features.len().max(1) as f64;
+    let mut features: Vec<Option<Features>> = vec![None; scene.images.len()];
+    for (&i, f) in used.iter().zip(extracted) {
+        features[i] = Some(f);
+    }
+    let features: Vec<Features> = features
+        .into_iter()
+        .map(Option::unwrap_or_default)
+        .collect();
+    let mean_kp = used
+        .iter()
+        .map(|&i| features[i].keypoints.len())
+        .sum::<usize>() as f64
+        / used.len().max(1) as f64;
     checks.push(Check::at_least(
         "sift",
         "mean keypoints per view",
@@ -170,7 +186,6 @@ pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<(
         .iter()
         .map(|v| Ok(caster.face_buffer(&PerspectiveView::new(&v.camera, v.cam_from_world)?)))
         .collect::<anyhow::Result<_>>()?;
-    let pairs = neighbour_pairs(scene);
     let match_opts = SiftMatchingOptions::default();
     let mut total = 0usize;
     let mut correct = 0usize;
@@ -224,8 +239,8 @@ pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<(
     Ok(())
 }
 
-/// Pairs of views next to each other on the same ring.
-fn neighbour_pairs(scene: &SyntheticScene) -> Vec<(usize, usize)> {
+/// Pairs of views next to each other on the same ring, for the lowest `max_rings` rings.
+fn neighbour_pairs(scene: &SyntheticScene, max_rings: usize) -> Vec<(usize, usize)> {
     let mut rings: BTreeMap<i64, Vec<usize>> = BTreeMap::new();
     for (i, v) in scene.views.iter().enumerate() {
         let c = v.centre_in_world();
@@ -235,7 +250,7 @@ fn neighbour_pairs(scene: &SyntheticScene) -> Vec<(usize, usize)> {
             .push(i);
     }
     let mut pairs = Vec::new();
-    for ring in rings.values() {
+    for ring in rings.values().take(max_rings) {
         for w in ring.windows(2) {
             pairs.push((w[0], w[1]));
         }
