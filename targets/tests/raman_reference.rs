@@ -6,9 +6,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use sherd_raster::raycast::npy_bytes;
 use sherd_raster::{Camera, CameraModelId, Rigid3};
 use sherd_targets::{select_targets, HsiCamera, MeshDescriptors, TargetOptions};
+
+#[path = "reference/port_io.rs"]
+mod port_io;
+use port_io::{python_ok, write_f8, write_i8};
 
 fn shared() -> Option<PathBuf> {
     let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
@@ -18,27 +21,6 @@ fn shared() -> Option<PathBuf> {
         eprintln!("skipping: /work/shared is absent");
         None
     }
-}
-
-fn python_ok() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import numpy, scipy"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        eprintln!("skipping: python3 with numpy and scipy is absent");
-    }
-    ok
-}
-
-fn write_f8(path: &Path, shape: &[usize], data: &[f64]) {
-    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
-    std::fs::write(path, npy_bytes("<f8", shape, &bytes)).unwrap();
-}
-
-fn write_i8(path: &Path, shape: &[usize], data: &[i64]) {
-    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
-    std::fs::write(path, npy_bytes("<i8", shape, &bytes)).unwrap();
 }
 
 /// The PINHOLE camera and pose of image `name` in a COLMAP text model.
