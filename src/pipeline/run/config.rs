@@ -145,6 +145,8 @@ impl Default for TextureSection {
 pub struct HsiSection {
     /// Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35).
     pub rgb_wavelengths_nm: [f64; 3],
+    /// Each pseudo-RGB channel averages the bands within this many nm (0: one band, as D5.3).
+    pub rgb_band_halfwidth_nm: f64,
     /// Band range [min, max] in nm averaged into the HSI texture projected on the mesh.
     pub projection_range_nm: [f64; 2],
     /// Clustering recipe: "default" or "reference".
@@ -222,6 +224,7 @@ impl Default for HsiSection {
     fn default() -> Self {
         Self {
             rgb_wavelengths_nm: [598.60, 548.55, 449.35],
+            rgb_band_halfwidth_nm: 10.0,
             projection_range_nm: [540.0, 560.0],
             recipe: "default".into(),
             datacube_angle: -1,
@@ -401,6 +404,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
     (
         "hsi",
+        "rgb_band_halfwidth_nm",
+        "Each pseudo-RGB channel averages the bands within this many nm (0: one band, as D5.3).",
+    ),
+    (
+        "hsi",
         "projection_range_nm",
         "Band range [min, max] in nm averaged into the HSI image projected on the mesh.",
     ),
@@ -456,6 +464,10 @@ impl RunConfig {
 
     /// Checks values that serde cannot.
     pub fn validate(&self) -> anyhow::Result<()> {
+        let halfwidth = self.hsi.rgb_band_halfwidth_nm;
+        if !(halfwidth.is_finite() && halfwidth >= 0.0) {
+            anyhow::bail!("hsi.rgb_band_halfwidth_nm is {halfwidth}; expected >= 0");
+        }
         if !matches!(
             self.sparse.pairs.as_str(),
             "exhaustive" | "sequential" | "turntable"

@@ -100,12 +100,16 @@ pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
         );
     };
     let inputs = hsi_inputs(hsi)?;
-    let wavelengths = ctx.config().hsi.rgb_wavelengths_nm;
+    let hsi_cfg = &ctx.config().hsi;
+    let (wavelengths, halfwidth) = (hsi_cfg.rgb_wavelengths_nm, hsi_cfg.rgb_band_halfwidth_nm);
+    let options =
+        serde_json::json!({"wavelengths_nm": wavelengths, "band_halfwidth_nm": halfwidth});
     ctx.runner
-        .run("01_pseudo_rgb", &wavelengths, inputs, Plan::Run, |dir| {
+        .run("01_pseudo_rgb", &options, inputs, Plan::Run, |dir| {
             let c = open_cube(hsi)?;
             let opts = sherd_segment::rgb::RgbOptions {
                 wavelengths_nm: wavelengths,
+                band_halfwidth_nm: halfwidth,
                 ..Default::default()
             };
             let (rgb, bands) = sherd_segment::rgb::pseudo_rgb(&c.cube, &opts)?;
