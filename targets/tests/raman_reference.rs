@@ -11,7 +11,7 @@ use sherd_targets::{select_targets, HsiCamera, MeshDescriptors, TargetOptions};
 
 #[path = "reference/port_io.rs"]
 mod port_io;
-use port_io::{python_ok, write_f8, write_i8};
+use port_io::{python_ok, write_f8, write_i8, write_mesh};
 
 fn shared() -> Option<PathBuf> {
     let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
@@ -243,14 +243,7 @@ fn compare_raman(
     let (src, dst) = (dir.path().join("in"), dir.path().join("out"));
     std::fs::create_dir_all(&src).unwrap();
     std::fs::create_dir_all(&dst).unwrap();
-    let v: Vec<f64> = d
-        .positions_cm
-        .iter()
-        .flat_map(|p| [p.x, p.y, p.z])
-        .collect();
-    write_f8(&src.join("V.npy"), &[d.num_vertices(), 3], &v);
-    let f: Vec<i64> = d.faces.iter().flatten().map(|&i| i as i64).collect();
-    write_i8(&src.join("F.npy"), &[d.faces.len(), 3], &f);
+    write_mesh(&src, d);
     write_f8(
         &src.join("h_local.npy"),
         &[d.num_vertices()],
