@@ -219,6 +219,17 @@ pub fn curved_sherd() -> Scene {
     }
 }
 
+/// The bowls' painted regions: a central disc and two halves around it.
+fn bowl_region(p: &Point3<f64>) -> u16 {
+    if p.x.hypot(p.y) < 1.5 {
+        1
+    } else if p.y > 0.0 {
+        2
+    } else {
+        3
+    }
+}
+
 /// Strongly concave bowl fragment: the inside of a 6 cm sphere, seen from above, in cm.
 pub fn bowl_fragment() -> Scene {
     fn surface(u: f64, v: f64) -> (Point3<f64>, Vector3<f64>) {
@@ -226,22 +237,13 @@ pub fn bowl_fragment() -> Scene {
         let d = Vector3::new(0.8 * u, 0.8 * v, 1.0).normalize();
         (Point3::new(0.0, 0.0, r) - r * d, d)
     }
-    fn region(p: &Point3<f64>) -> u16 {
-        if p.x.hypot(p.y) < 1.5 {
-            1
-        } else if p.y > 0.0 {
-            2
-        } else {
-            3
-        }
-    }
     Scene {
         name: "bowl fragment",
         mesh: thick_sheet(surface, 61, 0.5, 1.0),
         units_per_cm: 1.0,
         camera: camera_above(40.0, 16.0, 256, 3.0),
         rim_samples: rim_samples(surface),
-        region,
+        region: bowl_region,
         surface,
         thickness: 0.5,
     }
@@ -330,22 +332,13 @@ pub fn bowl_fragment_asymmetric() -> Scene {
         let d = Vector3::new(x, y, 1.0).normalize();
         (Point3::new(0.0, 0.0, r) - r * d, d)
     }
-    fn region(p: &Point3<f64>) -> u16 {
-        if p.x.hypot(p.y) < 1.5 {
-            1
-        } else if p.y > 0.0 {
-            2
-        } else {
-            3
-        }
-    }
     Scene {
         name: "skewed bowl fragment",
         mesh: thick_sheet(surface, 51, 0.5, 1.0),
         units_per_cm: 1.0,
         camera: camera_above(40.0, 16.0, 256, 6.0),
         rim_samples: rim_samples(surface),
-        region,
+        region: bowl_region,
         surface,
         thickness: 0.5,
     }
