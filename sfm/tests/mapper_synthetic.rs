@@ -5,7 +5,7 @@
 use nalgebra::Vector2;
 use sherd_raster::{Camera, Rigid3};
 use sherd_sfm::mapper::{run_mapper, run_mapper_models, MapperImage, MapperInput, MapperPair};
-use sherd_sfm::mapper::{MapperOptions, MapperResult};
+use sherd_sfm::mapper::{MapperOptions, MapperResult, PrincipalPointRefinement};
 use sherd_sfm::model::{
     compare, CameraId, CameraRecord, CompareOptions, Image, ImageId, Point2d, Reconstruction,
 };
@@ -356,4 +356,51 @@ fn mapping_is_deterministic_for_a_seed_and_thread_count() {
     {
         assert_eq!(pa.xyz, pb.xyz);
     }
+}
+
+#[test]
+fn principal_point_refined_last_recovers_an_off_centre_one() {
+    let sc = scene(12, 250, 8);
+    let mut input = input_from_scene(&sc, "a");
+    // The true principal point is (15, -10) px off the camera the mapper starts from: shifting
+    // every keypoint is exactly that (SIMPLE_RADIAL distorts about the principal point).
+    let offset = Vector2::new(15.0, -10.0);
+    for image in &mut input.images {
+        for p in &mut image.keypoints {
+            *p += offset;
+        }
+    }
+    let mut truth_rec = truth(&sc, "a");
+    for record in truth_rec.cameras.values_mut() {
+        record.camera.params[1] += offset.x;
+        record.camera.params[2] += offset.y;
+    }
+    let run = |pp: PrincipalPointRefinement| {
+        let options = MapperOptions {
+            ba_refine_principal_point: pp,
+            ..Default::default()
+        };
+        run_mapper(&input, &options).unwrap().reconstruction
+    };
+    let held = run(PrincipalPointRefinement::Fixed);
+    let last = run(PrincipalPointRefinement::Final);
+    assert_eq!(held.num_registered_images(), 12);
+    assert_eq!(last.num_registered_images(), 12);
+    let (rot_held, centre_held) = errors(&truth_rec, &held);
+    let (rot_last, centre_last) = errors(&truth_rec, &last);
+    let start = &sc.cameras[0].params;
+    let found = &last.cameras.values().next().unwrap().camera.params;
+    let pp_error = Vector2::new(found[1] - start[1], found[2] - start[2]) - offset;
+    eprintln!(
+        "principal point held: rotation {rot_held:.3} deg, centres {centre_held:.2e}; refined last: {rot_last:.3} deg, {centre_last:.2e}, principal point {:.2} px off the truth",
+        pp_error.norm()
+    );
+    // Held, each camera absorbs the offset as a rotation of about atan(18 px / f); refined
+    // last, the point comes back to within a few px (2.6 px at 0.3 px noise).
+    assert!(pp_error.norm() < 4.0, "{pp_error}");
+    assert!(rot_last < 0.5 * rot_held, "{rot_last} vs {rot_held}");
+    assert!(
+        centre_last <= centre_held * 1.05,
+        "{centre_last} vs {centre_held}"
+    );
 }

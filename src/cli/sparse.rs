@@ -19,6 +19,33 @@ pub enum PairsArg {
     Turntable,
 }
 
+/// In which bundle adjustments the principal point is refined.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PrincipalPointArg {
+    /// Held at its initial value (COLMAP's default).
+    Fixed,
+    /// Every BA, local ones included.
+    Always,
+    /// A last global refinement once every image is registered.
+    Final,
+}
+
+impl PrincipalPointArg {
+    fn resolve(
+        arg: Option<Self>,
+        refine_flag: bool,
+    ) -> sherd_sfm::mapper::PrincipalPointRefinement {
+        use sherd_sfm::mapper::PrincipalPointRefinement as P;
+        match arg {
+            Some(Self::Fixed) => P::Fixed,
+            Some(Self::Always) => P::Always,
+            Some(Self::Final) => P::Final,
+            None if refine_flag => P::Always,
+            None => P::default(),
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 pub enum FormatArg {
     Bin,
@@ -68,9 +95,13 @@ pub struct SparseArgs {
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
-    /// Refine the principal point in bundle adjustment (COLMAP's default: fixed at the centre).
-    #[arg(long)]
+    /// Refine the principal point in every bundle adjustment (COLMAP's default: fixed at the
+    /// centre); the same as `--principal-point always`.
+    #[arg(long, conflicts_with = "principal_point")]
     pub refine_principal_point: bool,
+    /// In which bundle adjustments the principal point is refined.
+    #[arg(long, value_enum)]
+    pub principal_point: Option<PrincipalPointArg>,
     /// An image with its own camera (e.g. the HSI pseudo-RGB image), repeatable:
     /// `PATH` (initial camera as for unknown images) or `PATH:MODEL:p1,p2,...` (COLMAP model
     /// name and parameters as its initial estimate).
@@ -98,9 +129,12 @@ pub struct SfmArgs {
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
-    /// Refine the principal point in bundle adjustment.
-    #[arg(long)]
+    /// Refine the principal point in every bundle adjustment (`--principal-point always`).
+    #[arg(long, conflicts_with = "principal_point")]
     pub refine_principal_point: bool,
+    /// In which bundle adjustments the principal point is refined.
+    #[arg(long, value_enum)]
+    pub principal_point: Option<PrincipalPointArg>,
     /// Further models with fewer images are dropped.
     #[arg(long, default_value_t = 10)]
     pub min_model_size: usize,
@@ -308,7 +342,10 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,
             ba_refine_focal_length: !args.fix_intrinsics,
             ba_refine_extra_params: !args.fix_intrinsics,
-            ba_refine_principal_point: args.refine_principal_point,
+            ba_refine_principal_point: PrincipalPointArg::resolve(
+                args.principal_point,
+                args.refine_principal_point,
+            ),
             min_model_size: args.min_model_size,
             seed: args.seed,
             ..Default::default()
@@ -339,7 +376,10 @@ pub fn run_sfm_cmd(args: SfmArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot read the database {}", args.database.display()))?;
     let options = sherd_sfm::mapper::MapperOptions {
         abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,
-        ba_refine_principal_point: args.refine_principal_point,
+        ba_refine_principal_point: PrincipalPointArg::resolve(
+            args.principal_point,
+            args.refine_principal_point,
+        ),
         min_model_size: args.min_model_size,
         seed: args.seed,
         ..Default::default()

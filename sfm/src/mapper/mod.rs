@@ -60,8 +60,9 @@ pub struct MapperOptions {
     pub filter_min_tri_angle_deg: f64,
     pub ba_refine_focal_length: bool,
     /// Refine the principal point too (COLMAP's default: no; worth it only when the views
-    /// constrain it, e.g. fountain_p11's true principal point is 15-18 px off the centre).
-    pub ba_refine_principal_point: bool,
+    /// constrain it, e.g. fountain_p11's true principal point is 15-18 px off the centre), and
+    /// in which bundle adjustments (see [`PrincipalPointRefinement`]).
+    pub ba_refine_principal_point: PrincipalPointRefinement,
     pub ba_refine_extra_params: bool,
     /// Iterations of each global BA.
     pub ba_max_iterations: usize,
@@ -108,7 +109,7 @@ impl Default for MapperOptions {
             filter_max_reproj_error_px: 4.0,
             filter_min_tri_angle_deg: 1.5,
             ba_refine_focal_length: true,
-            ba_refine_principal_point: false,
+            ba_refine_principal_point: PrincipalPointRefinement::Fixed,
             ba_refine_extra_params: true,
             ba_max_iterations: 50,
             ba_local_max_iterations: 25,
@@ -180,6 +181,21 @@ impl MapperOptions {
     }
 }
 
+/// In which bundle adjustments the principal point is refined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PrincipalPointRefinement {
+    /// Held where the initial camera puts it (COLMAP's default).
+    #[default]
+    Fixed,
+    /// Refined in every BA, local ones included (on temple_sparse_ring it runs off with the
+    /// radial distortion while the ring is still open: (251, 252) for the true (302, 247)).
+    Always,
+    /// Refined only in a last global refinement once every image is registered, from the
+    /// model built with it held (temple_sparse_ring: (309, 246); rotation error 0.83 -> 0.39
+    /// deg). Reverted if it leaves the image.
+    Final,
+}
+
 /// A triangulated track: the point and the observations `(image, keypoint)` it uses.
 type TrackPoint = (Vector3<f64>, Vec<(usize, u32)>);
 
@@ -199,6 +215,8 @@ struct State<'a> {
     gauge: (usize, usize),
     /// Per image: registered in an earlier model (not available to this one).
     taken: Vec<bool>,
+    /// Refine the principal point in the next BAs (local BAs still follow the options).
+    refine_pp_now: bool,
 }
 
 impl<'a> State<'a> {
@@ -218,6 +236,7 @@ impl<'a> State<'a> {
             feature_track,
             gauge: (0, 0),
             taken,
+            refine_pp_now: false,
         }
     }
 
@@ -463,7 +482,11 @@ impl<'a> State<'a> {
         let mut ba_options = BundleOptions {
             max_iterations,
             refine_focal_length: options.ba_refine_focal_length,
-            refine_principal_point: options.ba_refine_principal_point,
+            refine_principal_point: match options.ba_refine_principal_point {
+                PrincipalPointRefinement::Fixed => false,
+                PrincipalPointRefinement::Always => true,
+                PrincipalPointRefinement::Final => local.is_none() && self.refine_pp_now,
+            },
             refine_extra_params: options.ba_refine_extra_params,
             ..Default::default()
         };
@@ -712,8 +735,44 @@ fn grow_model(state: &mut State, options: &MapperOptions) -> Result<Vec<usize>, 
             }
         }
         state.global_refinement(options, 100)?;
+        if options.ba_refine_principal_point == PrincipalPointRefinement::Final {
+            let before = (
+                state.cameras.clone(),
+                state.poses.clone(),
+                state.points.clone(),
+                state.attempted_views.clone(),
+            );
+            state.refine_pp_now = true;
+            state.global_refinement(options, 100)?;
+            state.refine_pp_now = false;
+            // A principal point driven off the image is not constrained by these views: the
+            // model as it was with the point held is the better answer.
+            if state.cameras.iter().any(|c| !principal_point_inside(c)) {
+                (
+                    state.cameras,
+                    state.poses,
+                    state.points,
+                    state.attempted_views,
+                ) = before;
+            }
+        }
     }
     Ok(order)
+}
+
+/// Whether the camera's principal point (if its model has one) lies inside the image.
+fn principal_point_inside(camera: &sherd_raster::Camera) -> bool {
+    let pp = crate::ba::camera_model::principal_point_indices(camera.model);
+    match pp {
+        [x, y] => match (camera.params.get(*x), camera.params.get(*y)) {
+            (Some(cx), Some(cy)) => {
+                (0.0..=camera.width as f64).contains(cx)
+                    && (0.0..=camera.height as f64).contains(cy)
+            }
+            _ => false,
+        },
+        _ => true,
+    }
 }
 
 /// The acceptance rule of an image registration.
