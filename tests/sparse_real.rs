@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use sherd::pipeline::sparse::{default_camera, run_sparse, SparseImage, SparseOptions};
+use sherd_sfm::mapper::PrincipalPointRefinement;
 use sherd_sfm::model::{compare, read_middlebury, read_model, CompareOptions, Reconstruction};
 
 fn shared() -> Option<PathBuf> {
@@ -126,4 +127,56 @@ fn fountain_with_known_intrinsics_matches_the_ground_truth() {
     assert_eq!(ours.num_registered_images(), 11);
     assert!(cmp.rotation_error_deg.mean < 0.045);
     assert!(cmp.centre_error_rel_extent.mean < 3e-4);
+}
+
+/// Mean rotation (deg) and centre error (of the extent) of COLMAP's model in `oracle`, from its
+/// metrics.json, and the names of the images it registered.
+fn colmap_temple(shared: &Path, oracle: &str) -> (f64, f64, Vec<String>) {
+    let dir = shared.join("oracles/temple_sparse_ring").join(oracle);
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let accuracy = &metrics["accuracy_vs_gt"];
+    let model = read_model(&dir).unwrap();
+    (
+        accuracy["rotation_error_deg"]["mean"].as_f64().unwrap(),
+        accuracy["centre_error_rel_extent"]["mean"]
+            .as_f64()
+            .unwrap(),
+        model.registered_images().map(|i| i.name.clone()).collect(),
+    )
+}
+
+#[test]
+fn temple_with_the_principal_point_refined_last_beats_colmap() {
+    let Some(shared) = shared() else { return };
+    let data = shared.join("data/temple_sparse_ring");
+    let mut opts = SparseOptions::default();
+    opts.mapper.ba_refine_principal_point = PrincipalPointRefinement::Final;
+    let ours = sparse_with(&data, "png", None, &opts);
+    let gt = read_middlebury(&data.join("templeSR_par.txt")).unwrap();
+    assert_eq!(ours.num_registered_images(), 16);
+    let camera = &ours.cameras.values().next().unwrap().camera;
+    eprintln!(
+        "temple, principal point refined last: camera {:?}",
+        camera.params
+    );
+    // Against both COLMAP 3.8 runs, each on the images it registered (default options: 13;
+    // abs_pose_min_num_inliers 15: all 16), aligned on those images only.
+    for oracle in ["colmap-3.8", "colmap-3.8-abs_pose_min_num_inliers15"] {
+        let (rotation, centre, names) = colmap_temple(&shared, oracle);
+        let mut same = ours.clone();
+        for image in same.images.values_mut() {
+            image.registered &= names.contains(&image.name);
+        }
+        let cmp = compare(&gt, &same, &CompareOptions::default()).unwrap();
+        eprintln!(
+            "temple vs {oracle} on its {} images: ours rotation mean {:.3} deg, centres mean {:.3e}; COLMAP {rotation:.3} deg, {centre:.3e}",
+            names.len(),
+            cmp.rotation_error_deg.mean,
+            cmp.centre_error_rel_extent.mean
+        );
+        assert_eq!(cmp.common, names.len());
+        assert!(cmp.rotation_error_deg.mean <= rotation);
+        assert!(cmp.centre_error_rel_extent.mean <= centre);
+    }
 }
