@@ -86,14 +86,34 @@ pub fn check_poses(
         cmp.centre_error_rel_extent.max,
         1e-2,
     ));
-    // The HSI camera: the model image that is not a photo, aligned with the same similarity.
+    // The HSI camera: the one the pipeline writes (stage 09, refined once the mesh exists),
+    // else the model image that is not a photo; aligned with the photos' similarity.
     let hsi_truth = &artefact.hsi.view;
-    let hsi_ours = ours
+    let hsi_sfm = ours
         .registered_images()
-        .find(|i| truth.image_by_name(&i.name).is_none());
-    match hsi_ours {
-        Some(image) => {
-            let aligned = cmp.alignment.transform_rigid(&image.cam_from_world);
+        .find(|i| truth.image_by_name(&i.name).is_none())
+        .map(|i| i.cam_from_world);
+    let hsi_written = match &summary.hsi_camera_dir {
+        Some(dir) => read_model(dir)?
+            .registered_images()
+            .next()
+            .map(|i| i.cam_from_world),
+        None => None,
+    };
+    let rotation_error = |pose: &sherd_raster::Rigid3| {
+        let aligned = cmp.alignment.transform_rigid(pose);
+        sherd_raster::pose::rotation_angle(&aligned.rotation, &hsi_truth.cam_from_world.rotation)
+            .to_degrees()
+    };
+    if let (Some(sfm), Some(_)) = (&hsi_sfm, &hsi_written) {
+        tracing::info!(
+            "HSI camera rotation error of the SfM pose: {:.4} deg",
+            rotation_error(sfm)
+        );
+    }
+    match hsi_written.or(hsi_sfm) {
+        Some(pose) => {
+            let aligned = cmp.alignment.transform_rigid(&pose);
             let rot = sherd_raster::pose::rotation_angle(
                 &aligned.rotation,
                 &hsi_truth.cam_from_world.rotation,

@@ -153,6 +153,9 @@ pub struct HsiSection {
     pub recipe: String,
     /// datacube_angle in degrees (-1: from the capture metadata, else 0).
     pub datacube_angle: i64,
+    /// Once the mesh exists, refine the HSI camera's pose on keypoints matched to the nearest
+    /// photos through the mesh and triangulated from them (stage 09).
+    pub guided_registration: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -228,6 +231,7 @@ impl Default for HsiSection {
             projection_range_nm: [540.0, 560.0],
             recipe: "default".into(),
             datacube_angle: -1,
+            guided_registration: true,
         }
     }
 }
@@ -421,6 +425,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "hsi",
         "datacube_angle",
         "datacube_angle in degrees (-1: from the capture metadata, else 0).",
+    ),
+    (
+        "hsi",
+        "guided_registration",
+        "Refine the HSI camera's pose on keypoints matched to the nearest photos through the mesh.",
     ),
     (
         "targets",

@@ -265,7 +265,58 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
         }
     }
     let range = ctx.config().hsi.projection_range_nm;
-    ctx.runner.run("09_hsi_camera", &range, inputs, Plan::Run, |dir| {
+    // Guided re-registration needs the mesh, the pseudo-RGB image and the photos.
+    let hsi_rgb = ctx.output("01_pseudo_rgb", HSI_IMAGE_NAME);
+    let guided = match (&mesh_path, &hsi_rgb) {
+        (Some(_), Some(_)) if ctx.config().hsi.guided_registration => {
+            ctx.runner.upstream("01_pseudo_rgb", &mut inputs)?;
+            if let Some(record) = ctx.runner.record("02_sparse") {
+                inputs.extend(
+                    record
+                        .inputs
+                        .into_iter()
+                        .filter(|(k, _)| k.starts_with("images/")),
+                );
+            }
+            Some(super::hsi_register::GuidedOptions::default())
+        }
+        _ => None,
+    };
+    let options = serde_json::json!({"projection_range_nm": range, "guided": guided.as_ref().map(|o| format!("{o:?}"))});
+    let mut hsi_rec = hsi_rec;
+    ctx.runner.run("09_hsi_camera", &options, inputs, Plan::Run, |dir| {
+        let mut guided_notes = serde_json::Value::Null;
+        if let (Some(opts), Some(mesh_path), Some(rgb)) = (&guided, &mesh_path, &hsi_rgb) {
+            let mesh = sherd_raster::io::read_mesh(mesh_path)?;
+            let full = read_model(&model)?;
+            let refined = super::hsi_register::refine_in_model(
+                &full,
+                HSI_IMAGE_NAME,
+                rgb,
+                &ctx.artefact.photos,
+                &mesh,
+                opts,
+            )?;
+            guided_notes = match refined {
+                Some((r, photos)) => {
+                    for image in hsi_rec.images.values_mut() {
+                        image.cam_from_world = r.cam_from_world;
+                    }
+                    serde_json::json!({
+                        "photos": photos,
+                        "keypoints": r.keypoints,
+                        "on_mesh": r.on_mesh,
+                        "triangulated": r.triangulated,
+                        "inliers": r.inliers,
+                        "rms_px_sfm_pose": r.rms_px_before,
+                        "rms_px_refined": r.rms_px_after,
+                        "rotation_change_deg": r.rotation_change_deg,
+                        "centre_change": r.centre_change,
+                    })
+                }
+                None => serde_json::json!("too few correspondences: SfM pose kept"),
+            };
+        }
         let colmap = dir.join("colmap");
         std::fs::create_dir_all(&colmap)
             .with_context(|| format!("cannot create {}", colmap.display()))?;
@@ -294,7 +345,8 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
             "colmap/points3D.txt".into(),
             "hsi_camera.json".into(),
         ];
-        let mut notes = serde_json::json!({"source": "sfm"});
+        let source = if guided_notes.is_object() { "sfm + guided registration" } else { "sfm" };
+        let mut notes = serde_json::json!({"source": source, "guided_registration": guided_notes});
         if let (Some(mesh_path), Some(h)) = (&mesh_path, &hsi) {
             use super::projection::{bands_in_range, coloured, project_bands};
             let mesh = sherd_raster::io::read_mesh(mesh_path)?;

@@ -9,7 +9,8 @@
 //! OUT/06_mesh         mesh.ply
 //! OUT/07_texture      textured.glb
 //! OUT/08_clustering   HSI cluster labels
-//! OUT/09_hsi_camera   HSI camera as COLMAP text files + JSON, HSI band projected on the mesh
+//! OUT/09_hsi_camera   HSI camera (re-registered through the mesh) as COLMAP text files + JSON,
+//!                     HSI band projected on the mesh
 //! OUT/10_targets      pXRF and Raman targets
 //! OUT/11_report       report.html and its pictures
 //! ```
@@ -18,6 +19,7 @@
 pub mod artefact;
 pub mod batch;
 pub mod config;
+pub mod hsi_register;
 mod hsi_stages;
 pub mod mvs_stages;
 pub mod projection;
