@@ -2,7 +2,8 @@
 //! OpenMVS ReconstructMesh's (both surfaces sampled uniformly by area, accuracy / completeness /
 //! F at 0.02 and 0.05 scene units). Prints our time beside OpenMVS's stored 12.6 s.
 //!
-//! `cargo run --release -p sherd-mvs --example mesh_sceaux -- [DEPTH] [TRIM_CELLS|none] [TOLERANCE] [OUT.ply]`
+//! `cargo run --release -p sherd-mvs --example mesh_sceaux -- [DEPTH] [TRIM_CELLS|none] [TOLERANCE] [OUT.ply|-]`
+//! (environment: MESH_SPACINGS, MESH_KEEP, MESH_MIN_FACES override those mesh options)
 
 use std::time::Instant;
 
@@ -64,12 +65,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|s| s.parse())
         .transpose()?
         .unwrap_or(MeshOptions::default().tolerance);
+    // MESH_SPACINGS, MESH_KEEP (largest components), MESH_MIN_FACES override those options.
+    let env = |name: &str| std::env::var(name).ok().and_then(|s| s.parse::<f64>().ok());
+    let defaults = MeshOptions::default();
     let options = MeshOptions {
         tolerance,
         depth,
         trim,
-        ..MeshOptions::default()
+        trim_spacings: env("MESH_SPACINGS").unwrap_or(defaults.trim_spacings),
+        keep_largest_components: env("MESH_KEEP")
+            .map(|k| k as usize)
+            .or(defaults.keep_largest_components),
+        min_component_faces: env("MESH_MIN_FACES")
+            .map(|k| k as usize)
+            .unwrap_or(defaults.min_component_faces),
+        ..defaults
     };
+    println!(
+        "options: trim {:?}, spacings {}, keep {:?}, min faces {}",
+        options.trim,
+        options.trim_spacings,
+        options.keep_largest_components,
+        options.min_component_faces
+    );
     let start = Instant::now();
     let (mesh, report) = reconstruct_surface_with_report(&cloud, &options)?;
     let seconds = start.elapsed().as_secs_f64();
@@ -104,7 +122,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s.tau, s.accuracy, s.completeness, s.f_score
         );
     }
-    if let Some(out) = args.get(4) {
+    if let Some(out) = args.get(4).filter(|o| o.as_str() != "-") {
         sherd_raster::io::write_mesh(out, &mesh)?;
         println!("wrote {out}");
     }

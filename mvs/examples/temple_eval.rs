@@ -1,11 +1,13 @@
 //! Densifies Middlebury templeSparseRing with its ground-truth cameras and reports the share
 //! of fused points inside the published bounding box expanded by 5 % per side; then meshes
-//! the cloud (screened Poisson, defaults) and measures how the mesh covers the temple: in
+//! the cloud (screened Poisson: the defaults and variants, see TEMPLE_MESH below) and measures
+//! how the mesh covers the temple: in
 //! every view, the mesh's ray-cast silhouette against the temple's pixels (the white plaster
 //! on a dark cloth: grey level >= 70), as coverage (temple pixels the mesh covers), precision
 //! (mesh pixels on the temple) and IoU; and the share of mesh area inside the box + 5 %.
 //!
 //! `cargo run --release -p sherd-mvs --example temple_eval [-- THREADS [OUT.ply]]`
+//! (TEMPLE_CLOUD=OUT.ply meshes a cloud written before instead of densifying)
 
 use std::path::Path;
 use std::time::Instant;
@@ -54,41 +56,79 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or(7.0);
     println!("min texture std {}", options.patch_match.min_texture_std);
     let t0 = Instant::now();
-    let dense = sherd_mvs::densify(&scene, dir, None, &options)?;
+    // TEMPLE_CLOUD=cloud.ply: mesh a cloud this example wrote before (OUT.ply) instead of
+    // densifying again (the meshing comparisons take seconds, densification minutes).
+    let (cloud, views) = match std::env::var("TEMPLE_CLOUD") {
+        Ok(path) => {
+            println!("cloud read from {path}");
+            (
+                sherd_raster::io::ply::read_point_cloud(&path)?,
+                scene.views.len(),
+            )
+        }
+        Err(_) => {
+            let dense = sherd_mvs::densify(&scene, dir, None, &options)?;
+            (dense.cloud, dense.views.len())
+        }
+    };
     let seconds = t0.elapsed().as_secs_f64();
     if let Some(out) = args.get(2) {
         sherd_raster::io::ply::write_point_cloud_ply(
             Path::new(out),
-            &dense.cloud,
+            &cloud,
             sherd_raster::io::ply::PlyFormat::BinaryLittleEndian,
         )?;
     }
     let margin = (hi - lo) * 0.05;
     let (elo, ehi) = (lo - margin, hi + margin);
-    let inside = dense
-        .cloud
+    let inside = cloud
         .positions
         .iter()
         .filter(|p| (0..3).all(|k| (p[k] as f64) >= elo[k] && (p[k] as f64) <= ehi[k]))
         .count();
     println!(
-        "{} views, {} points in {seconds:.1} s; inside the box + 5 %: {inside} ({:.2} %)",
-        dense.views.len(),
-        dense.cloud.len(),
-        100.0 * inside as f64 / dense.cloud.len().max(1) as f64
+        "{views} views, {} points in {seconds:.1} s; inside the box + 5 %: {inside} ({:.2} %)",
+        cloud.len(),
+        100.0 * inside as f64 / cloud.len().max(1) as f64
     );
 
-    // The defaults, then coarser grids and looser trimming for a cloud this sparse.
-    let configs: Vec<sherd_mvs::mesh::MeshOptions> = [(8, 2.0), (7, 2.0), (8, 4.0), (7, 4.0)]
-        .into_iter()
-        .map(|(depth, max_cells)| sherd_mvs::mesh::MeshOptions {
-            depth,
+    // The defaults, the old fixed trim (no spacing term), a coarser grid, a looser fixed trim,
+    // the defaults keeping the largest component only. TEMPLE_MESH=DEPTH:CELLS:SPACINGS,...
+    // replaces the list.
+    let list =
+        std::env::var("TEMPLE_MESH").unwrap_or_else(|_| "8:2:2,8:2:0,7:2:0,8:4:0,8:2:2:1".into());
+    let mut configs = Vec::new();
+    for item in list.split(',') {
+        let v: Vec<f64> = item
+            .split(':')
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("TEMPLE_MESH item {item}: {e}"))?;
+        // Optional: keep only KEEP of the largest components (0: all), drop those of fewer than
+        // MIN_FACES faces.
+        let (depth, max_cells, trim_spacings, keep, min_faces) = match v[..] {
+            [d, c, s] => (d, c, s, 0.0, 0.0),
+            [d, c, s, k] => (d, c, s, k, 0.0),
+            [d, c, s, k, m] => (d, c, s, k, m),
+            _ => {
+                return Err(format!(
+                    "TEMPLE_MESH item {item}: expected DEPTH:CELLS:SPACINGS[:KEEP[:MIN_FACES]]"
+                )
+                .into())
+            }
+        };
+        let keep = (keep >= 1.0).then_some(keep as usize);
+        configs.push(sherd_mvs::mesh::MeshOptions {
+            depth: depth as u32,
             trim: sherd_mvs::mesh::Trim::Distance { max_cells },
+            trim_spacings,
+            keep_largest_components: keep,
+            min_component_faces: min_faces as usize,
             ..Default::default()
-        })
-        .collect();
+        });
+    }
     for mesh_options in &configs {
-        mesh_coverage(&rec, dir, &dense.cloud, mesh_options, (elo, ehi))?;
+        mesh_coverage(&rec, dir, &cloud, mesh_options, (elo, ehi))?;
     }
     Ok(())
 }
@@ -153,9 +193,12 @@ fn mesh_coverage(
     }
     let min_iou = per_view_iou.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
-        "mesh (depth {}, trim {:?}): {} faces in {mesh_seconds:.1} s; area inside the box + 5 %: {:.2} %; silhouettes over {} views: coverage {:.2} %, precision {:.2} %, IoU {:.3} (worst view {min_iou:.3})",
+        "mesh (depth {}, trim {:?}, spacings {}, components {:?}, min faces {}): {} faces in {mesh_seconds:.1} s; area inside the box + 5 %: {:.2} %; silhouettes over {} views: coverage {:.2} %, precision {:.2} %, IoU {:.3} (worst view {min_iou:.3})",
         mesh_options.depth,
         mesh_options.trim,
+        mesh_options.trim_spacings,
+        mesh_options.keep_largest_components,
+        mesh_options.min_component_faces,
         mesh.faces.len(),
         100.0 * area_inside / area.max(f64::MIN_POSITIVE),
         per_view_iou.len(),

@@ -386,3 +386,88 @@ fn estimated_normals_face_the_cameras_that_see_them() {
     estimate_normals(&mut cloud, 8, &cameras[..1]).unwrap();
     assert!(cloud.normals.iter().all(|n| n.z > 0.999));
 }
+
+/// Uniform random points on the unit sphere with outward normals, kept where `keep` says.
+fn random_sphere(
+    n: usize,
+    rng: &mut Lcg,
+    keep: impl Fn(&Vector3<f64>) -> bool,
+) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let v = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss());
+        let dir = v / v.norm().max(1e-300);
+        if keep(&dir) {
+            out.push((dir, dir));
+        }
+    }
+    out
+}
+
+#[test]
+fn adaptive_trim_keeps_a_sparsely_sampled_part() {
+    // A unit sphere sampled densely above the equator (about 0.5 cells apart) and sparsely
+    // below (about 4 cells apart, as the less textured parts of a fused cloud): a trim distance
+    // fixed in cells cuts holes between the sparse samples, one relative to the local spacing
+    // does not, and still removes nothing but what no sample supports.
+    let mut rng = Lcg(11);
+    let mut samples = random_sphere(17_000, &mut rng, |d| d.z > 0.0);
+    samples.extend(random_sphere(350, &mut rng, |d| d.z <= 0.0));
+    let cloud = cloud_of(&samples);
+    let adaptive = MeshOptions {
+        depth: 6,
+        ..MeshOptions::default()
+    };
+    assert!(adaptive.trim_spacings > 0.0, "the default trim is adaptive");
+    let fixed = MeshOptions {
+        trim_spacings: 0.0,
+        ..adaptive.clone()
+    };
+    let h = cell_size(&cloud, &adaptive);
+    // Truth points on each half; a truth point is covered when a mesh surface sample lies
+    // within one cell of it.
+    let truth = |upper: bool, rng: &mut Lcg| -> Vec<Point3<f32>> {
+        random_sphere(3_000, rng, |d| (d.z > 0.05) == upper && d.z.abs() > 0.05)
+            .iter()
+            .map(|(p, _)| Point3::from(p.cast::<f32>()))
+            .collect()
+    };
+    let (upper, lower) = (truth(true, &mut rng), truth(false, &mut rng));
+    let coverage = |options: &MeshOptions| -> (f64, f64, f64) {
+        let mesh = reconstruct_surface(&cloud, options).unwrap();
+        mesh.validate().unwrap();
+        let on_mesh: Vec<Point3<f32>> = surface_samples(&mesh.positions, &mesh.faces)
+            .into_iter()
+            .map(Point3::from)
+            .collect();
+        let share = |truth: &[Point3<f32>]| {
+            let d = sherd_mvs::nearest_distances(truth, &on_mesh).unwrap();
+            d.iter().filter(|&&d| d < h).count() as f64 / d.len() as f64
+        };
+        // Mesh -> truth: the farthest surface sample from the sphere, in cells.
+        let worst = on_mesh
+            .iter()
+            .map(|p| (p.coords.cast::<f64>().norm() - 1.0).abs())
+            .fold(0.0, f64::max);
+        (share(&upper), share(&lower), worst / h)
+    };
+    let (fixed_upper, fixed_lower, fixed_worst) = coverage(&fixed);
+    let (upper_share, lower_share, worst) = coverage(&adaptive);
+    eprintln!(
+        "h {h:.4}; fixed 2-cell trim: dense half {:.1} %, sparse half {:.1} %, worst {fixed_worst:.2} h; \
+         adaptive: dense {:.1} %, sparse {:.1} %, worst {worst:.2} h",
+        100.0 * fixed_upper,
+        100.0 * fixed_lower,
+        100.0 * upper_share,
+        100.0 * lower_share
+    );
+    // Measured: fixed 100 % / 78.8 %, adaptive 100 % / 98.4 % (dense / sparse half), both 0.42 h
+    // off the sphere at worst.
+    assert!(fixed_upper > 0.99 && upper_share > 0.99);
+    assert!(
+        fixed_lower < 0.9,
+        "the fixed trim was expected to cut holes"
+    );
+    assert!(lower_share > 0.97, "sparse half covered {lower_share}");
+    assert!(worst < 1.0, "a surface sample {worst} cells off the sphere");
+}

@@ -1,6 +1,7 @@
 //! Surface reconstruction from an oriented point cloud: screened Poisson (Kazhdan & Hoppe 2013)
 //! on a regular grid solved by multigrid, marching cubes at the mean indicator value of the
-//! samples, trimming of the parts far from the samples, connected components, vertex colours.
+//! samples, trimming of the parts far from the samples (relative to the grid cell and to the
+//! local sample spacing), connected components, vertex colours.
 //!
 //! Also [`estimate_normals`] for clouds without normals (sparse SfM points for coarse meshes).
 
@@ -27,9 +28,13 @@ use multigrid::SolveOptions;
 pub enum Trim {
     /// Keep the whole (watertight) surface.
     None,
-    /// Drop faces with a vertex farther than `max_cells` grid cells from the nearest sample.
+    /// Drop faces with a vertex farther from its nearest sample than the larger of `max_cells`
+    /// grid cells and [`MeshOptions::trim_spacings`] local sample spacings (see there).
     Distance { max_cells: f64 },
 }
+
+/// The local sample spacing is the distance to the k-th nearest sample with this k.
+pub const SPACING_NEIGHBOURS: usize = 8;
 
 /// Options of [`reconstruct_surface`].
 #[derive(Debug, Clone, PartialEq)]
@@ -40,8 +45,19 @@ pub struct MeshOptions {
     pub point_weight: f64,
     /// Padding of the bounding box on each side, as a share of its size. Default 0.1.
     pub padding: f64,
-    /// Default: faces more than 2 cells from the samples are dropped.
+    /// Default: `Distance { max_cells: 2.0 }` with `trim_spacings` 2 (below).
     pub trim: Trim,
+    /// Density-adaptive part of [`Trim::Distance`]: a vertex is also kept when it lies within
+    /// this many local sample spacings of its nearest sample, the spacing there being the
+    /// distance to the [`SPACING_NEIGHBOURS`]-th nearest sample (median over that sample's
+    /// neighbours, so isolated outliers do not widen it). A fixed distance in grid cells cuts
+    /// holes between the samples of sparsely sampled parts; the hole-filling caps of the
+    /// Poisson surface still go, since they lie many spacings from any sample. 0: the fixed
+    /// distance alone. Default 2 (temple_sparse_ring with ground-truth cameras at depth 8: the
+    /// mesh covers 93.8 % of the temple's pixels in its 16 views, against 82.2 % with the fixed
+    /// 2 cells alone; Sceaux: F against OpenMVS's mesh 0.864 / 0.934 at 0.02 / 0.05, against
+    /// 0.869 / 0.937, where a fixed 4 cells gives 0.821 / 0.899).
+    pub trim_spacings: f64,
     /// Keep only this many of the largest connected components (by face count). Default: all.
     pub keep_largest_components: Option<usize>,
     /// Drop components with fewer faces. Default 0 (keep all).
@@ -63,6 +79,7 @@ impl Default for MeshOptions {
             point_weight: 4.0,
             padding: 0.1,
             trim: Trim::Distance { max_cells: 2.0 },
+            trim_spacings: 2.0,
             keep_largest_components: None,
             min_component_faces: 0,
             max_cycles: 30,
@@ -88,6 +105,9 @@ impl MeshOptions {
             if !(max_cells.is_finite() && max_cells > 0.0) {
                 return bad(format!("trim distance {max_cells} cells must be > 0"));
             }
+        }
+        if !(self.trim_spacings.is_finite() && self.trim_spacings >= 0.0) {
+            return bad(format!("trim spacings {} must be >= 0", self.trim_spacings));
         }
         if self.keep_largest_components == Some(0) {
             return bad("keep_largest_components must be at least 1".into());
@@ -175,21 +195,37 @@ pub fn reconstruct_surface_with_report(
     drop(values);
     let faces_extracted = faces.len();
     let t3 = Instant::now();
+    let mut vertex_kept = vec![true; positions.len()];
 
     let nearest = if positions.is_empty() {
         Vec::new()
     } else {
-        post::nearest_samples(&cloud.positions, &positions)?
+        let tree = post::SampleTree::new(&cloud.positions)?;
+        let nearest = tree.nearest(&positions);
+        if let Trim::Distance { max_cells } = options.trim {
+            let fixed = (max_cells * grid.h) as f32;
+            let spacing = if options.trim_spacings > 0.0 {
+                tree.spacing(SPACING_NEIGHBOURS)
+            } else {
+                Vec::new()
+            };
+            let factor = options.trim_spacings as f32;
+            vertex_kept = nearest
+                .iter()
+                .map(|&(i, d)| {
+                    let adaptive = spacing.get(i as usize).map_or(0.0, |s| factor * s);
+                    d <= fixed.max(adaptive)
+                })
+                .collect();
+        }
+        nearest
     };
     let mut keep: Vec<bool> = match options.trim {
         Trim::None => vec![true; faces.len()],
-        Trim::Distance { max_cells } => {
-            let limit = (max_cells * grid.h) as f32;
-            faces
-                .iter()
-                .map(|f| f.iter().all(|&v| nearest[v as usize].1 <= limit))
-                .collect()
-        }
+        Trim::Distance { .. } => faces
+            .iter()
+            .map(|f| f.iter().all(|&v| vertex_kept[v as usize]))
+            .collect(),
     };
     if options.keep_largest_components.is_some() || options.min_component_faces > 0 {
         let trimmed: Vec<[u32; 3]> = faces

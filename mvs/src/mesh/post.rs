@@ -1,7 +1,10 @@
 //! Clean-up of the extracted surface: trimming of faces far from the samples (the Poisson surface
 //! closes holes and wraps open scenes; PoissonRecon's SurfaceTrimmer removes those parts by
-//! density, we use the distance to the nearest sample, the same signal), connected components,
-//! vertex colours from the nearest sample and vertex normals.
+//! density, we use the distance to the nearest sample compared with the grid cell and with the
+//! local sample spacing, the same signal), connected components, vertex colours from the nearest
+//! sample and vertex normals.
+
+use std::num::NonZeroUsize;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Point3, Vector3};
@@ -9,24 +12,68 @@ use rayon::prelude::*;
 
 use crate::MvsError;
 
-/// Nearest-sample index and distance of every query point.
-pub(crate) fn nearest_samples(
-    samples: &[Point3<f32>],
-    queries: &[Point3<f32>],
-) -> Result<Vec<(u32, f32)>, MvsError> {
-    let points: Vec<[f32; 3]> = samples.iter().map(|p| [p.x, p.y, p.z]).collect();
-    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&points)
-        .map_err(|e| MvsError::InvalidOption(format!("k-d tree construction failed: {e:?}")))?;
-    Ok(queries
-        .par_iter()
-        .map(|q| {
-            let nn = tree
-                .query(&[q.x, q.y, q.z])
-                .nearest_one::<SquaredEuclidean<f32>>()
-                .execute();
-            (nn.item, nn.distance.max(0.0).sqrt())
-        })
-        .collect())
+/// A k-d tree over the samples for the trimming queries.
+pub(crate) struct SampleTree {
+    points: Vec<[f32; 3]>,
+    tree: ImmutableKdTree<f32, 3>,
+}
+
+impl SampleTree {
+    pub fn new(samples: &[Point3<f32>]) -> Result<Self, MvsError> {
+        let points: Vec<[f32; 3]> = samples.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&points)
+            .map_err(|e| MvsError::InvalidOption(format!("k-d tree construction failed: {e:?}")))?;
+        Ok(Self { points, tree })
+    }
+
+    /// Nearest-sample index and distance of every query point.
+    pub fn nearest(&self, queries: &[Point3<f32>]) -> Vec<(u32, f32)> {
+        queries
+            .par_iter()
+            .map(|q| {
+                let nn = self
+                    .tree
+                    .query(&[q.x, q.y, q.z])
+                    .nearest_one::<SquaredEuclidean<f32>>()
+                    .execute();
+                (nn.item, nn.distance.max(0.0).sqrt())
+            })
+            .collect()
+    }
+
+    /// The local sample spacing at every sample: the distance to its `k`-th nearest other
+    /// sample, then the median of that over the sample and its `k` neighbours, so an isolated
+    /// outlier takes the spacing of the surface around it rather than its own large gap.
+    pub fn spacing(&self, k: usize) -> Vec<f32> {
+        let n = self.points.len();
+        if n < 2 {
+            return vec![0.0; n];
+        }
+        let k = k.clamp(1, n - 1);
+        // k + 1: the query point itself comes back first.
+        let count = NonZeroUsize::new(k + 1).unwrap_or(NonZeroUsize::MIN);
+        let neighbours: Vec<(f32, Vec<u32>)> = self
+            .points
+            .par_iter()
+            .map(|p| {
+                let nn = self
+                    .tree
+                    .query(p)
+                    .nearest_n::<SquaredEuclidean<f32>>(count)
+                    .execute();
+                let far = nn.last().map_or(0.0, |e| e.distance.max(0.0).sqrt());
+                (far, nn.iter().map(|e| e.item).collect())
+            })
+            .collect();
+        neighbours
+            .par_iter()
+            .map(|(_, around)| {
+                let mut gaps: Vec<f32> = around.iter().map(|&j| neighbours[j as usize].0).collect();
+                let mid = gaps.len() / 2;
+                *gaps.select_nth_unstable_by(mid, f32::total_cmp).1
+            })
+            .collect()
+    }
 }
 
 fn find(parent: &mut [u32], mut v: u32) -> u32 {
