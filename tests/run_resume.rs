@@ -3,56 +3,17 @@
 
 use std::path::Path;
 
-use sherd::pipeline::run::{run_artefact, RunConfig, StageStatus};
-use sherd_synth::{SceneSpec, SyntheticScene};
+use sherd::pipeline::run::{run_artefact, StageStatus};
 
-/// Writes a small turntable scene (one ring of 16 views, 400 x 300, close to the object) as an
-/// artefact folder: photos only, known PINHOLE camera.
-fn tiny_artefact(root: &Path) -> RunConfig {
-    let mut spec = SceneSpec::tiny();
-    spec.turntable.elevations = 1;
-    spec.turntable.azimuths = 16;
-    spec.turntable.min_elevation_deg = 25.0;
-    spec.turntable.max_elevation_deg = 25.0;
-    spec.turntable.radius = 0.16;
-    spec.turntable.camera.width = 400;
-    spec.turntable.camera.height = 300;
-    spec.turntable.camera.focal_px = 200.0 / 25f64.to_radians().tan();
-    let scene = SyntheticScene::generate(&spec).unwrap();
-    let images = root.join("images");
-    std::fs::create_dir_all(&images).unwrap();
-    for (img, view) in scene.images.iter().zip(&scene.views) {
-        let name = if view.name.ends_with(".png") {
-            view.name.clone()
-        } else {
-            format!("{}.png", view.name)
-        };
-        img.save(images.join(name)).unwrap();
-    }
-    let camera = &scene.views[0].camera;
-    let mut config = RunConfig::default();
-    config.camera.model = camera.model.name().to_string();
-    config.camera.params = camera.params.clone();
-    config.camera.fix_intrinsics = true;
-    // Small depth maps and grids: the test is about resuming, not about quality.
-    config.densify.resolution_level = 1;
-    config.densify.min_resolution = 0;
-    config.densify.num_views = 3;
-    config.densify.coarse_iterations = 2;
-    config.mesh.depth = 6;
-    config.texture.resolution_level = 1;
-    config.report.picture_size = 96;
-    config.report.views = 2;
-    config.run.threads = 2;
-    config
-}
+mod support;
+use support::tiny_artefact;
 
 #[test]
 fn a_crash_during_densify_resumes_without_redoing_sfm() {
     let tmp = tempfile::tempdir().unwrap();
     let artefact = tmp.path().join("sherd_tiny");
     let out = tmp.path().join("out");
-    let mut config = tiny_artefact(&artefact);
+    let (mut config, _scene) = tiny_artefact(&artefact);
 
     config.fail_stage = Some("densify".into());
     let err = run_artefact(&artefact, &out, &config).unwrap_err();

@@ -1,0 +1,52 @@
+//! What the pipeline tests share: a tiny synthetic artefact folder.
+
+use std::path::Path;
+
+use sherd::pipeline::run::RunConfig;
+use sherd_synth::{SceneSpec, SyntheticScene};
+
+/// Writes a small turntable scene (one ring of 16 views, 400 x 300, close to the object) as an
+/// artefact folder (photos only, in `root/images`) and returns the options that run it quickly
+/// (known PINHOLE camera, small depth maps and grids) with the scene, for its truth.
+pub fn tiny_artefact(root: &Path) -> (RunConfig, SyntheticScene) {
+    let mut spec = SceneSpec::tiny();
+    spec.turntable.elevations = 1;
+    spec.turntable.azimuths = 16;
+    spec.turntable.min_elevation_deg = 25.0;
+    spec.turntable.max_elevation_deg = 25.0;
+    spec.turntable.radius = 0.16;
+    spec.turntable.camera.width = 400;
+    spec.turntable.camera.height = 300;
+    spec.turntable.camera.focal_px = 200.0 / 25f64.to_radians().tan();
+    let scene = SyntheticScene::generate(&spec).unwrap();
+    let images = root.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    for (img, view) in scene.images.iter().zip(&scene.views) {
+        img.save(images.join(image_name(&view.name))).unwrap();
+    }
+    let camera = &scene.views[0].camera;
+    let mut config = RunConfig::default();
+    config.camera.model = camera.model.name().to_string();
+    config.camera.params = camera.params.clone();
+    config.camera.fix_intrinsics = true;
+    // The tests are about the pipeline's behaviour, not about quality at full size.
+    config.densify.resolution_level = 1;
+    config.densify.min_resolution = 0;
+    config.densify.num_views = 3;
+    config.densify.coarse_iterations = 2;
+    config.mesh.depth = 6;
+    config.texture.resolution_level = 1;
+    config.report.picture_size = 96;
+    config.report.views = 2;
+    config.run.threads = 2;
+    (config, scene)
+}
+
+/// The file name a view's photo is saved under.
+pub fn image_name(view_name: &str) -> String {
+    if view_name.ends_with(".png") {
+        view_name.to_string()
+    } else {
+        format!("{view_name}.png")
+    }
+}
