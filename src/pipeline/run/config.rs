@@ -63,6 +63,9 @@ pub struct SparseSection {
     pub track_min_shared: usize,
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     pub abs_pose_min_num_inliers: usize,
+    /// Principal point: "fixed" (COLMAP's default), "final" (refined in a last global
+    /// refinement once every image is registered) or "always" (in every bundle adjustment).
+    pub principal_point: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -201,6 +204,7 @@ impl Default for SparseSection {
             track_rounds: 3,
             track_min_shared: 15,
             abs_pose_min_num_inliers: 30,
+            principal_point: "fixed".into(),
         }
     }
 }
@@ -322,6 +326,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "sparse",
         "abs_pose_min_num_inliers",
         "Mapper: minimum inliers to register an image (COLMAP: 30).",
+    ),
+    (
+        "sparse",
+        "principal_point",
+        "Principal point: \"fixed\" (COLMAP's default), \"final\" (refined once every image is registered) or \"always\".",
     ),
     (
         "densify",
@@ -473,6 +482,15 @@ impl RunConfig {
 
     /// Checks values that serde cannot.
     pub fn validate(&self) -> anyhow::Result<()> {
+        if !matches!(
+            self.sparse.principal_point.as_str(),
+            "fixed" | "final" | "always"
+        ) {
+            anyhow::bail!(
+                "sparse.principal_point is {:?}; expected \"fixed\", \"final\" or \"always\"",
+                self.sparse.principal_point
+            );
+        }
         let halfwidth = self.hsi.rgb_band_halfwidth_nm;
         if !(halfwidth.is_finite() && halfwidth >= 0.0) {
             anyhow::bail!("hsi.rgb_band_halfwidth_nm is {halfwidth}; expected >= 0");
@@ -585,5 +603,14 @@ mod tests {
             ..Default::default()
         };
         assert!(bad.validate().is_err());
+        let bad_pp = RunConfig {
+            sparse: SparseSection {
+                principal_point: "free".into(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let err = format!("{:#}", bad_pp.validate().unwrap_err());
+        assert!(err.contains("sparse.principal_point"), "{err}");
     }
 }

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use sherd_raster::{Camera, CameraModelId};
+use sherd_sfm::mapper::PrincipalPointRefinement;
 use sherd_sfm::model::{read_model, write_model, ModelFormat};
 
 use super::artefact::exif_focal_px;
@@ -101,6 +102,11 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
                     ba_refine_focal_length: !cfg.camera.fix_intrinsics,
                     ba_refine_extra_params: !cfg.camera.fix_intrinsics,
+                    ba_refine_principal_point: match cfg.sparse.principal_point.as_str() {
+                        "final" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Final,
+                        "always" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Always,
+                        _ => PrincipalPointRefinement::Fixed,
+                    },
                     ..Default::default()
                 },
                 ..Default::default()
