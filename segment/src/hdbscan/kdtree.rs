@@ -2,6 +2,8 @@
 //! core-distance k-NN queries and the Boruvka nearest-other-component queries.
 //! Points are stored reordered (tree order) so that a node is a contiguous range.
 
+use super::filter::Points32;
+
 /// One node: the points `start..end` (tree order) and, for inner nodes, two children.
 #[derive(Debug, Clone, Copy)]
 pub struct Node {
@@ -36,6 +38,8 @@ pub struct KdTree {
     pub soa_start: Vec<usize>,
     /// Ids of the leaf nodes, in tree order.
     pub leaves: Vec<u32>,
+    /// f32 copies for the distance pre-filter.
+    pub p32: Points32,
 }
 
 const LEAF_SIZE: usize = 32;
@@ -83,6 +87,15 @@ impl KdTree {
                 soa.extend(std::iter::repeat_n(PAD, pl - len));
             }
         }
+        let p32 = points32(
+            dim,
+            &reordered,
+            &nodes,
+            &bbox,
+            &leaves,
+            &soa_start,
+            soa.len(),
+        );
         KdTree {
             dim,
             points: reordered,
@@ -92,7 +105,22 @@ impl KdTree {
             soa,
             soa_start,
             leaves,
+            p32,
         }
+    }
+
+    /// The f32 block of leaf `leaf`, its squared norms and padded length.
+    #[inline]
+    pub fn block32(&self, leaf: usize) -> (&[f32], &[f32], usize) {
+        let nd = self.nodes[leaf];
+        let pl = padded((nd.end - nd.start) as usize);
+        let s = self.soa_start[leaf];
+        let sn = s / self.dim.max(1);
+        (
+            &self.p32.soa[s..s + pl * self.dim],
+            &self.p32.soa_norm2[sn..sn + pl],
+            pl,
+        )
     }
 
     /// The `soa` block of leaf `leaf` and its padded length.
@@ -113,16 +141,6 @@ impl KdTree {
         let hi = &self.bbox[2 * d * node + d..2 * d * (node + 1)];
         let (block, pl) = self.block(leaf);
         simd::box_dist2(lo, hi, block, &mut out[..pl]);
-    }
-
-    /// Squared distances from `q` to every point of leaf `node`, into `out` (one per point,
-    /// in tree order, then huge values for the padding: `out` must be at least [`padded`]
-    /// of the leaf's size long), returning their minimum. Each equals [`dist2`] bit for bit: per point
-    /// the sum runs over the dimensions in order, only the points are processed side by side.
-    #[inline]
-    pub fn leaf_dist2(&self, node: usize, q: &[f64], out: &mut [f64]) -> f64 {
-        let (block, pl) = self.block(node);
-        simd::leaf_dist2(q, block, &mut out[..pl])
     }
 
     /// Squared distance between the box of node `a` and the box `lo..hi` (0 if they overlap).
@@ -310,6 +328,75 @@ pub fn dist2(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// The f32 filter data of a built tree (points in tree order, centred on the root box).
+fn points32(
+    dim: usize,
+    points: &[f64],
+    nodes: &[Node],
+    bbox: &[f64],
+    leaves: &[u32],
+    soa_start: &[usize],
+    soa_len: usize,
+) -> Points32 {
+    let n = points.len().checked_div(dim).unwrap_or(0);
+    let centre: Vec<f64> = if nodes.is_empty() {
+        vec![0.0; dim]
+    } else {
+        (0..dim).map(|k| 0.5 * (bbox[k] + bbox[dim + k])).collect()
+    };
+    let mut c32 = vec![0f32; n * dim];
+    let mut norm = vec![0f64; n];
+    let mut norm2 = vec![0f64; n];
+    for t in 0..n {
+        let mut s64 = 0.0;
+        let mut s32 = 0.0;
+        for k in 0..dim {
+            let x = points[t * dim + k] - centre[k];
+            s64 += x * x;
+            let y = x as f32;
+            c32[t * dim + k] = y;
+            s32 += y as f64 * y as f64;
+        }
+        norm[t] = s64.sqrt();
+        norm2[t] = s32;
+    }
+    let qm2: Vec<f32> = c32.iter().map(|&x| -2.0 * x).collect();
+    let mut soa = vec![0f32; soa_len];
+    let mut soa_norm2 = vec![f32::NAN; soa_len.checked_div(dim).unwrap_or(0)];
+    for &id in leaves {
+        let nd = nodes[id as usize];
+        let (s, e) = (nd.start as usize, nd.end as usize);
+        let pl = padded(e - s);
+        let b = soa_start[id as usize];
+        for j in 0..e - s {
+            for k in 0..dim {
+                soa[b + k * pl + j] = c32[(s + j) * dim + k];
+            }
+            soa_norm2[b / dim + j] = norm2[s + j] as f32;
+        }
+    }
+    let mut max_norm = vec![0f64; nodes.len()];
+    for id in (0..nodes.len()).rev() {
+        let nd = nodes[id];
+        max_norm[id] = if nd.is_leaf() {
+            norm[nd.start as usize..nd.end as usize]
+                .iter()
+                .fold(0.0, |a, &b| a.max(b))
+        } else {
+            max_norm[nd.left as usize].max(max_norm[nd.right as usize])
+        };
+    }
+    Points32 {
+        centre,
+        qm2,
+        norm2,
+        norm,
+        soa,
+        soa_norm2,
+        max_norm,
+    }
+}
+
 fn build_rec(
     points: &[f64],
     dim: usize,
@@ -363,34 +450,10 @@ fn build_rec(
     id as u32
 }
 
-/// The vectorised leaf kernel, compiled for AVX2 when the CPU has it. Multiplications and
-/// additions stay separate (Rust does not fuse them), so results do not depend on the path.
+/// The vectorised point-to-box kernel, compiled for AVX2 or AVX-512 when the CPU has it.
+/// Multiplications and additions stay separate (Rust does not fuse them), so results do
+/// not depend on the path.
 mod simd {
-    use super::LANES;
-
-    /// Distances into `out` (length a multiple of LANES); returns their minimum.
-    #[inline(always)]
-    fn kernel(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
-        let len = out.len();
-        let mut m = [f64::INFINITY; LANES];
-        // Accumulators for LANES points stay in registers across the dimensions.
-        for j0 in (0..len).step_by(LANES) {
-            let mut acc = [0.0f64; LANES];
-            for (k, &qk) in q.iter().enumerate() {
-                let row = &block[k * len + j0..k * len + j0 + LANES];
-                for (a, &p) in acc.iter_mut().zip(row) {
-                    let e = qk - p;
-                    *a += e * e;
-                }
-            }
-            out[j0..j0 + LANES].copy_from_slice(&acc);
-            for (x, &a) in m.iter_mut().zip(&acc) {
-                *x = x.min(a);
-            }
-        }
-        m.iter().fold(f64::INFINITY, |a, &b| a.min(b))
-    }
-
     /// Squared distances from each of the points of a dimension-major `block` to the box
     /// `lo..hi`, into `out`.
     #[inline(always)]
@@ -415,6 +478,42 @@ mod simd {
         box_kernel(lo, hi, block, out)
     }
 
+    /// [`box_kernel`] with the accumulators in registers: the same operations in the same
+    /// order per lane, so the same values.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `out.len()` a multiple of 8, `block` at least
+    /// `lo.len() * out.len()` long, `hi` as long as `lo`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn box_kernel_avx2(lo: &[f64], hi: &[f64], block: &[f64], out: &mut [f64]) {
+        use std::arch::x86_64::*;
+        let len = out.len();
+        let b = block.as_ptr();
+        let zero = _mm256_setzero_pd();
+        for j in (0..len).step_by(8) {
+            let (mut s0, mut s1) = (zero, zero);
+            for k in 0..lo.len() {
+                let l = _mm256_set1_pd(lo[k]);
+                let h = _mm256_set1_pd(hi[k]);
+                let x0 = _mm256_loadu_pd(b.add(k * len + j));
+                let x1 = _mm256_loadu_pd(b.add(k * len + j + 4));
+                let e0 = _mm256_max_pd(
+                    _mm256_max_pd(_mm256_sub_pd(l, x0), _mm256_sub_pd(x0, h)),
+                    zero,
+                );
+                let e1 = _mm256_max_pd(
+                    _mm256_max_pd(_mm256_sub_pd(l, x1), _mm256_sub_pd(x1, h)),
+                    zero,
+                );
+                s0 = _mm256_add_pd(s0, _mm256_mul_pd(e0, e0));
+                s1 = _mm256_add_pd(s1, _mm256_mul_pd(e1, e1));
+            }
+            _mm256_storeu_pd(out.as_mut_ptr().add(j), s0);
+            _mm256_storeu_pd(out.as_mut_ptr().add(j + 4), s1);
+        }
+    }
+
     #[inline]
     pub fn box_dist2(lo: &[f64], hi: &[f64], block: &[f64], out: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
@@ -423,39 +522,13 @@ mod simd {
                 // SAFETY: the CPU supports AVX-512F (checked just above).
                 return unsafe { box_kernel_avx512(lo, hi, block, out) };
             }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                assert!(out.len().is_multiple_of(8) && hi.len() == lo.len());
+                assert!(block.len() >= lo.len() * out.len());
+                // SAFETY: the CPU supports AVX2 (checked just above), lengths as asserted.
+                return unsafe { box_kernel_avx2(lo, hi, block, out) };
+            }
         }
         box_kernel(lo, hi, block, out)
-    }
-
-    /// # Safety
-    /// The CPU must support AVX-512F.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn kernel_avx512(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
-        kernel(q, block, out)
-    }
-
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn kernel_avx2(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
-        kernel(q, block, out)
-    }
-
-    #[inline]
-    pub fn leaf_dist2(q: &[f64], block: &[f64], out: &mut [f64]) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports AVX-512F (checked just above).
-                return unsafe { kernel_avx512(q, block, out) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                return unsafe { kernel_avx2(q, block, out) };
-            }
-        }
-        kernel(q, block, out)
     }
 }

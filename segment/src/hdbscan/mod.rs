@@ -16,6 +16,7 @@
 //! 0.99884 against the package, random tie orders 0.99828 to 0.99997, i.e. differences of
 //! the size we see (0.99881) are within the package's own tie-order spread.
 
+pub mod filter;
 pub mod kdtree;
 pub mod knn;
 pub mod mst;

@@ -12,7 +12,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 
-use super::kdtree::{padded, KdTree};
+use super::filter::{block_test, threshold};
+use super::kdtree::{dist2, padded, KdTree, LANES};
 use super::knn::all_knn;
 
 /// An MST edge between input indices `a` and `b`.
@@ -180,14 +181,19 @@ struct Group<'a> {
     leaf: usize,
     /// The leaf's component if all its points share one, else `u32::MAX`.
     uniform: u32,
-    min_core2: f64,
-    /// Bounding box of the active queries (tighter than the leaf's box when few are).
-    lo: Vec<f64>,
-    hi: Vec<f64>,
     active: &'a mut Vec<Active>,
-    scratch: &'a mut Vec<f64>,
-    /// Per point of the leaf: squared distance to the box being scanned.
-    boxd: Vec<f64>,
+    /// Per tree depth: the active queries (indices into `active`) a node may still
+    /// improve, and the box distances of the second child (kept while the first is
+    /// searched); the first child's box distances.
+    lists: Vec<Vec<u32>>,
+    second: Vec<Vec<f64>>,
+    first: Vec<f64>,
+    /// Buffers of one scan: the tested active queries, their `-2 a'` rows and
+    /// thresholds (padded to a multiple of 4 rows), the filter's masks.
+    sel: Vec<u32>,
+    q32: Vec<f32>,
+    thr: Vec<f32>,
+    masks: Vec<u8>,
 }
 
 struct Search<'a> {
@@ -286,28 +292,20 @@ impl Search<'_> {
             return;
         }
         let uniform = self.node_comp[leaf];
-        let min_core2 = active.iter().fold(f64::INFINITY, |m, a| m.min(a.core2q));
-        let dim = self.tree.dim;
-        let mut lo = vec![f64::INFINITY; dim];
-        let mut hi = vec![f64::NEG_INFINITY; dim];
-        for a in &active {
-            for (k, &x) in self.tree.point(a.t as usize).iter().enumerate() {
-                lo[k] = lo[k].min(x);
-                hi[k] = hi[k].max(x);
-            }
-        }
-        let mut scratch = Vec::with_capacity(64);
+        let all: Vec<u32> = (0..active.len() as u32).collect();
         let mut group = Group {
             leaf,
             uniform,
-            min_core2,
-            lo,
-            hi,
             active: &mut active,
-            scratch: &mut scratch,
-            boxd: vec![0.0; padded(out.len())],
+            lists: vec![all],
+            second: vec![Vec::new()],
+            first: Vec::new(),
+            sel: Vec::new(),
+            q32: Vec::new(),
+            thr: Vec::new(),
+            masks: Vec::new(),
         };
-        self.visit(0, &mut group);
+        self.visit(0, 0, &mut group);
         for a in active {
             let i = a.slot as usize;
             // Every edge not reported weighs at least best.0 (pruning drops only heavier ones).
@@ -324,62 +322,100 @@ impl Search<'_> {
         f64::from_bits(self.bounds[c as usize].load(Ordering::Relaxed))
     }
 
-    /// The group's largest current best weight (each refreshed from its component bound).
-    fn group_bound(&self, g: &mut Group) -> f64 {
-        let mut m: f64 = 0.0;
-        for a in g.active.iter_mut() {
-            let shared = self.bound(a.c);
-            if shared < a.best.0 {
-                a.best = (shared, u32::MAX, u32::MAX);
-            }
-            m = m.max(a.best.0);
+    /// Refreshes query `a`'s best from its component's bound and says whether node `m`,
+    /// at squared box distance `boxd` from it, may hold a lighter edge for it.
+    #[inline]
+    fn keeps(&self, a: &mut Active, m: usize, boxd: f64) -> bool {
+        let shared = self.bound(a.c);
+        if shared < a.best.0 {
+            a.best = (shared, u32::MAX, u32::MAX);
         }
-        m
+        self.node_comp[m] != a.c
+            && a.core2q.max(self.node_core[m].outside(a.c)) <= a.best.0
+            && boxd <= a.best.0
     }
 
-    fn visit(&self, node: usize, g: &mut Group) {
+    /// Searches `node` for the queries in `g.lists[depth]` (those that the node's
+    /// component, core distances and box do not rule out). Each child gets the queries it
+    /// does not rule out, the nearer child first (by the smallest box distance).
+    fn visit(&self, node: usize, depth: usize, g: &mut Group) {
         if g.uniform != u32::MAX && self.node_comp[node] == g.uniform {
             return;
         }
-        let outside = if g.uniform != u32::MAX {
-            self.node_core[node].outside(g.uniform)
-        } else {
-            self.node_core[node].m1
-        };
-        let bound = self.group_bound(g);
-        if g.min_core2.max(outside) > bound {
-            return;
-        }
-        let nd = self.tree.nodes[node];
+        let tree = self.tree;
+        let nd = tree.nodes[node];
         if nd.is_leaf() {
-            self.scan(node, g);
+            self.scan(node, depth, g);
             return;
         }
-        let (l, r) = (nd.left as usize, nd.right as usize);
-        let dl = self.tree.box_to_box_dist2(l, &g.lo, &g.hi);
-        let dr = self.tree.box_to_box_dist2(r, &g.lo, &g.hi);
-        let (first, df, second, ds) = if dl <= dr {
-            (l, dl, r, dr)
-        } else {
-            (r, dr, l, dl)
-        };
-        if df <= bound {
-            self.visit(first, g);
+        if g.lists.len() < depth + 2 {
+            g.lists.resize_with(depth + 2, Vec::new);
+            g.second.resize_with(depth + 2, Vec::new);
         }
-        if ds <= self.group_bound(g) {
-            self.visit(second, g);
+        let gn = tree.nodes[g.leaf];
+        let pq = padded((gn.end - gn.start) as usize);
+        let (l, r) = (nd.left as usize, nd.right as usize);
+        g.first.resize(pq, 0.0);
+        g.second[depth].resize(pq, 0.0);
+        tree.leaf_box_dist2(g.leaf, l, &mut g.first);
+        tree.leaf_box_dist2(g.leaf, r, &mut g.second[depth]);
+        let (mut ml, mut mr) = (f64::INFINITY, f64::INFINITY);
+        for &ai in &g.lists[depth] {
+            let a = &mut g.active[ai as usize];
+            let slot = a.slot as usize;
+            if self.keeps(a, l, g.first[slot]) {
+                ml = ml.min(g.first[slot]);
+            }
+            if self.keeps(a, r, g.second[depth][slot]) {
+                mr = mr.min(g.second[depth][slot]);
+            }
+        }
+        let (first, second) = if ml <= mr { (l, r) } else { (r, l) };
+        if ml > mr {
+            std::mem::swap(&mut g.first, &mut g.second[depth]);
+        }
+        // Now `first` holds the first child's box distances, `second[depth]` the other's.
+        for pass in 0..2 {
+            let child = if pass == 0 { first } else { second };
+            let (head, tail) = g.lists.split_at_mut(depth + 1);
+            let (parent, list) = (&head[depth], &mut tail[0]);
+            let dists = if pass == 0 {
+                &g.first
+            } else {
+                &g.second[depth]
+            };
+            list.clear();
+            for &ai in parent {
+                let a = &mut g.active[ai as usize];
+                if self.keeps(a, child, dists[a.slot as usize]) {
+                    list.push(ai);
+                }
+            }
+            if !list.is_empty() {
+                self.visit(child, depth + 1, g);
+            }
         }
     }
 
-    fn scan(&self, node: usize, g: &mut Group) {
+    /// The queries in `g.lists[depth]` against leaf `node`: each query not ruled out by
+    /// the component and core-distance tests goes through the f32 filter with its current
+    /// best weight as the bound, and only the survivors get the exact distance. Every
+    /// point that could give a key not above the best survives, so the result is that of
+    /// a full exact scan.
+    fn scan(&self, node: usize, depth: usize, g: &mut Group) {
         let tree = self.tree;
+        let p32 = &tree.p32;
+        let dim = tree.dim;
         let nd = tree.nodes[node];
         let start = nd.start as usize;
         let rc = self.node_comp[node];
         let summary = self.node_core[node];
-        // Distances of all the group leaf's points to this leaf's box, side by side.
-        tree.leaf_box_dist2(g.leaf, node, &mut g.boxd);
-        for a in g.active.iter_mut() {
+        let mb = p32.max_norm[node];
+        g.sel.clear();
+        g.q32.clear();
+        g.thr.clear();
+        for &ai in &g.lists[depth] {
+            let a = &mut g.active[ai as usize];
             if rc == a.c {
                 continue;
             }
@@ -387,36 +423,51 @@ impl Search<'_> {
             if shared < a.best.0 {
                 a.best = (shared, u32::MAX, u32::MAX);
             }
-            let lb = a.core2q.max(summary.outside(a.c));
-            if lb > a.best.0 {
+            if a.core2q.max(summary.outside(a.c)) > a.best.0 {
                 continue;
             }
-            if g.boxd[a.slot as usize] > a.best.0 {
-                continue;
-            }
+            let t = a.t as usize;
+            g.sel.push(ai);
+            g.q32.extend_from_slice(&p32.qm2[t * dim..(t + 1) * dim]);
+            g.thr
+                .push(threshold(a.best.0, p32.norm2[t], p32.norm[t], mb, dim));
+        }
+        if g.sel.is_empty() {
+            return;
+        }
+        let rows = g.sel.len().div_ceil(4) * 4;
+        g.q32.resize(rows * dim, 0.0);
+        g.thr.resize(rows, f32::NEG_INFINITY);
+        let (rb, rnorm, pl) = tree.block32(node);
+        let nc = pl / LANES;
+        g.masks.resize(rows * nc, 0);
+        if !block_test(dim, &g.q32, &g.thr, rows, rb, rnorm, pl, &mut g.masks) {
+            return;
+        }
+        for (r, &ai) in g.sel.iter().enumerate() {
+            let a = &mut g.active[ai as usize];
             let q = tree.point(a.t as usize);
-            g.scratch.resize(padded((nd.end - nd.start) as usize), 0.0);
-            let min = tree.leaf_dist2(node, q, g.scratch);
-            if min > a.best.0 {
-                continue;
-            }
             let t = a.t;
             let before = a.best;
-            for (j, &d) in g.scratch[..(nd.end - nd.start) as usize].iter().enumerate() {
-                let p = start + j;
-                if self.comp[p] == a.c {
-                    continue;
-                }
-                let w0 = a.core2q.max(self.core2[p]);
-                if w0 > a.best.0 {
-                    continue;
-                }
-                let w = w0.max(d);
-                let key = (w, t.min(p as u32), t.max(p as u32));
-                if w < a.best.0
-                    || (w == a.best.0 && (a.best.1 == u32::MAX || key_less(&key, &a.best)))
-                {
-                    a.best = key;
+            for (c, &m) in g.masks[r * nc..(r + 1) * nc].iter().enumerate() {
+                let mut m = m as u32;
+                while m != 0 {
+                    let p = start + c * LANES + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if self.comp[p] == a.c {
+                        continue;
+                    }
+                    let w0 = a.core2q.max(self.core2[p]);
+                    if w0 > a.best.0 {
+                        continue;
+                    }
+                    let w = w0.max(dist2(q, tree.point(p)));
+                    let key = (w, t.min(p as u32), t.max(p as u32));
+                    if w < a.best.0
+                        || (w == a.best.0 && (a.best.1 == u32::MAX || key_less(&key, &a.best)))
+                    {
+                        a.best = key;
+                    }
                 }
             }
             if a.best != before && a.best.1 != u32::MAX {
@@ -615,7 +666,6 @@ pub fn mutual_reachability_mst(tree: &KdTree, cd: &CoreDistances) -> Vec<MstEdge
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hdbscan::kdtree::dist2;
 
     /// Clustered points with exact duplicates and a uniform background.
     fn points(n: usize, dim: usize, seed: u64) -> Vec<f64> {
@@ -671,12 +721,17 @@ mod tests {
 
     #[test]
     fn mst_equals_brute_force_kruskal() {
-        for (n, dim, ms, seed) in [
-            (1200usize, 3usize, 4usize, 7u64),
-            (1500, 10, 8, 8),
-            (900, 17, 2, 9),
+        // The last set far from the origin at a small scale (the f32 filter must centre).
+        for (n, dim, ms, seed, scale, offset) in [
+            (1200usize, 3usize, 4usize, 7u64, 1.0, 0.0),
+            (1500, 10, 8, 8, 1.0, 0.0),
+            (900, 17, 2, 9, 1.0, 0.0),
+            (1000, 5, 5, 10, 1e-3, 1e4),
         ] {
-            let pts = points(n, dim, seed);
+            let pts: Vec<f64> = points(n, dim, seed)
+                .iter()
+                .map(|x| offset + scale * x)
+                .collect();
             let tree = KdTree::build(&pts, dim);
             let cd = core_distances(&tree, ms);
             let mut ours: Vec<(u32, u32, f64)> = mutual_reachability_mst(&tree, &cd)
