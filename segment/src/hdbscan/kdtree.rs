@@ -42,7 +42,7 @@ pub struct KdTree {
     pub p32: Points32,
 }
 
-const LEAF_SIZE: usize = 32;
+const LEAF_SIZE: usize = 64;
 
 /// Vector width the leaf blocks are padded to.
 pub const LANES: usize = 8;
