@@ -3,7 +3,7 @@
 //! F at 0.02 and 0.05 scene units). Prints our time beside OpenMVS's stored 12.6 s.
 //!
 //! `cargo run --release -p sherd-mvs --example mesh_sceaux -- [DEPTH] [TRIM_CELLS|none] [TOLERANCE] [OUT.ply|-]`
-//! (environment: MESH_SPACINGS, MESH_KEEP, MESH_MIN_FACES override those mesh options)
+//! (environment: MESH_SPACINGS, MESH_KEEP, MESH_MIN_FACES, MESH_SHARE override those mesh options)
 
 use std::time::Instant;
 
@@ -65,7 +65,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|s| s.parse())
         .transpose()?
         .unwrap_or(MeshOptions::default().tolerance);
-    // MESH_SPACINGS, MESH_KEEP (largest components), MESH_MIN_FACES override those options.
+    // MESH_SPACINGS, MESH_KEEP (largest components), MESH_MIN_FACES, MESH_SHARE override those
+    // options.
     let env = |name: &str| std::env::var(name).ok().and_then(|s| s.parse::<f64>().ok());
     let defaults = MeshOptions::default();
     let options = MeshOptions {
@@ -79,14 +80,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         min_component_faces: env("MESH_MIN_FACES")
             .map(|k| k as usize)
             .unwrap_or(defaults.min_component_faces),
+        min_component_share: env("MESH_SHARE").unwrap_or(defaults.min_component_share),
         ..defaults
     };
     println!(
-        "options: trim {:?}, spacings {}, keep {:?}, min faces {}",
+        "options: trim {:?}, spacings {}, keep {:?}, min faces {}, share {}",
         options.trim,
         options.trim_spacings,
         options.keep_largest_components,
-        options.min_component_faces
+        options.min_component_faces,
+        options.min_component_share
     );
     let start = Instant::now();
     let (mesh, report) = reconstruct_surface_with_report(&cloud, &options)?;

@@ -92,11 +92,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         100.0 * inside as f64 / cloud.len().max(1) as f64
     );
 
-    // The defaults, the old fixed trim (no spacing term), a coarser grid, a looser fixed trim,
-    // the defaults keeping the largest component only. TEMPLE_MESH=DEPTH:CELLS:SPACINGS,...
-    // replaces the list.
-    let list =
-        std::env::var("TEMPLE_MESH").unwrap_or_else(|_| "8:2:2,8:2:0,7:2:0,8:4:0,8:2:2:1".into());
+    // The defaults, the former ones (fixed 2-cell trim, all components), the adaptive trim
+    // with all components, a coarser grid and a looser fixed trim (all components).
+    // TEMPLE_MESH=DEPTH:CELLS:SPACINGS[:KEEP[:MIN_FACES[:SHARE]]],... replaces the list (a
+    // missing field is 0).
+    let list = std::env::var("TEMPLE_MESH")
+        .unwrap_or_else(|_| "8:2:2:0:0:0.05,8:2:0,8:2:2,7:2:0,8:4:0".into());
     let mut configs = Vec::new();
     for item in list.split(',') {
         let v: Vec<f64> = item
@@ -105,15 +106,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .collect::<Result<_, _>>()
             .map_err(|e| format!("TEMPLE_MESH item {item}: {e}"))?;
         // Optional: keep only KEEP of the largest components (0: all), drop those of fewer than
-        // MIN_FACES faces.
-        let (depth, max_cells, trim_spacings, keep, min_faces) = match v[..] {
-            [d, c, s] => (d, c, s, 0.0, 0.0),
-            [d, c, s, k] => (d, c, s, k, 0.0),
-            [d, c, s, k, m] => (d, c, s, k, m),
+        // MIN_FACES faces or SHARE of the largest's.
+        let (depth, max_cells, trim_spacings, keep, min_faces, share) = match v[..] {
+            [d, c, s] => (d, c, s, 0.0, 0.0, 0.0),
+            [d, c, s, k] => (d, c, s, k, 0.0, 0.0),
+            [d, c, s, k, m] => (d, c, s, k, m, 0.0),
+            [d, c, s, k, m, r] => (d, c, s, k, m, r),
             _ => {
                 return Err(format!(
-                    "TEMPLE_MESH item {item}: expected DEPTH:CELLS:SPACINGS[:KEEP[:MIN_FACES]]"
-                )
+                "TEMPLE_MESH item {item}: expected DEPTH:CELLS:SPACINGS[:KEEP[:MIN_FACES[:SHARE]]]"
+            )
                 .into())
             }
         };
@@ -124,6 +126,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             trim_spacings,
             keep_largest_components: keep,
             min_component_faces: min_faces as usize,
+            min_component_share: share,
             ..Default::default()
         });
     }
@@ -193,12 +196,13 @@ fn mesh_coverage(
     }
     let min_iou = per_view_iou.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
-        "mesh (depth {}, trim {:?}, spacings {}, components {:?}, min faces {}): {} faces in {mesh_seconds:.1} s; area inside the box + 5 %: {:.2} %; silhouettes over {} views: coverage {:.2} %, precision {:.2} %, IoU {:.3} (worst view {min_iou:.3})",
+        "mesh (depth {}, trim {:?}, spacings {}, components {:?}, min faces {}, share {}): {} faces in {mesh_seconds:.1} s; area inside the box + 5 %: {:.2} %; silhouettes over {} views: coverage {:.2} %, precision {:.2} %, IoU {:.3} (worst view {min_iou:.3})",
         mesh_options.depth,
         mesh_options.trim,
         mesh_options.trim_spacings,
         mesh_options.keep_largest_components,
         mesh_options.min_component_faces,
+        mesh_options.min_component_share,
         mesh.faces.len(),
         100.0 * area_inside / area.max(f64::MIN_POSITIVE),
         per_view_iou.len(),

@@ -461,8 +461,8 @@ fn adaptive_trim_keeps_a_sparsely_sampled_part() {
         100.0 * upper_share,
         100.0 * lower_share
     );
-    // Measured: fixed 100 % / 78.8 %, adaptive 100 % / 98.4 % (dense / sparse half), both 0.42 h
-    // off the sphere at worst.
+    // Measured: fixed 100 % / 68.0 % (78.8 % keeping the small components it cuts loose),
+    // adaptive 100 % / 98.4 % (dense / sparse half), both 0.42 h off the sphere at worst.
     assert!(fixed_upper > 0.99 && upper_share > 0.99);
     assert!(
         fixed_lower < 0.9,

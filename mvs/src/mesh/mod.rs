@@ -60,8 +60,13 @@ pub struct MeshOptions {
     pub trim_spacings: f64,
     /// Keep only this many of the largest connected components (by face count). Default: all.
     pub keep_largest_components: Option<usize>,
-    /// Drop components with fewer faces. Default 0 (keep all).
+    /// Drop components with fewer faces. Default 0 (see also `min_component_share`).
     pub min_component_faces: usize,
+    /// Drop components with fewer faces than this share of the largest component's (the
+    /// Poisson blobs around clusters of outliers, once trimming has cut them loose). Default
+    /// 0.05 (temple: precision 80.6 -> 82.8 %, mesh area inside the box 96.1 -> 99.7 %; Sceaux:
+    /// F 0.864 / 0.934 -> 0.876 / 0.943; 0.03 and 0.1 measure the same on both). 0: keep all.
+    pub min_component_share: f64,
     /// Conjugate-gradient iterations (each preconditioned by a multigrid V-cycle) at most, and
     /// the relative residual that stops them. Defaults 30 and 1e-3 (on Sceaux, 1e-4 gives the
     /// same surface to 0.001 in F).
@@ -82,6 +87,7 @@ impl Default for MeshOptions {
             trim_spacings: 2.0,
             keep_largest_components: None,
             min_component_faces: 0,
+            min_component_share: 0.05,
             max_cycles: 30,
             tolerance: 1e-3,
             max_nodes: 100_000_000,
@@ -108,6 +114,12 @@ impl MeshOptions {
         }
         if !(self.trim_spacings.is_finite() && self.trim_spacings >= 0.0) {
             return bad(format!("trim spacings {} must be >= 0", self.trim_spacings));
+        }
+        if !(0.0..=1.0).contains(&self.min_component_share) {
+            return bad(format!(
+                "min component share {} must be in [0, 1]",
+                self.min_component_share
+            ));
         }
         if self.keep_largest_components == Some(0) {
             return bad("keep_largest_components must be at least 1".into());
@@ -227,7 +239,10 @@ pub fn reconstruct_surface_with_report(
             .map(|f| f.iter().all(|&v| vertex_kept[v as usize]))
             .collect(),
     };
-    if options.keep_largest_components.is_some() || options.min_component_faces > 0 {
+    if options.keep_largest_components.is_some()
+        || options.min_component_faces > 0
+        || options.min_component_share > 0.0
+    {
         let trimmed: Vec<[u32; 3]> = faces
             .iter()
             .zip(&keep)
@@ -239,6 +254,7 @@ pub fn reconstruct_surface_with_report(
             &trimmed,
             options.keep_largest_components,
             options.min_component_faces,
+            options.min_component_share,
         );
         let mut it = by_component.into_iter();
         for k in keep.iter_mut().filter(|k| **k) {

@@ -102,12 +102,13 @@ pub(crate) fn face_components(num_vertices: usize, faces: &[[u32; 3]]) -> Vec<u3
 }
 
 /// Which faces to keep: those in the `keep_largest` largest components (all when `None`) that
-/// also have at least `min_faces` faces.
+/// also have at least `min_faces` faces and at least `min_share` of the largest one's faces.
 pub(crate) fn keep_components(
     num_vertices: usize,
     faces: &[[u32; 3]],
     keep_largest: Option<usize>,
     min_faces: usize,
+    min_share: f64,
 ) -> Vec<bool> {
     let component = face_components(num_vertices, faces);
     let mut size = std::collections::HashMap::<u32, usize>::new();
@@ -118,6 +119,8 @@ pub(crate) fn keep_components(
     // Largest first; ties by id so the choice is deterministic.
     ranked.sort_unstable_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
     let limit = keep_largest.unwrap_or(usize::MAX);
+    let largest = ranked.first().map_or(0, |&(_, n)| n);
+    let min_faces = min_faces.max((min_share * largest as f64).ceil() as usize);
     let kept: std::collections::HashSet<u32> = ranked
         .iter()
         .take(limit)
@@ -184,12 +187,16 @@ mod tests {
         let mut positions: Vec<Point3<f32>> =
             (0..7).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect();
         let mut faces = vec![[0, 1, 2], [1, 2, 3], [4, 5, 6]];
-        let keep = keep_components(positions.len(), &faces, Some(1), 0);
+        let keep = keep_components(positions.len(), &faces, Some(1), 0, 0.0);
         assert_eq!(keep, vec![true, true, false]);
         let old = compact(&mut positions, &mut faces, &keep);
         assert_eq!(old, vec![0, 1, 2, 3]);
         assert_eq!(faces, vec![[0, 1, 2], [1, 2, 3]]);
-        let keep = keep_components(7, &[[0, 1, 2], [1, 2, 3], [4, 5, 6]], None, 2);
+        let keep = keep_components(7, &[[0, 1, 2], [1, 2, 3], [4, 5, 6]], None, 2, 0.0);
         assert_eq!(keep, vec![true, true, false]);
+        // The lone triangle is half the size of the largest component.
+        let faces = [[0, 1, 2], [1, 2, 3], [4, 5, 6]];
+        assert_eq!(keep_components(7, &faces, None, 0, 0.5), vec![true; 3]);
+        assert_eq!(keep_components(7, &faces, None, 0, 0.51), keep);
     }
 }
