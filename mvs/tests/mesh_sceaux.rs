@@ -83,7 +83,9 @@ fn sceaux_mesh_matches_openmvs() {
             report.cell_size, s.tau, s.accuracy, s.completeness, s.f_score
         );
     }
-    // Bars at this coarse grid (measured F 0.88 at 0.05, 0.94 at 0.1; the full run at depth 8 reaches F 0.87 / 0.94 at 0.02 / 0.05).
+    // Bars at this coarse grid (measured with the defaults F 0.895 at 0.05, 0.951 at 0.1; with
+    // the former fixed 2-cell trim and all components 0.88 / 0.94; the full run at depth 8
+    // reaches F 0.876 / 0.943 at 0.02 / 0.05).
     assert!(scores[1].f_score > 0.85, "{:?}", scores[1]);
     assert!(scores[2].f_score > 0.92, "{:?}", scores[2]);
 }
