@@ -24,6 +24,12 @@ pub struct MeshArgs {
     /// Drop faces farther than this many grid cells from the nearest input point, or `none`.
     #[arg(long, default_value = "2")]
     pub trim: String,
+    /// ... unless within this many local sample spacings of them (0: the cells alone).
+    #[arg(long, default_value_t = 2.0)]
+    pub trim_spacings: f64,
+    /// Drop components with fewer faces than this share of the largest one's (0: keep all).
+    #[arg(long, default_value_t = 0.05)]
+    pub min_component_share: f64,
     /// Keep only the N largest connected components.
     #[arg(long)]
     pub keep_components: Option<usize>,
@@ -63,6 +69,8 @@ pub fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         trim: parse_trim(&args.trim)?,
         keep_largest_components: args.keep_components,
         min_component_faces: args.min_component_faces,
+        trim_spacings: args.trim_spacings,
+        min_component_share: args.min_component_share,
         ..MeshOptions::default()
     };
     options.validate()?;

@@ -28,8 +28,11 @@ pub fn demo_run_config(artefact: &SyntheticArtefact, threads: usize) -> RunConfi
     // past the rim, and the default 2-cell trim keeps up to 2 cells (about 1.1 % of the
     // object) of it (mesh 88 % within 1 % of the true surface). The fused cloud is dense
     // (hundreds of points per cell face), so half a cell keeps every supported face: 98.6 %,
-    // completeness unchanged (measured on the same fused cloud).
+    // completeness unchanged (measured on the same fused cloud). The density-adaptive part
+    // of the trim (2 local spacings, the default, for clouds of uneven density) keeps the flare
+    // along the rim, where the samples thin out: 87.4 % with it.
     config.mesh.trim_cells = 0.5;
+    config.mesh.trim_spacings = 0.0;
     // The HSI camera's fixed optics are known to its user (as the Specim IQ's).
     config.targets.hsi_focal_px = artefact.hsi.view.camera.params[0];
     config

@@ -102,10 +102,14 @@ pub struct MeshSection {
     pub depth: u32,
     /// Screening weight (PoissonRecon --pointWeight).
     pub point_weight: f64,
-    /// Drop faces farther than this many grid cells from the samples (0: keep all).
+    /// Drop faces farther than this many grid cells from the samples (0: keep all)...
     pub trim_cells: f64,
+    /// ... unless within this many local sample spacings of them (0: the cells alone).
+    pub trim_spacings: f64,
     /// Keep only the largest N connected components (0: all).
     pub keep_largest_components: usize,
+    /// Drop components with fewer faces than this share of the largest one's (0: keep all).
+    pub min_component_share: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -127,7 +131,9 @@ impl Default for MeshSection {
             depth: 8,
             point_weight: 4.0,
             trim_cells: 2.0,
+            trim_spacings: 2.0,
             keep_largest_components: 0,
+            min_component_share: 0.05,
         }
     }
 }
@@ -392,12 +398,22 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "mesh",
         "trim_cells",
-        "Drop faces farther than this many grid cells from the samples (0: keep all).",
+        "Drop faces farther than this many grid cells from the samples (0: keep all)...",
+    ),
+    (
+        "mesh",
+        "trim_spacings",
+        "... unless within this many local sample spacings of them (0: the cells alone).",
     ),
     (
         "mesh",
         "keep_largest_components",
         "Keep only the largest N connected components (0: all).",
+    ),
+    (
+        "mesh",
+        "min_component_share",
+        "Drop components with fewer faces than this share of the largest one's (0: keep all).",
     ),
     ("texture", "skip", "Skip texturing."),
     (
@@ -489,6 +505,16 @@ impl RunConfig {
             anyhow::bail!(
                 "sparse.principal_point is {:?}; expected \"fixed\", \"final\" or \"always\"",
                 self.sparse.principal_point
+            );
+        }
+        let m = &self.mesh;
+        if !(m.trim_spacings.is_finite() && m.trim_spacings >= 0.0) {
+            anyhow::bail!("mesh.trim_spacings is {}; expected >= 0", m.trim_spacings);
+        }
+        if !(0.0..=1.0).contains(&m.min_component_share) {
+            anyhow::bail!(
+                "mesh.min_component_share is {}; expected 0..=1",
+                m.min_component_share
             );
         }
         let halfwidth = self.hsi.rgb_band_halfwidth_nm;

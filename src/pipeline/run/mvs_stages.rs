@@ -165,8 +165,10 @@ pub fn mesh_cloud(
         } else {
             Trim::None
         },
+        trim_spacings: cfg.trim_spacings,
         keep_largest_components: (cfg.keep_largest_components > 0)
             .then_some(cfg.keep_largest_components),
+        min_component_share: cfg.min_component_share,
         ..Default::default()
     };
     let (mesh, report) = reconstruct_surface_with_report(cloud, &options)?;
