@@ -10,20 +10,7 @@ use sherd_sfm::model::{compare, read_model, CompareOptions};
 use sherd_synth::surface::{sample_surface, SurfaceDistance};
 
 mod support;
-use support::tiny_artefact;
-
-fn sherd(args: &[&std::ffi::OsStr]) -> std::process::Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "sherd {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use support::{sherd_ok as sherd, tiny_artefact};
 
 /// Share of `points` within `tolerance` of `surface`.
 fn within(points: &[Point3<f64>], surface: &SurfaceDistance, tolerance: f64) -> f64 {

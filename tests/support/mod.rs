@@ -1,6 +1,9 @@
-//! What the pipeline tests share: a tiny synthetic artefact folder.
+//! What the root package's tests share: a tiny synthetic artefact folder, running the CLI.
+// Each test file uses what it needs of this module.
+#![allow(dead_code)]
 
 use std::path::Path;
+use std::process::{Command, Output};
 
 use sherd::pipeline::run::RunConfig;
 use sherd_synth::{SceneSpec, SyntheticScene};
@@ -49,4 +52,18 @@ pub fn image_name(view_name: &str) -> String {
     } else {
         format!("{view_name}.png")
     }
+}
+
+/// Runs the `sherd` binary and asserts that it succeeds (the message shows its stderr).
+pub fn sherd_ok(args: &[&std::ffi::OsStr]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "sherd {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
 }

@@ -270,14 +270,7 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let guided = match (&mesh_path, &hsi_rgb) {
         (Some(_), Some(_)) if ctx.config().hsi.guided_registration => {
             ctx.runner.upstream("01_pseudo_rgb", &mut inputs)?;
-            if let Some(record) = ctx.runner.record("02_sparse") {
-                inputs.extend(
-                    record
-                        .inputs
-                        .into_iter()
-                        .filter(|(k, _)| k.starts_with("images/")),
-                );
-            }
+            ctx.runner.photo_inputs(&mut inputs);
             Some(super::hsi_register::GuidedOptions::default())
         }
         _ => None,

@@ -243,15 +243,7 @@ pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream("02_sparse", &mut inputs)?;
     inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
-    // The photos are inputs too: the sparse stage recorded their hashes.
-    if let Some(record) = ctx.runner.record("02_sparse") {
-        inputs.extend(
-            record
-                .inputs
-                .into_iter()
-                .filter(|(k, _)| k.starts_with("images/")),
-        );
-    }
+    ctx.runner.photo_inputs(&mut inputs);
     let image_dir = ctx.artefact.image_dir.clone();
     ctx.runner
         .run("03_undistort", &(), inputs, Plan::Run, |dir| {

@@ -232,6 +232,19 @@ impl StageRunner {
         Ok(report(StageStatus::Done, record.seconds, record.notes))
     }
 
+    /// Adds the photos' hashes as the sparse stage recorded them (`images/...`): the stages that
+    /// read the photos depend on them as well as on the model.
+    pub fn photo_inputs(&self, inputs: &mut BTreeMap<String, String>) {
+        if let Some(record) = self.record("02_sparse") {
+            inputs.extend(
+                record
+                    .inputs
+                    .into_iter()
+                    .filter(|(k, _)| k.starts_with("images/")),
+            );
+        }
+    }
+
     /// The input hashes a downstream stage takes from an upstream stage's outputs.
     pub fn upstream(
         &self,
