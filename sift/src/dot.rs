@@ -129,6 +129,10 @@ pub fn best_two_all(d1: &[Descriptor], d2: &[Descriptor]) -> (Vec<BestTwo>, Vec<
             // SAFETY: the required CPU features were detected at run time.
             return unsafe { vnni::best_two_vnni(d1, d2) };
         }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the required CPU feature was detected at run time.
+            return unsafe { avx2::best_two_avx2(d1, d2) };
+        }
     }
     best_two_portable(d1, d2)
 }
@@ -330,6 +334,220 @@ mod vnni {
                 _mm512_storeu_epi32(b.as_mut_ptr(), s.best);
                 _mm512_storeu_epi32(sc.as_mut_ptr(), s.second);
                 _mm512_storeu_epi32(ix.as_mut_ptr(), s.index);
+            }
+            std::array::from_fn(|l| BestTwo {
+                best: b[l],
+                second: sc[l],
+                index: ix[l],
+            })
+        };
+        let row_out = row_states
+            .iter()
+            .map(|s| reduce(s).into_iter().fold(BestTwo::EMPTY, BestTwo::merge))
+            .collect();
+        let mut col_out = Vec::with_capacity(n2);
+        for s in &col_states {
+            col_out.extend(reduce(s));
+        }
+        col_out.truncate(n2);
+        (row_out, col_out)
+    }
+}
+
+/// The same blocking for AVX2 (machines without AVX-512 VNNI): `vpmaddwd` sums two u8 x u8
+/// products held as i16 into i32, exactly (no saturation: both factors are below 256), for 8
+/// columns at a time. Image 2 is packed 8 columns per group, dimension pairs interleaved.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    use rayon::prelude::*;
+
+    use super::{merge_parts, BestTwo, ROW_CHUNK};
+    use crate::Descriptor;
+
+    const LANES: usize = 8;
+    const PAIRS: usize = 64;
+    /// Column groups per L1 tile (32 x 8 columns x 256 bytes = 64 KiB of i16).
+    const TILE_GROUPS: usize = 16;
+    const ROW_BLOCK: usize = 12;
+
+    /// Group g, pair p, lane l: i16 values of dimensions 2p and 2p + 1 at
+    /// ((g * 64 + p) * 8 + l) * 2.
+    struct Packed {
+        groups: usize,
+        values: Vec<i16>,
+        /// 0 per column; i32::MIN for padding lanes so they never win.
+        init: Vec<i32>,
+    }
+
+    fn pack(d2: &[Descriptor]) -> Packed {
+        let groups = d2.len().div_ceil(LANES);
+        let mut values = vec![0i16; groups * PAIRS * LANES * 2];
+        let mut init = vec![i32::MIN; groups * LANES];
+        for (j, d) in d2.iter().enumerate() {
+            let (g, l) = (j / LANES, j % LANES);
+            for p in 0..PAIRS {
+                let o = ((g * PAIRS + p) * LANES + l) * 2;
+                values[o] = d[2 * p] as i16;
+                values[o + 1] = d[2 * p + 1] as i16;
+            }
+            init[j] = 0;
+        }
+        Packed {
+            groups,
+            values,
+            init,
+        }
+    }
+
+    /// Row descriptors as 64 i32 holding the i16 pair (low: dimension 2p, high: 2p + 1).
+    fn pair_rows(d1: &[Descriptor]) -> Vec<[i32; PAIRS]> {
+        d1.iter()
+            .map(|d| std::array::from_fn(|p| d[2 * p] as i32 | ((d[2 * p + 1] as i32) << 16)))
+            .collect()
+    }
+
+    /// # Safety
+    /// Requires AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn best_two_avx2(
+        d1: &[Descriptor],
+        d2: &[Descriptor],
+    ) -> (Vec<BestTwo>, Vec<BestTwo>) {
+        let packed = pack(d2);
+        let rows = pair_rows(d1);
+        let parts: Vec<(Vec<BestTwo>, Vec<BestTwo>)> = rows
+            .par_chunks(ROW_CHUNK)
+            .enumerate()
+            // SAFETY: same feature as this function, which was entered only when detected.
+            .map(|(c, chunk)| unsafe { chunk_best_two(&packed, chunk, c * ROW_CHUNK, d2.len()) })
+            .collect();
+        merge_parts(parts, d2.len())
+    }
+
+    #[derive(Clone, Copy)]
+    struct LaneState {
+        best: __m256i,
+        second: __m256i,
+        index: __m256i,
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn lane_push(s: &mut LaneState, v: __m256i, idx: __m256i) {
+        let gt = _mm256_cmpgt_epi32(v, s.best);
+        s.second = _mm256_max_epi32(s.second, _mm256_min_epi32(s.best, v));
+        s.best = _mm256_max_epi32(s.best, v);
+        s.index = _mm256_blendv_epi8(s.index, idx, gt);
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn block_kernel<const R: usize>(
+        packed: &Packed,
+        rows: &[[i32; PAIRS]],
+        row_states: &mut [LaneState],
+        col_states: &mut [LaneState],
+        g0: usize,
+        g1: usize,
+        first_row: usize,
+    ) {
+        let lane_ids = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let rows: &[[i32; PAIRS]; R] = match rows.try_into() {
+            Ok(r) => r,
+            Err(_) => return,
+        };
+        let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
+            Ok(r) => *r,
+            Err(_) => return,
+        };
+        let vptr = packed.values.as_ptr();
+        for g in g0..g1 {
+            // SAFETY: `init` has groups * 8 entries and g < groups.
+            let init = unsafe {
+                _mm256_loadu_si256(packed.init.as_ptr().add(g * LANES) as *const __m256i)
+            };
+            let mut acc = [init; R];
+            // SAFETY: group g has 64 pairs of 8 lanes x 2 i16.
+            let gb = unsafe { vptr.add(g * PAIRS * LANES * 2) };
+            for p in 0..PAIRS {
+                let b = unsafe { _mm256_loadu_si256(gb.add(p * LANES * 2) as *const __m256i) };
+                for k in 0..R {
+                    let a = _mm256_set1_epi32(rows[k][p]);
+                    acc[k] = _mm256_add_epi32(acc[k], _mm256_madd_epi16(b, a));
+                }
+            }
+            let col_idx = _mm256_add_epi32(_mm256_set1_epi32((g * LANES) as i32), lane_ids);
+            let mut cs = col_states[g];
+            for k in 0..R {
+                lane_push(&mut rs[k], acc[k], col_idx);
+                lane_push(&mut cs, acc[k], _mm256_set1_epi32((first_row + k) as i32));
+            }
+            col_states[g] = cs;
+        }
+        row_states.copy_from_slice(&rs);
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn chunk_best_two(
+        packed: &Packed,
+        rows: &[[i32; PAIRS]],
+        row0: usize,
+        n2: usize,
+    ) -> (Vec<BestTwo>, Vec<BestTwo>) {
+        let groups = packed.groups;
+        let empty = LaneState {
+            best: _mm256_set1_epi32(i32::MIN),
+            second: _mm256_set1_epi32(i32::MIN),
+            index: _mm256_set1_epi32(-1),
+        };
+        let mut row_states = vec![empty; rows.len()];
+        let mut col_states = vec![empty; groups];
+        let mut tile = 0;
+        while tile < groups {
+            let tile_end = (tile + TILE_GROUPS).min(groups);
+            let mut r = 0;
+            while r < rows.len() {
+                let nr = ROW_BLOCK.min(rows.len() - r);
+                let block = &rows[r..r + nr];
+                let states = &mut row_states[r..r + nr];
+                // SAFETY: this function's feature is enabled (it requires it itself).
+                unsafe {
+                    if nr == ROW_BLOCK {
+                        block_kernel::<ROW_BLOCK>(
+                            packed,
+                            block,
+                            states,
+                            &mut col_states,
+                            tile,
+                            tile_end,
+                            row0 + r,
+                        );
+                    } else {
+                        for k in 0..nr {
+                            block_kernel::<1>(
+                                packed,
+                                &block[k..k + 1],
+                                &mut states[k..k + 1],
+                                &mut col_states,
+                                tile,
+                                tile_end,
+                                row0 + r + k,
+                            );
+                        }
+                    }
+                }
+                r += nr;
+            }
+            tile = tile_end;
+        }
+        let reduce = |s: &LaneState| -> [BestTwo; LANES] {
+            let (mut b, mut sc, mut ix) = ([0i32; LANES], [0i32; LANES], [0i32; LANES]);
+            // SAFETY: each array holds 8 i32.
+            unsafe {
+                _mm256_storeu_si256(b.as_mut_ptr() as *mut __m256i, s.best);
+                _mm256_storeu_si256(sc.as_mut_ptr() as *mut __m256i, s.second);
+                _mm256_storeu_si256(ix.as_mut_ptr() as *mut __m256i, s.index);
             }
             std::array::from_fn(|l| BestTwo {
                 best: b[l],
