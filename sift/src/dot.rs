@@ -354,9 +354,14 @@ mod vnni {
     }
 }
 
-/// The same blocking for AVX2 (machines without AVX-512 VNNI): `vpmaddwd` sums two u8 x u8
-/// products held as i16 into i32, exactly (no saturation: both factors are below 256), for 8
-/// columns at a time. Image 2 is packed 8 columns per group, dimension pairs interleaved.
+/// The same blocking for AVX2 (machines without AVX-512 VNNI), with two kernels.
+///
+/// Descriptors whose values are all below 128 (about 93 % of COLMAP's L1-root u8
+/// descriptors) take `vpmaddubsw`: four u8 x i8 products summed in pairs into i16, exact
+/// when both factors are below 128 (2 x 127 x 127 < 2^15). Two such results are added as
+/// u16 (at most 4 x 127^2 < 2^16) and folded into two i32 sums, all and high halves, that
+/// give the dot product without widening each step. The other descriptors take `vpmaddwd`
+/// (two u8 x u8 products as i16 into i32). Both pack 8 columns per group.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use std::arch::x86_64::*;
@@ -367,65 +372,10 @@ mod avx2 {
     use crate::Descriptor;
 
     const LANES: usize = 8;
-    const PAIRS: usize = 64;
-    /// Column groups per L1 tile (32 x 8 columns x 256 bytes = 64 KiB of i16).
+    /// Column groups per L1 tile.
     const TILE_GROUPS: usize = 16;
-    const ROW_BLOCK: usize = 12;
 
-    /// Group g, pair p, lane l: i16 values of dimensions 2p and 2p + 1 at
-    /// ((g * 64 + p) * 8 + l) * 2.
-    struct Packed {
-        groups: usize,
-        values: Vec<i16>,
-        /// 0 per column; i32::MIN for padding lanes so they never win.
-        init: Vec<i32>,
-    }
-
-    fn pack(d2: &[Descriptor]) -> Packed {
-        let groups = d2.len().div_ceil(LANES);
-        let mut values = vec![0i16; groups * PAIRS * LANES * 2];
-        let mut init = vec![i32::MIN; groups * LANES];
-        for (j, d) in d2.iter().enumerate() {
-            let (g, l) = (j / LANES, j % LANES);
-            for p in 0..PAIRS {
-                let o = ((g * PAIRS + p) * LANES + l) * 2;
-                values[o] = d[2 * p] as i16;
-                values[o + 1] = d[2 * p + 1] as i16;
-            }
-            init[j] = 0;
-        }
-        Packed {
-            groups,
-            values,
-            init,
-        }
-    }
-
-    /// Row descriptors as 64 i32 holding the i16 pair (low: dimension 2p, high: 2p + 1).
-    fn pair_rows(d1: &[Descriptor]) -> Vec<[i32; PAIRS]> {
-        d1.iter()
-            .map(|d| std::array::from_fn(|p| d[2 * p] as i32 | ((d[2 * p + 1] as i32) << 16)))
-            .collect()
-    }
-
-    /// # Safety
-    /// Requires AVX2.
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn best_two_avx2(
-        d1: &[Descriptor],
-        d2: &[Descriptor],
-    ) -> (Vec<BestTwo>, Vec<BestTwo>) {
-        let packed = pack(d2);
-        let rows = pair_rows(d1);
-        let parts: Vec<(Vec<BestTwo>, Vec<BestTwo>)> = rows
-            .par_chunks(ROW_CHUNK)
-            .enumerate()
-            // SAFETY: same feature as this function, which was entered only when detected.
-            .map(|(c, chunk)| unsafe { chunk_best_two(&packed, chunk, c * ROW_CHUNK, d2.len()) })
-            .collect();
-        merge_parts(parts, d2.len())
-    }
-
+    /// Lane-wise running best two (values and indices), 8 lanes.
     #[derive(Clone, Copy)]
     struct LaneState {
         best: __m256i,
@@ -442,60 +392,373 @@ mod avx2 {
         s.index = _mm256_blendv_epi8(s.index, idx, gt);
     }
 
+    /// Folds the dot products of `R` rows with column group `g` into the states; `limit`
+    /// is i32::MIN on padding lanes (which then change nothing), i32::MAX elsewhere.
     #[target_feature(enable = "avx2")]
-    unsafe fn block_kernel<const R: usize>(
-        packed: &Packed,
-        rows: &[[i32; PAIRS]],
-        row_states: &mut [LaneState],
-        col_states: &mut [LaneState],
-        g0: usize,
-        g1: usize,
+    #[inline]
+    fn fold_block<const R: usize>(
+        acc: &[__m256i; R],
+        limit: __m256i,
+        rs: &mut [LaneState; R],
+        cs: &mut LaneState,
+        g: usize,
         first_row: usize,
     ) {
         let lane_ids = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let rows: &[[i32; PAIRS]; R] = match rows.try_into() {
-            Ok(r) => r,
-            Err(_) => return,
-        };
-        let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
-            Ok(r) => *r,
-            Err(_) => return,
-        };
-        let vptr = packed.values.as_ptr();
-        for g in g0..g1 {
-            // SAFETY: `init` has groups * 8 entries and g < groups.
-            let init = unsafe {
-                _mm256_loadu_si256(packed.init.as_ptr().add(g * LANES) as *const __m256i)
-            };
-            let mut acc = [init; R];
-            // SAFETY: group g has 64 pairs of 8 lanes x 2 i16.
-            let gb = unsafe { vptr.add(g * PAIRS * LANES * 2) };
-            for p in 0..PAIRS {
-                let b = unsafe { _mm256_loadu_si256(gb.add(p * LANES * 2) as *const __m256i) };
-                for k in 0..R {
-                    let a = _mm256_set1_epi32(rows[k][p]);
-                    acc[k] = _mm256_add_epi32(acc[k], _mm256_madd_epi16(b, a));
-                }
-            }
-            let col_idx = _mm256_add_epi32(_mm256_set1_epi32((g * LANES) as i32), lane_ids);
-            let mut cs = col_states[g];
-            for k in 0..R {
-                lane_push(&mut rs[k], acc[k], col_idx);
-                lane_push(&mut cs, acc[k], _mm256_set1_epi32((first_row + k) as i32));
-            }
-            col_states[g] = cs;
+        let col_idx = _mm256_add_epi32(_mm256_set1_epi32((g * LANES) as i32), lane_ids);
+        for k in 0..R {
+            let v = _mm256_min_epi32(acc[k], limit);
+            lane_push(&mut rs[k], v, col_idx);
+            lane_push(cs, v, _mm256_set1_epi32((first_row + k) as i32));
         }
-        row_states.copy_from_slice(&rs);
+    }
+
+    /// A column packing with its block kernel; the tiling around it is shared.
+    trait Kernel: Sync {
+        type Row: Sync;
+        /// Rows per block (independent accumulators held in registers).
+        const ROW_BLOCK: usize;
+        fn groups(&self) -> usize;
+        /// # Safety
+        /// Requires AVX2; `rows.len()` and `row_states.len()` are ROW_BLOCK.
+        unsafe fn block_full(
+            &self,
+            rows: &[Self::Row],
+            row_states: &mut [LaneState],
+            col_states: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        );
+        /// # Safety
+        /// Requires AVX2; one row and one state.
+        unsafe fn block_one(
+            &self,
+            rows: &[Self::Row],
+            row_states: &mut [LaneState],
+            col_states: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        );
+    }
+
+    /// `vpmaddwd` kernel. Group g, pair p, lane l: i16 values of dimensions 2p and 2p + 1
+    /// at ((g * 64 + p) * 8 + l) * 2.
+    struct Wide {
+        groups: usize,
+        values: Vec<i16>,
+        /// i32::MAX per column, i32::MIN per padding lane.
+        limit: Vec<i32>,
+    }
+
+    const PAIRS: usize = 64;
+
+    impl Wide {
+        fn pack(d2: &[Descriptor]) -> Wide {
+            let groups = d2.len().div_ceil(LANES);
+            let mut values = vec![0i16; groups * PAIRS * LANES * 2];
+            let mut limit = vec![i32::MIN; groups * LANES];
+            for (j, d) in d2.iter().enumerate() {
+                let (g, l) = (j / LANES, j % LANES);
+                for p in 0..PAIRS {
+                    let o = ((g * PAIRS + p) * LANES + l) * 2;
+                    values[o] = d[2 * p] as i16;
+                    values[o + 1] = d[2 * p + 1] as i16;
+                }
+                limit[j] = i32::MAX;
+            }
+            Wide {
+                groups,
+                values,
+                limit,
+            }
+        }
+
+        /// Row descriptors as 64 i32 holding the i16 pair (low: dimension 2p, high: 2p + 1).
+        fn rows(d1: &[Descriptor]) -> Vec<[i32; PAIRS]> {
+            d1.iter()
+                .map(|d| std::array::from_fn(|p| d[2 * p] as i32 | ((d[2 * p + 1] as i32) << 16)))
+                .collect()
+        }
+
+        #[target_feature(enable = "avx2")]
+        unsafe fn block<const R: usize>(
+            &self,
+            rows: &[[i32; PAIRS]],
+            row_states: &mut [LaneState],
+            col_states: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        ) {
+            let rows: &[[i32; PAIRS]; R] = match rows.try_into() {
+                Ok(r) => r,
+                Err(_) => return,
+            };
+            let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
+                Ok(r) => *r,
+                Err(_) => return,
+            };
+            let vptr = self.values.as_ptr();
+            for g in g0..g1 {
+                // SAFETY: `limit` has groups * 8 entries and g < groups.
+                let limit = unsafe {
+                    _mm256_loadu_si256(self.limit.as_ptr().add(g * LANES) as *const __m256i)
+                };
+                let mut acc = [_mm256_setzero_si256(); R];
+                // SAFETY: group g has 64 pairs of 8 lanes x 2 i16.
+                let gb = unsafe { vptr.add(g * PAIRS * LANES * 2) };
+                for p in 0..PAIRS {
+                    let b = unsafe { _mm256_loadu_si256(gb.add(p * LANES * 2) as *const __m256i) };
+                    for k in 0..R {
+                        let a = _mm256_set1_epi32(rows[k][p]);
+                        acc[k] = _mm256_add_epi32(acc[k], _mm256_madd_epi16(b, a));
+                    }
+                }
+                fold_block(&acc, limit, &mut rs, &mut col_states[g], g, first_row);
+            }
+            row_states.copy_from_slice(&rs);
+        }
+    }
+
+    impl Kernel for Wide {
+        type Row = [i32; PAIRS];
+        const ROW_BLOCK: usize = 12;
+        fn groups(&self) -> usize {
+            self.groups
+        }
+        unsafe fn block_full(
+            &self,
+            rows: &[Self::Row],
+            rs: &mut [LaneState],
+            cs: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        ) {
+            // SAFETY: the caller guarantees AVX2.
+            unsafe { self.block::<12>(rows, rs, cs, g0, g1, first_row) }
+        }
+        unsafe fn block_one(
+            &self,
+            rows: &[Self::Row],
+            rs: &mut [LaneState],
+            cs: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        ) {
+            // SAFETY: the caller guarantees AVX2.
+            unsafe { self.block::<1>(rows, rs, cs, g0, g1, first_row) }
+        }
+    }
+
+    /// `vpmaddubsw` kernel for descriptors below 128. Group g, quad q, lane l, byte t at
+    /// ((g * 32 + q) * 8 + l) * 4 + t.
+    struct Narrow {
+        groups: usize,
+        bytes: Vec<u8>,
+        limit: Vec<i32>,
+    }
+
+    const QUADS: usize = 32;
+
+    /// Rows per `Narrow` block: two accumulators per row.
+    const NARROW_BLOCK: usize = 6;
+
+    impl Narrow {
+        fn pack(d2: &[Descriptor]) -> Narrow {
+            let groups = d2.len().div_ceil(LANES);
+            let mut bytes = vec![0u8; groups * QUADS * LANES * 4];
+            let mut limit = vec![i32::MIN; groups * LANES];
+            for (j, d) in d2.iter().enumerate() {
+                let (g, l) = (j / LANES, j % LANES);
+                for q in 0..QUADS {
+                    let o = ((g * QUADS + q) * LANES + l) * 4;
+                    bytes[o..o + 4].copy_from_slice(&d[4 * q..4 * q + 4]);
+                }
+                limit[j] = i32::MAX;
+            }
+            Narrow {
+                groups,
+                bytes,
+                limit,
+            }
+        }
+
+        /// Row descriptors as 32 little-endian i32 quads.
+        fn rows(d1: &[Descriptor]) -> Vec<[i32; QUADS]> {
+            d1.iter()
+                .map(|d| {
+                    std::array::from_fn(|q| {
+                        i32::from_le_bytes([d[4 * q], d[4 * q + 1], d[4 * q + 2], d[4 * q + 3]])
+                    })
+                })
+                .collect()
+        }
+
+        #[target_feature(enable = "avx2")]
+        unsafe fn block<const R: usize>(
+            &self,
+            rows: &[[i32; QUADS]],
+            row_states: &mut [LaneState],
+            col_states: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        ) {
+            let rows: &[[i32; QUADS]; R] = match rows.try_into() {
+                Ok(r) => r,
+                Err(_) => return,
+            };
+            let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
+                Ok(r) => *r,
+                Err(_) => return,
+            };
+            let bptr = self.bytes.as_ptr();
+            for g in g0..g1 {
+                // SAFETY: `limit` has groups * 8 entries and g < groups.
+                let limit = unsafe {
+                    _mm256_loadu_si256(self.limit.as_ptr().add(g * LANES) as *const __m256i)
+                };
+                let mut all = [_mm256_setzero_si256(); R];
+                let mut high = [_mm256_setzero_si256(); R];
+                // SAFETY: group g has 32 quads of 8 lanes x 4 bytes.
+                let gb = unsafe { bptr.add(g * QUADS * LANES * 4) };
+                for q in (0..QUADS).step_by(2) {
+                    let b0 = unsafe { _mm256_loadu_si256(gb.add(q * LANES * 4) as *const __m256i) };
+                    let b1 =
+                        unsafe { _mm256_loadu_si256(gb.add((q + 1) * LANES * 4) as *const __m256i) };
+                    for k in 0..R {
+                        let p0 = _mm256_maddubs_epi16(_mm256_set1_epi32(rows[k][q]), b0);
+                        let p1 = _mm256_maddubs_epi16(_mm256_set1_epi32(rows[k][q + 1]), b1);
+                        // Two u16 halves per i32 lane, each at most 4 x 127^2.
+                        let x = _mm256_add_epi16(p0, p1);
+                        all[k] = _mm256_add_epi32(all[k], x);
+                        high[k] = _mm256_add_epi32(high[k], _mm256_srli_epi32::<16>(x));
+                    }
+                }
+                // all = 65536 high + low (mod 2^32): dot = all - 65535 high.
+                let mut acc = [_mm256_setzero_si256(); R];
+                for k in 0..R {
+                    let low = _mm256_sub_epi32(all[k], _mm256_slli_epi32::<16>(high[k]));
+                    acc[k] = _mm256_add_epi32(low, high[k]);
+                }
+                fold_block(&acc, limit, &mut rs, &mut col_states[g], g, first_row);
+            }
+            row_states.copy_from_slice(&rs);
+        }
+    }
+
+    impl Kernel for Narrow {
+        type Row = [i32; QUADS];
+        const ROW_BLOCK: usize = NARROW_BLOCK;
+        fn groups(&self) -> usize {
+            self.groups
+        }
+        unsafe fn block_full(
+            &self,
+            rows: &[Self::Row],
+            rs: &mut [LaneState],
+            cs: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        ) {
+            // SAFETY: the caller guarantees AVX2.
+            unsafe { self.block::<NARROW_BLOCK>(rows, rs, cs, g0, g1, first_row) }
+        }
+        unsafe fn block_one(
+            &self,
+            rows: &[Self::Row],
+            rs: &mut [LaneState],
+            cs: &mut [LaneState],
+            g0: usize,
+            g1: usize,
+            first_row: usize,
+        ) {
+            // SAFETY: the caller guarantees AVX2.
+            unsafe { self.block::<1>(rows, rs, cs, g0, g1, first_row) }
+        }
+    }
+
+    fn is_narrow(d: &Descriptor) -> bool {
+        d.iter().all(|&v| v < 128)
+    }
+
+    /// # Safety
+    /// Requires AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn best_two_avx2(
+        d1: &[Descriptor],
+        d2: &[Descriptor],
+    ) -> (Vec<BestTwo>, Vec<BestTwo>) {
+        // Split each side into narrow and wide descriptors, keeping index order within each
+        // part, so that every part's scans run in index order and the merges (lower index
+        // first on ties) give the scans over all.
+        let split = |d: &[Descriptor]| -> (Vec<u32>, Vec<u32>) {
+            (0..d.len() as u32).partition(|&i| is_narrow(&d[i as usize]))
+        };
+        let (n1, w1) = split(d1);
+        let (n2, w2) = split(d2);
+        let pick = |d: &[Descriptor], idx: &[u32]| -> Vec<Descriptor> {
+            idx.iter().map(|&i| d[i as usize]).collect()
+        };
+        let (dn1, dn2, dw2) = (pick(d1, &n1), pick(d2, &n2), pick(d2, &w2));
+        // SAFETY (all three): this function's feature, entered only when detected.
+        // Narrow rows x narrow columns.
+        let (r_nn, c_nn) = unsafe { run(&Narrow::pack(&dn2), &Narrow::rows(&dn1), dn2.len()) };
+        // Narrow rows x wide columns.
+        let (r_nw, c_nw) = unsafe { run(&Wide::pack(&dw2), &Wide::rows(&dn1), dw2.len()) };
+        // Wide rows x all columns.
+        let (r_w, c_w) = unsafe { run(&Wide::pack(d2), &Wide::rows(&pick(d1, &w1)), d2.len()) };
+
+        let remap = |b: BestTwo, idx: &[u32]| BestTwo {
+            index: if b.index < 0 { -1 } else { idx[b.index as usize] as i32 },
+            ..b
+        };
+        let mut rows = vec![BestTwo::EMPTY; d1.len()];
+        for (k, &i) in n1.iter().enumerate() {
+            rows[i as usize] = remap(r_nn[k], &n2).merge(remap(r_nw[k], &w2));
+        }
+        for (k, &i) in w1.iter().enumerate() {
+            rows[i as usize] = r_w[k];
+        }
+        let mut cols: Vec<BestTwo> = c_w.iter().map(|&b| remap(b, &w1)).collect();
+        for (k, &j) in n2.iter().enumerate() {
+            cols[j as usize] = remap(c_nn[k], &n1).merge(cols[j as usize]);
+        }
+        for (k, &j) in w2.iter().enumerate() {
+            cols[j as usize] = remap(c_nw[k], &n1).merge(cols[j as usize]);
+        }
+        (rows, cols)
+    }
+
+    /// All rows against all packed columns, rows in parallel chunks.
+    #[target_feature(enable = "avx2")]
+    unsafe fn run<K: Kernel>(
+        packed: &K,
+        rows: &[K::Row],
+        n2: usize,
+    ) -> (Vec<BestTwo>, Vec<BestTwo>) {
+        let parts: Vec<(Vec<BestTwo>, Vec<BestTwo>)> = rows
+            .par_chunks(ROW_CHUNK)
+            .enumerate()
+            // SAFETY: same feature as this function.
+            .map(|(c, chunk)| unsafe { chunk_best_two(packed, chunk, c * ROW_CHUNK, n2) })
+            .collect();
+        merge_parts(parts, n2)
     }
 
     #[target_feature(enable = "avx2")]
-    unsafe fn chunk_best_two(
-        packed: &Packed,
-        rows: &[[i32; PAIRS]],
+    unsafe fn chunk_best_two<K: Kernel>(
+        packed: &K,
+        rows: &[K::Row],
         row0: usize,
         n2: usize,
     ) -> (Vec<BestTwo>, Vec<BestTwo>) {
-        let groups = packed.groups;
+        let groups = packed.groups();
         let empty = LaneState {
             best: _mm256_set1_epi32(i32::MIN),
             second: _mm256_set1_epi32(i32::MIN),
@@ -508,25 +771,16 @@ mod avx2 {
             let tile_end = (tile + TILE_GROUPS).min(groups);
             let mut r = 0;
             while r < rows.len() {
-                let nr = ROW_BLOCK.min(rows.len() - r);
+                let nr = K::ROW_BLOCK.min(rows.len() - r);
                 let block = &rows[r..r + nr];
                 let states = &mut row_states[r..r + nr];
                 // SAFETY: this function's feature is enabled (it requires it itself).
                 unsafe {
-                    if nr == ROW_BLOCK {
-                        block_kernel::<ROW_BLOCK>(
-                            packed,
-                            block,
-                            states,
-                            &mut col_states,
-                            tile,
-                            tile_end,
-                            row0 + r,
-                        );
+                    if nr == K::ROW_BLOCK {
+                        packed.block_full(block, states, &mut col_states, tile, tile_end, row0 + r);
                     } else {
                         for k in 0..nr {
-                            block_kernel::<1>(
-                                packed,
+                            packed.block_one(
                                 &block[k..k + 1],
                                 &mut states[k..k + 1],
                                 &mut col_states,
@@ -565,5 +819,58 @@ mod avx2 {
         }
         col_out.truncate(n2);
         (row_out, col_out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Descriptors whose largest value is below 128 for about `narrow` of them, with
+    /// duplicates (ties) planted.
+    fn mixed(n: usize, narrow: f64, seed: u64) -> Vec<Descriptor> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut d: Vec<Descriptor> = (0..n)
+            .map(|_| {
+                let top = if rng.random::<f64>() < narrow { 128 } else { 256 };
+                std::array::from_fn(|_| rng.random_range(0..top) as u8)
+            })
+            .collect();
+        for i in (5..n).step_by(7) {
+            d[i] = d[i / 3];
+        }
+        d
+    }
+
+    fn check(d1: &[Descriptor], d2: &[Descriptor]) {
+        let want = best_two_reference(d1, d2);
+        assert_eq!(best_two_all(d1, d2), want, "dispatched kernel");
+        assert_eq!(best_two_portable(d1, d2), want, "portable kernel");
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 detected.
+            assert_eq!(unsafe { avx2::best_two_avx2(d1, d2) }, want, "AVX2 kernels");
+        }
+    }
+
+    #[test]
+    fn kernels_equal_reference_on_narrow_and_wide_mixes() {
+        // Sizes off the block and lane multiples; all-narrow, all-wide and mixed sides.
+        for (n1, n2, f1, f2, seed) in [
+            (37, 203, 0.9, 0.9, 1),
+            (300, 61, 1.0, 0.5, 2),
+            (13, 99, 0.0, 1.0, 3),
+            (50, 1, 0.5, 0.0, 4),
+            (1, 17, 1.0, 1.0, 5),
+            (0, 9, 1.0, 1.0, 6),
+        ] {
+            check(&mixed(n1, f1, seed), &mixed(n2, f2, seed + 100));
+        }
+        // Extreme values: all 127 (the narrow limit), one 128 among 127s, all 255.
+        let mut one_over = [127u8; 128];
+        one_over[77] = 128;
+        let hi = vec![[127u8; 128], [255u8; 128], one_over, [127u8; 128], [0u8; 128]];
+        check(&hi, &hi);
     }
 }
