@@ -4,7 +4,9 @@
 //! (Ward) to the count with the best silhouette. For speed the default keeps at most 8
 //! principal components and runs HDBSCAN on a regular subsample of at most 40k pixels, the
 //! others taking their nearest subsampled pixel's label (synthetic cube ARI 0.996 either
-//! way; Potsdam ARI 0.284 with 8 components, 0.293 with 25). The reference stays exact.
+//! way). The shape features of pixels darker than the median are damped by their expected
+//! noise (see `SHAPE_NOISE_EXPONENT`): Potsdam ARI 0.393 with 8 components (0.284 before
+//! the damping), 0.335 with 25. The reference stays exact.
 
 use crate::error::{Result, SegmentError};
 use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
@@ -306,10 +308,25 @@ fn reference_features(
     Ok((f, dim, k, hd))
 }
 
+/// Default recipe: the shape scores of a pixel with mean brightness m below the median
+/// m_med are multiplied by (m / m_med)^SHAPE_NOISE_EXPONENT (brighter pixels keep weight 1).
+///
+/// Why: the shape (spectrum / mean) of a dark pixel is mostly noise, since dividing by a
+/// small mean amplifies it; under shot noise its std grows as 1/sqrt(m), hence the square
+/// root, which gives every pixel about the same shape noise. Undamped, the dark pixels
+/// (black slip and shadow on a sherd, water on Potsdam) spread over a large part of the
+/// shape space, HDBSCAN finds several leaf clusters in that noise, the merge spends the
+/// cluster budget on them and squeezes the other materials together. The brightness
+/// feature still separates dark materials. Measured: Potsdam ARI 0.284 -> 0.393, NMI
+/// 0.340 -> 0.415; synthetic cube unchanged (0.996); Potsdam ARI better in 7 of 9
+/// perturbed settings (min_samples, components, cluster size, smoothing, brightness
+/// weight, and NMI better in all 9).
+pub const SHAPE_NOISE_EXPONENT: f64 = 0.5;
+
 /// Default: illumination-free shape (each spectrum divided by its mean), PCA to the
-/// variance target scaled by the first component's std, plus the standardised log mean
-/// brightness as one more feature (brightness separates materials that SNV would merge);
-/// HDBSCAN with leaf selection.
+/// variance target scaled by the first component's std and damped for dark pixels (see
+/// `SHAPE_NOISE_EXPONENT`), plus the standardised log mean brightness as one more feature
+/// (brightness separates materials that SNV would merge); HDBSCAN with leaf selection.
 fn default_features(
     spectra: &[f32],
     bands: usize,
@@ -338,10 +355,16 @@ fn default_features(
     let lm = logm.iter().sum::<f64>() / n as f64;
     let ls = (logm.iter().map(|v| (v - lm).powi(2)).sum::<f64>() / n as f64).sqrt();
     let ls = if ls > 0.0 { ls } else { 1.0 };
+    let med = {
+        let mut s = logm.clone();
+        s.sort_by(f64::total_cmp);
+        s[n / 2]
+    };
     let dim = k + 1;
     let mut f = Vec::with_capacity(n * dim);
     for r in 0..n {
-        f.extend(p.scores[r * k..(r + 1) * k].iter().map(|v| v / sd0));
+        let w = ((logm[r] - med) * SHAPE_NOISE_EXPONENT).exp().min(1.0);
+        f.extend(p.scores[r * k..(r + 1) * k].iter().map(|v| v / sd0 * w));
         f.push((logm[r] - lm) / ls);
     }
     let hd = HdbscanParams {

@@ -148,4 +148,6 @@ fn potsdam_quality_and_hdbscan_vs_python() {
         scores[1],
         scores[0]
     );
+    // Issue 6: the default must reach 0.3 on the labelled pixels (0.393 measured).
+    assert!(scores[1] >= 0.3, "default Potsdam ARI {}", scores[1]);
 }
