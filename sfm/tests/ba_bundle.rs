@@ -316,3 +316,46 @@ fn sceaux_colmap_model_is_a_bundle_optimum() {
         );
     }
 }
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    // Enough observations and points for several parallel chunks and Schur parts.
+    let scene = bundle_scene(&BundleSceneOptions {
+        num_images: 40,
+        points_per_image: 400,
+        noise_px: 0.5,
+        seed: 5,
+        ..Default::default()
+    });
+    let truth = problem_from(&scene);
+    let mut start = truth.clone();
+    perturb(&mut start, 6, &[0]);
+    start.poses[1] = truth.poses[1];
+    let mut options = BundleOptions::default();
+    options.fix_gauge(&truth, 0, 1);
+    assert!(truth.observations.len() > 3 * 2048 && truth.points.len() > 2 * 1024);
+    let solve_with = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut problem = start.clone();
+        let summary = pool.install(|| solve_bundle(&mut problem, &options).unwrap());
+        (problem, summary)
+    };
+    let (one, s1) = solve_with(1);
+    let (three, s3) = solve_with(3);
+    // Converged to the noise level: 0.5 x (2 x 0.5^2) per observation expected.
+    let noise_cost = 0.25 * truth.observations.len() as f64;
+    assert!(
+        s1.final_cost < 1.2 * noise_cost && s1.initial_cost > 100.0 * noise_cost,
+        "cost {} -> {} (noise level {noise_cost})",
+        s1.initial_cost,
+        s1.final_cost
+    );
+    assert_eq!(s1.final_cost.to_bits(), s3.final_cost.to_bits());
+    assert_eq!(s1.iterations.len(), s3.iterations.len());
+    assert_eq!(one.poses, three.poses);
+    assert_eq!(one.points, three.points);
+    assert_eq!(one.cameras[0].params, three.cameras[0].params);
+}

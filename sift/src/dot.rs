@@ -628,8 +628,9 @@ mod avx2 {
                 let gb = unsafe { bptr.add(g * QUADS * LANES * 4) };
                 for q in (0..QUADS).step_by(2) {
                     let b0 = unsafe { _mm256_loadu_si256(gb.add(q * LANES * 4) as *const __m256i) };
-                    let b1 =
-                        unsafe { _mm256_loadu_si256(gb.add((q + 1) * LANES * 4) as *const __m256i) };
+                    let b1 = unsafe {
+                        _mm256_loadu_si256(gb.add((q + 1) * LANES * 4) as *const __m256i)
+                    };
                     for k in 0..R {
                         let p0 = _mm256_maddubs_epi16(_mm256_set1_epi32(rows[k][q]), b0);
                         let p1 = _mm256_maddubs_epi16(_mm256_set1_epi32(rows[k][q + 1]), b1);
@@ -715,7 +716,11 @@ mod avx2 {
         let (r_w, c_w) = unsafe { run(&Wide::pack(d2), &Wide::rows(&pick(d1, &w1)), d2.len()) };
 
         let remap = |b: BestTwo, idx: &[u32]| BestTwo {
-            index: if b.index < 0 { -1 } else { idx[b.index as usize] as i32 },
+            index: if b.index < 0 {
+                -1
+            } else {
+                idx[b.index as usize] as i32
+            },
             ..b
         };
         let mut rows = vec![BestTwo::EMPTY; d1.len()];
@@ -833,7 +838,11 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut d: Vec<Descriptor> = (0..n)
             .map(|_| {
-                let top = if rng.random::<f64>() < narrow { 128 } else { 256 };
+                let top = if rng.random::<f64>() < narrow {
+                    128
+                } else {
+                    256
+                };
                 std::array::from_fn(|_| rng.random_range(0..top) as u8)
             })
             .collect();
@@ -870,7 +879,13 @@ mod tests {
         // Extreme values: all 127 (the narrow limit), one 128 among 127s, all 255.
         let mut one_over = [127u8; 128];
         one_over[77] = 128;
-        let hi = vec![[127u8; 128], [255u8; 128], one_over, [127u8; 128], [0u8; 128]];
+        let hi = vec![
+            [127u8; 128],
+            [255u8; 128],
+            one_over,
+            [127u8; 128],
+            [0u8; 128],
+        ];
         check(&hi, &hi);
     }
 }

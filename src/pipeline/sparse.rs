@@ -184,8 +184,9 @@ pub fn run_sparse(
         .collect();
 
     let match_pairs = |pairs: &[(usize, usize)]| -> anyhow::Result<Vec<Vec<FeatureMatch>>> {
+        // Pairs in parallel too: each pair's packing and merges are serial.
         pairs
-            .iter()
+            .par_iter()
             .map(|&(a, b)| {
                 sherd_sift::match_descriptors(
                     &features[a].descriptors,

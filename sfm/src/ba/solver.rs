@@ -9,8 +9,18 @@ use super::camera_model::{extra_indices, focal_indices, principal_point_indices,
 use super::error::BaError;
 use super::linear::{solve_dense, solve_pcg, BlockMatrix, SparseCholesky};
 use super::problem::{BundleOptions, BundleProblem, LinearSolverKind};
-use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
+use rayon::prelude::*;
 use std::time::{Duration, Instant};
+
+/// Observations / points per parallel task. Fixed sizes (not the thread count) decide how
+/// sums are split, so results are the same for any number of threads.
+const OBS_CHUNK: usize = 2048;
+const POINT_CHUNK: usize = 1024;
+/// At most this many partial reduced systems are summed in the point elimination, and at
+/// most 2^24 values of them are held.
+const MAX_SCHUR_PARTS: usize = 8;
+const SCHUR_PART_VALUES: usize = 1 << 24;
 
 /// Wall-clock time spent in each phase, summed over iterations.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -80,6 +90,30 @@ struct Layout {
     /// Observations grouped by point (CSR).
     point_obs_ptr: Vec<usize>,
     point_obs: Vec<usize>,
+    /// Observations grouped by pose (CSR).
+    pose_obs_ptr: Vec<usize>,
+    pose_obs: Vec<usize>,
+}
+
+/// Observation indices grouped by `key` (CSR: pointers, indices in observation order).
+fn group_by(
+    num_keys: usize,
+    keys: impl Iterator<Item = usize> + Clone,
+) -> (Vec<usize>, Vec<usize>) {
+    let mut ptr = vec![0usize; num_keys + 1];
+    for k in keys.clone() {
+        ptr[k + 1] += 1;
+    }
+    for i in 0..num_keys {
+        ptr[i + 1] += ptr[i];
+    }
+    let mut fill = ptr.clone();
+    let mut items = vec![0usize; ptr[num_keys]];
+    for (i, k) in keys.enumerate() {
+        items[fill[k]] = i;
+        fill[k] += 1;
+    }
+    (ptr, items)
 }
 
 fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
@@ -152,19 +186,14 @@ fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
             camera_free[c] = free;
         }
     }
-    let mut point_obs_ptr = vec![0usize; problem.points.len() + 1];
-    for obs in &problem.observations {
-        point_obs_ptr[obs.point + 1] += 1;
-    }
-    for i in 0..problem.points.len() {
-        point_obs_ptr[i + 1] += point_obs_ptr[i];
-    }
-    let mut fill = point_obs_ptr.clone();
-    let mut point_obs = vec![0usize; problem.observations.len()];
-    for (k, obs) in problem.observations.iter().enumerate() {
-        point_obs[fill[obs.point]] = k;
-        fill[obs.point] += 1;
-    }
+    let (point_obs_ptr, point_obs) = group_by(
+        problem.points.len(),
+        problem.observations.iter().map(|o| o.point),
+    );
+    let (pose_obs_ptr, pose_obs) = group_by(
+        problem.poses.len(),
+        problem.observations.iter().map(|o| o.pose),
+    );
     Layout {
         pose_block,
         camera_block,
@@ -173,6 +202,8 @@ fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
         point_free,
         point_obs_ptr,
         point_obs,
+        pose_obs_ptr,
+        pose_obs,
     }
 }
 
@@ -197,19 +228,26 @@ impl Default for ObsJacobian {
 }
 
 fn cost(problem: &BundleProblem, options: &BundleOptions) -> f64 {
-    let mut total = 0.0;
-    for obs in &problem.observations {
-        let camera = &problem.cameras[obs.camera];
-        let pose = &problem.poses[obs.pose];
-        let p = pose.rotation * problem.points[obs.point] + pose.translation;
-        let s = match project(camera.model, &camera.params, &p) {
-            Some(proj) => (proj.pixel - obs.pixel).norm_squared(),
-            // At the camera centre: a large finite penalty keeps the cost comparable.
-            None => 1e12,
-        };
-        total += options.loss.evaluate(s).0;
-    }
-    0.5 * total
+    let chunk_sums: Vec<f64> = problem
+        .observations
+        .par_chunks(OBS_CHUNK)
+        .map(|chunk| {
+            let mut total = 0.0;
+            for obs in chunk {
+                let camera = &problem.cameras[obs.camera];
+                let pose = &problem.poses[obs.pose];
+                let p = pose.rotation * problem.points[obs.point] + pose.translation;
+                let s = match project(camera.model, &camera.params, &p) {
+                    Some(proj) => (proj.pixel - obs.pixel).norm_squared(),
+                    // At the camera centre: a large finite penalty keeps the cost comparable.
+                    None => 1e12,
+                };
+                total += options.loss.evaluate(s).0;
+            }
+            total
+        })
+        .collect();
+    0.5 * chunk_sums.iter().sum::<f64>()
 }
 
 struct Normal {
@@ -242,17 +280,14 @@ fn block_pattern(problem: &BundleProblem, layout: &Layout) -> Vec<(usize, usize)
         blocks.clear();
         for &k in &layout.point_obs[obs_range] {
             let obs = &problem.observations[k];
-            let local: Vec<usize> = [layout.pose_block[obs.pose], layout.camera_block[obs.camera]]
-                .into_iter()
-                .flatten()
-                .collect();
+            let local = [layout.pose_block[obs.pose], layout.camera_block[obs.camera]];
             // Direct coupling of one observation's blocks.
-            for &a in &local {
-                for &b in &local {
-                    pairs.push((a, b));
+            for a in local.iter().flatten() {
+                for b in local.iter().flatten() {
+                    pairs.push((*a, *b));
                 }
             }
-            blocks.extend(local);
+            blocks.extend(local.iter().flatten());
         }
         if layout.point_free[point] {
             blocks.sort_unstable();
@@ -267,26 +302,131 @@ fn block_pattern(problem: &BundleProblem, layout: &Layout) -> Vec<(usize, usize)
     pairs
 }
 
-fn add_block(m: &mut BlockMatrix, i: usize, j: usize, block: &[f64], rows: usize, cols: usize) {
-    // Stores block (i, j) (rows x cols, row-major); transposes if i > j.
+/// Adds the leading `rows x cols` of `block` to block `(i, j)`, transposed if `i > j`.
+fn add_block<const R: usize, const C: usize>(
+    m: &mut BlockMatrix,
+    i: usize,
+    j: usize,
+    block: &SMatrix<f64, R, C>,
+    rows: usize,
+    cols: usize,
+) {
     let (a, b, transpose) = if i <= j { (i, j, false) } else { (j, i, true) };
     let Some(slot) = m.slot(a, b) else {
         return;
     };
     let sb = m.block_size[b];
-    if !transpose {
-        for r in 0..rows {
-            for c in 0..cols {
-                m.values[slot + r * sb + c] += block[r * cols + c];
-            }
+    for r in 0..rows {
+        for c in 0..cols {
+            let at = if transpose { c * sb + r } else { r * sb + c };
+            m.values[slot + at] += block[(r, c)];
         }
-    } else {
-        for r in 0..rows {
-            for c in 0..cols {
-                m.values[slot + c * sb + r] += block[r * cols + c];
+    }
+}
+
+/// Residual and Jacobians of one observation, weighted by the robust loss.
+fn obs_jacobian(
+    problem: &BundleProblem,
+    options: &BundleOptions,
+    layout: &Layout,
+    obs: &super::problem::BundleObservation,
+) -> ObsJacobian {
+    let camera = &problem.cameras[obs.camera];
+    let pose = &problem.poses[obs.pose];
+    let rotated = pose.rotation * problem.points[obs.point];
+    let p = rotated + pose.translation;
+    let Some(proj) = project(camera.model, &camera.params, &p) else {
+        return ObsJacobian::default();
+    };
+    let r = proj.pixel - obs.pixel;
+    let (_, d_rho) = options.loss.evaluate(r.norm_squared());
+    let w = d_rho.max(0.0).sqrt();
+    let d_point = proj.d_point * w;
+    let mut jac = ObsJacobian {
+        residual: r * w,
+        ..Default::default()
+    };
+    if let Some(b) = layout.pose_block[obs.pose] {
+        // Left perturbation: d(exp(w) R X + t)/dw = -[R X]x, d/dt = I.
+        let skew = -crate::geometry::essential::cross_matrix(&rotated);
+        let d_rot = d_point * skew;
+        jac.pose.fixed_view_mut::<2, 3>(0, 0).copy_from(&d_rot);
+        jac.pose.fixed_view_mut::<2, 3>(0, 3).copy_from(&d_point);
+        for (c, fixed) in layout.pose_fixed_coords[b].iter().enumerate() {
+            if *fixed {
+                jac.pose.column_mut(3 + c).fill(0.0);
             }
         }
     }
+    if layout.camera_block[obs.camera].is_some() {
+        for (c, &param) in layout.camera_free[obs.camera].iter().enumerate() {
+            jac.camera.set_column(c, &(proj.d_params.column(param) * w));
+        }
+    }
+    if layout.point_free[obs.point] {
+        let rot = pose.rotation.to_rotation_matrix().into_inner();
+        jac.point = d_point * rot;
+    }
+    jac
+}
+
+/// `(camera, J_pose^T J_cam, J_cam^T J_cam, J_cam^T r)` of one camera seen from a pose.
+type CameraSums = (
+    usize,
+    SMatrix<f64, 6, 5>,
+    SMatrix<f64, 5, 5>,
+    SVector<f64, 5>,
+);
+
+/// One pose's share of the camera normal equations, summed over its observations in order.
+struct PoseSums {
+    jtj: SMatrix<f64, 6, 6>,
+    g: SVector<f64, 6>,
+    /// Per camera seen from this pose.
+    cameras: Vec<CameraSums>,
+}
+
+fn pose_sums(
+    problem: &BundleProblem,
+    layout: &Layout,
+    jac: &[ObsJacobian],
+    pose: usize,
+) -> PoseSums {
+    let mut sums = PoseSums {
+        jtj: SMatrix::zeros(),
+        g: SVector::zeros(),
+        cameras: Vec::new(),
+    };
+    let has_pose = layout.pose_block[pose].is_some();
+    for &k in &layout.pose_obs[layout.pose_obs_ptr[pose]..layout.pose_obs_ptr[pose + 1]] {
+        let obs = &problem.observations[k];
+        let j = &jac[k];
+        if has_pose {
+            sums.jtj += j.pose.transpose() * j.pose;
+            sums.g += j.pose.transpose() * j.residual;
+        }
+        if layout.camera_block[obs.camera].is_some() {
+            let at = match sums.cameras.iter().position(|c| c.0 == obs.camera) {
+                Some(at) => at,
+                None => {
+                    sums.cameras.push((
+                        obs.camera,
+                        SMatrix::zeros(),
+                        SMatrix::zeros(),
+                        SVector::zeros(),
+                    ));
+                    sums.cameras.len() - 1
+                }
+            };
+            let entry = &mut sums.cameras[at];
+            if has_pose {
+                entry.1 += j.pose.transpose() * j.camera;
+            }
+            entry.2 += j.camera.transpose() * j.camera;
+            entry.3 += j.camera.transpose() * j.residual;
+        }
+    }
+    sums
 }
 
 fn linearize(
@@ -295,85 +435,65 @@ fn linearize(
     layout: &Layout,
     normal: &mut Normal,
 ) {
-    normal.u.values.iter_mut().for_each(|v| *v = 0.0);
-    normal.g_c.iter_mut().for_each(|v| *v = 0.0);
-    normal.v.iter_mut().for_each(|v| *v = Matrix3::zeros());
-    normal.g_p.iter_mut().for_each(|v| *v = Vector3::zeros());
-    for (k, obs) in problem.observations.iter().enumerate() {
-        let camera = &problem.cameras[obs.camera];
-        let pose = &problem.poses[obs.pose];
-        let rotated = pose.rotation * problem.points[obs.point];
-        let p = rotated + pose.translation;
-        let Some(proj) = project(camera.model, &camera.params, &p) else {
-            normal.jac[k] = ObsJacobian::default();
-            continue;
-        };
-        let r = proj.pixel - obs.pixel;
-        let (_, d_rho) = options.loss.evaluate(r.norm_squared());
-        let w = d_rho.max(0.0).sqrt();
-        let d_point = proj.d_point * w;
-        let mut jac = ObsJacobian {
-            residual: r * w,
-            ..Default::default()
-        };
-        if let Some(b) = layout.pose_block[obs.pose] {
-            // Left perturbation: d(exp(w) R X + t)/dw = -[R X]x, d/dt = I.
-            let skew = -crate::geometry::essential::cross_matrix(&rotated);
-            let d_rot = d_point * skew;
-            jac.pose.fixed_view_mut::<2, 3>(0, 0).copy_from(&d_rot);
-            jac.pose.fixed_view_mut::<2, 3>(0, 3).copy_from(&d_point);
-            for (c, fixed) in layout.pose_fixed_coords[b].iter().enumerate() {
-                if *fixed {
-                    jac.pose.column_mut(3 + c).fill(0.0);
-                }
+    let Normal {
+        u,
+        g_c,
+        v,
+        g_p,
+        jac,
+    } = normal;
+    jac.par_chunks_mut(OBS_CHUNK)
+        .zip(problem.observations.par_chunks(OBS_CHUNK))
+        .for_each(|(jacs, observations)| {
+            for (j, obs) in jacs.iter_mut().zip(observations) {
+                *j = obs_jacobian(problem, options, layout, obs);
             }
-        }
-        if layout.camera_block[obs.camera].is_some() {
-            for (c, &param) in layout.camera_free[obs.camera].iter().enumerate() {
-                jac.camera.set_column(c, &(proj.d_params.column(param) * w));
+        });
+    let jac: &[ObsJacobian] = jac;
+    v.par_iter_mut()
+        .zip(g_p.par_iter_mut())
+        .enumerate()
+        .for_each(|(point, (v, g))| {
+            *v = Matrix3::zeros();
+            *g = Vector3::zeros();
+            if !layout.point_free[point] {
+                return;
             }
-        }
-        if layout.point_free[obs.point] {
-            let rot = pose.rotation.to_rotation_matrix().into_inner();
-            jac.point = d_point * rot;
-            normal.v[obs.point] += jac.point.transpose() * jac.point;
-            normal.g_p[obs.point] += jac.point.transpose() * jac.residual;
-        }
-        let pose_blk = layout.pose_block[obs.pose];
-        let cam_blk = layout.camera_block[obs.camera];
-        let nc = layout.camera_free[obs.camera].len();
+            let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
+            for &k in &layout.point_obs[range] {
+                *v += jac[k].point.transpose() * jac[k].point;
+                *g += jac[k].point.transpose() * jac[k].residual;
+            }
+        });
+    let per_pose: Vec<PoseSums> = (0..problem.poses.len())
+        .into_par_iter()
+        .map(|pose| pose_sums(problem, layout, jac, pose))
+        .collect();
+    u.values.iter_mut().for_each(|x| *x = 0.0);
+    g_c.iter_mut().for_each(|x| *x = 0.0);
+    for (pose, sums) in per_pose.iter().enumerate() {
+        let pose_blk = layout.pose_block[pose];
         if let Some(b) = pose_blk {
-            let jtj = jac.pose.transpose() * jac.pose;
-            add_block(&mut normal.u, b, b, jtj.transpose().as_slice(), 6, 6);
-            let g = jac.pose.transpose() * jac.residual;
-            let o = normal.u.block_offset[b];
+            add_block(u, b, b, &sums.jtj, 6, 6);
+            let o = u.block_offset[b];
             for i in 0..6 {
-                normal.g_c[o + i] += g[i];
+                g_c[o + i] += sums.g[i];
             }
         }
-        if let Some(c) = cam_blk {
-            let jc = jac.camera.columns(0, nc);
-            let jtj = jc.transpose() * jc;
-            let rows: Vec<f64> = (0..nc)
-                .flat_map(|r| (0..nc).map(move |q| (r, q)))
-                .map(|(r, q)| jtj[(r, q)])
-                .collect();
-            add_block(&mut normal.u, c, c, &rows, nc, nc);
-            let g = jc.transpose() * jac.residual;
-            let o = normal.u.block_offset[c];
+        for (camera, cross, jtj, g) in &sums.cameras {
+            let Some(c) = layout.camera_block[*camera] else {
+                continue;
+            };
+            let nc = layout.camera_free[*camera].len();
+            add_block(u, c, c, jtj, nc, nc);
+            let o = u.block_offset[c];
             for i in 0..nc {
-                normal.g_c[o + i] += g[i];
+                g_c[o + i] += g[i];
             }
             if let Some(b) = pose_blk {
-                let cross = jac.pose.transpose() * jc; // 6 x nc
-                let rows: Vec<f64> = (0..6)
-                    .flat_map(|r| (0..nc).map(move |q| (r, q)))
-                    .map(|(r, q)| cross[(r, q)])
-                    .collect();
-                add_block(&mut normal.u, b, c, &rows, 6, nc);
+                add_block(u, b, c, cross, 6, nc);
             }
         }
-        normal.jac[k] = jac;
     }
 }
 
@@ -397,6 +517,82 @@ enum Solver {
     Dense,
     Sparse(Box<SparseCholesky>),
     Pcg,
+}
+
+/// Eliminates one point: stores V^-1 and adds W_x V^-1 W_z^T to `values` (the pattern's
+/// layout) and W_x V^-1 g_p to `rhs`.
+#[allow(clippy::too_many_arguments)]
+fn eliminate_point(
+    problem: &BundleProblem,
+    layout: &Layout,
+    normal: &Normal,
+    lambda: f64,
+    pattern: &BlockMatrix,
+    point: usize,
+    v_inv: &mut Matrix3<f64>,
+    parts: &mut Vec<Part>,
+    values: &mut [f64],
+    rhs: &mut [f64],
+) {
+    if !layout.point_free[point] {
+        return;
+    }
+    let mut v = normal.v[point];
+    for a in 0..3 {
+        v[(a, a)] += lambda * v[(a, a)].max(1e-6);
+    }
+    let Some(inv) = v.try_inverse() else {
+        return;
+    };
+    *v_inv = inv;
+    parts.clear();
+    let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
+    for &k in &layout.point_obs[range] {
+        let obs = &problem.observations[k];
+        let jac = &normal.jac[k];
+        if let Some(b) = layout.pose_block[obs.pose] {
+            parts.push(Part {
+                block: b,
+                size: 6,
+                w: jac.pose.transpose() * jac.point,
+            });
+        }
+        if let Some(c) = layout.camera_block[obs.camera] {
+            let nc = layout.camera_free[obs.camera].len();
+            let mut w = SMatrix::<f64, 6, 3>::zeros();
+            let wc = jac.camera.transpose() * jac.point;
+            w.rows_mut(0, nc).copy_from(&wc.rows(0, nc));
+            parts.push(Part {
+                block: c,
+                size: nc,
+                w,
+            });
+        }
+    }
+    let v_inv_g = inv * normal.g_p[point];
+    for x in parts.iter() {
+        let y = x.w * inv; // (size x 3), W_x V^-1
+        let o = pattern.block_offset[x.block];
+        let wg = x.w * v_inv_g;
+        for a in 0..x.size {
+            rhs[o + a] += wg[a];
+        }
+        for z in parts.iter() {
+            if x.block > z.block {
+                continue;
+            }
+            let Some(slot) = pattern.slot(x.block, z.block) else {
+                continue;
+            };
+            let prod = y * z.w.transpose(); // 6 x 6, valid (x.size x z.size)
+            let sz = pattern.block_size[z.block];
+            for a in 0..x.size {
+                for b in 0..z.size {
+                    values[slot + a * sz + b] += prod[(a, b)];
+                }
+            }
+        }
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -431,71 +627,46 @@ fn compute_step(
             }
         }
     }
-    let mut v_inv = vec![Matrix3::zeros(); problem.points.len()];
-    let mut parts: Vec<Part> = Vec::new();
-    for point in 0..problem.points.len() {
-        if !layout.point_free[point] {
-            continue;
+    // Point elimination in a fixed number of parts, each with its own partial system, summed
+    // in order: S = U - sum W V^-1 W^T, rhs = -g_c + sum W V^-1 g_p.
+    let num_points = problem.points.len();
+    let num_parts = (SCHUR_PART_VALUES / s.values.len().max(1))
+        .clamp(1, MAX_SCHUR_PARTS)
+        .min(num_points.div_ceil(POINT_CHUNK).max(1));
+    let part_len = num_points.div_ceil(num_parts).max(1);
+    let mut v_inv = vec![Matrix3::zeros(); num_points];
+    let pattern: &BlockMatrix = s;
+    let partials: Vec<(Vec<f64>, Vec<f64>)> = v_inv
+        .par_chunks_mut(part_len)
+        .enumerate()
+        .map(|(part, v_inv)| {
+            let mut values = vec![0.0; pattern.values.len()];
+            let mut rhs_part = vec![0.0; n];
+            let mut parts: Vec<Part> = Vec::new();
+            for (i, v_inv) in v_inv.iter_mut().enumerate() {
+                let point = part * part_len + i;
+                eliminate_point(
+                    problem,
+                    layout,
+                    normal,
+                    lambda,
+                    pattern,
+                    point,
+                    v_inv,
+                    &mut parts,
+                    &mut values,
+                    &mut rhs_part,
+                );
+            }
+            (values, rhs_part)
+        })
+        .collect();
+    for (values, rhs_part) in &partials {
+        for (x, p) in s.values.iter_mut().zip(values) {
+            *x -= p;
         }
-        let mut v = normal.v[point];
-        for a in 0..3 {
-            v[(a, a)] += lambda * v[(a, a)].max(1e-6);
-        }
-        let Some(inv) = v.try_inverse() else {
-            continue;
-        };
-        v_inv[point] = inv;
-        parts.clear();
-        let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
-        for &k in &layout.point_obs[range] {
-            let obs = &problem.observations[k];
-            let jac = &normal.jac[k];
-            if let Some(b) = layout.pose_block[obs.pose] {
-                let mut w = SMatrix::<f64, 6, 3>::zeros();
-                w.copy_from(&(jac.pose.transpose() * jac.point));
-                parts.push(Part {
-                    block: b,
-                    size: 6,
-                    w,
-                });
-            }
-            if let Some(c) = layout.camera_block[obs.camera] {
-                let nc = layout.camera_free[obs.camera].len();
-                let mut w = SMatrix::<f64, 6, 3>::zeros();
-                let wc = jac.camera.columns(0, nc).transpose() * jac.point;
-                w.rows_mut(0, nc).copy_from(&wc);
-                parts.push(Part {
-                    block: c,
-                    size: nc,
-                    w,
-                });
-            }
-        }
-        let g_p = normal.g_p[point];
-        let v_inv_g = inv * g_p;
-        for x in &parts {
-            let y = x.w * inv; // (size x 3), W_x V^-1
-            let o = s.block_offset[x.block];
-            // rhs_c += W_x V^-1 g_p.
-            let wg = x.w * v_inv_g;
-            for a in 0..x.size {
-                rhs[o + a] += wg[a];
-            }
-            for z in &parts {
-                if x.block > z.block {
-                    continue;
-                }
-                let Some(slot) = s.slot(x.block, z.block) else {
-                    continue;
-                };
-                let prod = y * z.w.transpose(); // 6 x 6, valid (x.size x z.size)
-                let sz = s.block_size[z.block];
-                for a in 0..x.size {
-                    for b in 0..z.size {
-                        s.values[slot + a * sz + b] -= prod[(a, b)];
-                    }
-                }
-            }
+        for (x, p) in rhs.iter_mut().zip(rhs_part) {
+            *x += p;
         }
     }
     times.schur += start.elapsed();
@@ -525,39 +696,48 @@ fn compute_step(
     }
     // Back-substitution: d_p = V^-1 (-g_p - sum W_x^T d_c).
     let mut delta_p = vec![Vector3::zeros(); problem.points.len()];
-    let mut predicted = 0.0;
-    for point in 0..problem.points.len() {
-        if !layout.point_free[point] {
-            continue;
-        }
-        let mut b = -normal.g_p[point];
-        let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
-        for &k in &layout.point_obs[range] {
-            let obs = &problem.observations[k];
-            let jac = &normal.jac[k];
-            if let Some(blk) = layout.pose_block[obs.pose] {
-                let o = s.block_offset[blk];
-                let d = SMatrix::<f64, 6, 1>::from_column_slice(&delta_c[o..o + 6]);
-                b -= jac.point.transpose() * (jac.pose * d);
-            }
-            if let Some(blk) = layout.camera_block[obs.camera] {
-                let nc = layout.camera_free[obs.camera].len();
-                let o = s.block_offset[blk];
-                let mut d = SMatrix::<f64, 5, 1>::zeros();
-                for a in 0..nc {
-                    d[a] = delta_c[o + a];
+    let chunk_predicted: Vec<f64> = delta_p
+        .par_chunks_mut(POINT_CHUNK)
+        .enumerate()
+        .map(|(chunk, delta_p)| {
+            let mut predicted = 0.0;
+            for (i, dp_out) in delta_p.iter_mut().enumerate() {
+                let point = chunk * POINT_CHUNK + i;
+                if !layout.point_free[point] {
+                    continue;
                 }
-                b -= jac.point.transpose() * (jac.camera * d);
+                let mut b = -normal.g_p[point];
+                let range = layout.point_obs_ptr[point]..layout.point_obs_ptr[point + 1];
+                for &k in &layout.point_obs[range] {
+                    let obs = &problem.observations[k];
+                    let jac = &normal.jac[k];
+                    if let Some(blk) = layout.pose_block[obs.pose] {
+                        let o = s.block_offset[blk];
+                        let d = SMatrix::<f64, 6, 1>::from_column_slice(&delta_c[o..o + 6]);
+                        b -= jac.point.transpose() * (jac.pose * d);
+                    }
+                    if let Some(blk) = layout.camera_block[obs.camera] {
+                        let nc = layout.camera_free[obs.camera].len();
+                        let o = s.block_offset[blk];
+                        let mut d = SMatrix::<f64, 5, 1>::zeros();
+                        for a in 0..nc {
+                            d[a] = delta_c[o + a];
+                        }
+                        b -= jac.point.transpose() * (jac.camera * d);
+                    }
+                }
+                let dp = v_inv[point] * b;
+                let v = &normal.v[point];
+                for a in 0..3 {
+                    predicted += -normal.g_p[point][a] * dp[a]
+                        + lambda * v[(a, a)].max(1e-6) * dp[a] * dp[a];
+                }
+                *dp_out = dp;
             }
-        }
-        let dp = v_inv[point] * b;
-        let v = &normal.v[point];
-        for a in 0..3 {
-            predicted +=
-                -normal.g_p[point][a] * dp[a] + lambda * v[(a, a)].max(1e-6) * dp[a] * dp[a];
-        }
-        delta_p[point] = dp;
-    }
+            predicted
+        })
+        .collect();
+    let mut predicted: f64 = chunk_predicted.iter().sum();
     for i in 0..n {
         predicted += -normal.g_c[i] * delta_c[i] + lambda * diag_c[i] * delta_c[i] * delta_c[i];
     }
