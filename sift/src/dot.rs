@@ -75,7 +75,7 @@ pub fn best_two_reference(d1: &[Descriptor], d2: &[Descriptor]) -> (Vec<BestTwo>
 }
 
 /// Rows processed per parallel task.
-const ROW_CHUNK: usize = 256;
+const ROW_CHUNK: usize = 1024;
 
 /// Portable path: blocked integer dot products over i16 copies (auto-vectorised).
 fn best_two_portable(d1: &[Descriptor], d2: &[Descriptor]) -> (Vec<BestTwo>, Vec<BestTwo>) {
