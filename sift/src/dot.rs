@@ -413,26 +413,36 @@ mod avx2 {
         }
     }
 
+    /// A block's rows and row states as arrays of `R` (None if the lengths differ).
+    fn fixed_block<'a, const R: usize, T>(
+        rows: &'a [T],
+        row_states: &[LaneState],
+    ) -> Option<(&'a [T; R], [LaneState; R])> {
+        Some((
+            rows.try_into().ok()?,
+            *<&[LaneState; R]>::try_from(row_states).ok()?,
+        ))
+    }
+
+    /// Group `g`'s lane limits (i32::MAX per column, i32::MIN per padding lane).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn lane_limit(limit: &[i32], g: usize) -> __m256i {
+        let lanes = &limit[g * LANES..(g + 1) * LANES];
+        // SAFETY: `lanes` holds 8 i32.
+        unsafe { _mm256_loadu_si256(lanes.as_ptr() as *const __m256i) }
+    }
+
     /// A column packing with its block kernel; the tiling around it is shared.
     trait Kernel: Sync {
         type Row: Sync;
-        /// Rows per block (independent accumulators held in registers).
-        const ROW_BLOCK: usize;
         fn groups(&self) -> usize;
+        /// Dot products of `R` rows with the column groups `g0..g1`, folded into the row and
+        /// column states. `R` is a constant so the accumulators stay in registers.
+        ///
         /// # Safety
-        /// Requires AVX2; `rows.len()` and `row_states.len()` are ROW_BLOCK.
-        unsafe fn block_full(
-            &self,
-            rows: &[Self::Row],
-            row_states: &mut [LaneState],
-            col_states: &mut [LaneState],
-            g0: usize,
-            g1: usize,
-            first_row: usize,
-        );
-        /// # Safety
-        /// Requires AVX2; one row and one state.
-        unsafe fn block_one(
+        /// Requires AVX2; `rows.len()` and `row_states.len()` are `R`.
+        unsafe fn block<const R: usize>(
             &self,
             rows: &[Self::Row],
             row_states: &mut [LaneState],
@@ -481,7 +491,13 @@ mod avx2 {
                 .map(|d| std::array::from_fn(|p| d[2 * p] as i32 | ((d[2 * p + 1] as i32) << 16)))
                 .collect()
         }
+    }
 
+    impl Kernel for Wide {
+        type Row = [i32; PAIRS];
+        fn groups(&self) -> usize {
+            self.groups
+        }
         #[target_feature(enable = "avx2")]
         unsafe fn block<const R: usize>(
             &self,
@@ -492,20 +508,12 @@ mod avx2 {
             g1: usize,
             first_row: usize,
         ) {
-            let rows: &[[i32; PAIRS]; R] = match rows.try_into() {
-                Ok(r) => r,
-                Err(_) => return,
-            };
-            let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
-                Ok(r) => *r,
-                Err(_) => return,
+            let Some((rows, mut rs)) = fixed_block::<R, _>(rows, row_states) else {
+                return;
             };
             let vptr = self.values.as_ptr();
             for g in g0..g1 {
-                // SAFETY: `limit` has groups * 8 entries and g < groups.
-                let limit = unsafe {
-                    _mm256_loadu_si256(self.limit.as_ptr().add(g * LANES) as *const __m256i)
-                };
+                let limit = lane_limit(&self.limit, g);
                 let mut acc = [_mm256_setzero_si256(); R];
                 // SAFETY: group g has 64 pairs of 8 lanes x 2 i16.
                 let gb = unsafe { vptr.add(g * PAIRS * LANES * 2) };
@@ -522,38 +530,6 @@ mod avx2 {
         }
     }
 
-    impl Kernel for Wide {
-        type Row = [i32; PAIRS];
-        const ROW_BLOCK: usize = 12;
-        fn groups(&self) -> usize {
-            self.groups
-        }
-        unsafe fn block_full(
-            &self,
-            rows: &[Self::Row],
-            rs: &mut [LaneState],
-            cs: &mut [LaneState],
-            g0: usize,
-            g1: usize,
-            first_row: usize,
-        ) {
-            // SAFETY: the caller guarantees AVX2.
-            unsafe { self.block::<12>(rows, rs, cs, g0, g1, first_row) }
-        }
-        unsafe fn block_one(
-            &self,
-            rows: &[Self::Row],
-            rs: &mut [LaneState],
-            cs: &mut [LaneState],
-            g0: usize,
-            g1: usize,
-            first_row: usize,
-        ) {
-            // SAFETY: the caller guarantees AVX2.
-            unsafe { self.block::<1>(rows, rs, cs, g0, g1, first_row) }
-        }
-    }
-
     /// `vpmaddubsw` kernel for descriptors below 128. Group g, quad q, lane l, byte t at
     /// ((g * 32 + q) * 8 + l) * 4 + t.
     struct Narrow {
@@ -564,7 +540,8 @@ mod avx2 {
 
     const QUADS: usize = 32;
 
-    /// Rows per `Narrow` block: two accumulators per row.
+    /// Rows per block (independent accumulators held in registers): `Narrow` needs two per row.
+    const WIDE_BLOCK: usize = 12;
     const NARROW_BLOCK: usize = 6;
 
     impl Narrow {
@@ -597,7 +574,13 @@ mod avx2 {
                 })
                 .collect()
         }
+    }
 
+    impl Kernel for Narrow {
+        type Row = [i32; QUADS];
+        fn groups(&self) -> usize {
+            self.groups
+        }
         #[target_feature(enable = "avx2")]
         unsafe fn block<const R: usize>(
             &self,
@@ -608,20 +591,12 @@ mod avx2 {
             g1: usize,
             first_row: usize,
         ) {
-            let rows: &[[i32; QUADS]; R] = match rows.try_into() {
-                Ok(r) => r,
-                Err(_) => return,
-            };
-            let mut rs: [LaneState; R] = match <&[LaneState; R]>::try_from(&*row_states) {
-                Ok(r) => *r,
-                Err(_) => return,
+            let Some((rows, mut rs)) = fixed_block::<R, _>(rows, row_states) else {
+                return;
             };
             let bptr = self.bytes.as_ptr();
             for g in g0..g1 {
-                // SAFETY: `limit` has groups * 8 entries and g < groups.
-                let limit = unsafe {
-                    _mm256_loadu_si256(self.limit.as_ptr().add(g * LANES) as *const __m256i)
-                };
+                let limit = lane_limit(&self.limit, g);
                 let mut all = [_mm256_setzero_si256(); R];
                 let mut high = [_mm256_setzero_si256(); R];
                 // SAFETY: group g has 32 quads of 8 lanes x 4 bytes.
@@ -652,38 +627,6 @@ mod avx2 {
         }
     }
 
-    impl Kernel for Narrow {
-        type Row = [i32; QUADS];
-        const ROW_BLOCK: usize = NARROW_BLOCK;
-        fn groups(&self) -> usize {
-            self.groups
-        }
-        unsafe fn block_full(
-            &self,
-            rows: &[Self::Row],
-            rs: &mut [LaneState],
-            cs: &mut [LaneState],
-            g0: usize,
-            g1: usize,
-            first_row: usize,
-        ) {
-            // SAFETY: the caller guarantees AVX2.
-            unsafe { self.block::<NARROW_BLOCK>(rows, rs, cs, g0, g1, first_row) }
-        }
-        unsafe fn block_one(
-            &self,
-            rows: &[Self::Row],
-            rs: &mut [LaneState],
-            cs: &mut [LaneState],
-            g0: usize,
-            g1: usize,
-            first_row: usize,
-        ) {
-            // SAFETY: the caller guarantees AVX2.
-            unsafe { self.block::<1>(rows, rs, cs, g0, g1, first_row) }
-        }
-    }
-
     fn is_narrow(d: &Descriptor) -> bool {
         d.iter().all(|&v| v < 128)
     }
@@ -709,11 +652,14 @@ mod avx2 {
         let (dn1, dn2, dw2) = (pick(d1, &n1), pick(d2, &n2), pick(d2, &w2));
         // SAFETY (all three): this function's feature, entered only when detected.
         // Narrow rows x narrow columns.
-        let (r_nn, c_nn) = unsafe { run(&Narrow::pack(&dn2), &Narrow::rows(&dn1), dn2.len()) };
+        let (r_nn, c_nn) =
+            unsafe { run::<_, NARROW_BLOCK>(&Narrow::pack(&dn2), &Narrow::rows(&dn1), dn2.len()) };
         // Narrow rows x wide columns.
-        let (r_nw, c_nw) = unsafe { run(&Wide::pack(&dw2), &Wide::rows(&dn1), dw2.len()) };
+        let (r_nw, c_nw) =
+            unsafe { run::<_, WIDE_BLOCK>(&Wide::pack(&dw2), &Wide::rows(&dn1), dw2.len()) };
         // Wide rows x all columns.
-        let (r_w, c_w) = unsafe { run(&Wide::pack(d2), &Wide::rows(&pick(d1, &w1)), d2.len()) };
+        let (r_w, c_w) =
+            unsafe { run::<_, WIDE_BLOCK>(&Wide::pack(d2), &Wide::rows(&pick(d1, &w1)), d2.len()) };
 
         let remap = |b: BestTwo, idx: &[u32]| BestTwo {
             index: if b.index < 0 {
@@ -742,7 +688,7 @@ mod avx2 {
 
     /// All rows against all packed columns, rows in parallel chunks.
     #[target_feature(enable = "avx2")]
-    unsafe fn run<K: Kernel>(
+    unsafe fn run<K: Kernel, const RB: usize>(
         packed: &K,
         rows: &[K::Row],
         n2: usize,
@@ -751,13 +697,13 @@ mod avx2 {
             .par_chunks(ROW_CHUNK)
             .enumerate()
             // SAFETY: same feature as this function.
-            .map(|(c, chunk)| unsafe { chunk_best_two(packed, chunk, c * ROW_CHUNK, n2) })
+            .map(|(c, chunk)| unsafe { chunk_best_two::<K, RB>(packed, chunk, c * ROW_CHUNK, n2) })
             .collect();
         merge_parts(parts, n2)
     }
 
     #[target_feature(enable = "avx2")]
-    unsafe fn chunk_best_two<K: Kernel>(
+    unsafe fn chunk_best_two<K: Kernel, const RB: usize>(
         packed: &K,
         rows: &[K::Row],
         row0: usize,
@@ -776,16 +722,23 @@ mod avx2 {
             let tile_end = (tile + TILE_GROUPS).min(groups);
             let mut r = 0;
             while r < rows.len() {
-                let nr = K::ROW_BLOCK.min(rows.len() - r);
+                let nr = RB.min(rows.len() - r);
                 let block = &rows[r..r + nr];
                 let states = &mut row_states[r..r + nr];
                 // SAFETY: this function's feature is enabled (it requires it itself).
                 unsafe {
-                    if nr == K::ROW_BLOCK {
-                        packed.block_full(block, states, &mut col_states, tile, tile_end, row0 + r);
+                    if nr == RB {
+                        packed.block::<RB>(
+                            block,
+                            states,
+                            &mut col_states,
+                            tile,
+                            tile_end,
+                            row0 + r,
+                        );
                     } else {
                         for k in 0..nr {
-                            packed.block_one(
+                            packed.block::<1>(
                                 &block[k..k + 1],
                                 &mut states[k..k + 1],
                                 &mut col_states,
