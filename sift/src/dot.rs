@@ -424,6 +424,15 @@ mod avx2 {
         ))
     }
 
+    /// Column groups for `n` columns and the lane limits: i32::MAX per column, i32::MIN per
+    /// padding lane.
+    fn lane_limits(n: usize) -> (usize, Vec<i32>) {
+        let groups = n.div_ceil(LANES);
+        let mut limit = vec![i32::MIN; groups * LANES];
+        limit[..n].fill(i32::MAX);
+        (groups, limit)
+    }
+
     /// Group `g`'s lane limits (i32::MAX per column, i32::MIN per padding lane).
     #[target_feature(enable = "avx2")]
     #[inline]
@@ -466,9 +475,8 @@ mod avx2 {
 
     impl Wide {
         fn pack(d2: &[Descriptor]) -> Wide {
-            let groups = d2.len().div_ceil(LANES);
+            let (groups, limit) = lane_limits(d2.len());
             let mut values = vec![0i16; groups * PAIRS * LANES * 2];
-            let mut limit = vec![i32::MIN; groups * LANES];
             for (j, d) in d2.iter().enumerate() {
                 let (g, l) = (j / LANES, j % LANES);
                 for p in 0..PAIRS {
@@ -476,7 +484,6 @@ mod avx2 {
                     values[o] = d[2 * p] as i16;
                     values[o + 1] = d[2 * p + 1] as i16;
                 }
-                limit[j] = i32::MAX;
             }
             Wide {
                 groups,
@@ -546,16 +553,14 @@ mod avx2 {
 
     impl Narrow {
         fn pack(d2: &[Descriptor]) -> Narrow {
-            let groups = d2.len().div_ceil(LANES);
+            let (groups, limit) = lane_limits(d2.len());
             let mut bytes = vec![0u8; groups * QUADS * LANES * 4];
-            let mut limit = vec![i32::MIN; groups * LANES];
             for (j, d) in d2.iter().enumerate() {
                 let (g, l) = (j / LANES, j % LANES);
                 for q in 0..QUADS {
                     let o = ((g * QUADS + q) * LANES + l) * 4;
                     bytes[o..o + 4].copy_from_slice(&d[4 * q..4 * q + 4]);
                 }
-                limit[j] = i32::MAX;
             }
             Narrow {
                 groups,
