@@ -76,6 +76,7 @@ fn main() {
         selection: Selection::Eom,
         cluster_selection_epsilon: 0.0,
         allow_single_cluster: false,
+        ..Default::default()
     };
     let sizes: Vec<usize> = match args.iter().position(|a| a == "--n") {
         Some(i) => vec![args

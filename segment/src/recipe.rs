@@ -13,7 +13,7 @@ use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
 use rayon::prelude::*;
 
 use crate::hdbscan::kdtree::KdTree;
-use crate::hdbscan::{hdbscan, HdbscanParams, Selection};
+use crate::hdbscan::{hdbscan, HdbscanParams, MstAlgorithm, Selection};
 use crate::mask::{erode_cross, Mask};
 use crate::postprocess::{postprocess, PostOptions, PostResult};
 
@@ -48,6 +48,10 @@ pub struct ClusterOptions {
     /// raster order, i.e. spread evenly over the object), the others taking the label of
     /// their nearest subsampled pixel in feature space. `None`: every pixel (reference).
     pub max_cluster_points: Option<usize>,
+    /// HDBSCAN's spanning tree. Reference: `Auto` (the Python package's labels exactly, tie
+    /// order included, up to `hdbscan::PRIM_MAX_POINTS` pixels); default recipe: `Boruvka`
+    /// (its own recipe has no package result to match, so the faster tree).
+    pub hdbscan_mst: MstAlgorithm,
     pub post: PostOptions,
 }
 
@@ -62,6 +66,7 @@ impl ClusterOptions {
                 smoothing_sigma: 0.0,
                 use_bbl: false,
                 max_cluster_points: None,
+                hdbscan_mst: MstAlgorithm::Auto,
                 post: PostOptions::default(),
             },
             Recipe::Default => ClusterOptions {
@@ -72,6 +77,7 @@ impl ClusterOptions {
                 smoothing_sigma: 0.0,
                 use_bbl: true,
                 max_cluster_points: Some(DEFAULT_MAX_CLUSTER_POINTS),
+                hdbscan_mst: MstAlgorithm::Boruvka,
                 post: PostOptions::default(),
             },
         }
@@ -231,10 +237,11 @@ pub fn cluster_cube(
     }
     drop(work);
     lap(&mut timings.select, &mut since);
-    let (features, dim, pcs, hd) = match opts.recipe {
+    let (features, dim, pcs, mut hd) = match opts.recipe {
         Recipe::Reference => reference_features(&spectra, bsel, n_valid, opts)?,
         Recipe::Default => default_features(&spectra, bsel, n_valid, opts)?,
     };
+    hd.algorithm = opts.hdbscan_mst;
     lap(&mut timings.features, &mut since);
     let labels = match opts.recipe {
         Recipe::Reference => {
@@ -304,6 +311,7 @@ fn reference_features(
         selection: Selection::Eom,
         cluster_selection_epsilon: 0.3,
         allow_single_cluster: true,
+        ..Default::default()
     };
     Ok((f, dim, k, hd))
 }
@@ -373,6 +381,7 @@ fn default_features(
         selection: Selection::Leaf,
         cluster_selection_epsilon: 0.0,
         allow_single_cluster: true,
+        ..Default::default()
     };
     Ok((f, dim, k, hd))
 }

@@ -1,4 +1,6 @@
-//! Our HDBSCAN against the Python `hdbscan` package (exact MST mode) on synthetic blobs.
+//! Our HDBSCAN against the Python `hdbscan` package (exact MST mode) on synthetic blobs:
+//! identical labels to its `prims_kdtree` (numpy's portable argsort), and within ties of
+//! its default Boruvka call; our Boruvka tree within ties of both.
 #![allow(clippy::needless_range_loop)]
 
 mod common;
@@ -7,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sherd_segment::hdbscan::kdtree::KdTree;
 use sherd_segment::hdbscan::mst::{core_distances, mutual_reachability_mst};
-use sherd_segment::hdbscan::{hdbscan, HdbscanParams, Selection};
+use sherd_segment::hdbscan::{hdbscan, HdbscanParams, MstAlgorithm, Selection};
 use sherd_segment::metrics::adjusted_rand_index;
 
 /// Gaussian blobs with different spreads plus a uniform background.
@@ -37,21 +39,44 @@ pub fn blobs(n: usize, dim: usize, centers: usize, seed: u64) -> Vec<f64> {
     pts
 }
 
+/// Our labels must equal the package's `prims_kdtree` labels exactly.
+fn compare_exact(name: &str, pts: &[f64], dim: usize, params: &HdbscanParams) {
+    let tmp = tempfile::tempdir().unwrap();
+    let ours = hdbscan(pts, dim, params).unwrap();
+    let op = common::OracleParams {
+        algorithm: "prims_kdtree",
+        portable_sort: true,
+        ..oracle_params(params)
+    };
+    let (theirs, secs) = common::python_hdbscan(pts, dim, &op, tmp.path());
+    let differ = ours.iter().zip(&theirs).filter(|(a, b)| a != b).count();
+    let k = theirs.iter().max().map_or(0, |m| m + 1);
+    eprintln!("{name}: vs prims_kdtree, labels differ at {differ} of {} points, {k} clusters, python {secs:.2}s", ours.len());
+    assert_eq!(
+        differ, 0,
+        "{name}: labels differ from the package's prims_kdtree"
+    );
+}
+
+fn oracle_params(params: &HdbscanParams) -> common::OracleParams<'static> {
+    common::OracleParams {
+        mcs: params.min_cluster_size,
+        ms: params.min_samples.unwrap_or(params.min_cluster_size),
+        method: match params.selection {
+            Selection::Eom => "eom",
+            Selection::Leaf => "leaf",
+        },
+        eps: params.cluster_selection_epsilon,
+        single: params.allow_single_cluster,
+        ..Default::default()
+    }
+}
+
+/// Our labels (any tree) against the package's default call: equal up to tied splits.
 fn compare(name: &str, pts: &[f64], dim: usize, params: &HdbscanParams) {
     let tmp = tempfile::tempdir().unwrap();
     let ours = hdbscan(pts, dim, params).unwrap();
-    let method = match params.selection {
-        Selection::Eom => "eom",
-        Selection::Leaf => "leaf",
-    };
-    let op = common::OracleParams {
-        mcs: params.min_cluster_size,
-        ms: params.min_samples.unwrap_or(params.min_cluster_size),
-        method,
-        eps: params.cluster_selection_epsilon,
-        single: params.allow_single_cluster,
-        approx: false,
-    };
+    let op = oracle_params(params);
     let (theirs, secs) = common::python_hdbscan(pts, dim, &op, tmp.path());
     let ari = adjusted_rand_index(&ours, &theirs);
     let noise_diff = ours
@@ -138,6 +163,7 @@ fn blobs_match_python_hdbscan() {
                 selection: Selection::Eom,
                 cluster_selection_epsilon: 0.3,
                 allow_single_cluster: true,
+                ..Default::default()
             },
         ),
         (
@@ -154,6 +180,13 @@ fn blobs_match_python_hdbscan() {
     ];
     for (dim, centers, seed, params) in sets {
         let pts = blobs(10_000, dim, centers, seed);
+        // Auto takes Prim at this size.
+        compare_exact(&format!("blobs {dim}d"), &pts, dim, &params);
         compare(&format!("blobs {dim}d"), &pts, dim, &params);
+        let boruvka = HdbscanParams {
+            algorithm: MstAlgorithm::Boruvka,
+            ..params
+        };
+        compare(&format!("blobs {dim}d boruvka"), &pts, dim, &boruvka);
     }
 }

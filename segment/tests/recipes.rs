@@ -5,7 +5,7 @@
 mod common;
 
 use sherd_segment::envi::{EnviCube, OpenOptions};
-use sherd_segment::hdbscan::{hdbscan, HdbscanParams, Selection};
+use sherd_segment::hdbscan::{hdbscan, HdbscanParams, MstAlgorithm, Selection};
 use sherd_segment::metrics::{adjusted_rand_index, normalized_mutual_info};
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::synthetic::{generate, SyntheticSpec};
@@ -110,36 +110,61 @@ fn potsdam_quality_and_hdbscan_vs_python() {
                 selection: Selection::Eom,
                 cluster_selection_epsilon: 0.3,
                 allow_single_cluster: true,
+                ..Default::default()
             };
+            // Auto: Prim at this size, the package's tie order.
             let l_ours = hdbscan(&out.features, out.feature_dim, &params).unwrap();
+            let l_boruvka = hdbscan(
+                &out.features,
+                out.feature_dim,
+                &HdbscanParams {
+                    algorithm: MstAlgorithm::Boruvka,
+                    ..params.clone()
+                },
+            )
+            .unwrap();
             let tmp = tempfile::tempdir().unwrap();
-            let op = common::OracleParams {
+            let default_call = common::OracleParams {
                 mcs: params.min_cluster_size,
                 ms: params.min_samples.unwrap(),
                 method: "eom",
                 eps: 0.3,
                 single: true,
-                approx: false,
+                ..Default::default()
+            };
+            let prims = common::OracleParams {
+                algorithm: "prims_kdtree",
+                portable_sort: true,
+                ..default_call
+            };
+            let (l_prims, _) =
+                common::python_hdbscan(&out.features, out.feature_dim, &prims, tmp.path());
+            let differ = l_ours.iter().zip(&l_prims).filter(|(a, b)| a != b).count();
+            eprintln!("potsdam features vs python hdbscan prims_kdtree (portable argsort): labels differ at {differ} of {n}");
+            assert_eq!(differ, 0, "labels differ from the package's prims_kdtree");
+            let default_call = common::OracleParams {
+                algorithm: "best",
+                portable_sort: false,
+                ..prims
             };
             let (l_py, secs) =
-                common::python_hdbscan(&out.features, out.feature_dim, &op, tmp.path());
-            let ari_py = adjusted_rand_index(&l_ours, &l_py);
-            let noise_diff = l_ours
-                .iter()
-                .zip(&l_py)
-                .filter(|(a, b)| (**a == -1) != (**b == -1))
-                .count();
-            eprintln!("potsdam features vs python hdbscan: ARI {ari_py:.6}, noise differs at {noise_diff} of {n}, python {secs:.2}s");
-            let mut pairs = std::collections::HashMap::new();
-            for (a, b) in l_ours.iter().zip(&l_py) {
-                *pairs.entry((*a, *b)).or_insert(0usize) += 1;
+                common::python_hdbscan(&out.features, out.feature_dim, &default_call, tmp.path());
+            for (name, l) in [("prim", &l_ours), ("boruvka", &l_boruvka)] {
+                let ari_py = adjusted_rand_index(l, &l_py);
+                let noise_diff = l
+                    .iter()
+                    .zip(&l_py)
+                    .filter(|(a, b)| (**a == -1) != (**b == -1))
+                    .count();
+                eprintln!("potsdam features, our {name} tree vs python hdbscan default call: ARI {ari_py:.6}, noise differs at {noise_diff} of {n}, python {secs:.2}s");
+                // The default call (Boruvka, numpy's CPU-specific argsort) may order tied
+                // edges differently from its own prims_kdtree (see hdbscan_python.rs).
+                assert!(ari_py >= 0.998, "{name}: ARI {ari_py}");
+                assert!(
+                    noise_diff * 1000 <= n,
+                    "{name}: noise differs at {noise_diff}"
+                );
             }
-            let mut pv: Vec<_> = pairs.into_iter().collect();
-            pv.sort();
-            eprintln!("contingency (ours, python, count): {pv:?}");
-            // Differences come from equal-weight MST edges (see hdbscan_python.rs).
-            assert!(ari_py >= 0.998, "ARI {ari_py}");
-            assert!(noise_diff * 1000 <= n, "noise differs at {noise_diff}");
         }
     }
     assert!(

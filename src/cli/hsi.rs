@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::{Subcommand, ValueEnum};
 use sherd_segment::envi::{ByteOrder, EnviCube, OpenOptions};
+use sherd_segment::hdbscan::MstAlgorithm;
 use sherd_segment::mask::{load_mask_png, quarter_turns};
 use sherd_segment::output::{
     cluster_summaries, write_colour_png, write_label_png, write_summary, Summary,
@@ -70,11 +71,23 @@ pub enum HsiCommand {
         /// Gaussian smoothing sigma in pixels (0 = none).
         #[arg(long)]
         smooth: Option<f64>,
+        /// HDBSCAN spanning tree: prim reproduces the Python package's labels exactly
+        /// (O(n^2)), boruvka is fast; auto takes prim up to 40,000 pixels. Defaults: auto
+        /// for the reference recipe, boruvka for the default recipe.
+        #[arg(long, value_enum)]
+        hdbscan_mst: Option<MstArg>,
         #[arg(long, value_enum)]
         byte_order: Option<ByteOrderArg>,
         #[arg(short, long)]
         output: PathBuf,
     },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MstArg {
+    Auto,
+    Prim,
+    Boruvka,
 }
 
 fn open_opts(b: Option<ByteOrderArg>) -> OpenOptions {
@@ -183,6 +196,7 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             recipe,
             pca_variance,
             smooth,
+            hdbscan_mst,
             byte_order,
             output,
         } => {
@@ -223,6 +237,13 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             }
             if let Some(s) = smooth {
                 opts.smoothing_sigma = s;
+            }
+            if let Some(m) = hdbscan_mst {
+                opts.hdbscan_mst = match m {
+                    MstArg::Auto => MstAlgorithm::Auto,
+                    MstArg::Prim => MstAlgorithm::Prim,
+                    MstArg::Boruvka => MstAlgorithm::Boruvka,
+                };
             }
             let data = CubeData {
                 bip: &bip,

@@ -6,20 +6,27 @@
 //! `approx_min_span_tree=False`, which equals the default whenever the default is minimal.
 //!
 //! Ties: mutual-reachability MSTs have many equal-weight edges (a point's edges to nearer
-//! neighbours all weigh its core distance), and single linkage depends on their order.
-//! We order them by (weight, lower index, higher index). The package takes the order its
-//! Boruvka emits them in, then `np.argsort` (numpy's default unstable sort, which on
-//! AVX-512 CPUs is x86-simd-sort, so the order even depends on the CPU). That order is not
-//! reproducible without re-implementing both, so labels can differ at tied splits. Measured
-//! on the Potsdam reference features (18063 points, 1838 of 18062 MST edges tied,
-//! `tests/hdbscan_ties.py`): the package's own MST relabelled with our tie order gives ARI
-//! 0.99884 against the package, random tie orders 0.99828 to 0.99997, i.e. differences of
-//! the size we see (0.99881) are within the package's own tie-order spread.
+//! neighbours all weigh its core distance), and single linkage depends on their order, so
+//! labels can differ at tied splits. Two spanning trees, see [`MstAlgorithm`]:
+//! - [`MstAlgorithm::Prim`] reproduces the package's `prims_kdtree` edge for edge (its Prim
+//!   loop, then numpy's portable argsort, `npsort`): identical labels, O(n^2) time.
+//! - [`MstAlgorithm::Boruvka`] is O(n log n)-ish and orders ties by (weight, lower index,
+//!   higher index). The package's Boruvka emits edges in an order that depends on
+//!   scikit-learn's k-d tree layout, and numpy's default argsort is x86-simd-sort on AVX2 /
+//!   AVX-512 CPUs, whose tie order differs by CPU, so the package does not agree with
+//!   itself across algorithms and CPUs at ties either. Measured on the Potsdam reference
+//!   features (18063 points, 1838 of 18062 MST edges tied, `tests/hdbscan_ties.py`): the
+//!   package's own MST relabelled with our tie order gives ARI 0.99884 against the
+//!   package, random tie orders 0.99828 to 0.99997.
+//!
+//! [`MstAlgorithm::Auto`] (the default) takes Prim up to [`PRIM_MAX_POINTS`] points.
 
 pub mod filter;
 pub mod kdtree;
 pub mod knn;
 pub mod mst;
+pub mod npsort;
+pub mod prim;
 mod pyset;
 pub mod tree;
 
@@ -36,7 +43,24 @@ pub struct HdbscanParams {
     pub selection: Selection,
     pub cluster_selection_epsilon: f64,
     pub allow_single_cluster: bool,
+    pub algorithm: MstAlgorithm,
 }
+
+/// Which spanning tree (the package's `algorithm`, for its two k-d tree variants).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MstAlgorithm {
+    /// Prim up to [`PRIM_MAX_POINTS`] points, Boruvka above.
+    #[default]
+    Auto,
+    /// The package's `prims_kdtree`, tie order included: labels identical to it. O(n^2).
+    Prim,
+    /// Dual-tree Boruvka, ties by index: fast on large n.
+    Boruvka,
+}
+
+/// Largest n for which [`MstAlgorithm::Auto`] takes Prim's O(n^2) tree (about a second at
+/// 6 dimensions on 2 cores).
+pub const PRIM_MAX_POINTS: usize = 40_000;
 
 impl Default for HdbscanParams {
     /// The package defaults: min_cluster_size 5, EOM, epsilon 0, no single cluster.
@@ -47,6 +71,7 @@ impl Default for HdbscanParams {
             selection: Selection::Eom,
             cluster_selection_epsilon: 0.0,
             allow_single_cluster: false,
+            algorithm: MstAlgorithm::Auto,
         }
     }
 }
@@ -131,14 +156,28 @@ pub fn hdbscan_timed(
     let cd = mst::core_distances(&tree, min_samples);
     timings.core = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
-    let mut edges = mst::mutual_reachability_mst(&tree, &cd);
+    let prim = match params.algorithm {
+        MstAlgorithm::Auto => n <= PRIM_MAX_POINTS,
+        MstAlgorithm::Prim => true,
+        MstAlgorithm::Boruvka => false,
+    };
+    let edges = if prim {
+        let mut core = vec![0.0; n];
+        for (t, &i) in tree.order.iter().enumerate() {
+            core[i as usize] = cd.core[t];
+        }
+        prim::package_order_mst(points, dim, &core)
+    } else {
+        let mut edges = mst::mutual_reachability_mst(&tree, &cd);
+        edges.sort_unstable_by(|x, y| {
+            x.weight
+                .total_cmp(&y.weight)
+                .then((x.a.min(x.b), x.a.max(x.b)).cmp(&(y.a.min(y.b), y.a.max(y.b))))
+        });
+        edges
+    };
     timings.mst = t2.elapsed().as_secs_f64();
     let t3 = std::time::Instant::now();
-    edges.sort_unstable_by(|x, y| {
-        x.weight
-            .total_cmp(&y.weight)
-            .then((x.a.min(x.b), x.a.max(x.b)).cmp(&(y.a.min(y.b), y.a.max(y.b))))
-    });
     let hier = tree::single_linkage(n, &edges);
     let rows = tree::condense(&hier, n, params.min_cluster_size);
     let labels = tree::extract_labels(

@@ -29,6 +29,7 @@ pub fn python_has(module: &str) -> bool {
 }
 
 /// Parameters passed to tests/hdbscan_oracle.py.
+#[derive(Clone, Copy)]
 pub struct OracleParams<'a> {
     pub mcs: usize,
     pub ms: usize,
@@ -36,6 +37,26 @@ pub struct OracleParams<'a> {
     pub eps: f64,
     pub single: bool,
     pub approx: bool,
+    /// The package's `algorithm` ("best", "prims_kdtree", ...).
+    pub algorithm: &'a str,
+    /// Run numpy on its portable code path (`NPY_DISABLE_CPU_FEATURES`): its argsort then
+    /// orders equal keys as `sherd_segment::hdbscan::npsort` does, on any CPU.
+    pub portable_sort: bool,
+}
+
+impl Default for OracleParams<'_> {
+    fn default() -> Self {
+        OracleParams {
+            mcs: 5,
+            ms: 5,
+            method: "eom",
+            eps: 0.0,
+            single: false,
+            approx: false,
+            algorithm: "best",
+            portable_sort: false,
+        }
+    }
 }
 
 /// Runs the Python `hdbscan` package; returns (labels, seconds).
@@ -46,7 +67,11 @@ pub fn python_hdbscan(points: &[f64], dim: usize, p: &OracleParams, tmp: &Path) 
     let bytes: Vec<u8> = points.iter().flat_map(|v| v.to_le_bytes()).collect();
     std::fs::write(&pts, bytes).unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/hdbscan_oracle.py");
-    let o = Command::new("python3")
+    let mut cmd = Command::new("python3");
+    if p.portable_sort {
+        cmd.env("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4 AVX2 AVX512F");
+    }
+    let o = cmd
         .arg(script)
         .arg(&pts)
         .arg(n.to_string())
@@ -58,12 +83,18 @@ pub fn python_hdbscan(points: &[f64], dim: usize, p: &OracleParams, tmp: &Path) 
         .arg(p.eps.to_string())
         .arg(if p.single { "1" } else { "0" })
         .arg(if p.approx { "1" } else { "0" })
+        .arg(p.algorithm)
         .output()
         .expect("python3");
     assert!(
         o.status.success(),
         "hdbscan oracle failed: {}",
         String::from_utf8_lossy(&o.stderr)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !p.portable_sort || err.contains("numpy argsort: portable"),
+        "numpy did not take its portable argsort under NPY_DISABLE_CPU_FEATURES: {err}"
     );
     let secs: f64 = String::from_utf8_lossy(&o.stdout)
         .trim()

@@ -1,0 +1,96 @@
+//! `sherd hsi cluster` on a small synthetic Specim-like cube: both HDBSCAN trees, the
+//! labels image against the painted regions, and a bad option value.
+
+use std::path::Path;
+use std::process::Command;
+
+use sherd_segment::envi::{write_envi, DataType, EnviHeader, Interleave};
+use sherd_segment::metrics::adjusted_rand_index;
+use sherd_segment::synthetic::{generate, SyntheticSpec};
+
+fn write_cube(dir: &Path) -> (Vec<bool>, Vec<u8>) {
+    let spec = SyntheticSpec {
+        lines: 160,
+        samples: 160,
+        bands: 64,
+        seed: 3,
+        ..Default::default()
+    };
+    let syn = generate(&spec);
+    let mut h = EnviHeader::new(spec.samples, spec.lines, spec.bands, DataType::F32);
+    h.interleave = Interleave::Bil;
+    h.wavelength = Some(syn.wavelengths.clone());
+    let v: Vec<f64> = syn.bip.iter().map(|&x| x as f64).collect();
+    write_envi(&dir.join("cube.hdr"), &dir.join("cube.raw"), &h, &v).unwrap();
+    let png: Vec<u8> = syn.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    image::GrayImage::from_raw(spec.samples as u32, spec.lines as u32, png)
+        .unwrap()
+        .save(dir.join("mask.png"))
+        .unwrap();
+    (syn.mask, syn.truth)
+}
+
+fn cluster(dir: &Path, out: &str, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sherd"))
+        .args(["--threads", "2", "hsi", "cluster", "--cube"])
+        .arg(dir.join("cube.hdr"))
+        .arg("--mask")
+        .arg(dir.join("mask.png"))
+        .args(extra)
+        .arg("-o")
+        .arg(dir.join(out))
+        .output()
+        .unwrap()
+}
+
+fn labels(path: &Path) -> Vec<i32> {
+    let img = image::open(path).unwrap().to_luma16();
+    img.as_raw().iter().map(|&v| v as i32).collect()
+}
+
+#[test]
+fn both_hdbscan_trees_find_the_painted_regions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mask, truth) = write_cube(tmp.path());
+    let mut runs = Vec::new();
+    for tree in ["prim", "boruvka"] {
+        let out = cluster(tmp.path(), tree, &["--hdbscan-mst", tree]);
+        assert!(
+            out.status.success(),
+            "{tree}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let l = labels(&tmp.path().join(tree).join("labels.png"));
+        assert_eq!(l.len(), mask.len());
+        // Ids only inside the mask (the edge band and erosion may leave some at 0).
+        assert!(l.iter().zip(&mask).all(|(&v, &m)| m || v == 0), "{tree}");
+        let idx: Vec<usize> = (0..l.len()).filter(|&i| mask[i] && l[i] > 0).collect();
+        assert!(
+            idx.len() * 2 > mask.iter().filter(|&&m| m).count(),
+            "{tree}"
+        );
+        let a: Vec<i32> = idx.iter().map(|&i| l[i]).collect();
+        let t: Vec<i32> = idx.iter().map(|&i| truth[i] as i32).collect();
+        let ari = adjusted_rand_index(&a, &t);
+        eprintln!(
+            "{tree}: ARI vs painted regions {ari:.3} on {} px",
+            idx.len()
+        );
+        assert!(ari >= 0.95, "{tree}: ARI {ari}");
+        runs.push(l);
+    }
+    // The two trees differ at most at tied merges.
+    let agree = adjusted_rand_index(&runs[0], &runs[1]);
+    assert!(agree >= 0.99, "prim vs boruvka ARI {agree}");
+}
+
+#[test]
+fn an_unknown_tree_is_refused_before_any_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    write_cube(tmp.path());
+    let out = cluster(tmp.path(), "bad", &["--hdbscan-mst", "kruskal"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("kruskal") && err.contains("boruvka"), "{err}");
+    assert!(!tmp.path().join("bad").exists());
+}
