@@ -4,6 +4,8 @@
 //! `--write-cube DIR`: also write the synthetic cube (ENVI BIL float32) and its mask PNG to
 //! DIR and stop, to time the whole `sherd hsi cluster DIR/synthetic.hdr --mask DIR/mask.png`.
 //! `--approx`: only that `approx_min_span_tree` mode of the package (default both).
+//! `--prim`: our Prim tree against the package's `prims_kdtree` with numpy's portable
+//! argsort (identical labels expected) instead of the default trees.
 //! `--repeat R`: run ours R times (default 1) and take the median for the ratio: one run of
 //! ours lasts a few seconds, so on a shared machine a load spike can double it, while the
 //! package's run lasts long enough to average the load out.
@@ -12,7 +14,7 @@
 use std::process::Command;
 use std::time::Instant;
 
-use sherd_segment::hdbscan::{hdbscan_timed, HdbscanParams, Selection};
+use sherd_segment::hdbscan::{hdbscan_timed, HdbscanParams, MstAlgorithm, Selection};
 use sherd_segment::metrics::adjusted_rand_index;
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::synthetic::{generate, SyntheticSpec};
@@ -65,6 +67,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(2);
     let skip_py = args.iter().any(|a| a == "--skip-python");
+    let prim = args.iter().any(|a| a == "--prim");
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global();
@@ -76,7 +79,11 @@ fn main() {
         selection: Selection::Eom,
         cluster_selection_epsilon: 0.0,
         allow_single_cluster: false,
-        ..Default::default()
+        algorithm: if prim {
+            MstAlgorithm::Prim
+        } else {
+            MstAlgorithm::Auto
+        },
     };
     let sizes: Vec<usize> = match args.iter().position(|a| a == "--n") {
         Some(i) => vec![args
@@ -138,16 +145,22 @@ fn main() {
         let modes: Vec<&str> = match args.iter().position(|a| a == "--approx") {
             Some(i) if args.get(i + 1).map(String::as_str) == Some("0") => vec!["0"],
             Some(i) if args.get(i + 1).map(String::as_str) == Some("1") => vec!["1"],
+            _ if prim => vec!["0"],
             _ => vec!["0", "1"],
         };
         for approx in modes {
-            let o = Command::new("python3")
+            let mut cmd = Command::new("python3");
+            if prim {
+                cmd.env("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4 AVX2 AVX512F");
+            }
+            let o = cmd
                 .arg(script)
                 .arg(&p)
                 .arg(n.to_string())
                 .arg(dim.to_string())
                 .arg(&out)
                 .args(["30", "8", "eom", "0", "0", approx])
+                .arg(if prim { "prims_kdtree" } else { "best" })
                 .output();
             match o {
                 Ok(o) if o.status.success() => {
@@ -165,8 +178,14 @@ fn main() {
                         .zip(&labels)
                         .filter(|(a, b)| (**a == -1) != (**b == -1))
                         .count();
+                    let differ = ours.iter().zip(&labels).filter(|(a, b)| a != b).count();
+                    let call = if prim {
+                        "algorithm=prims_kdtree".to_string()
+                    } else {
+                        format!("approx_min_span_tree={approx}")
+                    };
                     println!(
-                        "python n={n} approx_min_span_tree={approx}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x (to ours' median; {:.1}x to our min), ARI vs ours {:.6}, noise differs at {noise_diff}; {}",
+                        "python n={n} {call}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x (to ours' median; {:.1}x to our min), ARI vs ours {:.6}, noise differs at {noise_diff}, labels differ at {differ}; {}",
                         py / secs,
                         py / runs[0],
                         adjusted_rand_index(&ours, &labels),
