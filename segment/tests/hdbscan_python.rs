@@ -104,7 +104,7 @@ fn compare(name: &str, pts: &[f64], dim: usize, params: &HdbscanParams) {
         }
     }
     assert!(ari >= 0.999, "{name}: ARI {ari}");
-    // The package sorts MST edges with an unstable (AVX-512) argsort, so the merge order of
+    // The package sorts MST edges with numpy's unstable (SIMD on AVX2 / AVX-512) argsort, so the merge order of
     // equal-weight edges is arbitrary there; a point whose two MST edges have exactly the
     // same weight may then leave at a split either way. Any noise difference must be such a
     // tie, and rare.
@@ -188,5 +188,51 @@ fn blobs_match_python_hdbscan() {
             ..params
         };
         compare(&format!("blobs {dim}d boruvka"), &pts, dim, &boruvka);
+    }
+}
+
+/// `npsort::argsort` against numpy's portable argsort (the order the package's tied edges
+/// get): ties at several densities and sizes, presorted, reversed, all equal, and keys that
+/// drive the introsort into its heapsort.
+#[test]
+fn numpy_portable_argsort_is_reproduced() {
+    use sherd_segment::hdbscan::npsort::{adversarial_keys, argsort};
+    if !common::python_has("numpy") {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut cases: Vec<(String, Vec<f64>)> = Vec::new();
+    for n in [17usize, 100, 1000, 18_062] {
+        for levels in [3u32, 50, 1 << 30] {
+            let keys = (0..n).map(|_| rng.random_range(0..levels) as f64).collect();
+            cases.push((format!("random n {n} levels {levels}"), keys));
+        }
+    }
+    let sorted: Vec<f64> = (0..3000).map(|i| (i / 7) as f64).collect();
+    let reversed: Vec<f64> = sorted.iter().rev().copied().collect();
+    cases.push(("sorted with runs".into(), sorted));
+    cases.push(("reversed with runs".into(), reversed));
+    cases.push(("all equal".into(), vec![0.5; 777]));
+    cases.push(("adversarial (heapsort)".into(), adversarial_keys(2000)));
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/numpy_argsort.py");
+    for (name, keys) in cases {
+        let (kp, op) = (tmp.path().join("k.f64"), tmp.path().join("p.i64"));
+        let bytes: Vec<u8> = keys.iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(&kp, bytes).unwrap();
+        let o = std::process::Command::new("python3")
+            .env("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4 AVX2 AVX512F")
+            .arg(script)
+            .arg(&kp)
+            .arg(&op)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let theirs: Vec<u32> = std::fs::read(&op)
+            .unwrap()
+            .chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as u32)
+            .collect();
+        assert_eq!(argsort(&keys), theirs, "{name}");
     }
 }

@@ -14,19 +14,25 @@ const SMALL: usize = 15;
 
 /// The permutation `np.argsort(keys)` returns (portable numpy). Keys must not be NaN.
 pub fn argsort(keys: &[f64]) -> Vec<u32> {
-    let n = keys.len();
+    argsort_by(keys.len(), |a, b| keys[a as usize] < keys[b as usize]).0
+}
+
+/// The same introsort over `n` items compared by `less`; also says whether a range fell
+/// back to the heapsort (tests drive it there with an adversarial comparator).
+pub fn argsort_by(n: usize, mut less: impl FnMut(u32, u32) -> bool) -> (Vec<u32>, bool) {
     let mut t: Vec<u32> = (0..n as u32).collect();
+    let mut heap_used = false;
     if n < 2 {
-        return t;
+        return (t, heap_used);
     }
-    let less = |a: u32, b: u32| keys[a as usize] < keys[b as usize];
     // (left, right, depth) of ranges still to sort, inclusive bounds.
     let mut stack: Vec<(usize, usize, i64)> = Vec::new();
     let (mut pl, mut pr) = (0usize, n - 1);
     let mut depth = 2 * (usize::BITS - 1 - n.leading_zeros()) as i64;
     loop {
         if depth < 0 {
-            heapsort(keys, &mut t[pl..=pr]);
+            heap_used = true;
+            heapsort(&mut t[pl..=pr], &mut less);
         } else {
             while pr - pl > SMALL {
                 let pm = pl + ((pr - pl) >> 1);
@@ -39,18 +45,18 @@ pub fn argsort(keys: &[f64]) -> Vec<u32> {
                 if less(t[pm], t[pl]) {
                     t.swap(pm, pl);
                 }
-                let vp = keys[t[pm] as usize];
+                let pivot = t[pm];
                 let mut pi = pl;
                 let mut pj = pr - 1;
                 t.swap(pm, pj);
                 loop {
-                    // Sentinels: t[pl] <= vp and t[pr - 1] == vp stop both scans.
+                    // Sentinels: t[pl] <= pivot and t[pr - 1] == pivot stop both scans.
                     pi += 1;
-                    while keys[t[pi] as usize] < vp {
+                    while less(t[pi], pivot) {
                         pi += 1;
                     }
                     pj -= 1;
-                    while vp < keys[t[pj] as usize] {
+                    while less(pivot, t[pj]) {
                         pj -= 1;
                     }
                     if pi >= pj {
@@ -70,9 +76,8 @@ pub fn argsort(keys: &[f64]) -> Vec<u32> {
             }
             for i in pl + 1..=pr {
                 let vi = t[i];
-                let v = keys[vi as usize];
                 let mut j = i;
-                while j > pl && v < keys[t[j - 1] as usize] {
+                while j > pl && less(vi, t[j - 1]) {
                     t[j] = t[j - 1];
                     j -= 1;
                 }
@@ -88,24 +93,23 @@ pub fn argsort(keys: &[f64]) -> Vec<u32> {
             None => break,
         }
     }
-    t
+    (t, heap_used)
 }
 
 /// numpy's `aheapsort_` (1-based sift-down heap) on one range of the permutation.
-fn heapsort(keys: &[f64], t: &mut [u32]) {
+fn heapsort(t: &mut [u32], less: &mut impl FnMut(u32, u32) -> bool) {
     let n = t.len();
     if n < 2 {
         return;
     }
-    let key = |x: u32| keys[x as usize];
     // a[i] is t[i - 1].
-    let sift = |t: &mut [u32], mut i: usize, n: usize, tmp: u32| {
+    let mut sift = |t: &mut [u32], mut i: usize, n: usize, tmp: u32| {
         let mut j = 2 * i;
         while j <= n {
-            if j < n && key(t[j - 1]) < key(t[j]) {
+            if j < n && less(t[j - 1], t[j]) {
                 j += 1;
             }
-            if key(tmp) < key(t[j - 1]) {
+            if less(tmp, t[j - 1]) {
                 t[i - 1] = t[j - 1];
                 i = j;
                 j += j;
@@ -126,6 +130,30 @@ fn heapsort(keys: &[f64], t: &mut [u32]) {
         m -= 1;
         sift(t, 1, m, tmp);
     }
+}
+
+/// Keys on which this introsort (hence numpy's) exhausts its depth and heapsorts:
+/// McIlroy's adversary ("A killer adversary for quicksort", 1999) run against it.
+pub fn adversarial_keys(n: usize) -> Vec<f64> {
+    let gas = n as u64;
+    let mut val = vec![gas; n];
+    let mut solid = 0u64;
+    let mut candidate = 0u32;
+    let _ = argsort_by(n, |x, y| {
+        let (xi, yi) = (x as usize, y as usize);
+        if val[xi] == gas && val[yi] == gas {
+            let f = if x == candidate { xi } else { yi };
+            val[f] = solid;
+            solid += 1;
+        }
+        if val[xi] == gas {
+            candidate = x;
+        } else if val[yi] == gas {
+            candidate = y;
+        }
+        val[xi] < val[yi]
+    });
+    val.into_iter().map(|v| v as f64).collect()
 }
 
 #[cfg(test)]
@@ -190,17 +218,18 @@ mod tests {
     }
 
     #[test]
-    fn heapsort_fallback_sorts() {
-        // Median-of-three killer-like input to drive the depth limit.
-        let n = 4096;
-        let mut keys = vec![0.0; n];
-        for (i, k) in keys.iter_mut().enumerate() {
-            *k = if i % 2 == 0 { i as f64 } else { (n - i) as f64 };
+    fn the_adversary_reaches_the_heapsort_which_sorts() {
+        for n in [100usize, 2000] {
+            let keys = adversarial_keys(n);
+            let (p, heap) = argsort_by(n, |a, b| keys[a as usize] < keys[b as usize]);
+            assert!(heap, "n {n}: no heapsort");
+            assert!(p
+                .windows(2)
+                .all(|w| keys[w[0] as usize] <= keys[w[1] as usize]));
         }
-        let mut t: Vec<u32> = (0..n as u32).collect();
-        heapsort(&keys, &mut t);
-        assert!(t
-            .windows(2)
-            .all(|w| keys[w[0] as usize] <= keys[w[1] as usize]));
+        // Random keys never get there.
+        let mut s = 1u64;
+        let keys: Vec<f64> = (0..5000).map(|_| (lcg(&mut s) % 100) as f64).collect();
+        assert!(!argsort_by(keys.len(), |a, b| keys[a as usize] < keys[b as usize]).1);
     }
 }
