@@ -178,14 +178,15 @@ fn main() {
                         .zip(&labels)
                         .filter(|(a, b)| (**a == -1) != (**b == -1))
                         .count();
+                    // Same numbering only when the trees are the same (Prim).
                     let differ = ours.iter().zip(&labels).filter(|(a, b)| a != b).count();
                     let call = if prim {
-                        "algorithm=prims_kdtree".to_string()
+                        format!("algorithm=prims_kdtree (labels differ at {differ})")
                     } else {
                         format!("approx_min_span_tree={approx}")
                     };
                     println!(
-                        "python n={n} {call}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x (to ours' median; {:.1}x to our min), ARI vs ours {:.6}, noise differs at {noise_diff}, labels differ at {differ}; {}",
+                        "python n={n} {call}: {py:.2}s (core_dist_n_jobs=2), ratio {:.1}x (to ours' median; {:.1}x to our min), ARI vs ours {:.6}, noise differs at {noise_diff}; {}",
                         py / secs,
                         py / runs[0],
                         adjusted_rand_index(&ours, &labels),
