@@ -98,10 +98,6 @@ fn compare(name: &str, pts: &[f64], dim: usize, params: &HdbscanParams) {
             .map(|(i, (a, b))| (i, *a, *b))
             .collect();
         eprintln!("{name}: differing points (index, ours, python): {bad:?}");
-        if let Ok(dir) = std::env::var("SHERD_DUMP") {
-            let bytes: Vec<u8> = pts.iter().flat_map(|v| v.to_le_bytes()).collect();
-            std::fs::write(format!("{dir}/{}.f64", name.replace(' ', "_")), bytes).unwrap();
-        }
     }
     assert!(ari >= 0.999, "{name}: ARI {ari}");
     // The package sorts MST edges with numpy's unstable (SIMD on AVX2 / AVX-512) argsort, so the merge order of
@@ -180,6 +176,11 @@ fn blobs_match_python_hdbscan() {
     ];
     for (dim, centers, seed, params) in sets {
         let pts = blobs(10_000, dim, centers, seed);
+        if let Ok(dir) = std::env::var("SHERD_DUMP") {
+            // For tests/hdbscan_self_agreement.py.
+            let bytes: Vec<u8> = pts.iter().flat_map(|v| v.to_le_bytes()).collect();
+            std::fs::write(format!("{dir}/blobs_{dim}d.f64"), bytes).unwrap();
+        }
         // Auto takes Prim at this size.
         compare_exact(&format!("blobs {dim}d"), &pts, dim, &params);
         compare(&format!("blobs {dim}d"), &pts, dim, &params);
