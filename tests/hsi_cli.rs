@@ -60,6 +60,13 @@ fn both_hdbscan_trees_find_the_painted_regions() {
             "{tree}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
+        let summary: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(tmp.path().join(tree).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["hdbscan_tree"], tree);
+        let used = summary["hdbscan_points"].as_u64().unwrap();
+        assert!(used > 1000 && used <= summary["masked_pixels"].as_u64().unwrap());
         let l = labels(&tmp.path().join(tree).join("labels.png"));
         assert_eq!(l.len(), mask.len());
         // Ids only inside the mask (the edge band and erosion may leave some at 0).

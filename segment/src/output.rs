@@ -87,7 +87,39 @@ pub struct Summary {
     pub pca_components: usize,
     pub feature_dim: usize,
     pub hdbscan_clusters: usize,
+    /// Points HDBSCAN ran on and its spanning tree ("prim": the Python package's labels).
+    pub hdbscan_points: usize,
+    pub hdbscan_tree: String,
     pub clusters: Vec<ClusterSummary>,
+}
+
+impl Summary {
+    /// The summary of a clustering of `cube` (its spectra `bip`, all bands).
+    pub fn of_outcome(
+        cube: &crate::envi::EnviCube,
+        cube_kind: String,
+        recipe: String,
+        out: &crate::recipe::ClusterOutcome,
+        bip: &[f32],
+    ) -> Summary {
+        Summary {
+            cube: cube.header_path.display().to_string(),
+            cube_kind,
+            recipe,
+            lines: cube.lines(),
+            samples: cube.samples(),
+            bands: cube.bands(),
+            wavelengths: cube.header.wavelength.clone(),
+            masked_pixels: out.n_masked,
+            specular_pixels: out.n_specular,
+            pca_components: out.pca_components,
+            feature_dim: out.feature_dim,
+            hdbscan_clusters: out.hdbscan_clusters,
+            hdbscan_points: out.hdbscan_points,
+            hdbscan_tree: out.hdbscan_tree.name().to_string(),
+            clusters: cluster_summaries(&out.post, bip, cube.samples(), cube.bands()),
+        }
+    }
 }
 
 /// Per-cluster statistics over the cube spectra (all bands).

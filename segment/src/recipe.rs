@@ -137,6 +137,9 @@ pub struct ClusterOutcome {
     pub pca_components: usize,
     pub feature_dim: usize,
     pub hdbscan_clusters: usize,
+    /// Points HDBSCAN ran on (the default recipe's subsample) and the tree it used.
+    pub hdbscan_points: usize,
+    pub hdbscan_tree: MstAlgorithm,
     /// Features per valid pixel (n_valid x feature_dim) and their mask-pixel indices.
     pub features: Vec<f64>,
     pub valid_index: Vec<usize>,
@@ -242,6 +245,10 @@ pub fn cluster_cube(
         Recipe::Default => default_features(&spectra, bsel, n_valid, opts)?,
     };
     hd.algorithm = opts.hdbscan_mst;
+    let hdbscan_points = match opts.recipe {
+        Recipe::Reference => n_valid,
+        Recipe::Default => n_valid.div_ceil(subsample_stride(n_valid, opts.max_cluster_points)),
+    };
     lap(&mut timings.features, &mut since);
     let labels = match opts.recipe {
         Recipe::Reference => {
@@ -272,6 +279,8 @@ pub fn cluster_cube(
         pca_components: pcs,
         feature_dim: dim,
         hdbscan_clusters,
+        hdbscan_points,
+        hdbscan_tree: opts.hdbscan_mst.resolve(hdbscan_points),
         features,
         valid_index,
         timings,
@@ -386,6 +395,14 @@ fn default_features(
     Ok((f, dim, k, hd))
 }
 
+/// Every how many points [`hdbscan_subsampled`] keeps one (1: all).
+fn subsample_stride(n: usize, max_points: Option<usize>) -> usize {
+    match max_points.filter(|&m| m >= 2 && n > m) {
+        Some(m) => n.div_ceil(m),
+        None => 1,
+    }
+}
+
 /// HDBSCAN on every `stride`-th point (at most `max_points`), the others labelled as their
 /// nearest subsampled point (exact 1-NN; noise stays noise). The cluster-size parameters
 /// follow the subsample size, as they would for a smaller image of the same object.
@@ -396,10 +413,10 @@ fn hdbscan_subsampled(
     max_points: Option<usize>,
 ) -> Result<Vec<i32>> {
     let n = f.len() / d;
-    let Some(m) = max_points.filter(|&m| m >= 2 && n > m) else {
+    let stride = subsample_stride(n, max_points);
+    if stride == 1 {
         return hdbscan(f, d, hd);
-    };
-    let stride = n.div_ceil(m);
+    }
     let sub: Vec<f64> = (0..n)
         .step_by(stride)
         .flat_map(|r| f[r * d..(r + 1) * d].iter().copied())

@@ -7,9 +7,7 @@ use clap::{Subcommand, ValueEnum};
 use sherd_segment::envi::{ByteOrder, EnviCube, OpenOptions};
 use sherd_segment::hdbscan::MstAlgorithm;
 use sherd_segment::mask::{load_mask_png, quarter_turns};
-use sherd_segment::output::{
-    cluster_summaries, write_colour_png, write_label_png, write_summary, Summary,
-};
+use sherd_segment::output::{write_colour_png, write_label_png, write_summary, Summary};
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::rgb::{pseudo_rgb, RgbOptions};
 use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKind};
@@ -260,30 +258,22 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             let (rows, cols) = (c.lines(), c.samples());
             write_label_png(&output.join("labels.png"), &out.post, rows, cols)?;
             write_colour_png(&output.join("clusters.png"), &out.post, rows, cols)?;
-            let summary = Summary {
-                cube: c.header_path.display().to_string(),
-                cube_kind: kind_name.to_string(),
-                recipe: match recipe {
+            let summary = Summary::of_outcome(
+                &c,
+                kind_name.to_string(),
+                match recipe {
                     RecipeArg::Default => "default",
                     RecipeArg::Reference => "reference",
                 }
                 .to_string(),
-                lines: rows,
-                samples: cols,
-                bands: c.bands(),
-                wavelengths: c.header.wavelength.clone(),
-                masked_pixels: out.n_masked,
-                specular_pixels: out.n_specular,
-                pca_components: out.pca_components,
-                feature_dim: out.feature_dim,
-                hdbscan_clusters: out.hdbscan_clusters,
-                clusters: cluster_summaries(&out.post, &bip, cols, c.bands()),
-            };
+                &out,
+                &bip,
+            );
             write_summary(&output.join("summary.json"), &summary)?;
             let tm = &out.timings;
             eprintln!(
-                "steps: read {read_s:.2}s, select {:.2}s, features {:.2}s ({} dims), hdbscan {:.2}s, merge {:.2}s, post {:.2}s",
-                tm.select, tm.features, out.feature_dim, tm.hdbscan, tm.merge, tm.post
+                "steps: read {read_s:.2}s, select {:.2}s, features {:.2}s ({} dims), hdbscan {:.2}s ({} points, {} tree), merge {:.2}s, post {:.2}s",
+                tm.select, tm.features, out.feature_dim, tm.hdbscan, out.hdbscan_points, out.hdbscan_tree.name(), tm.merge, tm.post
             );
             eprintln!(
                 "{} clusters ({} masked px, {} specular) in {:.2}s -> {}",

@@ -58,6 +58,25 @@ pub enum MstAlgorithm {
     Boruvka,
 }
 
+impl MstAlgorithm {
+    /// The tree used for `n` points: `Prim` or `Boruvka`.
+    pub fn resolve(self, n: usize) -> MstAlgorithm {
+        match self {
+            MstAlgorithm::Auto if n <= PRIM_MAX_POINTS => MstAlgorithm::Prim,
+            MstAlgorithm::Auto => MstAlgorithm::Boruvka,
+            other => other,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            MstAlgorithm::Auto => "auto",
+            MstAlgorithm::Prim => "prim",
+            MstAlgorithm::Boruvka => "boruvka",
+        }
+    }
+}
+
 /// Largest n for which [`MstAlgorithm::Auto`] takes Prim's O(n^2) tree (about a second at
 /// 6 dimensions on 2 cores).
 pub const PRIM_MAX_POINTS: usize = 40_000;
@@ -156,12 +175,7 @@ pub fn hdbscan_timed(
     let cd = mst::core_distances(&tree, min_samples);
     timings.core = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
-    let prim = match params.algorithm {
-        MstAlgorithm::Auto => n <= PRIM_MAX_POINTS,
-        MstAlgorithm::Prim => true,
-        MstAlgorithm::Boruvka => false,
-    };
-    let edges = if prim {
+    let edges = if params.algorithm.resolve(n) == MstAlgorithm::Prim {
         let mut core = vec![0.0; n];
         for (t, &i) in tree.order.iter().enumerate() {
             core[i as usize] = cd.core[t];

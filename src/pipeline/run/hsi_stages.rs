@@ -126,9 +126,7 @@ pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
 }
 
 pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
-    use sherd_segment::output::{
-        cluster_summaries, write_colour_png, write_label_png, write_summary, Summary,
-    };
+    use sherd_segment::output::{write_colour_png, write_label_png, write_summary, Summary};
     use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
     let Some(hsi) = &ctx.artefact.hsi else {
         return skip(
@@ -175,21 +173,13 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
             let (rows, cols) = (c.cube.lines(), c.cube.samples());
             write_label_png(&dir.join("labels.png"), &out.post, rows, cols)?;
             write_colour_png(&dir.join("clusters.png"), &out.post, rows, cols)?;
-            let summary = Summary {
-                cube: c.cube.header_path.display().to_string(),
-                cube_kind: format!("{:?}", c.kind),
-                recipe: recipe.clone(),
-                lines: rows,
-                samples: cols,
-                bands: c.cube.bands(),
-                wavelengths: c.cube.header.wavelength.clone(),
-                masked_pixels: out.n_masked,
-                specular_pixels: out.n_specular,
-                pca_components: out.pca_components,
-                feature_dim: out.feature_dim,
-                hdbscan_clusters: out.hdbscan_clusters,
-                clusters: cluster_summaries(&out.post, &c.bip, cols, c.cube.bands()),
-            };
+            let summary = Summary::of_outcome(
+                &c.cube,
+                format!("{:?}", c.kind),
+                recipe.clone(),
+                &out,
+                &c.bip,
+            );
             write_summary(&dir.join("summary.json"), &summary)?;
             Ok(StageOutput {
                 files: vec![
