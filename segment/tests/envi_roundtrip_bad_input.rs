@@ -5,6 +5,7 @@
 use sherd_segment::envi::{
     write_envi, ByteOrder, DataType, EnviCube, EnviHeader, Interleave, OpenOptions,
 };
+use sherd_segment::hdbscan::{HdbscanParams, MstAlgorithm};
 use sherd_segment::mask::{mask_from_array, Mask};
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::SegmentError;
@@ -163,4 +164,24 @@ fn bad_pixels_and_masks_give_clear_errors() {
         &Default::default(),
     ));
     assert!(e.contains("non-finite"), "{e}");
+    // Finite but huge coordinates: squared distances would overflow (Boruvka used to panic).
+    let big: Vec<f64> = (0..200).map(|i| i as f64 * 1e200).collect();
+    for algorithm in [MstAlgorithm::Prim, MstAlgorithm::Boruvka] {
+        let p = HdbscanParams {
+            algorithm,
+            ..Default::default()
+        };
+        let e = err_text(sherd_segment::hdbscan::hdbscan(&big, 2, &p));
+        assert!(e.contains("overflow"), "{e}");
+    }
+    // All points identical: a valid input, the same labels from both trees.
+    let same = vec![1.5; 300];
+    let single = |algorithm| HdbscanParams {
+        algorithm,
+        allow_single_cluster: true,
+        ..Default::default()
+    };
+    let a = sherd_segment::hdbscan::hdbscan(&same, 3, &single(MstAlgorithm::Prim)).unwrap();
+    let b = sherd_segment::hdbscan::hdbscan(&same, 3, &single(MstAlgorithm::Boruvka)).unwrap();
+    assert_eq!(a, b);
 }

@@ -162,6 +162,24 @@ pub fn hdbscan_timed(
             i / dim
         )));
     }
+    // Squared distances must stay finite (and far from overflow, for the bounds' margins).
+    let (mut span2, mut widest) = (0.0, 0.0f64);
+    for k in 0..dim {
+        let (lo, hi) = points
+            .iter()
+            .skip(k)
+            .step_by(dim)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        span2 += (hi - lo) * (hi - lo);
+        widest = widest.max(hi - lo);
+    }
+    if span2 >= f64::MAX / 16.0 {
+        return Err(SegmentError::InvalidInput(format!(
+            "the points span {widest:e} in one dimension: squared distances would overflow"
+        )));
+    }
     let min_samples = params
         .min_samples
         .unwrap_or(params.min_cluster_size)
