@@ -4,7 +4,6 @@
 use std::path::Path;
 use std::process::Command;
 
-use sherd_segment::envi::{write_envi, DataType, EnviHeader, Interleave};
 use sherd_segment::metrics::adjusted_rand_index;
 use sherd_segment::synthetic::{generate, SyntheticSpec};
 
@@ -17,16 +16,12 @@ fn write_cube(dir: &Path) -> (Vec<bool>, Vec<u8>) {
         ..Default::default()
     };
     let syn = generate(&spec);
-    let mut h = EnviHeader::new(spec.samples, spec.lines, spec.bands, DataType::F32);
-    h.interleave = Interleave::Bil;
-    h.wavelength = Some(syn.wavelengths.clone());
-    let v: Vec<f64> = syn.bip.iter().map(|&x| x as f64).collect();
-    write_envi(&dir.join("cube.hdr"), &dir.join("cube.raw"), &h, &v).unwrap();
-    let png: Vec<u8> = syn.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
-    image::GrayImage::from_raw(spec.samples as u32, spec.lines as u32, png)
-        .unwrap()
-        .save(dir.join("mask.png"))
-        .unwrap();
+    syn.write_files(
+        &dir.join("cube.hdr"),
+        &dir.join("cube.raw"),
+        &dir.join("mask.png"),
+    )
+    .unwrap();
     (syn.mask, syn.truth)
 }
 

@@ -218,24 +218,13 @@ fn main() {
         .position(|a| a == "--write-cube")
         .and_then(|i| args.get(i + 1))
     {
-        use sherd_segment::envi::{write_envi, DataType, EnviHeader, Interleave};
         let dir = std::path::Path::new(dir);
-        let mut h = EnviHeader::new(s.samples, s.lines, s.bands, DataType::F32);
-        h.interleave = Interleave::Bil;
-        h.wavelength = Some(syn.wavelengths.clone());
-        let v: Vec<f64> = syn.bip.iter().map(|&x| x as f64).collect();
-        write_envi(
+        syn.write_files(
             &dir.join("synthetic.hdr"),
             &dir.join("synthetic.raw"),
-            &h,
-            &v,
+            &dir.join("mask.png"),
         )
         .expect("write cube");
-        let png: Vec<u8> = syn.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
-        image::GrayImage::from_raw(s.samples as u32, s.lines as u32, png)
-            .expect("mask image")
-            .save(dir.join("mask.png"))
-            .expect("write mask");
         println!("wrote {}", dir.join("synthetic.hdr").display());
         return;
     }

@@ -8,7 +8,10 @@ use serde::Serialize;
 use crate::error::{Result, SegmentError};
 use crate::postprocess::{palette, PostResult, NOISE_GREY};
 
-fn save_png(path: &Path, write: impl FnOnce(&Path) -> image::ImageResult<()>) -> Result<()> {
+pub(crate) fn save_png(
+    path: &Path,
+    write: impl FnOnce(&Path) -> image::ImageResult<()>,
+) -> Result<()> {
     let tmp = crate::io_util::tmp_path(path);
     // The encoder picks the format from the extension, so keep ".png" last.
     let tmp = tmp.with_extension("tmp.png");

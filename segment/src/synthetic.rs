@@ -162,3 +162,26 @@ pub fn generate(spec: &SyntheticSpec) -> SyntheticCube {
         n_regions: 6,
     }
 }
+
+impl SyntheticCube {
+    /// Writes the cube as ENVI BIL float32 (`hdr` + `raw`, with wavelengths) and the
+    /// artefact mask as an 8-bit PNG (255 inside), as a capture's files would be.
+    pub fn write_files(
+        &self,
+        hdr: &std::path::Path,
+        raw: &std::path::Path,
+        mask_png: &std::path::Path,
+    ) -> crate::error::Result<()> {
+        use crate::envi::{write_envi, DataType, EnviHeader, Interleave};
+        let s = &self.spec;
+        let mut h = EnviHeader::new(s.samples, s.lines, s.bands, DataType::F32);
+        h.interleave = Interleave::Bil;
+        h.wavelength = Some(self.wavelengths.clone());
+        let v: Vec<f64> = self.bip.iter().map(|&x| x as f64).collect();
+        write_envi(hdr, raw, &h, &v)?;
+        let png: Vec<u8> = self.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+        let img = image::GrayImage::from_raw(s.samples as u32, s.lines as u32, png)
+            .ok_or_else(|| crate::error::SegmentError::InvalidInput("mask size mismatch".into()))?;
+        crate::output::save_png(mask_png, |p| img.save(p))
+    }
+}
