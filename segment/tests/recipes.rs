@@ -142,11 +142,6 @@ fn potsdam_quality_and_hdbscan_vs_python() {
             let differ = l_ours.iter().zip(&l_prims).filter(|(a, b)| a != b).count();
             eprintln!("potsdam features vs python hdbscan prims_kdtree (portable argsort): labels differ at {differ} of {n}");
             assert_eq!(differ, 0, "labels differ from the package's prims_kdtree");
-            let default_call = common::OracleParams {
-                algorithm: "best",
-                portable_sort: false,
-                ..prims
-            };
             let (l_py, secs) =
                 common::python_hdbscan(&out.features, out.feature_dim, &default_call, tmp.path());
             for (name, l) in [("prim", &l_ours), ("boruvka", &l_boruvka)] {
