@@ -4,6 +4,9 @@
 //! `--write-cube DIR`: also write the synthetic cube (ENVI BIL float32) and its mask PNG to
 //! DIR and stop, to time the whole `sherd hsi cluster DIR/synthetic.hdr --mask DIR/mask.png`.
 //! `--approx`: only that `approx_min_span_tree` mode of the package (default both).
+//! `--dump-features DIR`: write each recipe's HDBSCAN features (float64) to DIR;
+//! `--features FILE --dim D`: time ours and the package on such a file instead of the blobs
+//! (reference recipe parameters).
 //! `--prim`: our Prim tree against the package's `prims_kdtree` with numpy's portable
 //! argsort (identical labels expected) instead of the default trees.
 //! `--repeat R`: run ours R times (default 1) and take the median for the ratio: one run of
@@ -73,29 +76,63 @@ fn main() {
         .build_global();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/hdbscan_oracle.py");
     let tmp = tempfile::tempdir().expect("tempdir");
-    let params = HdbscanParams {
+    let algorithm = if prim {
+        MstAlgorithm::Prim
+    } else {
+        MstAlgorithm::Auto
+    };
+    let mut params = HdbscanParams {
         min_cluster_size: 30,
         min_samples: Some(8),
         selection: Selection::Eom,
         cluster_selection_epsilon: 0.0,
         allow_single_cluster: false,
-        algorithm: if prim {
-            MstAlgorithm::Prim
-        } else {
-            MstAlgorithm::Auto
-        },
+        algorithm,
     };
-    let sizes: Vec<usize> = match args.iter().position(|a| a == "--n") {
-        Some(i) => vec![args
+    // `--features FILE --dim D`: points from a file (e.g. `--dump-features`) with the
+    // reference recipe's production parameters instead of the blobs.
+    let given = args
+        .iter()
+        .position(|a| a == "--features")
+        .and_then(|i| args.get(i + 1))
+        .map(|path| {
+            let dim: usize = args
+                .iter()
+                .position(|a| a == "--dim")
+                .and_then(|i| args.get(i + 1))
+                .and_then(|s| s.parse().ok())
+                .expect("--features needs --dim D");
+            let bytes = std::fs::read(path).expect("read features");
+            let pts: Vec<f64> = bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+                .collect();
+            (pts, dim)
+        });
+    if let Some((pts, dim)) = &given {
+        let n = pts.len() / dim;
+        params = HdbscanParams {
+            min_cluster_size: (n / 400).clamp(10, 30),
+            min_samples: Some((n / 1000).clamp(3, 8)),
+            cluster_selection_epsilon: 0.3,
+            allow_single_cluster: true,
+            ..params
+        };
+    }
+    let sizes: Vec<usize> = match (&given, args.iter().position(|a| a == "--n")) {
+        (Some((pts, dim)), _) => vec![pts.len() / dim],
+        (None, Some(i)) => vec![args
             .get(i + 1)
             .and_then(|s| s.parse().ok())
             .unwrap_or(100_000)],
-        None => vec![100_000, 262_144],
+        (None, None) => vec![100_000, 262_144],
     };
-    let skip_cube = args.iter().any(|a| a == "--skip-cube");
+    let skip_cube = args.iter().any(|a| a == "--skip-cube") || given.is_some();
     for &n in &sizes {
-        let dim = 10;
-        let pts = blobs(n, dim, 11);
+        let (pts, dim) = match &given {
+            Some((pts, dim)) => (pts.clone(), *dim),
+            None => (blobs(n, 10, 11), 10),
+        };
         let repeat: usize = args
             .iter()
             .position(|a| a == "--repeat")
@@ -159,7 +196,21 @@ fn main() {
                 .arg(n.to_string())
                 .arg(dim.to_string())
                 .arg(&out)
-                .args(["30", "8", "eom", "0", "0", approx])
+                .arg(params.min_cluster_size.to_string())
+                .arg(
+                    params
+                        .min_samples
+                        .unwrap_or(params.min_cluster_size)
+                        .to_string(),
+                )
+                .arg("eom")
+                .arg(params.cluster_selection_epsilon.to_string())
+                .arg(if params.allow_single_cluster {
+                    "1"
+                } else {
+                    "0"
+                })
+                .arg(approx)
                 .arg(if prim { "prims_kdtree" } else { "best" })
                 .output();
             match o {
@@ -245,6 +296,17 @@ fn main() {
             out.post.n_clusters,
             adjusted_rand_index(&a, &b)
         );
+        if let Some(dir) = args
+            .iter()
+            .position(|a| a == "--dump-features")
+            .and_then(|i| args.get(i + 1))
+        {
+            // The recipe's HDBSCAN input, to time the Python package on it.
+            let bytes: Vec<u8> = out.features.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let path = format!("{dir}/features_{recipe:?}_{}d.f64", out.feature_dim);
+            std::fs::write(&path, bytes).expect("write features");
+            println!("  features: {path}");
+        }
         let tm = &out.timings;
         println!(
             "  steps: select {:.2}s, features {:.2}s ({} dims), hdbscan {:.2}s, merge {:.2}s, post {:.2}s",
