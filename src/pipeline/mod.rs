@@ -1,4 +1,5 @@
 //! The pipeline stages that chain several crates (each crate stays usable on its own).
 
+pub mod progress;
 pub mod run;
 pub mod sparse;
