@@ -21,6 +21,38 @@ pub trait Estimator {
         model: &Self::Model,
         residuals: &mut Vec<f64>,
     );
+    /// Optional fast path: the number of correspondences whose squared residual (exactly as
+    /// [`Estimator::residuals`] computes it) is `<= max_residual`. It may stop early and return
+    /// any count below `needed` once `needed` can no longer be reached; a count `>= needed` is
+    /// exact. `None` (the default): not implemented, RANSAC scores every model in full.
+    fn count_inliers(
+        &self,
+        _x: &[Self::X],
+        _y: &[Self::Y],
+        _model: &Self::Model,
+        _max_residual: f64,
+        _needed: usize,
+    ) -> Option<usize> {
+        None
+    }
+}
+
+/// Whether `model` may beat a support of `best_num_inliers` inliers: false only when the
+/// estimator's [`Estimator::count_inliers`] proves it has fewer inliers (then it cannot be better
+/// under [`Support::better_than`], which needs at least as many).
+#[inline]
+fn may_beat<E: Estimator>(
+    estimator: &E,
+    x: &[E::X],
+    y: &[E::Y],
+    model: &E::Model,
+    max_residual: f64,
+    best_num_inliers: usize,
+) -> bool {
+    match estimator.count_inliers(x, y, model, max_residual, best_num_inliers) {
+        Some(count) => count >= best_num_inliers,
+        None => true,
+    }
 }
 
 /// RANSAC options (COLMAP's `RANSACOptions`; defaults are COLMAP's generic ones).
@@ -236,6 +268,18 @@ where
         estimator.estimate(&sample_x, &sample_y, &mut models);
         let mut improved = false;
         for model in &models {
+            // Most hypotheses have fewer inliers than the best: count them (with early exit)
+            // and score in full only those that can win, so the decisions are the same.
+            if !may_beat(
+                estimator,
+                x,
+                y,
+                model,
+                max_residual,
+                best_support.num_inliers,
+            ) {
+                continue;
+            }
             estimator.residuals(x, y, model, &mut residuals);
             let support = evaluate(&residuals, max_residual);
             if support.better_than(&best_support) {
@@ -268,6 +312,9 @@ where
                 local.estimate(&inlier_x, &inlier_y, &mut local_models);
                 let previous = best_support.num_inliers;
                 for model in &local_models {
+                    if !may_beat(local, x, y, model, max_residual, best_support.num_inliers) {
+                        continue;
+                    }
                     local.residuals(x, y, model, &mut residuals);
                     let support = evaluate(&residuals, max_residual);
                     if support.better_than(&best_support) {

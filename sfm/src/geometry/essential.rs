@@ -58,11 +58,15 @@ fn product_table() -> &'static [[u8; 20]; 20] {
 fn mul(a: &Poly, b: &Poly) -> Poly {
     let table = product_table();
     let mut out = [0.0; 20];
-    for i in 0..20 {
+    // Entries before the first non-zero one are skipped anyway: start the loops there (the
+    // linear and quadratic polynomials of the solver are zero in their leading entries).
+    let start_a = a.iter().position(|v| *v != 0.0).unwrap_or(20);
+    let start_b = b.iter().position(|v| *v != 0.0).unwrap_or(20);
+    for i in start_a..20 {
         if a[i] == 0.0 {
             continue;
         }
-        for j in 0..20 {
+        for j in start_b..20 {
             if b[j] == 0.0 {
                 continue;
             }
@@ -83,6 +87,22 @@ fn add(a: &Poly, b: &Poly, scale_b: f64) -> Poly {
     out
 }
 
+fn set_constraints<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::StorageMut<f64, R, C>>(
+    constraints: &mut nalgebra::Matrix<f64, R, C, S>,
+    x1: &[Vector2<f64>],
+    x2: &[Vector2<f64>],
+) {
+    for (i, (p, q)) in x1.iter().zip(x2).enumerate() {
+        let a = p.push(1.0);
+        let b = q.push(1.0);
+        for r in 0..3 {
+            for c in 0..3 {
+                constraints[(i, 3 * r + c)] = b[r] * a[c];
+            }
+        }
+    }
+}
+
 /// Essential matrices consistent with `>= 5` correspondences (normalised coordinates). With more
 /// than five points the null space is the least-squares one. Returns up to 10 unit-norm matrices.
 pub fn essential_five_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Matrix3<f64>> {
@@ -90,31 +110,35 @@ pub fn essential_five_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Mat
     if n < 5 {
         return Vec::new();
     }
-    let rows = n.max(9);
-    let mut constraints = DMatrix::<f64>::zeros(rows, 9);
-    for i in 0..n {
-        let a = x1[i].push(1.0);
-        let b = x2[i].push(1.0);
-        for r in 0..3 {
-            for c in 0..3 {
-                constraints[(i, 3 * r + c)] = b[r] * a[c];
+    // E = x X + y Y + z Z + W from the four null-space vectors (rows 5..9 of V^T). Up to nine
+    // points the constraint matrix is padded to 9x9 and kept on the stack.
+    let mut basis = [[0.0; 9]; 4];
+    if n <= 9 {
+        let mut constraints = SMatrix::<f64, 9, 9>::zeros();
+        set_constraints(&mut constraints, &x1[..n], &x2[..n]);
+        let Some(v_t) = constraints.svd(false, true).v_t else {
+            return Vec::new();
+        };
+        for (k, b) in basis.iter_mut().enumerate() {
+            for (i, v) in b.iter_mut().enumerate() {
+                *v = v_t[(5 + k, i)];
+            }
+        }
+    } else {
+        let mut constraints = DMatrix::<f64>::zeros(n, 9);
+        set_constraints(&mut constraints, &x1[..n], &x2[..n]);
+        let Some(v_t) = constraints.svd(false, true).v_t else {
+            return Vec::new();
+        };
+        if v_t.nrows() < 9 {
+            return Vec::new();
+        }
+        for (k, b) in basis.iter_mut().enumerate() {
+            for (i, v) in b.iter_mut().enumerate() {
+                *v = v_t[(5 + k, i)];
             }
         }
     }
-    let svd = constraints.svd(false, true);
-    let Some(v_t) = svd.v_t else {
-        return Vec::new();
-    };
-    if v_t.nrows() < 9 {
-        return Vec::new();
-    }
-    // E = x X + y Y + z Z + W from the four null-space vectors.
-    let basis: [Vec<f64>; 4] = [
-        v_t.row(5).iter().copied().collect(),
-        v_t.row(6).iter().copied().collect(),
-        v_t.row(7).iter().copied().collect(),
-        v_t.row(8).iter().copied().collect(),
-    ];
     let mut e = [[[0.0; 20]; 3]; 3];
     for r in 0..3 {
         for c in 0..3 {
@@ -224,6 +248,7 @@ pub fn essential_five_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Mat
 
 /// Squared Sampson distance of a correspondence to the epipolar geometry `x2^T M x1 = 0`
 /// (M an essential or fundamental matrix, points in the matching coordinates).
+#[inline]
 pub fn sampson_error_squared(m: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -> f64 {
     let a = x1.push(1.0);
     let b = x2.push(1.0);

@@ -1,40 +1,65 @@
 //! Fundamental matrix: seven-point and normalised eight-point solvers (`x2^T F x1 = 0`).
+//!
+//! The minimal (seven-point) solver works on fixed-size matrices and allocates nothing but its
+//! output; the eight-point solver's constraint matrix has one row per correspondence.
 
-use super::normalize::normalize_points;
+use super::normalize::normalization;
 use super::poly::real_roots;
-use nalgebra::{DMatrix, Matrix3, Vector2};
+use nalgebra::{DMatrix, Matrix3, SMatrix, Vector2};
 
-fn epipolar_rows(x1: &[Vector2<f64>], x2: &[Vector2<f64>], rows: usize) -> DMatrix<f64> {
-    let mut a = DMatrix::<f64>::zeros(rows.max(x1.len()), 9);
-    for (i, (p, q)) in x1.iter().zip(x2).enumerate() {
-        let (p, q) = (p.push(1.0), q.push(1.0));
-        for r in 0..3 {
-            for c in 0..3 {
-                a[(i, 3 * r + c)] = q[r] * p[c];
-            }
+/// Writes the epipolar constraint of normalised `(p, q)` into row `i` of `a`.
+#[inline]
+fn set_epipolar_row<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::StorageMut<f64, R, C>>(
+    a: &mut nalgebra::Matrix<f64, R, C, S>,
+    i: usize,
+    p: &Vector2<f64>,
+    q: &Vector2<f64>,
+) {
+    let (p, q) = (p.push(1.0), q.push(1.0));
+    for r in 0..3 {
+        for c in 0..3 {
+            a[(i, 3 * r + c)] = q[r] * p[c];
         }
     }
-    a
 }
 
-fn matrix_from_row(v: &[f64]) -> Matrix3<f64> {
-    Matrix3::from_row_slice(v)
+/// Row `k` of `v_t` as a row-major 3x3 matrix.
+fn matrix_from_row<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::Storage<f64, R, C>>(
+    v_t: &nalgebra::Matrix<f64, R, C, S>,
+    k: usize,
+) -> Matrix3<f64> {
+    Matrix3::from_fn(|r, c| v_t[(k, 3 * r + c)])
 }
 
 /// Fundamental matrices from exactly seven correspondences (1 or 3 solutions).
 pub fn fundamental_seven_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Matrix3<f64>> {
+    let mut out = Vec::with_capacity(3);
+    fundamental_seven_point_into(x1, x2, &mut out);
+    out
+}
+
+/// [`fundamental_seven_point`] appending to `out` (no other allocation).
+pub fn fundamental_seven_point_into(
+    x1: &[Vector2<f64>],
+    x2: &[Vector2<f64>],
+    out: &mut Vec<Matrix3<f64>>,
+) {
     if x1.len() < 7 || x2.len() < 7 {
-        return Vec::new();
+        return;
     }
-    let (n1, t1) = normalize_points(&x1[..7]);
-    let (n2, t2) = normalize_points(&x2[..7]);
-    let a = epipolar_rows(&n1, &n2, 9);
+    let (c1, s1, t1) = normalization(&x1[..7]);
+    let (c2, s2, t2) = normalization(&x2[..7]);
+    // Seven constraint rows padded with two zero rows (the SVD wants a square matrix).
+    let mut a = SMatrix::<f64, 9, 9>::zeros();
+    for i in 0..7 {
+        set_epipolar_row(&mut a, i, &((x1[i] - c1) * s1), &((x2[i] - c2) * s2));
+    }
     let svd = a.svd(false, true);
     let Some(v_t) = svd.v_t else {
-        return Vec::new();
+        return;
     };
-    let f1 = matrix_from_row(&v_t.row(7).iter().copied().collect::<Vec<_>>());
-    let f2 = matrix_from_row(&v_t.row(8).iter().copied().collect::<Vec<_>>());
+    let f1 = matrix_from_row(&v_t, 7);
+    let f2 = matrix_from_row(&v_t, 8);
     // det(f2 + a (f1 - f2)) is a cubic in a: recover it from four samples.
     let d = |alpha: f64| (f2 + (f1 - f2) * alpha).determinant();
     let (d0, d1, dm1, d2) = (d(0.0), d(1.0), d(-1.0), d(2.0));
@@ -43,7 +68,6 @@ pub fn fundamental_seven_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<
     let c2 = (d1 + dm1) / 2.0 - c0;
     let c3 = (d2 - 2.0 * d1 + d0 - 2.0 * c2) / 6.0;
     let c1 = d1 - c0 - c2 - c3;
-    let mut out = Vec::new();
     for alpha in real_roots(&[c3, c2, c1, c0]) {
         let f = f2 + (f1 - f2) * alpha;
         let f = t2.transpose() * f * t1;
@@ -52,7 +76,6 @@ pub fn fundamental_seven_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<
             out.push(f / norm);
         }
     }
-    out
 }
 
 /// Least-squares fundamental matrix from `>= 8` correspondences (Hartley-normalised, rank 2).
@@ -61,14 +84,17 @@ pub fn fundamental_eight_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<
     if n < 8 {
         return Vec::new();
     }
-    let (n1, t1) = normalize_points(&x1[..n]);
-    let (n2, t2) = normalize_points(&x2[..n]);
-    let a = epipolar_rows(&n1, &n2, 9);
+    let (c1, s1, t1) = normalization(&x1[..n]);
+    let (c2, s2, t2) = normalization(&x2[..n]);
+    let mut a = DMatrix::<f64>::zeros(n.max(9), 9);
+    for i in 0..n {
+        set_epipolar_row(&mut a, i, &((x1[i] - c1) * s1), &((x2[i] - c2) * s2));
+    }
     let svd = a.svd(false, true);
     let Some(v_t) = svd.v_t else {
         return Vec::new();
     };
-    let f = matrix_from_row(&v_t.row(8).iter().copied().collect::<Vec<_>>());
+    let f = matrix_from_row(&v_t, 8);
     let svd = f.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
         return Vec::new();

@@ -1,7 +1,74 @@
 //! Homography by the normalised DLT (`x2 ~ H x1`) and its transfer residual.
+//!
+//! The minimal case (four correspondences) works on fixed-size matrices and allocates nothing.
 
-use super::normalize::normalize_points;
-use nalgebra::{DMatrix, Matrix3, Vector2};
+use super::normalize::normalization;
+use nalgebra::{DMatrix, Dim, Matrix, Matrix3, SMatrix, StorageMut, Vector2};
+
+fn set_rows<R: Dim, C: Dim, S: StorageMut<f64, R, C>>(
+    a: &mut Matrix<f64, R, C, S>,
+    i: usize,
+    p: &Vector2<f64>,
+    q: &Vector2<f64>,
+) {
+    let (x, y) = (p.x, p.y);
+    let (u, v) = (q.x, q.y);
+    let r = 2 * i;
+    a.row_mut(r)
+        .copy_from_slice(&[0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v]);
+    a.row_mut(r + 1)
+        .copy_from_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u]);
+}
+
+/// The null vector of the 8x9 minimal DLT system scaled to `h[8] = 1`, by Gaussian elimination
+/// with partial pivoting (a fraction of the cost of the SVD, the same vector up to rounding
+/// when the sample is non-degenerate). `None` when a pivot is negligible: then `h[8]` is about
+/// zero or the sample is degenerate, and the caller falls back to the SVD.
+pub(crate) fn null_vector_8x9(a: &SMatrix<f64, 8, 9>) -> Option<[f64; 9]> {
+    let mut m = [[0.0; 9]; 8];
+    let mut scale = 0.0f64;
+    for (r, row) in m.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = a[(r, c)];
+            scale = scale.max(v.abs());
+        }
+    }
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    let tiny = 1e-10 * scale;
+    for col in 0..8 {
+        let mut pivot = col;
+        for r in col + 1..8 {
+            if m[r][col].abs() > m[pivot][col].abs() {
+                pivot = r;
+            }
+        }
+        if m[pivot][col].abs() <= tiny {
+            return None;
+        }
+        m.swap(col, pivot);
+        let p = m[col];
+        for row in m.iter_mut().skip(col + 1) {
+            let f = row[col] / p[col];
+            if f != 0.0 {
+                for c in col..9 {
+                    row[c] -= f * p[c];
+                }
+            }
+        }
+    }
+    let mut h = [0.0; 9];
+    h[8] = 1.0;
+    for col in (0..8).rev() {
+        let mut s = m[col][8];
+        for c in col + 1..8 {
+            s += m[col][c] * h[c];
+        }
+        h[col] = -s / m[col][col];
+    }
+    h.iter().all(|v| v.is_finite()).then_some(h)
+}
 
 /// Least-squares homography from `>= 4` correspondences.
 pub fn homography_dlt(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Option<Matrix3<f64>> {
@@ -9,22 +76,31 @@ pub fn homography_dlt(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Option<Matrix
     if n < 4 {
         return None;
     }
-    let (n1, t1) = normalize_points(&x1[..n]);
-    let (n2, t2) = normalize_points(&x2[..n]);
-    let mut a = DMatrix::<f64>::zeros((2 * n).max(9), 9);
-    for i in 0..n {
-        let (x, y) = (n1[i].x, n1[i].y);
-        let (u, v) = (n2[i].x, n2[i].y);
-        let r = 2 * i;
-        a.row_mut(r)
-            .copy_from_slice(&[0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v]);
-        a.row_mut(r + 1)
-            .copy_from_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u]);
-    }
-    let svd = a.svd(false, true);
-    let v_t = svd.v_t?;
-    let h: Vec<f64> = v_t.row(8).iter().copied().collect();
-    let h = Matrix3::from_row_slice(&h);
+    let (c1, s1, t1) = normalization(&x1[..n]);
+    let (c2, s2, t2) = normalization(&x2[..n]);
+    let h = if n == 4 {
+        let mut a = SMatrix::<f64, 8, 9>::zeros();
+        for i in 0..n {
+            set_rows(&mut a, i, &((x1[i] - c1) * s1), &((x2[i] - c2) * s2));
+        }
+        match null_vector_8x9(&a) {
+            Some(h) => Matrix3::from_fn(|r, c| h[3 * r + c]),
+            None => {
+                // Near-singular elimination (h33 ~ 0 or a degenerate sample): the SVD's
+                // least-squares null vector, with a zero row to make the matrix square.
+                let a = a.insert_row(8, 0.0);
+                let v_t = a.svd(false, true).v_t?;
+                Matrix3::from_fn(|r, c| v_t[(8, 3 * r + c)])
+            }
+        }
+    } else {
+        let mut a = DMatrix::<f64>::zeros((2 * n).max(9), 9);
+        for i in 0..n {
+            set_rows(&mut a, i, &((x1[i] - c1) * s1), &((x2[i] - c2) * s2));
+        }
+        let v_t = a.svd(false, true).v_t?;
+        Matrix3::from_fn(|r, c| v_t[(8, 3 * r + c)])
+    };
     let t2_inv = t2.try_inverse()?;
     let h = t2_inv * h * t1;
     let scale = h[(2, 2)];
@@ -37,6 +113,7 @@ pub fn homography_dlt(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Option<Matrix
 }
 
 /// Squared transfer error `|x2 - H x1|^2` (in the coordinates of the points).
+#[inline]
 pub fn transfer_error_squared(h: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -> f64 {
     let p = h * x1.push(1.0);
     if p.z.abs() < 1e-300 {

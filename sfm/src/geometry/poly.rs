@@ -21,6 +21,28 @@ pub fn real_roots(coeffs: &[f64]) -> Vec<f64> {
         2 => return quadratic(c[0], c[1], c[2]),
         _ => {}
     }
+    if degree == 3 {
+        // Fixed size for the cubic (the seven-point solver's): the same algorithm, no heap.
+        let companion = nalgebra::Matrix3::new(
+            -c[1] / c[0],
+            -c[2] / c[0],
+            -c[3] / c[0],
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+        );
+        let eigenvalues = companion.complex_eigenvalues();
+        let mut roots = Vec::with_capacity(3);
+        for z in eigenvalues.iter() {
+            if z.im.abs() <= 1e-6 * (1.0 + z.re.abs()) {
+                roots.push(polish(c, z.re));
+            }
+        }
+        return roots;
+    }
     let mut companion = DMatrix::<f64>::zeros(degree, degree);
     for j in 0..degree {
         companion[(0, j)] = -c[j + 1] / c[0];
