@@ -33,16 +33,10 @@ fn sparse_with(
         .filter(|p| p.extension().is_some_and(|x| x == ext))
         .collect();
     paths.sort();
-    let images: Vec<SparseImage> = paths
-        .iter()
-        .map(|p| SparseImage {
-            name: p.file_name().unwrap().to_string_lossy().into_owned(),
-            grey: sherd_sift::grey::read_grey(p).unwrap(),
-            own_camera: None,
-        })
-        .collect();
+    let images: Vec<SparseImage> = paths.iter().map(SparseImage::from_path).collect();
     let camera = camera.unwrap_or_else(|| {
-        default_camera(images[0].grey.width as u32, images[0].grey.height as u32)
+        let (w, h) = images[0].dimensions().unwrap();
+        default_camera(w, h)
     });
     run_sparse(&images, &camera, opts).unwrap().reconstruction
 }

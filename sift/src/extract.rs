@@ -11,7 +11,7 @@ use crate::describe::{
     DescriptorScratch, ExpnTable,
 };
 use crate::detect::{detect, RawKeypoint};
-use crate::grey::{downscale, read_grey, GreyImage};
+use crate::grey::{downscale, read_grey, read_grey_for_sift, GreyImage, SiftGrey};
 use crate::options::SiftExtractionOptions;
 use crate::scale_space::{first_octave, next_octave, octave_size, ScaleSpaceParams};
 use crate::{Descriptor, Features, Keypoint, SiftError};
@@ -48,7 +48,28 @@ fn colmap_keypoint(x: f64, y: f64, sigma: f64, angle: f64) -> Keypoint {
 pub fn extract_grey(grey: &GreyImage, opts: &SiftExtractionOptions) -> Result<Features, SiftError> {
     opts.validate()?;
     let (img, scale_x, scale_y) = downscale(grey.clone(), opts.max_image_size);
-    let mut features = extract_unscaled(&img, opts);
+    Ok(extract_rescaled(&img, scale_x, scale_y, opts))
+}
+
+/// Extracts SIFT features of an image decoded for SIFT ([`read_grey_for_sift`]), keypoints in
+/// the pixel frame of the full-size image.
+pub(crate) fn extract_sift_grey(
+    img: &SiftGrey,
+    opts: &SiftExtractionOptions,
+) -> Result<Features, SiftError> {
+    opts.validate()?;
+    Ok(extract_rescaled(&img.grey, img.scale_x, img.scale_y, opts))
+}
+
+/// Features of `img` (already at most `max_image_size`), keypoints divided by the factors
+/// `img` size / full size.
+fn extract_rescaled(
+    img: &GreyImage,
+    scale_x: f64,
+    scale_y: f64,
+    opts: &SiftExtractionOptions,
+) -> Features {
+    let mut features = extract_unscaled(img, opts);
     if scale_x != 1.0 || scale_y != 1.0 {
         let (sx, sy) = ((1.0 / scale_x) as f32, (1.0 / scale_y) as f32);
         for k in &mut features.keypoints {
@@ -60,7 +81,7 @@ pub fn extract_grey(grey: &GreyImage, opts: &SiftExtractionOptions) -> Result<Fe
             k.a22 *= sy;
         }
     }
-    Ok(features)
+    features
 }
 
 fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
@@ -228,41 +249,45 @@ pub fn extract_file(
     extract_file_sized(path, mask_path, opts).map(|(f, _, _)| f)
 }
 
-/// As [`extract_file`], also returning the image's width and height.
+/// As [`extract_file`], also returning the image's full width and height. The image is decoded
+/// at the size SIFT needs ([`read_grey_for_sift`]: a large JPEG with DCT scaling); keypoints are
+/// in the full-size pixel frame.
 pub fn extract_file_sized(
     path: &Path,
     mask_path: Option<&Path>,
     opts: &SiftExtractionOptions,
 ) -> Result<(Features, u32, u32), SiftError> {
-    let grey = read_grey(path)?;
-    let name = path.display().to_string();
-    if grey.width < MIN_IMAGE_SIDE as usize || grey.height < MIN_IMAGE_SIDE as usize {
+    opts.validate()?;
+    let img = read_grey_for_sift(path, opts.max_image_size)?;
+    let (width, height) = (img.full_width, img.full_height);
+    if width < MIN_IMAGE_SIDE || height < MIN_IMAGE_SIDE {
         return Err(SiftError::TooSmall {
-            path: name,
-            width: grey.width as u32,
-            height: grey.height as u32,
+            path: path.display().to_string(),
+            width,
+            height,
             min: MIN_IMAGE_SIDE,
         });
     }
     let mask = match mask_path {
         Some(p) => {
             let m = read_grey(p)?;
-            if m.width != grey.width || m.height != grey.height {
+            if m.width != width as usize || m.height != height as usize {
                 return Err(SiftError::MaskSize {
                     path: p.display().to_string(),
                     mask_width: m.width as u32,
                     mask_height: m.height as u32,
-                    width: grey.width as u32,
-                    height: grey.height as u32,
+                    width,
+                    height,
                 });
             }
             Some(m)
         }
         None => None,
     };
-    let mut features = extract_grey(&grey, opts)?;
+    let mut features = extract_sift_grey(&img, opts)?;
+    drop(img);
     if let Some(m) = &mask {
         apply_mask(&mut features, m);
     }
-    Ok((features, grey.width as u32, grey.height as u32))
+    Ok((features, width, height))
 }

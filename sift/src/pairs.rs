@@ -287,9 +287,169 @@ pub fn turntable_retrieval_pairs(
     Some(set.into_iter().collect())
 }
 
+/// Photos up to this many are matched exhaustively by the automatic pair selection: 60 photos
+/// are 1,770 pairs (about 30 s of verification on 2 cores at 17 ms a pair), and every capture
+/// of the real-data tests (11 to 16 photos) stays exhaustive. Above it, the 216 photos of a D5.3
+/// capture would be 23,220 pairs.
+pub const AUTO_MAX_EXHAUSTIVE: usize = 60;
+
+/// The ring count of a turntable capture, read from its image names in the given order: the
+/// names carry the same number of digit groups, one group (the ring) is non-decreasing with
+/// `rings >= 2` distinct values of equal count `m >= 3`, and a later group (the azimuth) is
+/// strictly increasing inside each ring, as in `el03_az012.png` or `ring2_017.jpg` sorted by
+/// name. `None` when no pair of groups fits (e.g. a camera's running numbers `DSC_0042.JPG`).
+pub fn rings_from_names(names: &[&str]) -> Option<usize> {
+    let groups: Vec<Vec<u64>> = names.iter().map(|n| digit_groups(n)).collect();
+    let g = groups.first()?.len();
+    if names.len() < 6 || g < 2 || groups.iter().any(|x| x.len() != g) {
+        return None;
+    }
+    for ring in 0..g {
+        for azimuth in ring + 1..g {
+            if let Some(rings) = rings_of(&groups, ring, azimuth) {
+                return Some(rings);
+            }
+        }
+    }
+    None
+}
+
+/// The numbers in a name, in order (a run of more than 18 digits is cut).
+fn digit_groups(name: &str) -> Vec<u64> {
+    let mut out = Vec::new();
+    let mut cur: Option<u64> = None;
+    for c in name.chars() {
+        match c.to_digit(10) {
+            Some(d) => cur = Some(cur.unwrap_or(0).saturating_mul(10).saturating_add(d as u64)),
+            None => out.extend(cur.take()),
+        }
+    }
+    out.extend(cur);
+    out
+}
+
+fn rings_of(groups: &[Vec<u64>], ring: usize, azimuth: usize) -> Option<usize> {
+    let mut counts: Vec<usize> = Vec::new();
+    for (i, x) in groups.iter().enumerate() {
+        let new_ring = i == 0 || x[ring] != groups[i - 1][ring];
+        if new_ring {
+            if i > 0 && x[ring] < groups[i - 1][ring] {
+                return None;
+            }
+            counts.push(1);
+        } else {
+            if x[azimuth] <= groups[i - 1][azimuth] {
+                return None;
+            }
+            *counts.last_mut()? += 1;
+        }
+    }
+    let m = counts[0];
+    (counts.len() >= 2 && m >= 3 && counts.iter().all(|&c| c == m)).then_some(counts.len())
+}
+
+/// What the automatic pair selection chose ([`auto_pairs`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum AutoChoice {
+    /// Few photos: all pairs.
+    Exhaustive,
+    /// A turntable capture of this many rings, read from the names.
+    Turntable { rings: usize },
+    /// Global-descriptor retrieval ([`RetrievalOptions`] defaults); track rounds find the rest.
+    Retrieval,
+}
+
+impl std::fmt::Display for AutoChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Exhaustive => write!(f, "exhaustive"),
+            Self::Turntable { rings } => write!(f, "turntable of {rings} rings (from the names)"),
+            Self::Retrieval => write!(f, "retrieval"),
+        }
+    }
+}
+
+/// Automatic pair selection: exhaustive up to `max_exhaustive` images; above, the turntable
+/// pairs ([`turntable_retrieval_pairs`], `ring_overlap` in the ring and `retrieval_neighbors`
+/// by retrieval) when the names of the ring images ([`rings_from_names`]; `in_rings` as there)
+/// give rings of equal size, else [`retrieval_pairs`] with the default options. Only the
+/// exhaustive choice leaves nothing for track rounds to find.
+pub fn auto_pairs(
+    features: &[Features],
+    names: &[&str],
+    in_rings: Option<&[bool]>,
+    max_exhaustive: usize,
+    ring_overlap: usize,
+    retrieval_neighbors: usize,
+) -> (Vec<(usize, usize)>, AutoChoice) {
+    let n = features.len();
+    if n <= max_exhaustive {
+        return (exhaustive_pairs(n), AutoChoice::Exhaustive);
+    }
+    let ring = |i: usize| in_rings.is_none_or(|r| r.get(i).copied().unwrap_or(true));
+    let ring_names: Vec<&str> = names
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| ring(i))
+        .map(|(_, n)| *n)
+        .collect();
+    if let Some(rings) = rings_from_names(&ring_names) {
+        if let Some(pairs) =
+            turntable_retrieval_pairs(features, in_rings, rings, ring_overlap, retrieval_neighbors)
+        {
+            return (pairs, AutoChoice::Turntable { rings });
+        }
+    }
+    (
+        retrieval_pairs(features, &RetrievalOptions::default()),
+        AutoChoice::Retrieval,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rings_are_read_from_names() {
+        let names: Vec<String> = (0..4)
+            .flat_map(|e| (0..9).map(move |a| format!("el{e:02}_az{:03}.png", a * 40)))
+            .collect();
+        let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+        assert_eq!(rings_from_names(&refs), Some(4));
+        // A camera's running numbers say nothing about rings.
+        let dsc: Vec<String> = (0..36).map(|i| format!("DSC_{:04}.JPG", 100 + i)).collect();
+        let refs: Vec<&str> = dsc.iter().map(|s| s.as_str()).collect();
+        assert_eq!(rings_from_names(&refs), None);
+        // Rings of unequal size are no turntable of equal rings.
+        let uneven: Vec<String> = (0..3)
+            .flat_map(|e| (0..(5 + e)).map(move |a| format!("r{e}_{a}.jpg")))
+            .collect();
+        let refs: Vec<&str> = uneven.iter().map(|s| s.as_str()).collect();
+        assert_eq!(rings_from_names(&refs), None);
+    }
+
+    #[test]
+    fn auto_is_exhaustive_for_few_photos_and_turntable_from_names() {
+        let few = vec![Features::default(); 16];
+        let names: Vec<String> = (0..16).map(|i| format!("IMG_{i:04}.JPG")).collect();
+        let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+        let (pairs, choice) = auto_pairs(&few, &refs, None, AUTO_MAX_EXHAUSTIVE, 3, 0);
+        assert_eq!(choice, AutoChoice::Exhaustive);
+        assert_eq!(pairs, exhaustive_pairs(16));
+        let many = vec![Features::default(); 64];
+        let names: Vec<String> = (0..4)
+            .flat_map(|e| (0..16).map(move |a| format!("el{e}_az{a:02}.png")))
+            .collect();
+        let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+        let (pairs, choice) = auto_pairs(&many, &refs, None, AUTO_MAX_EXHAUSTIVE, 3, 0);
+        assert_eq!(choice, AutoChoice::Turntable { rings: 4 });
+        assert_eq!(pairs, turntable_pairs(4, 16, 3, 1, 1));
+        let names: Vec<String> = (0..64).map(|i| format!("IMG_{i:04}.JPG")).collect();
+        let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+        let (_, choice) = auto_pairs(&many, &refs, None, AUTO_MAX_EXHAUSTIVE, 3, 0);
+        assert_eq!(choice, AutoChoice::Retrieval);
+    }
 
     #[test]
     fn sequential_with_loop_closure_wraps() {

@@ -180,15 +180,19 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
     };
     let t0 = Instant::now();
     let bar = super::progress(names.len() as u64, "features");
-    let results: Vec<(String, Extracted)> = names
-        .par_iter()
-        .map(|name| {
+    // Images in batches of one per thread: the nested parallelism inside one extraction cannot
+    // start decoding more images than there are threads (each one's SIFT scale space at
+    // max_image_size is several hundred MB).
+    let batch = rayon::current_num_threads().max(1);
+    let mut results: Vec<(String, Extracted)> = Vec::with_capacity(names.len());
+    for chunk in names.chunks(batch) {
+        results.par_extend(chunk.par_iter().map(|name| {
             let mask = mask_of(name);
             let r = extract_file_sized(&args.images.join(name), mask.as_deref(), &opts);
             bar.inc(1);
             (name.clone(), r)
-        })
-        .collect();
+        }));
+    }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
 

@@ -11,6 +11,9 @@ use sherd_sfm::model::{write_model, ModelFormat, Reconstruction};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum PairsArg {
+    /// Exhaustive up to 60 images; above, turntable when the names give the rings
+    /// (`el03_az012.jpg`), else retrieval, then `--track-rounds` (default 3).
+    Auto,
     Exhaustive,
     Sequential,
     Retrieval,
@@ -73,8 +76,11 @@ pub struct SparseArgs {
     #[arg(long)]
     pub fix_intrinsics: bool,
     /// Pair selection.
-    #[arg(long, value_enum, default_value = "exhaustive")]
+    #[arg(long, value_enum, default_value = "auto")]
     pub pairs: PairsArg,
+    /// `--pairs auto`: images matched exhaustively up to this many.
+    #[arg(long, default_value_t = sherd_sift::pairs::AUTO_MAX_EXHAUSTIVE)]
+    pub max_exhaustive: usize,
     /// Neighbours for sequential matching (turntable: in the ring; default 10, turntable 3).
     #[arg(long)]
     pub overlap: Option<usize>,
@@ -86,8 +92,9 @@ pub struct SparseArgs {
     pub neighbors: usize,
     /// Rounds of matching the untested pairs that share at least `--track-min-shared` feature
     /// tracks of the pairs verified so far (finds the weak pairs a neighbourhood misses).
-    #[arg(long, default_value_t = 0)]
-    pub track_rounds: usize,
+    /// Default: 3 when `--pairs auto` does not match every pair, else 0.
+    #[arg(long)]
+    pub track_rounds: Option<usize>,
     /// Shared tracks that make a predicted pair (`--track-rounds`; COLMAP verifies a pair from
     /// 15 inliers).
     #[arg(long, default_value_t = 15)]
@@ -249,38 +256,23 @@ fn file_name(path: &Path) -> String {
 
 pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
     let paths = image_paths(&args.images)?;
-    let bar = super::progress(paths.len() as u64, "decoding");
+    // Only the headers are read here; each photo is decoded when its features are extracted.
     let mut images = Vec::new();
+    let mut size = None;
     for path in &paths {
-        // One bad image is reported and skipped; the others go on.
-        match sherd_sift::grey::read_grey(path) {
-            Ok(grey) => images.push(SparseImage {
-                name: file_name(path),
-                grey,
-                own_camera: None,
-            }),
+        // A photo whose header cannot be read is reported and skipped; the others go on. One
+        // that fails to decode later stops the run with its name.
+        match sherd_sift::grey::image_dimensions(path) {
+            Ok(s) => {
+                size.get_or_insert(s);
+                images.push(SparseImage::from_path(path));
+            }
             Err(e) => eprintln!("warning: skipping {}: {e}", path.display()),
         }
-        bar.inc(1);
     }
-    bar.finish_and_clear();
-    let Some(first) = images.first() else {
+    let Some((w, h)) = size else {
         anyhow::bail!("{}: no readable image", args.images.display());
     };
-    let (w, h) = (first.grey.width as u32, first.grey.height as u32);
-    if let Some(bad) = images
-        .iter()
-        .find(|i| i.grey.width as u32 != w || i.grey.height as u32 != h)
-    {
-        anyhow::bail!(
-            "{}: size {}x{} differs from {}x{}; sherd sparse needs one camera for all images",
-            bad.name,
-            bad.grey.width,
-            bad.grey.height,
-            w,
-            h
-        );
-    }
     let mut camera = default_camera(w, h);
     if let (Some(name), Some(params)) = (&args.camera_model, &args.camera_params) {
         let model = sherd_raster::CameraModelId::from_name(name)
@@ -294,7 +286,7 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
     let known = args.focal.is_some() || args.camera_params.is_some();
     for spec in &args.extra_image {
         let (path, camera_spec) = parse_extra_image(spec)?;
-        let grey = sherd_sift::grey::read_grey(&path)
+        let (w, h) = sherd_sift::grey::image_dimensions(&path)
             .with_context(|| format!("cannot read --extra-image {}", path.display()))?;
         let name = file_name(&path);
         if images.iter().any(|i| i.name == name) {
@@ -303,7 +295,6 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
                 path.display()
             );
         }
-        let (w, h) = (grey.width as u32, grey.height as u32);
         let own = match camera_spec {
             Some((model, params)) => {
                 let model = sherd_raster::CameraModelId::from_name(&model)
@@ -316,14 +307,15 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             }
             None => default_camera(w, h),
         };
-        images.push(SparseImage {
-            name,
-            grey,
-            own_camera: Some(own),
-        });
+        images.push(SparseImage::from_path(&path).with_camera(own));
     }
     let opts = SparseOptions {
         pairs: match args.pairs {
+            PairsArg::Auto => PairStrategy::Auto {
+                max_exhaustive: args.max_exhaustive,
+                ring_overlap: args.overlap.unwrap_or(3),
+                retrieval_neighbors: args.neighbors,
+            },
             PairsArg::Exhaustive => PairStrategy::Exhaustive,
             PairsArg::Sequential => PairStrategy::Sequential {
                 overlap: args.overlap.unwrap_or(10),
@@ -335,7 +327,13 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
                 retrieval_neighbors: args.neighbors,
             },
         },
-        track_rounds: args.track_rounds,
+        track_rounds: args
+            .track_rounds
+            .unwrap_or(if matches!(args.pairs, PairsArg::Auto) {
+                3
+            } else {
+                0
+            }),
         track_min_shared: args.track_min_shared,
         calibrated: known,
         mapper: sherd_sfm::mapper::MapperOptions {
@@ -362,8 +360,8 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
     summaries(&result.reconstruction, &result.other_models, &args.output);
     let t = result.timings;
     println!(
-        "stages: extraction {:.2} s, matching {:.2} s ({} pairs), verification {:.2} s ({} verified), mapping {:.2} s",
-        t.extraction, t.matching, result.num_matched_pairs, t.verification, result.num_verified_pairs, t.mapping
+        "stages: extraction {:.2} s, matching {:.2} s ({} pairs, {}), verification {:.2} s ({} verified), mapping {:.2} s",
+        t.extraction, t.matching, result.num_matched_pairs, result.pair_selection, t.verification, result.num_verified_pairs, t.mapping
     );
     println!("model written to {}", args.output.display());
     Ok(())

@@ -304,10 +304,11 @@ pub fn sfm(
         .images
         .iter()
         .zip(&scene.views)
-        .map(|(img, view)| SparseImage {
-            name: image_file_name(&view.name),
-            grey: sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone())),
-            own_camera: None,
+        .map(|(img, view)| {
+            SparseImage::from_grey(
+                image_file_name(&view.name),
+                sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone())),
+            )
         })
         .collect();
     let Some(first) = scene.views.first() else {

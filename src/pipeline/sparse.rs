@@ -1,8 +1,25 @@
 //! The sparse chain: SIFT features, matching, two-view verification, incremental mapping.
 //!
-//! Images in, a reconstruction out; each step is timed. Used by `sherd sparse` and the demo.
+//! Images in, a reconstruction out; each step is timed and reports progress lines
+//! ([`StepLog`]: features per photo, matching and verification per pair and round, mapping at
+//! its start and end). Used by `sherd sparse`, `sherd run` and the demo.
+//!
+//! Memory model. Photos are given as files ([`ImageSource::Path`]) or as grey images already in
+//! memory ([`ImageSource::Grey`], the demo and tests). Before anything is decoded, every file's
+//! size is read from its header, so that a photo of another size fails at once, naming it. A
+//! file is decoded inside the extraction, at the size SIFT needs
+//! ([`sherd_sift::grey::read_grey_for_sift`]: a large JPEG with DCT scaling), its features
+//! extracted and its pixels dropped: images are extracted in batches of as many images as the
+//! thread pool has threads, so at most that many are decoded at once (nested parallelism inside
+//! one image's extraction cannot start another image outside the batch). Per image in flight:
+//! the file's bytes, the reduced decode and SIFT's scale space at `max_image_size` (the first
+//! octave at twice that size dominates: for 3200x2133, about 110 MB per Gaussian level). What
+//! stays for the whole chain is the features (keypoints 24 B and descriptors 128 B per feature:
+//! about 1.3 MB for 8192 features, 270 MB for 216 photos), the matches of one round of pairs
+//! and the verified inlier matches.
 
 use std::collections::HashSet;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -12,13 +29,24 @@ use sherd_raster::{Camera, CameraModelId};
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
 use sherd_sfm::mapper::{run_mapper_models, MapperImage, MapperInput, MapperOptions, MapperPair};
 use sherd_sfm::model::{ImageId, Reconstruction};
-use sherd_sift::{FeatureMatch, Features, SiftExtractionOptions, SiftMatchingOptions};
+use sherd_sift::{FeatureMatch, Features, GreyImage, SiftExtractionOptions, SiftMatchingOptions};
+
+use crate::pipeline::progress::{line, StepLog};
 
 /// Which image pairs are matched.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub enum PairStrategy {
+    /// The default: exhaustive up to `max_exhaustive` images
+    /// ([`sherd_sift::pairs::AUTO_MAX_EXHAUSTIVE`]); above, the turntable pairs when the photos'
+    /// names give rings of equal size ([`sherd_sift::pairs::rings_from_names`]), else
+    /// retrieval; [`SparseOptions::track_rounds`] then find the pairs these miss
+    /// ([`sherd_sift::pairs::auto_pairs`]).
+    Auto {
+        max_exhaustive: usize,
+        ring_overlap: usize,
+        retrieval_neighbors: usize,
+    },
     /// All pairs (COLMAP's exhaustive matcher).
-    #[default]
     Exhaustive,
     /// Each image with the next `overlap` ones, closing the loop.
     Sequential { overlap: usize },
@@ -38,38 +66,81 @@ pub enum PairStrategy {
     },
 }
 
+impl Default for PairStrategy {
+    fn default() -> Self {
+        Self::Auto {
+            max_exhaustive: sherd_sift::pairs::AUTO_MAX_EXHAUSTIVE,
+            ring_overlap: 3,
+            retrieval_neighbors: 5,
+        }
+    }
+}
+
 impl PairStrategy {
-    /// The pairs to match; `in_rings[i]` is false for an image outside a turntable's rings.
-    fn pairs(&self, features: &[Features], in_rings: &[bool]) -> Vec<(usize, usize)> {
+    /// The pairs to match and what was chosen (in words; "exhaustive" when every pair is
+    /// matched); `in_rings[i]` is false for an image outside a turntable's rings.
+    fn pairs(
+        &self,
+        features: &[Features],
+        names: &[&str],
+        in_rings: &[bool],
+    ) -> (Vec<(usize, usize)>, String) {
         use sherd_sift::pairs;
         let n = features.len();
+        let exhaustive = || (pairs::exhaustive_pairs(n), "exhaustive".to_string());
         match self {
-            Self::Exhaustive => pairs::exhaustive_pairs(n),
-            Self::Sequential { overlap } => pairs::sequential_pairs(n, *overlap, true),
-            Self::Retrieval(opts) => pairs::retrieval_pairs(features, opts),
-            Self::List(list) => list
-                .iter()
-                .copied()
-                .filter(|&(a, b)| a != b && a < n && b < n)
-                .collect(),
+            Self::Auto {
+                max_exhaustive,
+                ring_overlap,
+                retrieval_neighbors,
+            } => {
+                let (p, choice) = pairs::auto_pairs(
+                    features,
+                    names,
+                    Some(in_rings),
+                    *max_exhaustive,
+                    *ring_overlap,
+                    *retrieval_neighbors,
+                );
+                match choice {
+                    pairs::AutoChoice::Exhaustive => (p, "exhaustive".into()),
+                    other => (p, format!("auto: {other}")),
+                }
+            }
+            Self::Exhaustive => exhaustive(),
+            Self::Sequential { overlap } => (
+                pairs::sequential_pairs(n, *overlap, true),
+                format!("sequential {overlap}"),
+            ),
+            Self::Retrieval(opts) => (pairs::retrieval_pairs(features, opts), "retrieval".into()),
+            Self::List(list) => (
+                list.iter()
+                    .copied()
+                    .filter(|&(a, b)| a != b && a < n && b < n)
+                    .collect(),
+                "list".into(),
+            ),
             Self::Turntable {
                 rings,
                 ring_overlap,
                 retrieval_neighbors,
-            } => pairs::turntable_retrieval_pairs(
+            } => match pairs::turntable_retrieval_pairs(
                 features,
                 Some(in_rings),
                 *rings,
                 *ring_overlap,
                 *retrieval_neighbors,
-            )
-            .unwrap_or_else(|| pairs::exhaustive_pairs(n)),
+            ) {
+                Some(p) => (p, format!("turntable of {rings} rings")),
+                None => exhaustive(),
+            },
         }
     }
 }
 
-/// Options of the sparse chain. Defaults are COLMAP's.
-#[derive(Debug, Clone, Default)]
+/// Options of the sparse chain. Defaults are COLMAP's, with the automatic pair selection and
+/// 3 track rounds of at least 15 shared tracks (as sherd.toml's defaults).
+#[derive(Debug, Clone)]
 pub struct SparseOptions {
     pub pairs: PairStrategy,
     pub extraction: SiftExtractionOptions,
@@ -87,14 +158,163 @@ pub struct SparseOptions {
     pub track_min_shared: usize,
 }
 
-/// One input image, already decoded to grey.
+impl Default for SparseOptions {
+    fn default() -> Self {
+        Self {
+            pairs: PairStrategy::default(),
+            extraction: SiftExtractionOptions::default(),
+            matching: SiftMatchingOptions::default(),
+            two_view: TwoViewGeometryOptions::default(),
+            mapper: MapperOptions::default(),
+            calibrated: false,
+            track_rounds: 3,
+            track_min_shared: 15,
+        }
+    }
+}
+
+/// Where an input image's pixels come from.
+pub enum ImageSource {
+    /// An image file, decoded when its features are extracted (at the size SIFT needs) and
+    /// dropped after.
+    Path(PathBuf),
+    /// A grey image already in memory (rendered views, tests).
+    Grey(GreyImage),
+}
+
+/// One input image.
 pub struct SparseImage {
     pub name: String,
-    pub grey: sherd_sift::GreyImage,
+    pub source: ImageSource,
     /// `None`: the image shares the common camera. `Some`: it has its own camera (e.g. the HSI
     /// pseudo-RGB image), with this initial estimate; its intrinsics are refined like the common
     /// camera's and written to the model as a separate camera.
     pub own_camera: Option<Camera>,
+}
+
+impl SparseImage {
+    /// An image file, named by its file name, sharing the common camera.
+    pub fn from_path(path: impl Into<PathBuf>) -> Self {
+        let path = path.into();
+        Self {
+            name: file_name(&path),
+            source: ImageSource::Path(path),
+            own_camera: None,
+        }
+    }
+
+    /// A grey image in memory, sharing the common camera.
+    pub fn from_grey(name: impl Into<String>, grey: GreyImage) -> Self {
+        Self {
+            name: name.into(),
+            source: ImageSource::Grey(grey),
+            own_camera: None,
+        }
+    }
+
+    /// The same image with its own camera (initial estimate `camera`).
+    pub fn with_camera(mut self, camera: Camera) -> Self {
+        self.own_camera = Some(camera);
+        self
+    }
+
+    /// Width and height; for a file, from its header only.
+    pub fn dimensions(&self) -> anyhow::Result<(u32, u32)> {
+        match &self.source {
+            ImageSource::Path(p) => Ok(sherd_sift::grey::image_dimensions(p)?),
+            ImageSource::Grey(g) => Ok((g.width as u32, g.height as u32)),
+        }
+    }
+
+    /// Features, keypoints in the full-size pixel frame.
+    fn extract(&self, opts: &SiftExtractionOptions) -> anyhow::Result<(Features, u32, u32)> {
+        match &self.source {
+            ImageSource::Path(p) => Ok(sherd_sift::extract_file_sized(p, None, opts)?),
+            ImageSource::Grey(g) => Ok((
+                sherd_sift::extract_grey(g, opts)?,
+                g.width as u32,
+                g.height as u32,
+            )),
+        }
+    }
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Checks that the images sharing the common camera have its size, and the others their own
+/// camera's, before anything is decoded; the error names the image and both sizes.
+fn check_sizes(images: &[SparseImage], camera: &Camera) -> anyhow::Result<Vec<(u32, u32)>> {
+    let sizes: Vec<(u32, u32)> = images
+        .par_iter()
+        .map(|img| {
+            img.dimensions()
+                .with_context(|| format!("cannot read the size of {}", img.name))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let reference = images
+        .iter()
+        .zip(&sizes)
+        .find(|(img, &s)| img.own_camera.is_none() && s == (camera.width, camera.height))
+        .map(|(img, _)| img.name.as_str())
+        .unwrap_or("the initial camera");
+    for (img, &(w, h)) in images.iter().zip(&sizes) {
+        match &img.own_camera {
+            None if (w, h) != (camera.width, camera.height) => anyhow::bail!(
+                "{}: size {w}x{h} differs from {}x{} ({reference}); the photos of an artefact \
+                 share one camera",
+                img.name,
+                camera.width,
+                camera.height
+            ),
+            Some(own) if (w, h) != (own.width, own.height) => anyhow::bail!(
+                "{}: size {w}x{h} differs from its camera's {}x{}",
+                img.name,
+                own.width,
+                own.height
+            ),
+            _ => {}
+        }
+    }
+    Ok(sizes)
+}
+
+/// Features of every image, in input order, decoding at most one image per thread at a time.
+fn extract_all(
+    images: &[SparseImage],
+    sizes: &[(u32, u32)],
+    opts: &SiftExtractionOptions,
+) -> anyhow::Result<Vec<Features>> {
+    let log = StepLog::new("sparse", "features", images.len());
+    let batch = rayon::current_num_threads().max(1);
+    let mut features = Vec::with_capacity(images.len());
+    for (chunk, chunk_sizes) in images.chunks(batch).zip(sizes.chunks(batch)) {
+        let done: Vec<Features> = chunk
+            .par_iter()
+            .zip(chunk_sizes)
+            .map(|(img, &size)| {
+                let (f, w, h) = img
+                    .extract(opts)
+                    .with_context(|| format!("features of {}", img.name))?;
+                // The header said otherwise (a file that changed under us).
+                if (w, h) != size {
+                    anyhow::bail!(
+                        "{}: decoded to {w}x{h}, its header says {}x{}",
+                        img.name,
+                        size.0,
+                        size.1
+                    );
+                }
+                log.tick(1);
+                Ok(f)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        features.extend(done);
+    }
+    Ok(features)
 }
 
 /// Seconds spent in each step.
@@ -116,6 +336,8 @@ pub struct SparseResult {
     pub features: Vec<Features>,
     pub num_matched_pairs: usize,
     pub num_verified_pairs: usize,
+    /// The pair selection used, in words (what [`PairStrategy::Auto`] chose).
+    pub pair_selection: String,
     pub timings: SparseTimings,
 }
 
@@ -143,14 +365,10 @@ pub fn run_sparse(
     opts: &SparseOptions,
 ) -> anyhow::Result<SparseResult> {
     let mut timings = SparseTimings::default();
+    opts.extraction.validate()?;
+    let sizes = check_sizes(images, camera)?;
     let start = Instant::now();
-    let features: Vec<Features> = images
-        .par_iter()
-        .map(|img| {
-            sherd_sift::extract_grey(&img.grey, &opts.extraction)
-                .with_context(|| format!("features of {}", img.name))
-        })
-        .collect::<anyhow::Result<_>>()?;
+    let features = extract_all(images, &sizes, &opts.extraction)?;
     timings.extraction = start.elapsed().as_secs_f64();
 
     // Camera 0 is the common one; each image with its own camera adds one.
@@ -183,28 +401,38 @@ pub fn run_sparse(
         })
         .collect();
 
-    let match_pairs = |pairs: &[(usize, usize)]| -> anyhow::Result<Vec<Vec<FeatureMatch>>> {
-        // Pairs in parallel too: each pair's packing and merges are serial.
-        pairs
-            .par_iter()
-            .map(|&(a, b)| {
-                sherd_sift::match_descriptors(
-                    &features[a].descriptors,
-                    &features[b].descriptors,
-                    &opts.matching,
-                )
-                .with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
-            })
-            .collect()
-    };
+    let match_pairs =
+        |pairs: &[(usize, usize)], round: usize| -> anyhow::Result<Vec<Vec<FeatureMatch>>> {
+            let log = StepLog::new("sparse", &format!("matching, round {round}"), pairs.len());
+            // Pairs in parallel too: each pair's packing and merges are serial.
+            pairs
+                .par_iter()
+                .map(|&(a, b)| {
+                    let m = sherd_sift::match_descriptors(
+                        &features[a].descriptors,
+                        &features[b].descriptors,
+                        &opts.matching,
+                    )
+                    .with_context(|| format!("matching {} - {}", images[a].name, images[b].name));
+                    log.tick(1);
+                    m
+                })
+                .collect()
+        };
     let verify_pairs = |pairs: &[(usize, usize)],
-                        matches: &[Vec<FeatureMatch>]|
+                        matches: &[Vec<FeatureMatch>],
+                        round: usize|
      -> anyhow::Result<Vec<MapperPair>> {
+        let log = StepLog::new(
+            "sparse",
+            &format!("verification, round {round}"),
+            pairs.len(),
+        );
         let verified: Vec<Option<MapperPair>> = pairs
             .par_iter()
             .zip(matches)
             .map(|(&(a, b), m)| {
-                verify_pair(
+                let v = verify_pair(
                     &cameras[camera_of_image[a]],
                     &mapper_images[a].keypoints,
                     &cameras[camera_of_image[b]],
@@ -213,25 +441,39 @@ pub fn run_sparse(
                     m,
                     opts,
                 )
-                .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name))
+                .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name));
+                log.tick(1);
+                v
             })
             .collect::<anyhow::Result<_>>()?;
         Ok(verified.into_iter().flatten().collect())
     };
 
     let in_rings: Vec<bool> = images.iter().map(|i| i.own_camera.is_none()).collect();
-    let mut batch = opts.pairs.pairs(&features, &in_rings);
+    let names: Vec<&str> = images.iter().map(|i| i.name.as_str()).collect();
+    let (mut batch, pair_selection) = opts.pairs.pairs(&features, &names, &in_rings);
+    // Exhaustive matching has nothing left to predict.
+    let track_rounds = if pair_selection == "exhaustive" {
+        0
+    } else {
+        opts.track_rounds
+    };
+    line(&format!(
+        "sparse: pairs: {pair_selection}, {} pairs, {track_rounds} track rounds",
+        batch.len()
+    ));
     let mut tested: HashSet<(usize, usize)> = batch.iter().copied().collect();
     let mut verified: Vec<MapperPair> = Vec::new();
     let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
-    for round in 0..=opts.track_rounds {
+    for round in 0..=track_rounds {
         let start = Instant::now();
-        let matches = match_pairs(&batch)?;
+        let matches = match_pairs(&batch, round)?;
         timings.matching += start.elapsed().as_secs_f64();
         let start = Instant::now();
-        verified.extend(verify_pairs(&batch, &matches)?);
+        verified.extend(verify_pairs(&batch, &matches, round)?);
+        drop(matches);
         timings.verification += start.elapsed().as_secs_f64();
-        if round == opts.track_rounds {
+        if round == track_rounds {
             break;
         }
         let predicted = sherd_sift::track_pairs::pairs_from_tracks(
@@ -265,6 +507,10 @@ pub fn run_sparse(
         prior_focal_length,
     };
     let start = Instant::now();
+    line(&format!(
+        "sparse: mapping {} images, {num_verified_pairs} verified pairs",
+        input.images.len()
+    ));
     let models = run_mapper_models(&input, &opts.mapper).context("incremental mapping")?;
     let mut models = models.into_iter().map(|m| m.reconstruction);
     let reconstruction = match models.next() {
@@ -272,12 +518,19 @@ pub fn run_sparse(
         None => sherd_sfm::mapper::unregistered_reconstruction(&input),
     };
     timings.mapping = start.elapsed().as_secs_f64();
+    line(&format!(
+        "sparse: mapping registered {}/{} images ({})",
+        reconstruction.num_registered_images(),
+        reconstruction.images.len(),
+        crate::pipeline::progress::format_seconds(timings.mapping)
+    ));
     Ok(SparseResult {
         reconstruction,
         other_models: models.collect(),
         features,
         num_matched_pairs: tested.len(),
         num_verified_pairs,
+        pair_selection,
         timings,
     })
 }

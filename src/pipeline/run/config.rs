@@ -47,8 +47,12 @@ pub struct CameraSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SparseSection {
-    /// "exhaustive", "sequential" or "turntable" pair selection.
+    /// "auto" (default), "exhaustive", "sequential" or "turntable" pair selection. "auto":
+    /// exhaustive up to `max_exhaustive` photos; above, turntable when the photo names give the
+    /// rings (`el03_az012.jpg`), else retrieval, with `track_rounds` for what they miss.
     pub pairs: String,
+    /// "auto": photos matched exhaustively up to this many.
+    pub max_exhaustive: usize,
     /// Neighbours per image for sequential matching.
     pub overlap: usize,
     /// Turntable: elevation rings, photos sorted ring by ring in azimuth order.
@@ -202,7 +206,8 @@ impl Default for CameraSection {
 impl Default for SparseSection {
     fn default() -> Self {
         Self {
-            pairs: "exhaustive".into(),
+            pairs: "auto".into(),
+            max_exhaustive: sherd_sift::pairs::AUTO_MAX_EXHAUSTIVE,
             overlap: 10,
             rings: 8,
             ring_overlap: 3,
@@ -296,7 +301,12 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "sparse",
         "pairs",
-        "\"exhaustive\", \"sequential\" or \"turntable\" pair selection.",
+        "\"auto\" (exhaustive up to max_exhaustive photos, else turntable when the names give the rings, else retrieval), \"exhaustive\", \"sequential\" or \"turntable\".",
+    ),
+    (
+        "sparse",
+        "max_exhaustive",
+        "\"auto\": photos matched exhaustively up to this many.",
     ),
     (
         "sparse",
@@ -523,10 +533,10 @@ impl RunConfig {
         }
         if !matches!(
             self.sparse.pairs.as_str(),
-            "exhaustive" | "sequential" | "turntable"
+            "auto" | "exhaustive" | "sequential" | "turntable"
         ) {
             anyhow::bail!(
-                "sparse.pairs is {:?}; expected \"exhaustive\", \"sequential\" or \"turntable\"",
+                "sparse.pairs is {:?}; expected \"auto\", \"exhaustive\", \"sequential\" or \"turntable\"",
                 self.sparse.pairs
             );
         }

@@ -38,48 +38,36 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let options = (&cfg.camera, &cfg.sparse, cfg.targets.hsi_focal_px);
     ctx.runner
         .run("02_sparse", &options, inputs, Plan::Run, |dir| {
-            let mut images = Vec::with_capacity(a.photos.len() + 1);
-            for path in &a.photos {
-                let grey = sherd_sift::grey::read_grey(path)
-                    .with_context(|| format!("cannot decode {}", path.display()))?;
-                images.push(SparseImage {
-                    name: file_name(path),
-                    grey,
-                    own_camera: None,
-                });
-            }
-            let (w, h) = (images[0].grey.width as u32, images[0].grey.height as u32);
-            if let Some(bad) = images
-                .iter()
-                .find(|i| i.grey.width as u32 != w || i.grey.height as u32 != h)
-            {
-                anyhow::bail!(
-                    "{}: size {}x{} differs from {}x{}; the photos of an artefact share one camera",
-                    bad.name,
-                    bad.grey.width,
-                    bad.grey.height,
-                    w,
-                    h
-                );
-            }
+            // Only the headers are read here: run_sparse checks every photo's size before it
+            // extracts anything, then decodes each one at the size SIFT needs and drops it.
+            let mut images: Vec<SparseImage> =
+                a.photos.iter().map(SparseImage::from_path).collect();
+            let Some(first) = a.photos.first() else {
+                anyhow::bail!("no photos");
+            };
+            let (w, h) = sherd_sift::grey::image_dimensions(first)
+                .with_context(|| format!("cannot read {}", first.display()))?;
             let (camera, known, focal_source) = initial_camera(ctx, w, h)?;
             if let Some(path) = &hsi_rgb {
-                let grey = sherd_sift::grey::read_grey(path)
-                    .with_context(|| format!("cannot decode {}", path.display()))?;
-                let mut own = default_camera(grey.width as u32, grey.height as u32);
+                let (hw, hh) = sherd_sift::grey::image_dimensions(path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                let mut own = default_camera(hw, hh);
                 // Known HSI optics give its focal length; the photos' fixed intrinsics would
                 // otherwise hold the HSI camera at the default guess too.
                 if cfg.targets.hsi_focal_px > 0.0 {
                     own.params[0] = cfg.targets.hsi_focal_px;
                 }
-                images.push(SparseImage {
-                    name: HSI_IMAGE_NAME.into(),
-                    grey,
-                    own_camera: Some(own),
-                });
+                let mut hsi = SparseImage::from_path(path).with_camera(own);
+                hsi.name = HSI_IMAGE_NAME.into();
+                images.push(hsi);
             }
             let opts = SparseOptions {
                 pairs: match cfg.sparse.pairs.as_str() {
+                    "auto" => PairStrategy::Auto {
+                        max_exhaustive: cfg.sparse.max_exhaustive,
+                        ring_overlap: cfg.sparse.ring_overlap,
+                        retrieval_neighbors: cfg.sparse.retrieval_neighbors,
+                    },
                     "sequential" => PairStrategy::Sequential {
                         overlap: cfg.sparse.overlap,
                     },
@@ -90,7 +78,7 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     },
                     _ => PairStrategy::Exhaustive,
                 },
-                // Exhaustive matching has nothing left to predict.
+                // Exhaustive matching (chosen or automatic) has nothing left to predict.
                 track_rounds: if cfg.sparse.pairs == "exhaustive" {
                     0
                 } else {
@@ -148,6 +136,9 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     "initial_focal_from": focal_source,
                     "hsi_image_in_sfm": hsi_rgb.is_some(),
                     "hsi_image_registered": hsi_registered,
+                    "pair_selection": result.pair_selection,
+                    "matched_pairs": result.num_matched_pairs,
+                    "verified_pairs": result.num_verified_pairs,
                     "seconds": {"extraction": t.extraction, "matching": t.matching,
                                 "verification": t.verification, "mapping": t.mapping},
                 }),
