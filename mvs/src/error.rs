@@ -22,6 +22,9 @@ pub enum MvsError {
     /// An option is out of its documented range.
     #[error("invalid option: {0}")]
     InvalidOption(String),
+    /// The work cannot fit in the memory the system has left (checked before it starts).
+    #[error("not enough memory: {0}")]
+    InsufficientMemory(String),
 }
 
 impl MvsError {

@@ -60,7 +60,7 @@ pub fn working_size(
 }
 
 /// Reads an image, checks it has the size its camera claims, and resamples it to `size`.
-/// A mask (non-zero = keep), if given, must have the image's full size.
+/// A mask (non-zero = keep), if given, has the image's full size or the working size `size`.
 pub fn load_view_image(
     path: &Path,
     expected_size: (u32, u32),
@@ -102,29 +102,31 @@ pub fn load_view_image(
     let rgb: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
     let mut view = ViewImage::from_rgb(size.0, size.1, rgb);
     if let Some(mask_path) = mask_path {
+        // At the image's full size, or already at the working size (the masks stage renders
+        // them there).
         let mask_size =
             crate::undistort::image_size(mask_path, crate::undistort::DEFAULT_MAX_INPUT_PIXELS)?;
-        if mask_size != expected_size {
+        if mask_size != expected_size && mask_size != size {
             return Err(MvsError::bad_file(
                 mask_path,
                 format!(
-                    "mask is {}x{} but its image is {}x{}",
-                    mask_size.0, mask_size.1, expected_size.0, expected_size.1
+                    "mask is {}x{} but its image is {}x{} (working size {}x{})",
+                    mask_size.0, mask_size.1, expected_size.0, expected_size.1, size.0, size.1
                 ),
             ));
         }
         let m = image::open(mask_path)
             .map_err(|e| MvsError::bad_file(mask_path, format!("cannot read mask: {e}")))?
             .to_luma8();
-        if m.dimensions() != expected_size {
+        if m.dimensions() != mask_size {
             return Err(MvsError::bad_file(
                 mask_path,
                 format!(
-                    "mask is {}x{} but its image is {}x{}",
+                    "mask decodes to {}x{} but its header says {}x{}",
                     m.width(),
                     m.height(),
-                    expected_size.0,
-                    expected_size.1
+                    mask_size.0,
+                    mask_size.1
                 ),
             ));
         }

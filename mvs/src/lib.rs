@@ -16,14 +16,18 @@ pub mod patchmatch;
 pub mod scene;
 pub mod select;
 mod simd;
+mod store;
 pub mod texture;
 pub mod undistort;
 
 pub use camera::{Pinhole, View};
-pub use dense::{densify, densify_images, load_images, DenseResult, DensifyOptions};
+pub use dense::{
+    densify, densify_from, densify_images, load_images, DenseResult, DensifyOptions, DepthMaps,
+    FolderImages, ImageSource, MemoryImages, NoProgress, Progress,
+};
 pub use error::MvsError;
 pub use eval::{evaluate_clouds, nearest_distances, CloudScore};
-pub use fusion::{fuse, FusionOptions};
+pub use fusion::{fuse, fuse_views, FusionOptions};
 pub use images::{load_view_image, working_size, ViewImage};
 pub use maps_io::write_depth_map;
 // One cloud type for the workspace: read and write it with `sherd_raster::io::ply`

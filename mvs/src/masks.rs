@@ -285,6 +285,25 @@ fn poisson_mesh(
 
 /// Coarse-mesh masks of every view (see the module docs).
 pub fn coarse_masks(input: &MaskInput, options: &MaskOptions) -> Result<CoarseMasks, MvsError> {
+    let mut coarse = coarse_mesh(input, options)?;
+    let mut masks = Vec::with_capacity(input.views.len());
+    render_masks(
+        input,
+        &coarse.mesh,
+        options.dilate_px,
+        |c| (c.width, c.height),
+        |name, mask| {
+            masks.push((name.to_string(), mask));
+            Ok(())
+        },
+    )?;
+    coarse.masks = masks;
+    Ok(coarse)
+}
+
+/// The box crop and coarse mesh of [`coarse_masks`], without the masks (`masks` is empty):
+/// render them with [`render_masks`] at the size they are needed.
+pub fn coarse_mesh(input: &MaskInput, options: &MaskOptions) -> Result<CoarseMasks, MvsError> {
     options.validate()?;
     if input.views.is_empty() {
         return Err(MvsError::InvalidScene(
@@ -328,25 +347,48 @@ pub fn coarse_masks(input: &MaskInput, options: &MaskOptions) -> Result<CoarseMa
             Err(_) => (convex_hull_mesh(&kept_points)?, CoarseSurface::ConvexHull),
         },
     };
-    let caster =
-        RayCaster::new(&mesh).map_err(|e| MvsError::InvalidScene(format!("coarse mesh: {e}")))?;
-    let mut masks = Vec::with_capacity(input.views.len());
-    for view in &input.views {
-        let perspective = PerspectiveView::new(&view.camera, view.cam_from_world)
-            .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
-        masks.push((
-            view.name.clone(),
-            caster.mask(&perspective, options.dilate_px),
-        ));
-    }
     Ok(CoarseMasks {
         bbox,
         points_kept: kept.len(),
         points_total: input.points.len(),
         mesh,
         surface,
-        masks,
+        masks: Vec::new(),
     })
+}
+
+/// Ray-casts the coarse mesh into every view at the size `size_of(camera)` gives (e.g. the
+/// densification's working size; the camera is rescaled to it and the dilation scaled with
+/// it), handing each mask to `sink` as it is made: one mask in memory at a time.
+pub fn render_masks(
+    input: &MaskInput,
+    mesh: &Mesh,
+    dilate_px: u32,
+    size_of: impl Fn(&Camera) -> (u32, u32),
+    mut sink: impl FnMut(&str, MaskBuffer) -> Result<(), MvsError>,
+) -> Result<(), MvsError> {
+    let caster =
+        RayCaster::new(mesh).map_err(|e| MvsError::InvalidScene(format!("coarse mesh: {e}")))?;
+    for view in &input.views {
+        let (w, h) = size_of(&view.camera);
+        let camera = if (w, h) == (view.camera.width, view.camera.height) {
+            view.camera.clone()
+        } else {
+            view.camera
+                .rescaled_to(w, h)
+                .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?
+        };
+        let scale = w as f64 / view.camera.width as f64;
+        let dilate = if dilate_px == 0 {
+            0
+        } else {
+            ((dilate_px as f64 * scale).round() as u32).max(1)
+        };
+        let perspective = PerspectiveView::new(&camera, view.cam_from_world)
+            .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
+        sink(&view.name, caster.mask(&perspective, dilate))?;
+    }
+    Ok(())
 }
 
 /// Coarse-mesh masks of the registered images of a COLMAP model.
@@ -366,19 +408,25 @@ pub fn mask_path(dir: &Path, image_name: &str) -> std::path::PathBuf {
 /// temporary name renamed into place. Returns the number written.
 pub fn write_masks(dir: &Path, masks: &[(String, MaskBuffer)]) -> Result<usize, MvsError> {
     for (name, mask) in masks {
-        let path = mask_path(dir, name);
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| MvsError::io(parent, e))?;
-        }
-        let img = image::GrayImage::from_raw(mask.width, mask.height, mask.data.clone())
-            .ok_or_else(|| MvsError::bad_file(&path, "mask buffer does not match its size"))?;
-        let mut bytes = Vec::new();
-        img.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| MvsError::bad_file(&path, format!("cannot encode mask: {e}")))?;
-        crate::undistort::write_atomic(&path, &bytes)?;
+        write_mask(dir, name, mask)?;
     }
     Ok(masks.len())
+}
+
+/// Writes one mask as `<dir>/<image name>.png` (8-bit grey, 255 = object) under a temporary
+/// name renamed into place.
+pub fn write_mask(dir: &Path, name: &str, mask: &MaskBuffer) -> Result<(), MvsError> {
+    let path = mask_path(dir, name);
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| MvsError::io(parent, e))?;
+    }
+    let img = image::GrayImage::from_raw(mask.width, mask.height, mask.data.clone())
+        .ok_or_else(|| MvsError::bad_file(&path, "mask buffer does not match its size"))?;
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| MvsError::bad_file(&path, format!("cannot encode mask: {e}")))?;
+    crate::undistort::write_atomic(&path, &bytes)
 }

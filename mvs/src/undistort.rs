@@ -426,36 +426,37 @@ pub fn undistort_folder(
     for dir in [&out_images, &out_model] {
         std::fs::create_dir_all(dir).map_err(|e| MvsError::io(dir, e))?;
     }
-    // One map at a time: a map holds 8 bytes per pixel, and cameras may be per image.
-    let mut cached: Option<(CameraId, UndistortMap)> = None;
-    // Images one at a time (each warp is parallel over rows), so memory stays at one image.
+    // One map at a time (8 bytes per pixel; cameras may be per image): the images grouped by
+    // camera, each group's images undistorted in parallel, one image per thread in memory.
+    let mut by_camera: BTreeMap<CameraId, Vec<&sherd_sfm::model::Image>> = BTreeMap::new();
     for image in &images {
-        let src_path = images_dir.join(&image.name);
-        let dst_path = out_images.join(&image.name);
-        if let Some(parent) = dst_path.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| MvsError::io(parent, e))?;
-        }
-        if cached.as_ref().map(|c| c.0) != Some(image.camera_id) {
-            let map = model.map(image.camera_id).ok_or_else(|| {
-                MvsError::InvalidScene(format!("image {}: unknown camera", image.name))
-            })?;
-            cached = Some((image.camera_id, map));
-        }
-        let Some((_, map)) = &cached else { continue };
-        if map.distorted == map.undistorted {
-            // Already pinhole at its size: the bytes are the undistorted image.
-            let bytes = std::fs::read(&src_path).map_err(|e| MvsError::io(&src_path, e))?;
-            write_atomic(&dst_path, &bytes)?;
-            continue;
-        }
-        let distorted = image::open(&src_path)
-            .map_err(|e| MvsError::bad_file(&src_path, format!("cannot read image: {e}")))?
-            .to_rgb8();
-        let undistorted = map
-            .warp(&distorted)
-            .map_err(|e| MvsError::bad_file(&src_path, e.to_string()))?;
-        let bytes = encode(&undistorted, &image.name, options.jpeg_quality, &dst_path)?;
-        write_atomic(&dst_path, &bytes)?;
+        by_camera.entry(image.camera_id).or_default().push(image);
+    }
+    for (camera_id, group) in by_camera {
+        let map = model.map(camera_id).ok_or_else(|| {
+            MvsError::InvalidScene(format!("camera {}: unknown camera", camera_id.0))
+        })?;
+        group.par_iter().try_for_each(|image| {
+            let src_path = images_dir.join(&image.name);
+            let dst_path = out_images.join(&image.name);
+            if let Some(parent) = dst_path.parent() {
+                std::fs::create_dir_all(parent).map_err(|e| MvsError::io(parent, e))?;
+            }
+            if map.distorted == map.undistorted {
+                // Already pinhole at its size: the bytes are the undistorted image.
+                let bytes = std::fs::read(&src_path).map_err(|e| MvsError::io(&src_path, e))?;
+                return write_atomic(&dst_path, &bytes);
+            }
+            let distorted = image::open(&src_path)
+                .map_err(|e| MvsError::bad_file(&src_path, format!("cannot read image: {e}")))?
+                .to_rgb8();
+            let undistorted = map
+                .warp(&distorted)
+                .map_err(|e| MvsError::bad_file(&src_path, e.to_string()))?;
+            drop(distorted);
+            let bytes = encode(&undistorted, &image.name, options.jpeg_quality, &dst_path)?;
+            write_atomic(&dst_path, &bytes)
+        })?;
     }
     sherd_sfm::model::write_model(&model.reconstruction, &out_model, options.model_format)?;
     Ok(UndistortSummary {

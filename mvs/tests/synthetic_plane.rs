@@ -138,7 +138,7 @@ fn plane_depths_and_fused_points_match_truth() {
     let dense = densify_images(&scene, &images, &options).unwrap();
 
     // Depth maps: most pixels estimated, and those within 1 % of the truth.
-    let map = &dense.depth_maps[0];
+    let map = &dense.depth_maps.get(0).unwrap();
     let mut estimated = 0;
     let mut accurate = 0;
     for y in 0..H as usize {

@@ -53,6 +53,13 @@ pub struct DensifyArgs {
     /// Random seed of PatchMatch.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Megabytes of working images and depth maps kept in memory between uses (the rest is
+    /// read back from a scratch folder beside the output).
+    #[arg(long, default_value_t = 1024)]
+    pub cache_mb: usize,
+    /// Fusion: views each reference pixel is checked against, at most.
+    #[arg(long, default_value_t = 24)]
+    pub max_fusion_neighbors: usize,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -73,6 +80,16 @@ pub enum EvalCommand {
     },
 }
 
+/// The scratch folder of a densification writing `output`: beside it, so that it is on the
+/// disk the user chose (and removed when densification ends).
+pub fn scratch_dir(output: &std::path::Path) -> std::path::PathBuf {
+    let name = output
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dense".into());
+    output.with_file_name(format!(".{name}.scratch-{}", std::process::id()))
+}
+
 pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
     let start = Instant::now();
     let scene = sherd_mvs::read_scene(&args.model)?;
@@ -89,15 +106,25 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
     options.patch_match.geometric_iterations = args.geometric_iterations;
     options.patch_match.seed = args.seed;
     options.fusion.min_views = args.min_views;
+    options.cache_mb = args.cache_mb;
+    options.max_fusion_neighbors = args.max_fusion_neighbors;
     if let Some(dir) = &args.depth_maps {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let dense = sherd_mvs::densify(&scene, &args.images, args.masks.as_deref(), &options)?;
+    let source =
+        sherd_mvs::FolderImages::for_densify(&scene, &args.images, args.masks.as_deref(), &options);
+    let dense = sherd_mvs::densify_from(
+        &scene,
+        &source,
+        &options,
+        &scratch_dir(&args.output),
+        &sherd::pipeline::progress::StageProgress::new("densify"),
+    )?;
     if let Some(dir) = &args.depth_maps {
-        for (view, map) in dense.views.iter().zip(&dense.depth_maps) {
+        for (i, view) in dense.views.iter().enumerate() {
             // Image names may contain folders; keep the maps flat.
             let stem = view.name.replace(['/', '\\'], "_");
-            sherd_mvs::write_depth_map(dir, &stem, map)?;
+            sherd_mvs::write_depth_map(dir, &stem, &dense.depth_maps.get(i)?)?;
         }
     }
     sherd_raster::io::ply::write_point_cloud_ply(

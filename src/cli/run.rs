@@ -219,7 +219,14 @@ pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", args.output.display()))?;
     let scene = sherd_mvs::read_scene(&args.model)?;
     let options = mvs_stages::densify_options(&config.densify);
-    let dense = sherd_mvs::densify(&scene, &args.images, None, &options)?;
+    let source = sherd_mvs::FolderImages::for_densify(&scene, &args.images, None, &options);
+    let dense = sherd_mvs::densify_from(
+        &scene,
+        &source,
+        &options,
+        &args.output.join(".densify-scratch"),
+        &sherd::pipeline::progress::StageProgress::new("densify"),
+    )?;
     let cloud_path = args.output.join("fused.ply");
     sherd_raster::io::ply::write_point_cloud_ply(
         &cloud_path,

@@ -109,6 +109,47 @@ impl StepLog {
     }
 }
 
+/// Progress lines for a library's long call: each step it begins gets its own [`StepLog`].
+pub struct StageProgress {
+    stage: String,
+    step: Mutex<Option<(String, StepLog)>>,
+}
+
+impl StageProgress {
+    /// Progress of the stage named `stage` (e.g. `densify`).
+    pub fn new(stage: &str) -> Self {
+        Self {
+            stage: stage.to_string(),
+            step: Mutex::new(None),
+        }
+    }
+
+    fn begin_step(&self, step: &str, total: usize) {
+        if let Ok(mut current) = self.step.lock() {
+            *current = Some((step.to_string(), StepLog::new(&self.stage, step, total)));
+        }
+    }
+
+    fn tick_step(&self, step: &str) {
+        if let Ok(current) = self.step.lock() {
+            if let Some((name, log)) = current.as_ref() {
+                if name == step {
+                    log.tick(1);
+                }
+            }
+        }
+    }
+}
+
+impl sherd_mvs::Progress for StageProgress {
+    fn begin(&self, step: &str, total: usize) {
+        self.begin_step(step, total);
+    }
+    fn tick(&self, step: &str) {
+        self.tick_step(step);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

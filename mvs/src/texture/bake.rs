@@ -3,13 +3,12 @@
 //! spread into the gutter; the mesh gets split vertices and UVs.
 
 use nalgebra::Vector2;
-use rayon::prelude::*;
 use sherd_raster::{Mesh, Texture};
 
 use super::atlas::{pack, Packing};
 use super::charts::{Chart, Charts};
 use super::levelling::Corrections;
-use super::TextureOptions;
+use super::{TextureOptions, ViewImages};
 use crate::{MvsError, ViewImage};
 
 pub(crate) struct Baked {
@@ -251,29 +250,41 @@ fn chart_patch(
 pub(crate) fn bake(
     mesh: &Mesh,
     charts: &Charts,
-    images: &[ViewImage],
+    images: &ViewImages,
     corrections: &Corrections,
     options: &TextureOptions,
 ) -> Result<Baked, MvsError> {
     let (packing, scale, sizes) = pack_charts(charts, options.max_texture_size)?;
     let (aw, ah) = (packing.width as usize, packing.height as usize);
-    let patches: Vec<Option<Vec<[u8; 3]>>> = charts
-        .charts
-        .par_iter()
-        .zip(&sizes)
-        .map(|(chart, &size)| {
-            chart.view.map(|view| {
+    // Charts grouped by their view: each view's image is loaded once.
+    let mut by_view: Vec<Vec<usize>> = vec![Vec::new(); images.len()];
+    for (ci, chart) in charts.charts.iter().enumerate() {
+        if let Some(view) = chart.view {
+            by_view[view as usize].push(ci);
+        }
+    }
+    let needed: Vec<bool> = by_view.iter().map(|v| !v.is_empty()).collect();
+    let baked = images.map_views(Some(&needed), |view, image| {
+        by_view[view]
+            .iter()
+            .map(|&ci| {
                 chart_patch(
                     charts,
-                    chart,
-                    &images[view as usize],
+                    &charts.charts[ci],
+                    image,
                     corrections,
                     scale,
-                    size,
+                    sizes[ci],
                 )
             })
-        })
-        .collect();
+            .collect::<Vec<_>>()
+    })?;
+    let mut patches: Vec<Option<Vec<[u8; 3]>>> = vec![None; charts.charts.len()];
+    for (cis, ps) in by_view.iter().zip(baked) {
+        for (&ci, p) in cis.iter().zip(ps) {
+            patches[ci] = Some(p);
+        }
+    }
 
     let mut sum = [0.0f64; 3];
     let mut count = 0usize;

@@ -15,7 +15,8 @@ use rayon::prelude::*;
 
 use super::bake::box_sample;
 use super::charts::Charts;
-use crate::ViewImage;
+use super::ViewImages;
+use crate::MvsError;
 
 pub(crate) struct Corrections {
     /// Log gain per split vertex and channel: a colour `c` becomes `(c + 1) exp(g) - 1`.
@@ -38,18 +39,31 @@ struct System {
     edges: Vec<(u32, u32)>,
 }
 
-fn system(charts: &Charts, images: &[ViewImage]) -> System {
+fn system(charts: &Charts, images: &ViewImages) -> Result<System, MvsError> {
     let seen = |k: usize| charts.charts[charts.vertices[k].chart as usize].view;
-    let colours: Vec<[f64; 3]> = (0..charts.vertices.len())
-        .into_par_iter()
-        .map(|k| match seen(k) {
-            Some(view) => {
+    // Vertices grouped by the view that sees them: each view's image is loaded once.
+    let mut by_view: Vec<Vec<usize>> = vec![Vec::new(); images.len()];
+    for k in 0..charts.vertices.len() {
+        if let Some(view) = seen(k) {
+            by_view[view as usize].push(k);
+        }
+    }
+    let needed: Vec<bool> = by_view.iter().map(|v| !v.is_empty()).collect();
+    let sampled = images.map_views(Some(&needed), |view, image| {
+        by_view[view]
+            .iter()
+            .map(|&k| {
                 let p = charts.vertices[k].pixel;
-                box_sample(&images[view as usize], p[0], p[1]).map(f64::from)
-            }
-            None => [0.0; 3],
-        })
-        .collect();
+                box_sample(image, p[0], p[1]).map(f64::from)
+            })
+            .collect::<Vec<_>>()
+    })?;
+    let mut colours = vec![[0.0f64; 3]; charts.vertices.len()];
+    for (ks, cs) in by_view.iter().zip(sampled) {
+        for (&k, c) in ks.iter().zip(cs) {
+            colours[k] = c;
+        }
+    }
     // Copies of each input vertex, grouped by sorting.
     let mut by_original: Vec<(u32, u32)> = (0..charts.vertices.len() as u32)
         .filter(|&k| seen(k as usize).is_some())
@@ -80,12 +94,12 @@ fn system(charts: &Charts, images: &[ViewImage]) -> System {
             edges.push((f[k], f[(k + 1) % 3]));
         }
     }
-    System {
+    Ok(System {
         colours,
         logs,
         seam_pairs,
         edges,
-    }
+    })
 }
 
 fn seam_rms(system: &System, g: &[[f32; 3]]) -> f64 {
@@ -112,20 +126,24 @@ fn seam_rms(system: &System, g: &[[f32; 3]]) -> f64 {
 
 impl Corrections {
     /// No correction (levelling off); the seam figures are still measured.
-    pub fn none(charts: &Charts, images: &[ViewImage]) -> Self {
-        let s = system(charts, images);
+    pub fn none(charts: &Charts, images: &ViewImages) -> Result<Self, MvsError> {
+        let s = system(charts, images)?;
         let per_vertex = vec![[0.0f32; 3]; charts.vertices.len()];
         let rms = seam_rms(&s, &per_vertex);
-        Self {
+        Ok(Self {
             per_vertex,
             seam_rms_before: rms,
             seam_rms_after: rms,
-        }
+        })
     }
 }
 
-pub(crate) fn level_seams(charts: &Charts, images: &[ViewImage], smoothness: f64) -> Corrections {
-    let s = system(charts, images);
+pub(crate) fn level_seams(
+    charts: &Charts,
+    images: &ViewImages,
+    smoothness: f64,
+) -> Result<Corrections, MvsError> {
+    let s = system(charts, images)?;
     let n = charts.vertices.len();
     let zero = vec![[0.0f32; 3]; n];
     let before = seam_rms(&s, &zero);
@@ -154,11 +172,11 @@ pub(crate) fn level_seams(charts: &Charts, images: &[ViewImage], smoothness: f64
         .map(|k| [0, 1, 2].map(|c| channels[c][k] as f32))
         .collect();
     let after = seam_rms(&s, &per_vertex);
-    Corrections {
+    Ok(Corrections {
         per_vertex,
         seam_rms_before: before,
         seam_rms_after: after,
-    }
+    })
 }
 
 /// y = A x for A = eps I + L_seams + w L_edges.

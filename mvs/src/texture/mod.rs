@@ -33,7 +33,7 @@ use rayon::prelude::*;
 use sherd_raster::raycast::RayCaster;
 use sherd_raster::Mesh;
 
-use crate::{load_view_image, working_size, MvsError, Scene, View, ViewImage};
+use crate::{FolderImages, ImageSource, MemoryImages, MvsError, Scene, View, ViewImage};
 
 /// Options of texturing. Defaults follow OpenMVS TextureMesh where it has the option.
 #[derive(Debug, Clone, PartialEq)]
@@ -187,19 +187,56 @@ pub fn load_texture_images(
     options: &TextureOptions,
 ) -> Result<Vec<ViewImage>, MvsError> {
     options.validate()?;
-    scene
-        .views
-        .par_iter()
-        .map(|view| {
-            let c = &view.camera;
-            let size = working_size(c.width, c.height, options.resolution_level, u32::MAX, 0);
-            let path = image_dir.join(&view.name);
-            if !path.is_file() {
-                return Err(MvsError::bad_file(&path, "image of the model is missing"));
-            }
-            load_view_image(&path, (c.width, c.height), size, None)
-        })
+    let source = FolderImages::for_texture(scene, image_dir, options);
+    (0..scene.views.len())
+        .into_par_iter()
+        .map(|v| source.load(v, source.size(v)))
         .collect()
+}
+
+/// The views' images as texturing reads them: one view per thread at a time, each loaded for
+/// the step that needs it and dropped after (visibility, seam levelling and baking each load
+/// the views they use once).
+pub(crate) struct ViewImages<'a> {
+    source: &'a dyn ImageSource,
+    sizes: Vec<(u32, u32)>,
+}
+
+impl ViewImages<'_> {
+    pub(crate) fn len(&self) -> usize {
+        self.sizes.len()
+    }
+
+    /// `f` on each view's image (only where `needed` is true, when given; `T::default()`
+    /// elsewhere), in parallel over views.
+    pub(crate) fn map_views<T: Send + Default>(
+        &self,
+        needed: Option<&[bool]>,
+        f: impl Fn(usize, &ViewImage) -> T + Sync,
+    ) -> Result<Vec<T>, MvsError> {
+        (0..self.sizes.len())
+            .into_par_iter()
+            .map(|v| {
+                if needed.is_some_and(|n| !n[v]) {
+                    return Ok(T::default());
+                }
+                let image = self.source.load(v, self.sizes[v])?;
+                if (image.width, image.height) != self.sizes[v]
+                    || image.rgb.len() != image.width as usize * image.height as usize
+                {
+                    return Err(MvsError::InvalidScene(format!(
+                        "image of view {v}: {}x{} with {} pixels, expected {}x{}",
+                        image.width,
+                        image.height,
+                        image.rgb.len(),
+                        self.sizes[v].0,
+                        self.sizes[v].1
+                    )));
+                }
+                Ok(f(v, &image))
+            })
+            .collect()
+    }
 }
 
 /// Textures `mesh` from the scene's images (`images[i]` belongs to `scene.views[i]`, at any
@@ -221,9 +258,6 @@ pub fn texture_mesh_with_report(
     images: &[ViewImage],
     options: &TextureOptions,
 ) -> Result<(Mesh, TextureReport), MvsError> {
-    options.validate()?;
-    mesh.validate()
-        .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
     if images.len() != scene.views.len() {
         return Err(MvsError::InvalidScene(format!(
             "{} images for {} views",
@@ -232,9 +266,6 @@ pub fn texture_mesh_with_report(
         )));
     }
     for (view, img) in scene.views.iter().zip(images) {
-        view.camera
-            .validate()
-            .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
         if img.width == 0
             || img.height == 0
             || img.rgb.len() != img.width as usize * img.height as usize
@@ -248,18 +279,45 @@ pub fn texture_mesh_with_report(
             )));
         }
     }
+    texture_mesh_from(mesh, scene, &MemoryImages(images), options)
+}
+
+/// Textures `mesh` from the images of `source` (at the sizes it gives), loading one view per
+/// thread at a time: memory does not grow with the number of views.
+pub fn texture_mesh_from(
+    mesh: &Mesh,
+    scene: &Scene,
+    source: &dyn ImageSource,
+    options: &TextureOptions,
+) -> Result<(Mesh, TextureReport), MvsError> {
+    options.validate()?;
+    mesh.validate()
+        .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
+    for view in &scene.views {
+        view.camera
+            .validate()
+            .map_err(|e| MvsError::InvalidScene(format!("image {}: {e}", view.name)))?;
+    }
+    let sizes: Vec<(u32, u32)> = (0..scene.views.len()).map(|v| source.size(v)).collect();
+    if let Some((v, _)) = sizes.iter().enumerate().find(|(_, s)| s.0 == 0 || s.1 == 0) {
+        return Err(MvsError::InvalidScene(format!(
+            "image {}: empty working size",
+            scene.views[v].name
+        )));
+    }
     let views: Vec<View> = scene
         .views
         .iter()
-        .zip(images)
-        .map(|(v, img)| v.resized(img.width, img.height))
+        .zip(&sizes)
+        .map(|(v, &(w, h))| v.resized(w, h))
         .collect();
+    let images = ViewImages { source, sizes };
     let mut report = TextureReport::default();
 
     let start = Instant::now();
     let caster = RayCaster::new(mesh)
         .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
-    let face_views = visibility::face_views(mesh, &caster, &views, images, options);
+    let face_views = visibility::face_views(mesh, &caster, &views, &images, options)?;
     report.visibility_time = start.elapsed();
     report.face_candidates = (0..mesh.faces.len())
         .map(|f| face_views.of(f).len().min(255) as u8)
@@ -274,16 +332,16 @@ pub fn texture_mesh_with_report(
 
     let start = Instant::now();
     let corrections = if options.seam_levelling {
-        levelling::level_seams(&charts, images, options.levelling_smoothness)
+        levelling::level_seams(&charts, &images, options.levelling_smoothness)?
     } else {
-        levelling::Corrections::none(&charts, images)
+        levelling::Corrections::none(&charts, &images)?
     };
     report.seam_rms_before = corrections.seam_rms_before;
     report.seam_rms_after = corrections.seam_rms_after;
     report.levelling_time = start.elapsed();
 
     let start = Instant::now();
-    let baked = bake::bake(mesh, &charts, images, &corrections, options)?;
+    let baked = bake::bake(mesh, &charts, &images, &corrections, options)?;
     report.bake_time = start.elapsed();
 
     report.face_view = labels.iter().map(|l| l.map_or(-1, |v| v as i32)).collect();

@@ -17,12 +17,8 @@ pub enum DataTerm {
 
 /// Gradient magnitude per pixel of a view's grey image (Sobel, divided by 8 so that it is in
 /// grey levels per pixel), or nothing if the data term does not need it.
-pub(crate) fn gradient_images(images: &[ViewImage], options: &TextureOptions) -> Vec<Vec<f32>> {
-    use rayon::prelude::*;
-    if options.data_term != DataTerm::GradientMagnitude {
-        return Vec::new();
-    }
-    images.par_iter().map(gradient_magnitude).collect()
+pub(crate) fn gradient_image(image: &ViewImage, options: &TextureOptions) -> Option<Vec<f32>> {
+    (options.data_term == DataTerm::GradientMagnitude).then(|| gradient_magnitude(image))
 }
 
 fn gradient_magnitude(image: &ViewImage) -> Vec<f32> {

@@ -9,9 +9,9 @@ use sherd_raster::raycast::RayCaster;
 use sherd_raster::Mesh;
 
 use super::consistency::{face_colour, inliers};
-use super::quality::{face_quality, gradient_images};
-use super::TextureOptions;
-use crate::{View, ViewImage};
+use super::quality::{face_quality, gradient_image};
+use super::{TextureOptions, ViewImages};
+use crate::{MvsError, View, ViewImage};
 
 /// Candidate views of every face, in CSR layout: face `f` has
 /// `entries[offsets[f]..offsets[f + 1]]`, each `(view, quality)`.
@@ -32,65 +32,101 @@ impl FaceViews {
 /// stay inside the image.
 const BORDER_PX: f64 = 1.0;
 
+/// One view's candidate faces: `(face, quality, colour)`.
+type ViewCandidates = Vec<(u32, f32, [f32; 3])>;
+
+/// The faces one view sees, with their quality and colour in it.
+fn view_candidates(
+    mesh: &Mesh,
+    caster: &RayCaster,
+    view: &View,
+    image: &ViewImage,
+    options: &TextureOptions,
+) -> ViewCandidates {
+    let centre = view.centre_in_world();
+    let gradient = gradient_image(image, options);
+    let mut out = Vec::new();
+    for (fi, f) in mesh.faces.iter().enumerate() {
+        let p = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
+        let normal = (p[1] - p[0]).cross(&(p[2] - p[0]));
+        let Some(normal) = normal.try_normalize(0.0) else {
+            continue;
+        };
+        let centroid = (p[0] + p[1] + p[2]) / 3.0;
+        let to_camera = centre - centroid;
+        let distance = to_camera.norm();
+        if distance <= 0.0 {
+            continue;
+        }
+        // Either side may face outwards (meshes of thin or open objects).
+        let cosine = (normal.dot(&to_camera) / distance).abs();
+        if cosine < options.min_view_cosine {
+            continue;
+        }
+        let Some((area, q)) = projected_area(view, &p) else {
+            continue;
+        };
+        if area <= 0.0 {
+            continue;
+        }
+        if occluded(caster, &centre, &p, &centroid, options.occlusion_tolerance) {
+            continue;
+        }
+        let g = gradient
+            .as_ref()
+            .map(|g| (g.as_slice(), image.width, image.height));
+        let quality = face_quality(options, g, area, &q)
+            * (cosine as f32).powf(options.cosine_exponent as f32);
+        out.push((fi as u32, quality, face_colour(image, &q)));
+    }
+    out
+}
+
+/// Candidate views of every face. Views are visited one at a time per thread (each view's
+/// image is loaded, used and dropped); each face's candidates are in view order.
 pub(crate) fn face_views(
     mesh: &Mesh,
     caster: &RayCaster,
     views: &[View],
-    images: &[ViewImage],
+    images: &ViewImages,
     options: &TextureOptions,
-) -> FaceViews {
-    let centres: Vec<Vector3<f64>> = views.iter().map(|v| v.centre_in_world()).collect();
-    let gradients = gradient_images(images, options);
-    let per_face: Vec<(Vec<(u32, f32)>, u8)> = mesh
-        .faces
-        .par_iter()
+) -> Result<FaceViews, MvsError> {
+    let per_view: Vec<ViewCandidates> = images.map_views(None, |vi, image| {
+        view_candidates(mesh, caster, &views[vi], image, options)
+    })?;
+    let nf = mesh.faces.len();
+    let mut offsets = vec![0usize; nf + 1];
+    for list in &per_view {
+        for &(f, _, _) in list {
+            offsets[f as usize + 1] += 1;
+        }
+    }
+    for f in 0..nf {
+        offsets[f + 1] += offsets[f];
+    }
+    let total = offsets[nf];
+    let mut filled = offsets.clone();
+    let mut candidates = vec![(0u32, 0f32, [0f32; 3]); total];
+    for (vi, list) in per_view.into_iter().enumerate() {
+        for (f, quality, colour) in list {
+            let slot = &mut filled[f as usize];
+            candidates[*slot] = (vi as u32, quality, colour);
+            *slot += 1;
+        }
+    }
+    let per_face: Vec<(Vec<(u32, f32)>, u8)> = (0..nf)
+        .into_par_iter()
         .map(|f| {
-            let p = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
-            let normal = (p[1] - p[0]).cross(&(p[2] - p[0]));
-            let Some(normal) = normal.try_normalize(0.0) else {
-                return (Vec::new(), 0);
-            };
-            let centroid = (p[0] + p[1] + p[2]) / 3.0;
-            let mut out = Vec::new();
-            let mut colours = Vec::new();
-            for (vi, (view, centre)) in views.iter().zip(&centres).enumerate() {
-                let to_camera = centre - centroid;
-                let distance = to_camera.norm();
-                if distance <= 0.0 {
-                    continue;
-                }
-                // Either side may face outwards (meshes of thin or open objects).
-                let cosine = (normal.dot(&to_camera) / distance).abs();
-                if cosine < options.min_view_cosine {
-                    continue;
-                }
-                let Some((area, q)) = projected_area(view, &p) else {
-                    continue;
-                };
-                if area <= 0.0 {
-                    continue;
-                }
-                if occluded(caster, centre, &p, &centroid, options.occlusion_tolerance) {
-                    continue;
-                }
-                let gradient = gradients
-                    .get(vi)
-                    .map(|g| (g.as_slice(), images[vi].width, images[vi].height));
-                let quality = face_quality(options, gradient, area, &q)
-                    * (cosine as f32).powf(options.cosine_exponent as f32);
-                out.push((vi as u32, quality));
-                colours.push(face_colour(&images[vi], &q));
-            }
+            let list = &candidates[offsets[f]..offsets[f + 1]];
+            let colours: Vec<[f32; 3]> = list.iter().map(|c| c.2).collect();
             let keep = inliers(&colours, options.outlier_threshold);
             let rejected = keep.iter().filter(|k| !**k).count();
-            if rejected > 0 {
-                out = out
-                    .into_iter()
-                    .zip(keep)
-                    .filter(|x| x.1)
-                    .map(|x| x.0)
-                    .collect();
-            }
+            let out = list
+                .iter()
+                .zip(keep)
+                .filter(|x| x.1)
+                .map(|(c, _)| (c.0, c.1))
+                .collect();
             (out, rejected.min(255) as u8)
         })
         .collect();
@@ -103,11 +139,11 @@ pub(crate) fn face_views(
         offsets.push(entries.len());
         rejected.push(r);
     }
-    FaceViews {
+    Ok(FaceViews {
         offsets,
         entries,
         rejected,
-    }
+    })
 }
 
 /// Area in pixels of the face's projection and its corners in pixels; `None` if a corner is

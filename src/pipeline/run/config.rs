@@ -95,6 +95,10 @@ pub struct DensifySection {
     pub seed: u64,
     /// Use per-image masks from the coarse mesh when the masks stage produced them.
     pub use_masks: bool,
+    /// Megabytes of working images and depth maps kept in memory between uses.
+    pub cache_mb: usize,
+    /// Fusion: views each reference pixel is checked against, at most.
+    pub max_fusion_neighbors: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -234,6 +238,8 @@ impl Default for DensifySection {
             min_views: 3,
             seed: 0,
             use_masks: true,
+            cache_mb: 1024,
+            max_fusion_neighbors: 24,
         }
     }
 }
@@ -389,6 +395,18 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "densify",
         "use_masks",
         "Use the per-image masks of the masks stage when it produced them.",
+    ),
+    (
+        "densify",
+        "cache_mb",
+        "Megabytes of working images and depth maps kept in memory between uses (the rest \
+         is read back from the stage's scratch folder).",
+    ),
+    (
+        "densify",
+        "max_fusion_neighbors",
+        "Fusion: views each reference pixel is checked against, at most (those sharing the \
+         most sparse points).",
     ),
     (
         "mesh",

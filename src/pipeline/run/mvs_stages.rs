@@ -9,6 +9,7 @@ use super::config::{DensifySection, MeshSection, TextureSection};
 use super::sfm_stages::{dense_inputs, HSI_IMAGE_NAME};
 use super::stage::{Plan, StageOutput, StageReport};
 use super::Ctx;
+use crate::pipeline::progress::{StageProgress, StepLog};
 
 fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
     ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
@@ -34,42 +35,59 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
     }
     // The box (bbox.json, or estimated from the points) is the stage's option.
     let bbox = ctx.artefact.bbox;
-    ctx.runner.run("04_masks", &bbox, inputs, Plan::Run, |dir| {
-        let mut rec = read_model(&model)?;
-        rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);
-        let options = sherd_mvs::masks::MaskOptions {
-            bbox: bbox.map(|b| (b.min, b.max)),
-            ..Default::default()
-        };
-        let coarse = sherd_mvs::masks::coarse_masks_of_model(&rec, &options)?;
-        let mask_dir = dir.join("masks");
-        sherd_mvs::masks::write_masks(&mask_dir, &coarse.masks)?;
-        let coverage: f64 = coarse
-            .masks
-            .iter()
-            .map(|(_, m)| {
-                m.data.iter().filter(|&&v| v != 0).count() as f64 / m.data.len().max(1) as f64
-            })
-            .sum::<f64>()
-            / coarse.masks.len().max(1) as f64;
-        let notes = serde_json::json!({
-            "bbox": {"min": coarse.bbox.0, "max": coarse.bbox.1},
-            "bbox_given": bbox.is_some(),
-            "points_kept": coarse.points_kept,
-            "points_total": coarse.points_total,
-            "masks": coarse.masks.len(),
-            "mean_coverage": coverage,
-        });
-        std::fs::write(dir.join("masks.json"), serde_json::to_vec_pretty(&notes)?)?;
-        let mut files = vec!["masks.json".to_string()];
-        files.extend(
-            coarse
-                .masks
-                .iter()
-                .map(|(name, _)| format!("masks/{name}.png")),
-        );
-        Ok(StageOutput { files, notes })
-    })
+    // Masks are rendered at the size densification reads its images at: the same pixels,
+    // a fraction of the rays at large photos. Their size is part of the stage's options.
+    let d = &ctx.config().densify;
+    let resolution = (d.resolution_level, d.max_resolution, d.min_resolution);
+    ctx.runner
+        .run("04_masks", &(bbox, resolution), inputs, Plan::Run, |dir| {
+            let mut rec = read_model(&model)?;
+            rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);
+            let options = sherd_mvs::masks::MaskOptions {
+                bbox: bbox.map(|b| (b.min, b.max)),
+                ..Default::default()
+            };
+            let input = sherd_mvs::masks::MaskInput::from_reconstruction(&rec)?;
+            let coarse = sherd_mvs::masks::coarse_mesh(&input, &options)?;
+            let mask_dir = dir.join("masks");
+            let log = StepLog::new("masks", "images", input.views.len());
+            let mut coverage_sum = 0.0;
+            let mut files = vec!["masks.json".to_string()];
+            sherd_mvs::masks::render_masks(
+                &input,
+                &coarse.mesh,
+                options.dilate_px,
+                |c| {
+                    sherd_mvs::working_size(
+                        c.width,
+                        c.height,
+                        resolution.0,
+                        resolution.1,
+                        resolution.2,
+                    )
+                },
+                |name, mask| {
+                    coverage_sum += mask.data.iter().filter(|&&v| v != 0).count() as f64
+                        / mask.data.len().max(1) as f64;
+                    sherd_mvs::masks::write_mask(&mask_dir, name, &mask)?;
+                    files.push(format!("masks/{name}.png"));
+                    log.tick(1);
+                    Ok(())
+                },
+            )?;
+            let count = input.views.len();
+            let notes = serde_json::json!({
+                "bbox": {"min": coarse.bbox.0, "max": coarse.bbox.1},
+                "bbox_given": bbox.is_some(),
+                "points_kept": coarse.points_kept,
+                "points_total": coarse.points_total,
+                "masks": count,
+                "mean_coverage": coverage_sum / count.max(1) as f64,
+            });
+            // Inside the stage's partial folder, renamed into place with it.
+            std::fs::write(dir.join("masks.json"), serde_json::to_vec_pretty(&notes)?)?;
+            Ok(StageOutput { files, notes })
+        })
 }
 
 /// The photos' views of a model (the HSI image is left out: it is not densified).
@@ -104,7 +122,17 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     ctx.runner.run("05_densify", cfg, inputs, Plan::Run, |dir| {
         let scene = dense_scene(&model)?;
         let options = densify_options(cfg);
-        let dense = sherd_mvs::densify(&scene, &images, mask_dir.as_deref(), &options)?;
+        let source =
+            sherd_mvs::FolderImages::for_densify(&scene, &images, mask_dir.as_deref(), &options);
+        // Working images and depth maps spill into the stage's partial folder (removed with
+        // the result; a crashed run's leftovers go with the partial folder).
+        let dense = sherd_mvs::densify_from(
+            &scene,
+            &source,
+            &options,
+            &dir.join("scratch"),
+            &StageProgress::new("densify"),
+        )?;
         if dense.cloud.is_empty() {
             anyhow::bail!("fusion kept no points from {} views", dense.views.len());
         }
@@ -120,6 +148,8 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 "views": dense.views.len(),
                 "model": from,
                 "masks": mask_dir.is_some(),
+                "working_size": dense.views.first().map(|v| [v.camera.width, v.camera.height]),
+                "cache_peak_mb": dense.cache_peak_bytes as f64 / 1048576.0,
             }),
         })
     })
@@ -139,6 +169,8 @@ pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     options.patch_match.geometric_iterations = cfg.geometric_iterations;
     options.patch_match.seed = cfg.seed;
     options.fusion.min_views = cfg.min_views;
+    options.cache_mb = cfg.cache_mb;
+    options.max_fusion_neighbors = cfg.max_fusion_neighbors;
     options
 }
 
@@ -192,14 +224,15 @@ pub fn texture_with(
     image_dir: &std::path::Path,
     cfg: &TextureSection,
 ) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
-    use sherd_mvs::texture::{load_texture_images, texture_mesh_with_report, TextureOptions};
+    use sherd_mvs::texture::{texture_mesh_from, TextureOptions};
     let options = TextureOptions {
         resolution_level: cfg.resolution_level,
         max_texture_size: cfg.max_texture_size,
         ..Default::default()
     };
-    let views = load_texture_images(scene, image_dir, &options)?;
-    let (textured, report) = texture_mesh_with_report(mesh, scene, &views, &options)?;
+    // One view per thread at a time: texturing from full-size photos stays in bounded memory.
+    let source = sherd_mvs::FolderImages::for_texture(scene, image_dir, &options);
+    let (textured, report) = texture_mesh_from(mesh, scene, &source, &options)?;
     let notes = serde_json::json!({
         "charts": report.num_charts,
         "unseen_faces": report.unseen_faces,
