@@ -6,7 +6,6 @@
 // Index loops mirror the matrix algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
-use faer::Mat;
 use nalgebra::{DMatrix, Matrix3, SMatrix, Vector2, Vector3};
 use sherd_raster::Rigid3;
 use std::sync::OnceLock;
@@ -200,7 +199,7 @@ pub fn essential_five_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Mat
     };
     // Action matrix of multiplication by x on the basis [x^2, xy, xz, y^2, yz, z^2, x, y, z, 1]:
     // x * (x^2, xy, xz, y^2, yz, z^2) are the cubics 0..6; x * (x, y, z, 1) are basis entries.
-    let mut action = Mat::<f64>::zeros(10, 10);
+    let mut action = SMatrix::<f64, 10, 10>::zeros();
     for row in 0..6 {
         for col in 0..10 {
             action[(row, col)] = -reduced[(row, col)];
@@ -210,26 +209,38 @@ pub fn essential_five_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Mat
     action[(7, 1)] = 1.0;
     action[(8, 2)] = 1.0;
     action[(9, 6)] = 1.0;
-    let Ok(eigen) = action.eigen() else {
+    if !action.iter().all(|v| v.is_finite()) {
+        return Vec::new();
+    }
+    // Real eigenvalues from a fixed-size real Schur form (no heap); the eigenvector of each
+    // is the monomial vector (x^2, .., x, y, z, 1): fix its last entry to 1 and solve the
+    // first nine rows of (A - lambda I) v = 0.
+    let Some(schur) = nalgebra::Schur::try_new(action, f64::EPSILON, 1000) else {
         return Vec::new();
     };
-    let values = eigen.S().column_vector();
-    let vectors = eigen.U();
+    let values = schur.complex_eigenvalues();
     let mut out = Vec::new();
-    for k in 0..10 {
-        let lambda = values[k];
+    for lambda in values.iter() {
         if lambda.im.abs() > 1e-8 * (1.0 + lambda.re.abs()) {
             continue;
         }
-        let w = vectors[(9, k)].re;
-        if w.abs() < 1e-12 {
+        let mut m = SMatrix::<f64, 9, 9>::zeros();
+        let mut rhs = nalgebra::SVector::<f64, 9>::zeros();
+        for r in 0..9 {
+            for c in 0..9 {
+                m[(r, c)] = action[(r, c)] - if r == c { lambda.re } else { 0.0 };
+            }
+            rhs[r] = -action[(r, 9)];
+        }
+        let Some(v) = m.lu().solve(&rhs) else {
+            continue;
+        };
+        // As the unit eigenvector's last entry w = 1 / |(v, 1)|: skip w < 1e-12.
+        let norm2 = v.norm_squared() + 1.0;
+        if !(norm2.is_finite() && norm2 < 1e24) {
             continue;
         }
-        let (x, y, z) = (
-            vectors[(6, k)].re / w,
-            vectors[(7, k)].re / w,
-            vectors[(8, k)].re / w,
-        );
+        let (x, y, z) = (v[6], v[7], v[8]);
         let mut essential = Matrix3::zeros();
         for r in 0..3 {
             for c in 0..3 {
