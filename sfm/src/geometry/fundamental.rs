@@ -31,6 +31,66 @@ fn matrix_from_row<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::Storage<f64,
     Matrix3::from_fn(|r, c| v_t[(k, 3 * r + c)])
 }
 
+/// A basis of the null space of the first seven rows of `a` by Gaussian elimination with partial
+/// pivoting on columns 0..7: the vectors with (entry 7, entry 8) = (1, 0) and (0, 1), as
+/// row-major 3x3 matrices. `None` when a pivot is negligible (a degenerate sample or a null
+/// space without such members).
+fn null_space_7x9(a: &SMatrix<f64, 9, 9>) -> Option<(Matrix3<f64>, Matrix3<f64>)> {
+    let mut m = [[0.0; 9]; 7];
+    let mut scale = 0.0f64;
+    for (r, row) in m.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = a[(r, c)];
+            scale = scale.max(v.abs());
+        }
+    }
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    let tiny = 1e-10 * scale;
+    for col in 0..7 {
+        let mut pivot = col;
+        for r in col + 1..7 {
+            if m[r][col].abs() > m[pivot][col].abs() {
+                pivot = r;
+            }
+        }
+        if m[pivot][col].abs() <= tiny {
+            return None;
+        }
+        m.swap(col, pivot);
+        let p = m[col];
+        for row in m.iter_mut().skip(col + 1) {
+            let f = row[col] / p[col];
+            if f != 0.0 {
+                for c in col..9 {
+                    row[c] -= f * p[c];
+                }
+            }
+        }
+    }
+    let solve = |free: usize| -> [f64; 9] {
+        let mut v = [0.0; 9];
+        v[free] = 1.0;
+        for col in (0..7).rev() {
+            let mut s = m[col][free];
+            for c in col + 1..7 {
+                s += m[col][c] * v[c];
+            }
+            v[col] = -s / m[col][col];
+        }
+        v
+    };
+    let (v1, v2) = (solve(7), solve(8));
+    let ok = v1.iter().chain(&v2).all(|v| v.is_finite());
+    ok.then(|| {
+        (
+            Matrix3::from_fn(|r, c| v1[3 * r + c]),
+            Matrix3::from_fn(|r, c| v2[3 * r + c]),
+        )
+    })
+}
+
 /// Fundamental matrices from exactly seven correspondences (1 or 3 solutions).
 pub fn fundamental_seven_point(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Vec<Matrix3<f64>> {
     let mut out = Vec::with_capacity(3);
@@ -54,12 +114,18 @@ pub fn fundamental_seven_point_into(
     for i in 0..7 {
         set_epipolar_row(&mut a, i, &((x1[i] - c1) * s1), &((x2[i] - c2) * s2));
     }
-    let svd = a.svd(false, true);
-    let Some(v_t) = svd.v_t else {
-        return;
+    // Two independent members of the null space: by elimination (the same pencil as the SVD's
+    // up to rounding, at a fraction of the cost), by the SVD when a pivot is negligible.
+    let (f1, f2) = match null_space_7x9(&a) {
+        Some(pair) => pair,
+        None => {
+            let svd = a.svd(false, true);
+            let Some(v_t) = svd.v_t else {
+                return;
+            };
+            (matrix_from_row(&v_t, 7), matrix_from_row(&v_t, 8))
+        }
     };
-    let f1 = matrix_from_row(&v_t, 7);
-    let f2 = matrix_from_row(&v_t, 8);
     // det(f2 + a (f1 - f2)) is a cubic in a: recover it from four samples.
     let d = |alpha: f64| (f2 + (f1 - f2) * alpha).determinant();
     let (d0, d1, dm1, d2) = (d(0.0), d(1.0), d(-1.0), d(2.0));
