@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use sherd_mvs::texture::{load_texture_images, texture_mesh_with_report, TextureOptions};
+use sherd_mvs::texture::{texture_mesh_from, TextureOptions};
 
 #[derive(Args)]
 pub struct TextureArgs {
@@ -82,8 +82,9 @@ pub fn run_texture(args: TextureArgs) -> anyhow::Result<()> {
     let mesh = sherd_raster::io::read_mesh(&args.mesh)?;
     let scene = sherd_mvs::read_scene(&args.model)?;
     let (textured, report) = pool.install(|| -> anyhow::Result<_> {
-        let images = load_texture_images(&scene, &args.images, &options)?;
-        Ok(texture_mesh_with_report(&mesh, &scene, &images, &options)?)
+        // One view per thread at a time: memory does not grow with the number of photos.
+        let source = sherd_mvs::FolderImages::for_texture(&scene, &args.images, &options);
+        Ok(texture_mesh_from(&mesh, &scene, &source, &options)?)
     })?;
     if extension == "glb" {
         let glb = sherd_raster::io::GlbOptions {
