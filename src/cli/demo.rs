@@ -2,7 +2,20 @@
 
 use std::path::PathBuf;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
+
+/// Capture presets at the sizes users have.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Capture {
+    /// D5.3's capture: 8 rings from -45 to +45 deg (four below the object, four above) x 27
+    /// azimuths = 216 JPEG photos of 8256x5504 (45 MP, EXIF focal length; rendered at half
+    /// size and upsampled), plus the Specim IQ HSI capture (512x512x204).
+    D53,
+    /// A 12 MP turntable capture like a real skull's: 3 rings (25-60 deg) x 22 azimuths = 66
+    /// JPEG photos of 4272x2848 (EXIF focal length), plus the HSI capture.
+    #[value(name = "12mp")]
+    Turntable12mp,
+}
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -15,14 +28,22 @@ pub struct DemoArgs {
     /// A tiny scene (seconds), for a quick look.
     #[arg(long)]
     pub small: bool,
+    /// A capture preset at a real capture's size instead of the demo's scene (--elevations,
+    /// --azimuths, --elevation-range and --width still override it).
+    #[arg(long, value_enum)]
+    pub capture: Option<Capture>,
+    /// Only write the capture (OUTPUT/artefact: photos, HSI capture, truth) and stop; run
+    /// `sherd run OUTPUT/artefact` on it.
+    #[arg(long)]
+    pub capture_only: bool,
     /// Turntable rings (elevations).
     #[arg(long)]
     pub elevations: Option<u32>,
     /// Views per ring (azimuths).
     #[arg(long)]
     pub azimuths: Option<u32>,
-    /// Lowest and highest ring elevation, degrees.
-    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    /// Lowest and highest ring elevation, degrees (negative: below the object, e.g. -45 45).
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"], allow_negative_numbers = true)]
     pub elevation_range: Option<Vec<f64>>,
     /// Image width in pixels (height 3/4 of it).
     #[arg(long)]
@@ -54,6 +75,11 @@ pub struct DemoArgs {
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let report = sherd::demo::run(&sherd::demo::DemoOptions {
         seed: args.seed,
+        capture: args.capture.map(|c| match c {
+            Capture::D53 => sherd::demo::CapturePreset::D53,
+            Capture::Turntable12mp => sherd::demo::CapturePreset::Turntable12Mp,
+        }),
+        capture_only: args.capture_only,
         small: args.small,
         elevations: args.elevations,
         azimuths: args.azimuths,
@@ -69,6 +95,14 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     })?;
     print!("{}", report.table());
     println!("outputs in {}", args.output.display());
+    if args.capture_only {
+        println!(
+            "capture written to {}; run `sherd run {} -o OUT` on it",
+            args.output.join("artefact").display(),
+            args.output.join("artefact").display()
+        );
+        return Ok(());
+    }
     let missed = report.checks.iter().filter(|c| !c.ok).count();
     if missed > 0 {
         println!(

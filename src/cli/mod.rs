@@ -29,6 +29,21 @@ pub fn init_logging(verbose: u8) {
         .try_init();
 }
 
+/// Routes the pipeline's progress lines ([`sherd::pipeline::progress::line`]) above `multi`'s
+/// bars when stderr is a terminal; otherwise they stay plain stderr lines (the bars are hidden
+/// then, so the lines are all a piped run shows).
+pub fn install_progress_sink(multi: &indicatif::MultiProgress) {
+    use std::io::IsTerminal;
+    if std::io::stderr().is_terminal() {
+        let multi = multi.clone();
+        sherd::pipeline::progress::set_sink(move |text| {
+            if multi.println(text).is_err() {
+                eprintln!("{text}");
+            }
+        });
+    }
+}
+
 /// A progress bar on stderr for long work (hidden when stderr is not a terminal).
 pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(len);

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
+use sherd::pipeline::progress;
 use sherd::pipeline::run::{
     batch::batch_out_dir, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig,
     RunSummary, StageReport, STAGES,
@@ -61,7 +62,8 @@ pub enum ConfigCommand {
     Check { file: PathBuf },
 }
 
-/// One bar per artefact, advancing a step per stage.
+/// One bar per artefact, advancing a step per stage; and a progress line per stage start and
+/// end (above the bars on a terminal, plain stderr lines when piped).
 struct Bars {
     bars: Mutex<HashMap<String, indicatif::ProgressBar>>,
     multi: indicatif::MultiProgress,
@@ -69,9 +71,11 @@ struct Bars {
 
 impl Bars {
     fn new() -> Self {
+        let multi = indicatif::MultiProgress::new();
+        super::install_progress_sink(&multi);
         Self {
             bars: Mutex::new(HashMap::new()),
-            multi: indicatif::MultiProgress::new(),
+            multi,
         }
     }
 
@@ -96,9 +100,16 @@ impl Bars {
 
 impl Progress for Bars {
     fn stage_started(&self, artefact: &str, stage: &str) {
+        progress::line(&format!("{artefact}: {stage} started"));
         self.with_bar(artefact, |b| b.set_message(format!("{artefact}: {stage}")));
     }
-    fn stage_finished(&self, artefact: &str, _report: &StageReport) {
+    fn stage_finished(&self, artefact: &str, report: &StageReport) {
+        progress::line(&format!(
+            "{artefact}: {} {} in {:.1} s",
+            report.name,
+            report.status.label(),
+            report.seconds
+        ));
         self.with_bar(artefact, |b| b.inc(1));
     }
 }

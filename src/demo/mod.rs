@@ -2,6 +2,29 @@
 //! the ground truth the generator knows.
 //!
 //! Each stage returns [`Check`]s: a measured figure, the bar it must meet and whether it does.
+//!
+//! # Capture presets
+//!
+//! `--capture d53` writes a capture at the size of D5.3's (§2.2): 8 rings x 27 azimuths = 216
+//! photos of 8256 x 5504 px (JPEG quality 90 with an EXIF focal length, rendered at half size
+//! and upsampled: see [`sherd_synth::capture`]), the rings from -45 to +45 degrees (four below
+//! the object, four above), and the Specim IQ capture (512 x 512 x 204). `--capture 12mp` is a
+//! 66-photo turntable capture at 4272 x 2848 (3 rings x 22, JPEG, rendered at full size), like
+//! a real skull capture. `--capture-only` writes the artefact folder and stops, for `sherd run`.
+//!
+//! The synthetic scene has no support: the object floats, and rings below it see its underside
+//! unoccluded (D5.3's PMMA disc is transparent; its coded targets are not modelled).
+//!
+//! # Memory model
+//!
+//! The scene is generated without its photos ([`SyntheticArtefact`]: mesh, texture pyramid,
+//! cameras, HSI cubes); the photos are rendered, written and dropped a few at a time
+//! ([`SyntheticArtefact::write_artefact`]), keeping each view's silhouette (runs per row).
+//! The checks read photos back from the artefact folder: `sift` a bounded subset of the lowest
+//! ring (at most 24 views and 200 Mpx), `raster` ray-casts 4 views, the true-track statistics
+//! use the silhouettes. The standalone SfM stage (`--no-pipeline`) and the pipeline (`sherd run`)
+//! read the photos from the folder as they need them (their own memory models).
+//! Each stage's time, resident memory after it and the process's peak so far are in the table.
 
 mod pipeline_checks;
 mod stages;
@@ -12,15 +35,30 @@ use std::time::Instant;
 
 use anyhow::Context;
 use nalgebra::Vector3;
-use sherd_synth::{ArtefactSpec, HsiSpec, SceneSpec, SyntheticArtefact};
+use sherd_synth::{ArtefactSpec, HsiSpec, PhotoFormat, PhotoOptions, SceneSpec, SyntheticArtefact};
+
+use crate::pipeline::progress::{format_seconds, line, StepLog};
 
 pub use stages::ground_truth_model;
+
+/// A capture at the size users have (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CapturePreset {
+    /// D5.3's: 8 rings (-45..45 deg) x 27 azimuths, 8256 x 5504 JPEG, rendered at half size.
+    D53,
+    /// 3 rings (25..60 deg) x 22 azimuths, 4272 x 2848 JPEG (12 MP), rendered at full size.
+    Turntable12Mp,
+}
 
 /// Options of the demo.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
     pub output: PathBuf,
     pub seed: u64,
+    /// A capture preset instead of the demo's default scene (`small` is ignored with one).
+    pub capture: Option<CapturePreset>,
+    /// Only write the artefact folder (photos, HSI capture, truth); no checks, no pipeline.
+    pub capture_only: bool,
     /// Scene size: `false` is the turntable ring used by default, `true` a tiny scene for tests.
     pub small: bool,
     /// Turntable rings and views per ring (`None`: the demo's default).
@@ -52,6 +90,8 @@ impl DemoOptions {
         Self {
             output: output.into(),
             seed: 1,
+            capture: None,
+            capture_only: false,
             small: false,
             elevations: None,
             azimuths: None,
@@ -99,11 +139,28 @@ impl Check {
     }
 }
 
-/// Timing of one stage.
+/// Timing and memory of one stage.
 #[derive(Debug, Clone)]
 pub struct StageTime {
     pub stage: &'static str,
     pub seconds: f64,
+    /// Resident memory after the stage, MiB (Linux; `None` elsewhere).
+    pub rss_mib: Option<f64>,
+    /// The process's peak resident memory so far, MiB (Linux; `None` elsewhere).
+    pub peak_mib: Option<f64>,
+}
+
+/// A field of /proc/self/status in MiB (`VmRSS`, `VmHWM`); `None` where there is none.
+fn proc_status_mib(key: &str) -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let rest = status.lines().find_map(|l| l.strip_prefix(key))?;
+    let kb: f64 = rest
+        .trim_start_matches(':')
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
 }
 
 /// Everything the demo measured.
@@ -141,9 +198,16 @@ impl DemoReport {
             s.push_str("\nsherd run stages:\n");
             s.push_str(t);
         }
-        s.push_str("\nstage times:\n");
+        s.push_str("\nstage times (resident memory after the stage, peak so far):\n");
+        let mib = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} MiB"));
         for t in &self.times {
-            s.push_str(&format!("  {:<9} {:>8.2} s\n", t.stage, t.seconds));
+            s.push_str(&format!(
+                "  {:<9} {:>8.2} s  {:>10}  {:>10}\n",
+                t.stage,
+                t.seconds,
+                mib(t.rss_mib),
+                mib(t.peak_mib)
+            ));
         }
         s
     }
@@ -154,10 +218,21 @@ impl DemoReport {
         f: impl FnOnce(&mut Vec<Check>) -> anyhow::Result<T>,
     ) -> anyhow::Result<T> {
         let start = Instant::now();
+        line(&format!("demo: {stage} started"));
         let out = f(&mut self.checks).with_context(|| format!("demo stage {stage}"))?;
+        let seconds = start.elapsed().as_secs_f64();
+        let (rss_mib, peak_mib) = (proc_status_mib("VmRSS"), proc_status_mib("VmHWM"));
+        line(&format!(
+            "demo: {stage} done in {} (resident {}, peak {})",
+            format_seconds(seconds),
+            rss_mib.map_or("-".into(), |v| format!("{v:.0} MiB")),
+            peak_mib.map_or("-".into(), |v| format!("{v:.0} MiB")),
+        ));
         self.times.push(StageTime {
             stage,
-            seconds: start.elapsed().as_secs_f64(),
+            seconds,
+            rss_mib,
+            peak_mib,
         });
         Ok(out)
     }
@@ -165,7 +240,9 @@ impl DemoReport {
 
 /// The scene the demo uses.
 pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
-    let mut spec = if opts.small {
+    let mut spec = if let Some(preset) = opts.capture {
+        preset_scene_spec(preset)
+    } else if opts.small {
         SceneSpec::tiny()
     } else {
         // Two rings of 24 views at 1024 x 768, the object filling most of the frame: the
@@ -224,10 +301,60 @@ pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
         let cam = &mut spec.turntable.camera;
         let scale = w as f64 / cam.width as f64;
         cam.focal_px *= scale;
+        // The demo's 4:3, or the preset's aspect; even sizes for a half-size render.
+        cam.height = match opts.capture {
+            None => (w * 3).div_ceil(4),
+            Some(_) => ((cam.height as f64 * scale / 2.0).round() as u32 * 2).max(2),
+        };
         cam.width = w;
-        cam.height = (w * 3).div_ceil(4);
     }
     spec
+}
+
+/// The scene of a capture preset: the demo's sherd, texture and lighting, the preset's rings
+/// and camera (a 50 degree horizontal field of view, as the demo's: about a 38.6 mm lens on
+/// D5.3's 35.9 mm wide sensor).
+fn preset_scene_spec(preset: CapturePreset) -> SceneSpec {
+    let mut s = SceneSpec::turntable_default();
+    s.turntable.radius = 0.22;
+    // Texture detail at the photo scale: the sherd's visible face spans about half the texture
+    // and some 2000-3000 px of a half-size D5.3 render, so 4096 texels keep about a texel per
+    // pixel (the demo's 2048 would be magnified 3x and blur).
+    s.texture.width = 4096;
+    s.texture.height = 4096;
+    s.texture.octaves = 8;
+    s.region_area = sherd_synth::RegionArea {
+        tints: Some(sherd_synth::pigment_tints(s.num_regions)),
+        ..sherd_synth::RegionArea::shell_inner_face()
+    };
+    let (elevations, azimuths, lo, hi, width, height) = match preset {
+        CapturePreset::D53 => (8, 27, -45.0, 45.0, 8256, 5504),
+        CapturePreset::Turntable12Mp => (3, 22, 25.0, 60.0, 4272, 2848),
+    };
+    s.turntable.elevations = elevations;
+    s.turntable.azimuths = azimuths;
+    s.turntable.min_elevation_deg = lo;
+    s.turntable.max_elevation_deg = hi;
+    let cam = &mut s.turntable.camera;
+    cam.focal_px *= width as f64 / cam.width as f64;
+    cam.width = width;
+    cam.height = height;
+    s
+}
+
+/// The photo options of a preset (the demo's: PNG at full size).
+fn preset_photo_options(preset: Option<CapturePreset>) -> PhotoOptions {
+    match preset {
+        None => PhotoOptions::default(),
+        Some(p) => PhotoOptions {
+            format: PhotoFormat::Jpeg { quality: 90 },
+            render_scale: match p {
+                CapturePreset::D53 => 2,
+                CapturePreset::Turntable12Mp => 1,
+            },
+            ..PhotoOptions::default()
+        },
+    }
 }
 
 /// The artefact the demo uses: the scene, and an HSI camera near the upper photo ring (D5.3
@@ -236,21 +363,47 @@ pub fn demo_artefact_spec(opts: &DemoOptions) -> ArtefactSpec {
     let scene = demo_scene_spec(opts);
     // The Specim IQ's own 512 x 512 (at 256 the HSI image had 133 keypoints, 65 in tracks, and
     // its pose was off by 0.6 deg).
-    let size = opts.hsi_size.unwrap_or(if opts.small { 96 } else { 512 });
+    let small = opts.small && opts.capture.is_none();
+    let size = opts.hsi_size.unwrap_or(if small { 96 } else { 512 });
     let hsi = HsiSpec {
         samples: size,
         lines: size,
-        bands: if opts.small { 60 } else { 204 },
+        bands: if small { 60 } else { 204 },
         distance: scene.turntable.radius * 1.6,
         elevation_deg: scene.turntable.max_elevation_deg.clamp(10.0, 60.0) + 5.0,
         azimuth_deg: 360.0 / scene.turntable.azimuths.max(1) as f64 * 0.5,
         seed: opts.seed,
         ..HsiSpec::default()
     };
+    let mut photos = preset_photo_options(opts.capture);
+    if let Some(w) = opts.width {
+        // A half-size render needs even photo sizes; an odd width renders at full size.
+        if !w.is_multiple_of(photos.render_scale) {
+            photos.render_scale = 1;
+        }
+    }
     ArtefactSpec {
         name: "synthetic_sherd".into(),
         scene,
         hsi,
+        photos,
+    }
+}
+
+/// Reports the pipeline's stages as progress lines (`demo run: STAGE ...`).
+struct StageLines;
+
+impl crate::pipeline::run::Progress for StageLines {
+    fn stage_started(&self, artefact: &str, stage: &str) {
+        line(&format!("{artefact}: {stage} started"));
+    }
+    fn stage_finished(&self, artefact: &str, report: &crate::pipeline::run::StageReport) {
+        line(&format!(
+            "{artefact}: {} {} in {}",
+            report.name,
+            report.status.label(),
+            format_seconds(report.seconds)
+        ));
     }
 }
 
@@ -266,21 +419,34 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
     })?;
     let out: &Path = &opts.output;
     let artefact_dir = out.join("artefact");
-    report.timed("artefact", |_| {
+    let written = report.timed("artefact", |_| {
+        let cam = &spec.scene.turntable.camera;
+        let log = StepLog::new(
+            "demo",
+            &format!(
+                "rendering {}x{} photos ({} views in flight)",
+                cam.width,
+                cam.height,
+                spec.photos.views_in_flight()
+            ),
+            artefact.views.len(),
+        );
         artefact
-            .write_artefact(&artefact_dir)
+            .write_artefact(&artefact_dir, &|_| log.tick(1))
             .with_context(|| format!("cannot write the artefact to {}", artefact_dir.display()))
     })?;
-    let scene = &artefact.scene;
+    if opts.capture_only {
+        return Ok(report);
+    }
     report.timed("truth", |checks| {
-        stages::write_truth(scene, &out.join("checks"), checks)
+        stages::write_truth(&artefact, &out.join("checks"), checks)
     })?;
-    report.timed("raster", |checks| stages::raster(scene, checks))?;
-    report.timed("sift", |checks| stages::sift(scene, checks))?;
+    report.timed("raster", |checks| stages::raster(&artefact, checks))?;
+    report.timed("sift", |checks| stages::sift(&artefact, &written, checks))?;
     report.timed("hsi", |checks| stages::hsi(&artefact, checks))?;
     if !opts.pipeline {
         let sparse = report.timed("sfm", |checks| {
-            stages::sfm(scene, opts.known_intrinsics, checks)
+            stages::sfm(&artefact, &written, opts.known_intrinsics, checks)
         })?;
         let sparse_dir = out.join("sparse");
         std::fs::create_dir_all(&sparse_dir)
@@ -291,7 +457,7 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
     let mut config = pipeline_checks::demo_run_config(&artefact, opts.threads);
     let run_dir = out.join("run");
     let mut summary = report.timed("run", |_| {
-        pipeline_checks::run_pipeline(&artefact_dir, &run_dir, &config)
+        pipeline_checks::run_pipeline(&artefact_dir, &run_dir, &config, &StageLines)
     })?;
     let truth_from_model = report.timed("compare", |checks| {
         pipeline_checks::check_poses(&artefact, &summary, checks)
@@ -303,7 +469,7 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
             // are computed again.
             config.targets.units_per_cm = 0.01 / truth_from_model.scale;
             summary = report.timed("targets", |_| {
-                pipeline_checks::run_pipeline(&artefact_dir, &run_dir, &config)
+                pipeline_checks::run_pipeline(&artefact_dir, &run_dir, &config, &StageLines)
             })?;
         }
         report.timed("compare", |checks| {

@@ -12,13 +12,13 @@ use sherd_synth::surface::{sample_surface, SurfaceDistance};
 use sherd_synth::SyntheticArtefact;
 
 use super::Check;
-use crate::pipeline::run::{run_artefact, RunConfig, RunSummary};
+use crate::pipeline::run::{run_artefact_with, Progress, RunConfig, RunSummary};
 
 /// The run options the demo uses: the true intrinsics as a known, fixed PINHOLE camera (as a
 /// calibrated camera gives), two threads.
 pub fn demo_run_config(artefact: &SyntheticArtefact, threads: usize) -> RunConfig {
     let mut config = RunConfig::default();
-    if let Some(v) = artefact.scene.views.first() {
+    if let Some(v) = artefact.views.first() {
         config.camera.model = v.camera.model.name().to_string();
         config.camera.params = v.camera.params.clone();
         config.camera.fix_intrinsics = true;
@@ -43,13 +43,15 @@ pub fn run_pipeline(
     artefact_dir: &Path,
     out_dir: &Path,
     config: &RunConfig,
+    progress: &dyn Progress,
 ) -> anyhow::Result<RunSummary> {
-    run_artefact(artefact_dir, out_dir, config).context("sherd run on the synthetic artefact")
+    run_artefact_with(artefact_dir, out_dir, Some(config), progress)
+        .context("sherd run on the synthetic artefact")
 }
 
 /// The truth's photo cameras as a reconstruction (for `compare`).
 fn truth_model(artefact: &SyntheticArtefact) -> Reconstruction {
-    super::stages::ground_truth_model(&artefact.scene)
+    super::stages::ground_truth_model(&artefact.views)
 }
 
 /// Pose checks; returns the similarity that maps the run's model frame onto the truth's.
@@ -168,8 +170,8 @@ pub fn check_mesh(
             .count();
         n as f64 / samples.len().max(1) as f64
     };
-    let truth_surface = SurfaceDistance::new(&artefact.scene.mesh, 2.0 * tolerance)
-        .context("true mesh has no extent")?;
+    let truth_surface =
+        SurfaceDistance::new(&artefact.mesh, 2.0 * tolerance).context("true mesh has no extent")?;
     let ours = sample_surface(&mesh, 20_000, 1);
     checks.push(Check::at_least(
         "run",
@@ -178,7 +180,7 @@ pub fn check_mesh(
         0.95,
     ));
     if let Some(our_surface) = SurfaceDistance::new(&mesh, 2.0 * tolerance) {
-        let truth = sample_surface(&artefact.scene.mesh, 20_000, 2);
+        let truth = sample_surface(&artefact.mesh, 20_000, 2);
         // Informative: the underside and the inside of the rim may not be seen by any photo.
         checks.push(Check::at_least(
             "run",
@@ -287,7 +289,7 @@ pub fn check_targets(
         return Ok(());
     }
     let size = artefact.object_size();
-    let mesh = &artefact.scene.mesh;
+    let mesh = &artefact.mesh;
     let surface = SurfaceDistance::new(mesh, 0.05 * size).context("true mesh has no extent")?;
     let rim = artefact.parts.as_ref().map(|parts| {
         let mut m = mesh.clone();

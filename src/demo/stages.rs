@@ -1,5 +1,9 @@
 //! The demo's stages: each runs one part of sherd on the synthetic scene and measures it against
 //! the scene's ground truth.
+//!
+//! Memory: the stages that need pixels read the written photos back (`sift`: a bounded subset,
+//! decoded at SIFT's size, a few at a time; `sfm`: the sparse chain reads the files as it needs
+//! them); the others use the mesh, the cameras and the per-view silhouettes.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -8,20 +12,21 @@ use anyhow::Context;
 use nalgebra::{Point2, Point3, Vector3};
 use rayon::prelude::*;
 use sherd_raster::raycast::{FaceBuffer, PerspectiveView, RayCaster};
+use sherd_raster::Mesh;
 use sherd_sfm::model::{
     compare, read_model, write_model, CameraId, CameraRecord, CompareOptions, Image, ImageId,
     ModelFormat, Reconstruction,
 };
 use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
-use sherd_synth::SyntheticScene;
+use sherd_synth::{SynthView, SyntheticArtefact, WrittenArtefact};
 
 use super::Check;
 
-/// The scene's cameras and poses as a COLMAP reconstruction (no points). Views that share
+/// The views' cameras and poses as a COLMAP reconstruction (no points). Views that share
 /// intrinsics share a camera.
-pub fn ground_truth_model(scene: &SyntheticScene) -> Reconstruction {
+pub fn ground_truth_model(views: &[SynthView]) -> Reconstruction {
     let mut rec = Reconstruction::new();
-    for (i, view) in scene.views.iter().enumerate() {
+    for (i, view) in views.iter().enumerate() {
         let existing = rec
             .cameras
             .values()
@@ -57,11 +62,11 @@ pub fn ground_truth_model(scene: &SyntheticScene) -> Reconstruction {
 /// Writes the true model (binary and text) and the mesh; checks the model reads back
 /// identically.
 pub fn write_truth(
-    scene: &SyntheticScene,
+    artefact: &SyntheticArtefact,
     out: &Path,
     checks: &mut Vec<Check>,
 ) -> anyhow::Result<()> {
-    let truth = ground_truth_model(scene);
+    let truth = ground_truth_model(&artefact.views);
     let bin_dir = out.join("truth").join("sparse");
     let txt_dir = out.join("truth").join("sparse_txt");
     for (dir, format) in [
@@ -71,7 +76,7 @@ pub fn write_truth(
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         write_model(&truth, dir, format)?;
     }
-    sherd_raster::io::write_mesh(out.join("truth").join("mesh.ply"), &scene.mesh)?;
+    sherd_raster::io::write_mesh(out.join("truth").join("mesh.ply"), &artefact.mesh)?;
     for (dir, label) in [(&bin_dir, "binary"), (&txt_dir, "text")] {
         let back = read_model(dir)?;
         let cmp = compare(&truth, &back, &CompareOptions::default())?;
@@ -93,13 +98,13 @@ pub fn write_truth(
 
 /// Back-projects every hit pixel of the ray-cast face buffers and checks that the point lies on
 /// the triangle the buffer names, at the barycentric position it gives.
-pub fn raster(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<()> {
-    let caster = RayCaster::new(&scene.mesh)?;
-    let size = object_size(scene);
+pub fn raster(artefact: &SyntheticArtefact, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+    let caster = RayCaster::new(&artefact.mesh)?;
+    let size = object_size(&artefact.mesh);
     let mut max_off_plane = 0f64;
     let mut max_bary = 0f64;
     let mut hits = 0usize;
-    for view in scene.views.iter().take(4) {
+    for view in artefact.views.iter().take(4) {
         let pv = PerspectiveView::new(&view.camera, view.cam_from_world)?;
         let fb = caster.face_buffer(&pv);
         let world_from_cam = view.cam_from_world.inverse();
@@ -143,24 +148,43 @@ pub fn raster(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result
     Ok(())
 }
 
-/// SIFT on the views of the lowest ring, matching of neighbouring views; each match is checked
-/// against the geometry: the 3D surface point under the first keypoint must project onto the
-/// second. (One ring is enough for the check; SfM extracts every view again.)
-pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+/// Most photos the sift stage reads, and most pixels in all (it reads photos back from disk).
+const SIFT_MAX_VIEWS: usize = 24;
+const SIFT_MAX_PIXELS: f64 = 200e6;
+
+/// SIFT on neighbouring views of the lowest ring (at most [`SIFT_MAX_VIEWS`] views and
+/// [`SIFT_MAX_PIXELS`] in all), read back from the written photos at SIFT's size; matching of
+/// neighbouring views; each match is checked against the geometry: the 3D surface point under
+/// the first keypoint must project onto the second. (A ring is enough for the check; SfM
+/// extracts every view again.)
+pub fn sift(
+    artefact: &SyntheticArtefact,
+    written: &WrittenArtefact,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
     let opts = SiftExtractionOptions::default();
-    let pairs = neighbour_pairs(scene, 1);
+    let views = &artefact.views;
+    let pixels = views
+        .first()
+        .map_or(1.0, |v| v.camera.width as f64 * v.camera.height as f64);
+    let max_views = ((SIFT_MAX_PIXELS / pixels) as usize).clamp(2, SIFT_MAX_VIEWS);
+    let pairs: Vec<(usize, usize)> = neighbour_pairs(views, 1)
+        .into_iter()
+        .take(max_views - 1)
+        .collect();
     let mut used: Vec<usize> = pairs.iter().flat_map(|&(i, j)| [i, j]).collect();
     used.sort_unstable();
     used.dedup();
     let extracted: Vec<Features> = used
         .par_iter()
         .map(|&i| {
-            let img = &scene.images[i];
-            let grey = sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone()));
-            sherd_sift::extract_grey(&grey, &opts)
+            let path = &written.photos[i];
+            sherd_sift::extract_file_sized(path, None, &opts)
+                .map(|(f, _, _)| f)
+                .with_context(|| format!("SIFT on {}", path.display()))
         })
-        .collect::<Result<_, _>>()?;
-    let mut features: Vec<Option<Features>> = vec![None; scene.images.len()];
+        .collect::<anyhow::Result<_>>()?;
+    let mut features: Vec<Option<Features>> = vec![None; views.len()];
     for (&i, f) in used.iter().zip(extracted) {
         features[i] = Some(f);
     }
@@ -175,17 +199,18 @@ pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<(
         / used.len().max(1) as f64;
     checks.push(Check::at_least(
         "sift",
-        "mean keypoints per view",
+        format!("mean keypoints per view ({} views)", used.len()),
         mean_kp,
         200.0,
     ));
 
-    let caster = RayCaster::new(&scene.mesh)?;
-    let buffers: Vec<FaceBuffer> = scene
-        .views
-        .iter()
-        .map(|v| Ok(caster.face_buffer(&PerspectiveView::new(&v.camera, v.cam_from_world)?)))
-        .collect::<anyhow::Result<_>>()?;
+    let caster = RayCaster::new(&artefact.mesh)?;
+    // Face buffers of the first view of each pair only.
+    let mut buffers: Vec<Option<FaceBuffer>> = vec![None; views.len()];
+    for &(i, _) in &pairs {
+        let v = &views[i];
+        buffers[i] = Some(caster.face_buffer(&PerspectiveView::new(&v.camera, v.cam_from_world)?));
+    }
     let match_opts = SiftMatchingOptions::default();
     let mut total = 0usize;
     let mut correct = 0usize;
@@ -195,13 +220,15 @@ pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<(
             &features[j].descriptors,
             &match_opts,
         )?;
-        let (vi, vj) = (&scene.views[i], &scene.views[j]);
+        let (vi, vj) = (&views[i], &views[j]);
         let world_from_i = vi.cam_from_world.inverse();
         for m in matches {
             let k1 = features[i].keypoints[m.idx1 as usize];
             let k2 = features[j].keypoints[m.idx2 as usize];
             let (col, row) = (k1.x.floor() as u32, k1.y.floor() as u32);
-            let fb = &buffers[i];
+            let Some(fb) = &buffers[i] else {
+                continue;
+            };
             if col >= fb.width || row >= fb.height || fb.face[(row * fb.width + col) as usize] < 0 {
                 total += 1;
                 continue;
@@ -240,9 +267,9 @@ pub fn sift(scene: &SyntheticScene, checks: &mut Vec<Check>) -> anyhow::Result<(
 }
 
 /// Pairs of views next to each other on the same ring, for the lowest `max_rings` rings.
-fn neighbour_pairs(scene: &SyntheticScene, max_rings: usize) -> Vec<(usize, usize)> {
+fn neighbour_pairs(views: &[SynthView], max_rings: usize) -> Vec<(usize, usize)> {
     let mut rings: BTreeMap<i64, Vec<usize>> = BTreeMap::new();
-    for (i, v) in scene.views.iter().enumerate() {
+    for (i, v) in views.iter().enumerate() {
         let c = v.centre_in_world();
         rings
             .entry((c.z * 1000.0).round() as i64)
@@ -259,10 +286,8 @@ fn neighbour_pairs(scene: &SyntheticScene, max_rings: usize) -> Vec<(usize, usiz
 }
 
 /// Largest extent of the mesh's bounding box.
-fn object_size(scene: &SyntheticScene) -> f64 {
-    scene
-        .mesh
-        .bounds()
+fn object_size(mesh: &Mesh) -> f64 {
+    mesh.bounds()
         .map(|(lo, hi)| (hi - lo).map(|v| v as f64).max())
         .unwrap_or(1.0)
 }
@@ -270,7 +295,7 @@ fn object_size(scene: &SyntheticScene) -> f64 {
 /// The world point seen at the centre of pixel (col, row), from the buffer's depth.
 fn point_at_pixel(
     fb: &FaceBuffer,
-    view: &sherd_synth::SynthView,
+    view: &SynthView,
     world_from_cam: &sherd_raster::Rigid3,
     col: u32,
     row: u32,
@@ -295,23 +320,17 @@ pub(super) fn image_file_name(view_name: &str) -> String {
 /// The sparse chain (SIFT, matching, verification, mapping) on the rendered views, compared with
 /// the true cameras after a similarity alignment.
 pub fn sfm(
-    scene: &SyntheticScene,
+    artefact: &SyntheticArtefact,
+    written: &WrittenArtefact,
     known_intrinsics: bool,
     checks: &mut Vec<Check>,
 ) -> anyhow::Result<Reconstruction> {
     use crate::pipeline::sparse::{default_camera, run_sparse, SparseImage, SparseOptions};
-    let images: Vec<SparseImage> = scene
-        .images
-        .iter()
-        .zip(&scene.views)
-        .map(|(img, view)| {
-            SparseImage::from_grey(
-                image_file_name(&view.name),
-                sherd_sift::grey::to_grey(&image::DynamicImage::ImageRgb8(img.clone())),
-            )
-        })
-        .collect();
-    let Some(first) = scene.views.first() else {
+    let views = &artefact.views;
+    // The written photos, read by the sparse chain as it needs them (named by file name, as
+    // the views are).
+    let images: Vec<SparseImage> = written.photos.iter().map(SparseImage::from_path).collect();
+    let Some(first) = views.first() else {
         anyhow::bail!("the scene has no views");
     };
     let (camera, opts) = if known_intrinsics {
@@ -346,7 +365,7 @@ pub fn sfm(
         result.num_verified_pairs
     );
     let ours = result.reconstruction;
-    let truth = ground_truth_model(scene);
+    let truth = ground_truth_model(views);
     checks.push(Check::at_least(
         "sfm",
         "registered views",
@@ -382,7 +401,7 @@ pub fn sfm(
         cmp.rotation_error_deg.mean,
         0.1,
     ));
-    let true_tracks = super::truth_tracks::true_track_stats(scene, &ours);
+    let true_tracks = super::truth_tracks::true_track_stats(views, &written.silhouettes, &ours);
     tracing::info!("sfm: tracks re-triangulated with the true cameras: {true_tracks:?}");
     checks.push(Check::at_most(
         "sfm",
@@ -398,7 +417,7 @@ pub fn sfm(
     ));
     // Where bundle adjustment of the same tracks goes when it starts from the truth: the
     // pose error that the keypoint noise alone implies (a lower bound for the mapper).
-    let mut from_truth = super::truth_tracks::with_true_cameras(scene, &ours);
+    let mut from_truth = super::truth_tracks::with_true_cameras(views, &ours);
     let ba = sherd_sfm::ba::BundleOptions {
         refine_focal_length: !known_intrinsics,
         refine_extra_params: !known_intrinsics,
@@ -425,10 +444,7 @@ pub fn sfm(
 
 /// HSI clustering (default recipe) of the artefact's reflectance cube; ARI of the clusters
 /// against the painted regions seen by the HSI camera, over the artefact's pixels.
-pub fn hsi(
-    artefact: &sherd_synth::SyntheticArtefact,
-    checks: &mut Vec<Check>,
-) -> anyhow::Result<()> {
+pub fn hsi(artefact: &SyntheticArtefact, checks: &mut Vec<Check>) -> anyhow::Result<()> {
     use sherd_segment::metrics::adjusted_rand_index;
     use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
     let cap = &artefact.hsi;

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Matrix4, Point2, Vector2, Vector3, Vector4};
 use sherd_sfm::model::Reconstruction;
-use sherd_synth::SyntheticScene;
+use sherd_synth::{Silhouette, SynthView};
 
 /// Reprojection statistics of tracks triangulated with the true cameras.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -47,9 +47,8 @@ fn triangulate(obs: &[(nalgebra::Matrix3x4<f64>, Vector2<f64>)]) -> Option<Vecto
 
 /// `ours` moved into the truth's frame: every image of a scene view gets its true pose, every
 /// track is re-triangulated with the true cameras (tracks that cannot be are dropped).
-pub fn with_true_cameras(scene: &SyntheticScene, ours: &Reconstruction) -> Reconstruction {
-    let view_of: HashMap<String, usize> = scene
-        .views
+pub fn with_true_cameras(views: &[SynthView], ours: &Reconstruction) -> Reconstruction {
+    let view_of: HashMap<String, usize> = views
         .iter()
         .enumerate()
         .map(|(i, v)| (super::stages::image_file_name(&v.name), i))
@@ -57,7 +56,7 @@ pub fn with_true_cameras(scene: &SyntheticScene, ours: &Reconstruction) -> Recon
     let mut out = ours.clone();
     for image in out.images.values_mut() {
         if let Some(&v) = view_of.get(&image.name) {
-            image.cam_from_world = scene.views[v].cam_from_world;
+            image.cam_from_world = views[v].cam_from_world;
         }
     }
     let mut drop = Vec::new();
@@ -68,7 +67,7 @@ pub fn with_true_cameras(scene: &SyntheticScene, ours: &Reconstruction) -> Recon
             .filter_map(|e| {
                 let image = ours.images.get(&e.image_id)?;
                 let xy = image.points2d.get(e.point2d_idx as usize)?.xy;
-                let view = &scene.views[*view_of.get(&image.name)?];
+                let view = &views[*view_of.get(&image.name)?];
                 Some((
                     view.cam_from_world.to_matrix3x4(),
                     view.camera.cam_from_img(xy).coords,
@@ -93,10 +92,14 @@ pub fn with_true_cameras(scene: &SyntheticScene, ours: &Reconstruction) -> Recon
     out
 }
 
-/// Tracks of `ours` (matched to the scene's views by image name) against the true cameras.
-pub fn true_track_stats(scene: &SyntheticScene, ours: &Reconstruction) -> TrueTrackStats {
-    let view_of: HashMap<String, usize> = scene
-        .views
+/// Tracks of `ours` (matched to the views by image name) against the true cameras;
+/// `silhouettes[i]` is view i's (for the silhouette / interior split).
+pub fn true_track_stats(
+    views: &[SynthView],
+    silhouettes: &[Silhouette],
+    ours: &Reconstruction,
+) -> TrueTrackStats {
+    let view_of: HashMap<String, usize> = views
         .iter()
         .enumerate()
         .map(|(i, v)| (super::stages::image_file_name(&v.name), i))
@@ -121,7 +124,7 @@ pub fn true_track_stats(scene: &SyntheticScene, ours: &Reconstruction) -> TrueTr
         let rays: Vec<_> = observed
             .iter()
             .map(|&(v, xy)| {
-                let view = &scene.views[v];
+                let view = &views[v];
                 (
                     view.cam_from_world.to_matrix3x4(),
                     view.camera.cam_from_img(xy).coords,
@@ -133,16 +136,15 @@ pub fn true_track_stats(scene: &SyntheticScene, ours: &Reconstruction) -> TrueTr
         };
         tracks += 1;
         for &(v, xy) in &observed {
-            let view = &scene.views[v];
+            let view = &views[v];
             let in_cam = view.cam_from_world.transform_point(&x.into());
             if let Some(px) = view.camera.project(&in_cam.coords) {
                 let d = xy - px;
                 errors.push(d.norm());
-                let acc = if near_silhouette(scene, v, xy, 3) {
-                    &mut sil
-                } else {
-                    &mut inner
-                };
+                let near = silhouettes
+                    .get(v)
+                    .is_none_or(|s| s.near_background(xy.x.floor() as i64, xy.y.floor() as i64, 3));
+                let acc = if near { &mut sil } else { &mut inner };
                 acc.0 += d.norm_squared();
                 acc.1 += 1;
                 signed += d;
@@ -167,16 +169,4 @@ pub fn true_track_stats(scene: &SyntheticScene, ours: &Reconstruction) -> TrueTr
         interior_rms_px: (inner.0 / inner.1.max(1) as f64).sqrt(),
         mean_signed_px: signed / n as f64,
     }
-}
-
-/// Whether a background pixel lies within `radius` pixels of `xy` in view `v`.
-fn near_silhouette(scene: &SyntheticScene, v: usize, xy: Point2<f64>, radius: i64) -> bool {
-    let cam = &scene.views[v].camera;
-    let (w, h) = (cam.width as i64, cam.height as i64);
-    let (c, r) = (xy.x.floor() as i64, xy.y.floor() as i64);
-    let faces = &scene.face_buffers[v];
-    (r - radius..=r + radius).any(|y| {
-        (c - radius..=c + radius)
-            .any(|x| x < 0 || y < 0 || x >= w || y >= h || faces[(y * w + x) as usize] == u32::MAX)
-    })
 }

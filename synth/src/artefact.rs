@@ -2,7 +2,7 @@
 //! ground truth, written as the folder `sherd run` discovers.
 //!
 //! ```text
-//! ARTEFACT/images/*.png                                  the photos
+//! ARTEFACT/images/*.png (or *.jpg with EXIF focal length)  the photos
 //! ARTEFACT/hsi/capture/NAME.{hdr,raw}                    raw cube, BIL uint16
 //! ARTEFACT/hsi/capture/{DARKREF,WHITEREF}_NAME.{hdr,raw} references
 //! ARTEFACT/hsi/results/REFLECTANCE_NAME.{hdr,dat}        reflectance, BIL float32
@@ -13,15 +13,28 @@
 //! ARTEFACT/truth/hsi_camera/*.txt                        true HSI camera (COLMAP text)
 //! ARTEFACT/truth/mesh.ply, texture_regions.png, hsi_labels.png, artefact.json
 //! ```
+//!
+//! # Memory model
+//!
+//! [`SyntheticArtefact::generate`] builds the scene without its photos: the textured mesh, the
+//! cameras and the HSI capture (whose cubes are 2 x 4 + 2 x 2 bytes per sample and band: about
+//! 640 MB at 512 x 512 x 204). [`SyntheticArtefact::write_artefact`] renders the photos and
+//! writes them one after the other, at most a few in flight ([`crate::capture`]), keeping only
+//! each view's [`Silhouette`] (runs per row): memory does not grow with the number or size of
+//! the photos beyond that. Checks that need pixels read the photos back from the folder.
 
 use std::path::{Path, PathBuf};
 
 use sherd_raster::raycast::{write_atomic, RayCaster};
-use sherd_raster::{Camera, RasterError, Rigid3};
+use sherd_raster::{Camera, Mesh, RasterError, Rigid3};
 
+use crate::cameras::{turntable_views, SynthView};
+use crate::capture::{write_photos, PhotoFormat, PhotoOptions};
 use crate::hsi::{render_hsi, HsiCapture, HsiSpec, MATERIALS};
-use crate::scene::{SceneSpec, Shape, SyntheticScene};
+use crate::render::{RenderOptions, Renderer, Silhouette};
+use crate::scene::{SceneSpec, Shape};
 use crate::shapes::{shell_with_parts, ShellParts, ShellSpec};
+use crate::texture::RegionMap;
 use crate::SynthError;
 
 /// What defines an artefact.
@@ -31,6 +44,8 @@ pub struct ArtefactSpec {
     pub name: String,
     pub scene: SceneSpec,
     pub hsi: HsiSpec,
+    /// How the photos are rendered and encoded.
+    pub photos: PhotoOptions,
 }
 
 impl ArtefactSpec {
@@ -45,15 +60,22 @@ impl ArtefactSpec {
                 seed,
                 ..HsiSpec::default()
             },
+            photos: PhotoOptions::default(),
         }
     }
 }
 
-/// A generated artefact.
+/// A generated artefact: everything but the photos, which [`SyntheticArtefact::write_artefact`]
+/// renders and writes one by one.
 #[derive(Debug, Clone)]
 pub struct SyntheticArtefact {
     pub spec: ArtefactSpec,
-    pub scene: SyntheticScene,
+    /// The textured mesh (the truth).
+    pub mesh: Mesh,
+    /// Region label per texel of `mesh.texture`.
+    pub region_labels: RegionMap,
+    /// The photo cameras; `views[i].name` is the photo's file name (`.png` or `.jpg`).
+    pub views: Vec<SynthView>,
     pub hsi: HsiCapture,
     /// Face ranges of the shell's outer face, inner face and rim (`None` for other shapes).
     pub parts: Option<ShellParts>,
@@ -78,35 +100,53 @@ impl SyntheticArtefact {
                 spec.name
             )));
         }
-        let scene = SyntheticScene::generate(&spec.scene)?;
-        let caster = RayCaster::new(&scene.mesh)?;
-        let hsi = render_hsi(
-            &caster,
-            &scene.mesh,
-            &scene.region_labels,
-            &spec.hsi,
-            &spec.name,
-        )?;
+        spec.photos.validate()?;
+        let (mesh, region_labels) = spec.scene.textured_mesh()?;
+        let mut views = turntable_views(&spec.scene.turntable)?;
+        let ext = spec.photos.format.extension();
+        for v in &mut views {
+            v.name = Path::new(&v.name)
+                .with_extension(ext)
+                .to_string_lossy()
+                .into_owned();
+        }
+        let caster = RayCaster::new(&mesh)?;
+        let hsi = render_hsi(&caster, &mesh, &region_labels, &spec.hsi, &spec.name)?;
         let parts = shell_spec(&spec.scene).map(|s| shell_with_parts(&s).1);
         Ok(Self {
             spec: spec.clone(),
-            scene,
+            mesh,
+            region_labels,
+            views,
             hsi,
             parts,
         })
     }
 
+    /// The render options of the photos (the scene's, seeded by the scene seed).
+    pub fn render_options(&self) -> RenderOptions {
+        RenderOptions {
+            seed: self.spec.scene.seed,
+            ..self.spec.scene.render.clone()
+        }
+    }
+
     /// Largest extent of the true mesh's bounding box.
     pub fn object_size(&self) -> f64 {
-        self.scene
-            .mesh
+        self.mesh
             .bounds()
             .map(|(lo, hi)| (hi - lo).map(|v| v as f64).max())
             .unwrap_or(0.0)
     }
 
-    /// Writes the artefact folder (layout in the module docs); returns `dir`.
-    pub fn write_artefact(&self, dir: &Path) -> Result<PathBuf, SynthError> {
+    /// Writes the artefact folder (layout in the module docs): renders and writes the photos
+    /// in bounded memory, calling `on_photo(view index)` after each one (from worker threads),
+    /// then the HSI capture and the truth.
+    pub fn write_artefact(
+        &self,
+        dir: &Path,
+        on_photo: &(dyn Fn(usize) + Sync),
+    ) -> Result<WrittenArtefact, SynthError> {
         let name = &self.spec.name;
         let images = dir.join("images");
         let capture = dir.join("hsi").join("capture");
@@ -116,9 +156,17 @@ impl SyntheticArtefact {
         for d in [&images, &capture, &results, &metadata, &truth] {
             create_dir(d)?;
         }
-        for (view, img) in self.scene.views.iter().zip(&self.scene.images) {
-            write_png(&images.join(&view.name), img.clone().into())?;
-        }
+        let caster = RayCaster::new(&self.mesh)?;
+        let renderer = Renderer::new(&caster, &self.mesh, Some(&self.region_labels))?;
+        let silhouettes = write_photos(
+            &renderer,
+            &self.views,
+            &self.render_options(),
+            &self.spec.photos,
+            &images,
+            on_photo,
+        )?;
+        drop(renderer);
         let hsi = &self.hsi;
         let (ss, ls, bs) = (hsi.samples() as usize, hsi.lines() as usize, hsi.bands());
         let refs = self.spec.hsi.reference_lines as usize;
@@ -176,12 +224,15 @@ impl SyntheticArtefact {
             metadata_xml(name, ss, ls, bs).as_bytes(),
         )?;
         self.write_truth(&truth)?;
-        Ok(dir.to_path_buf())
+        Ok(WrittenArtefact {
+            dir: dir.to_path_buf(),
+            photos: self.views.iter().map(|v| images.join(&v.name)).collect(),
+            silhouettes,
+        })
     }
 
     fn write_truth(&self, truth: &Path) -> Result<(), SynthError> {
         let photos: Vec<(String, &Camera, Rigid3)> = self
-            .scene
             .views
             .iter()
             .map(|v| (v.name.clone(), &v.camera, v.cam_from_world))
@@ -196,8 +247,8 @@ impl SyntheticArtefact {
                 hsi_view.cam_from_world,
             )],
         )?;
-        sherd_raster::io::write_mesh(truth.join("mesh.ply"), &self.scene.mesh)?;
-        let r = &self.scene.region_labels;
+        sherd_raster::io::write_mesh(truth.join("mesh.ply"), &self.mesh)?;
+        let r = &self.region_labels;
         let regions = image::GrayImage::from_raw(r.width, r.height, r.labels.clone())
             .ok_or_else(|| SynthError::InvalidSpec("region map size mismatch".into()))?;
         write_png(&truth.join("texture_regions.png"), regions.into())?;
@@ -209,9 +260,14 @@ impl SyntheticArtefact {
         let json = serde_json::json!({
             "name": self.spec.name,
             "object_size": self.object_size(),
-            "num_regions": self.scene.region_labels.num_regions,
-            "materials": MATERIALS[..=(self.scene.region_labels.num_regions as usize).min(MATERIALS.len() - 1)],
-            "num_photos": self.scene.views.len(),
+            "num_regions": self.region_labels.num_regions,
+            "materials": MATERIALS[..=(self.region_labels.num_regions as usize).min(MATERIALS.len() - 1)],
+            "num_photos": self.views.len(),
+            "photo_format": match self.spec.photos.format {
+                PhotoFormat::Png => "png".to_string(),
+                PhotoFormat::Jpeg { quality } => format!("jpeg q{quality}"),
+            },
+            "render_scale": self.spec.photos.render_scale,
             "hsi": {
                 "samples": self.hsi.samples(),
                 "lines": self.hsi.lines(),
@@ -228,6 +284,16 @@ impl SyntheticArtefact {
         write_atomic(&truth.join("artefact.json"), &bytes)?;
         Ok(())
     }
+}
+
+/// What [`SyntheticArtefact::write_artefact`] wrote.
+#[derive(Debug, Clone)]
+pub struct WrittenArtefact {
+    pub dir: PathBuf,
+    /// The photo files, in view order.
+    pub photos: Vec<PathBuf>,
+    /// Each view's object pixels (the per-view truth the checks need), in view order.
+    pub silhouettes: Vec<Silhouette>,
 }
 
 fn create_dir(d: &Path) -> Result<(), SynthError> {
@@ -359,4 +425,96 @@ fn write_colmap_text(dir: &Path, images: &[(String, &Camera, Rigid3)]) -> Result
     write_atomic(&dir.join("images.txt"), imgs.as_bytes())?;
     write_atomic(&dir.join("points3D.txt"), points.as_bytes())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::SyntheticScene;
+
+    fn tiny_spec() -> ArtefactSpec {
+        let mut spec = ArtefactSpec::d53_default(3);
+        spec.scene = SceneSpec::tiny();
+        spec.scene.seed = 3;
+        spec.hsi.samples = 32;
+        spec.hsi.lines = 32;
+        spec.hsi.bands = 8;
+        spec
+    }
+
+    #[test]
+    fn streamed_photos_are_the_scene_images() {
+        let spec = tiny_spec();
+        let artefact = SyntheticArtefact::generate(&spec).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let count = std::sync::atomic::AtomicUsize::new(0);
+        let written = artefact
+            .write_artefact(dir.path(), &|_| {
+                count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            })
+            .unwrap();
+        assert_eq!(count.into_inner(), artefact.views.len());
+        // The in-memory scene renders the same pixels and silhouettes (bit for bit).
+        let scene = SyntheticScene::generate(&spec.scene).unwrap();
+        assert_eq!(written.photos.len(), scene.images.len());
+        for (i, path) in written.photos.iter().enumerate() {
+            let back = image::open(path).unwrap().into_rgb8();
+            assert_eq!(back, scene.images[i], "{}", path.display());
+            let (w, h) = scene.images[i].dimensions();
+            let s = Silhouette::from_faces(w, h, &scene.face_buffers[i]);
+            assert_eq!(written.silhouettes[i], s);
+            assert!(s.area() > 0);
+        }
+        assert!(dir.path().join("truth/sparse/images.txt").exists());
+        assert!(dir.path().join("hsi/mask.png").exists());
+    }
+
+    #[test]
+    fn half_size_jpeg_capture_has_exif_and_matching_silhouettes() {
+        let mut spec = tiny_spec();
+        spec.photos = PhotoOptions {
+            format: PhotoFormat::Jpeg { quality: 90 },
+            render_scale: 2,
+            in_flight: 2,
+            ..PhotoOptions::default()
+        };
+        let artefact = SyntheticArtefact::generate(&spec).unwrap();
+        assert!(artefact.views.iter().all(|v| v.name.ends_with(".jpg")));
+        let dir = tempfile::tempdir().unwrap();
+        let written = artefact.write_artefact(dir.path(), &|_| {}).unwrap();
+        let scene = SyntheticScene::generate(&spec.scene).unwrap();
+        for (i, path) in written.photos.iter().enumerate() {
+            let back = image::open(path).unwrap().into_rgb8();
+            assert_eq!(back.dimensions(), (160, 120));
+            // The half-size silhouette agrees with the full-size one but for its 2 px edge.
+            let (w, h) = back.dimensions();
+            let full = Silhouette::from_faces(w, h, &scene.face_buffers[i]);
+            let s = &written.silhouettes[i];
+            let mut differ = 0;
+            for r in 0..h as i64 {
+                for c in 0..w as i64 {
+                    if s.is_object(c, r) != full.is_object(c, r) {
+                        differ += 1;
+                        assert!(full.near_background(c, r, 2) || !full.is_object(c, r));
+                    }
+                }
+            }
+            assert!(
+                (differ as f64) < 0.05 * full.area() as f64 + 20.0,
+                "{differ}"
+            );
+            // Mean colour close to the full-size render's (JPEG and upsampling).
+            let mean = |img: &image::RgbImage| {
+                img.as_raw().iter().map(|&v| v as f64).sum::<f64>() / img.as_raw().len() as f64
+            };
+            assert!((mean(&back) - mean(&scene.images[i])).abs() < 3.0);
+        }
+        let bytes = std::fs::read(&written.photos[0]).unwrap();
+        let exif = exif::Reader::new()
+            .read_from_container(&mut std::io::Cursor::new(&bytes))
+            .unwrap();
+        assert!(exif
+            .get_field(exif::Tag::FocalLength, exif::In::PRIMARY)
+            .is_some());
+    }
 }

@@ -105,6 +105,96 @@ pub struct ViewLayers {
 /// Label value of background pixels in `RenderedView::labels`.
 pub const BACKGROUND_LABEL: u8 = 255;
 
+/// The pixels of a view that see the object, as runs per row: `rows[r]` holds `[start, end)`
+/// column ranges, sorted. A few bytes per row (an object pixel mask of a 45 MP photo would
+/// be 45 MB), so a capture writer can keep every view's silhouette for the checks.
+///
+/// `scale` > 1: the runs are at a render size `scale` times smaller than the photo (the photo
+/// was upsampled); the queries take photo pixels.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Silhouette {
+    /// Size of the grid the runs are on (the render size).
+    pub width: u32,
+    pub height: u32,
+    /// Photo pixels per run-grid pixel.
+    pub scale: u32,
+    pub rows: Vec<Vec<(u32, u32)>>,
+}
+
+impl Silhouette {
+    /// From a face buffer (`u32::MAX` = background), row-major `width` x `height`.
+    pub fn from_faces(width: u32, height: u32, faces: &[u32]) -> Self {
+        let rows = faces
+            .chunks(width.max(1) as usize)
+            .take(height as usize)
+            .map(|row| {
+                let mut runs: Vec<(u32, u32)> = Vec::new();
+                for (c, &f) in row.iter().enumerate() {
+                    if f == u32::MAX {
+                        continue;
+                    }
+                    match runs.last_mut() {
+                        Some(run) if run.1 == c as u32 => run.1 += 1,
+                        _ => runs.push((c as u32, c as u32 + 1)),
+                    }
+                }
+                runs
+            })
+            .collect();
+        Self {
+            width,
+            height,
+            scale: 1,
+            rows,
+        }
+    }
+
+    /// Object pixels.
+    pub fn area(&self) -> u64 {
+        let s = self.scale.max(1) as u64;
+        self.rows
+            .iter()
+            .flatten()
+            .map(|(a, b)| (b - a) as u64)
+            .sum::<u64>()
+            * s
+            * s
+    }
+
+    /// Whether photo pixel (col, row) sees the object (false outside the image).
+    pub fn is_object(&self, col: i64, row: i64) -> bool {
+        let s = self.scale.max(1) as i64;
+        if col < 0 || row < 0 {
+            return false;
+        }
+        let (c, r) = (col / s, row / s);
+        if c >= self.width as i64 || r >= self.height as i64 {
+            return false;
+        }
+        self.rows[r as usize]
+            .iter()
+            .any(|&(a, b)| (a as i64..b as i64).contains(&c))
+    }
+
+    /// Whether a background pixel (or the image border) lies within `radius` photo pixels
+    /// (a square window) of photo pixel (col, row).
+    pub fn near_background(&self, col: i64, row: i64, radius: i64) -> bool {
+        let s = self.scale.max(1) as i64;
+        let (x0, x1) = (col - radius, col + radius);
+        let (y0, y1) = (row - radius, row + radius);
+        if x0 < 0 || y0 < 0 || x1 >= self.width as i64 * s || y1 >= self.height as i64 * s {
+            return true;
+        }
+        let (gx0, gx1) = (x0.div_euclid(s), x1.div_euclid(s));
+        (y0.div_euclid(s)..=y1.div_euclid(s)).any(|r| {
+            // Background unless one run covers the whole window of this row.
+            !self.rows[r as usize]
+                .iter()
+                .any(|&(a, b)| a as i64 <= gx0 && gx1 < b as i64)
+        })
+    }
+}
+
 /// A mip pyramid of the texture (2 x 2 box filter per level), RGB as f32, for trilinear
 /// lookups: one ray per pixel then sees the texture prefiltered to its footprint instead of
 /// aliasing when the texture is minified.
@@ -288,6 +378,91 @@ impl<'a> Renderer<'a> {
             }
         }
         Ok(layers)
+    }
+
+    /// Renders one view's photo straight into 8-bit RGB, with its silhouette as row runs
+    /// (what a streaming capture writer keeps): 3 bytes per pixel, no per-pixel truth layers
+    /// and no floating-point copy of the image. Pixel values are those of [`Renderer::render`]
+    /// (bit for bit); with blur or noise it renders through [`Renderer::render`].
+    pub fn render_photo(
+        &self,
+        view: &SynthView,
+        options: &RenderOptions,
+        view_index: u64,
+    ) -> Result<(RgbImage, Silhouette), SynthError> {
+        if options.blur_sigma > 0.0 || options.noise_sigma > 0.0 {
+            let r = self.render(view, options, view_index)?;
+            let (w, h) = r.image.dimensions();
+            let silhouette = Silhouette::from_faces(w, h, &r.faces);
+            return Ok((r.image, silhouette));
+        }
+        options.validate()?;
+        view.camera.validate()?;
+        let scene = scene_for(self, view, options)?;
+        let (w, h) = (view.camera.width as usize, view.camera.height as usize);
+        let (c0, r0, c1, r1) = footprint(self.mesh, view);
+        let s = options.supersampling;
+        let bg = options.background.map(|b| b as f64);
+        let to_u8 = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+        let mut bytes = vec![0u8; 3 * w * h];
+        let rows: Vec<Vec<(u32, u32)>> = bytes
+            .par_chunks_mut(3 * w.max(1))
+            .enumerate()
+            .map(|(row, out)| {
+                let mut runs: Vec<(u32, u32)> = Vec::new();
+                for col in 0..w {
+                    let inside = (c0 as usize..c1 as usize).contains(&col)
+                        && (r0 as usize..r1 as usize).contains(&row);
+                    let px = &mut out[3 * col..3 * col + 3];
+                    if !inside {
+                        px.copy_from_slice(&options.background);
+                        continue;
+                    }
+                    let centre = Point2::new(col as f64 + 0.5, row as f64 + 0.5);
+                    let centre_hit = scene.shade(&scene.ray(centre));
+                    if centre_hit.is_some() {
+                        match runs.last_mut() {
+                            Some(run) if run.1 == col as u32 => run.1 += 1,
+                            _ => runs.push((col as u32, col as u32 + 1)),
+                        }
+                    }
+                    let colour = if s == 1 {
+                        centre_hit.map_or(bg, |c| c.0)
+                    } else {
+                        let mut acc = [0.0; 3];
+                        for sy in 0..s {
+                            for sx in 0..s {
+                                let p = Point2::new(
+                                    col as f64 + (sx as f64 + 0.5) / s as f64,
+                                    row as f64 + (sy as f64 + 0.5) / s as f64,
+                                );
+                                let c = scene.shade(&scene.ray(p)).map_or(bg, |c| c.0);
+                                for k in 0..3 {
+                                    acc[k] += c[k];
+                                }
+                            }
+                        }
+                        let n = (s * s) as f64;
+                        acc.map(|v| v / n)
+                    };
+                    for k in 0..3 {
+                        px[k] = to_u8(colour[k]);
+                    }
+                }
+                runs
+            })
+            .collect();
+        let image = RgbImage::from_raw(w as u32, h as u32, bytes)
+            .ok_or_else(|| SynthError::InvalidSpec("image buffer size mismatch".into()))?;
+        Ok((
+            image,
+            Silhouette {
+                width: w as u32,
+                height: h as u32,
+                scale: 1,
+                rows,
+            },
+        ))
     }
 
     /// Renders one view; `view_index` seeds the noise so that every view gets its own,
