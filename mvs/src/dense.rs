@@ -23,7 +23,8 @@ use crate::patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput, M
 use crate::select::{depth_range_from_points, select_sources, ViewSelectionOptions};
 use crate::store::{Key, Pass, Store};
 use crate::{
-    load_view_image, working_size, FusionOptions, MvsError, PointCloud, Scene, View, ViewImage,
+    capture_working_sizes, load_view_image, working_size, FusionOptions, MvsError, PointCloud,
+    Scene, View, ViewImage,
 };
 
 /// Options of densification. Defaults mirror OpenMVS DensifyPointCloud's.
@@ -49,6 +50,10 @@ pub struct DensifyOptions {
     /// ones sharing the most sparse points with the reference (COLMAP fuses over each image's
     /// overlapping images likewise). Default 24.
     pub max_fusion_neighbors: usize,
+    /// Megapixels of all depth maps together at most (0: no limit); a capture over it gets all
+    /// its working sizes scaled down by one factor ([`capture_working_sizes`]). Default 120:
+    /// 66 photos of 12 MP at level 1 are scaled by 0.78, 216 of 45 MP get 915 x 610 maps.
+    pub max_megapixels: f64,
 }
 
 impl Default for DensifyOptions {
@@ -67,12 +72,30 @@ impl Default for DensifyOptions {
             depth_range: None,
             cache_mb: 1024,
             max_fusion_neighbors: 24,
+            max_megapixels: 120.0,
         }
     }
 }
 
 impl DensifyOptions {
+    /// The working size of each image of a capture whose full sizes are `sizes`.
+    pub fn working_sizes(&self, sizes: &[(u32, u32)]) -> Vec<(u32, u32)> {
+        capture_working_sizes(
+            sizes,
+            self.resolution_level,
+            self.max_resolution,
+            self.min_resolution,
+            (self.max_megapixels.max(0.0) * 1e6) as u64,
+        )
+    }
+
     pub fn validate(&self) -> Result<(), MvsError> {
+        if !(self.max_megapixels.is_finite() && self.max_megapixels >= 0.0) {
+            return Err(MvsError::InvalidOption(format!(
+                "max_megapixels {} is not a number >= 0",
+                self.max_megapixels
+            )));
+        }
         self.patch_match.validate()?;
         self.fusion.validate()?;
         if self.view_selection.num_sources == 0 {
@@ -166,33 +189,34 @@ pub trait ImageSource: Sync {
     fn size(&self, view: usize) -> (u32, u32);
 }
 
-/// The images of a model's folder (and its masks, `mask_dir/<image name>.png`), at the working
-/// size of OpenMVS's resolution options.
+/// The images of a model's folder (and its masks, `mask_dir/<image name>.png`), resampled to
+/// the sizes a stage works at.
 pub struct FolderImages<'a> {
     pub scene: &'a Scene,
     pub image_dir: &'a Path,
     pub mask_dir: Option<&'a Path>,
-    /// See [`working_size`].
-    pub resolution_level: u32,
-    pub max_resolution: u32,
-    pub min_resolution: u32,
+    /// Working size per view.
+    pub sizes: Vec<(u32, u32)>,
 }
 
 impl<'a> FolderImages<'a> {
-    /// The images as densification with `options` reads them.
+    /// The images as densification with `options` reads them ([`DensifyOptions::working_sizes`]).
     pub fn for_densify(
         scene: &'a Scene,
         image_dir: &'a Path,
         mask_dir: Option<&'a Path>,
         options: &DensifyOptions,
     ) -> Self {
+        let full: Vec<(u32, u32)> = scene
+            .views
+            .iter()
+            .map(|v| (v.camera.width, v.camera.height))
+            .collect();
         Self {
             scene,
             image_dir,
             mask_dir,
-            resolution_level: options.resolution_level,
-            max_resolution: options.max_resolution,
-            min_resolution: options.min_resolution,
+            sizes: options.working_sizes(&full),
         }
     }
 
@@ -202,13 +226,19 @@ impl<'a> FolderImages<'a> {
         image_dir: &'a Path,
         options: &crate::texture::TextureOptions,
     ) -> Self {
+        let sizes = scene
+            .views
+            .iter()
+            .map(|v| {
+                let c = &v.camera;
+                working_size(c.width, c.height, options.resolution_level, u32::MAX, 0)
+            })
+            .collect();
         Self {
             scene,
             image_dir,
             mask_dir: None,
-            resolution_level: options.resolution_level,
-            max_resolution: u32::MAX,
-            min_resolution: 0,
+            sizes,
         }
     }
 }
@@ -231,14 +261,7 @@ impl ImageSource for FolderImages<'_> {
     }
 
     fn size(&self, view: usize) -> (u32, u32) {
-        let c = &self.scene.views[view].camera;
-        working_size(
-            c.width,
-            c.height,
-            self.resolution_level,
-            self.max_resolution,
-            self.min_resolution,
-        )
+        self.sizes[view]
     }
 }
 

@@ -59,6 +59,38 @@ pub fn working_size(
     (w, h)
 }
 
+/// The working sizes of a capture's images: [`working_size`] of each, then, when they add up to
+/// more than `max_total_pixels` (0: no limit), all scaled by one factor so that they fit. The
+/// mesh cannot use more samples than a few per grid cell, so a capture of hundreds of 45 MP
+/// photos gets smaller depth maps instead of hours of PatchMatch (OpenMVS users pick a larger
+/// `--resolution-level` by hand for the same reason).
+pub fn capture_working_sizes(
+    sizes: &[(u32, u32)],
+    level: u32,
+    max_resolution: u32,
+    min_resolution: u32,
+    max_total_pixels: u64,
+) -> Vec<(u32, u32)> {
+    let sizes: Vec<(u32, u32)> = sizes
+        .iter()
+        .map(|&(w, h)| working_size(w, h, level, max_resolution, min_resolution))
+        .collect();
+    let total: u64 = sizes.iter().map(|&(w, h)| w as u64 * h as u64).sum();
+    if max_total_pixels == 0 || total <= max_total_pixels {
+        return sizes;
+    }
+    let scale = (max_total_pixels as f64 / total as f64).sqrt();
+    sizes
+        .into_iter()
+        .map(|(w, h)| {
+            (
+                ((w as f64 * scale).floor() as u32).max(1),
+                ((h as f64 * scale).floor() as u32).max(1),
+            )
+        })
+        .collect()
+}
+
 /// Reads an image, checks it has the size its camera claims, and resamples it to `size`.
 /// A mask (non-zero = keep), if given, has the image's full size or the working size `size`.
 pub fn load_view_image(
@@ -138,4 +170,27 @@ pub fn load_view_image(
         view.mask = Some(m.pixels().map(|p| p.0[0] > 0).collect());
     }
     Ok(view)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn capture_sizes_fit_the_pixel_budget() {
+        let photos = vec![(4272, 2848); 66];
+        // Under the budget: OpenMVS's working size (level 1).
+        let sizes = capture_working_sizes(&photos, 1, 3200, 640, 0);
+        assert!(sizes.iter().all(|&s| s == (2136, 1424)));
+        let sizes = capture_working_sizes(&photos, 1, 3200, 640, 300_000_000);
+        assert!(sizes.iter().all(|&s| s == (2136, 1424)));
+        // Over it: one factor for all, the total within the budget, the aspect kept.
+        let budget = 120_000_000;
+        let sizes = capture_working_sizes(&photos, 1, 3200, 640, budget);
+        let total: u64 = sizes.iter().map(|&(w, h)| w as u64 * h as u64).sum();
+        assert!(total <= budget && total > budget * 99 / 100, "{total}");
+        assert!(sizes.iter().all(|&s| s == sizes[0]));
+        let (w, h) = sizes[0];
+        assert!((w as f64 / h as f64 - 1.5).abs() < 0.01, "{w}x{h}");
+    }
 }

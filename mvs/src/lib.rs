@@ -28,7 +28,7 @@ pub use dense::{
 pub use error::MvsError;
 pub use eval::{evaluate_clouds, nearest_distances, CloudScore};
 pub use fusion::{fuse, fuse_views, FusionOptions};
-pub use images::{load_view_image, working_size, ViewImage};
+pub use images::{capture_working_sizes, load_view_image, working_size, ViewImage};
 pub use maps_io::write_depth_map;
 // One cloud type for the workspace: read and write it with `sherd_raster::io::ply`
 // (`read_point_cloud`, `write_point_cloud_ply`).

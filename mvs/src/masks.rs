@@ -291,7 +291,7 @@ pub fn coarse_masks(input: &MaskInput, options: &MaskOptions) -> Result<CoarseMa
         input,
         &coarse.mesh,
         options.dilate_px,
-        |c| (c.width, c.height),
+        |v| (v.camera.width, v.camera.height),
         |name, mask| {
             masks.push((name.to_string(), mask));
             Ok(())
@@ -357,20 +357,20 @@ pub fn coarse_mesh(input: &MaskInput, options: &MaskOptions) -> Result<CoarseMas
     })
 }
 
-/// Ray-casts the coarse mesh into every view at the size `size_of(camera)` gives (e.g. the
+/// Ray-casts the coarse mesh into every view at the size `size_of(view)` gives (e.g. the
 /// densification's working size; the camera is rescaled to it and the dilation scaled with
 /// it), handing each mask to `sink` as it is made: one mask in memory at a time.
 pub fn render_masks(
     input: &MaskInput,
     mesh: &Mesh,
     dilate_px: u32,
-    size_of: impl Fn(&Camera) -> (u32, u32),
+    size_of: impl Fn(&MaskView) -> (u32, u32),
     mut sink: impl FnMut(&str, MaskBuffer) -> Result<(), MvsError>,
 ) -> Result<(), MvsError> {
     let caster =
         RayCaster::new(mesh).map_err(|e| MvsError::InvalidScene(format!("coarse mesh: {e}")))?;
     for view in &input.views {
-        let (w, h) = size_of(&view.camera);
+        let (w, h) = size_of(view);
         let camera = if (w, h) == (view.camera.width, view.camera.height) {
             view.camera.clone()
         } else {

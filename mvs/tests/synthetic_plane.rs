@@ -201,6 +201,31 @@ fn plane_depths_and_fused_points_match_truth() {
     let views = cloud.views.as_ref().expect("fusion records view lists");
     assert!((0..cloud.len()).all(|i| views.views_of(i).len() >= 3));
 
+    // Memory bounds change nothing: with no cache at all (every image and map read back from
+    // the scratch folder at each use) the maps and the cloud are the same.
+    let uncached = densify_images(
+        &scene,
+        &images,
+        &DensifyOptions {
+            cache_mb: 0,
+            ..options.clone()
+        },
+    )
+    .unwrap();
+    assert_eq!(&uncached.cloud, cloud);
+    for v in 0..scene.views.len() {
+        assert_eq!(
+            uncached.depth_maps.get(v).unwrap(),
+            dense.depth_maps.get(v).unwrap()
+        );
+    }
+    // The streaming fusion is the in-memory one.
+    let maps: Vec<_> = (0..scene.views.len())
+        .map(|v| dense.depth_maps.get(v).unwrap())
+        .collect();
+    let in_memory = sherd_mvs::fuse(&dense.views, &images, &maps, &options.fusion).unwrap();
+    assert_eq!(&in_memory, cloud);
+
     // The written PLY (OpenMVS layout: xyz, normals, colours, view_indices) reads back whole.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dense.ply");

@@ -60,6 +60,10 @@ pub struct DensifyArgs {
     /// Fusion: views each reference pixel is checked against, at most.
     #[arg(long, default_value_t = 24)]
     pub max_fusion_neighbors: usize,
+    /// Megapixels of all depth maps together at most (0: no limit); a larger capture gets its
+    /// working sizes scaled down by one factor.
+    #[arg(long, default_value_t = 120.0)]
+    pub max_megapixels: f64,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -108,6 +112,7 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
     options.fusion.min_views = args.min_views;
     options.cache_mb = args.cache_mb;
     options.max_fusion_neighbors = args.max_fusion_neighbors;
+    options.max_megapixels = args.max_megapixels;
     if let Some(dir) = &args.depth_maps {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -99,6 +99,8 @@ pub struct DensifySection {
     pub cache_mb: usize,
     /// Fusion: views each reference pixel is checked against, at most.
     pub max_fusion_neighbors: usize,
+    /// Megapixels of all depth maps together at most (0: no limit).
+    pub max_megapixels: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -240,6 +242,7 @@ impl Default for DensifySection {
             use_masks: true,
             cache_mb: 1024,
             max_fusion_neighbors: 24,
+            max_megapixels: 120.0,
         }
     }
 }
@@ -407,6 +410,12 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "max_fusion_neighbors",
         "Fusion: views each reference pixel is checked against, at most (those sharing the \
          most sparse points).",
+    ),
+    (
+        "densify",
+        "max_megapixels",
+        "Megapixels of all depth maps together at most (0: no limit): a larger capture gets \
+         its working sizes scaled down by one factor, as a larger resolution_level would.",
     ),
     (
         "mesh",

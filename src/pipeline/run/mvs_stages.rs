@@ -36,9 +36,14 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
     // The box (bbox.json, or estimated from the points) is the stage's option.
     let bbox = ctx.artefact.bbox;
     // Masks are rendered at the size densification reads its images at: the same pixels,
-    // a fraction of the rays at large photos. Their size is part of the stage's options.
-    let d = &ctx.config().densify;
-    let resolution = (d.resolution_level, d.max_resolution, d.min_resolution);
+    // a fraction of the rays at large photos. Those sizes are part of the stage's options.
+    let densify = densify_options(&ctx.config().densify);
+    let resolution = (
+        densify.resolution_level,
+        densify.max_resolution,
+        densify.min_resolution,
+        densify.max_megapixels,
+    );
     ctx.runner
         .run("04_masks", &(bbox, resolution), inputs, Plan::Run, |dir| {
             let mut rec = read_model(&model)?;
@@ -49,6 +54,17 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
             };
             let input = sherd_mvs::masks::MaskInput::from_reconstruction(&rec)?;
             let coarse = sherd_mvs::masks::coarse_mesh(&input, &options)?;
+            let full: Vec<(u32, u32)> = input
+                .views
+                .iter()
+                .map(|v| (v.camera.width, v.camera.height))
+                .collect();
+            let sizes: std::collections::HashMap<&str, (u32, u32)> = input
+                .views
+                .iter()
+                .map(|v| v.name.as_str())
+                .zip(densify.working_sizes(&full))
+                .collect();
             let mask_dir = dir.join("masks");
             let log = StepLog::new("masks", "images", input.views.len());
             let mut coverage_sum = 0.0;
@@ -57,15 +73,7 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 &input,
                 &coarse.mesh,
                 options.dilate_px,
-                |c| {
-                    sherd_mvs::working_size(
-                        c.width,
-                        c.height,
-                        resolution.0,
-                        resolution.1,
-                        resolution.2,
-                    )
-                },
+                |view| sizes.get(view.name.as_str()).copied().unwrap_or((1, 1)),
                 |name, mask| {
                     coverage_sum += mask.data.iter().filter(|&&v| v != 0).count() as f64
                         / mask.data.len().max(1) as f64;
@@ -171,6 +179,7 @@ pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     options.fusion.min_views = cfg.min_views;
     options.cache_mb = cfg.cache_mb;
     options.max_fusion_neighbors = cfg.max_fusion_neighbors;
+    options.max_megapixels = cfg.max_megapixels;
     options
 }
 
