@@ -98,7 +98,7 @@ fn dense_reconstructs_the_true_surface_and_textures_it() {
 
     // Our model's frame onto the truth's, from the camera poses.
     let ours = read_model(&sparse).unwrap();
-    let truth = sherd::demo::ground_truth_model(&scene);
+    let truth = sherd::demo::ground_truth_model(&scene.views);
     let cmp = compare(&truth, &ours, &CompareOptions::default()).unwrap();
     assert_eq!(cmp.common, 16);
     let truth_from_model = cmp.alignment;

@@ -69,6 +69,9 @@ impl UsedFlags {
     }
 }
 
+/// A view's index, depth map and colours, held while one reference is fused.
+type Held = (usize, Arc<DepthMap>, Arc<Vec<[u8; 3]>>);
+
 /// Fuses depth maps held in memory, each pixel checked against every other view.
 /// `views`, `images` and `maps` are parallel and at the same working size.
 pub fn fuse(
@@ -131,8 +134,7 @@ pub fn fuse_views(
     let mut members: Vec<(usize, usize)> = Vec::with_capacity(n);
     for r in 0..n {
         // The reference first, then its neighbours: their maps and colours for this reference.
-        let mut held: Vec<(usize, Arc<DepthMap>, Arc<Vec<[u8; 3]>>)> =
-            Vec::with_capacity(1 + neighbours[r].len());
+        let mut held: Vec<Held> = Vec::with_capacity(1 + neighbours[r].len());
         for &v in std::iter::once(&r).chain(&neighbours[r]) {
             let m = map(v)?;
             let c = rgb(v)?;
