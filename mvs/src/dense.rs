@@ -440,11 +440,12 @@ fn check_memory(
     let neighbours = options
         .max_fusion_neighbors
         .min(views.len().saturating_sub(1));
-    let need = (threads * run_working_set(pixels, max_sources)).max(fusion_working_set(
+    let working = (threads * run_working_set(pixels, max_sources)).max(fusion_working_set(
         pixels,
         neighbours,
         views.len(),
-    )) + options.cache_mb * (1 << 20);
+    ));
+    let need = working.saturating_add(options.cache_mb.saturating_mul(1 << 20));
     if let Some(available) = available_memory() {
         if need > available {
             let gib = |b: usize| b as f64 / (1u64 << 30) as f64;
@@ -525,7 +526,10 @@ pub fn densify_from(
         })
         .collect();
     check_memory(&views, &sources, options)?;
-    let store = Arc::new(Store::new(scratch.to_path_buf(), options.cache_mb << 20)?);
+    let store = Arc::new(Store::new(
+        scratch.to_path_buf(),
+        options.cache_mb.saturating_mul(1 << 20),
+    )?);
 
     // Each image decoded once, at the working size, into the scratch folder.
     progress.begin("images", n);

@@ -126,3 +126,35 @@ fn wrong_size_mask_and_image_are_rejected() {
         .to_string();
     assert!(err.contains("b.png") && err.contains("30x24"), "{err}");
 }
+
+#[test]
+fn a_densification_that_cannot_fit_in_memory_is_refused_before_any_work() {
+    if std::fs::read_to_string("/proc/meminfo").is_err() {
+        eprintln!("no /proc/meminfo: the memory check cannot run here");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("sparse");
+    write_model(&model, 30.0, true);
+    let images = tmp.path().join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    write_image(&images.join("a.png"), 32, 24);
+    write_image(&images.join("b.png"), 32, 24);
+    let scene = read_scene(&model).unwrap();
+    // A cache larger than any machine's memory.
+    let options = DensifyOptions {
+        cache_mb: usize::MAX / 2,
+        ..options()
+    };
+    let err = densify(&scene, &images, None, &options)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("not enough memory") && err.contains("densify needs about"),
+        "{err}"
+    );
+    assert!(
+        err.contains("cache_mb"),
+        "the message names what to change: {err}"
+    );
+}
