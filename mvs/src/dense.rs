@@ -310,24 +310,7 @@ pub fn densify_images(
     images: &[ViewImage],
     options: &DensifyOptions,
 ) -> Result<DenseResult, MvsError> {
-    if images.len() != scene.views.len() {
-        return Err(MvsError::InvalidScene(format!(
-            "{} images for {} views",
-            images.len(),
-            scene.views.len()
-        )));
-    }
-    for (view, img) in scene.views.iter().zip(images) {
-        if img.gray.len() != (img.width * img.height) as usize
-            || img.rgb.len() != img.gray.len()
-            || img.mask.as_ref().is_some_and(|m| m.len() != img.gray.len())
-        {
-            return Err(MvsError::InvalidScene(format!(
-                "image {}: buffers do not match its size",
-                view.name
-            )));
-        }
-    }
+    crate::images::check_view_images(&scene.views, images, true)?;
     densify_from(
         scene,
         &MemoryImages(images),

@@ -59,6 +59,42 @@ pub fn working_size(
     (w, h)
 }
 
+/// Checks in-memory images against the views they belong to (`images[i]` to `views[i]`): one
+/// per view, not empty, colours (and grey levels when `grey` is asked for, and a mask when
+/// present) of `width * height` pixels.
+pub(crate) fn check_view_images(
+    views: &[crate::View],
+    images: &[ViewImage],
+    grey: bool,
+) -> Result<(), MvsError> {
+    if images.len() != views.len() {
+        return Err(MvsError::InvalidScene(format!(
+            "{} images for {} views",
+            images.len(),
+            views.len()
+        )));
+    }
+    for (view, img) in views.iter().zip(images) {
+        let n = img.width as usize * img.height as usize;
+        if n == 0
+            || img.rgb.len() != n
+            || (grey && img.gray.len() != n)
+            || img.mask.as_ref().is_some_and(|m| m.len() != n)
+        {
+            return Err(MvsError::InvalidScene(format!(
+                "image {}: {}x{} with buffers of {} colours, {} grey levels: they do not match \
+                 its size",
+                view.name,
+                img.width,
+                img.height,
+                img.rgb.len(),
+                img.gray.len()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// The working sizes of a capture's images: [`working_size`] of each, then, when they add up to
 /// more than `max_total_pixels` (0: no limit), all scaled by one factor so that they fit. The
 /// mesh cannot use more samples than a few per grid cell, so a capture of hundreds of 45 MP

@@ -2,7 +2,9 @@
 //! capture, rendered small to stay fast): extracts every view, matches all pairs, and calls a
 //! pair "verified" when at least 15 matches, and at least a quarter of them, satisfy the true
 //! epipolar geometry (Sampson distance below 2 px; COLMAP's verification minimums). Prints, per
-//! strategy, the pairs it matches and the share of verified pairs it finds.
+//! strategy, the pairs it matches and the share of verified pairs it finds, the automatic
+//! selection (`sherd sparse --pairs auto`) among them: with the scene's ring names and with
+//! running numbers (its retrieval fallback), each before and after 3 track rounds.
 //! Usage: turntable_recall [WIDTH=320]
 
 use std::collections::HashSet;
@@ -13,7 +15,8 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use sherd_sift::grey::to_grey;
 use sherd_sift::pairs::{
-    exhaustive_pairs, retrieval_pairs, sequential_pairs, turntable_pairs, RetrievalOptions,
+    auto_pairs, exhaustive_pairs, retrieval_pairs, sequential_pairs, turntable_pairs,
+    RetrievalOptions, AUTO_MAX_EXHAUSTIVE,
 };
 use sherd_sift::track_pairs::pairs_from_tracks;
 use sherd_sift::{
@@ -147,6 +150,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tested.into_iter().collect::<Vec<_>>()
     };
     let tt_r5 = union(&tt, &retrieval(5));
+    let names: Vec<&str> = scene.views.iter().map(|v| v.name.as_str()).collect();
+    let (auto_named, choice) = auto_pairs(&features, &names, None, AUTO_MAX_EXHAUSTIVE, 3, 5);
+    eprintln!("auto with the scene's names: {choice}");
+    let numbered: Vec<String> = (0..names.len())
+        .map(|i| format!("IMG_{i:04}.JPG"))
+        .collect();
+    let numbered: Vec<&str> = numbered.iter().map(|s| s.as_str()).collect();
+    let (auto_numbered, choice) = auto_pairs(&features, &numbered, None, AUTO_MAX_EXHAUSTIVE, 3, 5);
+    eprintln!("auto with running numbers: {choice}");
     let strategies: Vec<(String, Vec<(usize, usize)>)> = vec![
         (
             "sequential 3, loop".into(),
@@ -189,6 +201,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (
             "tt 3/1/1 + retr 5 + tracks 15, 3 rounds".into(),
             expand(&tt_r5, 15, 3),
+        ),
+        ("auto, named rings".into(), auto_named.clone()),
+        (
+            "auto, named rings + 3 rounds".into(),
+            expand(&auto_named, 15, 3),
+        ),
+        ("auto, numbered (retrieval)".into(), auto_numbered.clone()),
+        (
+            "auto, numbered + 3 rounds".into(),
+            expand(&auto_numbered, 15, 3),
         ),
     ];
     println!(

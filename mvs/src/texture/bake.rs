@@ -256,35 +256,21 @@ pub(crate) fn bake(
 ) -> Result<Baked, MvsError> {
     let (packing, scale, sizes) = pack_charts(charts, options.max_texture_size)?;
     let (aw, ah) = (packing.width as usize, packing.height as usize);
-    // Charts grouped by their view: each view's image is loaded once.
-    let mut by_view: Vec<Vec<usize>> = vec![Vec::new(); images.len()];
-    for (ci, chart) in charts.charts.iter().enumerate() {
-        if let Some(view) = chart.view {
-            by_view[view as usize].push(ci);
-        }
-    }
-    let needed: Vec<bool> = by_view.iter().map(|v| !v.is_empty()).collect();
-    let baked = images.map_views(Some(&needed), |view, image| {
-        by_view[view]
-            .iter()
-            .map(|&ci| {
-                chart_patch(
-                    charts,
-                    &charts.charts[ci],
-                    image,
-                    corrections,
-                    scale,
-                    sizes[ci],
-                )
-            })
-            .collect::<Vec<_>>()
-    })?;
-    let mut patches: Vec<Option<Vec<[u8; 3]>>> = vec![None; charts.charts.len()];
-    for (cis, ps) in by_view.iter().zip(baked) {
-        for (&ci, p) in cis.iter().zip(ps) {
-            patches[ci] = Some(p);
-        }
-    }
+    // Each view's image loaded once, for the charts it textures.
+    let patches: Vec<Option<Vec<[u8; 3]>>> = images.map_items(
+        charts.charts.len(),
+        |ci| charts.charts[ci].view,
+        |image, ci| {
+            chart_patch(
+                charts,
+                &charts.charts[ci],
+                image,
+                corrections,
+                scale,
+                sizes[ci],
+            )
+        },
+    )?;
 
     let mut sum = [0.0f64; 3];
     let mut count = 0usize;

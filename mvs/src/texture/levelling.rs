@@ -41,29 +41,15 @@ struct System {
 
 fn system(charts: &Charts, images: &ViewImages) -> Result<System, MvsError> {
     let seen = |k: usize| charts.charts[charts.vertices[k].chart as usize].view;
-    // Vertices grouped by the view that sees them: each view's image is loaded once.
-    let mut by_view: Vec<Vec<usize>> = vec![Vec::new(); images.len()];
-    for k in 0..charts.vertices.len() {
-        if let Some(view) = seen(k) {
-            by_view[view as usize].push(k);
-        }
-    }
-    let needed: Vec<bool> = by_view.iter().map(|v| !v.is_empty()).collect();
-    let sampled = images.map_views(Some(&needed), |view, image| {
-        by_view[view]
-            .iter()
-            .map(|&k| {
-                let p = charts.vertices[k].pixel;
-                box_sample(image, p[0], p[1]).map(f64::from)
-            })
-            .collect::<Vec<_>>()
-    })?;
-    let mut colours = vec![[0.0f64; 3]; charts.vertices.len()];
-    for (ks, cs) in by_view.iter().zip(sampled) {
-        for (&k, c) in ks.iter().zip(cs) {
-            colours[k] = c;
-        }
-    }
+    // Each view's image loaded once, for the vertices it sees.
+    let colours: Vec<[f64; 3]> = images
+        .map_items(charts.vertices.len(), seen, |image, k| {
+            let p = charts.vertices[k].pixel;
+            box_sample(image, p[0], p[1]).map(f64::from)
+        })?
+        .into_iter()
+        .map(|c| c.unwrap_or([0.0; 3]))
+        .collect();
     // Copies of each input vertex, grouped by sorting.
     let mut by_original: Vec<(u32, u32)> = (0..charts.vertices.len() as u32)
         .filter(|&k| seen(k as usize).is_some())

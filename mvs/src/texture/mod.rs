@@ -207,6 +207,36 @@ impl ViewImages<'_> {
         self.sizes.len()
     }
 
+    /// `f(image, item)` for items `0..count`, grouped by the view `view_of(item)` sees them in
+    /// (`None`: the item is skipped and gets `None`), each needed view's image loaded once.
+    pub(crate) fn map_items<T: Send>(
+        &self,
+        count: usize,
+        view_of: impl Fn(usize) -> Option<u32>,
+        f: impl Fn(&ViewImage, usize) -> T + Sync,
+    ) -> Result<Vec<Option<T>>, MvsError> {
+        let mut by_view: Vec<Vec<usize>> = vec![Vec::new(); self.len()];
+        for item in 0..count {
+            if let Some(view) = view_of(item) {
+                by_view[view as usize].push(item);
+            }
+        }
+        let needed: Vec<bool> = by_view.iter().map(|v| !v.is_empty()).collect();
+        let per_view = self.map_views(Some(&needed), |view, image| {
+            by_view[view]
+                .iter()
+                .map(|&item| f(image, item))
+                .collect::<Vec<T>>()
+        })?;
+        let mut out: Vec<Option<T>> = (0..count).map(|_| None).collect();
+        for (items, results) in by_view.iter().zip(per_view) {
+            for (&item, r) in items.iter().zip(results) {
+                out[item] = Some(r);
+            }
+        }
+        Ok(out)
+    }
+
     /// `f` on each view's image (only where `needed` is true, when given; `T::default()`
     /// elsewhere), in parallel over views.
     pub(crate) fn map_views<T: Send + Default>(
@@ -258,27 +288,7 @@ pub fn texture_mesh_with_report(
     images: &[ViewImage],
     options: &TextureOptions,
 ) -> Result<(Mesh, TextureReport), MvsError> {
-    if images.len() != scene.views.len() {
-        return Err(MvsError::InvalidScene(format!(
-            "{} images for {} views",
-            images.len(),
-            scene.views.len()
-        )));
-    }
-    for (view, img) in scene.views.iter().zip(images) {
-        if img.width == 0
-            || img.height == 0
-            || img.rgb.len() != img.width as usize * img.height as usize
-        {
-            return Err(MvsError::InvalidScene(format!(
-                "image {}: {}x{} with {} pixels",
-                view.name,
-                img.width,
-                img.height,
-                img.rgb.len()
-            )));
-        }
-    }
+    crate::images::check_view_images(&scene.views, images, false)?;
     texture_mesh_from(mesh, scene, &MemoryImages(images), options)
 }
 

@@ -3,6 +3,7 @@
 //! The minimal (seven-point) solver works on fixed-size matrices and allocates nothing but its
 //! output; the eight-point solver's constraint matrix has one row per correspondence.
 
+use super::elimination::null_vectors;
 use super::normalize::normalization;
 use super::poly::real_roots;
 use nalgebra::{DMatrix, Matrix3, SMatrix, Vector2};
@@ -36,59 +37,11 @@ fn matrix_from_row<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::Storage<f64,
 /// row-major 3x3 matrices. `None` when a pivot is negligible (a degenerate sample or a null
 /// space without such members).
 fn null_space_7x9(a: &SMatrix<f64, 9, 9>) -> Option<(Matrix3<f64>, Matrix3<f64>)> {
-    let mut m = [[0.0; 9]; 7];
-    let mut scale = 0.0f64;
-    for (r, row) in m.iter_mut().enumerate() {
-        for (c, v) in row.iter_mut().enumerate() {
-            *v = a[(r, c)];
-            scale = scale.max(v.abs());
-        }
-    }
-    if !(scale > 0.0 && scale.is_finite()) {
-        return None;
-    }
-    let tiny = 1e-10 * scale;
-    for col in 0..7 {
-        let mut pivot = col;
-        for r in col + 1..7 {
-            if m[r][col].abs() > m[pivot][col].abs() {
-                pivot = r;
-            }
-        }
-        if m[pivot][col].abs() <= tiny {
-            return None;
-        }
-        m.swap(col, pivot);
-        let p = m[col];
-        for row in m.iter_mut().skip(col + 1) {
-            let f = row[col] / p[col];
-            if f != 0.0 {
-                for c in col..9 {
-                    row[c] -= f * p[c];
-                }
-            }
-        }
-    }
-    let solve = |free: usize| -> [f64; 9] {
-        let mut v = [0.0; 9];
-        v[free] = 1.0;
-        for col in (0..7).rev() {
-            let mut s = m[col][free];
-            for c in col + 1..7 {
-                s += m[col][c] * v[c];
-            }
-            v[col] = -s / m[col][col];
-        }
-        v
-    };
-    let (v1, v2) = (solve(7), solve(8));
-    let ok = v1.iter().chain(&v2).all(|v| v.is_finite());
-    ok.then(|| {
-        (
-            Matrix3::from_fn(|r, c| v1[3 * r + c]),
-            Matrix3::from_fn(|r, c| v2[3 * r + c]),
-        )
-    })
+    let [v1, v2] = null_vectors::<7, 9, 2>(a, [7, 8])?;
+    Some((
+        Matrix3::from_fn(|r, c| v1[3 * r + c]),
+        Matrix3::from_fn(|r, c| v2[3 * r + c]),
+    ))
 }
 
 /// Fundamental matrices from exactly seven correspondences (1 or 3 solutions).

@@ -2,6 +2,7 @@
 //!
 //! The minimal case (four correspondences) works on fixed-size matrices and allocates nothing.
 
+use super::elimination::null_vectors;
 use super::normalize::normalization;
 use nalgebra::{DMatrix, Dim, Matrix, Matrix3, SMatrix, StorageMut, Vector2};
 
@@ -25,49 +26,7 @@ fn set_rows<R: Dim, C: Dim, S: StorageMut<f64, R, C>>(
 /// when the sample is non-degenerate). `None` when a pivot is negligible: then `h[8]` is about
 /// zero or the sample is degenerate, and the caller falls back to the SVD.
 pub(crate) fn null_vector_8x9(a: &SMatrix<f64, 8, 9>) -> Option<[f64; 9]> {
-    let mut m = [[0.0; 9]; 8];
-    let mut scale = 0.0f64;
-    for (r, row) in m.iter_mut().enumerate() {
-        for (c, v) in row.iter_mut().enumerate() {
-            *v = a[(r, c)];
-            scale = scale.max(v.abs());
-        }
-    }
-    if !(scale > 0.0 && scale.is_finite()) {
-        return None;
-    }
-    let tiny = 1e-10 * scale;
-    for col in 0..8 {
-        let mut pivot = col;
-        for r in col + 1..8 {
-            if m[r][col].abs() > m[pivot][col].abs() {
-                pivot = r;
-            }
-        }
-        if m[pivot][col].abs() <= tiny {
-            return None;
-        }
-        m.swap(col, pivot);
-        let p = m[col];
-        for row in m.iter_mut().skip(col + 1) {
-            let f = row[col] / p[col];
-            if f != 0.0 {
-                for c in col..9 {
-                    row[c] -= f * p[c];
-                }
-            }
-        }
-    }
-    let mut h = [0.0; 9];
-    h[8] = 1.0;
-    for col in (0..8).rev() {
-        let mut s = m[col][8];
-        for c in col + 1..8 {
-            s += m[col][c] * h[c];
-        }
-        h[col] = -s / m[col][col];
-    }
-    h.iter().all(|v| v.is_finite()).then_some(h)
+    null_vectors::<8, 8, 1>(a, [8]).map(|[h]| h)
 }
 
 /// Least-squares homography from `>= 4` correspondences.

@@ -3,6 +3,7 @@
 //!
 //! Image points are normalised camera coordinates (`x / z`, `y / z`) unless a name says `pixel`.
 
+mod elimination;
 pub mod essential;
 pub mod fundamental;
 pub mod homography;
