@@ -429,21 +429,7 @@ impl<'a> Renderer<'a> {
                     let colour = if s == 1 {
                         centre_hit.map_or(bg, |c| c.0)
                     } else {
-                        let mut acc = [0.0; 3];
-                        for sy in 0..s {
-                            for sx in 0..s {
-                                let p = Point2::new(
-                                    col as f64 + (sx as f64 + 0.5) / s as f64,
-                                    row as f64 + (sy as f64 + 0.5) / s as f64,
-                                );
-                                let c = scene.shade(&scene.ray(p)).map_or(bg, |c| c.0);
-                                for k in 0..3 {
-                                    acc[k] += c[k];
-                                }
-                            }
-                        }
-                        let n = (s * s) as f64;
-                        acc.map(|v| v / n)
+                        scene.supersampled(col, row, s, bg)
                     };
                     for k in 0..3 {
                         px[k] = to_u8(colour[k]);
@@ -546,6 +532,26 @@ impl Scene<'_> {
     }
 
     /// Shaded colour along one ray, or `None` if it misses.
+    /// The mean colour of an `s` x `s` grid of rays over pixel (`col`, `row`) (`bg` where a
+    /// ray misses).
+    fn supersampled(&self, col: usize, row: usize, s: u32, bg: [f64; 3]) -> [f64; 3] {
+        let mut acc = [0.0; 3];
+        for sy in 0..s {
+            for sx in 0..s {
+                let p = Point2::new(
+                    col as f64 + (sx as f64 + 0.5) / s as f64,
+                    row as f64 + (sy as f64 + 0.5) / s as f64,
+                );
+                let c = self.shade(&self.ray(p)).map_or(bg, |c| c.0);
+                for k in 0..3 {
+                    acc[k] += c[k];
+                }
+            }
+        }
+        let n = (s * s) as f64;
+        acc.map(|v| v / n)
+    }
+
     fn shade(&self, dir: &Vector3<f64>) -> Option<([f64; 3], Hit)> {
         let (a, s, hit) = self.surface(dir)?;
         Some(([a[0] * s, a[1] * s, a[2] * s], hit))
@@ -728,21 +734,7 @@ fn render_impl(
                     rgb.extend_from_slice(&centre_hit.map_or(bg, |c| c.0));
                     continue;
                 }
-                let mut acc = [0.0; 3];
-                for sy in 0..s {
-                    for sx in 0..s {
-                        let p = Point2::new(
-                            col as f64 + (sx as f64 + 0.5) / s as f64,
-                            row as f64 + (sy as f64 + 0.5) / s as f64,
-                        );
-                        let c = scene.shade(&scene.ray(p)).map_or(bg, |c| c.0);
-                        for k in 0..3 {
-                            acc[k] += c[k];
-                        }
-                    }
-                }
-                let n = (s * s) as f64;
-                rgb.extend_from_slice(&acc.map(|v| v / n));
+                rgb.extend_from_slice(&scene.supersampled(col, row, s, bg));
             }
             (rgb, labels, faces)
         })
