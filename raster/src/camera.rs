@@ -242,6 +242,22 @@ impl Camera {
         Ok(())
     }
 
+    /// COLMAP's initial camera when nothing is known: SIMPLE_RADIAL, f = 1.2 max(w, h),
+    /// principal point at the centre, no distortion.
+    pub fn colmap_default(width: u32, height: u32) -> Self {
+        Self {
+            model: CameraModelId::SimpleRadial,
+            width,
+            height,
+            params: vec![
+                1.2 * width.max(height) as f64,
+                width as f64 / 2.0,
+                height as f64 / 2.0,
+                0.0,
+            ],
+        }
+    }
+
     /// Builds the pinhole camera of a calibration matrix (`PINHOLE`, or `SIMPLE_PINHOLE` when
     /// fx == fy). Skew is ignored.
     pub fn from_calibration_matrix(

@@ -40,20 +40,6 @@ struct PairInput {
     pixels2: Vec<Vector2<f64>>,
 }
 
-fn default_camera(width: u32, height: u32) -> Camera {
-    Camera {
-        model: CameraModelId::SimpleRadial,
-        width,
-        height,
-        params: vec![
-            1.2 * width.max(height) as f64,
-            width as f64 / 2.0,
-            height as f64 / 2.0,
-            0.0,
-        ],
-    }
-}
-
 fn write_cache(path: &Path, pairs: &[PairInput]) -> std::io::Result<()> {
     let mut out = Vec::new();
     out.extend_from_slice(&(pairs.len() as u64).to_le_bytes());
@@ -111,8 +97,8 @@ fn read_cache(path: &Path) -> std::io::Result<Vec<PairInput>> {
         pairs.push(PairInput {
             i: h[0] as usize,
             j: h[1] as usize,
-            camera1: default_camera(h[2] as u32, h[3] as u32),
-            camera2: default_camera(h[4] as u32, h[5] as u32),
+            camera1: Camera::colmap_default(h[2] as u32, h[3] as u32),
+            camera2: Camera::colmap_default(h[4] as u32, h[5] as u32),
             pixels1,
             pixels2,
         });
@@ -165,8 +151,8 @@ fn sceaux_pairs(dir: &Path, cache: &Path) -> Result<Vec<PairInput>, Box<dyn std:
             pairs.push(PairInput {
                 i,
                 j,
-                camera1: default_camera(images[i].0, images[i].1),
-                camera2: default_camera(images[j].0, images[j].1),
+                camera1: Camera::colmap_default(images[i].0, images[i].1),
+                camera2: Camera::colmap_default(images[j].0, images[j].1),
                 pixels1: matches
                     .iter()
                     .map(|m| images[i].2[m.idx1 as usize])
@@ -279,8 +265,8 @@ fn synthetic_pairs() -> Vec<PairInput> {
             pairs.push(PairInput {
                 i: a,
                 j: b,
-                camera1: default_camera(spec.camera.width, spec.camera.height),
-                camera2: default_camera(spec.camera.width, spec.camera.height),
+                camera1: Camera::colmap_default(spec.camera.width, spec.camera.height),
+                camera2: Camera::colmap_default(spec.camera.width, spec.camera.height),
                 pixels1: p1,
                 pixels2: p2,
             });

@@ -25,7 +25,7 @@ use std::time::Instant;
 use anyhow::Context;
 use nalgebra::Vector2;
 use rayon::prelude::*;
-use sherd_raster::{Camera, CameraModelId};
+use sherd_raster::Camera;
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
 use sherd_sfm::mapper::{run_mapper_models, MapperImage, MapperInput, MapperOptions, MapperPair};
 use sherd_sfm::model::{ImageId, Reconstruction};
@@ -341,20 +341,9 @@ pub struct SparseResult {
     pub timings: SparseTimings,
 }
 
-/// COLMAP's initial camera when nothing is known: SIMPLE_RADIAL, f = 1.2 max(w, h), principal
-/// point at the centre, no distortion.
+/// COLMAP's initial camera when nothing is known ([`Camera::colmap_default`]).
 pub fn default_camera(width: u32, height: u32) -> Camera {
-    Camera {
-        model: CameraModelId::SimpleRadial,
-        width,
-        height,
-        params: vec![
-            1.2 * width.max(height) as f64,
-            width as f64 / 2.0,
-            height as f64 / 2.0,
-            0.0,
-        ],
-    }
+    Camera::colmap_default(width, height)
 }
 
 /// Runs the chain. Images share one camera (`camera` is its initial estimate) unless they carry
