@@ -145,7 +145,10 @@ impl Rng {
 
 fn padded(values: impl Iterator<Item = f32>) -> Vec<f32> {
     let mut v: Vec<f32> = values.collect();
-    v.resize(v.len().div_ceil(8) * 8, 0.0);
+    v.resize(
+        v.len().div_ceil(crate::simd::LANES) * crate::simd::LANES,
+        0.0,
+    );
     v
 }
 
@@ -173,10 +176,10 @@ struct Matcher<'a> {
     offsets: Vec<(i32, i32)>,
     radius: i32,
     step: i32,
-    /// Window offsets as f32 lanes, padded to a multiple of 8 (see `simd`).
+    /// Window offsets as f32 lanes, padded to a multiple of `simd::LANES`.
     lane_x: Vec<f32>,
     lane_y: Vec<f32>,
-    use_avx2: bool,
+    kernel: crate::simd::Kernel,
     n_side: usize,
     spatial_weight: Vec<f32>,
     inv_two_sigma_color_sq: f32,
@@ -195,7 +198,12 @@ struct RefPatch {
 }
 
 impl<'a> Matcher<'a> {
-    fn new(input: &StereoInput<'a>, options: &PatchMatchOptions, geometric: bool) -> Self {
+    fn new(
+        input: &StereoInput<'a>,
+        options: &PatchMatchOptions,
+        geometric: bool,
+        kernel: crate::simd::Kernel,
+    ) -> Self {
         let rv = input.reference;
         let k_r_inv = rv.camera.k_inv();
         let sources = input
@@ -266,7 +274,7 @@ impl<'a> Matcher<'a> {
             step,
             lane_x: padded(offsets.iter().map(|o| o.0 as f32)),
             lane_y: padded(offsets.iter().map(|o| o.1 as f32)),
-            use_avx2: crate::simd::avx2_available(),
+            kernel,
             offsets,
             spatial_weight,
             inv_two_sigma_color_sq: 1.0 / (2.0 * options.sigma_color * options.sigma_color),
@@ -373,9 +381,10 @@ impl<'a> Matcher<'a> {
     }
 
     /// Weighted sums (w s, w s^2, w r' s) of the source grey levels under the window mapped by
-    /// the homography `h`, or `None` when the window leaves the source image. The window's
-    /// image is the convex hull of its mapped corners (the map is projective and `hz > 0` at
-    /// every corner), so checking the corners bounds every sample and the loop needs no test.
+    /// the homography `h`, or `None` when the window leaves the source image. The vector paths
+    /// test every sample; the scalar one the window's corners: its image is the convex hull
+    /// of the mapped corners (the map is projective and `hz > 0` at every corner), so that
+    /// bounds every sample and the loop needs no test.
     fn sample_source(
         &self,
         s: &Source,
@@ -384,8 +393,19 @@ impl<'a> Matcher<'a> {
         v: f32,
         patch: &RefPatch,
     ) -> Option<(f32, f32, f32)> {
+        let lanes = crate::simd::WindowLanes {
+            offset_x: &self.lane_x,
+            offset_y: &self.lane_y,
+            weight: &patch.weight,
+            centred: &patch.centred,
+        };
+        match crate::simd::sample_window(self.kernel, h, u, v, &lanes, s.gray, s.width, s.height) {
+            crate::simd::Sampled::Sums(s1, s2, sc) => return Some((s1, s2, sc)),
+            crate::simd::Sampled::Outside => return None,
+            crate::simd::Sampled::Unavailable => {}
+        }
         let r = self.radius as f32;
-        const MARGIN: f32 = 1e-2;
+        let margin = crate::simd::MARGIN;
         for (cx, cy) in [(-r, -r), (r, -r), (-r, r), (r, r)] {
             let (px, py) = (u + cx, v + cy);
             let hz = h[6] * px + h[7] * py + h[8];
@@ -394,21 +414,10 @@ impl<'a> Matcher<'a> {
             }
             let sx = (h[0] * px + h[1] * py + h[2]) / hz - 0.5;
             let sy = (h[3] * px + h[4] * py + h[5]) / hz - 0.5;
-            if !(sx >= MARGIN && sy >= MARGIN && sx < s.x_limit - MARGIN && sy < s.y_limit - MARGIN)
+            if !(sx >= margin && sy >= margin && sx < s.x_limit - margin && sy < s.y_limit - margin)
             {
                 return None;
             }
-        }
-        let lanes = crate::simd::WindowLanes {
-            offset_x: &self.lane_x,
-            offset_y: &self.lane_y,
-            weight: &patch.weight,
-            centred: &patch.centred,
-        };
-        if let Some(sums) =
-            crate::simd::sample_window(self.use_avx2, h, u, v, &lanes, s.gray, s.width, s.height)
-        {
-            return Some(sums);
         }
         let n = self.offsets.len();
         let step = self.step as f32;
@@ -529,7 +538,20 @@ pub fn patch_match(
     geometric: bool,
     seed: u64,
 ) -> DepthMap {
-    let m = Matcher::new(input, options, geometric);
+    let kernel = crate::simd::Kernel::detect();
+    patch_match_with(kernel, input, options, iterations, geometric, seed)
+}
+
+/// [`patch_match`] with the window-sampling path given.
+fn patch_match_with(
+    kernel: crate::simd::Kernel,
+    input: &StereoInput,
+    options: &PatchMatchOptions,
+    iterations: u32,
+    geometric: bool,
+    seed: u64,
+) -> DepthMap {
+    let m = Matcher::new(input, options, geometric, kernel);
     let (w, h) = (m.width, m.height);
     let mut rng = Rng(seed ^ options.seed.wrapping_mul(0x2545_F491_4F6C_DD1D));
     let mut depth = vec![0f32; w * h];
@@ -689,5 +711,126 @@ pub fn patch_match(
         depth,
         normal,
         cost,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simd::Kernel;
+    use nalgebra::{Matrix3, Vector3};
+
+    /// A textured fronto-parallel-ish plane z = 4 + 0.1 x seen by two pinhole cameras.
+    fn stereo_pair() -> (Vec<View>, Vec<ViewImage>) {
+        let (w, h) = (96u32, 72u32);
+        let camera = crate::Pinhole {
+            fx: 90.0,
+            fy: 90.0,
+            cx: 48.0,
+            cy: 36.0,
+            width: w,
+            height: h,
+        };
+        let views: Vec<View> = [0.0, 0.4]
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| View {
+                name: format!("v{i}"),
+                camera,
+                rotation_cam_from_world: Matrix3::identity(),
+                translation_cam_from_world: Vector3::new(-x, 0.0, 0.0),
+            })
+            .collect();
+        let images = views
+            .iter()
+            .map(|view| {
+                let mut rgb = Vec::new();
+                for y in 0..h {
+                    for x in 0..w {
+                        let ray = Vector3::new(
+                            (x as f64 + 0.5 - camera.cx) / camera.fx,
+                            (y as f64 + 0.5 - camera.cy) / camera.fy,
+                            1.0,
+                        );
+                        // Camera at (cx, 0, 0) looking down +z: plane z = 4 + 0.1 X.
+                        let c = -view.translation_cam_from_world.x;
+                        let t = (4.0 + 0.1 * c) / (1.0 - 0.1 * ray.x);
+                        let (px, py) = (c + t * ray.x, t * ray.y);
+                        let g = 128.0
+                            + 60.0 * (px * 23.0).sin() * (py * 17.0).cos()
+                            + 40.0 * (px * 7.0 + py * 11.0).sin();
+                        let g = g.round().clamp(0.0, 255.0) as u8;
+                        rgb.push([g, g, g]);
+                    }
+                }
+                ViewImage::from_rgb(w, h, rgb)
+            })
+            .collect();
+        (views, images)
+    }
+
+    /// Every window-sampling path this CPU runs gives the same depth map as the scalar
+    /// reference, up to the rounding of a few decisions.
+    #[test]
+    fn vector_paths_agree_with_the_scalar_path() {
+        let (views, images) = stereo_pair();
+        let input = StereoInput {
+            reference: &views[0],
+            reference_image: &images[0],
+            sources: vec![(&views[1], &images[1], None)],
+            depth_range: (3.0, 5.5),
+            init: None,
+        };
+        let options = PatchMatchOptions::default();
+        // Share of pixels within 1 % of the plane's depth (reference camera at the origin).
+        let accuracy = |map: &DepthMap| {
+            let camera = &views[0].camera;
+            let good = (0..map.depth.len())
+                .filter(|&i| {
+                    let x = (i % map.width as usize) as f64 + 0.5;
+                    let truth = 4.0 / (1.0 - 0.1 * (x - camera.cx) / camera.fx);
+                    (map.depth[i] as f64 - truth).abs() < 0.01 * truth
+                })
+                .count();
+            good as f64 / map.depth.len() as f64
+        };
+        let reference = patch_match_with(Kernel::Scalar, &input, &options, 3, false, 7);
+        let reference_accuracy = accuracy(&reference);
+        assert!(
+            reference_accuracy > 0.6,
+            "scalar path: {reference_accuracy:.3}"
+        );
+        let mut kernels = Vec::new();
+        match Kernel::detect() {
+            Kernel::Avx512 => kernels.extend([Kernel::Avx2, Kernel::Avx512]),
+            Kernel::Avx2 => kernels.push(Kernel::Avx2),
+            Kernel::Scalar => eprintln!("skipped: no vector path on this CPU"),
+        }
+        for kernel in kernels {
+            let map = patch_match_with(kernel, &input, &options, 3, false, 7);
+            // Rounding flips a few decisions, which propagate: most depths stay the same.
+            let same = map
+                .depth
+                .iter()
+                .zip(&reference.depth)
+                .filter(|(a, b)| (*a - *b).abs() <= 1e-3 * b.abs().max(1e-3))
+                .count() as f64
+                / map.depth.len() as f64;
+            let acc = accuracy(&map);
+            eprintln!(
+                "{kernel:?}: {:.2} % of depths as the scalar path's; within 1 % of the truth {:.2} % (scalar {:.2} %)",
+                100.0 * same,
+                100.0 * acc,
+                100.0 * reference_accuracy
+            );
+            assert!(
+                same > 0.9,
+                "{kernel:?}: {same:.3} of depths as the scalar path's"
+            );
+            assert!(
+                acc > reference_accuracy - 0.02,
+                "{kernel:?}: accuracy {acc:.3}"
+            );
+        }
     }
 }

@@ -1,11 +1,19 @@
-//! AVX2 + FMA window sampling for PatchMatch, chosen at run time (the scalar loop in
-//! `patchmatch` is the reference and the fallback). Eight window samples at a time: the
-//! homography, the bilinear weights and the four corner gathers are all vector operations.
+//! Vector window sampling for PatchMatch, chosen at run time: AVX-512 (16 samples at a time),
+//! else AVX2 + FMA (8), else the scalar loop in `patchmatch` (the reference and the fallback).
+//! The homography, the bounds test, the bilinear weights and the corner gathers are all vector
+//! operations. The kernel is bound by its instruction count more than by memory: in development,
+//! replacing the AVX2 path's gathers by scalar loads, or the grey image by a packed
+//! four-neighbour layout (one gather per sample), left its speed unchanged, while the 16-lane path
+//! cut the densification of the 12 MP synthetic capture (66 views of 1651x1100) from 545 to 374
+//! CPU-seconds on a Zen 5 (README, "At the size of real captures").
 //! Measured with `examples/pm_bench` (one Sceaux view, 736x543, 5 sources, 1 iteration) on
-//! the project's 2-core Xeon: 11.5 s scalar -> 2.15 s wall with this path, same estimates.
+//! an earlier 2-core Xeon: 11.5 s scalar -> 2.15 s wall with the AVX2 path, same estimates.
 //! The scalar loop is latency bound on float-to-int conversions and scalar loads.
 
-/// Sample layout shared by both paths: offsets and weights padded to a multiple of 8 lanes;
+/// Lanes per vector iteration of the widest path: sample layouts are padded to a multiple.
+pub(crate) const LANES: usize = 16;
+
+/// Sample layout shared by all paths: offsets and weights padded to a multiple of [`LANES`];
 /// padding lanes have offset (0, 0) and weight 0, so they read a valid pixel and add nothing.
 pub(crate) struct WindowLanes<'a> {
     pub offset_x: &'a [f32],
@@ -14,28 +22,61 @@ pub(crate) struct WindowLanes<'a> {
     pub centred: &'a [f32],
 }
 
-/// Whether the vector path may run on this CPU.
-pub(crate) fn avx2_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
+/// The widest window-sampling path this CPU runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Kernel {
+    Scalar,
+    Avx2,
+    Avx512,
+}
+
+impl Kernel {
+    /// Detected once per call (cheap: the standard library caches the CPUID bits).
+    pub(crate) fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") {
+                return Kernel::Avx512;
+            }
+            if has!("avx2") && has!("fma") {
+                return Kernel::Avx2;
+            }
+        }
+        Kernel::Scalar
     }
 }
 
+/// Whether the AVX2 path may run on this CPU.
+#[cfg(test)]
+pub(crate) fn avx2_available() -> bool {
+    Kernel::detect() != Kernel::Scalar
+}
+
+/// What the vector path made of one window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Sampled {
+    /// Weighted sums (w s, w s^2, w r' s) of the source grey levels under the window.
+    Sums(f32, f32, f32),
+    /// A sample maps behind the source camera or within [`MARGIN`] of the border (or off it).
+    Outside,
+    /// No vector path on this CPU or for this image: use the scalar loop.
+    Unavailable,
+}
+
+/// Samples closer than this to the border of the source image (pixels) leave the window
+/// unmatched, as in the scalar path's corner test.
+pub(crate) const MARGIN: f32 = 1e-2;
+
 /// Weighted sums (w s, w s^2, w r' s) of the source grey levels at the window samples mapped
-/// by the homography `h` (reference pixel coordinates to source pixel coordinates).
-/// Sample positions are clamped into the image, so every read is in bounds whatever `h` is;
-/// callers check beforehand that the window maps inside the image.
-///
-/// Returns `None` when the vector path is unavailable or the image is unsuitable (then the
-/// caller uses the scalar loop).
+/// by the homography `h` (reference pixel coordinates to source pixel coordinates), or
+/// [`Sampled::Outside`] when a sample maps behind the camera or outside
+/// `[MARGIN, size - 1 - MARGIN)`. Every sample is tested (padding lanes repeat the centre),
+/// which is what the scalar path's test of the window's corners implies for a projective map.
+/// Sample positions are also clamped into the image, so every read is in bounds whatever `h`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sample_window(
-    use_avx2: bool,
+    kernel: Kernel,
     h: &[f32; 9],
     u: f32,
     v: f32,
@@ -43,11 +84,11 @@ pub(crate) fn sample_window(
     gray: &[f32],
     width: usize,
     height: usize,
-) -> Option<(f32, f32, f32)> {
+) -> Sampled {
     #[cfg(target_arch = "x86_64")]
     {
         let n = lanes.offset_x.len();
-        let sizes_ok = n.is_multiple_of(8)
+        let sizes_ok = n.is_multiple_of(LANES)
             && lanes.offset_y.len() == n
             && lanes.weight.len() == n
             && lanes.centred.len() == n
@@ -55,15 +96,23 @@ pub(crate) fn sample_window(
             && height >= 2
             && gray.len() == width * height
             && gray.len() < i32::MAX as usize;
-        if use_avx2 && sizes_ok {
-            // SAFETY: AVX2 and FMA were detected at run time (`use_avx2` comes from
-            // `avx2_available`), and the slice lengths checked above are what the function
-            // relies on for in-bounds reads.
-            return Some(unsafe { sample_window_avx2(h, u, v, lanes, gray, width, height) });
+        if sizes_ok {
+            // SAFETY: the CPU features were detected at run time (`kernel` comes from
+            // `Kernel::detect`), and the slice lengths checked above are what the functions
+            // rely on for in-bounds reads.
+            match kernel {
+                Kernel::Avx512 => {
+                    return unsafe { sample_window_avx512(h, u, v, lanes, gray, width, height) }
+                }
+                Kernel::Avx2 => {
+                    return unsafe { sample_window_avx2(h, u, v, lanes, gray, width, height) }
+                }
+                Kernel::Scalar => {}
+            }
         }
     }
-    let _ = (use_avx2, h, u, v, lanes, gray, width, height);
-    None
+    let _ = (kernel, h, u, v, lanes, gray, width, height);
+    Sampled::Unavailable
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -76,7 +125,7 @@ unsafe fn sample_window_avx2(
     gray: &[f32],
     width: usize,
     height: usize,
-) -> (f32, f32, f32) {
+) -> Sampled {
     use std::arch::x86_64::*;
     let set = |x: f32| _mm256_set1_ps(x);
     let (h0, h1, h2) = (set(h[0]), set(h[1]), set(h[2]));
@@ -89,6 +138,11 @@ unsafe fn sample_window_avx2(
     let x_max = _mm256_set1_epi32(width as i32 - 2);
     let y_max = _mm256_set1_epi32(height as i32 - 2);
     let w_i = _mm256_set1_epi32(width as i32);
+    let lo = set(MARGIN);
+    let x_hi = set(width as f32 - 1.0 - MARGIN);
+    let y_hi = set(height as f32 - 1.0 - MARGIN);
+    let zero = _mm256_setzero_ps();
+    let mut inside = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
     let mut acc1 = _mm256_setzero_ps();
     let mut acc2 = _mm256_setzero_ps();
     let mut acc3 = _mm256_setzero_ps();
@@ -108,6 +162,21 @@ unsafe fn sample_window_avx2(
         let iz = _mm256_div_ps(one, hz);
         let sx = _mm256_fmsub_ps(hx, iz, half);
         let sy = _mm256_fmsub_ps(hy, iz, half);
+        // Ordered compares: a NaN position counts as outside.
+        let ok = _mm256_and_ps(
+            _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GT_OQ>(hz, zero),
+                _mm256_cmp_ps::<_CMP_GE_OQ>(sx, lo),
+            ),
+            _mm256_and_ps(
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GE_OQ>(sy, lo),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(sx, x_hi),
+                ),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(sy, y_hi),
+            ),
+        );
+        inside = _mm256_and_ps(inside, ok);
         let flx = _mm256_floor_ps(sx);
         let fly = _mm256_floor_ps(sy);
         let fx = _mm256_sub_ps(sx, flx);
@@ -130,12 +199,122 @@ unsafe fn sample_window_avx2(
         acc3 = _mm256_fmadd_ps(ct, g, acc3);
         k += 8;
     }
+    if _mm256_movemask_ps(inside) != 0xFF {
+        return Sampled::Outside;
+    }
     let sum = |a: __m256| {
         let mut out = [0f32; 8];
         _mm256_storeu_ps(out.as_mut_ptr(), a);
         out.iter().sum::<f32>()
     };
-    (sum(acc1), sum(acc2), sum(acc3))
+    Sampled::Sums(sum(acc1), sum(acc2), sum(acc3))
+}
+
+/// The AVX2 path's computation, 16 samples at a time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn sample_window_avx512(
+    h: &[f32; 9],
+    u: f32,
+    v: f32,
+    lanes: &WindowLanes,
+    gray: &[f32],
+    width: usize,
+    height: usize,
+) -> Sampled {
+    use std::arch::x86_64::*;
+    let set = |x: f32| _mm512_set1_ps(x);
+    let (h0, h1, h2) = (set(h[0]), set(h[1]), set(h[2]));
+    let (h3, h4, h5) = (set(h[3]), set(h[4]), set(h[5]));
+    let (h6, h7, h8) = (set(h[6]), set(h[7]), set(h[8]));
+    let (uu, vv) = (set(u), set(v));
+    let half = set(0.5);
+    let one = set(1.0);
+    let zero = _mm512_setzero_ps();
+    let zero_i = _mm512_setzero_si512();
+    let x_max = _mm512_set1_epi32(width as i32 - 2);
+    let y_max = _mm512_set1_epi32(height as i32 - 2);
+    let w_i = _mm512_set1_epi32(width as i32);
+    let lo = set(MARGIN);
+    let x_hi = set(width as f32 - 1.0 - MARGIN);
+    let y_hi = set(height as f32 - 1.0 - MARGIN);
+    // Even (first of each pair) and odd (second) floats of two 8-pair registers, in lane order.
+    let firsts = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    let seconds = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    let mut inside: __mmask16 = 0xFFFF;
+    let mut acc1 = _mm512_setzero_ps();
+    let mut acc2 = _mm512_setzero_ps();
+    let mut acc3 = _mm512_setzero_ps();
+    let base = gray.as_ptr() as *const f64;
+    // One 64-bit gather per 8 samples reads both horizontal neighbours.
+    let pairs = |idx: __m512i| {
+        // SAFETY: every index + 1 < gray.len() (see the clamps below).
+        let (a, b) = unsafe {
+            (
+                _mm512_castpd_ps(_mm512_i32gather_pd::<4>(_mm512_castsi512_si256(idx), base)),
+                _mm512_castpd_ps(_mm512_i32gather_pd::<4>(
+                    _mm512_extracti64x4_epi64::<1>(idx),
+                    base,
+                )),
+            )
+        };
+        (
+            _mm512_permutex2var_ps(a, firsts, b),
+            _mm512_permutex2var_ps(a, seconds, b),
+        )
+    };
+    let mut k = 0;
+    while k < lanes.offset_x.len() {
+        // SAFETY: k + 16 <= len for all four slices (len is a multiple of 16, checked by caller).
+        let (ox, oy, wt, ct) = unsafe {
+            (
+                _mm512_loadu_ps(lanes.offset_x.as_ptr().add(k)),
+                _mm512_loadu_ps(lanes.offset_y.as_ptr().add(k)),
+                _mm512_loadu_ps(lanes.weight.as_ptr().add(k)),
+                _mm512_loadu_ps(lanes.centred.as_ptr().add(k)),
+            )
+        };
+        let px = _mm512_add_ps(uu, ox);
+        let py = _mm512_add_ps(vv, oy);
+        let hx = _mm512_fmadd_ps(h0, px, _mm512_fmadd_ps(h1, py, h2));
+        let hy = _mm512_fmadd_ps(h3, px, _mm512_fmadd_ps(h4, py, h5));
+        let hz = _mm512_fmadd_ps(h6, px, _mm512_fmadd_ps(h7, py, h8));
+        let iz = _mm512_div_ps(one, hz);
+        let sx = _mm512_fmsub_ps(hx, iz, half);
+        let sy = _mm512_fmsub_ps(hy, iz, half);
+        inside &= _mm512_cmp_ps_mask::<_CMP_GT_OQ>(hz, zero)
+            & _mm512_cmp_ps_mask::<_CMP_GE_OQ>(sx, lo)
+            & _mm512_cmp_ps_mask::<_CMP_GE_OQ>(sy, lo)
+            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(sx, x_hi)
+            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(sy, y_hi);
+        // Round towards negative infinity, no precision exception.
+        let flx = _mm512_roundscale_ps::<0x09>(sx);
+        let fly = _mm512_roundscale_ps::<0x09>(sy);
+        let fx = _mm512_sub_ps(sx, flx);
+        let fy = _mm512_sub_ps(sy, fly);
+        let ix = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(flx), zero_i), x_max);
+        let iy = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(fly), zero_i), y_max);
+        let i00 = _mm512_add_epi32(_mm512_mullo_epi32(iy, w_i), ix);
+        let i10 = _mm512_add_epi32(i00, w_i);
+        let (g00, g01) = pairs(i00);
+        let (g10, g11) = pairs(i10);
+        let top = _mm512_fmadd_ps(fx, _mm512_sub_ps(g01, g00), g00);
+        let bottom = _mm512_fmadd_ps(fx, _mm512_sub_ps(g11, g10), g10);
+        let g = _mm512_fmadd_ps(fy, _mm512_sub_ps(bottom, top), top);
+        let wg = _mm512_mul_ps(wt, g);
+        acc1 = _mm512_add_ps(acc1, wg);
+        acc2 = _mm512_fmadd_ps(wg, g, acc2);
+        acc3 = _mm512_fmadd_ps(ct, g, acc3);
+        k += 16;
+    }
+    if inside != 0xFFFF {
+        return Sampled::Outside;
+    }
+    Sampled::Sums(
+        _mm512_reduce_add_ps(acc1),
+        _mm512_reduce_add_ps(acc2),
+        _mm512_reduce_add_ps(acc3),
+    )
 }
 
 /// `(gray[i], gray[i + 1])` for the 8 indices: one 64-bit gather per 4 lanes reads both
@@ -236,7 +415,48 @@ mod tests {
             weight: &weight,
             centred: &centred,
         };
-        let got = sample_window(true, &h, u, v, &lanes, &gray, width, height).unwrap();
+        let mut kernels = vec![Kernel::Avx2];
+        if Kernel::detect() == Kernel::Avx512 {
+            kernels.push(Kernel::Avx512);
+        } else {
+            eprintln!("AVX-512 path not tested: no AVX-512 on this CPU");
+        }
+        for kernel in kernels {
+            let Sampled::Sums(g1, g2, g3) =
+                sample_window(kernel, &h, u, v, &lanes, &gray, width, height)
+            else {
+                panic!("{kernel:?}: the window maps inside the image");
+            };
+            check_sums(kernel, (g1, g2, g3), &h, (u, v), &lanes, &gray, width);
+        }
+        let outside = [1.02f32, 0.03, 40.0, -0.02, 0.98, -0.6, 1e-4, -2e-4, 1.0];
+        assert_eq!(
+            sample_window(
+                Kernel::detect(),
+                &outside,
+                u,
+                v,
+                &lanes,
+                &gray,
+                width,
+                height
+            ),
+            Sampled::Outside
+        );
+    }
+
+    fn check_sums(
+        kernel: Kernel,
+        got: (f32, f32, f32),
+        h: &[f32; 9],
+        (u, v): (f32, f32),
+        lanes: &WindowLanes,
+        gray: &[f32],
+        width: usize,
+    ) {
+        let (ox, oy, weight, centred) =
+            (lanes.offset_x, lanes.offset_y, lanes.weight, lanes.centred);
+        let n = ox.len();
         let (mut s1, mut s2, mut sc) = (0f64, 0f64, 0f64);
         for k in 0..n {
             let (px, py) = ((u + ox[k]) as f64, (v + oy[k]) as f64);
@@ -254,7 +474,10 @@ mod tests {
             sc += centred[k] as f64 * g;
         }
         for (a, b) in [(got.0, s1), (got.1, s2), (got.2, sc)] {
-            assert!((a as f64 - b).abs() < 1e-3 * (1.0 + b.abs()), "{a} vs {b}");
+            assert!(
+                (a as f64 - b).abs() < 1e-3 * (1.0 + b.abs()),
+                "{kernel:?}: {a} vs {b}"
+            );
         }
     }
 }
