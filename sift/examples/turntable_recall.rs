@@ -4,7 +4,8 @@
 //! epipolar geometry (Sampson distance below 2 px; COLMAP's verification minimums). Prints, per
 //! strategy, the pairs it matches and the share of verified pairs it finds, the automatic
 //! selection (`sherd sparse --pairs auto`) among them: with the scene's ring names and with
-//! running numbers (its retrieval fallback), each before and after 3 track rounds.
+//! running numbers (its retrieval fallback), each before and after 3 track rounds (each image's
+//! strongest predictions, as the pipeline, and once all predictions).
 //! Usage: turntable_recall [WIDTH=320]
 
 use std::collections::HashSet;
@@ -133,21 +134,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Rounds of matching the pairs predicted by the tracks of what verified so far (a pair that
     // was tested and did not verify contributes nothing, as in the real pipeline).
     let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
-    let expand = |initial: &[(usize, usize)], min_shared: usize, rounds: usize| {
-        let mut tested: HashSet<(usize, usize)> = initial.iter().copied().collect();
-        for _ in 0..rounds {
-            let so_far: Vec<_> = verified_matches
-                .iter()
-                .filter(|v| tested.contains(&(v.0, v.1)))
-                .map(|v| ((v.0, v.1), v.2.iter().map(|m| (m.idx1, m.idx2))))
-                .collect();
-            let new = pairs_from_tracks(&num_features, so_far, &tested, min_shared);
-            if new.is_empty() {
-                break;
+    let expand_capped =
+        |initial: &[(usize, usize)], min_shared: usize, rounds: usize, cap: usize| {
+            let mut tested: HashSet<(usize, usize)> = initial.iter().copied().collect();
+            for _ in 0..rounds {
+                let so_far: Vec<_> = verified_matches
+                    .iter()
+                    .filter(|v| tested.contains(&(v.0, v.1)))
+                    .map(|v| ((v.0, v.1), v.2.iter().map(|m| (m.idx1, m.idx2))))
+                    .collect();
+                let new = pairs_from_tracks(&num_features, so_far, &tested, min_shared, cap);
+                if new.is_empty() {
+                    break;
+                }
+                tested.extend(new.into_iter().map(|p| p.0));
             }
-            tested.extend(new.into_iter().map(|p| p.0));
-        }
-        tested.into_iter().collect::<Vec<_>>()
+            tested.into_iter().collect::<Vec<_>>()
+        };
+    // The pipeline's default: each image's strongest predictions only.
+    let cap = sherd_sift::track_pairs::DEFAULT_PAIRS_PER_IMAGE;
+    let expand = |initial: &[(usize, usize)], min_shared: usize, rounds: usize| {
+        expand_capped(initial, min_shared, rounds, cap)
     };
     let tt_r5 = union(&tt, &retrieval(5));
     let names: Vec<&str> = scene.views.iter().map(|v| v.name.as_str()).collect();
@@ -193,6 +200,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (
             "turntable 3/1/1 + tracks 15, 3 rounds".into(),
             expand(&tt, 15, 3),
+        ),
+        (
+            "turntable 3/1/1 + tracks 15, 3 rounds, all predictions".into(),
+            expand_capped(&tt, 15, 3, 0),
         ),
         (
             "turntable 3/1/1 + tracks 40, 3 rounds".into(),

@@ -7,6 +7,11 @@
 
 use std::collections::{BTreeMap, HashMap, HashSet};
 
+/// Predicted pairs per image and round the pipeline keeps by default ([`strongest_per_image`]):
+/// on the demo's 8 x 27 turntable one round otherwise predicts every untested pair (21,657,
+/// after 1,779 turntable pairs).
+pub const DEFAULT_PAIRS_PER_IMAGE: usize = 8;
+
 /// Union-find over every feature of every image (`offsets[i] + feature index`).
 struct DisjointSets {
     parent: Vec<u32>,
@@ -43,11 +48,17 @@ impl DisjointSets {
 /// `(in i, in j)`), with the number of shared tracks, most shared first (ties by pair).
 /// `num_features[i]` is image `i`'s feature count; matches referring past it are ignored. A
 /// track that holds two features of one image (an inconsistent chain) counts that image once.
+///
+/// With `max_per_image > 0` only each image's `max_per_image` strongest predictions are kept
+/// ([`strongest_per_image`]): around a small object most images share a few tracks with most
+/// others (a turntable of 217 photos predicted all 21,657 untested pairs in one round), and
+/// the weakest of them add verification time but little to the model.
 pub fn pairs_from_tracks<M>(
     num_features: &[usize],
     verified: impl IntoIterator<Item = ((usize, usize), M)>,
     tested: &HashSet<(usize, usize)>,
     min_shared_tracks: usize,
+    max_per_image: usize,
 ) -> Vec<((usize, usize), usize)>
 where
     M: IntoIterator<Item = (u32, u32)>,
@@ -101,6 +112,32 @@ where
         .filter(|&(_, n)| n >= min_shared_tracks.max(1))
         .collect();
     out.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    if max_per_image > 0 {
+        out = strongest_per_image(&out, max_per_image);
+    }
+    out
+}
+
+/// The pairs of `pairs` (most shared first) that are among the `k` strongest of either of
+/// their images: walking the list, a pair is kept while one of its images has fewer than `k`.
+/// Every image keeps its `k` strongest (or all it has); the order is kept.
+pub fn strongest_per_image(
+    pairs: &[((usize, usize), usize)],
+    k: usize,
+) -> Vec<((usize, usize), usize)> {
+    let mut kept_of: HashMap<usize, usize> = HashMap::new();
+    let mut out = Vec::new();
+    for &((i, j), n) in pairs {
+        let (ki, kj) = (
+            kept_of.get(&i).copied().unwrap_or(0),
+            kept_of.get(&j).copied().unwrap_or(0),
+        );
+        if ki < k || kj < k {
+            *kept_of.entry(i).or_default() += 1;
+            *kept_of.entry(j).or_default() += 1;
+            out.push(((i, j), n));
+        }
+    }
     out
 }
 
@@ -120,12 +157,49 @@ mod tests {
         let m12 = [m(0, 0), m(1, 1), m(3, 5)];
         let verified = [((0, 1), m01.to_vec()), ((1, 2), m12.to_vec())];
         let tested: HashSet<_> = [(0, 1), (1, 2)].into();
-        let got = pairs_from_tracks(&[3, 4, 6], verified.clone(), &tested, 1);
+        let got = pairs_from_tracks(&[3, 4, 6], verified.clone(), &tested, 1, 0);
         assert_eq!(got, vec![((0, 2), 2)]);
-        assert!(pairs_from_tracks(&[3, 4, 6], verified.clone(), &tested, 3).is_empty());
+        assert!(pairs_from_tracks(&[3, 4, 6], verified.clone(), &tested, 3, 0).is_empty());
         // Already tested pairs are never proposed.
         let tested: HashSet<_> = [(0, 1), (1, 2), (0, 2)].into();
-        assert!(pairs_from_tracks(&[3, 4, 6], verified.clone(), &tested, 1).is_empty());
+        assert!(pairs_from_tracks(&[3, 4, 6], verified.clone(), &tested, 1, 0).is_empty());
+    }
+
+    /// Brute force: for each kept pair, one of its images ranks it among its k strongest.
+    #[test]
+    fn each_image_keeps_its_strongest_predictions() {
+        let pairs = vec![
+            ((0, 1), 9),
+            ((0, 2), 8),
+            ((1, 2), 7),
+            ((0, 3), 6),
+            ((2, 3), 5),
+            ((1, 3), 4),
+        ];
+        let kept = strongest_per_image(&pairs, 1);
+        // 0-1 (both first), 0-2 (2's first), 0-3 (3's first).
+        assert_eq!(kept, vec![((0, 1), 9), ((0, 2), 8), ((0, 3), 6)]);
+        let rank = |image: usize, pair: (usize, usize)| {
+            pairs
+                .iter()
+                .filter(|(p, _)| p.0 == image || p.1 == image)
+                .position(|(p, _)| *p == pair)
+                .unwrap()
+        };
+        for k in 1..=3 {
+            let kept = strongest_per_image(&pairs, k);
+            for &(p, _) in &kept {
+                assert!(rank(p.0, p) < k || rank(p.1, p) < k);
+            }
+            for image in 0..4 {
+                let have = kept
+                    .iter()
+                    .filter(|(p, _)| p.0 == image || p.1 == image)
+                    .count();
+                assert!(have >= k.min(3), "image {image} keeps {have} at k = {k}");
+            }
+        }
+        assert_eq!(strongest_per_image(&pairs, 3), pairs);
     }
 
     #[test]
@@ -141,7 +215,7 @@ mod tests {
             ((0, 3), m03.to_vec()),
         ];
         let tested: HashSet<_> = verified.iter().map(|v| v.0).collect();
-        let got = pairs_from_tracks(&[2, 2, 2, 2], verified, &tested, 1);
+        let got = pairs_from_tracks(&[2, 2, 2, 2], verified, &tested, 1, 0);
         // Track A: 0:0 1:0 2:0 3:1; track B: 0:1 1:1 2:1 3:0.
         assert_eq!(got, vec![((0, 2), 2), ((1, 3), 2)]);
     }

@@ -103,6 +103,9 @@ pub struct MatchArgs {
     /// 15 inliers).
     #[arg(long, default_value_t = 15)]
     pub track_min_shared: usize,
+    /// Predicted pairs per image and track round at most, its strongest (0: all).
+    #[arg(long, default_value_t = sherd::pipeline::sparse::TRACK_PAIRS_PER_IMAGE)]
+    pub track_pairs_per_image: usize,
     /// Lowe's ratio.
     #[arg(long, default_value_t = 0.8)]
     pub max_ratio: f32,
@@ -403,6 +406,7 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
                 .map(|(&p, g)| (p, g.inlier_matches.iter().map(|m| (m.idx1, m.idx2)))),
             &tested,
             args.track_min_shared,
+            args.track_pairs_per_image,
         );
         if predicted.is_empty() {
             break;

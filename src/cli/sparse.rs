@@ -99,6 +99,9 @@ pub struct SparseArgs {
     /// 15 inliers).
     #[arg(long, default_value_t = 15)]
     pub track_min_shared: usize,
+    /// Predicted pairs per image and track round at most, its strongest (0: all).
+    #[arg(long, default_value_t = sherd::pipeline::sparse::TRACK_PAIRS_PER_IMAGE)]
+    pub track_pairs_per_image: usize,
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
@@ -335,6 +338,7 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
                 0
             }),
         track_min_shared: args.track_min_shared,
+        track_pairs_per_image: args.track_pairs_per_image,
         calibrated: known,
         mapper: sherd_sfm::mapper::MapperOptions {
             abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,

@@ -138,6 +138,9 @@ impl PairStrategy {
     }
 }
 
+/// Default of [`SparseOptions::track_pairs_per_image`].
+pub const TRACK_PAIRS_PER_IMAGE: usize = sherd_sift::track_pairs::DEFAULT_PAIRS_PER_IMAGE;
+
 /// Options of the sparse chain. Defaults are COLMAP's, with the automatic pair selection and
 /// 3 track rounds of at least 15 shared tracks (as sherd.toml's defaults).
 #[derive(Debug, Clone)]
@@ -156,6 +159,8 @@ pub struct SparseOptions {
     pub track_rounds: usize,
     /// Shared tracks that make a predicted pair (at least 1).
     pub track_min_shared: usize,
+    /// Predicted pairs per image and round at most: each image's strongest (0: all).
+    pub track_pairs_per_image: usize,
 }
 
 impl Default for SparseOptions {
@@ -169,6 +174,7 @@ impl Default for SparseOptions {
             calibrated: false,
             track_rounds: 3,
             track_min_shared: 15,
+            track_pairs_per_image: TRACK_PAIRS_PER_IMAGE,
         }
     }
 }
@@ -472,6 +478,7 @@ pub fn run_sparse(
                 .map(|p| ((p.image1, p.image2), p.matches.iter().copied())),
             &tested,
             opts.track_min_shared,
+            opts.track_pairs_per_image,
         );
         if predicted.is_empty() {
             break;

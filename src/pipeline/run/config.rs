@@ -65,6 +65,8 @@ pub struct SparseSection {
     pub track_rounds: usize,
     /// Shared tracks that make a predicted pair.
     pub track_min_shared: usize,
+    /// Predicted pairs per photo and track round at most, its strongest (0: all).
+    pub track_pairs_per_image: usize,
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     pub abs_pose_min_num_inliers: usize,
     /// Principal point: "fixed" (COLMAP's default), "final" (refined in a last global
@@ -220,6 +222,7 @@ impl Default for SparseSection {
             retrieval_neighbors: 5,
             track_rounds: 3,
             track_min_shared: 15,
+            track_pairs_per_image: crate::pipeline::sparse::TRACK_PAIRS_PER_IMAGE,
             abs_pose_min_num_inliers: 30,
             principal_point: "fixed".into(),
         }
@@ -346,6 +349,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "sparse",
         "track_min_shared",
         "Shared tracks that make a predicted pair.",
+    ),
+    (
+        "sparse",
+        "track_pairs_per_image",
+        "Predicted pairs per photo and track round at most, its strongest (0: all).",
     ),
     (
         "sparse",

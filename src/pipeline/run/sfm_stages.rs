@@ -85,6 +85,7 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     cfg.sparse.track_rounds
                 },
                 track_min_shared: cfg.sparse.track_min_shared,
+                track_pairs_per_image: cfg.sparse.track_pairs_per_image,
                 calibrated: known,
                 mapper: sherd_sfm::mapper::MapperOptions {
                     abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
