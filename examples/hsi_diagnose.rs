@@ -109,7 +109,7 @@ fn main() -> anyhow::Result<()> {
                     "photos" => opts.photos = x as usize,
                     "ratio" => opts.max_ratio = x as f32,
                     "distance" => opts.max_distance = x as f32,
-                    "radius" => opts.radius_px = x,
+                    "radius" => opts.radius_hsi_px = x,
                     "views" => opts.min_views = x as usize,
                     "photo_error" => opts.max_photo_error_px = x,
                     "angle" => opts.max_view_angle_deg = x,

@@ -36,8 +36,14 @@ pub struct GuidedOptions {
     /// Photos whose optical axis is farther than this from the HSI camera's are not used
     /// (degrees): descriptors do not survive wide viewpoint changes.
     pub max_view_angle_deg: f64,
-    /// Search radius around the predicted position in a photo (photo pixels).
-    pub radius_px: f64,
+    /// Search radius around the predicted position in a photo, in HSI pixels: each photo's
+    /// radius is this times its pixels per HSI pixel at the predicted surface point (focal
+    /// over depth, photo to HSI), as the prediction error is the HSI pose's error carried
+    /// into the photo. A radius fixed in photo pixels shrank with the photos' resolution: 2.6
+    /// HSI pixels on the demo's 1024-pixel photos, 1.3 on 2064-pixel ones, 0.3 at 8256, where
+    /// SfM's HSI pose is about 3 HSI pixels off and the guided matches thinned out (94
+    /// correspondences at 8256 against 319 at 1024).
+    pub radius_hsi_px: f64,
     /// Descriptor distance (COLMAP's acos of the normalised dot product) at most this.
     pub max_distance: f32,
     /// Ratio of best to second-best distance among the candidates within the radius.
@@ -67,7 +73,7 @@ impl Default for GuidedOptions {
         Self {
             photos: 8,
             max_view_angle_deg: 50.0,
-            radius_px: 5.0,
+            radius_hsi_px: 2.6,
             max_distance: 0.7,
             max_ratio: 0.9,
             min_views: 2,
@@ -185,7 +191,7 @@ fn descriptor_distance(a: &Descriptor, b: &Descriptor) -> f32 {
 }
 
 /// The photo keypoint that matches `descriptor` near `predicted`: the nearest in descriptor
-/// space within the radius, if it passes the distance test and the ratio test against the
+/// space within `radius` (photo pixels), if it passes the distance test and the ratio test against the
 /// best candidate at another position (SIFT repeats a keypoint per orientation).
 fn guided_match(
     descriptor: &Descriptor,
@@ -193,11 +199,12 @@ fn guided_match(
     grid: &Grid,
     positions: &[Vector2<f64>],
     features: &Features,
+    radius: f64,
     opts: &GuidedOptions,
 ) -> Option<u32> {
-    let r2 = opts.radius_px * opts.radius_px;
+    let r2 = radius * radius;
     let mut cands: Vec<(f32, u32)> = grid
-        .near(predicted, opts.radius_px)
+        .near(predicted, radius)
         .filter(|&j| (positions[j as usize] - predicted).norm_squared() <= r2)
         .map(|j| {
             (
@@ -338,6 +345,11 @@ fn correspondences(
         .collect();
     let hsi_centre = hsi_from_world.centre();
     let world_from_hsi = hsi_from_world.inverse();
+    let focal = |c: &Camera| {
+        let (fx, fy) = c.focal_lengths();
+        0.5 * (fx + fy)
+    };
+    let hsi_focal = focal(hsi_camera);
     type Found = (Vector2<f64>, f64, Option<Vector3<f64>>);
     let results: Vec<Option<Found>> = unique
         .par_iter()
@@ -349,6 +361,8 @@ fn correspondences(
                 .transform_vector(&hsi_camera.cam_from_img(Point2::from(px)).coords.push(1.0));
             let hit = caster.closest_hit(&hsi_centre, &ray, 0.0, f64::INFINITY)?;
             let on_mesh = hsi_centre + ray * hit.t;
+            // The ray is (x, y, 1) in the HSI frame, so `t` is the point's HSI depth.
+            let hsi_px_per_unit = hsi_focal / hit.t.max(1e-12);
             let mut matches = Vec::new();
             for (p, photo) in photos.iter().enumerate() {
                 let centre = photo.cam_from_world.centre();
@@ -368,12 +382,14 @@ fn correspondences(
                 else {
                     continue;
                 };
+                let photo_px_per_hsi_px = focal(photo.camera) / in_cam.z / hsi_px_per_unit;
                 if let Some(j) = guided_match(
                     &hsi.descriptors[i],
                     &q.coords,
                     &grids[p],
                     &positions[p],
                     photo.features,
+                    opts.radius_hsi_px * photo_px_per_hsi_px,
                     opts,
                 ) {
                     matches.push((p, positions[p][j as usize]));
