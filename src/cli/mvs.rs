@@ -82,6 +82,24 @@ pub enum EvalCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Surface accuracy of a mesh against a true mesh (e.g. `sherd run` on a synthetic capture
+    /// written by `sherd demo --capture-only`): the mesh is brought into the truth's frame by the
+    /// similarity that aligns its model's camera centres with the true ones.
+    Mesh {
+        /// The mesh to evaluate (PLY, OBJ or GLB), in its model's frame.
+        mesh: PathBuf,
+        /// The true mesh.
+        truth: PathBuf,
+        /// The model the mesh was made from (e.g. OUT/02_sparse/model).
+        #[arg(long)]
+        model: PathBuf,
+        /// The true cameras (e.g. ARTEFACT/truth/sparse).
+        #[arg(long)]
+        truth_model: PathBuf,
+        /// Tolerance as a share of the true mesh's largest bounding-box side.
+        #[arg(long, default_value_t = 0.01)]
+        tolerance: f64,
+    },
 }
 
 /// The scratch folder of a densification writing `output`: beside it, so that it is on the
@@ -187,6 +205,51 @@ pub fn run_eval(cmd: EvalCommand) -> anyhow::Result<()> {
                         s.tau, s.accuracy, s.completeness, s.f_score
                     );
                 }
+            }
+            Ok(())
+        }
+        EvalCommand::Mesh {
+            mesh,
+            truth,
+            model,
+            truth_model,
+            tolerance,
+        } => {
+            use sherd_sfm::model::{compare, read_model, CompareOptions};
+            let truth_cameras = read_model(&truth_model)?;
+            let ours = read_model(&model)?;
+            let cmp =
+                compare(&truth_cameras, &ours, &CompareOptions::default()).with_context(|| {
+                    format!(
+                        "aligning {} with {}",
+                        model.display(),
+                        truth_model.display()
+                    )
+                })?;
+            let mut ours_mesh = sherd_raster::io::read_mesh(&mesh)?;
+            for p in &mut ours_mesh.positions {
+                *p = cmp
+                    .alignment
+                    .transform_point(&p.cast::<f64>())
+                    .cast::<f32>();
+            }
+            let truth_mesh = sherd_raster::io::read_mesh(&truth)?;
+            let acc = sherd::demo::mesh_accuracy(&ours_mesh, &truth_mesh, tolerance)?;
+            println!(
+                "aligned on {} cameras (rotation error mean {:.4} / max {:.4} deg)",
+                cmp.common, cmp.rotation_error_deg.mean, cmp.rotation_error_deg.max
+            );
+            println!(
+                "mesh samples within {:.1} % of size ({:.3e}) of the true surface: {:.2} %",
+                100.0 * tolerance,
+                acc.tolerance,
+                100.0 * acc.within
+            );
+            if let Some(c) = acc.completeness {
+                println!(
+                    "true surface within the same of the mesh (completeness): {:.2} %",
+                    100.0 * c
+                );
             }
             Ok(())
         }

@@ -39,6 +39,7 @@ use sherd_synth::{ArtefactSpec, HsiSpec, PhotoFormat, PhotoOptions, SceneSpec, S
 
 use crate::pipeline::progress::{format_seconds, line, StepLog};
 
+pub use pipeline_checks::{mesh_accuracy, MeshAccuracy};
 pub use stages::ground_truth_model;
 
 /// A capture at the size users have (module docs).

@@ -161,8 +161,48 @@ pub fn check_mesh(
             .transform_point(&p.cast::<f64>())
             .cast::<f32>();
     }
-    let size = artefact.object_size();
-    let tolerance = 0.01 * size;
+    let accuracy = mesh_accuracy(&mesh, &artefact.mesh, 0.01)?;
+    checks.push(Check::at_least(
+        "run",
+        "mesh samples within 1% of size of the true surface",
+        accuracy.within,
+        0.95,
+    ));
+    if let Some(completeness) = accuracy.completeness {
+        // Informative: the underside and the inside of the rim may not be seen by any photo.
+        checks.push(Check::at_least(
+            "run",
+            "true surface within 1% of size of the mesh (completeness)",
+            completeness,
+            0.0,
+        ));
+    }
+    Ok(())
+}
+
+/// How close a mesh is to a true one (both in the truth's frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeshAccuracy {
+    /// Share of 20,000 samples of the mesh within the tolerance of the true surface.
+    pub within: f64,
+    /// Share of 20,000 samples of the true surface within the tolerance of the mesh (`None`
+    /// for a mesh without extent).
+    pub completeness: Option<f64>,
+    /// The tolerance, in scene units.
+    pub tolerance: f64,
+}
+
+/// [`MeshAccuracy`] at `relative_tolerance` times the true mesh's largest bounding-box side.
+pub fn mesh_accuracy(
+    mesh: &sherd_raster::Mesh,
+    truth: &sherd_raster::Mesh,
+    relative_tolerance: f64,
+) -> anyhow::Result<MeshAccuracy> {
+    let size = truth
+        .bounds()
+        .map(|(lo, hi)| (hi - lo).map(|v| v as f64).max())
+        .unwrap_or(0.0);
+    let tolerance = relative_tolerance * size;
     let within = |samples: &[Point3<f64>], surface: &SurfaceDistance| {
         let n = samples
             .iter()
@@ -171,25 +211,17 @@ pub fn check_mesh(
         n as f64 / samples.len().max(1) as f64
     };
     let truth_surface =
-        SurfaceDistance::new(&artefact.mesh, 2.0 * tolerance).context("true mesh has no extent")?;
-    let ours = sample_surface(&mesh, 20_000, 1);
-    checks.push(Check::at_least(
-        "run",
-        "mesh samples within 1% of size of the true surface",
-        within(&ours, &truth_surface),
-        0.95,
-    ));
-    if let Some(our_surface) = SurfaceDistance::new(&mesh, 2.0 * tolerance) {
-        let truth = sample_surface(&artefact.mesh, 20_000, 2);
-        // Informative: the underside and the inside of the rim may not be seen by any photo.
-        checks.push(Check::at_least(
-            "run",
-            "true surface within 1% of size of the mesh (completeness)",
-            within(&truth, &our_surface),
-            0.0,
-        ));
-    }
-    Ok(())
+        SurfaceDistance::new(truth, 2.0 * tolerance).context("true mesh has no extent")?;
+    let ours = sample_surface(mesh, 20_000, 1);
+    let completeness = SurfaceDistance::new(mesh, 2.0 * tolerance).map(|our_surface| {
+        let truth_samples = sample_surface(truth, 20_000, 2);
+        within(&truth_samples, &our_surface)
+    });
+    Ok(MeshAccuracy {
+        within: within(&ours, &truth_surface),
+        completeness,
+        tolerance,
+    })
 }
 
 /// A target read from the run's JSON reports, in the model frame.
