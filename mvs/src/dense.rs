@@ -3,7 +3,7 @@
 //!
 //! Memory model: nothing is held for every view at once but the used-pixel flags of fusion
 //! (one bit per depth-map pixel) and the cloud itself. Each image is decoded once into the
-//! scratch folder at the working size ([`crate::store`]); each reference view's run loads its
+//! scratch folder at the working size (the `store` module); each reference view's run loads its
 //! own and its sources' grey images (and, in the geometric pass, their depths) through a cache
 //! bounded by [`DensifyOptions::cache_mb`], and writes its depth map to the scratch folder when
 //! it ends. The coarse level only seeds its own view, so it runs just before the view's

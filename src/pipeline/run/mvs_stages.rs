@@ -163,7 +163,7 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     })
 }
 
-/// DensifyOptions from the [densify] section.
+/// DensifyOptions from the `[densify]` section.
 pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     let mut options = sherd_mvs::DensifyOptions {
         resolution_level: cfg.resolution_level,
@@ -183,7 +183,7 @@ pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     options
 }
 
-/// Meshes a fused cloud with the [mesh] section's options; normals are estimated (oriented
+/// Meshes a fused cloud with the `[mesh]` section's options; normals are estimated (oriented
 /// towards `camera_centres`) when the cloud has none. Returns the mesh and facts about it.
 pub fn mesh_cloud(
     cloud: &mut sherd_mvs::PointCloud,
@@ -226,7 +226,7 @@ pub fn mesh_cloud(
     Ok((mesh, notes))
 }
 
-/// Textures a mesh from the scene's images with the [texture] section's options.
+/// Textures a mesh from the scene's images with the `[texture]` section's options.
 pub fn texture_with(
     mesh: &sherd_raster::Mesh,
     scene: &sherd_mvs::Scene,
