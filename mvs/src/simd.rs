@@ -24,6 +24,8 @@ pub(crate) struct WindowLanes<'a> {
 
 /// The widest window-sampling path this CPU runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+// Only x86-64 detects the vector paths.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) enum Kernel {
     Scalar,
     Avx2,
@@ -48,7 +50,7 @@ impl Kernel {
 }
 
 /// Whether the AVX2 path may run on this CPU.
-#[cfg(test)]
+#[cfg(all(test, target_arch = "x86_64"))]
 pub(crate) fn avx2_available() -> bool {
     Kernel::detect() != Kernel::Scalar
 }
