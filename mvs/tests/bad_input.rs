@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use sherd_mvs::{densify, read_scene, DensifyOptions};
+use sherd_mvs::{densify, read_scene, DensifyOptions, Scene};
 
 fn write_model(dir: &Path, focal: f64, with_points: bool) {
     std::fs::create_dir_all(dir).unwrap();
@@ -41,6 +41,18 @@ fn write_image(path: &Path, w: u32, h: u32) {
         image::Rgb([(x * 7 % 256) as u8, (y * 11 % 256) as u8, 90])
     });
     img.save(path).unwrap();
+}
+
+/// The two-view scene under `dir` (`sparse/`, focal 30) with both 32x24 images in `images/`:
+/// the scene and the images folder.
+fn two_view_scene(dir: &Path, with_points: bool) -> (Scene, std::path::PathBuf) {
+    let model = dir.join("sparse");
+    write_model(&model, 30.0, with_points);
+    let images = dir.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    write_image(&images.join("a.png"), 32, 24);
+    write_image(&images.join("b.png"), 32, 24);
+    (read_scene(&model).unwrap(), images)
 }
 
 fn options() -> DensifyOptions {
@@ -88,13 +100,7 @@ fn zero_focal_length_is_rejected() {
 #[test]
 fn model_without_points_needs_a_depth_range() {
     let tmp = tempfile::tempdir().unwrap();
-    let model = tmp.path().join("sparse");
-    write_model(&model, 30.0, false);
-    let images = tmp.path().join("images");
-    std::fs::create_dir_all(&images).unwrap();
-    write_image(&images.join("a.png"), 32, 24);
-    write_image(&images.join("b.png"), 32, 24);
-    let scene = read_scene(&model).unwrap();
+    let (scene, images) = two_view_scene(tmp.path(), false);
     let err = densify(&scene, &images, None, &options())
         .unwrap_err()
         .to_string();
@@ -104,17 +110,11 @@ fn model_without_points_needs_a_depth_range() {
 #[test]
 fn wrong_size_mask_and_image_are_rejected() {
     let tmp = tempfile::tempdir().unwrap();
-    let model = tmp.path().join("sparse");
-    write_model(&model, 30.0, true);
-    let images = tmp.path().join("images");
+    let (scene, images) = two_view_scene(tmp.path(), true);
     let masks = tmp.path().join("masks");
-    std::fs::create_dir_all(&images).unwrap();
     std::fs::create_dir_all(&masks).unwrap();
-    write_image(&images.join("a.png"), 32, 24);
-    write_image(&images.join("b.png"), 32, 24);
     write_image(&masks.join("a.png.png"), 32, 24);
     write_image(&masks.join("b.png.png"), 16, 12);
-    let scene = read_scene(&model).unwrap();
     let err = densify(&scene, &images, Some(&masks), &options())
         .unwrap_err()
         .to_string();
@@ -134,13 +134,7 @@ fn a_densification_that_cannot_fit_in_memory_is_refused_before_any_work() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let model = tmp.path().join("sparse");
-    write_model(&model, 30.0, true);
-    let images = tmp.path().join("images");
-    std::fs::create_dir_all(&images).unwrap();
-    write_image(&images.join("a.png"), 32, 24);
-    write_image(&images.join("b.png"), 32, 24);
-    let scene = read_scene(&model).unwrap();
+    let (scene, images) = two_view_scene(tmp.path(), true);
     // A cache larger than any machine's memory.
     let options = DensifyOptions {
         cache_mb: usize::MAX / 2,
