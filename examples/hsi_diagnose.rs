@@ -6,14 +6,14 @@
 //! re-triangulated with the TRUE photo cameras (what the HSI keypoints alone allow).
 //!
 //! ```text
-//! cargo run --release --example hsi_diagnose -- DEMO_DIR [PEAK_FACTORS]
+//! DEMO="8 27 2064" cargo run --release --example hsi_diagnose -- DEMO_DIR [PEAK_FACTORS]
 //! ```
 
 use std::collections::HashMap;
 use std::path::PathBuf;
 
 use nalgebra::{Point2, Point3, Vector2, Vector3};
-use sherd::demo::{demo_artefact_spec, DemoOptions};
+use sherd::demo::{demo_artefact_spec, CapturePreset, DemoOptions};
 use sherd::pipeline::run::hsi_register::{refine_in_model, GuidedOptions};
 use sherd::raster::{Camera, Rigid3, Sim3};
 use sherd::sfm::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
@@ -27,18 +27,37 @@ fn main() -> anyhow::Result<()> {
             .nth(1)
             .unwrap_or_else(|| "/tmp/hsi/demo".into()),
     );
-    let spec = demo_artefact_spec(&DemoOptions::new(&dir));
+    // The demo's scene options when it was not run at its defaults: DEMO="8 27 2064" (rings,
+    // views per ring, photo width).
+    let mut demo = DemoOptions::new(&dir);
+    if let Ok(v) = std::env::var("DEMO") {
+        let n: Vec<u32> = v
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if let [e, a, w] = n[..] {
+            (demo.elevations, demo.azimuths, demo.width) = (Some(e), Some(a), Some(w));
+        }
+    }
+    // A capture preset instead: CAPTURE=d53 or CAPTURE=12mp (DIR/run a `sherd run` output,
+    // DIR/artefact the capture).
+    demo.capture = match std::env::var("CAPTURE").as_deref() {
+        Ok("d53") => Some(CapturePreset::D53),
+        Ok("12mp") => Some(CapturePreset::Turntable12Mp),
+        _ => None,
+    };
+    let spec = demo_artefact_spec(&demo);
     let views = turntable_views(&spec.scene.turntable)?;
     let hsi_truth = spec.hsi.view("hsi")?;
     let true_pose: HashMap<String, (Rigid3, Camera)> = views
         .iter()
-        .map(|v| (v.name.clone(), (v.cam_from_world, v.camera.clone())))
+        .map(|v| (stem(&v.name), (v.cam_from_world, v.camera.clone())))
         .collect();
     let ours = read_model(&dir.join("run/02_sparse/model"))?;
     // Similarity: our photo centres onto the true ones (least squares, as `compare`).
     let (mut src, mut dst) = (Vec::new(), Vec::new());
     for im in ours.images.values().filter(|i| i.registered) {
-        if let Some((p, _)) = true_pose.get(&im.name) {
+        if let Some((p, _)) = true_pose.get(&stem(&im.name)) {
             src.push(im.cam_from_world.centre());
             dst.push(p.centre());
         }
@@ -115,6 +134,14 @@ fn main() -> anyhow::Result<()> {
                     "angle" => opts.max_view_angle_deg = x,
                     "gate" => opts.gates_px = vec![4.0, 2.0, x],
                     "weight" => opts.scale_weighting = x != 0.0,
+                    "patches" if x == 0.0 => opts.patches = None,
+                    "ncc" => opts.patches.iter_mut().for_each(|p| p.min_ncc = x),
+                    "half" => opts
+                        .patches
+                        .iter_mut()
+                        .for_each(|p| p.half_size = x as usize),
+                    "cell" => opts.patches.iter_mut().for_each(|p| p.cell_px = x),
+                    "contrast" => opts.patches.iter_mut().for_each(|p| p.min_contrast = x),
                     _ => anyhow::bail!("unknown GUIDED key {k}"),
                 }
             }
@@ -141,6 +168,28 @@ fn main() -> anyhow::Result<()> {
                     start.elapsed().as_secs_f64()
                 ),
                 None => println!("guided, peak factor {f}: too few correspondences"),
+            }
+            if let Some(p) = r.as_ref().and_then(|(r, _)| r.patches.as_ref()) {
+                let err: Vec<f64> = p
+                    .correspondences
+                    .iter()
+                    .filter_map(|(px, x)| {
+                        let xt = a.transform_point(&Point3::from(*x));
+                        let in_cam = hsi_truth.cam_from_world.transform_point(&xt);
+                        hsi_truth
+                            .camera
+                            .project(&in_cam.coords)
+                            .map(|q| (q.coords - px).norm_squared())
+                    })
+                    .collect();
+                println!(
+                    "  patches: candidates {} matched {} inliers {} rms {:.3} px (at the true pose {:.3} px)",
+                    p.candidates,
+                    p.matched,
+                    p.inliers,
+                    p.rms_px,
+                    (err.iter().sum::<f64>() / err.len().max(1) as f64).sqrt()
+                );
             }
             // Residuals of the inliers at the TRUE pose, by keypoint scale.
             if let Some((r, _)) = &r {
@@ -197,7 +246,7 @@ fn main() -> anyhow::Result<()> {
             let cam = &ours.cameras[&im.camera_id].camera;
             mine.0.push(im.cam_from_world.to_matrix3x4());
             mine.1.push(cam.cam_from_img(xy).coords);
-            if let Some((tp, tc)) = true_pose.get(&im.name) {
+            if let Some((tp, tc)) = true_pose.get(&stem(&im.name)) {
                 truth.0.push(tp.to_matrix3x4());
                 truth.1.push(tc.cam_from_img(xy).coords);
             }
@@ -277,4 +326,9 @@ fn main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// A photo's name without its extension (the captures write JPEG, the scene names PNG).
+fn stem(name: &str) -> String {
+    name.rsplit_once('.').map_or(name, |(s, _)| s).to_string()
 }

@@ -1,10 +1,12 @@
 //! Guided re-registration of the HSI camera against synthetic truth: the demo's sherd, the
 //! photos nearest the HSI viewpoint with their true poses, the true mesh, and an HSI pose that
 //! starts off along the weakly constrained direction (orbiting the object: rotation and a
-//! sideways shift that keep the object where it was in the image), as SfM's error is.
+//! sideways shift that keep the object where it was in the image), as SfM's error is. Then
+//! the patch alignment of points on the true surface (as a perfect SfM's) from that result.
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use sherd::demo::{demo_artefact_spec, DemoOptions};
+use sherd::pipeline::run::hsi_patch::{align_patches, GreyF, ModelPoint, PatchOptions, PatchPhoto};
 use sherd::pipeline::run::hsi_register::{
     guided_registration, select_photos, GuidedOptions, Photo,
 };
@@ -53,12 +55,13 @@ fn guided_registration_recovers_the_hsi_pose_from_an_orbit_error() {
     let chosen = select_photos(&hsi.cam_from_world, &poses, &guided);
     assert!(chosen.len() >= 4, "photos near the HSI view: {chosen:?}");
     let sift = SiftExtractionOptions::default();
-    let features: Vec<Features> = chosen
+    let greys: Vec<GreyImage> = chosen
         .iter()
-        .map(|&i| {
-            let img = renderer.render(&views[i], &render, i as u64).unwrap().image;
-            extract_grey(&grey(&img), &sift).unwrap()
-        })
+        .map(|&i| grey(&renderer.render(&views[i], &render, i as u64).unwrap().image))
+        .collect();
+    let features: Vec<Features> = greys
+        .iter()
+        .map(|g| extract_grey(g, &sift).unwrap())
         .collect();
     let photos: Vec<Photo> = chosen
         .iter()
@@ -125,4 +128,64 @@ fn guided_registration_recovers_the_hsi_pose_from_an_orbit_error() {
         error(&r.cam_from_world)
     );
     assert!(centre_error < 0.005, "centre error {centre_error}");
+
+    // Patch alignment from there, on the photos' keypoints back-projected onto the true mesh.
+    let mut points = Vec::new();
+    for (k, (&i, f)) in chosen.iter().zip(&features).enumerate() {
+        let view = &views[i];
+        let centre = view.cam_from_world.centre();
+        let world_from_cam = view.cam_from_world.inverse();
+        for kp in f.keypoints.iter().step_by(2) {
+            let px = nalgebra::Point2::new(kp.x as f64, kp.y as f64);
+            let ray = world_from_cam
+                .rotation
+                .transform_vector(&view.camera.cam_from_img(px).coords.push(1.0));
+            if let Some(hit) = caster.closest_hit(&centre, &ray, 0.0, f64::INFINITY) {
+                points.push(ModelPoint {
+                    xyz: (centre + ray * hit.t).coords,
+                    photos: vec![k],
+                });
+            }
+        }
+    }
+    let patch_photos: Vec<PatchPhoto> = chosen
+        .iter()
+        .zip(&greys)
+        .map(|(&i, g)| PatchPhoto {
+            camera: &views[i].camera,
+            cam_from_world: views[i].cam_from_world,
+            grey: GreyF::from_grey(g),
+            scale: nalgebra::Vector2::new(1.0, 1.0),
+        })
+        .collect();
+    let a = align_patches(
+        &hsi.camera,
+        &r.cam_from_world,
+        &GreyF::from_grey(&grey(&hsi_img)),
+        &points,
+        &patch_photos,
+        &mesh,
+        &caster,
+        &PatchOptions::default(),
+    )
+    .expect("enough patches");
+    let patch_centre_error = (a.cam_from_world.centre() - hsi.centre_in_world()).norm() / size;
+    println!(
+        "patches: candidates {} matched {} inliers {} rms {:.3} px; rotation error {:.4} deg, \
+         centre error {:.4} % of size",
+        a.candidates,
+        a.matched,
+        a.inliers,
+        a.rms_px,
+        error(&a.cam_from_world),
+        100.0 * patch_centre_error
+    );
+    assert!(a.inliers >= 500, "{} patch inliers", a.inliers);
+    assert!(a.rms_px < 0.4, "patch rms {} px", a.rms_px);
+    assert!(
+        error(&a.cam_from_world) < 0.5 * error(&r.cam_from_world).max(0.02),
+        "rotation error {} deg after patches, {} before",
+        error(&a.cam_from_world),
+        error(&r.cam_from_world)
+    );
 }

@@ -85,6 +85,16 @@ fn extract_rescaled(
 }
 
 fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
+    let too_large_to_double =
+        opts.first_octave < 0 && img.width.max(img.height) > opts.max_doubled_size as usize;
+    let opts = &SiftExtractionOptions {
+        first_octave: if too_large_to_double {
+            0
+        } else {
+            opts.first_octave
+        },
+        ..opts.clone()
+    };
     let params = ScaleSpaceParams::new(opts.octave_resolution, opts.first_octave);
     let (width, height) = (img.width, img.height);
     let pixels: Vec<f32> = img.data.iter().map(|&v| v as f32 / 255.0).collect();

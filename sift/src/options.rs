@@ -13,6 +13,12 @@ pub struct SiftExtractionOptions {
     pub max_num_features: usize,
     /// First octave; -1 doubles the image. Default -1.
     pub first_octave: i32,
+    /// With `first_octave` -1, only images whose larger side (after `max_image_size`) is at
+    /// most this are doubled; larger ones start at octave 0. Default `u32::MAX` (all, as
+    /// COLMAP). On the demo's 2064-pixel photos 2048 cuts extraction from 57 s to 23 s for 216
+    /// photos, but 43 % of the keypoints go and the mean rotation error grows from 0.018 to
+    /// 0.028 deg.
+    pub max_doubled_size: u32,
     /// Number of octaves (fewer when the image is too small). Default 4.
     pub num_octaves: usize,
     /// Scales per octave. Default 3.
@@ -42,6 +48,7 @@ impl Default for SiftExtractionOptions {
             max_image_size: 3200,
             max_num_features: 8192,
             first_octave: -1,
+            max_doubled_size: u32::MAX,
             num_octaves: 4,
             octave_resolution: 3,
             peak_threshold: 0.02 / 3.0,

@@ -42,6 +42,10 @@ pub struct FeaturesArgs {
     /// First octave (-1 doubles the image).
     #[arg(long, default_value_t = -1, allow_negative_numbers = true)]
     pub first_octave: i32,
+    /// With first octave -1, double only images whose larger side (after --max-image-size) is
+    /// at most this; larger ones start at octave 0 (default: all, as COLMAP).
+    #[arg(long, default_value_t = u32::MAX)]
+    pub max_doubled_size: u32,
     /// DoG peak threshold.
     #[arg(long, default_value_t = 0.02 / 3.0)]
     pub peak_threshold: f64,
@@ -160,6 +164,7 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
         max_image_size: args.max_image_size,
         max_num_features: args.max_features,
         first_octave: args.first_octave,
+        max_doubled_size: args.max_doubled_size,
         peak_threshold: args.peak_threshold,
         edge_threshold: args.edge_threshold,
         domain_size_pooling: args.domain_size_pooling,

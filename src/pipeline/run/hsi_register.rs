@@ -18,7 +18,8 @@
 //! On the demo (seed 1): SfM's HSI pose is 0.187 deg off the truth (222 tracks); PnP of the
 //! same observations on their true 3-D points would be 0.093 deg, and a Monte-Carlo of 222
 //! points at 0.61 px gives 0.092 deg rms (888 points: 0.050; `examples/hsi_pose_noise.rs`).
-//! This registration: 319 inliers, 0.038 deg (`examples/hsi_diagnose.rs`).
+//! This registration: 319 inliers, 0.038 deg (`examples/hsi_diagnose.rs`); then the patch
+//! alignment of [`super::hsi_patch`] from there: 0.013 deg.
 
 use nalgebra::{Matrix3x4, Point2, Point3, Vector2, Vector3};
 use rayon::prelude::*;
@@ -27,6 +28,10 @@ use sherd_raster::{Camera, Rigid3};
 use sherd_sfm::estimators::{refine_absolute_pose, PoseRefinementOptions};
 use sherd_sfm::geometry::triangulation::{refine_point, triangulate_multi_view};
 use sherd_sift::{Descriptor, Features};
+
+use super::hsi_patch::{
+    align_patches, GreyF, ModelPoint, PatchAlignment, PatchOptions, PatchPhoto,
+};
 
 /// Options of [`guided_registration`].
 #[derive(Debug, Clone, PartialEq)]
@@ -66,6 +71,9 @@ pub struct GuidedOptions {
     pub hsi_peak_threshold_factor: f64,
     /// Weigh each HSI keypoint by its SIFT scale (error grows with the scale).
     pub scale_weighting: bool,
+    /// Then align patches of the model's points in the HSI image ([`super::hsi_patch`]; `None`:
+    /// keypoints only).
+    pub patches: Option<PatchOptions>,
 }
 
 impl Default for GuidedOptions {
@@ -84,6 +92,7 @@ impl Default for GuidedOptions {
             rounds: 2,
             hsi_peak_threshold_factor: 0.25,
             scale_weighting: true,
+            patches: Some(PatchOptions::default()),
         }
     }
 }
@@ -113,6 +122,8 @@ pub struct GuidedRegistration {
     pub centre_change: f64,
     /// The final inliers: HSI pixel, photo-triangulated point, SIFT scale of the keypoint.
     pub correspondences: Vec<(Vector2<f64>, Vector3<f64>, f64)>,
+    /// The patch alignment that refined the pose further, when it ran and succeeded.
+    pub patches: Option<PatchAlignment>,
 }
 
 /// Indices of the photos to use: nearest optical axes to the HSI camera's, within the angle.
@@ -283,7 +294,7 @@ fn triangulate(
     None
 }
 
-fn reprojection_errors(
+pub(crate) fn reprojection_errors(
     camera: &Camera,
     cam_from_world: &Rigid3,
     pixels: &[Vector2<f64>],
@@ -598,6 +609,7 @@ pub fn guided_registration(
             .iter()
             .map(|&i| (c.pixels[i], c.points[i], c.scales[i]))
             .collect(),
+        patches: None,
     }))
 }
 
@@ -675,7 +687,7 @@ pub fn refine_in_model(
         })
         .collect();
     let caster = RayCaster::new(mesh)?;
-    let result = guided_registration(
+    let mut result = guided_registration(
         hsi_camera,
         &hsi.cam_from_world,
         &hsi_features,
@@ -683,9 +695,106 @@ pub fn refine_in_model(
         &caster,
         opts,
     )?;
+    if let (Some(r), Some(patch_opts)) = (&mut result, &opts.patches) {
+        let chosen_photos: Vec<(&sherd_sfm::model::Image, &std::path::Path, &Camera)> = chosen
+            .iter()
+            .map(|&c| (candidates[c].0, candidates[c].1.as_path(), candidates[c].2))
+            .collect();
+        let hsi_grey = sherd_sift::grey::read_grey(hsi_image)
+            .with_context(|| format!("cannot decode {}", hsi_image.display()))?;
+        let aligned = patch_registration(
+            model,
+            hsi_camera,
+            &r.cam_from_world,
+            &GreyF::from_grey(&hsi_grey),
+            &chosen_photos,
+            mesh,
+            &caster,
+            patch_opts,
+        )?;
+        if let Some(a) = aligned {
+            r.cam_from_world = a.cam_from_world;
+            r.patches = Some(a);
+        }
+    }
     let names = chosen
         .iter()
         .map(|&c| candidates[c].0.name.clone())
         .collect();
     Ok(result.map(|r| (r, names)))
+}
+
+/// The patch alignment of [`super::hsi_patch`] in a model: its points seen by `photos`, the
+/// photos decoded at about the HSI image's resolution.
+#[allow(clippy::too_many_arguments)]
+fn patch_registration(
+    model: &sherd_sfm::model::Reconstruction,
+    hsi_camera: &Camera,
+    hsi_from_world: &Rigid3,
+    hsi: &GreyF,
+    photos: &[(&sherd_sfm::model::Image, &std::path::Path, &Camera)],
+    mesh: &sherd_raster::Mesh,
+    caster: &RayCaster,
+    opts: &PatchOptions,
+) -> anyhow::Result<Option<PatchAlignment>> {
+    use anyhow::Context;
+    let index: std::collections::HashMap<sherd_sfm::model::ImageId, usize> = photos
+        .iter()
+        .enumerate()
+        .map(|(k, (image, _, _))| (image.id, k))
+        .collect();
+    let points: Vec<ModelPoint> = model
+        .points3d
+        .values()
+        .filter_map(|p| {
+            let seen: Vec<usize> = p
+                .track
+                .iter()
+                .filter_map(|e| index.get(&e.image_id).copied())
+                .collect();
+            (!seen.is_empty()).then_some(ModelPoint {
+                xyz: p.xyz.coords,
+                photos: seen,
+            })
+        })
+        .collect();
+    // Photo pixels per HSI pixel at the mesh's centroid: decode each photo no finer than that.
+    let n = mesh.positions.len().max(1) as f64;
+    let centroid = Point3::from(
+        mesh.positions
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + p.coords.cast::<f64>())
+            / n,
+    );
+    let px_per_unit = |camera: &Camera, pose: &Rigid3| {
+        let (fx, fy) = camera.focal_lengths();
+        0.5 * (fx + fy) / pose.transform_point(&centroid).z.max(1e-12)
+    };
+    let hsi_px = px_per_unit(hsi_camera, hsi_from_world);
+    let patch_photos: Vec<PatchPhoto> = photos
+        .par_iter()
+        .map(|(image, path, camera)| {
+            let ratio = (px_per_unit(camera, &image.cam_from_world) / hsi_px).max(1.0);
+            let side = camera.width.max(camera.height);
+            let max_size = ((side as f64 / ratio).ceil() as u32).clamp(1, side);
+            let g = sherd_sift::grey::read_grey_for_sift(path, max_size)
+                .with_context(|| format!("cannot decode {}", path.display()))?;
+            Ok(PatchPhoto {
+                camera,
+                cam_from_world: image.cam_from_world,
+                grey: GreyF::from_grey(&g.grey),
+                scale: Vector2::new(g.scale_x, g.scale_y),
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    Ok(align_patches(
+        hsi_camera,
+        hsi_from_world,
+        hsi,
+        &points,
+        &patch_photos,
+        mesh,
+        caster,
+        opts,
+    ))
 }

@@ -295,6 +295,12 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
                         "rms_px_refined": r.rms_px_after,
                         "rotation_change_deg": r.rotation_change_deg,
                         "centre_change": r.centre_change,
+                        "patches": r.patches.as_ref().map(|p| serde_json::json!({
+                            "candidates": p.candidates,
+                            "matched": p.matched,
+                            "inliers": p.inliers,
+                            "rms_px": p.rms_px,
+                        })),
                     })
                 }
                 None => serde_json::json!("too few correspondences: SfM pose kept"),

@@ -19,6 +19,7 @@
 pub mod artefact;
 pub mod batch;
 pub mod config;
+pub mod hsi_patch;
 pub mod hsi_register;
 mod hsi_stages;
 pub mod mvs_stages;
