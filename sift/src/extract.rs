@@ -69,6 +69,16 @@ fn extract_rescaled(
     scale_y: f64,
     opts: &SiftExtractionOptions,
 ) -> Features {
+    // The image as given: larger than `max_doubled_size`, it is not doubled.
+    let given_side = (img.width as f64 / scale_x).max(img.height as f64 / scale_y);
+    let opts = &SiftExtractionOptions {
+        first_octave: if opts.first_octave < 0 && given_side > opts.max_doubled_size as f64 + 0.5 {
+            0
+        } else {
+            opts.first_octave
+        },
+        ..opts.clone()
+    };
     let mut features = extract_unscaled(img, opts);
     if scale_x != 1.0 || scale_y != 1.0 {
         let (sx, sy) = ((1.0 / scale_x) as f32, (1.0 / scale_y) as f32);
@@ -85,16 +95,6 @@ fn extract_rescaled(
 }
 
 fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
-    let too_large_to_double =
-        opts.first_octave < 0 && img.width.max(img.height) > opts.max_doubled_size as usize;
-    let opts = &SiftExtractionOptions {
-        first_octave: if too_large_to_double {
-            0
-        } else {
-            opts.first_octave
-        },
-        ..opts.clone()
-    };
     let params = ScaleSpaceParams::new(opts.octave_resolution, opts.first_octave);
     let (width, height) = (img.width, img.height);
     let pixels: Vec<f32> = img.data.iter().map(|&v| v as f32 / 255.0).collect();

@@ -13,11 +13,12 @@ pub struct SiftExtractionOptions {
     pub max_num_features: usize,
     /// First octave; -1 doubles the image. Default -1.
     pub first_octave: i32,
-    /// With `first_octave` -1, only images whose larger side (after `max_image_size`) is at
-    /// most this are doubled; larger ones start at octave 0. Default `u32::MAX` (all, as
-    /// COLMAP). On the demo's 2064-pixel photos 2048 cuts extraction from 57 s to 23 s for 216
-    /// photos, but 43 % of the keypoints go and the mean rotation error grows from 0.018 to
-    /// 0.028 deg.
+    /// With `first_octave` -1, only images whose larger side (as given, before
+    /// `max_image_size`) is at most this are doubled; larger ones start at octave 0. Default
+    /// 3200, the default `max_image_size`: an image that COLMAP would first downscale and then
+    /// double (a 4272-pixel photo to 3200 and on to 6400) is not doubled. COLMAP doubles all
+    /// (`u32::MAX` here). On 66 photos of 4272 x 2848, sparse takes 40 s and 0.68 GB instead of
+    /// 92 s and 1.88 GB; the mean rotation error against the truth grows from 0.006 to 0.014 deg.
     pub max_doubled_size: u32,
     /// Number of octaves (fewer when the image is too small). Default 4.
     pub num_octaves: usize,
@@ -48,7 +49,7 @@ impl Default for SiftExtractionOptions {
             max_image_size: 3200,
             max_num_features: 8192,
             first_octave: -1,
-            max_doubled_size: u32::MAX,
+            max_doubled_size: 3200,
             num_octaves: 4,
             octave_resolution: 3,
             peak_threshold: 0.02 / 3.0,

@@ -1,5 +1,6 @@
 //! `max_doubled_size`: an image larger than it starts at octave 0 (exactly the features of
-//! `first_octave = 0`), one at most that size is doubled as COLMAP does.
+//! `first_octave = 0`), one at most that size is doubled as COLMAP does; the size is the
+//! image's as given, before `max_image_size` downscales it.
 
 use sherd_sift::{extract_grey, GreyImage, SiftExtractionOptions};
 
@@ -43,7 +44,10 @@ fn blobs(width: usize, height: usize) -> GreyImage {
 fn images_above_the_doubling_size_start_at_octave_zero() {
     let img = blobs(400, 300);
     let extract = |opts: SiftExtractionOptions| extract_grey(&img, &opts).unwrap();
-    let doubled = extract(SiftExtractionOptions::default());
+    let doubled = extract(SiftExtractionOptions {
+        max_doubled_size: u32::MAX,
+        ..Default::default()
+    });
     let octave0 = extract(SiftExtractionOptions {
         first_octave: 0,
         ..Default::default()
@@ -69,4 +73,20 @@ fn images_above_the_doubling_size_start_at_octave_zero() {
         ..Default::default()
     });
     assert_eq!(at, doubled);
+
+    // Downscaled from 400 to 200 pixels: doubled or not by the given size.
+    let small = |max_doubled_size| {
+        extract(SiftExtractionOptions {
+            max_image_size: 200,
+            max_doubled_size,
+            ..Default::default()
+        })
+    };
+    let small_octave0 = extract(SiftExtractionOptions {
+        max_image_size: 200,
+        first_octave: 0,
+        ..Default::default()
+    });
+    assert_eq!(small(399), small_octave0);
+    assert_ne!(small(400), small_octave0);
 }

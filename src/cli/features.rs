@@ -42,9 +42,9 @@ pub struct FeaturesArgs {
     /// First octave (-1 doubles the image).
     #[arg(long, default_value_t = -1, allow_negative_numbers = true)]
     pub first_octave: i32,
-    /// With first octave -1, double only images whose larger side (after --max-image-size) is
-    /// at most this; larger ones start at octave 0 (default: all, as COLMAP).
-    #[arg(long, default_value_t = u32::MAX)]
+    /// With first octave -1, double only images whose larger side is at most this; larger ones
+    /// start at octave 0 (COLMAP doubles all: 4294967295).
+    #[arg(long, default_value_t = 3200)]
     pub max_doubled_size: u32,
     /// DoG peak threshold.
     #[arg(long, default_value_t = 0.02 / 3.0)]

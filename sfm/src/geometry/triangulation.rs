@@ -150,10 +150,62 @@ pub fn triangulation_angle(
     (a.dot(&b) / denom).clamp(-1.0, 1.0).acos()
 }
 
+/// Whether some pair of camera `centres` sees `point` at least `min_angle` (radians) apart:
+/// the maximum [`triangulation_angle`] over all pairs against the threshold, without an acos
+/// per pair and ending at the first pair that passes.
+pub fn some_pair_at_least(centres: &[Vector3<f64>], point: &Vector3<f64>, min_angle: f64) -> bool {
+    let rays: Vec<Vector3<f64>> = centres
+        .iter()
+        .filter_map(|c| (c - point).try_normalize(0.0))
+        .collect();
+    let max_cos = min_angle.cos();
+    (0..rays.len()).any(|a| (a + 1..rays.len()).any(|b| rays[a].dot(&rays[b]) <= max_cos))
+}
+
 /// Camera centre of a pose, in world coordinates.
 pub fn camera_center(cam_from_world: &Rigid3) -> Vector3<f64> {
     cam_from_world
         .inverse()
         .transform_point(&Point3::origin())
         .coords
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pair_test_agrees_with_the_maximum_angle() {
+        let mut state = 7u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let point = Vector3::new(0.1, -0.2, 0.3);
+        for trial in 0..2000 {
+            let n = 2 + trial % 6;
+            let spread = 0.02 * (1 + trial % 10) as f64;
+            let centres: Vec<Vector3<f64>> = (0..n)
+                .map(|_| Vector3::new(spread * next(), spread * next(), 1.0 + spread * next()))
+                .collect();
+            let mut max_angle = 0.0f64;
+            for a in 0..n {
+                for b in a + 1..n {
+                    max_angle =
+                        max_angle.max(triangulation_angle(&centres[a], &centres[b], &point));
+                }
+            }
+            let min_angle = 1.5f64.to_radians();
+            // Away from the threshold itself, where rounding may decide either way.
+            if (max_angle - min_angle).abs() > 1e-9 {
+                assert_eq!(
+                    some_pair_at_least(&centres, &point, min_angle),
+                    max_angle >= min_angle,
+                    "trial {trial}: max angle {max_angle}"
+                );
+            }
+        }
+    }
 }

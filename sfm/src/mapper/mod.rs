@@ -26,7 +26,8 @@ use crate::estimators::two_view::EssentialFivePoint;
 use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
 use crate::geometry::relative_pose::pose_from_essential;
 use crate::geometry::triangulation::{
-    camera_center, projection_matrix, triangulate_multi_view, triangulation_angle,
+    camera_center, projection_matrix, some_pair_at_least, triangulate_multi_view,
+    triangulation_angle,
 };
 use crate::model::{
     CameraId, CameraRecord, Image, Point2d, Point3d, Point3dId, Reconstruction, TrackElement,
@@ -259,18 +260,21 @@ impl<'a> State<'a> {
         }
     }
 
-    fn max_tri_angle(&self, obs: &[(usize, u32)], point: &Vector3<f64>) -> f64 {
+    /// Whether some pair of the views in `obs` sees `point` at least `min_angle` (radians)
+    /// apart. Only the threshold matters to triangulation and filtering: the maximum over all
+    /// pairs of the long tracks of 216 turntable photos (an acos per pair) took a fifth of
+    /// mapping.
+    fn tri_angle_at_least(
+        &self,
+        obs: &[(usize, u32)],
+        point: &Vector3<f64>,
+        min_angle: f64,
+    ) -> bool {
         let centres: Vec<Vector3<f64>> = obs
             .iter()
             .filter_map(|(i, _)| self.poses[*i].as_ref().map(camera_center))
             .collect();
-        let mut best = 0.0f64;
-        for a in 0..centres.len() {
-            for b in a + 1..centres.len() {
-                best = best.max(triangulation_angle(&centres[a], &centres[b], point));
-            }
-        }
-        best
+        some_pair_at_least(&centres, point, min_angle)
     }
 
     /// Triangulates every untriangulated track with >= 2 registered views, and extends the
@@ -330,7 +334,7 @@ impl<'a> State<'a> {
                 .copied()
                 .filter(|&(i, k)| self.reprojection_error(i, k, &point) <= options.tri_max_error_px)
                 .collect();
-            if used.len() < 2 || self.max_tri_angle(&used, &point) < min_angle {
+            if used.len() < 2 || !self.tri_angle_at_least(&used, &point, min_angle) {
                 continue;
             }
             added += used.len();
@@ -356,7 +360,7 @@ impl<'a> State<'a> {
                 })
                 .collect();
             let before = used_len;
-            if kept.len() >= 2 && self.max_tri_angle(&kept, &point) >= min_angle {
+            if kept.len() >= 2 && self.tri_angle_at_least(&kept, &point, min_angle) {
                 removed += before - kept.len();
                 self.points[t] = Some((point, kept));
             } else {
