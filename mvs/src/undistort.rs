@@ -229,25 +229,38 @@ impl UndistortMap {
         let (sw, sh) = (image.width() as usize, image.height() as usize);
         let src = image.as_raw();
         let mut out = vec![0u8; w * h * 3];
+        let (max_x, max_y) = ((sw - 1) as f32, (sh - 1) as f32);
         out.par_chunks_mut((3 * w).max(1))
             .enumerate()
             .for_each(|(row, out_row)| {
-                for col in 0..w {
+                for (col, px) in out_row.chunks_exact_mut(3).enumerate() {
                     let [x, y] = self.source_xy[row * w + col];
                     // Pixel centres at integer positions.
-                    let (x, y) = (x as f64 - 0.5, y as f64 - 0.5);
-                    if !(x >= 0.0 && y >= 0.0 && x <= (sw - 1) as f64 && y <= (sh - 1) as f64) {
+                    let (x, y) = (x - 0.5, y - 0.5);
+                    if !(x >= 0.0 && y >= 0.0 && x <= max_x && y <= max_y) {
                         continue;
                     }
-                    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+                    // Non-negative: truncation is the floor.
+                    let (x0, y0) = (x as usize, y as usize);
                     let (x1, y1) = ((x0 + 1).min(sw - 1), (y0 + 1).min(sh - 1));
-                    let (ax, ay) = (x - x0 as f64, y - y0 as f64);
-                    for ch in 0..3 {
-                        let at = |xx: usize, yy: usize| src[(yy * sw + xx) * 3 + ch] as f64;
-                        let top = at(x0, y0) * (1.0 - ax) + at(x1, y0) * ax;
-                        let bottom = at(x0, y1) * (1.0 - ax) + at(x1, y1) * ax;
-                        let v = top * (1.0 - ay) + bottom * ay;
-                        out_row[3 * col + ch] = v.round().clamp(0.0, 255.0) as u8;
+                    let (ax, ay) = (x - x0 as f32, y - y0 as f32);
+                    let weights = [
+                        (1.0 - ax) * (1.0 - ay),
+                        ax * (1.0 - ay),
+                        (1.0 - ax) * ay,
+                        ax * ay,
+                    ];
+                    let at = [
+                        (y0 * sw + x0) * 3,
+                        (y0 * sw + x1) * 3,
+                        (y1 * sw + x0) * 3,
+                        (y1 * sw + x1) * 3,
+                    ];
+                    for (ch, v) in px.iter_mut().enumerate() {
+                        let sum: f32 = (0..4)
+                            .map(|k| weights[k] * f32::from(src[at[k] + ch]))
+                            .sum();
+                        *v = (sum + 0.5).clamp(0.0, 255.0) as u8;
                     }
                 }
             });
@@ -377,7 +390,14 @@ fn encode(image: &RgbImage, name: &str, quality: u8, path: &Path) -> Result<Vec<
     let lower = name.to_ascii_lowercase();
     let mut bytes = Vec::new();
     let result = if lower.ends_with(".jpg") || lower.ends_with(".jpeg") {
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality).encode_image(image)
+        match (u16::try_from(image.width()), u16::try_from(image.height())) {
+            (Ok(w), Ok(h)) => jpeg_encoder::Encoder::new(&mut bytes, quality)
+                .encode(image.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
+                .map_err(|e| image::ImageError::IoError(std::io::Error::other(e.to_string()))),
+            // Past JPEG's 65535-pixel limit: the same error as image's encoder gives.
+            _ => image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality)
+                .encode_image(image),
+        }
     } else {
         let format = image::ImageFormat::from_path(path).unwrap_or(image::ImageFormat::Png);
         image.write_to(&mut std::io::Cursor::new(&mut bytes), format)
