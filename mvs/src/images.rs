@@ -127,6 +127,55 @@ pub fn capture_working_sizes(
         .collect()
 }
 
+/// A JPEG of `full` size wanted at `size`, at most half of it: decoded with DCT scaling at the
+/// smallest of 1/2, 1/4, 1/8 that is still at least `size` (a 12 MP photo for 1651-pixel depth
+/// maps: half the decoding work and a quarter of the resampling). `None` when that does not
+/// apply (not a JPEG, not 8-bit grey or RGB, not a reduction of at least 2).
+fn decode_jpeg_reduced(
+    path: &Path,
+    full: (u32, u32),
+    size: (u32, u32),
+) -> Result<Option<image::RgbImage>, MvsError> {
+    if size.0.saturating_mul(2) > full.0 || size.1.saturating_mul(2) > full.1 {
+        return Ok(None);
+    }
+    let is_jpeg = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"));
+    if !is_jpeg {
+        return Ok(None);
+    }
+    let bad =
+        |e: &dyn std::fmt::Display| MvsError::bad_file(path, format!("cannot read image: {e}"));
+    let file = std::fs::File::open(path).map_err(|e| MvsError::io(path, e))?;
+    let mut decoder = jpeg_decoder::Decoder::new(std::io::BufReader::new(file));
+    decoder.read_info().map_err(|e| bad(&e))?;
+    let Some(info) = decoder.info() else {
+        return Ok(None);
+    };
+    if (u32::from(info.width), u32::from(info.height)) != full {
+        return Err(bad(&format!(
+            "image is {}x{} but its camera is {}x{}",
+            info.width, info.height, full.0, full.1
+        )));
+    }
+    let to_u16 = |v: u32| u16::try_from(v).unwrap_or(u16::MAX);
+    let (w, h) = decoder
+        .scale(to_u16(size.0), to_u16(size.1))
+        .map_err(|e| bad(&e))?;
+    let pixels = decoder.decode().map_err(|e| bad(&e))?;
+    let (w, h) = (u32::from(w), u32::from(h));
+    let rgb = match info.pixel_format {
+        jpeg_decoder::PixelFormat::RGB24 => pixels,
+        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&v| [v, v, v]).collect(),
+        _ => return Ok(None),
+    };
+    image::RgbImage::from_raw(w, h, rgb)
+        .map(Some)
+        .ok_or_else(|| bad(&"the JPEG decoded to fewer pixels than its size"))
+}
+
 /// Reads an image, checks it has the size its camera claims, and resamples it to `size`.
 /// A mask (non-zero = keep), if given, has the image's full size or the working size `size`.
 pub fn load_view_image(
@@ -147,21 +196,28 @@ pub fn load_view_image(
             ),
         ));
     }
-    let img = image::open(path)
-        .map_err(|e| MvsError::bad_file(path, format!("cannot read image: {e}")))?
-        .to_rgb8();
-    if img.dimensions() != expected_size {
-        return Err(MvsError::bad_file(
-            path,
-            format!(
-                "image is {}x{} but its camera is {}x{}",
-                img.width(),
-                img.height(),
-                expected_size.0,
-                expected_size.1
-            ),
-        ));
-    }
+    // A reduced decode checks the JPEG's own size against the camera's.
+    let img = match decode_jpeg_reduced(path, expected_size, size)? {
+        Some(img) => img,
+        None => {
+            let img = image::open(path)
+                .map_err(|e| MvsError::bad_file(path, format!("cannot read image: {e}")))?
+                .to_rgb8();
+            if img.dimensions() != expected_size {
+                return Err(MvsError::bad_file(
+                    path,
+                    format!(
+                        "image is {}x{} but its camera is {}x{}",
+                        img.width(),
+                        img.height(),
+                        expected_size.0,
+                        expected_size.1
+                    ),
+                ));
+            }
+            img
+        }
+    };
     let img = if img.dimensions() == size {
         img
     } else {
@@ -211,6 +267,52 @@ pub fn load_view_image(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_jpeg_wanted_at_half_size_or_less_is_decoded_reduced() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("photo.jpg");
+        let img = image::RgbImage::from_fn(400, 300, |x, y| {
+            let v = |a: f64| (127.5 + 127.0 * a.sin()) as u8;
+            image::Rgb([
+                v(x as f64 * 0.05),
+                v(y as f64 * 0.07),
+                v((x + y) as f64 * 0.03),
+            ])
+        });
+        img.save(&path).unwrap();
+        let size = (150, 112);
+        assert!(decode_jpeg_reduced(&path, (400, 300), size)
+            .unwrap()
+            .is_some_and(|r| r.dimensions() == (200, 150)));
+        let ours = load_view_image(&path, (400, 300), size, None).unwrap();
+        let full = image::imageops::resize(
+            &image::open(&path).unwrap().to_rgb8(),
+            size.0,
+            size.1,
+            FilterType::Triangle,
+        );
+        let diff: f64 = ours
+            .rgb
+            .iter()
+            .zip(full.pixels())
+            .map(|(a, b)| {
+                (0..3)
+                    .map(|c| (a[c] as f64 - b.0[c] as f64).abs())
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (3 * ours.rgb.len()) as f64;
+        assert!(diff < 2.0, "mean abs difference to the full decode {diff}");
+        // Not at most half: the full decode.
+        assert!(decode_jpeg_reduced(&path, (400, 300), (201, 150))
+            .unwrap()
+            .is_none());
+        // A camera of another size: refused, naming the file.
+        let err = load_view_image(&path, (800, 600), (150, 112), None).unwrap_err();
+        assert!(err.to_string().contains("photo.jpg"), "{err}");
+        assert!(decode_jpeg_reduced(&path, (200, 200), (50, 50)).is_err());
+    }
 
     #[test]
     fn capture_sizes_fit_the_pixel_budget() {
