@@ -15,10 +15,10 @@ pub struct SiftExtractionOptions {
     pub first_octave: i32,
     /// With `first_octave` -1, only images whose larger side (as given, before
     /// `max_image_size`) is at most this are doubled; larger ones start at octave 0. Default
-    /// 3200, the default `max_image_size`: an image that COLMAP would first downscale and then
-    /// double (a 4272-pixel photo to 3200 and on to 6400) is not doubled. COLMAP doubles all
-    /// (`u32::MAX` here). On 66 photos of 4272 x 2848, sparse takes 40 s and 0.68 GB instead of
-    /// 92 s and 1.88 GB; the mean rotation error against the truth grows from 0.006 to 0.014 deg.
+    /// `u32::MAX`: all, as COLMAP. 3200 (do not double what `max_image_size` downscales) halves
+    /// sparse on 66 photos of 4272 x 2848 (92 -> 40 s, 1.88 -> 0.68 GB; rotation error mean 0.006
+    /// -> 0.014 deg) but on 216 photos of 8256 x 5504 leaves 11,240 points and a 0.144 deg worst
+    /// rotation (0.079 doubled).
     pub max_doubled_size: u32,
     /// Number of octaves (fewer when the image is too small). Default 4.
     pub num_octaves: usize,
@@ -49,7 +49,7 @@ impl Default for SiftExtractionOptions {
             max_image_size: 3200,
             max_num_features: 8192,
             first_octave: -1,
-            max_doubled_size: 3200,
+            max_doubled_size: u32::MAX,
             num_octaves: 4,
             octave_resolution: 3,
             peak_threshold: 0.02 / 3.0,

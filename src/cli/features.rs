@@ -43,8 +43,8 @@ pub struct FeaturesArgs {
     #[arg(long, default_value_t = -1, allow_negative_numbers = true)]
     pub first_octave: i32,
     /// With first octave -1, double only images whose larger side is at most this; larger ones
-    /// start at octave 0 (COLMAP doubles all: 4294967295).
-    #[arg(long, default_value_t = 3200)]
+    /// start at octave 0 (default: all, as COLMAP).
+    #[arg(long, default_value_t = u32::MAX)]
     pub max_doubled_size: u32,
     /// DoG peak threshold.
     #[arg(long, default_value_t = 0.02 / 3.0)]

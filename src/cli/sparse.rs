@@ -105,6 +105,10 @@ pub struct SparseArgs {
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     #[arg(long, default_value_t = 30)]
     pub abs_pose_min_num_inliers: usize,
+    /// SIFT doubles (first octave -1) only images whose larger side is at most this (default:
+    /// all, as COLMAP; 3200 halves sparse on 12 MP photos at some accuracy).
+    #[arg(long, default_value_t = sherd_sift::SiftExtractionOptions::default().max_doubled_size)]
+    pub max_doubled_size: u32,
     /// Refine the principal point in every bundle adjustment (COLMAP's default: fixed at the
     /// centre); the same as `--principal-point always`.
     #[arg(long, conflicts_with = "principal_point")]
@@ -339,6 +343,10 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             }),
         track_min_shared: args.track_min_shared,
         track_pairs_per_image: args.track_pairs_per_image,
+        extraction: sherd_sift::SiftExtractionOptions {
+            max_doubled_size: args.max_doubled_size,
+            ..Default::default()
+        },
         calibrated: known,
         mapper: sherd_sfm::mapper::MapperOptions {
             abs_pose_min_num_inliers: args.abs_pose_min_num_inliers,

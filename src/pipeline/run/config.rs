@@ -69,6 +69,9 @@ pub struct SparseSection {
     pub track_pairs_per_image: usize,
     /// Mapper: minimum inliers to register an image (COLMAP: 30).
     pub abs_pose_min_num_inliers: usize,
+    /// SIFT doubles (first octave -1) only photos whose larger side is at most this many
+    /// pixels (default 4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos).
+    pub max_doubled_size: u32,
     /// Principal point: "fixed" (COLMAP's default), "final" (refined in a last global
     /// refinement once every image is registered) or "always" (in every bundle adjustment).
     pub principal_point: String,
@@ -224,6 +227,7 @@ impl Default for SparseSection {
             track_min_shared: 15,
             track_pairs_per_image: crate::pipeline::sparse::TRACK_PAIRS_PER_IMAGE,
             abs_pose_min_num_inliers: 30,
+            max_doubled_size: sherd_sift::SiftExtractionOptions::default().max_doubled_size,
             principal_point: "fixed".into(),
         }
     }
@@ -359,6 +363,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "sparse",
         "abs_pose_min_num_inliers",
         "Mapper: minimum inliers to register an image (COLMAP: 30).",
+    ),
+    (
+        "sparse",
+        "max_doubled_size",
+        "SIFT doubles (first octave -1) only photos whose larger side is at most this many pixels (4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos at some accuracy).",
     ),
     (
         "sparse",

@@ -86,6 +86,10 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 },
                 track_min_shared: cfg.sparse.track_min_shared,
                 track_pairs_per_image: cfg.sparse.track_pairs_per_image,
+                extraction: sherd_sift::SiftExtractionOptions {
+                    max_doubled_size: cfg.sparse.max_doubled_size,
+                    ..Default::default()
+                },
                 calibrated: known,
                 mapper: sherd_sfm::mapper::MapperOptions {
                     abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
