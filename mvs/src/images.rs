@@ -127,6 +127,17 @@ pub fn capture_working_sizes(
         .collect()
 }
 
+/// The error of an image whose size is not its camera's.
+fn size_mismatch(path: &Path, got: (u32, u32), camera: (u32, u32)) -> MvsError {
+    MvsError::bad_file(
+        path,
+        format!(
+            "image is {}x{} but its camera is {}x{}",
+            got.0, got.1, camera.0, camera.1
+        ),
+    )
+}
+
 /// A JPEG of `full` size wanted at `size`, at most half of it: decoded with DCT scaling at the
 /// smallest of 1/2, 1/4, 1/8 that is still at least `size` (a 12 MP photo for 1651-pixel depth
 /// maps: half the decoding work and a quarter of the resampling). `None` when that does not
@@ -155,10 +166,11 @@ fn decode_jpeg_reduced(
         return Ok(None);
     };
     if (u32::from(info.width), u32::from(info.height)) != full {
-        return Err(bad(&format!(
-            "image is {}x{} but its camera is {}x{}",
-            info.width, info.height, full.0, full.1
-        )));
+        return Err(size_mismatch(
+            path,
+            (u32::from(info.width), u32::from(info.height)),
+            full,
+        ));
     }
     let to_u16 = |v: u32| u16::try_from(v).unwrap_or(u16::MAX);
     let (w, h) = decoder
@@ -188,13 +200,7 @@ pub fn load_view_image(
     let header_size =
         crate::undistort::image_size(path, crate::undistort::DEFAULT_MAX_INPUT_PIXELS)?;
     if header_size != expected_size {
-        return Err(MvsError::bad_file(
-            path,
-            format!(
-                "image is {}x{} but its camera is {}x{}",
-                header_size.0, header_size.1, expected_size.0, expected_size.1
-            ),
-        ));
+        return Err(size_mismatch(path, header_size, expected_size));
     }
     // A reduced decode checks the JPEG's own size against the camera's.
     let img = match decode_jpeg_reduced(path, expected_size, size)? {
@@ -204,16 +210,7 @@ pub fn load_view_image(
                 .map_err(|e| MvsError::bad_file(path, format!("cannot read image: {e}")))?
                 .to_rgb8();
             if img.dimensions() != expected_size {
-                return Err(MvsError::bad_file(
-                    path,
-                    format!(
-                        "image is {}x{} but its camera is {}x{}",
-                        img.width(),
-                        img.height(),
-                        expected_size.0,
-                        expected_size.1
-                    ),
-                ));
+                return Err(size_mismatch(path, img.dimensions(), expected_size));
             }
             img
         }

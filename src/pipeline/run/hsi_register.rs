@@ -664,18 +664,26 @@ pub fn refine_in_model(
     }
     let photo_sift = sherd_sift::SiftExtractionOptions::default();
     let hsi_sift = hsi_extraction(opts);
-    let extract = |path: &std::path::Path,
-                   sift: &sherd_sift::SiftExtractionOptions|
+    let read = |path: &std::path::Path| {
+        sherd_sift::grey::read_grey(path)
+            .with_context(|| format!("cannot decode {}", path.display()))
+    };
+    let features_of = |grey: &sherd_sift::GreyImage,
+                       path: &std::path::Path,
+                       sift: &sherd_sift::SiftExtractionOptions|
      -> anyhow::Result<Features> {
-        let grey = sherd_sift::grey::read_grey(path)
-            .with_context(|| format!("cannot decode {}", path.display()))?;
-        sherd_sift::extract_grey(&grey, sift)
+        sherd_sift::extract_grey(grey, sift)
             .with_context(|| format!("features of {}", path.display()))
     };
-    let hsi_features = extract(hsi_image, &hsi_sift)?;
+    // Decoded once: its keypoints, then its patches.
+    let hsi_grey = read(hsi_image)?;
+    let hsi_features = features_of(&hsi_grey, hsi_image, &hsi_sift)?;
     let features: Vec<Features> = chosen
         .par_iter()
-        .map(|&c| extract(candidates[c].1, &photo_sift))
+        .map(|&c| {
+            let path = candidates[c].1;
+            features_of(&read(path)?, path, &photo_sift)
+        })
         .collect::<anyhow::Result<_>>()?;
     let photos: Vec<Photo> = chosen
         .iter()
@@ -700,8 +708,6 @@ pub fn refine_in_model(
             .iter()
             .map(|&c| (candidates[c].0, candidates[c].1.as_path(), candidates[c].2))
             .collect();
-        let hsi_grey = sherd_sift::grey::read_grey(hsi_image)
-            .with_context(|| format!("cannot decode {}", hsi_image.display()))?;
         let aligned = patch_registration(
             model,
             hsi_camera,
