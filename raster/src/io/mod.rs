@@ -1,9 +1,11 @@
-//! Mesh file formats: PLY, OBJ (+MTL), glTF/GLB. `read_mesh` / `write_mesh` pick the format
-//! from the file extension.
+//! Mesh file formats: PLY, OBJ (+MTL), glTF/GLB, and the enriched GLB (mesh, HSI layers, HSI
+//! camera and targets in one file). `read_mesh` / `write_mesh` pick the format from the file
+//! extension.
 //!
 //! All writers build the file in memory, write it to `<path>.tmp` and rename, so a failed write
 //! never leaves a half-written output.
 
+pub mod enriched_glb;
 pub mod glb;
 pub mod gltf_read;
 pub mod obj;
@@ -12,6 +14,10 @@ mod texture;
 
 use std::path::Path;
 
+pub use enriched_glb::{
+    approach_rotation, encode_enriched_glb, write_enriched_glb, EnrichedGlb, GltfCamera, HsiLayer,
+    HsiOverlay, LayerSampling, Marker, MarkerGroup,
+};
 pub use glb::{write_glb, ExtraNode, GlbOptions, TextureEncoding};
 pub use gltf_read::read_gltf;
 pub use obj::{read_obj, write_obj};
