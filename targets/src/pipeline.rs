@@ -24,7 +24,7 @@ impl TargetOptions {
         Self {
             rim: RimOptions::reference(),
             xrf: crate::xrf::XrfOptions::reference(),
-            raman: RamanOptions::default(),
+            raman: RamanOptions::reference(),
         }
     }
 
@@ -39,6 +39,9 @@ impl TargetOptions {
         }
         if !positive(self.rim.rim_angle_deg) || self.rim.rim_angle_deg >= 180.0 {
             return bad("rim angle must be in (0, 180) degrees");
+        }
+        if !(self.raman.margin_px >= 0.0 && self.raman.margin_px.is_finite()) {
+            return bad("the Raman margin must be a finite number of pixels >= 0");
         }
         if self.raman.max_pixels_per_blob < 2 || self.xrf.max_candidates == 0 {
             return bad("candidate limits must be at least 2");

@@ -29,6 +29,12 @@ pub struct RamanOptions {
     pub xrf_close_px: usize,
     pub other_close_px: usize,
     pub blob_close_px: usize,
+    /// Every target (and every pXRF target a cluster claims) lies at least this many pixels of
+    /// the label image inside its cluster (the closed blob), so that an error of the HSI pose
+    /// or of the cluster boundary this large still leaves it on the cluster's material. In the
+    /// label image's own pixels (not scaled: it stands for a measured registration error).
+    /// The reference: 0.
+    pub margin_px: f64,
 }
 
 impl Default for RamanOptions {
@@ -49,6 +55,21 @@ impl Default for RamanOptions {
             xrf_close_px: 15,
             other_close_px: 7,
             blob_close_px: 5,
+            margin_px: DEFAULT_MARGIN_PX,
+        }
+    }
+}
+
+/// Default [`RamanOptions::margin_px`]: twice the about one pixel that cluster boundaries and a
+/// guided HSI registration (sub-pixel residuals) are off by.
+pub const DEFAULT_MARGIN_PX: f64 = 2.0;
+
+impl RamanOptions {
+    /// The reference's rules: no margin inside the cluster.
+    pub fn reference() -> Self {
+        Self {
+            margin_px: 0.0,
+            ..Self::default()
         }
     }
 }
@@ -326,9 +347,16 @@ impl RamanContext<'_> {
         if xrf.is_empty() {
             return out;
         }
-        let prepared: Vec<(Mask, Vec<f32>)> = clusters
+        let margin = self.options.margin_px;
+        // Per cluster: the closed mask, the distance to it, and (with a margin) the depth of
+        // each pixel inside it.
+        let prepared: Vec<(Mask, Vec<f32>, Option<Vec<f32>>)> = clusters
             .iter()
-            .map(|(_, m)| (m.close(close_px), chamfer_distance(m)))
+            .map(|(_, m)| {
+                let closed = m.close(close_px);
+                let depth = (margin > 0.0).then(|| inside_depth(&closed));
+                (closed, chamfer_distance(m), depth)
+            })
             .collect();
         let w = self.labels.width as usize;
         for t in xrf {
@@ -345,9 +373,10 @@ impl RamanContext<'_> {
             // Stricter than the reference: a pixel of another cluster never adopts the point;
             // the closing only bridges unlabelled holes (specular pixels).
             let under = self.labels.labels[idx];
-            for (ci, (closed, dt)) in prepared.iter().enumerate() {
+            for (ci, (closed, dt, depth)) in prepared.iter().enumerate() {
                 let label_ok = under == 0 || under == clusters[ci].0;
-                if label_ok && closed.data[idx] && best.is_none_or(|(_, d)| dt[idx] < d) {
+                let deep = depth.as_ref().is_none_or(|d| d[idx] as f64 >= margin);
+                if label_ok && deep && closed.data[idx] && best.is_none_or(|(_, d)| dt[idx] < d) {
                     best = Some((ci, dt[idx]));
                 }
             }
@@ -414,12 +443,7 @@ impl RamanContext<'_> {
                 img.data[r as usize * w + c as usize] = true;
             }
             let closed = img.close(scaled_odd(opts.blob_close_px, f));
-            let outside = Mask {
-                width: w,
-                height: h,
-                data: closed.data.iter().map(|b| !b).collect(),
-            };
-            let depth = chamfer_distance(&outside);
+            let depth = inside_depth(&closed);
             let depths: Vec<f32> = cand
                 .pixels
                 .iter()
@@ -434,6 +458,11 @@ impl RamanContext<'_> {
             // depth exactly (e.g. 4a = 0.4 * 10a); a small tolerance decides such ties the same
             // way whatever the float rounding of the sums.
             let thr = max_depth.min((1.0f64).max(opts.interior_fraction * max_depth)) - 1e-3;
+            // The margin: a blob too thin to hold a target that far inside gives none.
+            if opts.margin_px > 0.0 && max_depth < opts.margin_px {
+                continue;
+            }
+            let thr = thr.max(opts.margin_px - 1e-3);
             let mut core: Vec<(u32, u32)> = cand
                 .pixels
                 .iter()
@@ -539,6 +568,9 @@ impl RamanContext<'_> {
                     if r as usize >= h || c as usize >= w || !mask.at(c as usize, r as usize) {
                         continue;
                     }
+                    if (depth[r as usize * w + c as usize] as f64) < opts.margin_px - 1e-3 {
+                        continue;
+                    }
                     if let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) {
                         if avoid_ok(&point, &chosen) {
                             pick =
@@ -566,6 +598,16 @@ impl RamanContext<'_> {
         }
         chosen
     }
+}
+
+/// Per pixel: the chamfer distance to the nearest pixel outside `mask` (0 outside it).
+fn inside_depth(mask: &Mask) -> Vec<f32> {
+    let outside = Mask {
+        width: mask.width,
+        height: mask.height,
+        data: mask.data.iter().map(|b| !b).collect(),
+    };
+    chamfer_distance(&outside)
 }
 
 /// Splits a blob into `need` pieces along its principal axis (equal projection ranges). Unlike

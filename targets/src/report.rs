@@ -190,6 +190,10 @@ pub struct RamanReport {
     pub artifact: String,
     pub mesh: String,
     pub silhouette_iou: Option<f64>,
+    /// HSI pixels every target (and pXRF claim) keeps inside its cluster (registration
+    /// uncertainty); absent in reports written before it existed.
+    #[serde(default)]
+    pub margin_px: f64,
     pub results: Vec<RamanClusterJson>,
     pub schema_version: String,
     pub units: String,
@@ -293,6 +297,7 @@ pub fn raman_report(sel: &Selection, options: &TargetOptions, ctx: &ReportContex
         artifact: ctx.artifact.clone(),
         mesh: ctx.mesh.clone(),
         silhouette_iou: ctx.silhouette_iou.map(|v| r(v, 4)),
+        margin_px: r(options.raman.margin_px, 3),
         results: results.collect(),
         schema_version: SCHEMA_VERSION.into(),
         units: "cm".into(),
