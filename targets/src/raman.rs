@@ -35,6 +35,9 @@ pub struct RamanOptions {
     /// label image's own pixels (not scaled: it stands for a measured registration error).
     /// The reference: 0.
     pub margin_px: f64,
+    /// When the blobs give fewer targets than wanted (blobs too thin for the margin, specks),
+    /// split the largest blob along its axis and place the others there. The reference: off.
+    pub split_when_short: bool,
 }
 
 impl Default for RamanOptions {
@@ -56,6 +59,7 @@ impl Default for RamanOptions {
             other_close_px: 7,
             blob_close_px: 5,
             margin_px: DEFAULT_MARGIN_PX,
+            split_when_short: true,
         }
     }
 }
@@ -69,6 +73,7 @@ impl RamanOptions {
     pub fn reference() -> Self {
         Self {
             margin_px: 0.0,
+            split_when_short: false,
             ..Self::default()
         }
     }
@@ -433,168 +438,190 @@ impl RamanContext<'_> {
         let gap = opts.gap_cm.max(2.1 * opts.half_size_cm);
         let (w, h) = (mask.width, mask.height);
         let mut chosen: Vec<RamanTarget> = Vec::new();
-        for cand in self.candidates(mask, n_points) {
-            if chosen.len() >= n_points {
-                break;
-            }
-            // Interior filter: keep pixels deep inside the (closed) candidate.
-            let mut img = Mask::new(w, h);
-            for &(r, c) in &cand.pixels {
-                img.data[r as usize * w + c as usize] = true;
-            }
-            let closed = img.close(scaled_odd(opts.blob_close_px, f));
-            let depth = inside_depth(&closed);
-            let depths: Vec<f32> = cand
-                .pixels
-                .iter()
-                .map(|&(r, c)| depth[r as usize * w + c as usize])
-                .collect();
-            let max_depth = depths
-                .iter()
-                .cloned()
-                .filter(|d| d.is_finite())
-                .fold(0.0f32, f32::max) as f64;
-            // Chamfer depths are sums of the two step lengths, so `0.4 * max` often equals a
-            // depth exactly (e.g. 4a = 0.4 * 10a); a small tolerance decides such ties the same
-            // way whatever the float rounding of the sums.
-            let thr = max_depth.min((1.0f64).max(opts.interior_fraction * max_depth)) - 1e-3;
-            // The margin: a blob too thin to hold a target that far inside gives none.
-            if opts.margin_px > 0.0 && max_depth < opts.margin_px {
-                continue;
-            }
-            let thr = thr.max(opts.margin_px - 1e-3);
-            let mut core: Vec<(u32, u32)> = cand
-                .pixels
-                .iter()
-                .zip(&depths)
-                .filter(|(_, &d)| d as f64 >= thr)
-                .map(|(p, _)| *p)
-                .collect();
-            if core.is_empty() {
-                core = cand.pixels.clone();
-            }
-            if core.len() > opts.max_pixels_per_blob {
-                let m = opts.max_pixels_per_blob;
-                core = (0..m)
-                    .map(|i| core[(i as f64 * (core.len() - 1) as f64 / (m - 1) as f64) as usize])
-                    .collect();
-            }
-            struct Scored {
-                flat: f64,
-                rim_def: f64,
-                oth_def: f64,
-                point: Point3<f64>,
-                face: u32,
-                bary: [f64; 3],
-                pixel: (u32, u32),
-            }
-            let mut scored: Vec<Scored> = Vec::new();
-            for &(r, c) in &core {
-                let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) else {
-                    continue;
-                };
-                let hl = interpolate_scalar(
-                    &self.desc.curvature_local,
-                    &self.desc.faces[face as usize],
-                    &bary,
-                );
-                let pull = (opts.centre_pull_per_px / f)
-                    * ((r as f64 - cand.centroid.0).hypot(c as f64 - cand.centroid.1));
-                let rim_def = self.rim.deficit(&point, opts.min_rim_dist_cm);
-                let oth_def = d_other.map_or(0.0, |d| {
-                    (1.0 - d[r as usize * w + c as usize] as f64 / (opts.other_gap_px * f)).max(0.0)
-                });
-                scored.push(Scored {
-                    flat: hl + pull,
-                    rim_def,
-                    oth_def,
-                    point,
-                    face,
-                    bary,
-                    pixel: (r, c),
-                });
-            }
-            let avoid_ok = |p: &Point3<f64>, chosen: &[RamanTarget]| {
-                chosen.iter().all(|t| (t.point_cm - p).norm() >= gap)
-                    && excluded.iter().all(|e| (e - p).norm() >= gap)
-            };
-            let mut pick: Option<Pick> = None;
-            if !scored.is_empty() {
-                let lo = scored.iter().map(|s| s.flat).fold(f64::INFINITY, f64::min);
-                let hi = scored
-                    .iter()
-                    .map(|s| s.flat)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                let rng = (hi - lo).max(1e-9);
-                let mut order: Vec<(f64, usize)> = scored
-                    .iter()
-                    .enumerate()
-                    .map(|(i, s)| {
-                        (
-                            (s.flat - lo) / rng
-                                + opts.weight_rim * s.rim_def
-                                + opts.weight_other * s.oth_def,
-                            i,
-                        )
-                    })
-                    .collect();
-                order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                for (score, i) in order {
-                    let s = &scored[i];
-                    if avoid_ok(&s.point, &chosen) {
-                        pick = Some((
-                            s.point,
-                            s.face,
-                            s.bary,
-                            (s.pixel.1 as f64 + 0.5, s.pixel.0 as f64 + 0.5),
-                            Some(score),
-                        ));
-                        break;
-                    }
+        let mut queue = self.candidates(mask, n_points);
+        let mut split_pass = false;
+        loop {
+            for cand in std::mem::take(&mut queue) {
+                if chosen.len() >= n_points {
+                    break;
                 }
-            }
-            if pick.is_none() {
-                // Fallback of the reference: the centroid, then pixels nearest to it.
-                let (cy, cx) = cand.centroid;
-                let mut order: Vec<(f64, (u32, u32))> = cand
+                // Interior filter: keep pixels deep inside the (closed) candidate.
+                let mut img = Mask::new(w, h);
+                for &(r, c) in &cand.pixels {
+                    img.data[r as usize * w + c as usize] = true;
+                }
+                let closed = img.close(scaled_odd(opts.blob_close_px, f));
+                let depth = inside_depth(&closed);
+                let depths: Vec<f32> = cand
                     .pixels
                     .iter()
-                    .map(|&(r, c)| ((r as f64 - cy).powi(2) + (c as f64 - cx).powi(2), (r, c)))
+                    .map(|&(r, c)| depth[r as usize * w + c as usize])
                     .collect();
-                order.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let first =
-                    std::iter::once((cy.floor().max(0.0) as u32, cx.floor().max(0.0) as u32));
-                for (r, c) in first.chain(order.into_iter().map(|o| o.1)) {
-                    if r as usize >= h || c as usize >= w || !mask.at(c as usize, r as usize) {
+                let max_depth = depths
+                    .iter()
+                    .cloned()
+                    .filter(|d| d.is_finite())
+                    .fold(0.0f32, f32::max) as f64;
+                // Chamfer depths are sums of the two step lengths, so `0.4 * max` often equals a
+                // depth exactly (e.g. 4a = 0.4 * 10a); a small tolerance decides such ties the same
+                // way whatever the float rounding of the sums.
+                let thr = max_depth.min((1.0f64).max(opts.interior_fraction * max_depth)) - 1e-3;
+                // The margin: a blob too thin to hold a target that far inside gives none.
+                if opts.margin_px > 0.0 && max_depth < opts.margin_px {
+                    continue;
+                }
+                let thr = thr.max(opts.margin_px - 1e-3);
+                let mut core: Vec<(u32, u32)> = cand
+                    .pixels
+                    .iter()
+                    .zip(&depths)
+                    .filter(|(_, &d)| d as f64 >= thr)
+                    .map(|(p, _)| *p)
+                    .collect();
+                if core.is_empty() {
+                    core = cand.pixels.clone();
+                }
+                if core.len() > opts.max_pixels_per_blob {
+                    let m = opts.max_pixels_per_blob;
+                    core = (0..m)
+                        .map(|i| {
+                            core[(i as f64 * (core.len() - 1) as f64 / (m - 1) as f64) as usize]
+                        })
+                        .collect();
+                }
+                struct Scored {
+                    flat: f64,
+                    rim_def: f64,
+                    oth_def: f64,
+                    point: Point3<f64>,
+                    face: u32,
+                    bary: [f64; 3],
+                    pixel: (u32, u32),
+                }
+                let mut scored: Vec<Scored> = Vec::new();
+                for &(r, c) in &core {
+                    let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) else {
                         continue;
-                    }
-                    if (depth[r as usize * w + c as usize] as f64) < opts.margin_px - 1e-3 {
-                        continue;
-                    }
-                    if let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) {
-                        if avoid_ok(&point, &chosen) {
-                            pick =
-                                Some((point, face, bary, (c as f64 + 0.5, r as f64 + 0.5), None));
+                    };
+                    let hl = interpolate_scalar(
+                        &self.desc.curvature_local,
+                        &self.desc.faces[face as usize],
+                        &bary,
+                    );
+                    let pull = (opts.centre_pull_per_px / f)
+                        * ((r as f64 - cand.centroid.0).hypot(c as f64 - cand.centroid.1));
+                    let rim_def = self.rim.deficit(&point, opts.min_rim_dist_cm);
+                    let oth_def = d_other.map_or(0.0, |d| {
+                        (1.0 - d[r as usize * w + c as usize] as f64 / (opts.other_gap_px * f))
+                            .max(0.0)
+                    });
+                    scored.push(Scored {
+                        flat: hl + pull,
+                        rim_def,
+                        oth_def,
+                        point,
+                        face,
+                        bary,
+                        pixel: (r, c),
+                    });
+                }
+                let avoid_ok = |p: &Point3<f64>, chosen: &[RamanTarget]| {
+                    chosen.iter().all(|t| (t.point_cm - p).norm() >= gap)
+                        && excluded.iter().all(|e| (e - p).norm() >= gap)
+                };
+                let mut pick: Option<Pick> = None;
+                if !scored.is_empty() {
+                    let lo = scored.iter().map(|s| s.flat).fold(f64::INFINITY, f64::min);
+                    let hi = scored
+                        .iter()
+                        .map(|s| s.flat)
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    let rng = (hi - lo).max(1e-9);
+                    let mut order: Vec<(f64, usize)> = scored
+                        .iter()
+                        .enumerate()
+                        .map(|(i, s)| {
+                            (
+                                (s.flat - lo) / rng
+                                    + opts.weight_rim * s.rim_def
+                                    + opts.weight_other * s.oth_def,
+                                i,
+                            )
+                        })
+                        .collect();
+                    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    for (score, i) in order {
+                        let s = &scored[i];
+                        if avoid_ok(&s.point, &chosen) {
+                            pick = Some((
+                                s.point,
+                                s.face,
+                                s.bary,
+                                (s.pixel.1 as f64 + 0.5, s.pixel.0 as f64 + 0.5),
+                                Some(score),
+                            ));
+                            break;
                         }
-                        break;
                     }
                 }
+                if pick.is_none() {
+                    // Fallback of the reference: the centroid, then pixels nearest to it.
+                    let (cy, cx) = cand.centroid;
+                    let mut order: Vec<(f64, (u32, u32))> = cand
+                        .pixels
+                        .iter()
+                        .map(|&(r, c)| ((r as f64 - cy).powi(2) + (c as f64 - cx).powi(2), (r, c)))
+                        .collect();
+                    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    let first =
+                        std::iter::once((cy.floor().max(0.0) as u32, cx.floor().max(0.0) as u32));
+                    for (r, c) in first.chain(order.into_iter().map(|o| o.1)) {
+                        if r as usize >= h || c as usize >= w || !mask.at(c as usize, r as usize) {
+                            continue;
+                        }
+                        if (depth[r as usize * w + c as usize] as f64) < opts.margin_px - 1e-3 {
+                            continue;
+                        }
+                        if let Some((point, face, bary)) = self.pixel_hit(c, r, face_in, label_id) {
+                            if avoid_ok(&point, &chosen) {
+                                pick = Some((
+                                    point,
+                                    face,
+                                    bary,
+                                    (c as f64 + 0.5, r as f64 + 0.5),
+                                    None,
+                                ));
+                            }
+                            break;
+                        }
+                    }
+                }
+                let Some((point, face, bary, pixel, score)) = pick else {
+                    continue;
+                };
+                chosen.push(RamanTarget {
+                    rank: chosen.len() + 1,
+                    source: RamanSource::Auto,
+                    xrf_rank: None,
+                    point_cm: point,
+                    normal: self.normal_at(face, &bary),
+                    pixel: Some([pixel.0, pixel.1]),
+                    n_px: Some(cand.pixels.len()),
+                    face: Some(face),
+                    rim_dist_cm: self.rim.distance(&point),
+                    score,
+                });
             }
-            let Some((point, face, bary, pixel, score)) = pick else {
-                continue;
-            };
-            chosen.push(RamanTarget {
-                rank: chosen.len() + 1,
-                source: RamanSource::Auto,
-                xrf_rank: None,
-                point_cm: point,
-                normal: self.normal_at(face, &bary),
-                pixel: Some([pixel.0, pixel.1]),
-                n_px: Some(cand.pixels.len()),
-                face: Some(face),
-                rim_dist_cm: self.rim.distance(&point),
-                score,
-            });
+            // Blobs too thin for the margin (or specks) gave no target: the largest blob, split
+            // along its axis, can still hold the others (each piece's target keeps the gap).
+            if chosen.len() >= n_points || split_pass || !opts.split_when_short {
+                break;
+            }
+            split_pass = true;
+            let mut blobs = components(mask);
+            blobs.sort_by_key(|b| std::cmp::Reverse(b.pixels.len()));
+            let Some(big) = blobs.first() else { break };
+            queue = split_along_axis(big, n_points - chosen.len() + 1);
         }
         chosen
     }
