@@ -7,6 +7,7 @@
 // Index loops over several parallel arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
+pub mod background;
 pub mod envi;
 pub mod error;
 pub mod features;

@@ -211,3 +211,11 @@ mod tests {
         assert_eq!(quarter_turns(0), 0);
     }
 }
+
+/// Writes `m` as an 8-bit PNG (255 inside, 0 outside), atomically (temporary file, rename).
+pub fn write_mask_png(path: &Path, m: &Mask) -> Result<()> {
+    let data = m.data.iter().map(|&b| if b { 255u8 } else { 0 }).collect();
+    let img = image::GrayImage::from_raw(m.cols as u32, m.rows as u32, data)
+        .ok_or_else(|| SegmentError::InvalidInput("mask buffer size mismatch".into()))?;
+    crate::output::save_png(path, |p| img.save(p))
+}
