@@ -220,7 +220,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    if let Ok(m) = read_model(&dir.join("run/09_hsi_camera/colmap")) {
+    if let Ok(m) = read_model(&dir.join("run/08_hsi_camera/colmap")) {
         if let Some(i) = m.images.values().next() {
             println!(
                 "stage 09 HSI pose: rotation error {:.4} deg, centre error {:.3} % of size",

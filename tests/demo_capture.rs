@@ -39,7 +39,7 @@ fn demo_accepts_a_negative_elevation_range() {
     // Two rings at -45 and +45 degrees: half the cameras below the object.
     assert_eq!(z.iter().filter(|z| **z < 0.0).count(), 6, "{z:?}");
     assert!(dir.path().join("artefact/images/el00_az000.png").exists());
-    assert!(dir.path().join("artefact/hsi/mask.png").exists());
+    assert!(dir.path().join("artefact/truth/hsi_mask.png").exists());
     // No checks ran.
     assert!(!dir.path().join("checks").exists());
 }

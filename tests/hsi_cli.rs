@@ -96,3 +96,46 @@ fn an_unknown_tree_is_refused_before_any_output() {
     assert!(err.contains("kruskal") && err.contains("boruvka"), "{err}");
     assert!(!tmp.path().join("bad").exists());
 }
+
+#[test]
+fn auto_mask_finds_the_sherd_without_a_mask_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mask, _) = write_cube(tmp.path());
+    let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
+        .args(["--threads", "2", "hsi", "cluster", "--auto-mask", "--cube"])
+        .arg(tmp.path().join("cube.hdr"))
+        .arg("-o")
+        .arg(tmp.path().join("auto"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("automatic mask"), "{stderr}");
+    let found = image::open(tmp.path().join("auto/mask.png"))
+        .unwrap()
+        .to_luma8();
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (f, &m) in found.as_raw().iter().zip(&mask) {
+        inter += (*f > 0 && m) as usize;
+        union += (*f > 0 || m) as usize;
+    }
+    let iou = inter as f64 / union as f64;
+    eprintln!("automatic mask IoU {iou:.4}");
+    assert!(iou > 0.97, "IoU {iou}");
+    // --mask and --auto-mask together are refused.
+    let both = Command::new(env!("CARGO_BIN_EXE_sherd"))
+        .args([
+            "hsi",
+            "cluster",
+            "--auto-mask",
+            "--mask",
+            "m.png",
+            "--cube",
+            "c.hdr",
+            "-o",
+            "x",
+        ])
+        .output()
+        .unwrap();
+    assert!(!both.status.success());
+}

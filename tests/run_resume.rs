@@ -73,7 +73,7 @@ fn a_crash_during_densify_resumes_without_redoing_sfm() {
     let again = run_artefact(&artefact, &out, &config).unwrap();
     for st in &again.stages {
         assert!(
-            !matches!(st.status, StageStatus::Done) || st.name == "11_report",
+            !matches!(st.status, StageStatus::Done) || st.name == "12_report",
             "{}",
             again.table()
         );

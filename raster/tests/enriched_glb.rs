@@ -1,7 +1,8 @@
 //! The enriched GLB: a synthetic textured sheet seen by an HSI camera, two HSI layers, targets;
 //! checked with the Khronos validator and read back with the `gltf` crate.
 
-use std::path::Path;
+mod support;
+use support::validate;
 
 use nalgebra::{Point2, Point3, UnitQuaternion, Vector2, Vector3};
 use serde_json::{json, Value};
@@ -189,39 +190,6 @@ fn enriched(mesh: &Mesh) -> EnrichedGlb<'_> {
         extras: Some(json!({"artefact": "sheet", "units": "model"})),
         texture_encoding: TextureEncoding::Png,
     }
-}
-
-/// Runs the Khronos validator on `path`; `None` when node or the package is missing (the same
-/// convention as io_roundtrip.rs: CI installs it with `.ci/install-oracles`).
-fn validate(path: &Path) -> Option<Value> {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    if !Path::new(root)
-        .join(".ci/node/node_modules/gltf-validator")
-        .exists()
-    {
-        eprintln!(
-            "skipping glTF validation: run `bash .ci/install-oracles` to install gltf-validator"
-        );
-        return None;
-    }
-    let script = Path::new(root).join("raster/tests/validate_gltf.mjs");
-    let out = match std::process::Command::new("node")
-        .arg(script)
-        .arg(path)
-        .output()
-    {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("skipping glTF validation: cannot run node ({e})");
-            return None;
-        }
-    };
-    assert!(
-        out.status.success(),
-        "validator failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Some(serde_json::from_slice(&out.stdout).unwrap())
 }
 
 /// The JSON chunk of a GLB.

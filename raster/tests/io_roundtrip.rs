@@ -1,7 +1,8 @@
 //! Round trips through every mesh format, hand-written OBJ / glTF inputs, and the Khronos glTF
 //! validator on the GLBs we write.
 
-use std::path::Path;
+mod support;
+use support::validate;
 
 use nalgebra::{Point3, Vector2, Vector3};
 use sherd_raster::io::{
@@ -311,38 +312,6 @@ fn gltf_node_transforms_and_external_buffers() {
     assert_eq!(m.positions[0], Point3::new(20.0, 0.0, 0.0));
     assert_eq!(m.positions[1], Point3::new(22.0, 0.0, 0.0));
     assert_eq!(m.positions[5], Point3::new(0.0, 1.0, 0.0));
-}
-
-/// Runs the Khronos validator on `path`; `None` when node or the package is missing.
-fn validate(path: &Path) -> Option<serde_json::Value> {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    if !Path::new(root)
-        .join(".ci/node/node_modules/gltf-validator")
-        .exists()
-    {
-        eprintln!(
-            "skipping glTF validation: run `bash .ci/install-oracles` to install gltf-validator"
-        );
-        return None;
-    }
-    let script = Path::new(root).join("raster/tests/validate_gltf.mjs");
-    let out = match std::process::Command::new("node")
-        .arg(script)
-        .arg(path)
-        .output()
-    {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("skipping glTF validation: cannot run node ({e})");
-            return None;
-        }
-    };
-    assert!(
-        out.status.success(),
-        "validator failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Some(serde_json::from_slice(&out.stdout).unwrap())
 }
 
 #[test]

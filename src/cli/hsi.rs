@@ -56,8 +56,13 @@ pub enum HsiCommand {
         #[arg(long)]
         cube: PathBuf,
         /// Mask PNG in viewfinder orientation (rotated by the capture's datacube_angle).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "auto_mask")]
         mask: Option<PathBuf>,
+        /// Without a mask: find the artefact with a spectral background model fitted on the
+        /// frame border (the velvet and support around it); the mask is written as mask.png.
+        /// Limits: the border must show background; see `sherd_segment::background`.
+        #[arg(long)]
+        auto_mask: bool,
         /// datacube_angle in degrees (overrides the capture metadata).
         #[arg(long)]
         angle: Option<i64>,
@@ -190,6 +195,7 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
         HsiCommand::Cluster {
             cube,
             mask,
+            auto_mask,
             angle,
             recipe,
             pca_variance,
@@ -224,6 +230,32 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                     c.lines(),
                     c.samples(),
                 )?),
+                None if auto_mask => {
+                    use sherd_segment::background::{BackgroundOptions, CubeView};
+                    let view = CubeView {
+                        bip: &bip,
+                        lines: c.lines(),
+                        samples: c.samples(),
+                        bands: c.bands(),
+                        bbl: c.header.bbl.as_deref(),
+                    };
+                    let found =
+                        sherd_segment::background::auto_mask(&view, &BackgroundOptions::default())
+                            .with_context(|| {
+                                format!("{}: no automatic mask", c.header_path.display())
+                            })?;
+                    eprintln!(
+                        "automatic mask: {} of {} pixels ({} background classes, {} components)",
+                        found.mask.count(),
+                        c.lines() * c.samples(),
+                        found.classes,
+                        found.components
+                    );
+                    std::fs::create_dir_all(&output)
+                        .with_context(|| format!("cannot create {}", output.display()))?;
+                    sherd_segment::mask::write_mask_png(&output.join("mask.png"), &found.mask)?;
+                    Some(found.mask)
+                }
                 None => None,
             };
             let mut opts = ClusterOptions::for_recipe(match recipe {

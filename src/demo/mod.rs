@@ -444,7 +444,7 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
     })?;
     report.timed("raster", |checks| stages::raster(&artefact, checks))?;
     report.timed("sift", |checks| stages::sift(&artefact, &written, checks))?;
-    report.timed("hsi", |checks| stages::hsi(&artefact, checks))?;
+    let true_mask_labels = report.timed("hsi", |checks| stages::hsi(&artefact, checks))?;
     if !opts.pipeline {
         let sparse = report.timed("sfm", |checks| {
             stages::sfm(&artefact, &written, opts.known_intrinsics, checks)
@@ -475,6 +475,7 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
         }
         report.timed("compare", |checks| {
             pipeline_checks::check_mesh(&artefact, &summary, &truth_from_model, checks)?;
+            pipeline_checks::check_hsi_mask(&artefact, &summary, &true_mask_labels, checks)?;
             pipeline_checks::check_targets(&artefact, &summary, &truth_from_model, checks)
         })?;
     }

@@ -394,3 +394,92 @@ pub fn check_targets(
     );
     Ok(())
 }
+
+/// The clustering mask the run made without `hsi/mask.png` (the mesh's silhouette in its HSI
+/// camera) against the true silhouette, and its clustering against the clustering in the true
+/// mask (`true_mask_labels`, label ids as `labels.png` holds them): the ARI of each against the
+/// painted regions over the same pixels (the true silhouette less the recipe's 5-pixel erosion).
+pub fn check_hsi_mask(
+    artefact: &SyntheticArtefact,
+    summary: &RunSummary,
+    true_mask_labels: &[u16],
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
+    use sherd_segment::mask::{erode_cross, Mask};
+    use sherd_segment::metrics::adjusted_rand_index;
+    let Some(labels_png) = &summary.label_image else {
+        checks.push(Check::at_least("run", "HSI clustering produced", 0.0, 1.0));
+        return Ok(());
+    };
+    let folder = labels_png
+        .parent()
+        .context("label image without a folder")?;
+    let truth = &artefact.hsi.labels;
+    let (cols, rows) = truth.dimensions();
+    let inside: Vec<bool> = truth
+        .as_raw()
+        .iter()
+        .map(|&l| l != sherd_synth::render::BACKGROUND_LABEL)
+        .collect();
+    let true_mask = Mask {
+        rows: rows as usize,
+        cols: cols as usize,
+        data: inside,
+    };
+    let mask_png = folder.join("mask.png");
+    let iou = match image::open(&mask_png) {
+        Ok(img) => {
+            let img = img.into_luma8();
+            if img.dimensions() != (cols, rows) {
+                anyhow::bail!(
+                    "{}: {:?}, not {cols} x {rows}",
+                    mask_png.display(),
+                    img.dimensions()
+                );
+            }
+            let ours = Mask {
+                rows: rows as usize,
+                cols: cols as usize,
+                data: img.as_raw().iter().map(|&v| v > 127).collect(),
+            };
+            sherd_segment::background::iou(&ours, &true_mask)
+        }
+        Err(_) => 0.0, // no mask written: the run clustered every pixel
+    };
+    checks.push(Check::at_least(
+        "run",
+        "HSI mask from the mesh: IoU with the true silhouette",
+        iou,
+        0.98,
+    ));
+    let run_labels = image::open(labels_png)
+        .with_context(|| format!("cannot read {}", labels_png.display()))?
+        .into_luma16();
+    if run_labels.dimensions() != (cols, rows) || true_mask_labels.len() != run_labels.len() {
+        anyhow::bail!(
+            "{}: not a {cols} x {rows} label image",
+            labels_png.display()
+        );
+    }
+    let core = erode_cross(&true_mask, 5);
+    let select = |labels: &[u16]| -> (Vec<i32>, Vec<i32>) {
+        labels
+            .iter()
+            .zip(truth.as_raw())
+            .zip(&core.data)
+            .filter(|(_, inside)| **inside)
+            .map(|((l, t), _)| (*l as i32, *t as i32))
+            .unzip()
+    };
+    let (ours, t) = select(run_labels.as_raw());
+    let (theirs, _) = select(true_mask_labels);
+    let difference = adjusted_rand_index(&ours, &t) - adjusted_rand_index(&theirs, &t);
+    tracing::info!("HSI mask IoU {iou:.4}, ARI difference to the true mask {difference:+.4}");
+    checks.push(Check::at_most(
+        "run",
+        "cluster ARI loss, mesh mask vs true mask",
+        -difference,
+        0.005,
+    ));
+    Ok(())
+}

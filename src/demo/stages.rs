@@ -442,9 +442,10 @@ pub fn sfm(
     Ok(ours)
 }
 
-/// HSI clustering (default recipe) of the artefact's reflectance cube; ARI of the clusters
-/// against the painted regions seen by the HSI camera, over the artefact's pixels.
-pub fn hsi(artefact: &SyntheticArtefact, checks: &mut Vec<Check>) -> anyhow::Result<()> {
+/// HSI clustering (default recipe) of the artefact's reflectance cube in the true mask; ARI of
+/// the clusters against the painted regions seen by the HSI camera, over the artefact's pixels.
+/// Returns the label image (the ids `labels.png` holds) for the run's own mask to be compared.
+pub fn hsi(artefact: &SyntheticArtefact, checks: &mut Vec<Check>) -> anyhow::Result<Vec<u16>> {
     use sherd_segment::metrics::adjusted_rand_index;
     use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
     let cap = &artefact.hsi;
@@ -488,5 +489,5 @@ pub fn hsi(artefact: &SyntheticArtefact, checks: &mut Vec<Check>) -> anyhow::Res
         adjusted_rand_index(&ours, &truth),
         0.9,
     ));
-    Ok(())
+    Ok(sherd_segment::output::label_ids(&out.post))
 }

@@ -17,8 +17,8 @@ pub struct Figure {
 }
 
 pub enum Viewer {
-    /// `<model-viewer>` with this GLB (relative path).
-    ModelViewer { glb: String },
+    /// sherd's own WebGL viewer (no network, no npm) on this GLB: a relative path or a data URI.
+    Sherd { glb: String },
     /// No viewer, and why.
     Missing(String),
 }
@@ -65,9 +65,7 @@ const STYLE: &str = "body{font-family:sans-serif;margin:2em;color:#222;backgroun
 table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:left}\
 td.num{text-align:right}figure{display:inline-block;margin:6px;vertical-align:top}\
 figure img{max-width:480px;border:1px solid #ccc;background:#fff}\
-figcaption{font-size:small;max-width:480px}model-viewer{width:640px;height:480px;background:#fff}\
-.hotspot{width:12px;height:12px;border-radius:6px;border:2px solid #fff;padding:0}\
-.pXRF{background:#d22}.Raman{background:#22d}.note{color:#666}";
+figcaption{font-size:small;max-width:480px}.note{color:#666}";
 
 /// The whole page.
 pub fn page(p: &Page) -> String {
@@ -77,9 +75,6 @@ pub fn page(p: &Page) -> String {
         "<title>sherd report: {}</title>\n<style>{STYLE}</style>\n",
         escape(p.artefact)
     ));
-    if matches!(p.viewer, Viewer::ModelViewer { .. }) {
-        s.push_str("<script src=\"model-viewer.min.js\"></script>\n");
-    }
     s.push_str("</head><body>\n");
     s.push_str(&format!("<h1>sherd report: {}</h1>\n", escape(p.artefact)));
     s.push_str("<h2>Stages</h2>\n<table><tr><th>stage</th><th>status</th><th>this run (s)</th><th>work (s)</th><th>facts</th></tr>\n");
@@ -111,22 +106,8 @@ pub fn page(p: &Page) -> String {
     }
     s.push_str("<h2>3D model</h2>\n");
     match p.viewer {
-        Viewer::ModelViewer { glb } => {
-            s.push_str(&format!(
-                "<model-viewer src=\"{}\" camera-controls auto-rotate alt=\"textured model\">\n",
-                escape(glb)
-            ));
-            for (i, h) in p.hotspots.iter().enumerate() {
-                let [x, y, z] = h.position_in_model;
-                let [nx, ny, nz] = h.normal;
-                s.push_str(&format!(
-                    "<button class=\"hotspot {}\" slot=\"hotspot-{i}\" data-position=\"{x} {y} {z}\" data-normal=\"{nx} {ny} {nz}\" title=\"{} {}\"></button>\n",
-                    h.kind,
-                    h.kind,
-                    escape(&h.label)
-                ));
-            }
-            s.push_str("</model-viewer>\n");
+        Viewer::Sherd { glb } => {
+            s.push_str(&super::viewer::enriched_viewer_html(glb));
             if !glb.starts_with("data:") {
                 s.push_str("<p class=\"note\">The model is too large to embed: serve this folder over HTTP (for example <code>python3 -m http.server</code> in it) for the viewer; the pictures above work from a file.</p>\n");
             }
@@ -159,7 +140,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn values_are_escaped_and_the_viewer_only_appears_with_its_script() {
+    fn values_are_escaped_and_the_viewer_only_appears_with_a_model() {
         let rows = [StageRow {
             name: "01_<x>".into(),
             status: "done".into(),
@@ -183,9 +164,9 @@ mod tests {
             viewer: &missing,
         });
         assert!(page_missing.contains("01_&lt;x&gt;") && page_missing.contains("a&amp;b"));
-        assert!(!page_missing.contains("<model-viewer") && !page_missing.contains("<script"));
-        let mv = Viewer::ModelViewer {
-            glb: "model.glb".into(),
+        assert!(!page_missing.contains("<canvas") && !page_missing.contains("<script"));
+        let mv = Viewer::Sherd {
+            glb: "enriched.glb".into(),
         };
         let with = page(&Page {
             artefact: "a",
@@ -195,7 +176,8 @@ mod tests {
             hotspots: &spots,
             viewer: &mv,
         });
-        assert!(with.contains("slot=\"hotspot-0\" data-position=\"1 2 3\""));
-        assert!(with.contains("src=\"model-viewer.min.js\""));
+        assert!(with.contains("<td>T1</td><td>1.0000 2.0000 3.0000</td>"));
+        assert!(with.contains("<canvas") && with.contains("enriched.glb"));
+        assert!(!with.contains("http://") && !with.contains("https://"));
     }
 }

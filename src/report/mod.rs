@@ -1,20 +1,19 @@
 //! `report.html`: the stage table, pictures rendered with our ray caster (the model from
-//! several views, the cluster map, the targets) and, when the model-viewer web component is
-//! available, an interactive GLB viewer with the targets as hotspots.
+//! several views, the cluster map, the targets), the target list and sherd's own WebGL viewer
+//! ([`viewer`], inline, no network or npm) of `enriched.glb` with layer toggles (photo texture,
+//! HSI clusters, HSI pseudo-RGB, pXRF and Raman targets, HSI camera).
 //!
 //! The pictures are plain `<img>` files, so the report shows them from `file://` with no
-//! script. The viewer needs model-viewer's bundled script (npm `@google/model-viewer`,
-//! `dist/model-viewer-umd.min.js`, installed by `.ci/install-oracles` into `.ci/node`, or named
-//! by `SHERD_MODEL_VIEWER_JS`), copied next to the report. Browsers refuse to fetch a GLB from
-//! `file://`, so a GLB up to [`MAX_INLINE_GLB`] bytes is embedded as a data URI; a larger one is
-//! copied beside the report and needs the folder served over HTTP
-//! (`python3 -m http.server -d OUT/11_report`).
+//! script. Browsers refuse to fetch a GLB from `file://`, so a GLB up to [`MAX_INLINE_GLB`]
+//! bytes is embedded as a data URI; a larger one is copied beside the report and needs the
+//! folder served over HTTP (`python3 -m http.server -d OUT/12_report`).
 
 pub mod html;
 pub mod render;
+pub mod viewer;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::Context;
 use nalgebra::{Point3, Vector3};
@@ -45,21 +44,6 @@ pub fn base64(bytes: &[u8]) -> String {
         }
     }
     out
-}
-
-/// Where model-viewer's bundled script may be found.
-pub fn model_viewer_js() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("SHERD_MODEL_VIEWER_JS") {
-        let p = PathBuf::from(p);
-        return p.is_file().then_some(p);
-    }
-    // The UMD build bundles three.js and loads as a classic script, so it also runs from file://.
-    let rel = ".ci/node/node_modules/@google/model-viewer/dist/model-viewer-umd.min.js";
-    let mut roots = vec![PathBuf::from(env!("CARGO_MANIFEST_DIR"))];
-    if let Ok(cwd) = std::env::current_dir() {
-        roots.push(cwd);
-    }
-    roots.into_iter().map(|r| r.join(rel)).find(|p| p.is_file())
 }
 
 /// What the pictures show, best first: the textured mesh, the mesh, the dense cloud, the
@@ -214,7 +198,7 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
     }
     let options = serde_json::json!({"report": cfg, "table": table.iter().map(|r| (&r.name, &r.status)).collect::<Vec<_>>()});
     ctx.runner
-        .run("11_report", &options, inputs, Plan::Run, |dir| {
+        .run("12_report", &options, inputs, Plan::Run, |dir| {
             let pictures = dir.join("pictures");
             std::fs::create_dir_all(&pictures)
                 .with_context(|| format!("cannot create {}", pictures.display()))?;
@@ -267,36 +251,32 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                 Ok(())
             };
             copy("01_pseudo_rgb", "hsi_rgb.png", "HSI pseudo-RGB".into())?;
-            copy("08_clustering", "clusters.png", "HSI cluster map".into())?;
+            copy("09_clustering", "clusters.png", "HSI cluster map".into())?;
             if let Some(record) = ctx.runner.record("10_targets") {
                 for rel in record.outputs.keys().filter(|k| k.ends_with(".png")) {
                     copy("10_targets", rel, format!("targets: {rel}"))?;
                 }
             }
             let spots = hotspots(ctx);
-            let glb = ctx.output("07_texture", "textured.glb");
-            let viewer = match (&glb, model_viewer_js()) {
-                (Some(g), Some(js)) => {
-                    std::fs::copy(&js, dir.join("model-viewer.min.js"))
-                        .with_context(|| format!("cannot copy {}", js.display()))?;
-                    files.push("model-viewer.min.js".into());
+            let glb = ctx
+                .output("11_enriched", "enriched.glb")
+                .or_else(|| ctx.output("07_texture", "textured.glb"));
+            let viewer = match &glb {
+                Some(g) => {
                     let size = std::fs::metadata(g).map(|m| m.len()).unwrap_or(u64::MAX);
                     let src = if size <= MAX_INLINE_GLB {
                         let bytes = std::fs::read(g)
                             .with_context(|| format!("cannot read {}", g.display()))?;
-                        format!("data:model/gltf-binary;base64,{}", base64(&bytes))
+                        viewer::glb_data_uri(&bytes)
                     } else {
                         std::fs::copy(g, dir.join("model.glb"))
                             .with_context(|| format!("cannot copy {}", g.display()))?;
                         files.push("model.glb".into());
                         "model.glb".into()
                     };
-                    html::Viewer::ModelViewer { glb: src }
+                    html::Viewer::Sherd { glb: src }
                 }
-                (Some(_), None) => html::Viewer::Missing(
-                    "the 3D viewer needs @google/model-viewer: run .ci/install-oracles (npm) or set SHERD_MODEL_VIEWER_JS".into(),
-                ),
-                (None, _) => html::Viewer::Missing("no textured GLB in this run".into()),
+                None => html::Viewer::Missing("no textured GLB in this run".into()),
             };
             let page = html::page(&html::Page {
                 artefact: &summary.artefact,
@@ -311,7 +291,7 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
             Ok(StageOutput {
                 files,
                 notes: serde_json::json!({"pictures": figures.len(), "hotspots": spots.len(),
-                    "viewer": matches!(viewer, html::Viewer::ModelViewer { .. })}),
+                    "viewer": matches!(viewer, html::Viewer::Sherd { .. })}),
             })
         })
 }

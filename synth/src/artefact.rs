@@ -8,10 +8,10 @@
 //! ARTEFACT/hsi/results/REFLECTANCE_NAME.{hdr,dat}        reflectance, BIL float32
 //! ARTEFACT/hsi/results/RGBVIEWFINDER_NAME.png            viewfinder
 //! ARTEFACT/hsi/metadata/NAME.xml                         datacube_angle
-//! ARTEFACT/hsi/mask.png                                  the artefact's HSI pixels (white)
 //! ARTEFACT/truth/sparse/*.txt                            true photo cameras (COLMAP text)
 //! ARTEFACT/truth/hsi_camera/*.txt                        true HSI camera (COLMAP text)
 //! ARTEFACT/truth/mesh.ply, texture_regions.png, hsi_labels.png, artefact.json
+//! ARTEFACT/truth/hsi_mask.png                           the artefact's HSI pixels (white)
 //! ```
 //!
 //! # Memory model
@@ -212,13 +212,14 @@ impl SyntheticArtefact {
             &results.join(format!("RGBVIEWFINDER_{name}.png")),
             hsi.viewfinder.clone().into(),
         )?;
-        // The artefact mask a user draws (or background subtraction on the dark cloth gives);
-        // datacube_angle is 0, so viewfinder and cube orientation agree.
+        // The true artefact mask, in the truth folder: `sherd run` makes its own from the mesh
+        // (copy it to hsi/mask.png to supply it). datacube_angle is 0, so viewfinder and cube
+        // orientation agree.
         let mask = image::GrayImage::from_fn(hsi.samples(), hsi.lines(), |x, y| {
             let inside = hsi.labels.get_pixel(x, y)[0] != crate::render::BACKGROUND_LABEL;
             image::Luma([if inside { 255 } else { 0 }])
         });
-        write_png(&dir.join("hsi").join("mask.png"), mask.into())?;
+        write_png(&truth.join("hsi_mask.png"), mask.into())?;
         write_atomic(
             &metadata.join(format!("{name}.xml")),
             metadata_xml(name, ss, ls, bs).as_bytes(),
@@ -466,7 +467,8 @@ mod tests {
             assert!(s.area() > 0);
         }
         assert!(dir.path().join("truth/sparse/images.txt").exists());
-        assert!(dir.path().join("hsi/mask.png").exists());
+        assert!(dir.path().join("truth/hsi_mask.png").exists());
+        assert!(!dir.path().join("hsi/mask.png").exists());
     }
 
     #[test]

@@ -180,6 +180,14 @@ pub struct HsiSection {
     /// Once the mesh exists, refine the HSI camera's pose on keypoints matched to the nearest
     /// photos through the mesh and triangulated from them (stage 09).
     pub guided_registration: bool,
+    /// Artefact mask for clustering when `hsi/mask.png` is absent: "auto" (the mesh's
+    /// silhouette in the HSI camera, refined by a spectral background model; without a mesh
+    /// or HSI camera the spectral model on the frame border), "mesh", "spectral" or "none"
+    /// (every pixel).
+    pub mask: String,
+    /// Extra cross-erosion (pixels) of a mask made from the mesh or the spectra, before the
+    /// recipe's own erosion (edge pixels mix artefact and background spectra).
+    pub mask_erosion_px: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -192,6 +200,9 @@ pub struct TargetsSection {
     /// HSI focal length in pixels of the cube (0: unknown), for the silhouette registration used
     /// when SfM did not register the HSI image: fixed optics pin the distance.
     pub hsi_focal_px: f64,
+    /// HSI pixels Raman targets and pXRF claims keep inside their cluster; negative: from the
+    /// HSI registration's residuals (see stage 10's notes).
+    pub raman_margin_px: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -263,6 +274,8 @@ impl Default for HsiSection {
             recipe: "default".into(),
             datacube_angle: -1,
             guided_registration: true,
+            mask: "auto".into(),
+            mask_erosion_px: 0,
         }
     }
 }
@@ -273,6 +286,7 @@ impl Default for TargetsSection {
             units_per_cm: 0.0,
             standoff_cm: 2.0,
             hsi_focal_px: 0.0,
+            raman_margin_px: -1.0,
         }
     }
 }
@@ -511,6 +525,16 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "Refine the HSI camera's pose on keypoints matched to the nearest photos through the mesh.",
     ),
     (
+        "hsi",
+        "mask",
+        "Clustering mask without hsi/mask.png: \"auto\", \"mesh\", \"spectral\" or \"none\".",
+    ),
+    (
+        "hsi",
+        "mask_erosion_px",
+        "Extra erosion (pixels) of a mask made from the mesh or the spectra.",
+    ),
+    (
         "targets",
         "units_per_cm",
         "Model units per centimetre (0: unknown, targets are skipped; 100 for metres).",
@@ -524,6 +548,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "targets",
         "hsi_focal_px",
         "HSI focal length in cube pixels for silhouette registration (0: unknown).",
+    ),
+    (
+        "targets",
+        "raman_margin_px",
+        "HSI pixels Raman targets keep inside their cluster (negative: from the registration).",
     ),
     (
         "report",
@@ -587,6 +616,15 @@ impl RunConfig {
         if self.sparse.pairs == "turntable" && self.sparse.rings == 0 {
             anyhow::bail!("sparse.rings is 0; a turntable capture has at least one ring");
         }
+        if !matches!(
+            self.hsi.mask.as_str(),
+            "auto" | "mesh" | "spectral" | "none"
+        ) {
+            anyhow::bail!(
+                "hsi.mask is {:?}; expected \"auto\", \"mesh\", \"spectral\" or \"none\"",
+                self.hsi.mask
+            );
+        }
         if !matches!(self.hsi.recipe.as_str(), "default" | "reference") {
             anyhow::bail!(
                 "hsi.recipe is {:?}; expected \"default\" or \"reference\"",
@@ -610,6 +648,9 @@ impl RunConfig {
         }
         if !(self.targets.units_per_cm >= 0.0 && self.targets.units_per_cm.is_finite()) {
             anyhow::bail!("targets.units_per_cm must be 0 (unknown) or positive");
+        }
+        if !self.targets.raman_margin_px.is_finite() {
+            anyhow::bail!("targets.raman_margin_px must be a number (negative: automatic)");
         }
         if !(self.targets.hsi_focal_px >= 0.0 && self.targets.hsi_focal_px.is_finite()) {
             anyhow::bail!("targets.hsi_focal_px must be 0 (unknown) or positive");

@@ -9,9 +9,11 @@ use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKi
 use sherd_sfm::model::{read_model, write_model, CameraRecord, ModelFormat, Reconstruction};
 
 use super::artefact::HsiInput;
+use super::hsi_mask::{derived_mask, mesh_silhouette, HsiMask, MaskSource};
 use super::sfm_stages::HSI_IMAGE_NAME;
 use super::stage::{hash_file, Plan, StageOutput, StageReport};
 use super::Ctx;
+use sherd_segment::background::CubeView;
 
 fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
     ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
@@ -131,7 +133,7 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(hsi) = &ctx.artefact.hsi else {
         return skip(
             ctx,
-            "08_clustering",
+            "09_clustering",
             Plan::Skip("no HSI capture in hsi/".into()),
         );
     };
@@ -140,9 +142,24 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     if let Some(p) = &mask_path {
         inputs.insert("hsi/mask.png".into(), hash_file(p)?);
     }
-    let recipe = ctx.config().hsi.recipe.clone();
+    let hsi_cfg = ctx.config().hsi.clone();
+    // Without a supplied mask, the mesh and the HSI camera give one (see `hsi_mask`).
+    let mesh_path = ctx.output("06_mesh", "mesh.ply");
+    let camera_dir = ctx
+        .output("08_hsi_camera", "colmap/cameras.txt")
+        .and_then(|p| p.parent().map(Path::to_path_buf));
+    let geometry = match (&mask_path, &mesh_path, &camera_dir) {
+        (None, Some(m), Some(c)) if matches!(hsi_cfg.mask.as_str(), "auto" | "mesh") => {
+            ctx.runner.upstream("06_mesh", &mut inputs)?;
+            ctx.runner.upstream("08_hsi_camera", &mut inputs)?;
+            Some((m.clone(), c.clone()))
+        }
+        _ => None,
+    };
+    let recipe = hsi_cfg.recipe.clone();
+    let options = serde_json::json!({"recipe": recipe, "mask": hsi_cfg.mask, "mask_erosion_px": hsi_cfg.mask_erosion_px});
     ctx.runner
-        .run("08_clustering", &recipe, inputs, Plan::Run, |dir| {
+        .run("09_clustering", &options, inputs, Plan::Run, |dir| {
             let c = open_cube(hsi)?;
             let opts = ClusterOptions::for_recipe(if recipe == "reference" {
                 Recipe::Reference
@@ -157,22 +174,54 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 bbl: c.cube.header.bbl.as_deref(),
                 ignore_value: c.cube.header.data_ignore_value,
             };
-            let mask = mask_path
-                .as_deref()
-                .map(|p| {
-                    sherd_segment::mask::load_mask_png(
-                        p,
-                        sherd_segment::mask::quarter_turns(c.angle),
-                        c.cube.lines(),
-                        c.cube.samples(),
-                    )
-                    .with_context(|| format!("cannot use the HSI mask {}", p.display()))
-                })
-                .transpose()?;
+            let (lines, samples) = (c.cube.lines(), c.cube.samples());
+            let derived = match &mask_path {
+                Some(p) => HsiMask {
+                    mask: Some(
+                        sherd_segment::mask::load_mask_png(
+                            p,
+                            sherd_segment::mask::quarter_turns(c.angle),
+                            lines,
+                            samples,
+                        )
+                        .with_context(|| format!("cannot use the HSI mask {}", p.display()))?,
+                    ),
+                    source: MaskSource::Supplied,
+                    removed_as_background: 0,
+                    warnings: Vec::new(),
+                },
+                None => {
+                    let silhouette = geometry.as_ref().map(|(mesh, camera)| {
+                        let mesh = sherd_raster::io::read_mesh(mesh)?;
+                        let (cam, pose) = single_camera(camera)?;
+                        mesh_silhouette(&mesh, &cam, &pose, lines, samples)
+                    });
+                    let view = CubeView {
+                        bip: &c.bip,
+                        lines,
+                        samples,
+                        bands: c.cube.bands(),
+                        bbl: c.cube.header.bbl.as_deref(),
+                    };
+                    derived_mask(&view, silhouette, &hsi_cfg.mask, hsi_cfg.mask_erosion_px)?
+                }
+            };
+            for w in &derived.warnings {
+                tracing::warn!("09_clustering: {w}");
+            }
+            let mask = derived.mask;
+            let mut files = vec![
+                "labels.png".to_string(),
+                "clusters.png".into(),
+                "summary.json".into(),
+            ];
+            if let Some(m) = &mask {
+                sherd_segment::mask::write_mask_png(&dir.join("mask.png"), m)?;
+                files.push("mask.png".into());
+            }
             let out = cluster_cube(&data, mask.as_ref(), &opts)?;
-            let (rows, cols) = (c.cube.lines(), c.cube.samples());
-            write_label_png(&dir.join("labels.png"), &out.post, rows, cols)?;
-            write_colour_png(&dir.join("clusters.png"), &out.post, rows, cols)?;
+            write_label_png(&dir.join("labels.png"), &out.post, lines, samples)?;
+            write_colour_png(&dir.join("clusters.png"), &out.post, lines, samples)?;
             let summary = Summary::of_outcome(
                 &c.cube,
                 format!("{:?}", c.kind),
@@ -182,18 +231,33 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
             );
             write_summary(&dir.join("summary.json"), &summary)?;
             Ok(StageOutput {
-                files: vec![
-                    "labels.png".into(),
-                    "clusters.png".into(),
-                    "summary.json".into(),
-                ],
+                files,
                 notes: serde_json::json!({
                     "clusters": out.post.n_clusters,
                     "datacube_angle": c.angle,
-                    "mask": mask_path.is_some(),
+                    "mask": derived.source.label(),
+                    "mask_pixels": mask.as_ref().map(|m| m.count()),
+                    "mask_removed_as_background": derived.removed_as_background,
+                    "warnings": derived.warnings,
                 }),
             })
         })
+}
+
+/// The one camera and pose of a COLMAP model folder (the HSI camera of stage 08).
+pub(crate) fn single_camera(
+    dir: &Path,
+) -> anyhow::Result<(sherd_raster::Camera, sherd_raster::Rigid3)> {
+    let rec = read_model(dir)?;
+    rec.images
+        .values()
+        .next()
+        .and_then(|i| {
+            rec.cameras
+                .get(&i.camera_id)
+                .map(|c| (c.camera.clone(), i.cam_from_world))
+        })
+        .with_context(|| format!("{}: no camera with an image", dir.display()))
 }
 
 /// The HSI image's camera and pose from the sparse model, if SfM registered it.
@@ -227,15 +291,15 @@ fn hsi_from_model(model: &Path) -> anyhow::Result<Option<Reconstruction>> {
 
 pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
     if ctx.artefact.hsi.is_none() {
-        return skip(ctx, "09_hsi_camera", Plan::Skip("no HSI capture".into()));
+        return skip(ctx, "08_hsi_camera", Plan::Skip("no HSI capture".into()));
     }
     let Some(model) = ctx.model_dir() else {
-        return skip(ctx, "09_hsi_camera", Plan::Skip("no sparse model".into()));
+        return skip(ctx, "08_hsi_camera", Plan::Skip("no sparse model".into()));
     };
     let Some(hsi_rec) = hsi_from_model(&model)? else {
         return skip(
             ctx,
-            "09_hsi_camera",
+            "08_hsi_camera",
             Plan::Skip(
                 "SfM did not register the HSI image; 10_targets registers it from the cluster silhouette"
                     .into(),
@@ -267,7 +331,7 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
     };
     let options = serde_json::json!({"projection_range_nm": range, "guided": guided.as_ref().map(|o| format!("{o:?}"))});
     let mut hsi_rec = hsi_rec;
-    ctx.runner.run("09_hsi_camera", &options, inputs, Plan::Run, |dir| {
+    ctx.runner.run("08_hsi_camera", &options, inputs, Plan::Run, |dir| {
         let mut guided_notes = serde_json::Value::Null;
         if let (Some(opts), Some(mesh_path), Some(rgb)) = (&guided, &mesh_path, &hsi_rgb) {
             let mesh = sherd_raster::io::read_mesh(mesh_path)?;
@@ -399,9 +463,9 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
         );
     }
     let camera_dir = ctx
-        .output("09_hsi_camera", "colmap/cameras.txt")
+        .output("08_hsi_camera", "colmap/cameras.txt")
         .and_then(|p| p.parent().map(Path::to_path_buf));
-    let labels_path = ctx.output("08_clustering", "labels.png");
+    let labels_path = ctx.output("09_clustering", "labels.png");
     if camera_dir.is_none() && labels_path.is_none() {
         return skip(
             ctx,
@@ -411,7 +475,7 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
     }
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream("06_mesh", &mut inputs)?;
-    for stage in ["08_clustering", "09_hsi_camera"] {
+    for stage in ["09_clustering", "08_hsi_camera"] {
         if ctx.runner.record(stage).is_some() {
             ctx.runner.upstream(stage, &mut inputs)?;
         }
@@ -430,19 +494,9 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
             let labels = labels_path.as_deref().map(LabelImage::read).transpose()?;
             let (camera, source, iou) = match (&camera_dir, &labels) {
                 (Some(d), _) => {
-                    let rec = read_model(d)?;
-                    let (image, cam) = rec
-                        .images
-                        .values()
-                        .next()
-                        .and_then(|i| rec.cameras.get(&i.camera_id).map(|c| (i, c)))
-                        .context("HSI camera model is empty")?;
+                    let (cam, pose) = single_camera(d)?;
                     (
-                        HsiCamera::from_colmap(
-                            &cam.camera,
-                            &image.cam_from_world,
-                            cfg.units_per_cm,
-                        )?,
+                        HsiCamera::from_colmap(&cam, &pose, cfg.units_per_cm)?,
                         "model",
                         None,
                     )
@@ -457,7 +511,13 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 }
                 (None, None) => anyhow::bail!("no HSI camera"),
             };
-            let options = TargetOptions::default();
+            let mut options = TargetOptions::default();
+            let (margin, margin_source) = if cfg.raman_margin_px >= 0.0 {
+                (cfg.raman_margin_px, "targets.raman_margin_px".to_string())
+            } else {
+                raman_margin(source, ctx.runner.record("08_hsi_camera").map(|r| r.notes))
+            };
+            options.raman.margin_px = margin;
             let robot_from_model = robot_path
                 .as_deref()
                 .map(RobotFromModel::read)
@@ -501,7 +561,35 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
                     "visible_faces": sel.num_visible_faces,
                     "camera_source": source,
                     "silhouette_iou": iou,
+                    "raman_margin_px": margin,
+                    "raman_margin_source": margin_source,
                 }),
             })
         })
+}
+
+/// The margin (HSI pixels) Raman targets and pXRF claims keep inside their cluster: it covers
+/// the HSI registration's uncertainty, estimated from its residuals. A guided registration
+/// (keypoints through the mesh, sub-pixel) gives three times its inlier RMS, at least the
+/// default; an SfM pose without it 3 px; a silhouette registration (IoU-driven, a few pixels
+/// off at best) 5 px.
+fn raman_margin(camera_source: &str, hsi_notes: Option<serde_json::Value>) -> (f64, String) {
+    use sherd_targets::raman::DEFAULT_MARGIN_PX;
+    if camera_source != "model" {
+        return (5.0, "silhouette registration".into());
+    }
+    let rms = hsi_notes.as_ref().and_then(|n| {
+        n["guided_registration"]["rms_px_refined"]
+            .as_f64()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+    });
+    match rms {
+        Some(rms) => (
+            (3.0 * rms).max(DEFAULT_MARGIN_PX),
+            format!(
+                "3 x the guided registration's RMS of {rms:.3} px, at least {DEFAULT_MARGIN_PX}"
+            ),
+        ),
+        None => (3.0, "SfM pose without guided registration".into()),
+    }
 }

@@ -8,17 +8,21 @@
 //! OUT/05_densify      PatchMatch + fusion: fused.ply
 //! OUT/06_mesh         mesh.ply
 //! OUT/07_texture      textured.glb
-//! OUT/08_clustering   HSI cluster labels
-//! OUT/09_hsi_camera   HSI camera (re-registered through the mesh) as COLMAP text files + JSON,
+//! OUT/08_hsi_camera   HSI camera (re-registered through the mesh) as COLMAP text files + JSON,
 //!                     HSI band projected on the mesh
+//! OUT/09_clustering   HSI cluster labels, in the artefact mask (hsi/mask.png, else the mesh's
+//!                     silhouette in the HSI camera, else a spectral background model)
 //! OUT/10_targets      pXRF and Raman targets
-//! OUT/11_report       report.html and its pictures
+//! OUT/11_enriched     enriched.glb: textured mesh, HSI layers, HSI camera, targets
+//! OUT/12_report       report.html and its pictures
 //! ```
 //! Each folder has a `stage.json`; see [`stage`] for the resume rules.
 
 pub mod artefact;
 pub mod batch;
 pub mod config;
+mod enriched;
+pub mod hsi_mask;
 pub mod hsi_patch;
 pub mod hsi_register;
 mod hsi_stages;
@@ -40,7 +44,7 @@ pub use stage::{StageReport, StageStatus};
 use stage::StageRunner;
 
 /// The stage folders in order.
-pub const STAGES: [&str; 11] = [
+pub const STAGES: [&str; 12] = [
     "01_pseudo_rgb",
     "02_sparse",
     "03_undistort",
@@ -48,10 +52,11 @@ pub const STAGES: [&str; 11] = [
     "05_densify",
     "06_mesh",
     "07_texture",
-    "08_clustering",
-    "09_hsi_camera",
+    "08_hsi_camera",
+    "09_clustering",
     "10_targets",
-    "11_report",
+    "11_enriched",
+    "12_report",
 ];
 
 /// What a run produced: per-stage status and time, and the paths of the main outputs.
@@ -71,6 +76,8 @@ pub struct RunSummary {
     /// 16-bit cluster label image (cube orientation).
     pub label_image: Option<PathBuf>,
     pub target_jsons: Vec<PathBuf>,
+    /// The enriched model: textured mesh, HSI layers and camera, targets.
+    pub enriched_glb: Option<PathBuf>,
     pub report_html: Option<PathBuf>,
 }
 
@@ -204,10 +211,11 @@ impl Ctx<'_> {
             "05_densify" => mvs_stages::densify(self)?,
             "06_mesh" => mvs_stages::mesh(self)?,
             "07_texture" => mvs_stages::texture(self)?,
-            "08_clustering" => hsi_stages::clustering(self)?,
-            "09_hsi_camera" => hsi_stages::hsi_camera(self)?,
+            "08_hsi_camera" => hsi_stages::hsi_camera(self)?,
+            "09_clustering" => hsi_stages::clustering(self)?,
             "10_targets" => hsi_stages::targets(self)?,
-            "11_report" => crate::report::report_stage(self, summary)?,
+            "11_enriched" => enriched::enriched(self, &summary.target_jsons)?,
+            "12_report" => crate::report::report_stage(self, summary)?,
             other => anyhow::bail!("unknown stage {other}"),
         };
         let done = matches!(report.status, StageStatus::Done | StageStatus::Reused);
@@ -224,8 +232,8 @@ impl Ctx<'_> {
             "05_densify" => summary.fused_cloud = self.output(name, "fused.ply"),
             "06_mesh" => summary.mesh = self.output(name, "mesh.ply"),
             "07_texture" => summary.textured_glb = self.output(name, "textured.glb"),
-            "08_clustering" => summary.label_image = self.output(name, "labels.png"),
-            "09_hsi_camera" => {
+            "09_clustering" => summary.label_image = self.output(name, "labels.png"),
+            "08_hsi_camera" => {
                 summary.hsi_camera_dir = self
                     .output(name, "colmap/cameras.txt")
                     .and_then(|p| p.parent().map(Path::to_path_buf))
@@ -240,7 +248,8 @@ impl Ctx<'_> {
                         .collect();
                 }
             }
-            "11_report" => summary.report_html = self.output(name, "report.html"),
+            "11_enriched" => summary.enriched_glb = self.output(name, "enriched.glb"),
+            "12_report" => summary.report_html = self.output(name, "report.html"),
             _ => {}
         }
     }

@@ -31,8 +31,48 @@ pub fn bands_in_range(wavelengths: Option<&[f64]>, bands: usize, lo: f64, hi: f6
         .collect()
 }
 
-/// Projects every vertex into the HSI camera (cube orientation: column = sample, row = line);
-/// a vertex counts as seen when the ray from the camera centre reaches it unoccluded.
+/// Every vertex's pixel in the HSI camera (cube orientation: x = sample, y = line, COLMAP
+/// convention), `None` where it falls outside the image or the ray from the camera centre is
+/// blocked before reaching it.
+pub fn vertex_pixels(
+    mesh: &Mesh,
+    caster: &RayCaster,
+    camera: &Camera,
+    cam_from_world: &Rigid3,
+    samples: usize,
+    lines: usize,
+) -> Vec<Option<[f32; 2]>> {
+    use rayon::prelude::*;
+    let centre = Point3::from(cam_from_world.inverse().translation);
+    mesh.positions
+        .par_iter()
+        .map(|p| {
+            let p = p.cast::<f64>();
+            let in_cam = cam_from_world.transform_point(&p);
+            if in_cam.z <= 0.0 {
+                return None;
+            }
+            let px = camera.img_from_cam(nalgebra::Point2::new(
+                in_cam.x / in_cam.z,
+                in_cam.y / in_cam.z,
+            ));
+            let inside = px.x >= 0.0 && px.y >= 0.0 && px.x < samples as f64 && px.y < lines as f64;
+            let dir = p - centre;
+            let dist = dir.norm();
+            if !inside || dist <= 0.0 {
+                return None;
+            }
+            // Occluded when something is hit clearly before the vertex.
+            let occluded = caster
+                .closest_hit(&centre, &(dir / dist), 1e-6, dist)
+                .is_some_and(|h| h.t < dist * (1.0 - 1e-3));
+            (!occluded).then_some([px.x as f32, px.y as f32])
+        })
+        .collect()
+}
+
+/// Projects every vertex into the HSI camera ([`vertex_pixels`]) and averages `bands` of the
+/// cube at its pixel.
 #[allow(clippy::too_many_arguments)]
 pub fn project_bands(
     mesh: &Mesh,
@@ -45,37 +85,12 @@ pub fn project_bands(
     num_bands: usize,
     bands: &[usize],
 ) -> Projection {
-    let centre = cam_from_world.inverse().translation;
-    let centre = Point3::from(centre);
+    let pixels = vertex_pixels(mesh, caster, camera, cam_from_world, samples, lines);
     let mut values = vec![f32::NAN; mesh.positions.len()];
     let mut seen = 0;
-    for (i, p) in mesh.positions.iter().enumerate() {
-        let p = p.cast::<f64>();
-        let in_cam = cam_from_world.transform_point(&p);
-        if in_cam.z <= 0.0 {
-            continue;
-        }
-        let px = camera.img_from_cam(nalgebra::Point2::new(
-            in_cam.x / in_cam.z,
-            in_cam.y / in_cam.z,
-        ));
-        let (col, row) = (px.x.floor(), px.y.floor());
-        if col < 0.0 || row < 0.0 || col >= samples as f64 || row >= lines as f64 {
-            continue;
-        }
-        let dir = p - centre;
-        let dist = dir.norm();
-        if dist <= 0.0 {
-            continue;
-        }
-        // Occluded when something is hit clearly before the vertex.
-        let occluded = caster
-            .closest_hit(&centre, &(dir / dist), 1e-6, dist)
-            .is_some_and(|h| h.t < dist * (1.0 - 1e-3));
-        if occluded {
-            continue;
-        }
-        let base = (row as usize * samples + col as usize) * num_bands;
+    for (value, px) in values.iter_mut().zip(&pixels) {
+        let Some([x, y]) = px else { continue };
+        let base = (*y as usize * samples + *x as usize) * num_bands;
         let mut sum = 0.0;
         let mut n = 0;
         for &b in bands {
@@ -85,7 +100,7 @@ pub fn project_bands(
             }
         }
         if n > 0 {
-            values[i] = (sum / n as f64) as f32;
+            *value = (sum / n as f64) as f32;
             seen += 1;
         }
     }
