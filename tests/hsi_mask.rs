@@ -276,3 +276,25 @@ fn an_hsi_camera_facing_away_falls_back_to_the_spectral_mask_with_a_warning() {
         mesh_silhouette(&artefact.mesh, &cap.view.camera, &pose, lines + 1, samples).unwrap_err();
     assert!(err.to_string().contains("the cube is"), "{err}");
 }
+
+#[test]
+fn a_supplied_mask_of_another_shape_or_empty_is_refused() {
+    use sherd::pipeline::run::hsi_mask::supplied_mask;
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, w: u32, h: u32, value: u8| {
+        let p = dir.path().join(name);
+        image::GrayImage::from_pixel(w, h, image::Luma([value]))
+            .save(&p)
+            .unwrap();
+        p
+    };
+    // The viewfinder's size (larger, same shape) is resized to the cube.
+    let ok = supplied_mask(&write("big.png", 1024, 1024, 255), 0, 512, 512).unwrap();
+    assert_eq!((ok.rows, ok.cols, ok.count()), (512, 512, 512 * 512));
+    let err = supplied_mask(&write("wide.png", 640, 480, 255), 0, 512, 512).unwrap_err();
+    assert!(format!("{err:#}").contains("aspect ratio"), "{err:#}");
+    // A quarter turn swaps the sides before the comparison.
+    supplied_mask(&write("tall.png", 256, 512, 255), 1, 256, 512).unwrap();
+    let err = supplied_mask(&write("black.png", 512, 512, 0), 0, 512, 512).unwrap_err();
+    assert!(format!("{err:#}").contains("marks no pixel"), "{err:#}");
+}

@@ -9,7 +9,7 @@ use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKi
 use sherd_sfm::model::{read_model, write_model, CameraRecord, ModelFormat, Reconstruction};
 
 use super::artefact::HsiInput;
-use super::hsi_mask::{derived_mask, mesh_silhouette, HsiMask, MaskSource};
+use super::hsi_mask::{derived_mask, mesh_silhouette, supplied_mask, HsiMask, MaskSource};
 use super::sfm_stages::HSI_IMAGE_NAME;
 use super::stage::{hash_file, Plan, StageOutput, StageReport};
 use super::Ctx;
@@ -177,15 +177,12 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
             let (lines, samples) = (c.cube.lines(), c.cube.samples());
             let derived = match &mask_path {
                 Some(p) => HsiMask {
-                    mask: Some(
-                        sherd_segment::mask::load_mask_png(
-                            p,
-                            sherd_segment::mask::quarter_turns(c.angle),
-                            lines,
-                            samples,
-                        )
-                        .with_context(|| format!("cannot use the HSI mask {}", p.display()))?,
-                    ),
+                    mask: Some(supplied_mask(
+                        p,
+                        sherd_segment::mask::quarter_turns(c.angle),
+                        lines,
+                        samples,
+                    )?),
                     source: MaskSource::Supplied,
                     removed_as_background: 0,
                     warnings: Vec::new(),
