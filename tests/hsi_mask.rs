@@ -9,7 +9,7 @@
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use sherd::pipeline::run::hsi_mask::{derived_mask, mesh_silhouette, MaskSource};
 use sherd_raster::Rigid3;
-use sherd_segment::background::{iou, CubeView};
+use sherd_segment::background::iou;
 use sherd_segment::mask::{erode_cross, Mask};
 use sherd_segment::metrics::adjusted_rand_index;
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
@@ -113,12 +113,13 @@ fn run_case(case: &Case) -> Outcome {
     let mesh = perturbed_mesh(&artefact);
     let pose = perturbed_pose(&cap.view.cam_from_world, 0.02);
     let silhouette = mesh_silhouette(&mesh, &cap.view.camera, &pose, lines, samples);
-    let view = CubeView {
+    let view = CubeData {
         bip: &cube,
         lines,
         samples,
         bands,
         bbl: None,
+        ignore_value: None,
     };
     let derived = derived_mask(&view, Some(silhouette), "auto", 0).unwrap();
     assert_eq!(derived.source, MaskSource::Mesh, "{:?}", derived.warnings);
@@ -239,12 +240,13 @@ fn an_hsi_camera_facing_away_falls_back_to_the_spectral_mask_with_a_warning() {
             translation: turn * cap.view.cam_from_world.translation,
         }
     };
-    let view = CubeView {
+    let view = CubeData {
         bip: &cap.reflectance,
         lines,
         samples,
         bands: cap.bands(),
         bbl: None,
+        ignore_value: None,
     };
     let silhouette = || mesh_silhouette(&artefact.mesh, &cap.view.camera, &pose, lines, samples);
     assert_eq!(silhouette().unwrap().count(), 0);

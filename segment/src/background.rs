@@ -25,6 +25,7 @@
 
 use crate::error::{Result, SegmentError};
 use crate::mask::Mask;
+use crate::recipe::CubeData;
 
 /// Spectral bins at most (bands averaged into contiguous bins).
 pub const MAX_BINS: usize = 24;
@@ -61,39 +62,33 @@ impl Default for BackgroundOptions {
     }
 }
 
-/// A cube in BIP order (line, sample, band) and its good bands.
-#[derive(Debug, Clone, Copy)]
-pub struct CubeView<'a> {
-    pub bip: &'a [f32],
-    pub lines: usize,
-    pub samples: usize,
-    pub bands: usize,
-    /// Header `bbl` (1 good, 0 bad), if any.
-    pub bbl: Option<&'a [f64]>,
+/// Checks that the cube's sizes agree (the background model indexes it directly).
+fn validate(cube: &CubeData) -> Result<()> {
+    let n = cube
+        .lines
+        .checked_mul(cube.samples)
+        .and_then(|p| p.checked_mul(cube.bands));
+    if n != Some(cube.bip.len()) || cube.bands == 0 || cube.lines == 0 || cube.samples == 0 {
+        return Err(SegmentError::InvalidOptions(format!(
+            "cube of {} values is not {} lines x {} samples x {} bands",
+            cube.bip.len(),
+            cube.lines,
+            cube.samples,
+            cube.bands
+        )));
+    }
+    if cube.bbl.is_some_and(|b| b.len() != cube.bands) {
+        return Err(SegmentError::InvalidOptions(
+            "bbl length differs from the band count".into(),
+        ));
+    }
+    Ok(())
 }
 
-impl CubeView<'_> {
-    fn validate(&self) -> Result<()> {
-        let n = self
-            .lines
-            .checked_mul(self.samples)
-            .and_then(|p| p.checked_mul(self.bands));
-        if n != Some(self.bip.len()) || self.bands == 0 || self.lines == 0 || self.samples == 0 {
-            return Err(SegmentError::InvalidOptions(format!(
-                "cube of {} values is not {} lines x {} samples x {} bands",
-                self.bip.len(),
-                self.lines,
-                self.samples,
-                self.bands
-            )));
-        }
-        if self.bbl.is_some_and(|b| b.len() != self.bands) {
-            return Err(SegmentError::InvalidOptions(
-                "bbl length differs from the band count".into(),
-            ));
-        }
-        Ok(())
-    }
+/// A pixel with the header's `data ignore value` (no data): background for every mask.
+fn ignored(cube: &CubeData, pixel: usize) -> bool {
+    cube.ignore_value
+        .is_some_and(|v| cube.bip[pixel * cube.bands] as f64 == v)
 }
 
 /// The fitted background: class means and spreads over the spectral bins.
@@ -120,7 +115,7 @@ fn spectral_bins(bands: usize, bbl: Option<&[f64]>) -> Vec<Vec<usize>> {
         .collect()
 }
 
-fn binned(cube: &CubeView, bins: &[Vec<usize>], pixel: usize) -> Vec<f64> {
+fn binned(cube: &CubeData, bins: &[Vec<usize>], pixel: usize) -> Vec<f64> {
     let px = &cube.bip[pixel * cube.bands..(pixel + 1) * cube.bands];
     bins.iter()
         .map(|b| b.iter().map(|&i| px[i] as f64).sum::<f64>() / b.len() as f64)
@@ -142,12 +137,12 @@ fn median(v: &mut [f64]) -> f64 {
 
 impl BackgroundModel {
     /// Fits the model on the pixels where `background` is true.
-    pub fn fit(cube: &CubeView, background: &Mask) -> Result<Self> {
-        cube.validate()?;
+    pub fn fit(cube: &CubeData, background: &Mask) -> Result<Self> {
+        validate(cube)?;
         check_size(background, cube)?;
         let bins = spectral_bins(cube.bands, cube.bbl);
         let idx: Vec<usize> = (0..background.data.len())
-            .filter(|&i| background.data[i])
+            .filter(|&i| background.data[i] && !ignored(cube, i))
             .collect();
         if idx.len() < 16 {
             return Err(SegmentError::InvalidOptions(format!(
@@ -197,7 +192,7 @@ impl BackgroundModel {
     }
 
     /// RMS z-score of pixel `pixel` (index in raster order) to the nearest class.
-    pub fn z_score(&self, cube: &CubeView, pixel: usize) -> f64 {
+    pub fn z_score(&self, cube: &CubeData, pixel: usize) -> f64 {
         let x = binned(cube, &self.bins, pixel);
         if x.iter().any(|v| !v.is_finite()) {
             return f64::INFINITY;
@@ -218,11 +213,11 @@ impl BackgroundModel {
     }
 
     /// Per pixel: does the model explain it (RMS z below `max_z`)?
-    pub fn explained(&self, cube: &CubeView, max_z: f64) -> Mask {
+    pub fn explained(&self, cube: &CubeData, max_z: f64) -> Mask {
         use rayon::prelude::*;
         let data = (0..cube.lines * cube.samples)
             .into_par_iter()
-            .map(|i| self.z_score(cube, i) < max_z)
+            .map(|i| ignored(cube, i) || self.z_score(cube, i) < max_z)
             .collect();
         Mask {
             rows: cube.lines,
@@ -294,8 +289,10 @@ fn kmeans(samples: &[Vec<f64>], k: usize) -> (Vec<Vec<f64>>, Vec<usize>) {
     (centres, assignment)
 }
 
-fn check_size(mask: &Mask, cube: &CubeView) -> Result<()> {
-    if mask.rows != cube.lines || mask.cols != cube.samples || mask.data.len() != mask.rows * mask.cols
+fn check_size(mask: &Mask, cube: &CubeData) -> Result<()> {
+    if mask.rows != cube.lines
+        || mask.cols != cube.samples
+        || mask.data.len() != mask.rows * mask.cols
     {
         return Err(SegmentError::InvalidOptions(format!(
             "mask of {} x {} for a cube of {} lines x {} samples",
@@ -449,8 +446,8 @@ pub struct AutoMask {
 
 /// The artefact mask of a cube with no geometry: what a background model fitted on the frame
 /// border does not explain (see the module docs for the method and its limits).
-pub fn auto_mask(cube: &CubeView, options: &BackgroundOptions) -> Result<AutoMask> {
-    cube.validate()?;
+pub fn auto_mask(cube: &CubeData, options: &BackgroundOptions) -> Result<AutoMask> {
+    validate(cube)?;
     let side = cube.lines.min(cube.samples);
     let width = ((options.border_fraction * side as f64).round() as usize).max(2);
     if 2 * width >= side {
@@ -486,10 +483,7 @@ pub fn auto_mask(cube: &CubeView, options: &BackgroundOptions) -> Result<AutoMas
     let mask = Mask {
         rows: cube.lines,
         cols: cube.samples,
-        data: label
-            .iter()
-            .map(|&l| l != usize::MAX && kept[l])
-            .collect(),
+        data: label.iter().map(|&l| l != usize::MAX && kept[l]).collect(),
     };
     Ok(AutoMask {
         mask: fill_holes(&mask),
@@ -525,11 +519,11 @@ pub struct RefinedSilhouette {
 
 /// The silhouette of the mesh minus the background seen through it (see the module docs).
 pub fn refine_silhouette(
-    cube: &CubeView,
+    cube: &CubeData,
     silhouette: &Mask,
     options: &BackgroundOptions,
 ) -> Result<RefinedSilhouette> {
-    cube.validate()?;
+    validate(cube)?;
     check_size(silhouette, cube)?;
     // Holes in the silhouette are holes in the mesh (a dark or glossy region MVS missed), not
     // background: filled, so that only the frame around the artefact seeds the background.
@@ -557,7 +551,9 @@ mod tests {
         let (rows, cols, bands) = (64usize, 80usize, 30usize);
         let mut rng = 12345u64;
         let mut noise = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((rng >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.007
         };
         let mut bip = Vec::with_capacity(rows * cols * bands);
@@ -595,12 +591,13 @@ mod tests {
     #[test]
     fn auto_mask_finds_the_artefact_and_fills_its_dark_spot() {
         let (bip, artefact, _, rows, cols, bands) = scene();
-        let cube = CubeView {
+        let cube = CubeData {
             bip: &bip,
             lines: rows,
             samples: cols,
             bands,
             bbl: None,
+            ignore_value: None,
         };
         let out = auto_mask(&cube, &BackgroundOptions::default()).unwrap();
         // The post reaches the border, so it is background everywhere; the enclosed spot is
@@ -613,12 +610,13 @@ mod tests {
     #[test]
     fn refinement_removes_the_support_in_front_and_keeps_enclosed_dark_paint() {
         let (bip, artefact, disc, rows, cols, bands) = scene();
-        let cube = CubeView {
+        let cube = CubeData {
             bip: &bip,
             lines: rows,
             samples: cols,
             bands,
             bbl: None,
+            ignore_value: None,
         };
         let before = iou(&disc, &artefact);
         let out = refine_silhouette(&cube, &disc, &BackgroundOptions::default()).unwrap();
@@ -631,12 +629,13 @@ mod tests {
     #[test]
     fn a_hole_in_the_mesh_over_dark_paint_stays_in_the_mask() {
         let (bip, artefact, disc, rows, cols, bands) = scene();
-        let cube = CubeView {
+        let cube = CubeData {
             bip: &bip,
             lines: rows,
             samples: cols,
             bands,
             bbl: None,
+            ignore_value: None,
         };
         // The mesh misses the velvet-dark spot (MVS finds no texture there).
         let mut holed = disc.clone();
@@ -655,12 +654,13 @@ mod tests {
     #[test]
     fn an_all_background_cube_is_an_error_not_an_empty_mask() {
         let bip = vec![0.03f32; 32 * 32 * 5];
-        let cube = CubeView {
+        let cube = CubeData {
             bip: &bip,
             lines: 32,
             samples: 32,
             bands: 5,
             bbl: None,
+            ignore_value: None,
         };
         let err = auto_mask(&cube, &BackgroundOptions::default()).unwrap_err();
         assert!(err.to_string().contains("no artefact"), "{err}");
@@ -669,16 +669,17 @@ mod tests {
     #[test]
     fn wrong_sizes_are_errors() {
         let bip = vec![0.0f32; 10];
-        let cube = CubeView {
+        let cube = CubeData {
             bip: &bip,
             lines: 4,
             samples: 4,
             bands: 1,
             bbl: None,
+            ignore_value: None,
         };
         assert!(auto_mask(&cube, &BackgroundOptions::default()).is_err());
         let bip = vec![0.0f32; 16];
-        let cube = CubeView { bip: &bip, ..cube };
+        let cube = CubeData { bip: &bip, ..cube };
         let m = Mask::full(3, 4);
         assert!(refine_silhouette(&cube, &m, &BackgroundOptions::default()).is_err());
     }

@@ -16,6 +16,9 @@ pub enum SegmentError {
     /// Input data that cannot be processed (NaN features, too few pixels, ...).
     #[error("invalid input: {0}")]
     InvalidInput(String),
+    /// The cube shows no signal above its noise (every band is noise): nothing to cluster.
+    #[error("no signal: {0}")]
+    NoSignal(String),
     /// Options that are out of range.
     #[error("invalid options: {0}")]
     InvalidOptions(String),

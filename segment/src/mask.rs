@@ -152,6 +152,14 @@ fn l1_distance_to_outside(m: &Mask) -> Vec<u32> {
     d
 }
 
+/// Writes `m` as an 8-bit PNG (255 inside, 0 outside), atomically (temporary file, rename).
+pub fn write_mask_png(path: &Path, m: &Mask) -> Result<()> {
+    let data = m.data.iter().map(|&b| if b { 255u8 } else { 0 }).collect();
+    let img = image::GrayImage::from_raw(m.cols as u32, m.rows as u32, data)
+        .ok_or_else(|| SegmentError::InvalidInput("mask buffer size mismatch".into()))?;
+    crate::output::save_png(path, |p| img.save(p))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,12 +218,4 @@ mod tests {
         assert_eq!(quarter_turns(45), 3);
         assert_eq!(quarter_turns(0), 0);
     }
-}
-
-/// Writes `m` as an 8-bit PNG (255 inside, 0 outside), atomically (temporary file, rename).
-pub fn write_mask_png(path: &Path, m: &Mask) -> Result<()> {
-    let data = m.data.iter().map(|&b| if b { 255u8 } else { 0 }).collect();
-    let img = image::GrayImage::from_raw(m.cols as u32, m.rows as u32, data)
-        .ok_or_else(|| SegmentError::InvalidInput("mask buffer size mismatch".into()))?;
-    crate::output::save_png(path, |p| img.save(p))
 }

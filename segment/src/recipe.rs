@@ -1,20 +1,56 @@
-//! The clustering recipes: the reference's (automata_crosshair A.run_clustering, §2.1-2.6)
-//! and our default, which keeps brightness (no SNV), uses the bad-band list, selects leaf
-//! clusters, gives unclustered pixels their nearest cluster centroid and merges clusters
-//! (Ward) to the count with the best silhouette. For speed the default keeps at most 8
-//! principal components and runs HDBSCAN on a regular subsample of at most 40k pixels, the
-//! others taking their nearest subsampled pixel's label (synthetic cube ARI 0.996 either
-//! way). The shape features of pixels darker than the median are damped by their expected
-//! noise (see `SHAPE_NOISE_EXPONENT`): Potsdam ARI 0.393 with 8 components (0.284 before
-//! the damping), 0.335 with 25. The reference stays exact.
+//! The clustering recipes: the reference's (automata_crosshair A.run_clustering, §2.1-2.6),
+//! kept exact, and our default.
+//!
+//! The default uses the bad-band list, builds noise-aware features (`default_features`),
+//! runs HDBSCAN with leaf selection on a regular subsample of at most 40k pixels (the others
+//! take their nearest subsampled pixel's label), gives unclustered pixels their nearest
+//! cluster centroid, and then depends on the regime `default_features` detects:
+//!
+//! - **Noise regime** (neighbouring pixels differ by sensor noise: close-range captures).
+//!   Features: shapes invariant to shading, dark level and flat highlights, whitened by the
+//!   noise of every band estimated from the cube (MNF), components kept by signal-to-noise
+//!   ratio, plus log contrast. The clusters are then joined while their mean shapes are
+//!   equal within the noise and their brightness ranges meet (`noise_merge`: Mahalanobis
+//!   distance of the means in per-pixel noise units below 2), the pixels HDBSCAN left out
+//!   are reassigned to the nearest cluster by shape, and Ward merging runs only when more
+//!   than 10 clusters remain. The pixels the reference leaves out as specular (the
+//!   brightest 2 %) get the label of their nearest clustered pixel instead of forming a
+//!   cluster of their own.
+//! - **Texture regime** (neighbouring pixels differ by real spectral changes, as EnMAP's
+//!   30 m pixels over Potsdam). The previous default, unchanged: shape x / mean(x) without
+//!   SNV, PCA to 99 % of the variance, at most 8 components, dark pixels damped (see
+//!   `SHAPE_NOISE_EXPONENT`), log mean brightness, and Ward merging to the count
+//!   (4..=10) with the best silhouette.
+//!
+//! Measured (issue 17, `tests/noise_robust.rs`, `tests/recipes.rs`): on 33 Specim-like cubes
+//! (12, 50 and 204 bands, 2 to 5 materials, a noisy first band 8 x the others, shading,
+//! highlights, pairs of materials 3 noise levels apart per band) ARI 0.998 to 1.000 and one
+//! cluster per material in every cube (before: ARI 0.21 to 0.99 with 4 to 6 clusters, both
+//! bars met in 6 of the 33; the reference 0.00 to 0.99). The 204-band synthetic capture:
+//! ARI 1.000 with 6 clusters for 6 regions (before 0.996 with 7, the brightest pixels
+//! forming their own cluster). The demo's rendered 512 x 512 x 204 capture (seeds 1, 2, 3):
+//! ARI 0.995, 1.000, 1.000 with 5, 4, 5 clusters for 4, 4, 5 painted regions (before
+//! 0.994, 0.995, 0.997 with 5, 5, 6; the one extra cluster left, seed 1, is the white
+//! deposit split by how many of its bands are clipped at the white panel's reflectance:
+//! 79 and 132 of 204 on average). Potsdam: ARI 0.393 (texture regime,
+//! as before; 0.284 before the damping, 0.335 with 25 components). A cube of noise is
+//! [`SegmentError::NoSignal`]. Time on the 512 x 512 x 204 synthetic capture, 2 threads
+//! (`examples/hsi_bench.rs`, release, one run each): 1.73 -> 1.12 s (features 0.24 -> 0.53 s,
+//! merging 0.95 -> 0.04 s: no silhouette search in the noise regime).
 
-use crate::error::{Result, SegmentError};
-use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
 use rayon::prelude::*;
 
+pub use crate::default_features::SHAPE_NOISE_EXPONENT;
+use crate::default_features::{
+    default_features, no_signal_message, NoiseRegime, PixelGrid, MIN_SIGNAL_RATIO,
+};
+use crate::error::{Result, SegmentError};
+use crate::features::{gaussian_smooth, pca, snv, specular_valid, standardise};
 use crate::hdbscan::kdtree::KdTree;
 use crate::hdbscan::{hdbscan, HdbscanParams, MstAlgorithm, Selection};
 use crate::mask::{erode_cross, Mask};
+use crate::noise::{shift_difference_noise, signal_ratio};
+use crate::noise_merge::{merge_equal_within_noise, MERGE_NOISE_UNITS};
 use crate::postprocess::{postprocess, PostOptions, PostResult};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,8 +73,10 @@ pub struct ClusterOptions {
     /// Cross-erosion iterations applied to the mask before clustering (reference 5).
     pub mask_erosion: usize,
     /// Cumulative explained-variance target. Reference code 0.95; D5.3 text says 0.99.
+    /// Default recipe: its texture regime only (the noise regime keeps the MNF components
+    /// whose signal-to-noise ratio is at least 1, `default_features::MNF_MIN_EIGENVALUE`).
     pub pca_variance: f64,
-    /// At most this many components (25).
+    /// At most this many components (25; default recipe 8).
     pub pca_max_components: usize,
     /// Gaussian smoothing sigma in pixels before features (0 = none; reference none).
     pub smoothing_sigma: f64,
@@ -133,6 +171,9 @@ pub struct ClusterOutcome {
     /// Mask after erosion (the clustered pixels).
     pub mask: Mask,
     pub n_masked: usize,
+    /// Pixels the specular rule flags (`features::specular_valid`): left unclustered by the
+    /// reference and the default's texture regime, labelled by their nearest clustered
+    /// pixel in the noise regime.
     pub n_specular: usize,
     pub pca_components: usize,
     pub feature_dim: usize,
@@ -140,10 +181,18 @@ pub struct ClusterOutcome {
     /// Points HDBSCAN ran on (the default recipe's subsample) and the tree it used.
     pub hdbscan_points: usize,
     pub hdbscan_tree: MstAlgorithm,
-    /// Features per valid pixel (n_valid x feature_dim) and their mask-pixel indices.
+    /// Feature rows (n_rows x feature_dim) and their mask-pixel indices: the non-specular
+    /// pixels, or, in the default recipe's noise regime, every mask pixel (its specular
+    /// pixels then take the label of their nearest clustered pixel in feature space).
     pub features: Vec<f64>,
     pub valid_index: Vec<usize>,
     pub timings: StepTimings,
+    /// Default recipe: which features it used (see `default_features`); `None` for the
+    /// reference.
+    pub regime: Option<NoiseRegime>,
+    /// Facts about the input worth a user's attention (noisy bands, a weak signal); empty
+    /// when there are none. The library does not print them.
+    pub warnings: Vec<String>,
 }
 
 /// Runs a recipe. `mask`: cube-space mask before erosion (None: every pixel that is finite
@@ -231,18 +280,69 @@ pub fn cluster_cube(
         }
     }
     let valid = specular_valid(&work, bsel);
-    let valid_index: Vec<usize> = (0..n_masked).filter(|&i| valid[i]).collect();
-    let n_valid = valid_index.len();
+    let n_valid = valid.iter().filter(|&&v| v).count();
     let n_specular = n_masked - n_valid;
-    let mut spectra: Vec<f32> = Vec::with_capacity(n_valid * bsel);
-    for &i in &valid_index {
-        spectra.extend_from_slice(&work[i * bsel..(i + 1) * bsel]);
-    }
-    drop(work);
+    // Raster index of every mask pixel, for the neighbour differences of the noise estimate.
+    let masked_at: Vec<usize> = (0..rows * cols).filter(|&i| m.data[i]).collect();
     lap(&mut timings.select, &mut since);
-    let (features, dim, pcs, mut hd) = match opts.recipe {
-        Recipe::Reference => reference_features(&spectra, bsel, n_valid, opts)?,
-        Recipe::Default => default_features(&spectra, bsel, n_valid, opts)?,
+    let mut warnings = Vec::new();
+    let mut noise_info = None;
+    let mut regime = None;
+    // Feature rows: their mask-pixel indices, and which of them HDBSCAN sees (None: all).
+    let (valid_index, in_hdbscan, features, dim, pcs, mut hd) = match opts.recipe {
+        Recipe::Reference => {
+            let valid_index: Vec<usize> = (0..n_masked).filter(|&i| valid[i]).collect();
+            let mut spectra: Vec<f32> = Vec::with_capacity(n_valid * bsel);
+            for &i in &valid_index {
+                spectra.extend_from_slice(&work[i * bsel..(i + 1) * bsel]);
+            }
+            drop(work);
+            // The reference's features are unchanged; the signal check only warns.
+            let valid_at: Vec<usize> = valid_index.iter().map(|&i| masked_at[i]).collect();
+            if let Ok(noise) = shift_difference_noise(&spectra, bsel, &valid_at, rows, cols, None) {
+                let ratio = signal_ratio(&spectra, bsel, &noise.sigma);
+                if ratio < MIN_SIGNAL_RATIO {
+                    warnings.push(no_signal_message(ratio));
+                }
+            }
+            let (f, dim, pcs, hd) = reference_features(&spectra, bsel, n_valid, opts)?;
+            (valid_index, None, f, dim, pcs, hd)
+        }
+        Recipe::Default => {
+            let grid = PixelGrid {
+                raster: &masked_at,
+                rows,
+                cols,
+            };
+            let df = default_features(
+                &work,
+                bsel,
+                &grid,
+                &valid,
+                opts.pca_max_components,
+                opts.pca_variance,
+            )?;
+            drop(work);
+            warnings.extend(df.warnings);
+            regime = Some(df.regime);
+            if df.regime == NoiseRegime::Noise {
+                noise_info = Some(NoiseMergeInput {
+                    scores: df.noise_scores,
+                    dim: df.components,
+                    pixel_noise: df.pixel_noise,
+                    brightness: df.brightness,
+                });
+            }
+            let hd = default_hdbscan(n_valid);
+            (
+                df.rows,
+                df.in_hdbscan,
+                df.features,
+                df.dim,
+                df.components,
+                hd,
+            )
+        }
     };
     hd.algorithm = opts.hdbscan_mst;
     let hdbscan_points = match opts.recipe {
@@ -257,9 +357,15 @@ pub fn cluster_cube(
             l
         }
         Recipe::Default => {
-            let l = hdbscan_subsampled(&features, dim, &hd, opts.max_cluster_points)?;
+            let l = hdbscan_subsampled(
+                &features,
+                dim,
+                &hd,
+                opts.max_cluster_points,
+                in_hdbscan.as_deref(),
+            )?;
             lap(&mut timings.hdbscan, &mut since);
-            let l = merge_default(&features, dim, l);
+            let l = merge_default(&features, dim, l, noise_info.as_ref());
             lap(&mut timings.merge, &mut since);
             l
         }
@@ -284,6 +390,8 @@ pub fn cluster_cube(
         features,
         valid_index,
         timings,
+        regime,
+        warnings,
     })
 }
 
@@ -325,76 +433,6 @@ fn reference_features(
     Ok((f, dim, k, hd))
 }
 
-/// Default recipe: the shape scores of a pixel with mean brightness m below the median
-/// m_med are multiplied by (m / m_med)^SHAPE_NOISE_EXPONENT (brighter pixels keep weight 1).
-///
-/// Why: the shape (spectrum / mean) of a dark pixel is mostly noise, since dividing by a
-/// small mean amplifies it; under shot noise its std grows as 1/sqrt(m), hence the square
-/// root, which gives every pixel about the same shape noise. Undamped, the dark pixels
-/// (black slip and shadow on a sherd, water on Potsdam) spread over a large part of the
-/// shape space, HDBSCAN finds several leaf clusters in that noise, the merge spends the
-/// cluster budget on them and squeezes the other materials together. The brightness
-/// feature still separates dark materials. Measured: Potsdam ARI 0.284 -> 0.393, NMI
-/// 0.340 -> 0.415; synthetic cube unchanged (0.996); Potsdam ARI better in 7 of 9
-/// perturbed settings (min_samples, components, cluster size, smoothing, brightness
-/// weight, and NMI better in all 9).
-pub const SHAPE_NOISE_EXPONENT: f64 = 0.5;
-
-/// Default: illumination-free shape (each spectrum divided by its mean), PCA to the
-/// variance target scaled by the first component's std and damped for dark pixels (see
-/// `SHAPE_NOISE_EXPONENT`), plus the standardised log mean brightness as one more feature
-/// (brightness separates materials that SNV would merge); HDBSCAN with leaf selection.
-fn default_features(
-    spectra: &[f32],
-    bands: usize,
-    n: usize,
-    opts: &ClusterOptions,
-) -> Result<(Vec<f64>, usize, usize, HdbscanParams)> {
-    let mut shape = spectra.to_vec();
-    let mut logm = Vec::with_capacity(n);
-    for s in shape.chunks_exact_mut(bands) {
-        let m = s.iter().map(|&v| v as f64).sum::<f64>() / bands as f64;
-        let m = if m > 0.0 { m } else { 1e-6 };
-        logm.push(m.ln());
-        for v in s.iter_mut() {
-            *v = (*v as f64 / m) as f32;
-        }
-    }
-    let n_comp = opts.pca_max_components.min(bands).min((n / 10).max(3));
-    let p = pca(&shape, bands, n_comp, opts.pca_variance, 3)?;
-    let k = p.kept;
-    let sd0 = {
-        let c: Vec<f64> = (0..n).map(|r| p.scores[r * k]).collect();
-        let m = c.iter().sum::<f64>() / n as f64;
-        (c.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n as f64).sqrt()
-    };
-    let sd0 = if sd0 > 0.0 { sd0 } else { 1.0 };
-    let lm = logm.iter().sum::<f64>() / n as f64;
-    let ls = (logm.iter().map(|v| (v - lm).powi(2)).sum::<f64>() / n as f64).sqrt();
-    let ls = if ls > 0.0 { ls } else { 1.0 };
-    let med = {
-        let mut s = logm.clone();
-        s.sort_by(f64::total_cmp);
-        s[n / 2]
-    };
-    let dim = k + 1;
-    let mut f = Vec::with_capacity(n * dim);
-    for r in 0..n {
-        let w = ((logm[r] - med) * SHAPE_NOISE_EXPONENT).exp().min(1.0);
-        f.extend(p.scores[r * k..(r + 1) * k].iter().map(|v| v / sd0 * w));
-        f.push((logm[r] - lm) / ls);
-    }
-    let hd = HdbscanParams {
-        min_cluster_size: default_min_cluster_size(n),
-        min_samples: Some(8),
-        selection: Selection::Leaf,
-        cluster_selection_epsilon: 0.0,
-        allow_single_cluster: true,
-        ..Default::default()
-    };
-    Ok((f, dim, k, hd))
-}
-
 /// Every how many points [`hdbscan_subsampled`] keeps one (1: all).
 fn subsample_stride(n: usize, max_points: Option<usize>) -> usize {
     match max_points.filter(|&m| m >= 2 && n > m) {
@@ -403,25 +441,36 @@ fn subsample_stride(n: usize, max_points: Option<usize>) -> usize {
     }
 }
 
-/// HDBSCAN on every `stride`-th point (at most `max_points`), the others labelled as their
-/// nearest subsampled point (exact 1-NN; noise stays noise). The cluster-size parameters
-/// follow the subsample size, as they would for a smaller image of the same object.
+/// HDBSCAN on every `stride`-th eligible point (at most `max_points`; `eligible` None: all
+/// points), the others labelled as their nearest subsampled point (exact 1-NN; noise stays
+/// noise). The cluster-size parameters follow the subsample size, as they would for a
+/// smaller image of the same object.
 fn hdbscan_subsampled(
     f: &[f64],
     d: usize,
     hd: &HdbscanParams,
     max_points: Option<usize>,
+    eligible: Option<&[bool]>,
 ) -> Result<Vec<i32>> {
     let n = f.len() / d;
-    let stride = subsample_stride(n, max_points);
-    if stride == 1 {
+    let candidates: Vec<usize> = match eligible {
+        Some(e) => (0..n).filter(|&r| e[r]).collect(),
+        None => (0..n).collect(),
+    };
+    let stride = subsample_stride(candidates.len(), max_points);
+    if stride == 1 && candidates.len() == n {
         return hdbscan(f, d, hd);
     }
-    let sub: Vec<f64> = (0..n)
-        .step_by(stride)
-        .flat_map(|r| f[r * d..(r + 1) * d].iter().copied())
+    let picked: Vec<usize> = candidates.into_iter().step_by(stride).collect();
+    let mut slot = vec![u32::MAX; n];
+    for (j, &r) in picked.iter().enumerate() {
+        slot[r] = j as u32;
+    }
+    let sub: Vec<f64> = picked
+        .iter()
+        .flat_map(|&r| f[r * d..(r + 1) * d].iter().copied())
         .collect();
-    let ns = sub.len() / d;
+    let ns = picked.len();
     let mut hs = hd.clone();
     hs.min_cluster_size = default_min_cluster_size(ns);
     let ls = hdbscan(&sub, d, &hs)?;
@@ -431,8 +480,8 @@ fn hdbscan_subsampled(
         .map_init(
             || (Vec::with_capacity(1), Vec::with_capacity(1)),
             |(bd, bi), r| {
-                if r % stride == 0 {
-                    return ls[r / stride];
+                if slot[r] != u32::MAX {
+                    return ls[slot[r] as usize];
                 }
                 tree.knn_point(&f[r * d..(r + 1) * d], 1, bd, bi);
                 bi.first()
@@ -441,6 +490,18 @@ fn hdbscan_subsampled(
         )
         .collect();
     Ok(labels)
+}
+
+/// The default recipe's HDBSCAN parameters for n points (leaf selection).
+fn default_hdbscan(n: usize) -> HdbscanParams {
+    HdbscanParams {
+        min_cluster_size: default_min_cluster_size(n),
+        min_samples: Some(8),
+        selection: Selection::Leaf,
+        cluster_selection_epsilon: 0.0,
+        allow_single_cluster: true,
+        ..Default::default()
+    }
 }
 
 /// The default recipe's `min_cluster_size` for n clustered points.
@@ -454,9 +515,28 @@ fn default_min_cluster_size(n: usize) -> usize {
 const MERGE_MIN_K: usize = 4;
 const MERGE_MAX_K: usize = 10;
 
-/// Nearest-centroid fill of noise, then Ward merging down to the cluster count
-/// (MERGE_MIN_K..=MERGE_MAX_K) with the best silhouette on a fixed subsample.
-fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
+/// What the noise merge needs (noise regime of the default recipe).
+struct NoiseMergeInput {
+    /// MNF scores in noise units, n x dim.
+    scores: Vec<f64>,
+    dim: usize,
+    /// Noise std of every pixel in score units.
+    pixel_noise: Vec<f64>,
+    /// Log brightness of every pixel.
+    brightness: Vec<f64>,
+}
+
+/// Nearest-centroid fill of noise; with `noise` (noise regime), the noise merge
+/// (`noise_merge`: clusters that are one material within the noise are joined) and Ward
+/// merging only while more than MERGE_MAX_K clusters remain; without it (texture regime),
+/// Ward merging down to the count in MERGE_MIN_K..=MERGE_MAX_K with the best silhouette on
+/// a fixed subsample, as before the noise merge existed.
+fn merge_default(
+    f: &[f64],
+    d: usize,
+    mut labels: Vec<i32>,
+    noise: Option<&NoiseMergeInput>,
+) -> Vec<i32> {
     let n = labels.len();
     let k0 = labels.iter().copied().max().map_or(0, |m| m + 1) as usize;
     if k0 <= 1 {
@@ -480,6 +560,7 @@ fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
         }
         (c, cnt)
     };
+    let core: Vec<bool> = labels.iter().map(|&l| l >= 0).collect();
     let (c, _) = centroids(&labels, k0);
     for r in 0..n {
         if labels[r] < 0 {
@@ -493,18 +574,51 @@ fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
             labels[r] = best.1 as i32;
         }
     }
+    let mut min_k = MERGE_MIN_K;
+    let mut k0 = k0;
+    if let Some(nm) = noise {
+        k0 = merge_equal_within_noise(
+            &nm.scores,
+            nm.dim,
+            &nm.pixel_noise,
+            &nm.brightness,
+            &mut labels,
+        )
+        .after;
+        // The centroid fill above is led by brightness (shading stretches a material along
+        // it); reassign those pixels by shape, then merge again.
+        reassign_by_shape(&mut labels, &core, nm, k0);
+        k0 = merge_equal_within_noise(
+            &nm.scores,
+            nm.dim,
+            &nm.pixel_noise,
+            &nm.brightness,
+            &mut labels,
+        )
+        .after;
+        // The clusters left are distinct materials within the noise: keep them all unless
+        // there are more than the cluster budget.
+        if k0 <= MERGE_MAX_K {
+            min_k = k0;
+        }
+    }
     let step = (n / 3000).max(1);
     let sub: Vec<usize> = (0..n).step_by(step).collect();
     let mut ids: Vec<i32> = (0..k0 as i32).collect();
     let mut best: Option<(f64, Vec<i32>)> = None;
     loop {
-        if ids.len() <= MERGE_MAX_K && ids.len() >= MERGE_MIN_K {
-            let s = silhouette(f, d, &labels, &sub);
+        if ids.len() <= MERGE_MAX_K && ids.len() >= min_k {
+            let s = if ids.len() == k0 && k0 == min_k {
+                // Nothing to choose between: skip the silhouette.
+                0.0
+            } else {
+                silhouette(f, d, &labels, &sub)
+            };
             if best.as_ref().is_none_or(|(b, _)| s > *b) {
                 best = Some((s, labels.clone()));
             }
         }
-        if ids.len() <= MERGE_MIN_K {
+        if ids.len() <= min_k {
             break;
         }
         let (c, cnt) = centroids(&labels, k0);
@@ -535,6 +649,77 @@ fn merge_default(f: &[f64], d: usize, mut labels: Vec<i32>) -> Vec<i32> {
         *l = old.binary_search(l).unwrap_or(0) as i32;
     }
     out
+}
+
+/// Gives every pixel that HDBSCAN left as noise the cluster with the nearest mean shape
+/// (MNF scores, means over the clusters' core pixels); among clusters whose shapes are
+/// equal within the noise (kept apart by brightness), the one with the nearest median
+/// brightness.
+fn reassign_by_shape(labels: &mut [i32], core: &[bool], nm: &NoiseMergeInput, k: usize) {
+    let d = nm.dim;
+    let mut mean = vec![0.0; k * d];
+    let mut cnt = vec![0.0f64; k];
+    let mut bright: Vec<Vec<f64>> = vec![Vec::new(); k];
+    for (r, &l) in labels.iter().enumerate() {
+        if !core[r] {
+            continue;
+        }
+        let l = l as usize;
+        cnt[l] += 1.0;
+        for j in 0..d {
+            mean[l * d + j] += nm.scores[r * d + j];
+        }
+        bright[l].push(nm.brightness[r]);
+    }
+    let mut med = vec![0.0; k];
+    for l in 0..k {
+        if cnt[l] == 0.0 {
+            continue;
+        }
+        for j in 0..d {
+            mean[l * d + j] /= cnt[l];
+        }
+        let b = &mut bright[l];
+        b.sort_by(f64::total_cmp);
+        med[l] = b[b.len() / 2];
+    }
+    // Shape-equal groups: clusters whose core means are within the merge distance.
+    let dist = |a: usize, b: usize| -> f64 {
+        (0..d)
+            .map(|j| (mean[a * d + j] - mean[b * d + j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    for r in 0..labels.len() {
+        if core[r] {
+            continue;
+        }
+        let x = &nm.scores[r * d..(r + 1) * d];
+        let mut best = (f64::INFINITY, usize::MAX);
+        for l in 0..k {
+            if cnt[l] == 0.0 {
+                continue;
+            }
+            let d2: f64 = (0..d).map(|j| (x[j] - mean[l * d + j]).powi(2)).sum();
+            if d2 < best.0 {
+                best = (d2, l);
+            }
+        }
+        if best.1 == usize::MAX {
+            continue;
+        }
+        let c = best.1;
+        let mut pick = (f64::INFINITY, c);
+        for l in 0..k {
+            if cnt[l] > 0.0 && (l == c || dist(l, c) < MERGE_NOISE_UNITS) {
+                let db = (nm.brightness[r] - med[l]).abs();
+                if db < pick.0 {
+                    pick = (db, l);
+                }
+            }
+        }
+        labels[r] = pick.1 as i32;
+    }
 }
 
 /// Mean silhouette over the subsample `sub` (distances within the subsample).

@@ -47,11 +47,14 @@ fn default_recipe_recovers_synthetic_regions() {
             out.post.n_clusters,
             normalized_mutual_info(&a, &t)
         );
-        aris.push((recipe, ari));
+        aris.push((recipe, ari, out.post.n_clusters));
     }
-    for (recipe, ari) in aris {
+    for (recipe, ari, clusters) in aris {
         if recipe == Recipe::Default {
             assert!(ari >= 0.9, "default recipe ARI {ari}");
+            // Issue 17: one cluster per painted region (the brightest pixels, left out as
+            // specular, used to form a seventh cluster).
+            assert_eq!(clusters, syn.n_regions, "default recipe cluster count");
         }
     }
 }
@@ -168,6 +171,8 @@ fn potsdam_quality_and_hdbscan_vs_python() {
         scores[1],
         scores[0]
     );
-    // Issue 6: the default must reach 0.3 on the labelled pixels (0.393 measured).
-    assert!(scores[1] >= 0.3, "default Potsdam ARI {}", scores[1]);
+    // Issue 6: the default must reach 0.3 on the labelled pixels (0.393 measured); issue 17
+    // (noise-aware features) must not lose any of it: Potsdam is in the texture regime,
+    // whose features are the previous default's.
+    assert!(scores[1] >= 0.39, "default Potsdam ARI {}", scores[1]);
 }

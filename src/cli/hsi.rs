@@ -231,13 +231,15 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                     c.samples(),
                 )?),
                 None if auto_mask => {
-                    use sherd_segment::background::{BackgroundOptions, CubeView};
-                    let view = CubeView {
+                    use sherd_segment::background::BackgroundOptions;
+                    use sherd_segment::recipe::CubeData;
+                    let view = CubeData {
                         bip: &bip,
                         lines: c.lines(),
                         samples: c.samples(),
                         bands: c.bands(),
                         bbl: c.header.bbl.as_deref(),
+                        ignore_value: c.header.data_ignore_value,
                     };
                     let found =
                         sherd_segment::background::auto_mask(&view, &BackgroundOptions::default())

@@ -11,8 +11,9 @@
 use anyhow::Context;
 use sherd_raster::raycast::{PerspectiveView, RayCaster};
 use sherd_raster::{Camera, Mesh, Rigid3};
-use sherd_segment::background::{auto_mask, refine_silhouette, BackgroundOptions, CubeView};
+use sherd_segment::background::{auto_mask, refine_silhouette, BackgroundOptions};
 use sherd_segment::mask::{erode_cross, Mask};
+use sherd_segment::recipe::CubeData;
 
 /// Where the clustering mask came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,7 +84,7 @@ pub const MIN_SILHOUETTE_FRACTION: f64 = 0.002;
 /// The mask for clustering when no `mask.png` is supplied. `mode` is `hsi.mask` ("auto",
 /// "mesh", "spectral", "none"); `silhouette` the mesh's, when there is a mesh and an HSI camera.
 pub fn derived_mask(
-    cube: &CubeView,
+    cube: &CubeData,
     silhouette: Option<anyhow::Result<Mask>>,
     mode: &str,
     erosion_px: usize,

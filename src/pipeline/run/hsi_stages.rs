@@ -13,7 +13,6 @@ use super::hsi_mask::{derived_mask, mesh_silhouette, supplied_mask, HsiMask, Mas
 use super::sfm_stages::HSI_IMAGE_NAME;
 use super::stage::{hash_file, Plan, StageOutput, StageReport};
 use super::Ctx;
-use sherd_segment::background::CubeView;
 
 fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
     ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
@@ -193,14 +192,7 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
                         let (cam, pose) = single_camera(camera)?;
                         mesh_silhouette(&mesh, &cam, &pose, lines, samples)
                     });
-                    let view = CubeView {
-                        bip: &c.bip,
-                        lines,
-                        samples,
-                        bands: c.cube.bands(),
-                        bbl: c.cube.header.bbl.as_deref(),
-                    };
-                    derived_mask(&view, silhouette, &hsi_cfg.mask, hsi_cfg.mask_erosion_px)?
+                    derived_mask(&data, silhouette, &hsi_cfg.mask, hsi_cfg.mask_erosion_px)?
                 }
             };
             for w in &derived.warnings {
