@@ -199,16 +199,35 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 tracing::warn!("09_clustering: {w}");
             }
             let mask = derived.mask;
-            let mut files = vec![
-                "labels.png".to_string(),
-                "clusters.png".into(),
-                "summary.json".into(),
-            ];
+            let mut files = Vec::new();
             if let Some(m) = &mask {
                 sherd_segment::mask::write_mask_png(&dir.join("mask.png"), m)?;
-                files.push("mask.png".into());
+                files.push("mask.png".to_string());
             }
-            let out = cluster_cube(&data, mask.as_ref(), &opts)?;
+            let mut warnings = derived.warnings.clone();
+            let mut notes = serde_json::json!({
+                "datacube_angle": c.angle,
+                "mask": derived.source.label(),
+                "mask_pixels": mask.as_ref().map(|m| m.count()),
+                "mask_removed_as_background": derived.removed_as_background,
+            });
+            let out = match cluster_cube(&data, mask.as_ref(), &opts) {
+                Ok(out) => out,
+                // A cube of noise has no materials: said in the notes (and the report), no
+                // label image, and the targets stage keeps to pXRF.
+                Err(sherd_segment::SegmentError::NoSignal(why)) => {
+                    tracing::warn!("09_clustering: no clusters: {why}");
+                    warnings.push(format!("no clusters: {why}"));
+                    notes["clusters"] = 0.into();
+                    notes["warnings"] = serde_json::json!(warnings);
+                    return Ok(StageOutput { files, notes });
+                }
+                Err(e) => return Err(e.into()),
+            };
+            for w in &out.warnings {
+                tracing::warn!("09_clustering: {w}");
+            }
+            warnings.extend(out.warnings.iter().cloned());
             write_label_png(&dir.join("labels.png"), &out.post, lines, samples)?;
             write_colour_png(&dir.join("clusters.png"), &out.post, lines, samples)?;
             let summary = Summary::of_outcome(
@@ -219,17 +238,14 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 &c.bip,
             );
             write_summary(&dir.join("summary.json"), &summary)?;
-            Ok(StageOutput {
-                files,
-                notes: serde_json::json!({
-                    "clusters": out.post.n_clusters,
-                    "datacube_angle": c.angle,
-                    "mask": derived.source.label(),
-                    "mask_pixels": mask.as_ref().map(|m| m.count()),
-                    "mask_removed_as_background": derived.removed_as_background,
-                    "warnings": derived.warnings,
-                }),
-            })
+            files.extend([
+                "labels.png".into(),
+                "clusters.png".into(),
+                "summary.json".into(),
+            ]);
+            notes["clusters"] = out.post.n_clusters.into();
+            notes["warnings"] = serde_json::json!(warnings);
+            Ok(StageOutput { files, notes })
         })
 }
 
