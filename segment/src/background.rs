@@ -588,17 +588,21 @@ mod tests {
         (bip, m(artefact), m(disc), rows, cols, bands)
     }
 
-    #[test]
-    fn auto_mask_finds_the_artefact_and_fills_its_dark_spot() {
-        let (bip, artefact, _, rows, cols, bands) = scene();
-        let cube = CubeData {
-            bip: &bip,
+    fn view(bip: &[f32], rows: usize, cols: usize, bands: usize) -> CubeData<'_> {
+        CubeData {
+            bip,
             lines: rows,
             samples: cols,
             bands,
             bbl: None,
             ignore_value: None,
-        };
+        }
+    }
+
+    #[test]
+    fn auto_mask_finds_the_artefact_and_fills_its_dark_spot() {
+        let (bip, artefact, _, rows, cols, bands) = scene();
+        let cube = view(&bip, rows, cols, bands);
         let out = auto_mask(&cube, &BackgroundOptions::default()).unwrap();
         // The post reaches the border, so it is background everywhere; the enclosed spot is
         // velvet-like but filled.
@@ -610,14 +614,7 @@ mod tests {
     #[test]
     fn refinement_removes_the_support_in_front_and_keeps_enclosed_dark_paint() {
         let (bip, artefact, disc, rows, cols, bands) = scene();
-        let cube = CubeData {
-            bip: &bip,
-            lines: rows,
-            samples: cols,
-            bands,
-            bbl: None,
-            ignore_value: None,
-        };
+        let cube = view(&bip, rows, cols, bands);
         let before = iou(&disc, &artefact);
         let out = refine_silhouette(&cube, &disc, &BackgroundOptions::default()).unwrap();
         let after = iou(&out.mask, &artefact);
@@ -629,14 +626,7 @@ mod tests {
     #[test]
     fn a_hole_in_the_mesh_over_dark_paint_stays_in_the_mask() {
         let (bip, artefact, disc, rows, cols, bands) = scene();
-        let cube = CubeData {
-            bip: &bip,
-            lines: rows,
-            samples: cols,
-            bands,
-            bbl: None,
-            ignore_value: None,
-        };
+        let cube = view(&bip, rows, cols, bands);
         // The mesh misses the velvet-dark spot (MVS finds no texture there).
         let mut holed = disc.clone();
         for r in 0..rows {

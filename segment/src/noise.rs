@@ -288,20 +288,7 @@ pub fn signal_ratio(spectra: &[f32], dim: usize, sigma: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn normal(&mut self) -> f64 {
-            let mut u = || {
-                self.0 = self
-                    .0
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
-            let (a, b) = (u(), u());
-            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-        }
-    }
+    use crate::synthetic::SplitMix;
 
     #[test]
     fn shift_differences_find_band_noise_despite_edges_and_mnf_ranks_by_snr() {
@@ -309,7 +296,7 @@ mod tests {
         // 1, 2, 4, 8 per band; band 3 also carries the edge strongly.
         let (rows, cols, dim) = (64, 64, 4);
         let sig = [1.0, 2.0, 4.0, 8.0];
-        let mut rng = Lcg(3);
+        let mut rng = SplitMix(3);
         let mut v = Vec::new();
         for y in 0..rows {
             for x in 0..cols {

@@ -229,25 +229,12 @@ fn brightness_meets(a: &Stats, b: &Stats) -> bool {
 mod tests {
     use super::*;
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn normal(&mut self) -> f64 {
-            let mut u = || {
-                self.0 = self
-                    .0
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
-            let (a, b) = (u(), u());
-            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-        }
-    }
+    use crate::synthetic::SplitMix;
 
     /// n unit-noise points in `dim` dimensions around `centre` (first coordinate), with
     /// brightness uniform over [b0, b1).
     fn blob(
-        rng: &mut Lcg,
+        rng: &mut SplitMix,
         n: usize,
         dim: usize,
         centre: f64,
@@ -267,7 +254,7 @@ mod tests {
 
     #[test]
     fn halves_of_one_material_merge_and_materials_three_noise_units_apart_do_not() {
-        let mut rng = Lcg(5);
+        let mut rng = SplitMix(5);
         let dim = 4;
         // One material, cut by the plane x0 = 0 into two clusters: merged.
         let (s, b) = blob(&mut rng, 4000, dim, 0.0, 0.0, 1.0);
