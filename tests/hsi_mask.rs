@@ -13,7 +13,6 @@ use sherd_segment::background::iou;
 use sherd_segment::mask::{erode_cross, Mask};
 use sherd_segment::metrics::adjusted_rand_index;
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
-use sherd_synth::render::BACKGROUND_LABEL;
 use sherd_synth::scene::Shape;
 use sherd_synth::{ArtefactSpec, SyntheticArtefact};
 
@@ -100,12 +99,7 @@ fn run_case(case: &Case) -> Outcome {
     let mut truth = Mask {
         rows: lines,
         cols: samples,
-        data: cap
-            .labels
-            .as_raw()
-            .iter()
-            .map(|&l| l != BACKGROUND_LABEL)
-            .collect(),
+        data: cap.artefact_pixels(),
     };
     if case.support {
         add_support(&mut cube, &mut truth, bands);
@@ -261,12 +255,7 @@ fn an_hsi_camera_facing_away_falls_back_to_the_spectral_mask_with_a_warning() {
     let truth = Mask {
         rows: lines,
         cols: samples,
-        data: cap
-            .labels
-            .as_raw()
-            .iter()
-            .map(|&l| l != BACKGROUND_LABEL)
-            .collect(),
+        data: cap.artefact_pixels(),
     };
     let spectral_iou = iou(auto.mask.as_ref().unwrap(), &truth);
     println!("spectral mask IoU {spectral_iou:.4}");

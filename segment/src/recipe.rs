@@ -577,25 +577,15 @@ fn merge_default(
     let mut min_k = MERGE_MIN_K;
     let mut k0 = k0;
     if let Some(nm) = noise {
-        k0 = merge_equal_within_noise(
-            &nm.scores,
-            nm.dim,
-            &nm.pixel_noise,
-            &nm.brightness,
-            &mut labels,
-        )
-        .after;
+        let merge = |labels: &mut [i32]| {
+            merge_equal_within_noise(&nm.scores, nm.dim, &nm.pixel_noise, &nm.brightness, labels)
+                .after
+        };
+        k0 = merge(&mut labels);
         // The centroid fill above is led by brightness (shading stretches a material along
         // it); reassign those pixels by shape, then merge again.
         reassign_by_shape(&mut labels, &core, nm, k0);
-        k0 = merge_equal_within_noise(
-            &nm.scores,
-            nm.dim,
-            &nm.pixel_noise,
-            &nm.brightness,
-            &mut labels,
-        )
-        .after;
+        k0 = merge(&mut labels);
         // The clusters left are distinct materials within the noise: keep them all unless
         // there are more than the cluster budget.
         if k0 <= MERGE_MAX_K {

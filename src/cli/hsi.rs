@@ -223,6 +223,14 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 CubeKind::Raw => "the cube as given",
             };
             eprintln!("clustering {}: {kind_name}", c.header_path.display());
+            let data = CubeData {
+                bip: &bip,
+                lines: c.lines(),
+                samples: c.samples(),
+                bands: c.bands(),
+                bbl: c.header.bbl.as_deref(),
+                ignore_value: c.header.data_ignore_value,
+            };
             let m = match &mask {
                 Some(p) => Some(load_mask_png(
                     p,
@@ -232,17 +240,8 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 )?),
                 None if auto_mask => {
                     use sherd_segment::background::BackgroundOptions;
-                    use sherd_segment::recipe::CubeData;
-                    let view = CubeData {
-                        bip: &bip,
-                        lines: c.lines(),
-                        samples: c.samples(),
-                        bands: c.bands(),
-                        bbl: c.header.bbl.as_deref(),
-                        ignore_value: c.header.data_ignore_value,
-                    };
                     let found =
-                        sherd_segment::background::auto_mask(&view, &BackgroundOptions::default())
+                        sherd_segment::background::auto_mask(&data, &BackgroundOptions::default())
                             .with_context(|| {
                                 format!("{}: no automatic mask", c.header_path.display())
                             })?;
@@ -277,14 +276,6 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                     MstArg::Boruvka => MstAlgorithm::Boruvka,
                 };
             }
-            let data = CubeData {
-                bip: &bip,
-                lines: c.lines(),
-                samples: c.samples(),
-                bands: c.bands(),
-                bbl: c.header.bbl.as_deref(),
-                ignore_value: c.header.data_ignore_value,
-            };
             let read_s = t0.elapsed().as_secs_f64();
             let out = cluster_cube(&data, m.as_ref(), &opts)?;
             std::fs::create_dir_all(&output)

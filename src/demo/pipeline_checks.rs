@@ -416,15 +416,10 @@ pub fn check_hsi_mask(
         .context("label image without a folder")?;
     let truth = &artefact.hsi.labels;
     let (cols, rows) = truth.dimensions();
-    let inside: Vec<bool> = truth
-        .as_raw()
-        .iter()
-        .map(|&l| l != sherd_synth::render::BACKGROUND_LABEL)
-        .collect();
     let true_mask = Mask {
         rows: rows as usize,
         cols: cols as usize,
-        data: inside,
+        data: artefact.hsi.artefact_pixels(),
     };
     let mask_png = folder.join("mask.png");
     let iou = match image::open(&mask_png) {

@@ -458,14 +458,8 @@ pub fn hsi(artefact: &SyntheticArtefact, checks: &mut Vec<Check>) -> anyhow::Res
         bbl: None,
         ignore_value: None,
     };
-    // The artefact mask, as the silhouette of the registered mesh would give it.
-    let inside: Vec<bool> = cap
-        .labels
-        .as_raw()
-        .iter()
-        .map(|&l| l != sherd_synth::render::BACKGROUND_LABEL)
-        .collect();
-    let mask = sherd_segment::mask::mask_from_array(&inside, lines, samples)?;
+    // The true artefact mask (the run's own, from the mesh, is checked against this one).
+    let mask = sherd_segment::mask::mask_from_array(&cap.artefact_pixels(), lines, samples)?;
     let out = cluster_cube(
         &cube,
         Some(&mask),

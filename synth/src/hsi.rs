@@ -140,6 +140,14 @@ impl HsiCapture {
     pub fn bands(&self) -> usize {
         self.wavelengths.len()
     }
+    /// The true artefact silhouette: per pixel (row-major), whether the artefact is seen.
+    pub fn artefact_pixels(&self) -> Vec<bool> {
+        self.labels
+            .as_raw()
+            .iter()
+            .map(|&l| l != BACKGROUND_LABEL)
+            .collect()
+    }
 }
 
 fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
