@@ -392,7 +392,7 @@ pub fn demo_artefact_spec(opts: &DemoOptions) -> ArtefactSpec {
 }
 
 /// Reports the pipeline's stages as progress lines (`demo run: STAGE ...`).
-struct StageLines;
+pub(crate) struct StageLines;
 
 impl crate::pipeline::run::Progress for StageLines {
     fn stage_started(&self, artefact: &str, stage: &str) {
@@ -477,6 +477,16 @@ pub fn run(opts: &DemoOptions) -> anyhow::Result<DemoReport> {
             pipeline_checks::check_mesh(&artefact, &summary, &truth_from_model, checks)?;
             pipeline_checks::check_hsi_mask(&artefact, &summary, &true_mask_labels, checks)?;
             pipeline_checks::check_targets(&artefact, &summary, &truth_from_model, checks)
+        })?;
+        report.timed("mask", |checks| {
+            pipeline_checks::check_supplied_mask_targets(
+                &artefact_dir,
+                &run_dir,
+                &summary,
+                &config,
+                &truth_from_model,
+                checks,
+            )
         })?;
     }
     report.run_table = Some(summary.table());

@@ -478,3 +478,93 @@ pub fn check_hsi_mask(
     ));
     Ok(())
 }
+
+/// Copies a folder tree (the stage folders a second run resumes from).
+fn copy_tree(from: &Path, to: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
+    for entry in
+        std::fs::read_dir(from).with_context(|| format!("cannot read {}", from.display()))?
+    {
+        let entry = entry?;
+        let target = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            copy_tree(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), &target)
+                .with_context(|| format!("cannot copy {}", entry.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// The run's targets (its mask from the mesh) against a second run, resumed from the same
+/// stages 01-08, with the true mask supplied as `hsi/mask.png`: the same number of targets of
+/// each kind, and each within the Raman footprint (half size) of its counterpart.
+pub fn check_supplied_mask_targets(
+    artefact_dir: &Path,
+    run_dir: &Path,
+    summary: &RunSummary,
+    config: &RunConfig,
+    truth_from_model: &Sim3,
+    checks: &mut Vec<Check>,
+) -> anyhow::Result<()> {
+    let mask_dir = run_dir.with_file_name("run_supplied_mask");
+    if mask_dir.exists() {
+        std::fs::remove_dir_all(&mask_dir)
+            .with_context(|| format!("cannot clear {}", mask_dir.display()))?;
+    }
+    for stage in crate::pipeline::run::STAGES.iter().take(8) {
+        let from = run_dir.join(stage);
+        if from.is_dir() {
+            copy_tree(&from, &mask_dir.join(stage))?;
+        }
+    }
+    let supplied = artefact_dir.join("hsi/mask.png");
+    std::fs::copy(artefact_dir.join("truth/hsi_mask.png"), &supplied)
+        .context("cannot supply the true HSI mask")?;
+    let with_mask = run_pipeline(artefact_dir, &mask_dir, config, &super::StageLines);
+    std::fs::remove_file(&supplied).context("cannot remove the supplied HSI mask")?;
+    let with_mask = with_mask?;
+    let (ours, theirs) = (read_targets(summary)?, read_targets(&with_mask)?);
+    let count = |t: &[Target], kind: &str| t.iter().filter(|t| t.kind == kind).count() as f64;
+    let mut count_diff = 0.0f64;
+    for kind in ["xrf", "raman"] {
+        count_diff = count_diff.max((count(&ours, kind) - count(&theirs, kind)).abs());
+    }
+    checks.push(Check::at_most(
+        "run",
+        "targets with hsi/mask.png vs from the mesh: count difference per kind",
+        count_diff,
+        0.0,
+    ));
+    // Distances in the truth's frame (metres), as a share of the object size.
+    let to_truth = |p: &Point3<f64>| truth_from_model.transform_point(p);
+    let mut worst = 0.0f64;
+    let mut identical = 0usize;
+    for t in &ours {
+        let d = theirs
+            .iter()
+            .filter(|o| o.kind == t.kind)
+            .map(|o| (to_truth(&o.point_in_model) - to_truth(&t.point_in_model)).norm())
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(d);
+        identical += (d < 1e-9) as usize;
+    }
+    tracing::info!(
+        "targets with the true mask: {identical} of {} identical, worst shift {:.2} mm",
+        ours.len(),
+        worst * 1000.0
+    );
+    // Within the Raman spot (the measurement's footprint): the robot measures the same place.
+    let footprint_m = sherd_targets::raman::RamanOptions::default().half_size_cm / 100.0;
+    checks.push(Check::at_most(
+        "run",
+        format!(
+            "targets with hsi/mask.png vs from the mesh: worst shift (m; {identical}/{} identical)",
+            ours.len()
+        ),
+        worst,
+        footprint_m,
+    ));
+    Ok(())
+}
