@@ -251,7 +251,21 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                 Ok(())
             };
             copy("01_pseudo_rgb", "hsi_rgb.png", "HSI pseudo-RGB".into())?;
-            copy("09_clustering", "clusters.png", "HSI cluster map".into())?;
+            let mask = ctx
+                .runner
+                .record("09_clustering")
+                .and_then(|r| r.notes["mask"].as_str().map(str::to_string))
+                .unwrap_or_else(|| "unknown".into());
+            copy(
+                "09_clustering",
+                "clusters.png",
+                format!("HSI cluster map (mask: {mask})"),
+            )?;
+            copy(
+                "09_clustering",
+                "mask.png",
+                format!("HSI artefact mask ({mask})"),
+            )?;
             if let Some(record) = ctx.runner.record("10_targets") {
                 for rel in record.outputs.keys().filter(|k| k.ends_with(".png")) {
                     copy("10_targets", rel, format!("targets: {rel}"))?;
