@@ -2,7 +2,7 @@
 //! the HSI camera, refined by the spectral background model, on synthetic artefacts of several
 //! shapes, HSI cameras at several tilts, a mesh a little off the truth (as a reconstruction is)
 //! and an HSI pose off by 0.02 deg (about the registration error measured), with and without a
-//! support post in front of the artefact. Bars (issue 17): IoU with the true silhouette >= 0.98,
+//! support post (a box, ray cast with the HSI camera) in front of the artefact. Bars (issue 17): IoU with the true silhouette >= 0.98,
 //! and the default recipe's ARI against the painted regions within 0.005 of its ARI in the true
 //! mask.
 
@@ -56,34 +56,46 @@ fn perturbed_pose(pose: &Rigid3, deg: f64) -> Rigid3 {
     }
 }
 
-/// Paints a support post (flat grey, 0.35) from the bottom edge up to the artefact's centre row,
-/// over the middle fifth of its width, into the cube and out of the true silhouette.
-fn add_support(cube: &mut [f32], truth: &mut Mask, bands: usize) {
-    let (rows, cols) = (truth.rows, truth.cols);
-    let inside: Vec<(usize, usize)> = (0..rows * cols)
-        .filter(|&i| truth.data[i])
-        .map(|i| (i / cols, i % cols))
-        .collect();
-    let (r0, c0) = inside.iter().fold((0, 0), |(a, b), (r, c)| (a + r, b + c));
-    let (r_mid, c_mid) = (r0 / inside.len(), c0 / inside.len());
-    let (c_lo, c_hi) = inside
-        .iter()
-        .fold((cols, 0), |(lo, hi), (_, c)| (lo.min(*c), hi.max(*c)));
-    let half = (c_hi - c_lo) / 10;
+/// A support post (a box, flat grey 0.35) standing in front of the artefact on the HSI camera's
+/// side, from below the artefact to half its height, ray cast with the HSI camera: where it is
+/// hit before the artefact (or where the artefact is not), the cube shows the post and the true
+/// silhouette loses the pixel. Returns the artefact pixels it hides.
+fn add_support_post(artefact: &SyntheticArtefact, cube: &mut [f32], truth: &mut Mask) -> usize {
+    use sherd_raster::raycast::{PerspectiveView, RayCaster};
+    let size = artefact.object_size();
+    let view = &artefact.hsi.view;
+    let towards = view.centre_in_world().coords;
+    let ground = Vector3::new(towards.x, towards.y, 0.0).normalize();
+    let mut post =
+        sherd_synth::shapes::box_mesh(Vector3::new(0.12 * size, 0.12 * size, 1.3 * size));
+    let centre = ground * 0.6 * size + Vector3::new(0.0, 0.0, -0.15 * size);
+    for p in &mut post.positions {
+        *p += centre.cast::<f32>();
+    }
+    let pv = PerspectiveView::new(&view.camera, view.cam_from_world).unwrap();
+    let post_depth = RayCaster::new(&post).unwrap().depth_buffer(&pv).depth;
+    let object_depth = RayCaster::new(&artefact.mesh)
+        .unwrap()
+        .depth_buffer(&pv)
+        .depth;
+    let bands = artefact.hsi.bands();
+    let mut hidden = 0;
     let mut k = 0u64;
-    for r in r_mid..rows {
-        for c in c_mid.saturating_sub(half)..(c_mid + half).min(cols) {
-            let i = r * cols + c;
-            truth.data[i] = false;
-            for b in 0..bands {
-                k = k
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                let noise = ((k >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.01;
-                cube[i * bands + b] = 0.35 + noise;
-            }
+    for (i, (&dp, &da)) in post_depth.iter().zip(&object_depth).enumerate() {
+        if dp <= 0.0 || (da > 0.0 && da <= dp) {
+            continue;
+        }
+        hidden += truth.data[i] as usize;
+        truth.data[i] = false;
+        for b in 0..bands {
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let noise = ((k >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.01;
+            cube[i * bands + b] = 0.35 + noise;
         }
     }
+    hidden
 }
 
 fn run_case(case: &Case) -> Outcome {
@@ -101,9 +113,11 @@ fn run_case(case: &Case) -> Outcome {
         cols: samples,
         data: cap.artefact_pixels(),
     };
-    if case.support {
-        add_support(&mut cube, &mut truth, bands);
-    }
+    let hidden = if case.support {
+        add_support_post(&artefact, &mut cube, &mut truth)
+    } else {
+        0
+    };
     let mesh = perturbed_mesh(&artefact);
     let pose = perturbed_pose(&cap.view.cam_from_world, 0.02);
     let silhouette = mesh_silhouette(&mesh, &cap.view.camera, &pose, lines, samples);
@@ -115,6 +129,7 @@ fn run_case(case: &Case) -> Outcome {
         bbl: None,
         ignore_value: None,
     };
+    let silhouette_iou = silhouette.as_ref().map_or(0.0, |m| iou(m, &truth));
     let derived = derived_mask(&view, Some(silhouette), "auto", 0).unwrap();
     assert_eq!(derived.source, MaskSource::Mesh, "{:?}", derived.warnings);
     let mask = derived.mask.unwrap();
@@ -151,6 +166,8 @@ fn run_case(case: &Case) -> Outcome {
         ari_true: adjusted_rand_index(&both.1, &both.2),
         coverage: covered as f64 / core.count() as f64,
         removed: derived.removed_as_background,
+        hidden,
+        silhouette_iou,
     }
 }
 
@@ -160,6 +177,10 @@ struct Outcome {
     ari_true: f64,
     coverage: f64,
     removed: usize,
+    /// Artefact pixels the support post hides.
+    hidden: usize,
+    /// IoU of the mesh's silhouette alone (before the spectral refinement).
+    silhouette_iou: f64,
 }
 
 #[test]
@@ -199,7 +220,8 @@ fn the_mesh_gives_the_clustering_mask_of_the_true_silhouette() {
         let o = run_case(case);
         println!(
             "case {k} ({:?}, el {}, support {}): IoU {:.4}, ARI {:.4} (true mask {:.4}), core \
-             coverage {:.4}, {} px removed as background",
+             coverage {:.4}, {} px removed as background ({} hidden by the post; the silhouette \
+             alone: IoU {:.4})",
             case.shape,
             case.elevation_deg,
             case.support,
@@ -207,8 +229,17 @@ fn the_mesh_gives_the_clustering_mask_of_the_true_silhouette() {
             o.ari_mesh,
             o.ari_true,
             o.coverage,
-            o.removed
+            o.removed,
+            o.hidden,
+            o.silhouette_iou
         );
+        if case.support {
+            assert!(
+                o.hidden > 200,
+                "case {k}: the post hides only {} px",
+                o.hidden
+            );
+        }
         if o.iou < 0.98 || o.ari_true - o.ari_mesh > 0.005 || o.coverage < 0.98 {
             failures.push(format!(
                 "case {k}: IoU {:.4}, ARI {:.4} vs {:.4}, coverage {:.4}",
