@@ -135,17 +135,9 @@ fn run_case(case: &Case) -> Outcome {
     let mask = derived.mask.unwrap();
     let score = iou(&mask, &truth);
 
-    let data = CubeData {
-        bip: &cube,
-        lines,
-        samples,
-        bands,
-        bbl: None,
-        ignore_value: None,
-    };
     let options = ClusterOptions::for_recipe(Recipe::Default);
     let core = erode_cross(&truth, 5);
-    let labels = |m: &Mask| cluster_cube(&data, Some(m), &options).unwrap().post.labels;
+    let labels = |m: &Mask| cluster_cube(&view, Some(m), &options).unwrap().post.labels;
     let (ours, theirs) = (labels(&mask), labels(&truth));
     // Over the core pixels both runs cluster: equal clusters mean equal materials. The core
     // pixels the mesh mask leaves out (its boundary a pixel inside the truth, then the recipe's

@@ -84,17 +84,39 @@ pub fn load_mask_png(path: &Path, turns: usize, rows: usize, cols: usize) -> Res
     let grey = img.to_luma8();
     let (w, h) = (grey.width() as usize, grey.height() as usize);
     let (rot, r, c) = rot90(grey.as_raw(), h, w, turns);
+    // A mask of the viewfinder's size is resized (D5.3's masks are); one of another shape is
+    // another image's mask, and stretching it would cluster the wrong pixels.
+    let (ours, cube) = (c as f64 / r.max(1) as f64, cols as f64 / rows.max(1) as f64);
+    if (ours / cube - 1.0).abs() > MAX_ASPECT_MISMATCH {
+        return Err(SegmentError::file(
+            path,
+            format!(
+                "the mask is {w} x {h} pixels: after the datacube_angle turn its aspect ratio \
+                 {ours:.3} is not the cube's {cube:.3} ({cols} x {rows}); is it another image's mask?"
+            ),
+        ));
+    }
     let u8s = if (r, c) != (rows, cols) {
         resize_nearest(&rot, r, c, rows, cols)
     } else {
         rot
     };
-    Ok(Mask {
+    let mask = Mask {
         rows,
         cols,
         data: u8s.iter().map(|&v| v > 127).collect(),
-    })
+    };
+    if mask.count() == 0 {
+        return Err(SegmentError::file(
+            path,
+            "the mask marks no pixel (white = artefact)",
+        ));
+    }
+    Ok(mask)
 }
+
+/// Largest relative difference between a mask's aspect ratio and the cube's.
+pub const MAX_ASPECT_MISMATCH: f64 = 0.02;
 
 /// A mask given as an array must match the cube grid.
 pub fn mask_from_array(values: &[bool], rows: usize, cols: usize) -> Result<Mask> {

@@ -149,40 +149,14 @@ pub fn derived_mask(
 }
 
 /// The user's `hsi/mask.png` in cube orientation: resized when it is the viewfinder's size (as
-/// D5.3's masks are), refused when its shape is another image's or it marks nothing.
+/// D5.3's masks are), refused when its shape is another image's or it marks nothing (both checked
+/// by [`sherd_segment::mask::load_mask_png`]).
 pub fn supplied_mask(
     path: &std::path::Path,
     quarter_turns: usize,
     lines: usize,
     samples: usize,
 ) -> anyhow::Result<Mask> {
-    let (w, h) = image::image_dimensions(path)
-        .with_context(|| format!("cannot read the HSI mask {}", path.display()))?;
-    // After the datacube_angle turns, rows x cols must have the cube's aspect ratio.
-    let (rows, cols) = if quarter_turns % 2 == 1 {
-        (w, h)
-    } else {
-        (h, w)
-    };
-    let aspect = |r: f64, c: f64| c / r;
-    let (ours, cube) = (
-        aspect(rows as f64, cols as f64),
-        aspect(lines as f64, samples as f64),
-    );
-    if (ours / cube - 1.0).abs() > 0.02 {
-        anyhow::bail!(
-            "the HSI mask {} is {w} x {h} pixels: after the datacube_angle turn its aspect ratio \
-             {ours:.3} is not the cube's {cube:.3} ({samples} x {lines}); is it another image's mask?",
-            path.display()
-        );
-    }
-    let mask = sherd_segment::mask::load_mask_png(path, quarter_turns, lines, samples)
-        .with_context(|| format!("cannot use the HSI mask {}", path.display()))?;
-    if mask.count() == 0 {
-        anyhow::bail!(
-            "the HSI mask {} marks no pixel (white = artefact)",
-            path.display()
-        );
-    }
-    Ok(mask)
+    sherd_segment::mask::load_mask_png(path, quarter_turns, lines, samples)
+        .with_context(|| format!("cannot use the HSI mask {}", path.display()))
 }
