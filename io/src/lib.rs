@@ -1,0 +1,24 @@
+//! The file-system helpers every sherd crate shares, one per concern:
+//!
+//! - [`atomic`]: the one atomic writer. Every output is written to a temporary name unique to
+//!   the process in the destination folder, every write is checked, the file is fsynced and then
+//!   renamed over its final name; on any failure the temporary file is removed, so a final name
+//!   only ever holds a complete file. A set of files that belong together (a COLMAP model) is
+//!   committed together with [`atomic::AtomicBatch`].
+//! - [`limits`]: the one size guard, called before any allocation whose size comes from a file
+//!   or an option (image and camera sizes, buffers), with documented limits that can be raised.
+//! - [`fault`]: fault injection for tests (a writer that reports "disk full" after N bytes).
+//!
+//! Errors name the user's path (never the temporary one) and say "disk full (ENOSPC)" when the
+//! file system is full.
+
+pub mod atomic;
+pub mod error;
+pub mod fault;
+pub mod image_io;
+pub mod limits;
+
+pub use atomic::{write_atomic, write_atomic_with, AtomicBatch, AtomicFile};
+pub use error::{SizeError, WriteError};
+pub use image_io::{decode_image, encode_image, image_size, write_image, ImageFileError};
+pub use limits::{check_buffer, check_image_size, max_alloc_bytes, max_image_pixels};
