@@ -11,6 +11,13 @@ struct Cli {
     /// Worker threads (default: all cores).
     #[arg(long, global = true)]
     threads: Option<usize>,
+    /// Largest image (width x height, pixels) any stage decodes or allocates; default
+    /// 200000000 (also SHERD_MAX_IMAGE_PIXELS).
+    #[arg(long, global = true, value_name = "PIXELS")]
+    max_image_pixels: Option<u64>,
+    /// Largest single buffer, bytes; default 8589934592 (8 GiB; also SHERD_MAX_ALLOC_BYTES).
+    #[arg(long, global = true, value_name = "BYTES")]
+    max_alloc_bytes: Option<u64>,
     /// More logging (-v info, -vv debug, -vvv trace).
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
@@ -66,6 +73,17 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     cli::init_logging(cli.verbose);
+    for (flag, value) in [
+        ("--max-image-pixels", cli.max_image_pixels),
+        ("--max-alloc-bytes", cli.max_alloc_bytes),
+    ] {
+        if value == Some(0) {
+            eprintln!("error: {flag} must be at least 1");
+            return std::process::ExitCode::FAILURE;
+        }
+    }
+    sherd_io::limits::set_max_image_pixels(cli.max_image_pixels.unwrap_or(0));
+    sherd_io::limits::set_max_alloc_bytes(cli.max_alloc_bytes.unwrap_or(0));
     if let Some(n) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(n)

@@ -124,3 +124,43 @@ fn screenshot_is_not_blank(html: &Path, tmp: &Path) {
     );
     assert!(colours.len() > 200, "only {} colours", colours.len());
 }
+
+/// A stage that fails after an option change must not leave the later stages of the earlier
+/// options looking current; going back to the earlier options brings them back unredone.
+#[test]
+fn a_failure_after_an_option_change_retires_the_later_stages() {
+    let tmp = tempfile::tempdir().unwrap();
+    let artefact = tmp.path().join("sherd_tiny");
+    let out = tmp.path().join("out");
+    let (mut config, _scene) = tiny_artefact(&artefact);
+    run_artefact(&artefact, &out, &config).unwrap();
+    let later = ["05_densify", "06_mesh", "07_texture"];
+    let before: Vec<Vec<u8>> = later
+        .iter()
+        .map(|s| std::fs::read(out.join(s).join("stage.json")).unwrap())
+        .collect();
+
+    let original = config.clone();
+    config.densify.num_views += 1;
+    config.fail_stage = Some("densify".into());
+    let message = format!("{:#}", run_artefact(&artefact, &out, &config).unwrap_err());
+    assert!(message.contains(".stale"), "{message}");
+    for stage in later {
+        assert!(!out.join(stage).exists(), "{stage} still looks current");
+        assert!(out.join(".stale").join(stage).join("stage.json").is_file());
+    }
+    assert!(
+        out.join("02_sparse/stage.json").is_file(),
+        "earlier stages stay"
+    );
+
+    let summary = run_artefact(&artefact, &out, &original).unwrap();
+    for (stage, old) in later.iter().zip(&before) {
+        let st = summary.stage(stage).unwrap();
+        assert_eq!(st.status, StageStatus::Reused, "{}", summary.table());
+        assert_eq!(
+            &std::fs::read(out.join(stage).join("stage.json")).unwrap(),
+            old
+        );
+    }
+}

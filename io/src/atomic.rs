@@ -19,8 +19,9 @@ pub fn is_temporary_name(name: &std::ffi::OsStr) -> bool {
     name.to_string_lossy().contains(TMP_MARKER)
 }
 
-/// The temporary sibling of `path`: hidden, unique per process and per call.
-fn temporary_path(path: &Path) -> std::io::Result<PathBuf> {
+/// The temporary sibling of `path`: hidden, unique per process and per call. Public for work
+/// that must happen on a real file (a SQLite database) before it is renamed into place.
+pub fn temporary_path(path: &Path) -> std::io::Result<PathBuf> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path
         .file_name()
@@ -145,6 +146,17 @@ pub fn write_atomic_with(
     file.commit()
 }
 
+/// Copies `src` to `dst` atomically (streamed; `dst` never holds part of `src`).
+pub fn copy_atomic(src: &Path, dst: &Path) -> Result<(), WriteError> {
+    let mut input = File::open(src).map_err(|e| {
+        WriteError::new(
+            dst,
+            std::io::Error::new(e.kind(), format!("cannot read {}: {e}", src.display())),
+        )
+    })?;
+    write_atomic_with(dst, |w| std::io::copy(&mut input, w).map(|_| ()))
+}
+
 /// Files that belong together (a COLMAP model's three files, a cluster map and its summary):
 /// all are written to temporary names first and renamed only when every one is complete, so
 /// a failure leaves none of them changed.
@@ -201,6 +213,92 @@ impl Drop for AtomicBatch {
     fn drop(&mut self) {
         for (tmp, _) in &self.staged {
             let _ = std::fs::remove_file(tmp);
+        }
+    }
+}
+
+/// A folder of outputs that belong together (undistorted images and their model, one mask
+/// per photo): written into a hidden staging folder inside `final_dir`, moved into place only
+/// at [`commit`](Self::commit). Dropped without commit, the staging folder is removed (and
+/// `final_dir` too when this created it and it is empty), so a failure leaves no output.
+pub struct StagedDir {
+    final_dir: PathBuf,
+    staging: PathBuf,
+    created_final: bool,
+    done: bool,
+}
+
+impl StagedDir {
+    /// Starts staging outputs for `final_dir` (created if missing).
+    pub fn create(final_dir: &Path) -> Result<Self, WriteError> {
+        let created_final = !final_dir.exists();
+        std::fs::create_dir_all(final_dir).map_err(|e| WriteError::new(final_dir, e))?;
+        let staging =
+            temporary_path(&final_dir.join("staged")).map_err(|e| WriteError::new(final_dir, e))?;
+        let dir = Self {
+            final_dir: final_dir.to_path_buf(),
+            staging,
+            created_final,
+            done: false,
+        };
+        std::fs::create_dir(&dir.staging).map_err(|e| WriteError::new(final_dir, e))?;
+        Ok(dir)
+    }
+
+    /// The folder to write into (the outputs' relative layout is kept at commit).
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// The folder the outputs end up in.
+    pub fn final_dir(&self) -> &Path {
+        &self.final_dir
+    }
+
+    /// `message` with the staging folder's name replaced by the final folder's, so errors
+    /// name the paths the user asked for.
+    pub fn named(&self, message: &str) -> String {
+        message.replace(
+            &self.staging.display().to_string(),
+            &self.final_dir.display().to_string(),
+        )
+    }
+
+    /// Moves every staged file into the final folder (replacing files of the same name).
+    pub fn commit(mut self) -> Result<(), WriteError> {
+        move_tree(&self.staging, &self.final_dir)?;
+        let _ = std::fs::remove_dir_all(&self.staging);
+        sync_parent(&self.final_dir.join("x"));
+        self.done = true;
+        Ok(())
+    }
+}
+
+/// Moves the contents of `from` into `to`, merging folders that exist in both.
+fn move_tree(from: &Path, to: &Path) -> Result<(), WriteError> {
+    let entries = std::fs::read_dir(from).map_err(|e| WriteError::new(to, e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| WriteError::new(to, e))?;
+        let target = to.join(entry.file_name());
+        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+        if is_dir && target.is_dir() {
+            move_tree(&entry.path(), &target)?;
+        } else {
+            std::fs::rename(entry.path(), &target).map_err(|e| WriteError::new(&target, e))?;
+        }
+    }
+    Ok(())
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if self.done {
+            return;
+        }
+        let _ = std::fs::remove_dir_all(&self.staging);
+        if self.created_final {
+            // Only removes it when empty: nothing of anyone else's is lost.
+            let _ = std::fs::remove_dir(&self.final_dir);
         }
     }
 }

@@ -37,6 +37,18 @@ pub enum ImageFileError {
     Write(#[from] WriteError),
 }
 
+impl ImageFileError {
+    /// The problem without the path, for callers whose own error names the file.
+    pub fn reason(&self) -> String {
+        match self {
+            Self::Io { source, .. } => source.to_string(),
+            Self::Decode { message, .. } => message.clone(),
+            Self::Size(e) => e.message.clone(),
+            Self::Write(e) => e.to_string(),
+        }
+    }
+}
+
 fn open(path: &Path) -> Result<ImageReader<std::io::BufReader<std::fs::File>>, ImageFileError> {
     let io = |source| ImageFileError::Io {
         path: path.to_path_buf(),

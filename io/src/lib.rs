@@ -18,7 +18,9 @@ pub mod fault;
 pub mod image_io;
 pub mod limits;
 
-pub use atomic::{write_atomic, write_atomic_with, AtomicBatch, AtomicFile};
+pub use atomic::{
+    copy_atomic, write_atomic, write_atomic_with, AtomicBatch, AtomicFile, StagedDir,
+};
 pub use error::{SizeError, WriteError};
 pub use image_io::{decode_image, encode_image, image_size, write_image, ImageFileError};
 pub use limits::{check_buffer, check_image_size, max_alloc_bytes, max_image_pixels};

@@ -118,3 +118,32 @@ fn real_full_disk_is_reported_and_cleaned() {
     );
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+#[test]
+fn staged_dir_moves_everything_or_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("undistorted");
+    {
+        let staged = sherd_io::StagedDir::create(&out).unwrap();
+        std::fs::create_dir_all(staged.path().join("images")).unwrap();
+        write_atomic(&staged.path().join("images/a.jpg"), b"a").unwrap();
+        // Dropped: a failure before commit.
+    }
+    assert!(
+        !out.exists(),
+        "a folder this created and left empty is removed"
+    );
+
+    std::fs::create_dir_all(out.join("images")).unwrap();
+    std::fs::write(out.join("keep.txt"), b"user's").unwrap();
+    std::fs::write(out.join("images/a.jpg"), b"old").unwrap();
+    let staged = sherd_io::StagedDir::create(&out).unwrap();
+    std::fs::create_dir_all(staged.path().join("images")).unwrap();
+    write_atomic(&staged.path().join("images/a.jpg"), b"new").unwrap();
+    write_atomic(&staged.path().join("images/b.jpg"), b"b").unwrap();
+    assert_eq!(std::fs::read(out.join("images/a.jpg")).unwrap(), b"old");
+    staged.commit().unwrap();
+    assert_eq!(std::fs::read(out.join("images/a.jpg")).unwrap(), b"new");
+    assert_eq!(std::fs::read(out.join("images/b.jpg")).unwrap(), b"b");
+    assert_eq!(names(&out), ["images", "keep.txt"]);
+}

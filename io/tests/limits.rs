@@ -10,7 +10,7 @@ fn image_sizes() {
     assert!(text.contains("camera 1 of cameras.bin") && text.contains("--max-image-pixels"));
     assert!(check_image_size(0, 10, "x").is_err());
     assert!(check_image_size(u64::MAX, u64::MAX, "x").is_err());
-    assert!(DEFAULT_MAX_IMAGE_PIXELS >= 8256 * 5504 * 4);
+    const { assert!(DEFAULT_MAX_IMAGE_PIXELS >= 8256 * 5504 * 4) };
 }
 
 #[test]

@@ -3,6 +3,12 @@
 /// Errors of densification, fusion, cloud I/O and evaluation.
 #[derive(Debug, thiserror::Error)]
 pub enum MvsError {
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
+    /// A size read from a file or an option is over the size guard's limit.
+    #[error(transparent)]
+    Size(#[from] sherd_io::SizeError),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {

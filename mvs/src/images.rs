@@ -198,7 +198,7 @@ pub fn load_view_image(
 ) -> Result<ViewImage, MvsError> {
     // The header first: a wrong or huge size is refused before anything is decoded.
     let header_size =
-        crate::undistort::image_size(path, crate::undistort::DEFAULT_MAX_INPUT_PIXELS)?;
+        crate::undistort::image_size(path, crate::undistort::default_max_input_pixels())?;
     if header_size != expected_size {
         return Err(size_mismatch(path, header_size, expected_size));
     }
@@ -206,8 +206,10 @@ pub fn load_view_image(
     let img = match decode_jpeg_reduced(path, expected_size, size)? {
         Some(img) => img,
         None => {
-            let img = image::open(path)
-                .map_err(|e| MvsError::bad_file(path, format!("cannot read image: {e}")))?
+            let img = sherd_io::decode_image(path)
+                .map_err(|e| {
+                    MvsError::bad_file(path, format!("cannot read image: {}", e.reason()))
+                })?
                 .to_rgb8();
             if img.dimensions() != expected_size {
                 return Err(size_mismatch(path, img.dimensions(), expected_size));
@@ -226,7 +228,7 @@ pub fn load_view_image(
         // At the image's full size, or already at the working size (the masks stage renders
         // them there).
         let mask_size =
-            crate::undistort::image_size(mask_path, crate::undistort::DEFAULT_MAX_INPUT_PIXELS)?;
+            crate::undistort::image_size(mask_path, crate::undistort::default_max_input_pixels())?;
         if mask_size != expected_size && mask_size != size {
             return Err(MvsError::bad_file(
                 mask_path,
@@ -236,8 +238,10 @@ pub fn load_view_image(
                 ),
             ));
         }
-        let m = image::open(mask_path)
-            .map_err(|e| MvsError::bad_file(mask_path, format!("cannot read mask: {e}")))?
+        let m = sherd_io::decode_image(mask_path)
+            .map_err(|e| {
+                MvsError::bad_file(mask_path, format!("cannot read mask: {}", e.reason()))
+            })?
             .to_luma8();
         if m.dimensions() != mask_size {
             return Err(MvsError::bad_file(

@@ -6,28 +6,8 @@ use std::path::Path;
 
 use crate::{DepthMap, MvsError};
 
-fn tmp_path(path: &Path) -> std::path::PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|s| s.to_os_string())
-        .unwrap_or_default();
-    name.push(".tmp");
-    path.with_file_name(name)
-}
-
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MvsError> {
-    let tmp = tmp_path(path);
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(MvsError::io(path, e));
-    }
-    Ok(())
+    Ok(sherd_io::write_atomic(path, bytes)?)
 }
 
 /// Encodes a little-endian float32 array of the given shape as NumPy `.npy` (format 1.0).

@@ -389,7 +389,8 @@ fn write_file(
         body(&mut w)?;
         w.flush()
     })();
-    result.map_err(|e| MvsError::io(path, e))
+    // A scratch file (removed at the end of the stage), so no rename; a full disk still says so.
+    result.map_err(|e| sherd_io::WriteError::new(path, e).into())
 }
 
 fn read_file(

@@ -21,9 +21,11 @@ use sherd_sfm::model::{CameraId, ModelFormat, Reconstruction};
 
 use crate::MvsError;
 
-/// Images larger than this many pixels are refused rather than decoded (an RGB buffer of
-/// 8256x5504 is 136 MB; this limit is about 2 GB of RGB).
-pub const DEFAULT_MAX_INPUT_PIXELS: u64 = 700_000_000;
+/// Images larger than this many pixels are refused rather than decoded: the size guard's
+/// process-wide limit (`sherd_io::limits`, 200 MP unless raised).
+pub fn default_max_input_pixels() -> u64 {
+    sherd_io::max_image_pixels()
+}
 
 /// Options of undistortion. Defaults are COLMAP's `UndistortCameraOptions`.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,7 +55,7 @@ impl Default for UndistortOptions {
             max_image_size: None,
             jpeg_quality: 95,
             model_format: ModelFormat::Binary,
-            max_input_pixels: DEFAULT_MAX_INPUT_PIXELS,
+            max_input_pixels: default_max_input_pixels(),
         }
     }
 }
@@ -377,7 +379,8 @@ pub fn image_size(path: &Path, max_pixels: u64) -> Result<(u32, u32), MvsError> 
         return Err(MvsError::bad_file(
             path,
             format!(
-                "image is {w}x{h} ({:.0} Mpx), more than the limit of {:.0} Mpx; downscale it first",
+                "image is {w}x{h} ({:.0} Mpx), more than the limit of {:.0} Mpx; downscale it first \
+                 or raise the limit with --max-image-pixels",
                 (w as f64 * h as f64) / 1e6,
                 max_pixels as f64 / 1e6
             ),
@@ -406,12 +409,9 @@ fn encode(image: &RgbImage, name: &str, quality: u8, path: &Path) -> Result<Vec<
     Ok(bytes)
 }
 
-/// Writes `bytes` to a temporary name beside `path`, then renames it into place.
+/// Writes `bytes` to `path` through the one atomic writer (`sherd_io`).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MvsError> {
-    sherd_raster::raycast::write_atomic(path, bytes).map_err(|e| MvsError::BadFile {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })
+    Ok(sherd_io::write_atomic(path, bytes)?)
 }
 
 /// Undistorts a model and its images: writes `out_dir/images/<name>` and the PINHOLE model in
@@ -467,8 +467,10 @@ pub fn undistort_folder(
                 let bytes = std::fs::read(&src_path).map_err(|e| MvsError::io(&src_path, e))?;
                 return write_atomic(&dst_path, &bytes);
             }
-            let distorted = image::open(&src_path)
-                .map_err(|e| MvsError::bad_file(&src_path, format!("cannot read image: {e}")))?
+            let distorted = sherd_io::decode_image(&src_path)
+                .map_err(|e| {
+                    MvsError::bad_file(&src_path, format!("cannot read image: {}", e.reason()))
+                })?
                 .to_rgb8();
             let undistorted = map
                 .warp(&distorted)

@@ -232,6 +232,11 @@ impl Camera {
                 self.params[i]
             )));
         }
+        // The size guard: images and buffers of this size are allocated from this camera.
+        if self.width > 0 && self.height > 0 {
+            sherd_io::check_image_size(self.width.into(), self.height.into(), "camera")
+                .map_err(|e| RasterError::InvalidCamera(e.message))?;
+        }
         let (fx, fy) = self.focal_lengths();
         if fx == 0.0 || fy == 0.0 {
             return Err(RasterError::InvalidCamera(format!(
@@ -433,6 +438,8 @@ impl Camera {
                 self.width, self.height
             )));
         }
+        sherd_io::check_image_size(new_width.into(), new_height.into(), "rescaled camera")
+            .map_err(|e| RasterError::InvalidCamera(e.message))?;
         let sx = new_width as f64 / self.width as f64;
         let sy = new_height as f64 / self.height as f64;
         let mut params = self.params.clone();

@@ -14,6 +14,12 @@ pub use pose::{Rigid3, Sim3};
 /// Errors of the raster crate. I/O errors carry the path they concern.
 #[derive(Debug, thiserror::Error)]
 pub enum RasterError {
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
+    /// A size read from a file or an option is over the size guard's limit.
+    #[error(transparent)]
+    Size(#[from] sherd_io::SizeError),
     #[error("invalid camera: {0}")]
     InvalidCamera(String),
     #[error("invalid mesh: {0}")]

@@ -3,6 +3,12 @@
 /// Everything that can go wrong reading cubes, preparing features or clustering.
 #[derive(Debug, thiserror::Error)]
 pub enum SegmentError {
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
+    /// A size read from a file or an option is over the size guard's limit.
+    #[error(transparent)]
+    Size(#[from] sherd_io::SizeError),
     /// An I/O error on a named file.
     #[error("{path}: {source}")]
     Io {

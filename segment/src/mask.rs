@@ -77,9 +77,9 @@ pub fn resize_nearest(
 /// Loads a mask PNG (any colour type, converted to 8-bit grey), rotates it into cube space
 /// by `quarter_turns`, resizes it to the cube grid if needed and thresholds at > 127.
 pub fn load_mask_png(path: &Path, turns: usize, rows: usize, cols: usize) -> Result<Mask> {
-    let img = image::open(path).map_err(|e| SegmentError::Image {
+    let img = sherd_io::decode_image(path).map_err(|e| SegmentError::Image {
         path: path.display().to_string(),
-        message: e.to_string(),
+        message: e.reason(),
     })?;
     let grey = img.to_luma8();
     let (w, h) = (grey.width() as usize, grey.height() as usize);
@@ -174,12 +174,17 @@ fn l1_distance_to_outside(m: &Mask) -> Vec<u32> {
     d
 }
 
-/// Writes `m` as an 8-bit PNG (255 inside, 0 outside), atomically (temporary file, rename).
-pub fn write_mask_png(path: &Path, m: &Mask) -> Result<()> {
+/// `m` as an 8-bit PNG (255 inside, 0 outside), encoded; `path` names it in errors.
+pub fn mask_png_bytes(path: &Path, m: &Mask) -> Result<Vec<u8>> {
     let data = m.data.iter().map(|&b| if b { 255u8 } else { 0 }).collect();
     let img = image::GrayImage::from_raw(m.cols as u32, m.rows as u32, data)
         .ok_or_else(|| SegmentError::InvalidInput("mask buffer size mismatch".into()))?;
-    crate::output::save_png(path, |p| img.save(p))
+    crate::output::png_bytes(path, &img)
+}
+
+/// Writes `m` as an 8-bit PNG (255 inside, 0 outside), atomically.
+pub fn write_mask_png(path: &Path, m: &Mask) -> Result<()> {
+    crate::io_util::write_atomic(path, &mask_png_bytes(path, m)?)
 }
 
 #[cfg(test)]

@@ -8,18 +8,33 @@ use serde::Serialize;
 use crate::error::{Result, SegmentError};
 use crate::postprocess::{palette, PostResult, NOISE_GREY};
 
-pub(crate) fn save_png(
-    path: &Path,
-    write: impl FnOnce(&Path) -> image::ImageResult<()>,
-) -> Result<()> {
-    let tmp = crate::io_util::tmp_path(path);
-    // The encoder picks the format from the extension, so keep ".png" last.
-    let tmp = tmp.with_extension("tmp.png");
-    write(&tmp).map_err(|e| SegmentError::Image {
+/// Encodes an image as PNG in memory.
+pub(crate) fn png_bytes<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<Vec<u8>>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| SegmentError::Image {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    std::fs::rename(&tmp, path).map_err(|e| SegmentError::io(path, e))
+    Ok(bytes)
+}
+
+/// Encodes an image as PNG and writes it through the one atomic writer.
+pub(crate) fn save_png<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    crate::io_util::write_atomic(path, &png_bytes(path, img)?)
 }
 
 /// One id per pixel: 0 outside / unclustered, k + 1 for cluster k. No colour round trip.
@@ -33,12 +48,23 @@ pub fn label_ids(post: &PostResult) -> Vec<u16> {
         .collect()
 }
 
-pub fn write_label_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
+/// The 16-bit label PNG (0 = none, k + 1 = cluster k), encoded.
+pub fn label_png_bytes(
+    path: &Path,
+    post: &PostResult,
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<u8>> {
     let ids = label_ids(post);
     let img =
         image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(cols as u32, rows as u32, ids)
             .ok_or_else(|| SegmentError::InvalidInput("label image size mismatch".into()))?;
-    save_png(path, |p| img.save(p))
+    png_bytes(path, &img)
+}
+
+/// Writes the 16-bit label PNG atomically.
+pub fn write_label_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
+    crate::io_util::write_atomic(path, &label_png_bytes(path, post, rows, cols)?)
 }
 
 /// Colour image: cluster colours, noise grey (40, 40, 40) inside the mask, black elsewhere.
@@ -56,10 +82,21 @@ pub fn colour_image(post: &PostResult) -> Vec<u8> {
     out
 }
 
-pub fn write_colour_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
+/// The coloured cluster PNG, encoded.
+pub fn colour_png_bytes(
+    path: &Path,
+    post: &PostResult,
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<u8>> {
     let img = image::RgbImage::from_raw(cols as u32, rows as u32, colour_image(post))
         .ok_or_else(|| SegmentError::InvalidInput("colour image size mismatch".into()))?;
-    save_png(path, |p| img.save(p))
+    png_bytes(path, &img)
+}
+
+/// Writes the coloured cluster PNG atomically.
+pub fn write_colour_png(path: &Path, post: &PostResult, rows: usize, cols: usize) -> Result<()> {
+    crate::io_util::write_atomic(path, &colour_png_bytes(path, post, rows, cols)?)
 }
 
 #[derive(Debug, Serialize)]
@@ -180,8 +217,35 @@ pub fn cluster_summaries(
         .collect()
 }
 
+/// The summary as pretty JSON.
+pub fn summary_bytes(summary: &Summary) -> Result<Vec<u8>> {
+    serde_json::to_vec_pretty(summary)
+        .map_err(|e| SegmentError::InvalidInput(format!("summary JSON: {e}")))
+}
+
+/// Writes the summary atomically.
 pub fn write_summary(path: &Path, summary: &Summary) -> Result<()> {
-    let text = serde_json::to_string_pretty(summary)
-        .map_err(|e| SegmentError::InvalidInput(format!("summary JSON: {e}")))?;
-    crate::io_util::write_atomic(path, text.as_bytes())
+    crate::io_util::write_atomic(path, &summary_bytes(summary)?)
+}
+
+/// Writes a clustering's files into `dir` together (`mask.png` when a mask is given,
+/// `labels.png`, `clusters.png`, `summary.json`): none is changed unless all are complete.
+pub fn write_clustering(
+    dir: &Path,
+    post: &PostResult,
+    (rows, cols): (usize, usize),
+    summary: &Summary,
+    mask: Option<&crate::mask::Mask>,
+) -> Result<()> {
+    let mut batch = sherd_io::AtomicBatch::new();
+    if let Some(m) = mask {
+        let path = dir.join("mask.png");
+        batch.add(&path, &crate::mask::mask_png_bytes(&path, m)?)?;
+    }
+    let labels = dir.join("labels.png");
+    batch.add(&labels, &label_png_bytes(&labels, post, rows, cols)?)?;
+    let colours = dir.join("clusters.png");
+    batch.add(&colours, &colour_png_bytes(&colours, post, rows, cols)?)?;
+    batch.add(&dir.join("summary.json"), &summary_bytes(summary)?)?;
+    Ok(batch.commit()?)
 }

@@ -183,6 +183,6 @@ impl SyntheticCube {
         let png: Vec<u8> = self.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
         let img = image::GrayImage::from_raw(s.samples as u32, s.lines as u32, png)
             .ok_or_else(|| crate::error::SegmentError::InvalidInput("mask size mismatch".into()))?;
-        crate::output::save_png(mask_png, |p| img.save(p))
+        crate::output::save_png(mask_png, &img)
     }
 }

@@ -299,10 +299,14 @@ impl Database {
     }
 
     fn configure(&self) -> Result<(), DatabaseError> {
-        // COLMAP's own settings: no fsync per write, WAL journal, foreign keys on.
+        // COLMAP's settings (no fsync per write, foreign keys on) but a rollback journal, not
+        // WAL: sherd writes a private copy that is renamed into place, so WAL's concurrency
+        // buys nothing, and on a full disk WAL's shared-memory file fails with a vague "disk
+        // I/O error" where the rollback journal reports SQLITE_FULL. COLMAP switches the file
+        // back to WAL when it opens it.
         self.conn
             .execute_batch(
-                "PRAGMA synchronous=OFF; PRAGMA journal_mode=WAL; PRAGMA temp_store=MEMORY; PRAGMA foreign_keys=ON;",
+                "PRAGMA synchronous=OFF; PRAGMA journal_mode=DELETE; PRAGMA temp_store=MEMORY; PRAGMA foreign_keys=ON;",
             )
             .map_err(|e| self.sql(e))
     }

@@ -3,6 +3,12 @@
 /// Errors of SIFT extraction and matching.
 #[derive(Debug, thiserror::Error)]
 pub enum SiftError {
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
+    /// A size read from a file or an option is over the size guard's limit.
+    #[error(transparent)]
+    Size(#[from] sherd_io::SizeError),
     #[error("invalid options: {0}")]
     InvalidOptions(String),
     #[error("{path}: cannot read image: {message}")]

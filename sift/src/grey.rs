@@ -103,6 +103,8 @@ fn check_size(path: &Path, width: u32, height: u32) -> Result<(), SiftError> {
             height,
         });
     }
+    // The size guard, before anything of this size is allocated.
+    sherd_io::check_image_size(width.into(), height.into(), &path.display().to_string())?;
     Ok(())
 }
 
@@ -121,6 +123,11 @@ fn decode_bytes(
     bytes: &[u8],
     format: image::ImageFormat,
 ) -> Result<DynamicImage, SiftError> {
+    // The header's size first: a huge (or lying) header must not size the decode.
+    let (w, h) = image::ImageReader::with_format(Cursor::new(bytes), format)
+        .into_dimensions()
+        .map_err(|e| read_error(path, e))?;
+    check_size(path, w, h)?;
     let img =
         image::load_from_memory_with_format(bytes, format).map_err(|e| read_error(path, e))?;
     check_size(path, img.width(), img.height())?;

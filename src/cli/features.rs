@@ -144,18 +144,6 @@ fn list_images(dir: &Path) -> anyhow::Result<Vec<String>> {
     Ok(names)
 }
 
-/// A temporary copy of `db` beside it (or a fresh path), renamed over `db` when done.
-fn temp_copy(db: &Path) -> anyhow::Result<PathBuf> {
-    let tmp = db.with_extension("db.tmp");
-    if db.exists() {
-        std::fs::copy(db, &tmp)
-            .with_context(|| format!("{}: cannot copy to {}", db.display(), tmp.display()))?;
-    } else if tmp.exists() {
-        std::fs::remove_file(&tmp).with_context(|| format!("{}: cannot remove", tmp.display()))?;
-    }
-    Ok(tmp)
-}
-
 /// Features of one image and its full size, or why it could not be read.
 type Extracted = Result<(Features, u32, u32), sherd_sift::SiftError>;
 
@@ -204,8 +192,8 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
 
-    let tmp = temp_copy(&args.database)?;
-    let db = Database::open_or_create(&tmp)?;
+    let work = super::db_work::DbWork::start(&args.database)?;
+    let db = Database::open_or_create(work.path()).map_err(|e| work.named(e.into()))?;
     let mut cameras: HashMap<(u32, u32), CameraId> = HashMap::new();
     let mut failed = Vec::new();
     let mut total = 0usize;
@@ -236,15 +224,10 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
             }
         }
         Ok(())
-    })?;
+    })
+    .map_err(|e| work.named(e))?;
     drop(db);
-    std::fs::rename(&tmp, &args.database).with_context(|| {
-        format!(
-            "{}: cannot rename to {}",
-            tmp.display(),
-            args.database.display()
-        )
-    })?;
+    work.commit()?;
     for e in &failed {
         eprintln!("skipped: {e}");
     }
@@ -277,177 +260,181 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
         "{}: no such database",
         args.database.display()
     );
-    let tmp = temp_copy(&args.database)?;
-    let db = Database::open(&tmp)?;
-    let mut images = db.images()?;
-    images.sort_by(|a, b| a.name.cmp(&b.name));
-    let features: Vec<Features> = images
-        .iter()
-        .map(|image| {
-            Ok(Features {
-                keypoints: db.read_keypoints(image.id)?,
-                descriptors: db.read_descriptors(image.id)?,
-            })
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let cameras: HashMap<CameraId, DbCamera> =
-        db.cameras()?.into_iter().map(|c| (c.id, c)).collect();
-    let n = images.len();
-    let initial_pairs = match args.strategy {
-        Strategy::Exhaustive => exhaustive_pairs(n),
-        Strategy::Sequential => {
-            sequential_pairs(n, args.overlap.unwrap_or(10), !args.no_loop_closure)
-        }
-        Strategy::Pairs => {
-            let file = args
-                .pairs
-                .as_ref()
-                .context("--strategy pairs needs --pairs FILE")?;
-            let index: HashMap<String, usize> = images
-                .iter()
-                .enumerate()
-                .map(|(i, image)| (image.name.clone(), i))
-                .collect();
-            read_pair_list(file, &index)?
-        }
-        Strategy::Retrieval => retrieval_pairs(
-            &features,
-            &RetrievalOptions {
-                num_neighbors: args.neighbors,
-                sequential_overlap: args.overlap.unwrap_or(2),
-                ..Default::default()
-            },
-        ),
-        Strategy::Turntable => turntable_retrieval_pairs(
-            &features,
-            None,
-            args.rings,
-            args.overlap.unwrap_or(3),
-            args.neighbors,
-        )
-        .with_context(|| {
-            format!(
-                "--strategy turntable: {n} images are not {} rings of equal size",
-                args.rings
-            )
-        })?,
-    };
-    anyhow::ensure!(
-        args.track_rounds == 0 || !args.no_verify,
-        "--track-rounds needs verified pairs: drop --no-verify"
-    );
-    let camera_of = |i: usize| {
-        cameras.get(&images[i].camera_id).with_context(|| {
-            format!(
-                "{}: image {} has no camera {}",
-                args.database.display(),
-                images[i].name,
-                images[i].camera_id.0
-            )
-        })
-    };
-    let two_view = TwoViewGeometryOptions::default();
-    let (mut secs, mut verify_secs) = (0.0, 0.0);
-    let mut pairs = initial_pairs;
-    let mut tested: std::collections::HashSet<(usize, usize)> = pairs.iter().copied().collect();
-    let mut matches: Vec<Vec<sherd_sift::FeatureMatch>> = Vec::new();
-    let mut geometries: Option<Vec<TwoViewGeometry>> = (!args.no_verify).then(Vec::new);
-    let mut batch = pairs.clone();
-    let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
-    for round in 0..=args.track_rounds {
-        let t0 = Instant::now();
-        let bar = super::progress(batch.len() as u64, "matching");
-        let results: Vec<_> = batch
-            .par_iter()
-            .map(|&(a, b)| {
-                let r =
-                    match_descriptors(&features[a].descriptors, &features[b].descriptors, &opts);
-                bar.inc(1);
-                r.with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
-            })
-            .collect();
-        bar.finish_and_clear();
-        let batch_matches: Vec<Vec<sherd_sift::FeatureMatch>> =
-            results.into_iter().collect::<anyhow::Result<_>>()?;
-        secs += t0.elapsed().as_secs_f64();
-
-        if let Some(geometries) = geometries.as_mut() {
-            let t1 = Instant::now();
-            let bar = super::progress(batch.len() as u64, "verifying");
-            let g: Vec<TwoViewGeometry> = batch
-                .par_iter()
-                .zip(&batch_matches)
-                .map(|(&(a, b), m)| {
-                    let r = verify_pair(
-                        camera_of(a)?,
-                        &features[a],
-                        camera_of(b)?,
-                        &features[b],
-                        m,
-                        &two_view,
-                    )
-                    .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name));
-                    bar.inc(1);
-                    r
+    let work = super::db_work::DbWork::start(&args.database)?;
+    let db_path = work.path().to_path_buf();
+    // Everything that touches the copy runs here, so its errors can name the user's database.
+    let outcome = (|| -> anyhow::Result<_> {
+        let db = Database::open(&db_path)?;
+        let mut images = db.images()?;
+        images.sort_by(|a, b| a.name.cmp(&b.name));
+        let features: Vec<Features> = images
+            .iter()
+            .map(|image| {
+                Ok(Features {
+                    keypoints: db.read_keypoints(image.id)?,
+                    descriptors: db.read_descriptors(image.id)?,
                 })
-                .collect::<anyhow::Result<_>>()?;
-            bar.finish_and_clear();
-            geometries.extend(g);
-            verify_secs += t1.elapsed().as_secs_f64();
-        }
-        matches.extend(batch_matches);
-        if round == args.track_rounds {
-            break;
-        }
-        let Some(geometries) = geometries.as_ref() else {
-            break;
-        };
-        let predicted = pairs_from_tracks(
-            &num_features,
-            pairs
-                .iter()
-                .zip(geometries)
-                .filter(|(_, g)| is_usable(g))
-                .map(|(&p, g)| (p, g.inlier_matches.iter().map(|m| (m.idx1, m.idx2)))),
-            &tested,
-            args.track_min_shared,
-            args.track_pairs_per_image,
-        );
-        if predicted.is_empty() {
-            break;
-        }
-        batch = predicted.into_iter().map(|(p, _)| p).collect();
-        batch.sort_unstable();
-        tested.extend(batch.iter().copied());
-        pairs.extend(batch.iter().copied());
-    }
-
-    let total: usize = matches.iter().map(Vec::len).sum();
-    db.transaction(|db| -> anyhow::Result<()> {
-        for (i, (&(a, b), m)) in pairs.iter().zip(&matches).enumerate() {
-            db.write_matches(images[a].id, images[b].id, m)?;
-            if let Some(g) = &geometries {
-                db.write_two_view_geometry(images[a].id, images[b].id, &g[i])?;
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let cameras: HashMap<CameraId, DbCamera> =
+            db.cameras()?.into_iter().map(|c| (c.id, c)).collect();
+        let n = images.len();
+        let initial_pairs = match args.strategy {
+            Strategy::Exhaustive => exhaustive_pairs(n),
+            Strategy::Sequential => {
+                sequential_pairs(n, args.overlap.unwrap_or(10), !args.no_loop_closure)
             }
+            Strategy::Pairs => {
+                let file = args
+                    .pairs
+                    .as_ref()
+                    .context("--strategy pairs needs --pairs FILE")?;
+                let index: HashMap<String, usize> = images
+                    .iter()
+                    .enumerate()
+                    .map(|(i, image)| (image.name.clone(), i))
+                    .collect();
+                read_pair_list(file, &index)?
+            }
+            Strategy::Retrieval => retrieval_pairs(
+                &features,
+                &RetrievalOptions {
+                    num_neighbors: args.neighbors,
+                    sequential_overlap: args.overlap.unwrap_or(2),
+                    ..Default::default()
+                },
+            ),
+            Strategy::Turntable => turntable_retrieval_pairs(
+                &features,
+                None,
+                args.rings,
+                args.overlap.unwrap_or(3),
+                args.neighbors,
+            )
+            .with_context(|| {
+                format!(
+                    "--strategy turntable: {n} images are not {} rings of equal size",
+                    args.rings
+                )
+            })?,
+        };
+        anyhow::ensure!(
+            args.track_rounds == 0 || !args.no_verify,
+            "--track-rounds needs verified pairs: drop --no-verify"
+        );
+        let camera_of = |i: usize| {
+            cameras.get(&images[i].camera_id).with_context(|| {
+                format!(
+                    "{}: image {} has no camera {}",
+                    args.database.display(),
+                    images[i].name,
+                    images[i].camera_id.0
+                )
+            })
+        };
+        let two_view = TwoViewGeometryOptions::default();
+        let (mut secs, mut verify_secs) = (0.0, 0.0);
+        let mut pairs = initial_pairs;
+        let mut tested: std::collections::HashSet<(usize, usize)> = pairs.iter().copied().collect();
+        let mut matches: Vec<Vec<sherd_sift::FeatureMatch>> = Vec::new();
+        let mut geometries: Option<Vec<TwoViewGeometry>> = (!args.no_verify).then(Vec::new);
+        let mut batch = pairs.clone();
+        let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
+        for round in 0..=args.track_rounds {
+            let t0 = Instant::now();
+            let bar = super::progress(batch.len() as u64, "matching");
+            let results: Vec<_> = batch
+                .par_iter()
+                .map(|&(a, b)| {
+                    let r = match_descriptors(
+                        &features[a].descriptors,
+                        &features[b].descriptors,
+                        &opts,
+                    );
+                    bar.inc(1);
+                    r.with_context(|| format!("matching {} - {}", images[a].name, images[b].name))
+                })
+                .collect();
+            bar.finish_and_clear();
+            let batch_matches: Vec<Vec<sherd_sift::FeatureMatch>> =
+                results.into_iter().collect::<anyhow::Result<_>>()?;
+            secs += t0.elapsed().as_secs_f64();
+
+            if let Some(geometries) = geometries.as_mut() {
+                let t1 = Instant::now();
+                let bar = super::progress(batch.len() as u64, "verifying");
+                let g: Vec<TwoViewGeometry> = batch
+                    .par_iter()
+                    .zip(&batch_matches)
+                    .map(|(&(a, b), m)| {
+                        let r = verify_pair(
+                            camera_of(a)?,
+                            &features[a],
+                            camera_of(b)?,
+                            &features[b],
+                            m,
+                            &two_view,
+                        )
+                        .with_context(|| {
+                            format!("verifying {} - {}", images[a].name, images[b].name)
+                        });
+                        bar.inc(1);
+                        r
+                    })
+                    .collect::<anyhow::Result<_>>()?;
+                bar.finish_and_clear();
+                geometries.extend(g);
+                verify_secs += t1.elapsed().as_secs_f64();
+            }
+            matches.extend(batch_matches);
+            if round == args.track_rounds {
+                break;
+            }
+            let Some(geometries) = geometries.as_ref() else {
+                break;
+            };
+            let predicted = pairs_from_tracks(
+                &num_features,
+                pairs
+                    .iter()
+                    .zip(geometries)
+                    .filter(|(_, g)| is_usable(g))
+                    .map(|(&p, g)| (p, g.inlier_matches.iter().map(|m| (m.idx1, m.idx2)))),
+                &tested,
+                args.track_min_shared,
+                args.track_pairs_per_image,
+            );
+            if predicted.is_empty() {
+                break;
+            }
+            batch = predicted.into_iter().map(|(p, _)| p).collect();
+            batch.sort_unstable();
+            tested.extend(batch.iter().copied());
+            pairs.extend(batch.iter().copied());
         }
-        Ok(())
-    })?;
-    drop(db);
-    std::fs::rename(&tmp, &args.database).with_context(|| {
-        format!(
-            "{}: cannot rename to {}",
-            tmp.display(),
-            args.database.display()
-        )
-    })?;
-    let verified = geometries.as_ref().map(|g| {
-        let usable: Vec<&TwoViewGeometry> = g.iter().filter(|g| is_usable(g)).collect();
-        let inliers: usize = usable.iter().map(|g| g.inlier_matches.len()).sum();
-        (usable.len(), inliers)
-    });
+
+        let total: usize = matches.iter().map(Vec::len).sum();
+        db.transaction(|db| -> anyhow::Result<()> {
+            for (i, (&(a, b), m)) in pairs.iter().zip(&matches).enumerate() {
+                db.write_matches(images[a].id, images[b].id, m)?;
+                if let Some(g) = &geometries {
+                    db.write_two_view_geometry(images[a].id, images[b].id, &g[i])?;
+                }
+            }
+            Ok(())
+        })?;
+        drop(db);
+        let verified = geometries.as_ref().map(|g| {
+            let usable: Vec<&TwoViewGeometry> = g.iter().filter(|g| is_usable(g)).collect();
+            let inliers: usize = usable.iter().map(|g| g.inlier_matches.len()).sum();
+            (usable.len(), inliers)
+        });
+        Ok((pairs.len(), total, secs, verify_secs, verified))
+    })();
+    let (n_pairs, total, secs, verify_secs, verified) = outcome.map_err(|e| work.named(e))?;
+    work.commit()?;
     if args.json {
-        let mut summary =
-            serde_json::json!({"pairs": pairs.len(), "matches": total, "seconds": secs});
+        let mut summary = serde_json::json!({"pairs": n_pairs, "matches": total, "seconds": secs});
         if let Some((pairs, inliers)) = verified {
             summary["verified_pairs"] = pairs.into();
             summary["inlier_matches"] = inliers.into();
@@ -455,7 +442,7 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
         }
         println!("{summary}");
     } else {
-        println!("{} pairs, {total} matches in {secs:.2} s", pairs.len());
+        println!("{} pairs, {total} matches in {secs:.2} s", n_pairs);
         if let Some((n, inliers)) = verified {
             println!("{n} verified pairs, {inliers} inlier matches in {verify_secs:.2} s");
         }

@@ -7,7 +7,7 @@ use clap::{Subcommand, ValueEnum};
 use sherd_segment::envi::{ByteOrder, EnviCube, OpenOptions};
 use sherd_segment::hdbscan::MstAlgorithm;
 use sherd_segment::mask::{load_mask_png, quarter_turns};
-use sherd_segment::output::{write_colour_png, write_label_png, write_summary, Summary};
+use sherd_segment::output::{write_clustering, Summary};
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::rgb::{pseudo_rgb, RgbOptions};
 use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKind};
@@ -174,11 +174,7 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             let (rgb, bands) = pseudo_rgb(&c, &opts)?;
             let img = image::RgbImage::from_raw(c.samples() as u32, c.lines() as u32, rgb)
                 .context("pseudo-RGB buffer size")?;
-            let tmp = output.with_extension("tmp.png");
-            img.save(&tmp)
-                .with_context(|| format!("writing {}", tmp.display()))?;
-            std::fs::rename(&tmp, &output)
-                .with_context(|| format!("writing {}", output.display()))?;
+            sherd_io::write_image(&output, &image::DynamicImage::ImageRgb8(img))?;
             let wl = |b: usize| c.header.wavelength.as_ref().map(|w| w[b]);
             eprintln!(
                 "bands (0-based) R {} G {} B {} ({:?}, {:?}, {:?} nm) -> {}",
@@ -231,6 +227,7 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 bbl: c.header.bbl.as_deref(),
                 ignore_value: c.header.data_ignore_value,
             };
+            let mut mask_to_write = None;
             let m = match &mask {
                 Some(p) => Some(load_mask_png(
                     p,
@@ -252,9 +249,8 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                         found.classes,
                         found.components
                     );
-                    std::fs::create_dir_all(&output)
-                        .with_context(|| format!("cannot create {}", output.display()))?;
-                    sherd_segment::mask::write_mask_png(&output.join("mask.png"), &found.mask)?;
+                    // Written with the clustering's files, so a failure leaves none of them.
+                    mask_to_write = Some(found.mask.clone());
                     Some(found.mask)
                 }
                 None => None,
@@ -281,8 +277,6 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             std::fs::create_dir_all(&output)
                 .with_context(|| format!("creating {}", output.display()))?;
             let (rows, cols) = (c.lines(), c.samples());
-            write_label_png(&output.join("labels.png"), &out.post, rows, cols)?;
-            write_colour_png(&output.join("clusters.png"), &out.post, rows, cols)?;
             let summary = Summary::of_outcome(
                 &c,
                 kind_name.to_string(),
@@ -294,7 +288,13 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 &out,
                 &bip,
             );
-            write_summary(&output.join("summary.json"), &summary)?;
+            write_clustering(
+                &output,
+                &out.post,
+                (rows, cols),
+                &summary,
+                mask_to_write.as_ref(),
+            )?;
             let tm = &out.timings;
             eprintln!(
                 "steps: read {read_s:.2}s, select {:.2}s, features {:.2}s ({} dims), hdbscan {:.2}s ({} points, {} tree), merge {:.2}s, post {:.2}s",

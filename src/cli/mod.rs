@@ -1,5 +1,6 @@
 //! Subcommand groups of the `sherd` CLI. Only this layer prints; libraries return errors.
 
+mod db_work;
 pub mod demo;
 pub mod features;
 pub mod hsi;

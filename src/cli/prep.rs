@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context;
 use clap::Args;
 
 #[derive(Args)]
@@ -92,8 +91,17 @@ pub fn run_undistort(args: UndistortArgs) -> anyhow::Result<()> {
         },
         ..Default::default()
     };
-    let summary = sherd_mvs::undistort_folder(&rec, &args.images, &args.output, &options)
-        .with_context(|| format!("undistorting into {}", args.output.display()))?;
+    // Images and model together or nothing: staged, moved into place at the end.
+    let staged = sherd_io::StagedDir::create(&args.output)?;
+    let summary = sherd_mvs::undistort_folder(&rec, &args.images, staged.path(), &options)
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "undistorting into {}: {}",
+                args.output.display(),
+                staged.named(&e.to_string())
+            )
+        })?;
+    staged.commit()?;
     let seconds = start.elapsed().as_secs_f64();
     if args.json {
         println!(
@@ -145,9 +153,11 @@ pub fn run_masks(args: MasksArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let result = sherd_mvs::masks::coarse_masks_of_model(&rec, &options)?;
-    std::fs::create_dir_all(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
-    let written = sherd_mvs::masks::write_masks(&args.output, &result.masks)?;
+    // All masks or none: staged, moved into place once every one is written.
+    let staged = sherd_io::StagedDir::create(&args.output)?;
+    let written = sherd_mvs::masks::write_masks(staged.path(), &result.masks)
+        .map_err(|e| anyhow::anyhow!(staged.named(&e.to_string())))?;
+    staged.commit()?;
     if let Some(path) = &args.mesh {
         sherd_raster::io::ply::write_ply(
             path,

@@ -175,38 +175,43 @@ pub fn run(cmd: RasterCommand) -> anyhow::Result<()> {
         caster.num_indexed_faces(),
         caster.build_time()
     );
-    std::fs::create_dir_all(&args.output)
-        .with_context(|| format!("cannot create {}", args.output.display()))?;
+    // Every buffer of every view, or none: staged, moved into place at the end.
+    let staged = sherd_io::StagedDir::create(&args.output)?;
     let bar = super::progress(shots.len() as u64, kind);
-    for shot in &shots {
-        let camera = if args.scale == 1.0 {
-            shot.camera.clone()
-        } else {
-            shot.camera
-                .rescaled(args.scale, args.scale)
-                .with_context(|| format!("camera of {}", shot.name))?
-        };
-        let view = PerspectiveView::new(&camera, shot.cam_from_world)
-            .with_context(|| format!("camera of {}", shot.name))?;
-        let out = |suffix: &str| args.output.join(format!("{}.{suffix}", stem(&shot.name)));
-        match kind {
-            "depth" => {
-                let depth = caster.depth_buffer(&view);
-                depth.write_npy(&out("depth.npy"))?;
-                depth.write_png16(&out("depth.png"), args.depth_png_scale)?;
+    let written = (|| -> anyhow::Result<()> {
+        for shot in &shots {
+            let camera = if args.scale == 1.0 {
+                shot.camera.clone()
+            } else {
+                shot.camera
+                    .rescaled(args.scale, args.scale)
+                    .with_context(|| format!("camera of {}", shot.name))?
+            };
+            let view = PerspectiveView::new(&camera, shot.cam_from_world)
+                .with_context(|| format!("camera of {}", shot.name))?;
+            let out = |suffix: &str| staged.path().join(format!("{}.{suffix}", stem(&shot.name)));
+            match kind {
+                "depth" => {
+                    let depth = caster.depth_buffer(&view);
+                    depth.write_npy(&out("depth.npy"))?;
+                    depth.write_png16(&out("depth.png"), args.depth_png_scale)?;
+                }
+                "mask" => caster
+                    .mask(&view, args.dilate)
+                    .write_png(&out("mask.png"))?,
+                _ => {
+                    let faces = caster.face_buffer(&view);
+                    faces.write_face_npy(&out("faces.npy"))?;
+                    faces.write_barycentric_npy(&out("bary.npy"))?;
+                    faces.write_face_png(&out("faces.png"))?;
+                }
             }
-            "mask" => caster
-                .mask(&view, args.dilate)
-                .write_png(&out("mask.png"))?,
-            _ => {
-                let faces = caster.face_buffer(&view);
-                faces.write_face_npy(&out("faces.npy"))?;
-                faces.write_barycentric_npy(&out("bary.npy"))?;
-                faces.write_face_png(&out("faces.png"))?;
-            }
+            bar.inc(1);
         }
-        bar.inc(1);
-    }
+        Ok(())
+    })();
+    written.map_err(|e| anyhow::anyhow!(staged.named(&format!("{e:#}"))))?;
+    staged.commit()?;
     bar.finish_and_clear();
     println!(
         "{kind}: {} image(s) written to {}",

@@ -138,8 +138,9 @@ pub fn run(args: TargetsArgs) -> anyhow::Result<()> {
         .map(RobotFromModel::read)
         .transpose()?;
     let sel = select_targets(desc, &camera, labels.as_ref(), None, &options)?;
-    std::fs::create_dir_all(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
+    // Reports, meshes and pictures together or none: staged, moved into place at the end.
+    let staged = sherd_io::StagedDir::create(&args.output)?;
+    let dir = staged.path().to_path_buf();
     let stem = args
         .artifact
         .clone()
@@ -159,28 +160,33 @@ pub fn run(args: TargetsArgs) -> anyhow::Result<()> {
         standoff_cm: args.standoff_cm,
         robot_from_model,
     };
-    let xr = xrf_report(&sel, &options, &ctx);
-    write_json(&args.output.join(format!("{stem}_xrf_report.json")), &xr)?;
-    let mut written = vec![format!("{stem}_xrf_report.json")];
-    if labels.is_some() {
-        let rr = raman_report(&sel, &options, &ctx);
-        write_json(&args.output.join(format!("{stem}_raman_targets.json")), &rr)?;
-        written.push(format!("{stem}_raman_targets.json"));
-    }
-    write_json(
-        &args.output.join(format!("{stem}_hsi_camera.json")),
-        &camera.to_json(units_per_cm),
-    )?;
-    for p in write_plys(&sel, &args.output, &stem)?
-        .into_iter()
-        .chain(write_pngs(&sel, &camera, &args.output, &stem)?)
-    {
-        written.push(
-            p.file_name()
-                .map(|f| f.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-        );
-    }
+    let files = (|| -> anyhow::Result<Vec<String>> {
+        let xr = xrf_report(&sel, &options, &ctx);
+        write_json(&dir.join(format!("{stem}_xrf_report.json")), &xr)?;
+        let mut written = vec![format!("{stem}_xrf_report.json")];
+        if labels.is_some() {
+            let rr = raman_report(&sel, &options, &ctx);
+            write_json(&dir.join(format!("{stem}_raman_targets.json")), &rr)?;
+            written.push(format!("{stem}_raman_targets.json"));
+        }
+        write_json(
+            &dir.join(format!("{stem}_hsi_camera.json")),
+            &camera.to_json(units_per_cm),
+        )?;
+        for p in write_plys(&sel, &dir, &stem)?
+            .into_iter()
+            .chain(write_pngs(&sel, &camera, &dir, &stem)?)
+        {
+            written.push(
+                p.file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            );
+        }
+        Ok(written)
+    })();
+    let written = files.map_err(|e| anyhow::anyhow!(staged.named(&format!("{e:#}"))))?;
+    staged.commit()?;
     let kept = sel.raman.iter().filter(|c| !c.skipped).count();
     if args.json {
         println!(

@@ -490,8 +490,7 @@ fn copy_tree(from: &Path, to: &Path) -> anyhow::Result<()> {
         if entry.file_type()?.is_dir() {
             copy_tree(&entry.path(), &target)?;
         } else {
-            std::fs::copy(entry.path(), &target)
-                .with_context(|| format!("cannot copy {}", entry.path().display()))?;
+            sherd_io::copy_atomic(&entry.path(), &target)?;
         }
     }
     Ok(())
@@ -520,8 +519,7 @@ pub fn check_supplied_mask_targets(
         }
     }
     let supplied = artefact_dir.join("hsi/mask.png");
-    std::fs::copy(artefact_dir.join("truth/hsi_mask.png"), &supplied)
-        .context("cannot supply the true HSI mask")?;
+    sherd_io::copy_atomic(&artefact_dir.join("truth/hsi_mask.png"), &supplied)?;
     let with_mask = run_pipeline(artefact_dir, &mask_dir, config, &super::StageLines);
     std::fs::remove_file(&supplied).context("cannot remove the supplied HSI mask")?;
     let with_mask = with_mask?;

@@ -171,8 +171,10 @@ fn hotspots(ctx: &Ctx) -> Vec<Hotspot> {
 }
 
 fn save_png(img: &image::RgbImage, path: &Path) -> anyhow::Result<()> {
-    img.save(path)
-        .with_context(|| format!("cannot write {}", path.display()))
+    Ok(sherd_io::write_image(
+        path,
+        &image::DynamicImage::ImageRgb8(img.clone()),
+    )?)
 }
 
 /// Stage 11: writes `report.html` and its pictures. It reruns whenever the run's stage table
@@ -240,8 +242,7 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
             let mut copy = |stage: &str, rel: &str, caption: String| -> anyhow::Result<()> {
                 if let Some(src) = ctx.output(stage, rel) {
                     let name = format!("pictures/{}", rel.replace('/', "_"));
-                    std::fs::copy(&src, dir.join(&name))
-                        .with_context(|| format!("cannot copy {}", src.display()))?;
+                    sherd_io::copy_atomic(&src, &dir.join(&name))?;
                     figures.push(html::Figure {
                         src: name.clone(),
                         caption,
@@ -283,8 +284,7 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                             .with_context(|| format!("cannot read {}", g.display()))?;
                         viewer::glb_data_uri(&bytes)
                     } else {
-                        std::fs::copy(g, dir.join("model.glb"))
-                            .with_context(|| format!("cannot copy {}", g.display()))?;
+                        sherd_io::copy_atomic(g, &dir.join("model.glb"))?;
                         files.push("model.glb".into());
                         "model.glb".into()
                     };
@@ -300,7 +300,7 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                 hotspots: &spots,
                 viewer: &viewer,
             });
-            std::fs::write(dir.join("report.html"), page).context("cannot write report.html")?;
+            sherd_io::write_atomic(&dir.join("report.html"), page.as_bytes())?;
             files.push("report.html".into());
             Ok(StageOutput {
                 files,

@@ -3,6 +3,12 @@
 /// Everything that can go wrong while selecting targets. Messages name the input concerned.
 #[derive(Debug, thiserror::Error)]
 pub enum TargetsError {
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
+    /// A size read from a file or an option is over the size guard's limit.
+    #[error(transparent)]
+    Size(#[from] sherd_io::SizeError),
     #[error("invalid mesh: {0}")]
     InvalidMesh(String),
     #[error("invalid camera: {0}")]

@@ -32,8 +32,9 @@ impl LabelImage {
     /// Reads a single-channel 16- or 8-bit PNG of cluster ids. Colour images are refused: the
     /// clusters must come as ids, not re-derived from colours (spec §11.6).
     pub fn read(path: &Path) -> Result<Self, TargetsError> {
-        let img = image::open(path)
-            .map_err(|e| TargetsError::file(path, format!("cannot read label image: {e}")))?;
+        let img = sherd_io::decode_image(path).map_err(|e| {
+            TargetsError::file(path, format!("cannot read label image: {}", e.reason()))
+        })?;
         let (w, h) = (img.width(), img.height());
         let labels = match img {
             image::DynamicImage::ImageLuma16(b) => b.into_raw(),

@@ -305,14 +305,9 @@ pub fn raman_report(sel: &Selection, options: &TargetOptions, ctx: &ReportContex
     }
 }
 
-/// Writes bytes via a temporary name in the same folder, then renames.
+/// Writes `bytes` to `path` through the one atomic writer (`sherd_io`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TargetsError> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
-    ));
-    std::fs::write(&tmp, bytes).map_err(|e| TargetsError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| TargetsError::io(path, e))
+    Ok(sherd_io::write_atomic(path, bytes)?)
 }
 
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TargetsError> {

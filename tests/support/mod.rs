@@ -2,6 +2,8 @@
 // Each test file uses what it needs of this module.
 #![allow(dead_code)]
 
+pub mod kill;
+
 use std::path::Path;
 use std::process::{Command, Output};
 

@@ -46,19 +46,9 @@ pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, RasterError> {
     std::fs::read(path).map_err(|e| io_error(path, e))
 }
 
-/// Writes `bytes` to `<path>.tmp`, then renames it over `path`.
+/// Writes `bytes` to `path` through the one atomic writer (`sherd_io`).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RasterError> {
-    let mut tmp_name = path.as_os_str().to_owned();
-    tmp_name.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp_name);
-    if let Err(e) = std::fs::write(&tmp, bytes) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_error(&tmp, e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io_error(path, e)
-    })
+    Ok(sherd_io::write_atomic(path, bytes)?)
 }
 
 fn extension(path: &Path) -> String {

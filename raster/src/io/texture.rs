@@ -7,8 +7,8 @@ use crate::{RasterError, Texture};
 
 /// Loads an image file as an RGBA texture.
 pub fn load_texture(path: &Path) -> Result<Texture, RasterError> {
-    let img =
-        image::open(path).map_err(|e| file_error(path, format!("cannot load texture: {e}")))?;
+    let img = sherd_io::decode_image(path)
+        .map_err(|e| file_error(path, format!("cannot load texture: {}", e.reason())))?;
     Ok(texture_from_image(img))
 }
 

@@ -38,7 +38,10 @@ pub(crate) fn dilate_disk(mask: &[u8], width: usize, height: usize, radius: u32)
                 }
             }
         });
-    let r = radius as i64;
+    // A disk wider than the image's diagonal covers it all: a larger radius changes nothing
+    // (and must not size the per-row table below).
+    let diagonal = ((width as f64).hypot(height as f64)).ceil() as i64;
+    let r = (radius as i64).min(diagonal);
     // Half-width of the disk at each row offset.
     let half_width: Vec<u32> = (-r..=r)
         .map(|dy| ((r * r - dy * dy) as f64).sqrt().floor() as u32)

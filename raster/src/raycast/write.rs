@@ -1,7 +1,7 @@
 //! Writers for the per-pixel buffers: PNG (8/16-bit) for viewing, NPY for lossless values.
 //! Every file is written to a temporary name beside the target and renamed into place.
 
-use std::io::{Cursor, Write};
+use std::io::Cursor;
 use std::path::Path;
 
 use image::{ImageBuffer, ImageFormat, Luma, Rgb};
@@ -9,34 +9,9 @@ use image::{ImageBuffer, ImageFormat, Luma, Rgb};
 use super::buffers::{DepthBuffer, FaceBuffer, MaskBuffer, NormalBuffer};
 use crate::RasterError;
 
-fn io_error(path: &Path, source: std::io::Error) -> RasterError {
-    RasterError::Io {
-        path: path.display().to_string(),
-        source,
-    }
-}
-
-/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
+/// Writes `bytes` to `path` through the one atomic writer (`sherd_io`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RasterError> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| RasterError::File {
-            path: path.display().to_string(),
-            message: "not a file path".into(),
-        })?
-        .to_string_lossy();
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    let result = std::fs::File::create(&tmp)
-        .and_then(|mut f| {
-            f.write_all(bytes)?;
-            f.sync_all()
-        })
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_error(path, e));
-    }
-    Ok(())
+    Ok(sherd_io::write_atomic(path, bytes)?)
 }
 
 /// NPY (format 1.0) bytes of a C-ordered array; `descr` is the numpy dtype string.

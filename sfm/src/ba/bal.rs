@@ -9,7 +9,6 @@ use super::error::BaError;
 use super::problem::{BundleObservation, BundleProblem};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
 use sherd_raster::{Camera, CameraModelId, Rigid3};
-use std::io::Write;
 use std::path::Path;
 
 fn flip() -> Matrix3<f64> {
@@ -176,17 +175,5 @@ pub fn write_bal(problem: &BundleProblem, path: &Path) -> Result<(), BaError> {
             let _ = writeln!(out, "{v:.17e}");
         }
     }
-    let tmp = path.with_extension("bal.tmp");
-    let io = |source| BaError::Io {
-        path: tmp.display().to_string(),
-        source,
-    };
-    let mut file = std::fs::File::create(&tmp).map_err(io)?;
-    file.write_all(out.as_bytes()).map_err(io)?;
-    file.sync_all().map_err(io)?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(|source| BaError::Io {
-        path: path.display().to_string(),
-        source,
-    })
+    Ok(sherd_io::write_atomic(path, out.as_bytes())?)
 }

@@ -19,4 +19,7 @@ pub enum BaError {
         #[source]
         source: std::io::Error,
     },
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
 }

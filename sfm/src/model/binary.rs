@@ -14,7 +14,6 @@ use nalgebra::{Point2, Point3, Vector3};
 use sherd_raster::pose::quaternion_to_wxyz;
 use sherd_raster::{CameraModelId, Rigid3};
 
-use super::io::write_atomic;
 use super::text::{make_camera, pose_from_parts};
 use super::{
     CameraId, CameraRecord, Image, ImageId, ModelError, Point2d, Point3d, Point3dId,
@@ -109,10 +108,12 @@ pub fn read_binary(dir: &Path) -> Result<Reconstruction, ModelError> {
     Ok(rec)
 }
 
-/// Writes a COLMAP binary model into a folder (created if needed), each file atomically.
-/// Only registered images are written, as COLMAP does.
+/// Writes a COLMAP binary model into a folder (created if needed); the three files are
+/// committed together (none changes unless all are complete). Only registered images are
+/// written, as COLMAP does.
 pub fn write_binary(rec: &Reconstruction, dir: &Path) -> Result<(), ModelError> {
     std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+    let mut batch = sherd_io::AtomicBatch::new();
 
     let mut b = Vec::with_capacity(8 + rec.cameras.len() * 64);
     put_u64(&mut b, rec.cameras.len() as u64);
@@ -125,7 +126,7 @@ pub fn write_binary(rec: &Reconstruction, dir: &Path) -> Result<(), ModelError> 
             b.extend_from_slice(&p.to_le_bytes());
         }
     }
-    write_atomic(&dir.join("cameras.bin"), &b)?;
+    batch.add(&dir.join("cameras.bin"), &b)?;
 
     let mut b = Vec::with_capacity(
         8 + rec
@@ -158,7 +159,7 @@ pub fn write_binary(rec: &Reconstruction, dir: &Path) -> Result<(), ModelError> 
             put_u64(&mut b, p.point3d_id.map_or(u64::MAX, |id| id.0));
         }
     }
-    write_atomic(&dir.join("images.bin"), &b)?;
+    batch.add(&dir.join("images.bin"), &b)?;
 
     let mut b = Vec::with_capacity(
         8 + rec
@@ -181,7 +182,8 @@ pub fn write_binary(rec: &Reconstruction, dir: &Path) -> Result<(), ModelError> 
             b.extend_from_slice(&e.point2d_idx.to_le_bytes());
         }
     }
-    write_atomic(&dir.join("points3D.bin"), &b)
+    batch.add(&dir.join("points3D.bin"), &b)?;
+    Ok(batch.commit()?)
 }
 
 fn put_u64(b: &mut Vec<u8>, v: u64) {

@@ -5,6 +5,12 @@ use std::path::Path;
 /// Errors of reading, writing and comparing reconstruction models.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    /// An output could not be written (disk full, permissions); names the final path.
+    #[error(transparent)]
+    Write(#[from] sherd_io::WriteError),
+    /// A size read from a file or an option is over the size guard's limit.
+    #[error(transparent)]
+    Size(#[from] sherd_io::SizeError),
     #[error("{path}: {source}")]
     Io {
         path: String,

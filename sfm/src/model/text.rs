@@ -10,7 +10,7 @@ use sherd_raster::pose::{quaternion_from_wxyz, quaternion_to_wxyz};
 use sherd_raster::{Camera, CameraModelId, Rigid3};
 
 use super::format::format_g17;
-use super::io::{read_to_string, write_atomic};
+use super::io::read_to_string;
 use super::rig::{Frame, FrameId, Rig, RigId, RigSensor, SensorRef};
 use super::{
     CameraId, CameraRecord, Image, ImageId, ModelError, Point2d, Point3d, Point3dId,
@@ -58,7 +58,7 @@ pub enum TextDialect {
     Colmap4,
 }
 
-/// Writes a COLMAP text model into a folder (created if needed), each file atomically, in
+/// Writes a COLMAP text model into a folder (created if needed), the files committed together, in
 /// COLMAP 4.x conventions when the model has rigs and COLMAP 3.8 conventions otherwise.
 /// `rigs.txt` and `frames.txt` are written only when the model has rigs.
 pub fn write_text(rec: &Reconstruction, dir: &Path) -> Result<(), ModelError> {
@@ -77,17 +77,19 @@ pub fn write_text_dialect(
     dialect: TextDialect,
 ) -> Result<(), ModelError> {
     std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
-    write_atomic(&dir.join("cameras.txt"), cameras_text(rec).as_bytes())?;
-    write_atomic(
+    // All files are committed together: none changes unless every one is complete.
+    let mut batch = sherd_io::AtomicBatch::new();
+    batch.add(&dir.join("cameras.txt"), cameras_text(rec).as_bytes())?;
+    batch.add(
         &dir.join("images.txt"),
         images_text(rec, dialect).as_bytes(),
     )?;
-    write_atomic(&dir.join("points3D.txt"), points_text(rec).as_bytes())?;
+    batch.add(&dir.join("points3D.txt"), points_text(rec).as_bytes())?;
     if !rec.rigs.is_empty() {
-        write_atomic(&dir.join("rigs.txt"), rigs_text(rec).as_bytes())?;
-        write_atomic(&dir.join("frames.txt"), frames_text(rec).as_bytes())?;
+        batch.add(&dir.join("rigs.txt"), rigs_text(rec).as_bytes())?;
+        batch.add(&dir.join("frames.txt"), frames_text(rec).as_bytes())?;
     }
-    Ok(())
+    Ok(batch.commit()?)
 }
 
 /// Data lines of a COLMAP text file: (1-based line number, trimmed text), comments skipped.
@@ -171,6 +173,10 @@ pub(crate) fn make_camera(
             model.num_params(),
             params.len()
         ));
+    }
+    // The size guard: every stage that reads this model allocates images of this size.
+    if width > 0 && height > 0 {
+        sherd_io::check_image_size(width.into(), height.into(), "camera").map_err(|e| e.message)?;
     }
     Ok(Camera {
         model,

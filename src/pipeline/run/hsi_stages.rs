@@ -117,8 +117,7 @@ pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
             let img = image::RgbImage::from_raw(c.cube.samples() as u32, c.cube.lines() as u32, rgb)
                 .context("pseudo-RGB buffer size")?;
             let path = dir.join(HSI_IMAGE_NAME);
-            img.save(&path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            sherd_io::write_image(&path, &image::DynamicImage::ImageRgb8(img))?;
             Ok(StageOutput {
                 files: vec![HSI_IMAGE_NAME.into()],
                 notes: serde_json::json!({"bands": bands, "cube": c.cube.header_path.display().to_string()}),
@@ -395,8 +394,7 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
             "cam_from_world": {"rotation_wxyz": [q.w, q.i, q.j, q.k], "translation": [t.x, t.y, t.z]},
             "datacube_angle": 0,
         });
-        std::fs::write(dir.join("hsi_camera.json"), serde_json::to_vec_pretty(&json)?)
-            .context("cannot write hsi_camera.json")?;
+        sherd_io::write_atomic(&dir.join("hsi_camera.json"), &serde_json::to_vec_pretty(&json)?)?;
         let mut files = vec![
             "colmap/cameras.txt".to_string(),
             "colmap/images.txt".into(),
@@ -434,8 +432,7 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 "vertices_seen": p.seen,
                 "values": p.values.iter().map(|v| if v.is_finite() { Some(*v) } else { None }).collect::<Vec<_>>(),
             });
-            std::fs::write(dir.join("hsi_projection.json"), serde_json::to_vec(&values)?)
-                .context("cannot write hsi_projection.json")?;
+            sherd_io::write_atomic(&dir.join("hsi_projection.json"), &serde_json::to_vec(&values)?)?;
             files.push("hsi_projection.ply".into());
             files.push("hsi_projection.json".into());
             notes["projected_vertices"] = p.seen.into();

@@ -151,12 +151,23 @@ pub fn run_artefact_with(
             artefact: &artefact,
             runner: &runner,
         };
-        for name in STAGES {
+        for (i, name) in STAGES.iter().enumerate() {
             progress.stage_started(&artefact.name, name);
             let report = ctx.run_stage(name, summary).map_err(|e| {
+                // The failed stage's and later stages' folders are from an earlier run: move
+                // them aside so nothing in OUT looks current that this run did not make.
+                let retired = match runner.retire(&STAGES[i..]) {
+                    Ok(moved) if !moved.is_empty() => format!(
+                        "; the earlier outputs of {} were moved to {}",
+                        moved.join(", "),
+                        out_dir.join(stage::RETIRED_DIR).display()
+                    ),
+                    Ok(_) => String::new(),
+                    Err(r) => format!("; moving the later stages aside also failed: {r:#}"),
+                };
                 e.context(format!(
-                    "stage {name} of {} failed; the stages before it are kept in {}. Fix the \
-                     problem and run `sherd run {} -o {}` again to resume from {name}",
+                    "stage {name} of {} failed; the stages before it are kept in {}{retired}. \
+                     Fix the problem and run `sherd run {} -o {}` again to resume from {name}",
                     artefact.name,
                     out_dir.display(),
                     artefact_dir.display(),

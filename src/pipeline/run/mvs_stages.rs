@@ -93,7 +93,7 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 "mean_coverage": coverage_sum / count.max(1) as f64,
             });
             // Inside the stage's partial folder, renamed into place with it.
-            std::fs::write(dir.join("masks.json"), serde_json::to_vec_pretty(&notes)?)?;
+            sherd_io::write_atomic(&dir.join("masks.json"), &serde_json::to_vec_pretty(&notes)?)?;
             Ok(StageOutput { files, notes })
         })
 }

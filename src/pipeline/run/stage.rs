@@ -12,6 +12,9 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+/// The folder (inside the output folder) that holds stage folders retired by a failed run.
+pub const RETIRED_DIR: &str = ".stale";
+
 /// The record a finished stage leaves in its folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {
@@ -167,6 +170,7 @@ impl StageRunner {
         }
         let options = serde_json::to_value(options).context("encoding stage options")?;
         let fingerprint = fingerprint(folder_name, &options, &inputs);
+        self.restore_retired(folder_name, &fingerprint)?;
         if let Some(old) = self.record(folder_name) {
             if old.fingerprint == fingerprint && outputs_intact(&folder, &old) {
                 return Ok(report(StageStatus::Reused, old.seconds, old.notes));
@@ -209,8 +213,7 @@ impl StageRunner {
         };
         let json = serde_json::to_vec_pretty(&record).context("encoding stage.json")?;
         let record_path = partial.join("stage.json");
-        std::fs::write(&record_path, json)
-            .with_context(|| format!("cannot write {}", record_path.display()))?;
+        sherd_io::write_atomic(&record_path, &json)?;
         // Replace the old folder: move it aside first so a crash between the two renames
         // leaves either the old or the new stage, never a mix.
         if folder.exists() {
@@ -229,7 +232,61 @@ impl StageRunner {
             std::fs::rename(&partial, &folder)
                 .with_context(|| format!("cannot rename {} into place", partial.display()))?;
         }
+        let retired = self.retired_folder(folder_name);
+        if retired.exists() {
+            std::fs::remove_dir_all(&retired)
+                .with_context(|| format!("cannot remove {}", retired.display()))?;
+        }
         Ok(report(StageStatus::Done, record.seconds, record.notes))
+    }
+
+    /// Where a stage's folder goes when a run fails at or before it (see [`Self::retire`]).
+    fn retired_folder(&self, folder_name: &str) -> PathBuf {
+        self.out_dir.join(RETIRED_DIR).join(folder_name)
+    }
+
+    /// Moves the folders of `stages` (a failed stage and those after it) out of the output
+    /// folder, into `OUT/.stale/`: they came from an earlier run whose inputs or options may no
+    /// longer hold, so they must not look current. A later run that matches one of them exactly
+    /// brings it back instead of redoing the work.
+    pub fn retire(&self, stages: &[&str]) -> anyhow::Result<Vec<String>> {
+        let mut moved = Vec::new();
+        for name in stages {
+            let folder = self.folder(name);
+            if !folder.exists() {
+                continue;
+            }
+            let retired = self.retired_folder(name);
+            if retired.exists() {
+                std::fs::remove_dir_all(&retired)
+                    .with_context(|| format!("cannot remove {}", retired.display()))?;
+            }
+            std::fs::create_dir_all(self.out_dir.join(RETIRED_DIR))
+                .with_context(|| format!("cannot create {}", self.out_dir.display()))?;
+            std::fs::rename(&folder, &retired)
+                .with_context(|| format!("cannot move {} aside", folder.display()))?;
+            moved.push(name.to_string());
+        }
+        Ok(moved)
+    }
+
+    /// Brings a retired folder back when it is exactly this run's work (same fingerprint,
+    /// outputs intact) and the stage has no current folder.
+    fn restore_retired(&self, folder_name: &str, fingerprint: &str) -> anyhow::Result<()> {
+        let (folder, retired) = (self.folder(folder_name), self.retired_folder(folder_name));
+        if folder.exists() || !retired.exists() {
+            return Ok(());
+        }
+        let record = std::fs::read_to_string(retired.join("stage.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<StageRecord>(&t).ok());
+        if let Some(record) = record {
+            if record.fingerprint == fingerprint && outputs_intact(&retired, &record) {
+                std::fs::rename(&retired, &folder)
+                    .with_context(|| format!("cannot restore {}", retired.display()))?;
+            }
+        }
+        Ok(())
     }
 
     /// Adds the photos' hashes as the sparse stage recorded them (`images/...`): the stages that

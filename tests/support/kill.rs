@@ -1,0 +1,158 @@
+//! Kill `sherd run` with SIGKILL at chosen moments and check that each resumed run ends with the
+//! same outputs as an uninterrupted one (timings aside), with no leftovers.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use sha2::{Digest, Sha256};
+
+/// Files whose content carries timings: compared by their timing-free parts only.
+const TIMED_FILES: [&str; 2] = ["stage.json", "report.html"];
+
+/// Runs `sherd --threads 2 run artefact -o out`; panics with stderr when it fails.
+pub fn run_to_end(sherd: &Path, artefact: &Path, out: &Path) -> Duration {
+    let t0 = Instant::now();
+    let o = Command::new(sherd)
+        .args(["--threads", "2", "run"])
+        .arg(artefact)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "sherd run {}: {}",
+        out.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    t0.elapsed()
+}
+
+/// Starts the same run and SIGKILLs it after `after`; true when it was killed (not finished).
+pub fn run_and_kill(sherd: &Path, artefact: &Path, out: &Path, after: Duration) -> bool {
+    let mut child = Command::new(sherd)
+        .args(["--threads", "2", "run"])
+        .arg(artefact)
+        .arg("-o")
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while t0.elapsed() < after {
+        if child.try_wait().unwrap().is_some() {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL on Unix
+    child.wait().unwrap();
+    true
+}
+
+/// Every file under `dir` (relative path -> SHA-256 of its timing-free content).
+pub fn digest_tree(dir: &Path) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+                continue;
+            }
+            let rel = path.strip_prefix(dir).unwrap().display().to_string();
+            out.insert(rel, digest_file(&path));
+        }
+    }
+    out
+}
+
+fn digest_file(path: &Path) -> String {
+    let bytes = std::fs::read(path).unwrap();
+    let name = path.file_name().unwrap().to_string_lossy();
+    let content = if name == TIMED_FILES[0] {
+        // The record's fingerprint and output hashes, not its seconds.
+        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        format!("{} {}", v["fingerprint"], v["outputs"]).into_bytes()
+    } else if name == TIMED_FILES[1] {
+        // The report's page: the numbers vary with time; its structure (tags) must not.
+        String::from_utf8_lossy(&bytes)
+            .chars()
+            .filter(|c| !c.is_ascii_digit() && *c != '.')
+            .collect::<String>()
+            .into_bytes()
+    } else {
+        bytes
+    };
+    Sha256::digest(&content)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Names that must not remain after a finished run: partial stage folders, temporaries.
+pub fn leftovers(dir: &Path) -> Vec<PathBuf> {
+    let mut bad = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            if name.ends_with(".partial") || name.ends_with(".old") || name.contains(".sherd-tmp") {
+                bad.push(path.clone());
+            }
+            if path.is_dir() {
+                stack.push(path);
+            }
+        }
+    }
+    bad
+}
+
+/// Kills a run at each of `moments` (fractions of `reference_time`) in a fresh output folder,
+/// resumes it to the end and compares with the reference tree. Returns one line per moment.
+pub fn kill_and_resume(
+    sherd: &Path,
+    artefact: &Path,
+    reference: &Path,
+    work: &Path,
+    reference_time: Duration,
+    moments: &[f64],
+) -> Vec<String> {
+    let expected = digest_tree(reference);
+    let mut lines = Vec::new();
+    for (k, &m) in moments.iter().enumerate() {
+        let out = work.join(format!("kill_{k:02}"));
+        let after = reference_time.mul_f64(m);
+        let killed = run_and_kill(sherd, artefact, &out, after);
+        let resumed = run_to_end(sherd, artefact, &out);
+        let got = digest_tree(&out);
+        let differing: Vec<&String> = expected
+            .keys()
+            .chain(got.keys())
+            .filter(|rel| expected.get(*rel) != got.get(*rel))
+            .collect();
+        assert!(
+            differing.is_empty(),
+            "killed at {:.2} s ({m:.3} of the run): {} files differ after the resume: {differing:?}",
+            after.as_secs_f64(),
+            differing.len()
+        );
+        let left = leftovers(&out);
+        assert!(left.is_empty(), "leftovers after the resume: {left:?}");
+        lines.push(format!(
+            "moment {k:2}: kill at {:6.2} s ({:4.1} %){}, resume {:6.2} s, {} files identical",
+            after.as_secs_f64(),
+            100.0 * m,
+            if killed { "" } else { " (had finished)" },
+            resumed.as_secs_f64(),
+            got.len()
+        ));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+    lines
+}
