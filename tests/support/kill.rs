@@ -75,12 +75,24 @@ fn digest_file(path: &Path) -> String {
     let bytes = std::fs::read(path).unwrap();
     let name = path.file_name().unwrap().to_string_lossy();
     let content = if name == TIMED_FILES[0] {
-        // The record's fingerprint and output hashes, not its seconds.
-        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-        format!("{} {}", v["fingerprint"], v["outputs"]).into_bytes()
+        // The record's fingerprint and output hashes, not its seconds; the report's record
+        // depends on the run's stage table (done or reused, seconds), so only its outputs
+        // that carry no timings count.
+        let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        if let Some(outputs) = v["outputs"].as_object_mut() {
+            outputs.retain(|rel, _| !TIMED_FILES.iter().any(|t| rel.ends_with(t)));
+        }
+        let is_report = path
+            .parent()
+            .and_then(|p| p.file_name())
+            .is_some_and(|n| n.to_string_lossy().ends_with("_report"));
+        let fingerprint = if is_report { &serde_json::Value::Null } else { &v["fingerprint"] };
+        format!("{fingerprint} {}", v["outputs"]).into_bytes()
     } else if name == TIMED_FILES[1] {
-        // The report's page: the numbers vary with time; its structure (tags) must not.
+        // The report's page: its numbers vary with time, and it says which stages this run
+        // did and which it reused; everything else must not change.
         String::from_utf8_lossy(&bytes)
+            .replace("reused", "done")
             .chars()
             .filter(|c| !c.is_ascii_digit() && *c != '.')
             .collect::<String>()
