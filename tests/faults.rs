@@ -433,7 +433,11 @@ fn disk_full_on_every_writer() {
     // Injected: the writer fails once the process has written this many bytes through it.
     let budgets = [0u64, 1, 5_000, 200_000];
     for w in writers() {
-        let budgets = if w.heavy { &budgets[1..3] } else { &budgets[..] };
+        let budgets = if w.heavy {
+            &budgets[1..3]
+        } else {
+            &budgets[..]
+        };
         for (k, budget) in budgets.iter().enumerate() {
             let label = format!("{} (injected after {budget} B)", w.label);
             let dir = work
@@ -458,7 +462,11 @@ fn disk_full_on_every_writer() {
     // Real: a tmpfs too small for the outputs (root only).
     let mut mounted = false;
     for w in writers() {
-        let sizes: &[u64] = if w.heavy { &[16 << 10] } else { &[16 << 10, 256 << 10] };
+        let sizes: &[u64] = if w.heavy {
+            &[16 << 10]
+        } else {
+            &[16 << 10, 256 << 10]
+        };
         for (k, size) in sizes.iter().enumerate() {
             let label = format!("{} (tmpfs of {} KiB)", w.label, size >> 10);
             let dir = work
@@ -495,4 +503,428 @@ fn disk_full_on_every_writer() {
     );
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
     assert!(triggered >= 40, "only {triggered} faults triggered");
+}
+
+/// A hostile input and the command that meets it.
+struct SizeCase {
+    label: String,
+    args: Vec<std::ffi::OsString>,
+    /// What stderr must name (the file, or the option).
+    names: String,
+    /// Expected to succeed (a huge but harmless value), else to fail with the size named.
+    succeeds: bool,
+}
+
+fn os(parts: &[&dyn AsRef<std::ffi::OsStr>]) -> Vec<std::ffi::OsString> {
+    parts.iter().map(|p| p.as_ref().to_os_string()).collect()
+}
+
+/// A COLMAP text model whose one camera is `w x h` (two images, no points).
+fn model_with_camera(dir: &Path, w: u64, h: u64) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(
+        dir.join("cameras.txt"),
+        format!("1 PINHOLE {w} {h} 1000 1000 {} {}\n", w / 2, h / 2),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("images.txt"),
+        "1 1 0 0 0 0 0 2 1 el00_az000.png\n\n2 1 0 0 0 -0.1 0 2 1 el00_az001.png\n\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("points3D.txt"), "").unwrap();
+    dir.to_path_buf()
+}
+
+/// A PNG that is valid up to its header and claims `w x h` (a few hundred bytes on disk).
+fn lying_png(path: &Path, w: u32, h: u32) {
+    let img = image::RgbImage::new(8, 8);
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .unwrap();
+    bytes[16..20].copy_from_slice(&w.to_be_bytes());
+    bytes[20..24].copy_from_slice(&h.to_be_bytes());
+    let crc = crc32(&bytes[12..29]);
+    bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+    std::fs::write(path, bytes).unwrap();
+}
+
+fn crc32(data: &[u8]) -> u32 {
+    let mut crc = 0xffff_ffffu32;
+    for &b in data {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xedb8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+fn size_cases(f: &Fixture, work: &Path) -> Vec<SizeCase> {
+    let mut cases = Vec::new();
+    let out = work.join("out");
+    // Cameras over the limit, in a COLMAP model, for every command that reads a model.
+    for (w, h) in [
+        (100_000u64, 100_000u64),
+        (20_000, 20_000),
+        (4_294_967_295, 2),
+    ] {
+        let model = model_with_camera(&work.join(format!("model_{w}x{h}")), w, h);
+        let cameras = model.join("cameras.txt").display().to_string();
+        let m = &model;
+        let o = &out;
+        let img = f.images();
+        let mesh = f.mesh();
+        for (cmd, args) in [
+            ("model info", os(&[&"model", &"info", m])),
+            (
+                "model convert",
+                os(&[&"model", &"convert", m, &"--output-type", &"bin", &"-o", o]),
+            ),
+            (
+                "raster depth",
+                os(&[
+                    &"raster", &"depth", &"--mesh", &mesh, &"--model", m, &"-o", o,
+                ]),
+            ),
+            (
+                "raster mask",
+                os(&[
+                    &"raster", &"mask", &"--mesh", &mesh, &"--model", m, &"-o", o,
+                ]),
+            ),
+            (
+                "raster facebuffer",
+                os(&[
+                    &"raster",
+                    &"facebuffer",
+                    &"--mesh",
+                    &mesh,
+                    &"--model",
+                    m,
+                    &"-o",
+                    o,
+                ]),
+            ),
+            ("masks", os(&[&"masks", &"--model", m, &"-o", o])),
+            (
+                "undistort",
+                os(&[&"undistort", &"--model", m, &"--images", &img, &"-o", o]),
+            ),
+            (
+                "densify",
+                os(&[
+                    &"densify",
+                    &"--model",
+                    m,
+                    &"--images",
+                    &img,
+                    &"-o",
+                    &o.join("d.ply"),
+                ]),
+            ),
+            (
+                "texture",
+                os(&[
+                    &"texture",
+                    &"--mesh",
+                    &mesh,
+                    &"--model",
+                    m,
+                    &"--images",
+                    &img,
+                    &"-o",
+                    &o.join("t.glb"),
+                ]),
+            ),
+            (
+                "targets",
+                os(&[
+                    &"targets",
+                    &"--mesh",
+                    &mesh,
+                    &"--model",
+                    m,
+                    &"--image",
+                    &"el00_az000.png",
+                    &"--units-per-cm",
+                    &"100",
+                    &"-o",
+                    o,
+                ]),
+            ),
+        ] {
+            cases.push(SizeCase {
+                label: format!("{cmd}: camera {w}x{h}"),
+                args,
+                names: cameras.clone(),
+                succeeds: false,
+            });
+        }
+    }
+    // Cameras over the limit in a camera JSON.
+    for (w, h) in [(100_000u32, 100_000u32), (65_535, 65_535)] {
+        let json = work.join(format!("camera_{w}.json"));
+        std::fs::write(
+            &json,
+            format!(
+                r#"{{"model":"PINHOLE","width":{w},"height":{h},"params":[1000,1000,{},{}],
+                   "cam_from_world":{{"rotation_wxyz":[1,0,0,0],"translation":[0,0,2]}}}}"#,
+                w / 2,
+                h / 2
+            ),
+        )
+        .unwrap();
+        for kind in ["depth", "mask", "facebuffer"] {
+            cases.push(SizeCase {
+                label: format!("raster {kind}: camera JSON {w}x{h}"),
+                args: os(&[
+                    &"raster",
+                    &kind,
+                    &"--mesh",
+                    &f.mesh(),
+                    &"--camera-json",
+                    &json,
+                    &"-o",
+                    &out,
+                ]),
+                names: json.display().to_string(),
+                succeeds: false,
+            });
+        }
+    }
+    // Options that size a buffer.
+    for scale in ["100000", "1e30", "inf", "NaN", "0", "-1"] {
+        for kind in ["depth", "mask"] {
+            cases.push(SizeCase {
+                label: format!("raster {kind} --scale {scale}"),
+                args: os(&[
+                    &"raster",
+                    &kind,
+                    &"--mesh",
+                    &f.mesh(),
+                    &"--model",
+                    &f.model(),
+                    &format!("--scale={scale}"),
+                    &"-o",
+                    &out,
+                ]),
+                names: if scale == "100000" {
+                    "limit".into()
+                } else {
+                    "scale".into()
+                },
+                succeeds: false,
+            });
+        }
+    }
+    // A disk wider than the image: harmless, must not size anything by the radius.
+    for dilate in ["4000000000", "4294967295"] {
+        cases.push(SizeCase {
+            label: format!("raster mask --dilate {dilate}"),
+            args: os(&[
+                &"raster",
+                &"mask",
+                &"--mesh",
+                &f.mesh(),
+                &"--model",
+                &f.model(),
+                &"--dilate",
+                &dilate,
+                &"-o",
+                &work.join(format!("dilated_{dilate}")),
+            ]),
+            names: String::new(),
+            succeeds: true,
+        });
+    }
+    // Photos whose header claims more pixels than the limit (a few hundred bytes each).
+    for (w, h) in [
+        (16_000u32, 16_000u32),
+        (100_000, 100_000),
+        (1, 4_000_000_000),
+    ] {
+        let photos = work.join(format!("photos_{w}x{h}"));
+        std::fs::create_dir_all(&photos).unwrap();
+        for entry in std::fs::read_dir(f.images()).unwrap() {
+            let p = entry.unwrap().path();
+            std::fs::copy(&p, photos.join(p.file_name().unwrap())).unwrap();
+        }
+        let liar = photos.join("el00_az000.png");
+        lying_png(&liar, w, h);
+        let db = work.join(format!("liar_{w}.db"));
+        // features and sparse skip an unreadable photo, naming it, as COLMAP does; the others
+        // need every photo of the model and refuse.
+        for (cmd, args) in [
+            (
+                "features",
+                os(&[&"features", &"--images", &photos, &"--database", &db]),
+            ),
+            (
+                "sparse",
+                os(&[&"sparse", &"--images", &photos, &"-o", &out]),
+            ),
+            (
+                "undistort",
+                os(&[
+                    &"undistort",
+                    &"--model",
+                    &f.model(),
+                    &"--images",
+                    &photos,
+                    &"-o",
+                    &out,
+                ]),
+            ),
+            (
+                "texture",
+                os(&[
+                    &"texture",
+                    &"--mesh",
+                    &f.mesh(),
+                    &"--model",
+                    &f.model(),
+                    &"--images",
+                    &photos,
+                    &"-o",
+                    &out.join("t.glb"),
+                ]),
+            ),
+            (
+                "densify",
+                os(&[
+                    &"densify",
+                    &"--model",
+                    &f.model(),
+                    &"--images",
+                    &photos,
+                    &"-o",
+                    &out.join("d.ply"),
+                ]),
+            ),
+        ] {
+            cases.push(SizeCase {
+                label: format!("{cmd}: photo header {w}x{h}"),
+                args,
+                names: liar.display().to_string(),
+                succeeds: matches!(cmd, "features" | "sparse"),
+            });
+        }
+    }
+    // The limit itself: zero is refused; raising it lets the lying header through to the decoder,
+    // which then refuses the truncated data (still naming the file).
+    let photos = work.join("photos_16000x16000");
+    cases.push(SizeCase {
+        label: "--max-image-pixels 0".into(),
+        args: os(&[
+            &"--max-image-pixels",
+            &"0",
+            &"features",
+            &"--images",
+            &photos,
+            &"--database",
+            &work.join("zero.db"),
+        ]),
+        names: "--max-image-pixels".into(),
+        succeeds: false,
+    });
+    cases.push(SizeCase {
+        label: "undistort with --max-image-pixels raised".into(),
+        args: os(&[
+            &"--max-image-pixels",
+            &"300000000",
+            &"undistort",
+            &"--model",
+            &f.model(),
+            &"--images",
+            &photos,
+            &"-o",
+            &out,
+        ]),
+        names: photos.join("el00_az000.png").display().to_string(),
+        succeeds: false,
+    });
+    // ENVI headers that claim huge cubes over a small data file.
+    for (lines, samples, bands) in [
+        (100_000u64, 100_000u64, 204u64),
+        (512, 512, 1 << 40),
+        (1 << 62, 4, 4),
+    ] {
+        let dir = work.join(format!("cube_{lines}_{samples}_{bands}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let hdr = dir.join("cube.hdr");
+        std::fs::write(
+            &hdr,
+            format!(
+                "ENVI\nsamples = {samples}\nlines = {lines}\nbands = {bands}\nheader offset = 0\n\
+                 file type = ENVI Standard\ndata type = 12\ninterleave = bil\nbyte order = 0\n"
+            ),
+        )
+        .unwrap();
+        std::fs::write(dir.join("cube.raw"), vec![0u8; 4096]).unwrap();
+        for (cmd, args) in [
+            ("hsi info", os(&[&"hsi", &"info", &"--cube", &hdr])),
+            (
+                "hsi rgb",
+                os(&[&"hsi", &"rgb", &"--cube", &hdr, &"-o", &out.join("rgb.png")]),
+            ),
+            (
+                "hsi cluster",
+                os(&[&"hsi", &"cluster", &"--cube", &hdr, &"-o", &out]),
+            ),
+        ] {
+            cases.push(SizeCase {
+                label: format!("{cmd}: ENVI {lines}x{samples}x{bands}"),
+                args,
+                names: "cube".into(),
+                succeeds: false,
+            });
+        }
+    }
+    cases
+}
+
+#[test]
+fn sizes_over_the_limits_are_refused_before_allocating() {
+    let f = fixture();
+    let work = tempfile::tempdir().unwrap();
+    let cases = size_cases(f, work.path());
+    let mut failures = Vec::new();
+    for case in &cases {
+        // Each case starts with no output folder.
+        let _ = std::fs::remove_dir_all(work.path().join("out"));
+        let t0 = std::time::Instant::now();
+        let out = sherd().args(&case.args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let code = out.status.code();
+        let seconds = t0.elapsed().as_secs_f64();
+        let problem = if stderr.contains("panicked at") || code.is_none() || code == Some(101) {
+            Some(format!("panic or abort ({code:?})"))
+        } else if case.succeeds != out.status.success() {
+            Some(format!("exit {code:?}"))
+        } else if !stderr.contains(&case.names) {
+            Some(format!("'{}' not named", case.names))
+        } else if !case.succeeds
+            && work.path().join("out").exists()
+            && !files(&work.path().join("out")).is_empty()
+        {
+            Some(format!("left {:?}", files(&work.path().join("out"))))
+        } else if seconds > 60.0 {
+            Some(format!("took {seconds:.0} s"))
+        } else {
+            None
+        };
+        if let Some(p) = problem {
+            failures.push(format!("{}: {p}: {stderr}", case.label));
+        }
+    }
+    println!("size cases: {}, failed {}", cases.len(), failures.len());
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }

@@ -185,7 +185,7 @@ pub fn run(cmd: RasterCommand) -> anyhow::Result<()> {
             } else {
                 shot.camera
                     .rescaled(args.scale, args.scale)
-                    .with_context(|| format!("camera of {}", shot.name))?
+                    .with_context(|| format!("--scale {}: camera of {}", args.scale, shot.name))?
             };
             let view = PerspectiveView::new(&camera, shot.cam_from_world)
                 .with_context(|| format!("camera of {}", shot.name))?;

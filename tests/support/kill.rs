@@ -86,7 +86,11 @@ fn digest_file(path: &Path) -> String {
             .parent()
             .and_then(|p| p.file_name())
             .is_some_and(|n| n.to_string_lossy().ends_with("_report"));
-        let fingerprint = if is_report { &serde_json::Value::Null } else { &v["fingerprint"] };
+        let fingerprint = if is_report {
+            &serde_json::Value::Null
+        } else {
+            &v["fingerprint"]
+        };
         format!("{fingerprint} {}", v["outputs"]).into_bytes()
     } else if name == TIMED_FILES[1] {
         // The report's page: its numbers vary with time, and it says which stages this run
