@@ -189,7 +189,7 @@ pub struct Camera {
 
 impl Camera {
     /// Builds a camera, checking the model is supported, the parameter count, that parameters
-    /// are finite and focal lengths non-zero.
+    /// are finite, focal lengths positive and the size non-zero.
     pub fn new(
         model: CameraModelId,
         width: u32,
@@ -233,10 +233,20 @@ impl Camera {
             )));
         }
         let (fx, fy) = self.focal_lengths();
-        if fx == 0.0 || fy == 0.0 {
+        // A negative focal length mirrors the image: no lens gives one, and COLMAP's
+        // bogus-parameter check refuses it too.
+        if !(fx > 0.0 && fy > 0.0) {
             return Err(RasterError::InvalidCamera(format!(
-                "{} has a zero focal length",
+                "{} focal length ({fx}, {fy}) must be positive",
                 model.name()
+            )));
+        }
+        if self.width == 0 || self.height == 0 {
+            return Err(RasterError::InvalidCamera(format!(
+                "{} size {}x{} must be positive",
+                model.name(),
+                self.width,
+                self.height
             )));
         }
         Ok(())

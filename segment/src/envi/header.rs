@@ -206,8 +206,11 @@ impl EnviHeader {
                 Some(v) => split_list(v)
                     .iter()
                     .map(|s| {
+                        // Rust parses "nan" and "inf"; no band has such a wavelength or width.
                         s.parse::<f64>()
-                            .map_err(|_| format!("`{key}` has a non-numeric entry `{s}`"))
+                            .ok()
+                            .filter(|v| v.is_finite())
+                            .ok_or_else(|| format!("`{key}` has a non-numeric entry `{s}`"))
                     })
                     .collect::<std::result::Result<Vec<_>, _>>()
                     .map(Some),

@@ -94,8 +94,15 @@ pub fn input_from_database(db: &Database) -> Result<MapperInput, DatabaseError> 
     }
     let mut image_index = HashMap::new();
     for image in db.images()? {
+        // COLMAP refuses such a database too; skipping the image would drop it silently.
         let Some(&camera) = camera_index.get(&image.camera_id) else {
-            continue;
+            return Err(DatabaseError::Invalid {
+                path: db.path().display().to_string(),
+                message: format!(
+                    "image {} ({}) refers to camera {}, which is not in the cameras table",
+                    image.id, image.name, image.camera_id
+                ),
+            });
         };
         let keypoints = db
             .read_keypoints(image.id)?

@@ -154,12 +154,20 @@ pub fn read_any(path: &Path) -> Result<Reconstruction, ModelError> {
     if super::detect_format(path).is_ok() {
         return super::read_model(path);
     }
-    read_strecha(path).map_err(|_| {
-        ModelError::format(
-            path,
-            "not a model: no COLMAP cameras/images/points3D (.txt or .bin) and no .camera files",
-        )
-    })
+    // A folder with .camera files is a Strecha model: its reader's error (which file, what is
+    // wrong) is the one to report, not "not a model".
+    let has_camera_files = std::fs::read_dir(path).is_ok_and(|entries| {
+        entries
+            .filter_map(Result::ok)
+            .any(|e| e.path().extension().is_some_and(|x| x == "camera"))
+    });
+    if has_camera_files {
+        return read_strecha(path);
+    }
+    Err(ModelError::format(
+        path,
+        "not a model: no COLMAP cameras/images/points3D (.txt or .bin) and no .camera files",
+    ))
 }
 
 fn add_pinhole_image(

@@ -103,9 +103,34 @@ impl Reconstruction {
         max_pairwise_distance(&self.registered_centres())
     }
 
-    /// Checks references: cameras of images exist, tracks point at existing images and 2D
-    /// points, and 2D points reference existing 3D points. Returns a message on the first fault.
+    /// Checks references and values: camera parameters and 3D points are finite, cameras of
+    /// images exist, tracks point at existing, posed images and 2D points, and 2D points
+    /// reference existing 3D points. Returns a message on the first fault.
     pub fn check(&self) -> Result<(), String> {
+        for c in self.cameras.values() {
+            if c.camera.width == 0 || c.camera.height == 0 {
+                return Err(format!(
+                    "camera {} ({}) is {}x{} pixels",
+                    c.id,
+                    c.camera.model.name(),
+                    c.camera.width,
+                    c.camera.height
+                ));
+            }
+            if let Some(i) = c.camera.params.iter().position(|p| !p.is_finite()) {
+                return Err(format!(
+                    "camera {} ({}): parameter {i} is not finite ({})",
+                    c.id,
+                    c.camera.model.name(),
+                    c.camera.params[i]
+                ));
+            }
+        }
+        for (id, point) in &self.points3d {
+            if point.xyz.iter().any(|v| !v.is_finite()) {
+                return Err(format!("3D point {id} has a non-finite position"));
+            }
+        }
         for image in self.images.values() {
             if !self.cameras.contains_key(&image.camera_id) {
                 return Err(format!(
@@ -132,6 +157,16 @@ impl Reconstruction {
                         e.image_id
                     )
                 })?;
+                // An image read without a valid pose (a zero or non-finite quaternion, or a
+                // non-finite translation) counts as unregistered, and COLMAP writes only
+                // registered images: a track through it would point nowhere once written.
+                if !image.registered {
+                    return Err(format!(
+                        "3D point {id} is observed by image {} ({}), which has no valid pose \
+                         (zero or non-finite quaternion, or non-finite translation)",
+                        e.image_id, image.name
+                    ));
+                }
                 if e.point2d_idx as usize >= image.points2d.len() {
                     return Err(format!(
                         "3D point {id} is observed by point {} of image {}, which has {} points",
