@@ -179,6 +179,39 @@ impl Default for SparseOptions {
     }
 }
 
+impl SparseOptions {
+    /// Checks every option before any work (the SIFT, matching, two-view and mapper options
+    /// included): `sherd sparse` and `sherd run` call it, and `sherd config check` through
+    /// [`RunConfig::validate`](crate::pipeline::run::RunConfig::validate).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        self.extraction.validate().context("SIFT extraction")?;
+        self.matching.validate().context("matching")?;
+        self.mapper.validate().context("mapper")?;
+        match &self.pairs {
+            PairStrategy::Sequential { overlap } if *overlap == 0 => {
+                anyhow::bail!("sequential pairs need an overlap of at least 1")
+            }
+            PairStrategy::Turntable {
+                rings,
+                ring_overlap,
+                ..
+            } if *rings == 0 || *ring_overlap == 0 => {
+                anyhow::bail!(
+                    "turntable pairs need at least 1 ring and a ring overlap of at least 1"
+                )
+            }
+            PairStrategy::Auto { ring_overlap, .. } if *ring_overlap == 0 => {
+                anyhow::bail!("auto pairs need a ring overlap of at least 1")
+            }
+            _ => {}
+        }
+        if self.track_rounds > 0 && self.track_min_shared == 0 {
+            anyhow::bail!("track_min_shared must be at least 1 when track rounds are run");
+        }
+        Ok(())
+    }
+}
+
 /// Where an input image's pixels come from.
 pub enum ImageSource {
     /// An image file, decoded when its features are extracted (at the size SIFT needs) and
@@ -360,7 +393,8 @@ pub fn run_sparse(
     opts: &SparseOptions,
 ) -> anyhow::Result<SparseResult> {
     let mut timings = SparseTimings::default();
-    opts.extraction.validate()?;
+    opts.validate()?;
+    camera.validate().context("the photos' camera")?;
     let sizes = check_sizes(images, camera)?;
     let start = Instant::now();
     let features = extract_all(images, &sizes, &opts.extraction)?;

@@ -306,7 +306,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "run",
         "threads",
-        "Worker threads for this artefact (0: all cores, or the batch share).",
+        "Worker threads for this artefact (0: all cores, or the batch share). Range: 0..=1024.",
     ),
     (
         "camera",
@@ -316,7 +316,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "camera",
         "params",
-        "Its parameters in COLMAP's order (with model); treated as known in verification.",
+        "Its parameters in COLMAP's order (with model); treated as known in verification. Range: finite numbers, as many as the model has.",
     ),
     (
         "camera",
@@ -336,52 +336,52 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "sparse",
         "max_exhaustive",
-        "\"auto\": photos matched exhaustively up to this many.",
+        "\"auto\": photos matched exhaustively up to this many. Range: 0 or more.",
     ),
     (
         "sparse",
         "overlap",
-        "Neighbours per image for sequential matching.",
+        "Neighbours per image for sequential matching. Range: 1 or more.",
     ),
     (
         "sparse",
         "rings",
-        "Turntable: elevation rings, photos sorted ring by ring in azimuth order.",
+        "Turntable: elevation rings, photos sorted ring by ring in azimuth order. Range: 1..=1000.",
     ),
     (
         "sparse",
         "ring_overlap",
-        "Turntable: neighbours per image in its ring.",
+        "Turntable: neighbours per image in its ring. Range: 1 or more.",
     ),
     (
         "sparse",
         "retrieval_neighbors",
-        "Turntable: pairs per image by global image similarity.",
+        "Turntable: pairs per image by global image similarity. Range: 0 or more.",
     ),
     (
         "sparse",
         "track_rounds",
-        "Rounds of matching the pairs that share feature tracks with verified ones (0: none).",
+        "Rounds of matching the pairs that share feature tracks with verified ones (0: none). Range: 0..=100.",
     ),
     (
         "sparse",
         "track_min_shared",
-        "Shared tracks that make a predicted pair.",
+        "Shared tracks that make a predicted pair. Range: 1 or more.",
     ),
     (
         "sparse",
         "track_pairs_per_image",
-        "Predicted pairs per photo and track round at most, its strongest (0: all).",
+        "Predicted pairs per photo and track round at most, its strongest (0: all). Range: 0 or more.",
     ),
     (
         "sparse",
         "abs_pose_min_num_inliers",
-        "Mapper: minimum inliers to register an image (COLMAP: 30).",
+        "Mapper: minimum inliers to register an image (COLMAP: 30). Range: 4 or more.",
     ),
     (
         "sparse",
         "max_doubled_size",
-        "SIFT doubles (first octave -1) only photos whose larger side is at most this many pixels (4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos at some accuracy).",
+        "SIFT doubles (first octave -1) only photos whose larger side is at most this many pixels (4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos at some accuracy). Range: 0..=4294967295.",
     ),
     (
         "sparse",
@@ -391,40 +391,48 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "densify",
         "resolution_level",
-        "Depth maps at 1/2^level of the image size (OpenMVS default 1).",
+        "Depth maps at 1/2^level of the image size (OpenMVS default 1). Range: 0..=8.",
     ),
     (
         "densify",
         "max_resolution",
-        "Larger side of the depth maps at most this many pixels.",
+        "Larger side of the depth maps at most this many pixels. Range: 1 or more.",
     ),
     (
         "densify",
         "min_resolution",
-        "... and at least this many (unless the image is smaller).",
+        "... and at least this many (unless the image is smaller). Range: 0..=max_resolution.",
     ),
-    ("densify", "num_views", "Source views per reference view."),
+    (
+        "densify",
+        "num_views",
+        "Source views per reference view. Range: 1..=16.",
+    ),
     (
         "densify",
         "iterations",
-        "Photometric PatchMatch iterations at the working size.",
+        "Photometric PatchMatch iterations at the working size. Range: 1..=100.",
     ),
     (
         "densify",
         "coarse_iterations",
-        "Photometric iterations at half the working size first.",
+        "Photometric iterations at half the working size first. Range: 0..=100.",
     ),
     (
         "densify",
         "geometric_iterations",
-        "Iterations with geometric consistency.",
+        "Iterations with geometric consistency. Range: 0..=100.",
     ),
     (
         "densify",
         "min_views",
-        "Fusion: views that must agree, reference included.",
+        "Fusion: views that must agree, reference included. Range: 1..=1000.",
     ),
-    ("densify", "seed", "Random seed of PatchMatch."),
+    (
+        "densify",
+        "seed",
+        "Random seed of PatchMatch. Range: any.",
+    ),
     (
         "densify",
         "use_masks",
@@ -434,19 +442,19 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "densify",
         "cache_mb",
         "Megabytes of working images and depth maps kept in memory between uses (the rest \
-         is read back from the stage's scratch folder).",
+         is read back from the stage's scratch folder). Range: 0 or more.",
     ),
     (
         "densify",
         "max_fusion_neighbors",
         "Fusion: views each reference pixel is checked against, at most (those sharing the \
-         most sparse points).",
+         most sparse points). Range: 1 or more.",
     ),
     (
         "densify",
         "max_megapixels",
         "Megapixels of all depth maps together at most (0: no limit): a larger capture gets \
-         its working sizes scaled down by one factor, as a larger resolution_level would.",
+         its working sizes scaled down by one factor, as a larger resolution_level would. Range: 0..=1e6.",
     ),
     (
         "mesh",
@@ -456,58 +464,58 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "mesh",
         "depth",
-        "Poisson grid: 2^depth cells along the longest side (4..=11).",
+        "Poisson grid: 2^depth cells along the longest side. Range: 4..=11.",
     ),
     (
         "mesh",
         "point_weight",
-        "Screening weight (PoissonRecon --pointWeight).",
+        "Screening weight (PoissonRecon --pointWeight). Range: 0..=1e6.",
     ),
     (
         "mesh",
         "trim_cells",
-        "Drop faces farther than this many grid cells from the samples (0: keep all)...",
+        "Drop faces farther than this many grid cells from the samples (0: keep all)... Range: 0..=1e6.",
     ),
     (
         "mesh",
         "trim_spacings",
-        "... unless within this many local sample spacings of them (0: the cells alone).",
+        "... unless within this many local sample spacings of them (0: the cells alone). Range: 0..=1e6.",
     ),
     (
         "mesh",
         "keep_largest_components",
-        "Keep only the largest N connected components (0: all).",
+        "Keep only the largest N connected components (0: all). Range: 0 or more.",
     ),
     (
         "mesh",
         "min_component_share",
-        "Drop components with fewer faces than this share of the largest one's (0: keep all).",
+        "Drop components with fewer faces than this share of the largest one's (0: keep all). Range: 0..=1.",
     ),
     ("texture", "skip", "Skip texturing."),
     (
         "texture",
         "resolution_level",
-        "Texture from the images at 1/2^level of their size.",
+        "Texture from the images at 1/2^level of their size. Range: 0..=8.",
     ),
     (
         "texture",
         "max_texture_size",
-        "Largest atlas side in pixels.",
+        "Largest atlas side in pixels. Range: 64..=32768.",
     ),
     (
         "hsi",
         "rgb_wavelengths_nm",
-        "Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35).",
+        "Pseudo-RGB wavelengths R, G, B in nm (D5.3: 598.60 / 548.55 / 449.35). Range: each 1..=1e5.",
     ),
     (
         "hsi",
         "rgb_band_halfwidth_nm",
-        "Each pseudo-RGB channel averages the bands within this many nm (0: one band, as D5.3).",
+        "Each pseudo-RGB channel averages the bands within this many nm (0: one band, as D5.3). Range: 0..=1e5.",
     ),
     (
         "hsi",
         "projection_range_nm",
-        "Band range [min, max] in nm averaged into the HSI image projected on the mesh.",
+        "Band range [min, max] in nm averaged into the HSI image projected on the mesh. Range: min <= max, finite.",
     ),
     (
         "hsi",
@@ -517,7 +525,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "hsi",
         "datacube_angle",
-        "datacube_angle in degrees (-1: from the capture metadata, else 0).",
+        "datacube_angle in degrees (-1: from the capture metadata, else 0). Range: -1, 0, 90, 180 or 270.",
     ),
     (
         "hsi",
@@ -532,37 +540,37 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "hsi",
         "mask_erosion_px",
-        "Extra erosion (pixels) of a mask made from the mesh or the spectra.",
+        "Extra erosion (pixels) of a mask made from the mesh or the spectra. Range: 0..=256.",
     ),
     (
         "targets",
         "units_per_cm",
-        "Model units per centimetre (0: unknown, targets are skipped; 100 for metres).",
+        "Model units per centimetre (0: unknown, targets are skipped; 100 for metres). Range: 0..=1e9.",
     ),
     (
         "targets",
         "standoff_cm",
-        "Approach standoff from the surface along the normal (cm).",
+        "Approach standoff from the surface along the normal (cm). Range: 0..=1e4.",
     ),
     (
         "targets",
         "hsi_focal_px",
-        "HSI focal length in cube pixels for silhouette registration (0: unknown).",
+        "HSI focal length in cube pixels for silhouette registration (0: unknown). Range: 0..=1e9.",
     ),
     (
         "targets",
         "raman_margin_px",
-        "HSI pixels Raman targets keep inside their cluster (negative: from the registration).",
+        "HSI pixels Raman targets keep inside their cluster (negative: from the registration). Range: at most 1e4.",
     ),
     (
         "report",
         "picture_size",
-        "Size in pixels (larger side) of the pictures rendered for report.html.",
+        "Size in pixels (larger side) of the pictures rendered for report.html. Range: 16..=4096.",
     ),
     (
         "report",
         "views",
-        "Number of views of the model rendered around it.",
+        "Number of views of the model rendered around it. Range: 0..=64.",
     ),
 ];
 
@@ -658,6 +666,146 @@ impl RunConfig {
         if self.report.picture_size < 16 || self.report.picture_size > 4096 {
             anyhow::bail!("report.picture_size must be within 16..=4096");
         }
+        self.validate_ranges()?;
+        self.validate_stage_options()
+    }
+
+    /// The documented range of every numeric key (see [`KEY_DOCS`]); NaN and infinities are
+    /// outside every range.
+    fn validate_ranges(&self) -> anyhow::Result<()> {
+        fn int(key: &str, v: u64, lo: u64, hi: u64) -> anyhow::Result<()> {
+            if !(lo..=hi).contains(&v) {
+                anyhow::bail!("{key} is {v}; expected {lo}..={hi}");
+            }
+            Ok(())
+        }
+        fn real(key: &str, v: f64, lo: f64, hi: f64) -> anyhow::Result<()> {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                anyhow::bail!("{key} is {v}; expected a number in [{lo}, {hi}]");
+            }
+            Ok(())
+        }
+        let big = u32::MAX as u64;
+        let (sp, d, m, t, h, tg, r) = (
+            &self.sparse,
+            &self.densify,
+            &self.mesh,
+            &self.texture,
+            &self.hsi,
+            &self.targets,
+            &self.report,
+        );
+        int("run.threads", self.run.threads as u64, 0, 1024)?;
+        if let Some(i) = self.camera.params.iter().position(|p| !p.is_finite()) {
+            anyhow::bail!(
+                "camera.params[{i}] is {}; expected a number",
+                self.camera.params[i]
+            );
+        }
+        int("sparse.overlap", sp.overlap as u64, 1, big)?;
+        int("sparse.rings", sp.rings as u64, 1, 1000)?;
+        int("sparse.ring_overlap", sp.ring_overlap as u64, 1, big)?;
+        int("sparse.track_rounds", sp.track_rounds as u64, 0, 100)?;
+        int(
+            "sparse.track_min_shared",
+            sp.track_min_shared as u64,
+            1,
+            big,
+        )?;
+        int(
+            "sparse.abs_pose_min_num_inliers",
+            sp.abs_pose_min_num_inliers as u64,
+            4,
+            big,
+        )?;
+        int("densify.resolution_level", d.resolution_level as u64, 0, 8)?;
+        int("densify.max_resolution", d.max_resolution as u64, 1, big)?;
+        int(
+            "densify.min_resolution",
+            d.min_resolution as u64,
+            0,
+            d.max_resolution as u64,
+        )?;
+        int("densify.num_views", d.num_views as u64, 1, 16)?;
+        int("densify.iterations", d.iterations as u64, 1, 100)?;
+        int(
+            "densify.coarse_iterations",
+            d.coarse_iterations as u64,
+            0,
+            100,
+        )?;
+        int(
+            "densify.geometric_iterations",
+            d.geometric_iterations as u64,
+            0,
+            100,
+        )?;
+        int("densify.min_views", d.min_views as u64, 1, 1000)?;
+        int(
+            "densify.max_fusion_neighbors",
+            d.max_fusion_neighbors as u64,
+            1,
+            big,
+        )?;
+        real("densify.max_megapixels", d.max_megapixels, 0.0, 1e6)?;
+        int("mesh.depth", m.depth as u64, 4, 11)?;
+        real("mesh.point_weight", m.point_weight, 0.0, 1e6)?;
+        real("mesh.trim_cells", m.trim_cells, 0.0, 1e6)?;
+        real("mesh.trim_spacings", m.trim_spacings, 0.0, 1e6)?;
+        real("mesh.min_component_share", m.min_component_share, 0.0, 1.0)?;
+        int("texture.resolution_level", t.resolution_level as u64, 0, 8)?;
+        int(
+            "texture.max_texture_size",
+            t.max_texture_size as u64,
+            64,
+            32768,
+        )?;
+        for (i, w) in h.rgb_wavelengths_nm.iter().enumerate() {
+            real(&format!("hsi.rgb_wavelengths_nm[{i}]"), *w, 1.0, 1e5)?;
+        }
+        real(
+            "hsi.rgb_band_halfwidth_nm",
+            h.rgb_band_halfwidth_nm,
+            0.0,
+            1e5,
+        )?;
+        if !matches!(h.datacube_angle, -1 | 0 | 90 | 180 | 270) {
+            anyhow::bail!(
+                "hsi.datacube_angle is {}; expected -1 (from the metadata), 0, 90, 180 or 270",
+                h.datacube_angle
+            );
+        }
+        int("hsi.mask_erosion_px", h.mask_erosion_px as u64, 0, 256)?;
+        real("targets.units_per_cm", tg.units_per_cm, 0.0, 1e9)?;
+        real("targets.standoff_cm", tg.standoff_cm, 0.0, 1e4)?;
+        real("targets.hsi_focal_px", tg.hsi_focal_px, 0.0, 1e9)?;
+        real("targets.raman_margin_px", tg.raman_margin_px, f64::MIN, 1e4)?;
+        int("report.views", r.views as u64, 0, 64)?;
+        Ok(())
+    }
+
+    /// The library options `sherd run` builds from these sections, checked by their own
+    /// `validate()`: what `sherd config check` accepts, `sherd run` accepts.
+    fn validate_stage_options(&self) -> anyhow::Result<()> {
+        use super::{mvs_stages, sfm_stages};
+        if let Some(model) = sherd_raster::CameraModelId::from_name(&self.camera.model) {
+            // The photos' size is not known here; any size checks the parameters.
+            sherd_raster::Camera::new(model, 1, 1, self.camera.params.clone())
+                .map_err(|e| anyhow::anyhow!("camera.params: {e}"))?;
+        }
+        let known = !self.camera.params.is_empty();
+        sfm_stages::sparse_options(self, known)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("[sparse]: {e:#}"))?;
+        mvs_stages::densify_options(&self.densify)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("[densify]: {e}"))?;
+        mvs_stages::mesh_options(&self.mesh)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("[mesh]: {e}"))?;
+        mvs_stages::texture_options(&self.texture)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("[texture]: {e}"))?;
         Ok(())
     }
 

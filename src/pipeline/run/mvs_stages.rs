@@ -163,7 +163,8 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     })
 }
 
-/// DensifyOptions from the `[densify]` section.
+/// DensifyOptions from the `[densify]` section (what `sherd run` densifies with and what
+/// [`RunConfig::validate`](super::RunConfig::validate) checks).
 pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     let mut options = sherd_mvs::DensifyOptions {
         resolution_level: cfg.resolution_level,
@@ -183,20 +184,11 @@ pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     options
 }
 
-/// Meshes a fused cloud with the `[mesh]` section's options; normals are estimated (oriented
-/// towards `camera_centres`) when the cloud has none. Returns the mesh and facts about it.
-pub fn mesh_cloud(
-    cloud: &mut sherd_mvs::PointCloud,
-    cfg: &MeshSection,
-    camera_centres: &[nalgebra::Vector3<f64>],
-) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
-    use sherd_mvs::mesh::{estimate_normals, reconstruct_surface_with_report, MeshOptions, Trim};
-    let mut estimated = false;
-    if cloud.normals.len() != cloud.positions.len() {
-        estimate_normals(cloud, 16, camera_centres)?;
-        estimated = true;
-    }
-    let options = MeshOptions {
+/// MeshOptions from the `[mesh]` section (what `sherd run` meshes with and what
+/// [`RunConfig::validate`](super::RunConfig::validate) checks).
+pub fn mesh_options(cfg: &MeshSection) -> sherd_mvs::mesh::MeshOptions {
+    use sherd_mvs::mesh::{MeshOptions, Trim};
+    MeshOptions {
         depth: cfg.depth,
         point_weight: cfg.point_weight,
         trim: if cfg.trim_cells > 0.0 {
@@ -211,7 +203,33 @@ pub fn mesh_cloud(
             .then_some(cfg.keep_largest_components),
         min_component_share: cfg.min_component_share,
         ..Default::default()
-    };
+    }
+}
+
+/// TextureOptions from the `[texture]` section (what `sherd run` textures with and what
+/// [`RunConfig::validate`](super::RunConfig::validate) checks).
+pub fn texture_options(cfg: &TextureSection) -> sherd_mvs::texture::TextureOptions {
+    sherd_mvs::texture::TextureOptions {
+        resolution_level: cfg.resolution_level,
+        max_texture_size: cfg.max_texture_size,
+        ..Default::default()
+    }
+}
+
+/// Meshes a fused cloud with the `[mesh]` section's options; normals are estimated (oriented
+/// towards `camera_centres`) when the cloud has none. Returns the mesh and facts about it.
+pub fn mesh_cloud(
+    cloud: &mut sherd_mvs::PointCloud,
+    cfg: &MeshSection,
+    camera_centres: &[nalgebra::Vector3<f64>],
+) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
+    use sherd_mvs::mesh::{estimate_normals, reconstruct_surface_with_report};
+    let mut estimated = false;
+    if cloud.normals.len() != cloud.positions.len() {
+        estimate_normals(cloud, 16, camera_centres)?;
+        estimated = true;
+    }
+    let options = mesh_options(cfg);
     let (mesh, report) = reconstruct_surface_with_report(cloud, &options)?;
     if mesh.faces.is_empty() {
         anyhow::bail!("surface reconstruction kept no faces");
@@ -233,12 +251,8 @@ pub fn texture_with(
     image_dir: &std::path::Path,
     cfg: &TextureSection,
 ) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
-    use sherd_mvs::texture::{texture_mesh_from, TextureOptions};
-    let options = TextureOptions {
-        resolution_level: cfg.resolution_level,
-        max_texture_size: cfg.max_texture_size,
-        ..Default::default()
-    };
+    use sherd_mvs::texture::texture_mesh_from;
+    let options = texture_options(cfg);
     // One view per thread at a time: texturing from full-size photos stays in bounded memory.
     let source = sherd_mvs::FolderImages::for_texture(scene, image_dir, &options);
     let (textured, report) = texture_mesh_from(mesh, scene, &source, &options)?;

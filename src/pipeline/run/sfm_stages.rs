@@ -61,49 +61,7 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 hsi.name = HSI_IMAGE_NAME.into();
                 images.push(hsi);
             }
-            let opts = SparseOptions {
-                pairs: match cfg.sparse.pairs.as_str() {
-                    "auto" => PairStrategy::Auto {
-                        max_exhaustive: cfg.sparse.max_exhaustive,
-                        ring_overlap: cfg.sparse.ring_overlap,
-                        retrieval_neighbors: cfg.sparse.retrieval_neighbors,
-                    },
-                    "sequential" => PairStrategy::Sequential {
-                        overlap: cfg.sparse.overlap,
-                    },
-                    "turntable" => PairStrategy::Turntable {
-                        rings: cfg.sparse.rings,
-                        ring_overlap: cfg.sparse.ring_overlap,
-                        retrieval_neighbors: cfg.sparse.retrieval_neighbors,
-                    },
-                    _ => PairStrategy::Exhaustive,
-                },
-                // Exhaustive matching (chosen or automatic) has nothing left to predict.
-                track_rounds: if cfg.sparse.pairs == "exhaustive" {
-                    0
-                } else {
-                    cfg.sparse.track_rounds
-                },
-                track_min_shared: cfg.sparse.track_min_shared,
-                track_pairs_per_image: cfg.sparse.track_pairs_per_image,
-                extraction: sherd_sift::SiftExtractionOptions {
-                    max_doubled_size: cfg.sparse.max_doubled_size,
-                    ..Default::default()
-                },
-                calibrated: known,
-                mapper: sherd_sfm::mapper::MapperOptions {
-                    abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
-                    ba_refine_focal_length: !cfg.camera.fix_intrinsics,
-                    ba_refine_extra_params: !cfg.camera.fix_intrinsics,
-                    ba_refine_principal_point: match cfg.sparse.principal_point.as_str() {
-                        "final" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Final,
-                        "always" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Always,
-                        _ => PrincipalPointRefinement::Fixed,
-                    },
-                    ..Default::default()
-                },
-                ..Default::default()
-            };
+            let opts = sparse_options(cfg, known);
             let result = run_sparse(&images, &camera, &opts)?;
             let rec = &result.reconstruction;
             if rec.num_registered_images() < 2 {
@@ -149,6 +107,55 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 }),
             })
         })
+}
+
+/// SparseOptions from sherd.toml's `[camera]` and `[sparse]` sections (what the sparse stage
+/// runs with and what [`RunConfig::validate`](super::RunConfig::validate) checks); `known`:
+/// the initial intrinsics count as known (given in `[camera]`).
+pub fn sparse_options(cfg: &super::RunConfig, known: bool) -> SparseOptions {
+    SparseOptions {
+        pairs: match cfg.sparse.pairs.as_str() {
+            "auto" => PairStrategy::Auto {
+                max_exhaustive: cfg.sparse.max_exhaustive,
+                ring_overlap: cfg.sparse.ring_overlap,
+                retrieval_neighbors: cfg.sparse.retrieval_neighbors,
+            },
+            "sequential" => PairStrategy::Sequential {
+                overlap: cfg.sparse.overlap,
+            },
+            "turntable" => PairStrategy::Turntable {
+                rings: cfg.sparse.rings,
+                ring_overlap: cfg.sparse.ring_overlap,
+                retrieval_neighbors: cfg.sparse.retrieval_neighbors,
+            },
+            _ => PairStrategy::Exhaustive,
+        },
+        // Exhaustive matching (chosen or automatic) has nothing left to predict.
+        track_rounds: if cfg.sparse.pairs == "exhaustive" {
+            0
+        } else {
+            cfg.sparse.track_rounds
+        },
+        track_min_shared: cfg.sparse.track_min_shared,
+        track_pairs_per_image: cfg.sparse.track_pairs_per_image,
+        extraction: sherd_sift::SiftExtractionOptions {
+            max_doubled_size: cfg.sparse.max_doubled_size,
+            ..Default::default()
+        },
+        calibrated: known,
+        mapper: sherd_sfm::mapper::MapperOptions {
+            abs_pose_min_num_inliers: cfg.sparse.abs_pose_min_num_inliers,
+            ba_refine_focal_length: !cfg.camera.fix_intrinsics,
+            ba_refine_extra_params: !cfg.camera.fix_intrinsics,
+            ba_refine_principal_point: match cfg.sparse.principal_point.as_str() {
+                "final" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Final,
+                "always" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Always,
+                _ => PrincipalPointRefinement::Fixed,
+            },
+            ..Default::default()
+        },
+        ..Default::default()
+    }
 }
 
 /// The photos' initial camera: from sherd.toml, else EXIF focal, else COLMAP's guess. Returns
