@@ -26,6 +26,16 @@ pub enum HsiInput {
 }
 
 impl HsiInput {
+    /// What a `--cube` path names: a folder is a Specim IQ capture, a file an ENVI header.
+    pub fn from_path(path: &Path) -> Self {
+        if path.is_dir() {
+            Self::Specim(path.to_path_buf())
+        } else {
+            Self::Envi(path.to_path_buf())
+        }
+    }
+
+    /// The capture folder or header.
     pub fn path(&self) -> &Path {
         match self {
             Self::Specim(p) | Self::Envi(p) => p,
@@ -35,6 +45,7 @@ impl HsiInput {
 
 /// An axis-aligned box in the model frame.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BoundingBox {
     pub min: [f64; 3],
     pub max: [f64; 3],
@@ -57,27 +68,13 @@ pub struct Artefact {
     pub robot_path: Option<PathBuf>,
 }
 
-fn is_photo(p: &Path) -> bool {
-    p.is_file()
-        && p.extension()
-            .and_then(|x| x.to_str())
-            .map(|x| {
-                matches!(
-                    x.to_ascii_lowercase().as_str(),
-                    "jpg" | "jpeg" | "png" | "tif" | "tiff"
-                )
-            })
-            .unwrap_or(false)
+/// Whether anything (a file, a folder, a dangling link) has this name.
+fn present(p: &Path) -> bool {
+    p.symlink_metadata().is_ok()
 }
 
 fn sorted_photos(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let mut photos: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| is_photo(p))
-        .collect();
-    photos.sort();
-    Ok(photos)
+    Ok(crate::pipeline::images::list_photos(dir)?)
 }
 
 fn find_hsi(root: &Path) -> anyhow::Result<Option<HsiInput>> {
@@ -145,15 +142,22 @@ impl Artefact {
                 root.display()
             );
         }
-        let config_path = Some(root.join("sherd.toml")).filter(|p| p.is_file());
+        // Present, not `is_file`: a folder or a dangling link under one of these names is an
+        // error from its reader, not silently no file.
+        let config_path = Some(root.join("sherd.toml")).filter(|p| present(p));
         let config = match (config, &config_path) {
             (Some(c), _) => c.clone(),
             (None, Some(p)) => RunConfig::read(p)?,
             (None, None) => RunConfig::default(),
         };
-        let bbox_path = Some(root.join("bbox.json")).filter(|p| p.is_file());
+        let bbox_path = Some(root.join("bbox.json")).filter(|p| present(p));
         let bbox = bbox_path.as_deref().map(read_bbox).transpose()?;
-        let robot_path = Some(root.join("robot.json")).filter(|p| p.is_file());
+        let robot_path = Some(root.join("robot.json")).filter(|p| present(p));
+        // Read now, though only the targets stage uses it: a broken robot.json must stop the
+        // run before its work, not be ignored by a run that never reaches the targets.
+        if let Some(p) = &robot_path {
+            sherd_targets::report::RobotFromModel::read(p)?;
+        }
         let name = root
             .canonicalize()
             .ok()

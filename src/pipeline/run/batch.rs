@@ -26,6 +26,41 @@ pub fn batch_out_dir(out_root: &Path, artefact_dir: &Path) -> PathBuf {
     out_root.join(name)
 }
 
+/// The (artefact folder, output folder) pairs of a batch: `out_root/<folder name>` with an
+/// output root, else `ARTEFACT/sherd_out`. Refuses, before any work, two artefacts that would
+/// write into the same output folder (the same folder given twice, or two folders of the same
+/// name such as `A` and `other/A`): the second would silently replace the first's results.
+pub fn batch_plan(
+    artefacts: &[PathBuf],
+    out_root: Option<&Path>,
+) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
+    let mut seen: std::collections::HashMap<PathBuf, &Path> = std::collections::HashMap::new();
+    let mut pairs = Vec::with_capacity(artefacts.len());
+    for dir in artefacts {
+        let out = match out_root {
+            Some(root) => batch_out_dir(root, dir),
+            None => dir.join("sherd_out"),
+        };
+        // Compared through the canonical artefact folder, so that `A` and `./A` collide too. A
+        // folder that does not exist is left to fail on its own ("not a folder").
+        let key = dir.canonicalize().ok().map(|c| match out_root {
+            Some(root) => root.join(c.file_name().unwrap_or(c.as_os_str())),
+            None => c.join("sherd_out"),
+        });
+        if let Some(first) = key.and_then(|k| seen.insert(k, dir)) {
+            anyhow::bail!(
+                "{} and {} would both write to {}; give each artefact its own folder name \
+                 (or run them one at a time with their own -o)",
+                first.display(),
+                dir.display(),
+                out.display()
+            );
+        }
+        pairs.push((dir.clone(), out));
+    }
+    Ok(pairs)
+}
+
 /// Runs every (artefact folder, output folder) pair; results in input order. One failing
 /// artefact does not stop the others. `threads` 0 means all cores. `config` `None` reads each
 /// artefact's own sherd.toml.

@@ -21,14 +21,20 @@ fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
 }
 
 /// An opened cube, its values (BIP f32), what it is, and its datacube_angle.
-struct Cube {
-    cube: EnviCube,
-    bip: Vec<f32>,
-    kind: CubeKind,
-    angle: i64,
+pub struct Cube {
+    /// The cube file read (the reflectance, or the raw cube reflectance was computed from).
+    pub cube: EnviCube,
+    /// Its values, band-interleaved by pixel.
+    pub bip: Vec<f32>,
+    /// Reflectance, reflectance computed from the raw cube, or the cube as given.
+    pub kind: CubeKind,
+    /// The capture's datacube_angle in degrees (0 without metadata).
+    pub angle: i64,
 }
 
-fn open_cube(hsi: &HsiInput) -> anyhow::Result<Cube> {
+/// Opens an HSI input: the one resolver of `sherd run`'s stages and `sherd hsi rgb|cluster
+/// --cube` (a Specim IQ capture folder, reflectance preferred, or an ENVI header).
+pub fn open_cube(hsi: &HsiInput, options: &OpenOptions) -> anyhow::Result<Cube> {
     match hsi {
         HsiInput::Specim(dir) => {
             let files = find_capture(dir)?;
@@ -42,7 +48,7 @@ fn open_cube(hsi: &HsiInput) -> anyhow::Result<Cube> {
             })
         }
         HsiInput::Envi(hdr) => {
-            let cube = EnviCube::open(hdr, &OpenOptions::default())?;
+            let cube = EnviCube::open(hdr, options)?;
             let bip = cube.to_bip_f32();
             Ok(Cube {
                 cube,
@@ -107,7 +113,7 @@ pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
         serde_json::json!({"wavelengths_nm": wavelengths, "band_halfwidth_nm": halfwidth});
     ctx.runner
         .run("01_pseudo_rgb", &options, inputs, Plan::Run, |dir| {
-            let c = open_cube(hsi)?;
+            let c = open_cube(hsi, &OpenOptions::default())?;
             let opts = sherd_segment::rgb::RgbOptions {
                 wavelengths_nm: wavelengths,
                 band_halfwidth_nm: halfwidth,
@@ -159,7 +165,7 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let options = serde_json::json!({"recipe": recipe, "mask": hsi_cfg.mask, "mask_erosion_px": hsi_cfg.mask_erosion_px});
     ctx.runner
         .run("09_clustering", &options, inputs, Plan::Run, |dir| {
-            let c = open_cube(hsi)?;
+            let c = open_cube(hsi, &OpenOptions::default())?;
             let opts = ClusterOptions::for_recipe(if recipe == "reference" {
                 Recipe::Reference
             } else {
@@ -409,7 +415,7 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
             use super::projection::{bands_in_range, coloured, project_bands};
             let mesh = sherd_raster::io::read_mesh(mesh_path)?;
             let caster = sherd_raster::raycast::RayCaster::new(&mesh)?;
-            let c = open_cube(h)?;
+            let c = open_cube(h, &OpenOptions::default())?;
             let bands = bands_in_range(
                 c.cube.header.wavelength.as_deref(),
                 c.cube.bands(),

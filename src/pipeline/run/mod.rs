@@ -39,6 +39,7 @@ use anyhow::Context;
 pub use artefact::{Artefact, BoundingBox, HsiInput};
 pub use batch::{run_batch, BatchItem};
 pub use config::RunConfig;
+pub use hsi_stages::{open_cube, Cube};
 pub use stage::{StageReport, StageStatus};
 
 use stage::StageRunner;
