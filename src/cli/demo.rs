@@ -37,19 +37,19 @@ pub struct DemoArgs {
     #[arg(long)]
     pub capture_only: bool,
     /// Turntable rings (elevations).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub elevations: Option<u32>,
     /// Views per ring (azimuths).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub azimuths: Option<u32>,
     /// Lowest and highest ring elevation, degrees (negative: below the object, e.g. -45 45).
-    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"], allow_negative_numbers = true)]
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"], allow_negative_numbers = true, value_parser = super::num::finite)]
     pub elevation_range: Option<Vec<f64>>,
     /// Image width in pixels (height 3/4 of it).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub width: Option<u32>,
     /// Camera distance from the object centre (scene units; the sherd is about 0.17 wide).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub distance: Option<f64>,
     /// Light fixed to the object instead of the camera rig.
     #[arg(long)]
@@ -59,7 +59,7 @@ pub struct DemoArgs {
     #[arg(long)]
     pub exif_focal_only: bool,
     /// HSI image size in pixels (square).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub hsi_size: Option<u32>,
     /// Skip the full pipeline; run the standalone SfM stage instead.
     #[arg(long)]

@@ -31,10 +31,10 @@ pub struct FeaturesArgs {
     #[arg(long)]
     pub database: PathBuf,
     /// Downscale images whose larger side exceeds this (keypoints are rescaled back).
-    #[arg(long, default_value_t = 3200)]
+    #[arg(long, default_value_t = 3200, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub max_image_size: u32,
     /// Keep whole DoG levels, coarsest first, until more than this many keypoints.
-    #[arg(long, default_value_t = 8192)]
+    #[arg(long, default_value_t = 8192, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub max_features: usize,
     /// Masks: `<DIR>/<image name>.png` (or `<DIR>/<image name>`), features where mask > 0.
     #[arg(long)]
@@ -47,10 +47,10 @@ pub struct FeaturesArgs {
     #[arg(long, default_value_t = u32::MAX)]
     pub max_doubled_size: u32,
     /// DoG peak threshold.
-    #[arg(long, default_value_t = 0.02 / 3.0)]
+    #[arg(long, default_value_t = 0.02 / 3.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub peak_threshold: f64,
     /// Edge threshold.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub edge_threshold: f64,
     /// Domain-size pooling of descriptors.
     #[arg(long)]
@@ -85,7 +85,7 @@ pub struct MatchArgs {
     #[arg(long, value_enum, default_value_t = Strategy::Exhaustive)]
     pub strategy: Strategy,
     /// Sequential overlap (sequential: default 10; retrieval: default 2).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub overlap: Option<usize>,
     /// No loop closure for the sequential strategy.
     #[arg(long)]
@@ -97,7 +97,7 @@ pub struct MatchArgs {
     #[arg(long, default_value_t = 10)]
     pub neighbors: usize,
     /// Elevation rings of `--strategy turntable` (the image count must be a multiple).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub rings: usize,
     /// Rounds of matching the untested pairs that share at least `--track-min-shared` feature
     /// tracks of the pairs verified so far (finds the weak pairs a neighbourhood misses).
@@ -105,16 +105,16 @@ pub struct MatchArgs {
     pub track_rounds: usize,
     /// Shared tracks that make a predicted pair (`--track-rounds`; COLMAP verifies a pair from
     /// 15 inliers).
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = 15, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub track_min_shared: usize,
     /// Predicted pairs per image and track round at most, its strongest (0: all).
     #[arg(long, default_value_t = sherd::pipeline::sparse::TRACK_PAIRS_PER_IMAGE)]
     pub track_pairs_per_image: usize,
     /// Lowe's ratio.
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = 0.8, allow_hyphen_values = true)]
     pub max_ratio: f32,
     /// Maximum angular descriptor distance.
-    #[arg(long, default_value_t = 0.7)]
+    #[arg(long, default_value_t = 0.7, allow_hyphen_values = true)]
     pub max_distance: f32,
     /// Keep one-way best matches too (no cross-check).
     #[arg(long)]
@@ -128,20 +128,11 @@ pub struct MatchArgs {
 }
 
 fn list_images(dir: &Path) -> anyhow::Result<Vec<String>> {
-    let mut names = Vec::new();
-    for entry in
-        std::fs::read_dir(dir).with_context(|| format!("{}: cannot list images", dir.display()))?
-    {
-        let entry = entry.with_context(|| format!("{}: cannot list images", dir.display()))?;
-        let name = entry.file_name().to_string_lossy().to_string();
-        let ext = name.rsplit('.').next().unwrap_or("").to_ascii_lowercase();
-        if entry.path().is_file() && matches!(ext.as_str(), "jpg" | "jpeg" | "png" | "tif" | "tiff")
-        {
-            names.push(name);
-        }
-    }
-    names.sort();
-    Ok(names)
+    // The lister refuses names that are not UTF-8, so the names are exact.
+    Ok(sherd::pipeline::images::list_photos(dir)?
+        .iter()
+        .filter_map(|p| p.file_name().and_then(|n| n.to_str()).map(str::to_string))
+        .collect())
 }
 
 /// A temporary copy of `db` beside it (or a fresh path), renamed over `db` when done.
@@ -171,6 +162,9 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     opts.validate()?;
+    if let Some(dir) = &args.mask {
+        anyhow::ensure!(dir.is_dir(), "--mask {}: not a folder", dir.display());
+    }
     let names = list_images(&args.images)?;
     anyhow::ensure!(
         !names.is_empty(),
@@ -204,6 +198,18 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
 
+    // Nothing extracted: fail before the database is touched (no empty database is left).
+    if results.iter().all(|(_, r)| r.is_err()) {
+        let why: Vec<String> = results
+            .iter()
+            .filter_map(|(_, r)| r.as_ref().err().map(|e| e.to_string()))
+            .collect();
+        anyhow::bail!("no image could be processed:\n  {}", why.join("\n  "));
+    }
+    if args.database.exists() {
+        // A file that is not a COLMAP database is refused before its working copy is made.
+        drop(Database::open_read_only(&args.database)?);
+    }
     let tmp = temp_copy(&args.database)?;
     let db = Database::open_or_create(&tmp)?;
     let mut cameras: HashMap<(u32, u32), CameraId> = HashMap::new();
@@ -277,6 +283,30 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
         "{}: no such database",
         args.database.display()
     );
+    // The inputs are checked on the database itself, read-only, before its working copy is
+    // made: a refused run leaves nothing beside it.
+    {
+        let db = Database::open_read_only(&args.database)?;
+        let names: HashMap<String, usize> = db
+            .images()?
+            .into_iter()
+            .enumerate()
+            .map(|(i, image)| (image.name, i))
+            .collect();
+        anyhow::ensure!(
+            names.len() >= 2,
+            "{}: {} image(s); matching needs at least 2 (run `sherd features` first)",
+            args.database.display(),
+            names.len()
+        );
+        if args.strategy == Strategy::Pairs {
+            let file = args
+                .pairs
+                .as_ref()
+                .context("--strategy pairs needs --pairs FILE")?;
+            read_pair_list(file, &names)?;
+        }
+    }
     let tmp = temp_copy(&args.database)?;
     let db = Database::open(&tmp)?;
     let mut images = db.images()?;

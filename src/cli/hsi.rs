@@ -4,13 +4,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Subcommand, ValueEnum};
-use sherd_segment::envi::{ByteOrder, EnviCube, OpenOptions};
+use sherd::pipeline::run::{open_cube, Cube, HsiInput};
+use sherd_segment::envi::{ByteOrder, OpenOptions};
 use sherd_segment::hdbscan::MstAlgorithm;
 use sherd_segment::mask::{load_mask_png, quarter_turns};
 use sherd_segment::output::{write_colour_png, write_label_png, write_summary, Summary};
 use sherd_segment::recipe::{cluster_cube, ClusterOptions, CubeData, Recipe};
 use sherd_segment::rgb::{pseudo_rgb, RgbOptions};
-use sherd_segment::specim::{datacube_angle, find_capture, open_preferred, CubeKind};
+use sherd_segment::specim::CubeKind;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum RecipeArg {
@@ -30,6 +31,7 @@ pub enum ByteOrderArg {
 pub enum HsiCommand {
     /// Print the header facts of an ENVI cube.
     Info {
+        /// An ENVI header, or a Specim IQ capture folder (reflectance preferred).
         #[arg(long)]
         cube: PathBuf,
         /// Byte order when the header has none (default little-endian, with a warning).
@@ -40,12 +42,13 @@ pub enum HsiCommand {
     },
     /// Pseudo-RGB PNG from the bands nearest to 598.60 / 548.55 / 449.35 nm.
     Rgb {
+        /// An ENVI header, or a Specim IQ capture folder (reflectance preferred).
         #[arg(long)]
         cube: PathBuf,
         #[arg(short, long)]
         output: PathBuf,
         /// Target wavelengths R,G,B in nm.
-        #[arg(long, value_delimiter = ',', num_args = 3)]
+        #[arg(long, value_delimiter = ',', value_parser = super::num::positive, allow_hyphen_values = true)]
         wavelengths: Option<Vec<f64>>,
         #[arg(long, value_enum)]
         byte_order: Option<ByteOrderArg>,
@@ -64,15 +67,15 @@ pub enum HsiCommand {
         #[arg(long)]
         auto_mask: bool,
         /// datacube_angle in degrees (overrides the capture metadata).
-        #[arg(long)]
+        #[arg(long, value_parser = super::num::right_angle, allow_hyphen_values = true)]
         angle: Option<i64>,
         #[arg(long, value_enum, default_value = "default")]
         recipe: RecipeArg,
         /// PCA cumulative variance target (reference code 0.95; the D5.3 text says 0.99).
-        #[arg(long)]
+        #[arg(long, value_parser = super::num::fraction, allow_hyphen_values = true)]
         pca_variance: Option<f64>,
         /// Gaussian smoothing sigma in pixels (0 = none).
-        #[arg(long)]
+        #[arg(long, value_parser = super::num::non_negative, allow_hyphen_values = true)]
         smooth: Option<f64>,
         /// HDBSCAN spanning tree: prim reproduces the Python package's labels exactly
         /// (O(n^2)), boruvka is fast; auto takes prim up to 40,000 pixels. Defaults: auto
@@ -103,12 +106,15 @@ fn open_opts(b: Option<ByteOrderArg>) -> OpenOptions {
     }
 }
 
-fn open(path: &Path, b: Option<ByteOrderArg>) -> anyhow::Result<EnviCube> {
-    let cube = EnviCube::open(path, &open_opts(b))?;
-    for w in &cube.warnings {
+/// Opens `--cube` with the resolver `sherd run` uses (a Specim IQ capture folder, reflectance
+/// preferred, or an ENVI header), so that every `sherd hsi` subcommand accepts the same inputs.
+fn open(path: &Path, b: Option<ByteOrderArg>) -> anyhow::Result<Cube> {
+    let c = open_cube(&HsiInput::from_path(path), &open_opts(b))
+        .with_context(|| format!("cannot open the cube {}", path.display()))?;
+    for w in &c.cube.warnings {
         eprintln!("warning: {w}");
     }
-    Ok(cube)
+    Ok(c)
 }
 
 pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
@@ -118,11 +124,11 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             byte_order,
             json,
         } => {
-            let c = open(&cube, byte_order)?;
+            let c = open(&cube, byte_order)?.cube;
             let h = &c.header;
             let wl = h.wavelength.as_ref();
             let info = serde_json::json!({
-                "header": cube.display().to_string(),
+                "header": c.header_path.display().to_string(),
                 "data": c.data_path.display().to_string(),
                 "samples": h.samples, "lines": h.lines, "bands": h.bands,
                 "data_type": h.data_type.code(), "interleave": h.interleave.name(),
@@ -139,7 +145,7 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&info)?);
             } else {
                 println!("{}: {} samples x {} lines x {} bands, data type {}, {}, {} endian{}, offset {}",
-                    cube.display(), h.samples, h.lines, h.bands, h.data_type.code(), h.interleave.name(),
+                    c.header_path.display(), h.samples, h.lines, h.bands, h.data_type.code(), h.interleave.name(),
                     info["byte_order"].as_str().unwrap_or("?"),
                     if h.byte_order.is_none() { " (assumed)" } else { "" }, h.header_offset);
                 if let Some(w) = wl {
@@ -166,10 +172,17 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             wavelengths,
             byte_order,
         } => {
-            let c = open(&cube, byte_order)?;
+            let c = open(&cube, byte_order)?.cube;
             let mut opts = RgbOptions::default();
-            if let Some(w) = wavelengths {
-                opts.wavelengths_nm = [w[0], w[1], w[2]];
+            // `num_args = 3` would count the comma-separated list as one value: the length is
+            // checked here.
+            match wavelengths.as_deref() {
+                None => {}
+                Some(&[r, g, b]) => opts.wavelengths_nm = [r, g, b],
+                Some(other) => anyhow::bail!(
+                    "--wavelengths takes R,G,B (three numbers), got {} values",
+                    other.len()
+                ),
             }
             let (rgb, bands) = pseudo_rgb(&c, &opts)?;
             let img = image::RgbImage::from_raw(c.samples() as u32, c.lines() as u32, rgb)
@@ -205,16 +218,12 @@ pub fn run(cmd: HsiCommand) -> anyhow::Result<()> {
             output,
         } => {
             let t0 = std::time::Instant::now();
-            let (c, bip, kind, meta_angle) = if cube.is_dir() {
-                let files = find_capture(&cube)?;
-                let (c, v, kind) = open_preferred(&files)?;
-                let a = files.metadata_xml.as_deref().map_or(0, datacube_angle);
-                (c, v, kind, a)
-            } else {
-                let c = open(&cube, byte_order)?;
-                let v = c.to_bip_f32();
-                (c, v, CubeKind::Raw, 0)
-            };
+            let Cube {
+                cube: c,
+                bip,
+                kind,
+                angle: meta_angle,
+            } = open(&cube, byte_order)?;
             let kind_name = match kind {
                 CubeKind::Reflectance => "reflectance (results/REFLECTANCE_*)",
                 CubeKind::ComputedReflectance => {

@@ -19,32 +19,32 @@ pub struct MeshArgs {
     #[arg(long, default_value_t = 8)]
     pub depth: u32,
     /// Screening weight (PoissonRecon's --pointWeight).
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, value_parser = super::num::non_negative, allow_hyphen_values = true)]
     pub point_weight: f64,
     /// Drop faces farther than this many grid cells from the nearest input point, or `none`.
-    #[arg(long, default_value = "2")]
+    #[arg(long, default_value = "2", allow_hyphen_values = true)]
     pub trim: String,
     /// ... unless within this many local sample spacings of them (0: the cells alone).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::num::non_negative, allow_hyphen_values = true)]
     pub trim_spacings: f64,
     /// Drop components with fewer faces than this share of the largest one's (0: keep all).
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, value_parser = super::num::unit, allow_hyphen_values = true)]
     pub min_component_share: f64,
     /// Keep only the N largest connected components.
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub keep_components: Option<usize>,
     /// Drop connected components with fewer faces.
     #[arg(long, default_value_t = 0)]
     pub min_component_faces: usize,
     /// Clouds without normals: estimate them from this many neighbours (oriented towards the
     /// cameras of --model when given, else away from the centroid).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub normal_neighbours: usize,
     /// COLMAP model whose camera centres orient estimated normals (view lists index its images).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
@@ -58,6 +58,9 @@ fn parse_trim(text: &str) -> anyhow::Result<Trim> {
     let max_cells: f64 = text
         .parse()
         .with_context(|| format!("--trim {text}: expected a number of cells or 'none'"))?;
+    if !(max_cells.is_finite() && max_cells > 0.0) {
+        anyhow::bail!("--trim {text}: expected a number of cells > 0 or 'none'");
+    }
     Ok(Trim::Distance { max_cells })
 }
 
@@ -82,16 +85,19 @@ pub fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         builder.build().context("creating the thread pool")?
     };
     let mut cloud = sherd_raster::io::ply::read_point_cloud(&args.input)?;
+    // Read whenever given, even if the cloud has normals: a model the user named that cannot be
+    // read is an error, not silently unused.
+    let centres: Vec<nalgebra::Vector3<f64>> = match &args.model {
+        Some(dir) => sherd_mvs::read_scene(dir)
+            .with_context(|| format!("--model {}", dir.display()))?
+            .views
+            .iter()
+            .map(|v| v.centre_in_world())
+            .collect(),
+        None => Vec::new(),
+    };
     let mut estimated = false;
     if cloud.normals.len() != cloud.len() {
-        let centres: Vec<nalgebra::Vector3<f64>> = match &args.model {
-            Some(dir) => sherd_mvs::read_scene(dir)?
-                .views
-                .iter()
-                .map(|v| v.centre_in_world())
-                .collect(),
-            None => Vec::new(),
-        };
         pool.install(|| estimate_normals(&mut cloud, args.normal_neighbours, &centres))
             .with_context(|| format!("estimating normals of {}", args.input.display()))?;
         estimated = true;

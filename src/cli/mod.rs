@@ -55,3 +55,98 @@ pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     bar.set_message(what.to_string());
     bar
 }
+
+/// Value parsers for numeric flags: clap refuses NaN, infinities and out-of-range values before
+/// any work, with the flag's name in its message (`invalid value 'NaN' for '--focal <FOCAL>'`).
+/// Flags that use them also set `allow_hyphen_values`, so that a negative value reaches the
+/// parser (clap would otherwise report `-1` as an unexpected argument, without the flag).
+pub mod num {
+    fn number(s: &str) -> Result<f64, String> {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{s}' is not a number"))?;
+        if !v.is_finite() {
+            return Err(format!("{s} is not a finite number"));
+        }
+        Ok(v)
+    }
+
+    /// A finite number.
+    pub fn finite(s: &str) -> Result<f64, String> {
+        number(s)
+    }
+
+    /// A finite number > 0.
+    pub fn positive(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(format!("{s} must be > 0"))
+        }
+    }
+
+    /// A finite number >= 0.
+    pub fn non_negative(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(format!("{s} must be >= 0"))
+        }
+    }
+
+    /// A finite number in [0, 1].
+    pub fn unit(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if (0.0..=1.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{s} must be in [0, 1]"))
+        }
+    }
+
+    /// A finite number in (0, 1].
+    pub fn fraction(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if v > 0.0 && v <= 1.0 {
+            Ok(v)
+        } else {
+            Err(format!("{s} must be in (0, 1]"))
+        }
+    }
+
+    /// A count of at least 1.
+    pub fn at_least_one(s: &str) -> Result<usize, String> {
+        let v: usize = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{s}' is not a whole number"))?;
+        if v >= 1 {
+            Ok(v)
+        } else {
+            Err(format!("{s} must be at least 1"))
+        }
+    }
+
+    /// An angle in degrees that is a multiple of 90 (a datacube_angle: the cube is turned by
+    /// quarter turns).
+    pub fn right_angle(s: &str) -> Result<i64, String> {
+        let v: i64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{s}' is not a whole number of degrees"))?;
+        if v % 90 == 0 {
+            Ok(v)
+        } else {
+            Err(format!("{s} is not a multiple of 90 degrees"))
+        }
+    }
+
+    /// A count of at least 1 (u32).
+    pub fn at_least_one_u32(s: &str) -> Result<u32, String> {
+        let v = at_least_one(s)?;
+        u32::try_from(v).map_err(|_| format!("{s} is too large"))
+    }
+}

@@ -56,7 +56,7 @@ pub struct CompareArgs {
     #[arg(long)]
     pub robust: bool,
     /// Inlier threshold of --robust, as a fraction of the reference extent.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub inlier_threshold: f64,
     /// Print a JSON report instead of text.
     #[arg(long)]

@@ -27,16 +27,16 @@ pub struct DensifyArgs {
     #[arg(long, default_value_t = 1)]
     pub resolution_level: u32,
     /// Larger side of the depth maps at most this many pixels.
-    #[arg(long, default_value_t = 3200)]
+    #[arg(long, default_value_t = 3200, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub max_resolution: u32,
     /// ... and at least this many (unless the image is smaller).
     #[arg(long, default_value_t = 640)]
     pub min_resolution: u32,
     /// Source views per reference view.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub num_views: usize,
     /// Photometric PatchMatch iterations at the working size.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub iterations: u32,
     /// Photometric iterations at half the working size first (0: none).
     #[arg(long, default_value_t = 4)]
@@ -45,10 +45,10 @@ pub struct DensifyArgs {
     #[arg(long, default_value_t = 1)]
     pub geometric_iterations: u32,
     /// Depth range MIN,MAX for every view (default: from the sparse points).
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_delimiter = ',', value_parser = super::num::positive, allow_hyphen_values = true)]
     pub depth_range: Option<Vec<f64>>,
     /// Fusion: views that must agree, reference included.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub min_views: usize,
     /// Random seed of PatchMatch.
     #[arg(long, default_value_t = 0)]
@@ -58,11 +58,11 @@ pub struct DensifyArgs {
     #[arg(long, default_value_t = 1024)]
     pub cache_mb: usize,
     /// Fusion: views each reference pixel is checked against, at most.
-    #[arg(long, default_value_t = 24)]
+    #[arg(long, default_value_t = 24, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub max_fusion_neighbors: usize,
     /// Megapixels of all depth maps together at most (0: no limit); a larger capture gets its
     /// working sizes scaled down by one factor.
-    #[arg(long, default_value_t = 120.0)]
+    #[arg(long, default_value_t = 120.0, value_parser = super::num::non_negative, allow_hyphen_values = true)]
     pub max_megapixels: f64,
     /// Print a JSON summary on stdout.
     #[arg(long)]
@@ -76,7 +76,7 @@ pub enum EvalCommand {
         a: PathBuf,
         b: PathBuf,
         /// Distance thresholds, in scene units.
-        #[arg(long, value_delimiter = ',', default_value = "0.02,0.05")]
+        #[arg(long, value_delimiter = ',', default_value = "0.02,0.05", value_parser = super::num::positive, allow_hyphen_values = true)]
         tau: Vec<f64>,
         /// Print JSON instead of a table.
         #[arg(long)]
@@ -97,7 +97,7 @@ pub enum EvalCommand {
         #[arg(long)]
         truth_model: PathBuf,
         /// Tolerance as a share of the true mesh's largest bounding-box side.
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = 0.01, value_parser = super::num::positive, allow_hyphen_values = true)]
         tolerance: f64,
     },
 }
@@ -120,7 +120,15 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
         max_resolution: args.max_resolution,
         min_resolution: args.min_resolution,
         coarse_iterations: args.coarse_iterations,
-        depth_range: args.depth_range.as_ref().map(|r| (r[0], r[1])),
+        // `num_args = 2` would count the comma-separated pair as one value: checked here.
+        depth_range: match args.depth_range.as_deref() {
+            None => None,
+            Some(&[lo, hi]) => Some((lo, hi)),
+            Some(other) => anyhow::bail!(
+                "--depth-range takes MIN,MAX (two numbers), got {} values",
+                other.len()
+            ),
+        },
         ..Default::default()
     };
     options.view_selection.num_sources = args.num_views;
@@ -131,6 +139,7 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
     options.cache_mb = args.cache_mb;
     options.max_fusion_neighbors = args.max_fusion_neighbors;
     options.max_megapixels = args.max_megapixels;
+    options.validate()?;
     if let Some(dir) = &args.depth_maps {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -216,6 +225,9 @@ pub fn run_eval(cmd: EvalCommand) -> anyhow::Result<()> {
             tolerance,
         } => {
             use sherd_sfm::model::{compare, read_model, CompareOptions};
+            // Every input is read before the alignment, so that a missing one is named.
+            let mut ours_mesh = sherd_raster::io::read_mesh(&mesh)?;
+            let truth_mesh = sherd_raster::io::read_mesh(&truth)?;
             let truth_cameras = read_model(&truth_model)?;
             let ours = read_model(&model)?;
             let cmp =
@@ -226,14 +238,12 @@ pub fn run_eval(cmd: EvalCommand) -> anyhow::Result<()> {
                         truth_model.display()
                     )
                 })?;
-            let mut ours_mesh = sherd_raster::io::read_mesh(&mesh)?;
             for p in &mut ours_mesh.positions {
                 *p = cmp
                     .alignment
                     .transform_point(&p.cast::<f64>())
                     .cast::<f32>();
             }
-            let truth_mesh = sherd_raster::io::read_mesh(&truth)?;
             let acc = sherd::demo::mesh_accuracy(&ours_mesh, &truth_mesh, tolerance)?;
             println!(
                 "aligned on {} cameras (rotation error mean {:.4} / max {:.4} deg)",

@@ -18,19 +18,19 @@ pub struct UndistortArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// 0: crop to no blank pixels (COLMAP default); 1: keep every input pixel.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = super::num::unit, allow_hyphen_values = true)]
     pub blank_pixels: f64,
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub min_scale: f64,
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub max_scale: f64,
     /// Larger side of the undistorted images at most this many pixels.
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one_u32, allow_hyphen_values = true)]
     pub max_image_size: Option<u32>,
     /// Write the model as text instead of binary.
     #[arg(long)]
     pub text: bool,
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
@@ -49,7 +49,7 @@ pub struct MasksArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Crop box x0,y0,z0,x1,y1,z1 in the model frame (default: estimated from the points).
-    #[arg(long, value_delimiter = ',', num_args = 6, allow_hyphen_values = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_parser = super::num::finite)]
     pub bbox: Option<Vec<f64>>,
     /// Dilation radius in pixels.
     #[arg(long, default_value_t = 20)]
@@ -60,7 +60,7 @@ pub struct MasksArgs {
     /// Also write the coarse mesh (PLY) here.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub threads: Option<usize>,
     #[arg(long)]
     pub json: bool,
@@ -124,10 +124,21 @@ pub fn run_masks(args: MasksArgs) -> anyhow::Result<()> {
         "poisson" => CoarseSurface::Poisson,
         other => anyhow::bail!("--surface {other}: expected hull or poisson"),
     };
-    let bbox = args
-        .bbox
-        .as_ref()
-        .map(|b| ([b[0], b[1], b[2]], [b[3], b[4], b[5]]));
+    // `num_args = 6` would count the comma-separated list as one value: checked here.
+    let bbox = match args.bbox.as_deref() {
+        None => None,
+        Some(&[x0, y0, z0, x1, y1, z1]) => Some(([x0, y0, z0], [x1, y1, z1])),
+        Some(other) => anyhow::bail!(
+            "--bbox takes x0,y0,z0,x1,y1,z1 (six numbers), got {} values",
+            other.len()
+        ),
+    };
+    if let Some((lo, hi)) = bbox {
+        anyhow::ensure!(
+            (0..3).all(|i| lo[i] < hi[i]),
+            "--bbox: x0,y0,z0 must be below x1,y1,z1 on every axis"
+        );
+    }
     if let Some(dir) = &args.images {
         for image in rec.registered_images() {
             let path = dir.join(&image.name);
@@ -144,7 +155,8 @@ pub fn run_masks(args: MasksArgs) -> anyhow::Result<()> {
         surface,
         ..Default::default()
     };
-    let result = sherd_mvs::masks::coarse_masks_of_model(&rec, &options)?;
+    let result = sherd_mvs::masks::coarse_masks_of_model(&rec, &options)
+        .with_context(|| format!("masks of the model {}", args.model.display()))?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating {}", args.output.display()))?;
     let written = sherd_mvs::masks::write_masks(&args.output, &result.masks)?;

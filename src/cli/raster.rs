@@ -41,10 +41,10 @@ pub struct RasterArgs {
     #[arg(long, default_value_t = 0)]
     pub dilate: u32,
     /// Render at this fraction of the camera resolution (COLMAP's Camera::Rescale).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub scale: f64,
     /// Depth PNG value per model unit (1000: millimetres for a model in metres).
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = 1000.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub depth_png_scale: f64,
 }
 
@@ -56,12 +56,14 @@ struct Shot {
 }
 
 #[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 struct JsonPose {
     rotation_wxyz: [f64; 4],
     translation: [f64; 3],
 }
 
 #[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 struct JsonCamera {
     name: Option<String>,
     model: String,
@@ -71,21 +73,38 @@ struct JsonCamera {
     cam_from_world: JsonPose,
 }
 
-#[derive(serde::Deserialize)]
-#[serde(untagged)]
-enum JsonCameras {
-    One(JsonCamera),
-    Many(Vec<JsonCamera>),
-}
-
 fn shots_from_json(path: &Path) -> anyhow::Result<Vec<Shot>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let parsed: JsonCameras = serde_json::from_str(&text)
-        .with_context(|| format!("{}: bad camera JSON", path.display()))?;
-    let list = match parsed {
-        JsonCameras::One(c) => vec![c],
-        JsonCameras::Many(v) => v,
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    // One object or a list of them. Parsed in two steps, not as an untagged enum, so that a
+    // wrong field is reported as such ("camera 1: unknown field `widht`, expected ...")
+    // instead of serde's "did not match any variant".
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let one = |i: usize, v: serde_json::Value| {
+        serde_json::from_value::<JsonCamera>(v).with_context(|| {
+            format!(
+                "{}: camera {i}: expected {{name?, model, width, height, params, \
+                 cam_from_world: {{rotation_wxyz, translation}}}}",
+                path.display()
+            )
+        })
     };
+    let list = match value {
+        serde_json::Value::Array(items) => items
+            .into_iter()
+            .enumerate()
+            .map(|(i, v)| one(i, v))
+            .collect::<anyhow::Result<Vec<_>>>()?,
+        v @ serde_json::Value::Object(_) => vec![one(0, v)?],
+        _ => bail!(
+            "{}: expected a camera object or a list of them",
+            path.display()
+        ),
+    };
+    if list.is_empty() {
+        bail!("{}: an empty list of cameras", path.display());
+    }
     list.into_iter()
         .enumerate()
         .map(|(i, c)| {

@@ -9,8 +9,8 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use sherd::pipeline::progress;
 use sherd::pipeline::run::{
-    batch::batch_out_dir, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig,
-    RunSummary, StageReport, STAGES,
+    batch::batch_plan, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig, RunSummary,
+    StageReport, STAGES,
 };
 
 #[derive(Args)]
@@ -43,7 +43,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Artefacts processed at the same time; the threads (--threads or all cores) are shared.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub jobs: usize,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
@@ -176,17 +176,7 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let threads = rayon::current_num_threads();
-    let pairs: Vec<(PathBuf, PathBuf)> = args
-        .artefacts
-        .iter()
-        .map(|dir| {
-            let out = match &args.output {
-                Some(root) => batch_out_dir(root, dir),
-                None => dir.join("sherd_out"),
-            };
-            (dir.clone(), out)
-        })
-        .collect();
+    let pairs = batch_plan(&args.artefacts, args.output.as_deref())?;
     let items = run_batch(&pairs, config.as_ref(), args.jobs, threads, &bars);
     bars.finish();
     let mut failed = 0;

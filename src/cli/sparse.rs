@@ -64,13 +64,13 @@ pub struct SparseArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Initial focal length in pixels (as from EXIF); treated as known for verification.
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub focal: Option<f64>,
     /// Camera model of the initial camera (COLMAP name), with --camera-params.
     #[arg(long, requires = "camera_params")]
     pub camera_model: Option<String>,
     /// Initial camera parameters in COLMAP's order, comma-separated (e.g. fx,fy,cx,cy for PINHOLE).
-    #[arg(long, value_delimiter = ',', requires = "camera_model")]
+    #[arg(long, value_delimiter = ',', requires = "camera_model", value_parser = super::num::finite, allow_hyphen_values = true)]
     pub camera_params: Option<Vec<f64>>,
     /// Keep the intrinsics fixed in bundle adjustment (known calibration).
     #[arg(long)]
@@ -82,10 +82,10 @@ pub struct SparseArgs {
     #[arg(long, default_value_t = sherd_sift::pairs::AUTO_MAX_EXHAUSTIVE)]
     pub max_exhaustive: usize,
     /// Neighbours for sequential matching (turntable: in the ring; default 10, turntable 3).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub overlap: Option<usize>,
     /// Elevation rings of `--pairs turntable`.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub rings: usize,
     /// Retrieved neighbours per image of `--pairs turntable`.
     #[arg(long, default_value_t = 5)]
@@ -97,7 +97,7 @@ pub struct SparseArgs {
     pub track_rounds: Option<usize>,
     /// Shared tracks that make a predicted pair (`--track-rounds`; COLMAP verifies a pair from
     /// 15 inliers).
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = 15, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub track_min_shared: usize,
     /// Predicted pairs per image and track round at most, its strongest (0: all).
     #[arg(long, default_value_t = sherd::pipeline::sparse::TRACK_PAIRS_PER_IMAGE)]
@@ -159,22 +159,7 @@ pub struct SfmArgs {
 }
 
 fn image_paths(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read the image folder {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension()
-                .and_then(|x| x.to_str())
-                .map(|x| {
-                    matches!(
-                        x.to_ascii_lowercase().as_str(),
-                        "jpg" | "jpeg" | "png" | "tif" | "tiff"
-                    )
-                })
-                .unwrap_or(false)
-        })
-        .collect();
-    paths.sort();
+    let paths = sherd::pipeline::images::list_photos(dir)?;
     if paths.is_empty() {
         anyhow::bail!("{}: no JPEG, PNG or TIFF images", dir.display());
     }

@@ -30,24 +30,24 @@ pub struct TargetsArgs {
     pub labels: Option<PathBuf>,
     /// Model units per centimetre (100 for metres, 1 for cm, 0.1 for mm). Required: the
     /// footprints and rim distances are metric.
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub units_per_cm: Option<f64>,
     /// The HSI datacube_angle (degrees): the label image is in cube orientation and the camera
     /// in viewfinder orientation; the labels are turned to match.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::num::right_angle, allow_hyphen_values = true)]
     pub datacube_angle: i64,
     /// Register the HSI camera from the label silhouette even if a camera is given.
     #[arg(long)]
     pub register: bool,
     /// Registration: the HSI camera's focal length in pixels of the label image, when known
     /// (fixed optics). It pins the distance the silhouette barely constrains.
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub hsi_focal_px: Option<f64>,
     /// robot_from_model JSON ({scale, rotation_wxyz, translation}, model units in): adds robot-frame poses.
     #[arg(long)]
     pub robot_from_model: Option<PathBuf>,
     /// Approach standoff from the surface along the normal (cm).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::num::non_negative, allow_hyphen_values = true)]
     pub standoff_cm: f64,
     /// Artefact name for the reports and file names (default: the mesh file stem).
     #[arg(long)]
@@ -103,7 +103,9 @@ pub fn run(args: TargetsArgs) -> anyhow::Result<()> {
             (camera_from_model(dir, name, units_per_cm)?, "model", None)
         }
         (None, Some(p), false) => {
-            let (cam, pose) = CameraJson::read(p)?.to_colmap()?;
+            let (cam, pose) = CameraJson::read(p)?
+                .to_colmap()
+                .with_context(|| format!("{}", p.display()))?;
             (
                 HsiCamera::from_colmap(&cam, &pose, units_per_cm)
                     .with_context(|| format!("{}", p.display()))?,

@@ -28,7 +28,7 @@ pub struct TextureArgs {
     #[arg(long, default_value_t = 8192)]
     pub max_texture_size: u32,
     /// Potts weight of view changes between adjacent faces (larger: fewer seams).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = super::num::non_negative, allow_hyphen_values = true)]
     pub smoothness: f64,
     /// Turn global seam levelling off.
     #[arg(long)]
@@ -40,7 +40,7 @@ pub struct TextureArgs {
     #[arg(long)]
     pub jpeg_quality: Option<u8>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = super::num::at_least_one, allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
