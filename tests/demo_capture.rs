@@ -35,9 +35,9 @@ fn demo_accepts_a_negative_elevation_range() {
         .values()
         .map(|i| i.cam_from_world.inverse().translation.z)
         .collect();
-    assert_eq!(z.len(), 12);
+    assert_eq!(z.len(), 24);
     // Two rings at -45 and +45 degrees: half the cameras below the object.
-    assert_eq!(z.iter().filter(|z| **z < 0.0).count(), 6, "{z:?}");
+    assert_eq!(z.iter().filter(|z| **z < 0.0).count(), 12, "{z:?}");
     assert!(dir.path().join("artefact/images/el00_az000.png").exists());
     assert!(dir.path().join("artefact/truth/hsi_mask.png").exists());
     // No checks ran.

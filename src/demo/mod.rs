@@ -239,45 +239,66 @@ impl DemoReport {
     }
 }
 
+/// The demo's default scene: two rings of 24 views at 1024 x 768.
+fn default_scene_spec() -> SceneSpec {
+    // Two rings of 24 views at 1024 x 768, the object filling most of the frame: the
+    // sparse and dense stages fit the 5-minute budget on 2 cores (D5.3's 8 x 24 is
+    // `--elevations 8`). What the pose errors (SfM alone, seed 1) measured, before -> after:
+    // the 800 x 600 scene with 1024-texel texture had max 0.224 / mean 0.073 deg; a
+    // 2048-texel texture with grain down to a few pixels (7 octaves) 0.130 / 0.067;
+    // supersampling x2 did not help (0.355 / 0.071, the texture is already mip-filtered);
+    // a third ring 0.137 / 0.063; 1024 px wide 0.102 / 0.044; and rings at 35 and 60
+    // instead of 25 and 50 deg 0.083 / 0.045 (with the pigment-coloured regions below,
+    // in `sherd run`: 0.082 / 0.041). The remaining error is a per-view rotation
+    // coupled with a sideways shift of the centre (the shallow sherd constrains it
+    // weakly), so pixels and less oblique rings are what help.
+    let mut s = SceneSpec::turntable_default();
+    s.turntable.elevations = 2;
+    s.turntable.azimuths = 24;
+    s.turntable.min_elevation_deg = 35.0;
+    s.turntable.max_elevation_deg = 60.0;
+    s.turntable.radius = 0.22;
+    s.texture.width = 2048;
+    s.texture.height = 2048;
+    s.texture.octaves = 7;
+    // The painted decoration on the face the rings and the HSI camera see.
+    // Its photo colours are the pigments' (random tints would contradict the HSI
+    // capture, whose pseudo-RGB image SfM matches to the photos).
+    s.region_area = sherd_synth::RegionArea {
+        tints: Some(sherd_synth::pigment_tints(s.num_regions)),
+        ..sherd_synth::RegionArea::shell_inner_face()
+    };
+    let cam = &mut s.turntable.camera;
+    cam.focal_px *= 1024.0 / cam.width as f64;
+    cam.width = 1024;
+    cam.height = 768;
+    s
+}
+
+/// `--small`: the demo's scene with 2 rings of 12 views at 480 x 360 and a 1024-texel texture,
+/// for a run of seconds. `SceneSpec::tiny`'s 160 x 120 views, used before, gave SIFT too few
+/// keypoints: SfM registered none of its 13 images.
+fn small_scene_spec() -> SceneSpec {
+    let mut s = default_scene_spec();
+    s.turntable.azimuths = 12;
+    s.texture.width = 1024;
+    s.texture.height = 1024;
+    s.texture.octaves = 6;
+    let cam = &mut s.turntable.camera;
+    cam.focal_px *= 480.0 / cam.width as f64;
+    cam.width = 480;
+    cam.height = 360;
+    s
+}
+
 /// The scene the demo uses.
 pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
     let mut spec = if let Some(preset) = opts.capture {
         preset_scene_spec(preset)
     } else if opts.small {
-        SceneSpec::tiny()
+        small_scene_spec()
     } else {
-        // Two rings of 24 views at 1024 x 768, the object filling most of the frame: the
-        // sparse and dense stages fit the 5-minute budget on 2 cores (D5.3's 8 x 24 is
-        // `--elevations 8`). What the pose errors (SfM alone, seed 1) measured, before -> after:
-        // the 800 x 600 scene with 1024-texel texture had max 0.224 / mean 0.073 deg; a
-        // 2048-texel texture with grain down to a few pixels (7 octaves) 0.130 / 0.067;
-        // supersampling x2 did not help (0.355 / 0.071, the texture is already mip-filtered);
-        // a third ring 0.137 / 0.063; 1024 px wide 0.102 / 0.044; and rings at 35 and 60
-        // instead of 25 and 50 deg 0.083 / 0.045 (with the pigment-coloured regions below,
-        // in `sherd run`: 0.082 / 0.041). The remaining error is a per-view rotation
-        // coupled with a sideways shift of the centre (the shallow sherd constrains it
-        // weakly), so pixels and less oblique rings are what help.
-        let mut s = SceneSpec::turntable_default();
-        s.turntable.elevations = 2;
-        s.turntable.azimuths = 24;
-        s.turntable.min_elevation_deg = 35.0;
-        s.turntable.max_elevation_deg = 60.0;
-        s.turntable.radius = 0.22;
-        s.texture.width = 2048;
-        s.texture.height = 2048;
-        s.texture.octaves = 7;
-        // The painted decoration on the face the rings and the HSI camera see.
-        // Its photo colours are the pigments' (random tints would contradict the HSI
-        // capture, whose pseudo-RGB image SfM matches to the photos).
-        s.region_area = sherd_synth::RegionArea {
-            tints: Some(sherd_synth::pigment_tints(s.num_regions)),
-            ..sherd_synth::RegionArea::shell_inner_face()
-        };
-        let cam = &mut s.turntable.camera;
-        cam.focal_px *= 1024.0 / cam.width as f64;
-        cam.width = 1024;
-        cam.height = 768;
-        s
+        default_scene_spec()
     };
     spec.seed = opts.seed;
     if let Some(e) = opts.elevations {
@@ -365,7 +386,7 @@ pub fn demo_artefact_spec(opts: &DemoOptions) -> ArtefactSpec {
     // The Specim IQ's own 512 x 512 (at 256 the HSI image had 133 keypoints, 65 in tracks, and
     // its pose was off by 0.6 deg).
     let small = opts.small && opts.capture.is_none();
-    let size = opts.hsi_size.unwrap_or(if small { 96 } else { 512 });
+    let size = opts.hsi_size.unwrap_or(if small { 192 } else { 512 });
     let hsi = HsiSpec {
         samples: size,
         lines: size,
