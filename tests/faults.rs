@@ -462,10 +462,11 @@ fn disk_full_on_every_writer() {
     // Real: a tmpfs too small for the outputs (root only).
     let mut mounted = false;
     for w in writers() {
-        let sizes: &[u64] = if w.heavy {
-            &[16 << 10]
-        } else {
-            &[16 << 10, 256 << 10]
+        // `match` needs its database (about 800 KB) on the small disk, and room for a copy.
+        let sizes: &[u64] = match (w.heavy, w.prepare.is_some()) {
+            (_, true) => &[1 << 20, 1200 << 10],
+            (true, false) => &[16 << 10],
+            (false, false) => &[16 << 10, 256 << 10],
         };
         for (k, size) in sizes.iter().enumerate() {
             let label = format!("{} (tmpfs of {} KiB)", w.label, size >> 10);
@@ -476,10 +477,7 @@ fn disk_full_on_every_writer() {
                 break;
             }
             mounted = true;
-            let copied = w
-                .prepare
-                .map(|p| std::panic::catch_unwind(|| p(f, &dir)).is_ok());
-            if copied == Some(false) {
+            if w.prepare.is_some_and(|p| !p(f, &dir)) {
                 // The input alone does not fit: the command's own copy is tested elsewhere.
                 unmount(&dir);
                 continue;

@@ -125,8 +125,17 @@ fn undistort_missing_image_writes_nothing() {
 #[test]
 fn huge_images_are_refused_before_decoding() {
     let tmp = tempfile::tempdir().unwrap();
+    // A model whose camera is over the size guard's limit is refused when it is read.
+    let huge = tmp.path().join("huge");
+    write_model(&huge, "PINHOLE", 40000, 30000);
+    let err = read_scene(&huge).unwrap_err().to_string();
+    assert!(
+        err.contains("cameras.txt") && err.contains("40000 x 30000") && err.contains("limit"),
+        "{err}"
+    );
+    // Photos whose headers claim more than the limit, for a model of a plausible size.
     let model = tmp.path().join("sparse");
-    write_model(&model, "PINHOLE", 40000, 30000);
+    write_model(&model, "PINHOLE", 8000, 6000);
     let images = tmp.path().join("images");
     std::fs::create_dir_all(&images).unwrap();
     fake_png_header(&images.join("a.png"), 40000, 30000);
