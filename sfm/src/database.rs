@@ -421,18 +421,9 @@ impl Database {
             .map_err(|e| self.sql(e))?;
         rows.into_iter()
             .map(|(id, model, width, height, params, prior)| {
-                let model = CameraModelId::from_id(model as i32)
-                    .ok_or_else(|| self.bad(format!("camera {id}: unknown model id {model}")))?;
-                let params = blob_f64(&params.unwrap_or_default())
-                    .ok_or_else(|| self.bad(format!("camera {id}: params blob is not f64s")))?;
-                if params.len() != model.num_params() {
-                    return Err(self.bad(format!(
-                        "camera {id}: {} needs {} params, blob has {}",
-                        model.name(),
-                        model.num_params(),
-                        params.len()
-                    )));
-                }
+                // `model as i32` would wrap 2^32 + 1 to a valid id: convert checked.
+                let (model, params) = decode_camera_params(model, params.as_deref().unwrap_or(&[]))
+                    .map_err(|m| self.bad(format!("camera {id}: {m}")))?;
                 let dim = |v: i64, what: &str| {
                     u32::try_from(v)
                         .map_err(|_| self.bad(format!("camera {id}: invalid {what} {v}")))
@@ -570,47 +561,8 @@ impl Database {
         let Some((rows, cols, blob)) = self.read_blob_row("keypoints", image_id)? else {
             return Ok(Vec::new());
         };
-        if ![2, 4, 6].contains(&cols) || blob.len() != rows * cols * 4 {
-            return Err(self.bad(format!(
-                "keypoints of image {image_id}: {rows} x {cols} does not fit a {}-byte f32 blob (2, 4 or 6 columns)",
-                blob.len()
-            )));
-        }
-        let v: Vec<f32> = blob
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        Ok(v.chunks_exact(cols)
-            .map(|r| match cols {
-                2 => Keypoint {
-                    x: r[0],
-                    y: r[1],
-                    a11: 1.0,
-                    a12: 0.0,
-                    a21: 0.0,
-                    a22: 1.0,
-                },
-                4 => {
-                    let (s, c) = r[3].sin_cos();
-                    Keypoint {
-                        x: r[0],
-                        y: r[1],
-                        a11: r[2] * c,
-                        a12: -r[2] * s,
-                        a21: r[2] * s,
-                        a22: r[2] * c,
-                    }
-                }
-                _ => Keypoint {
-                    x: r[0],
-                    y: r[1],
-                    a11: r[2],
-                    a12: r[3],
-                    a21: r[4],
-                    a22: r[5],
-                },
-            })
-            .collect())
+        decode_keypoints(rows, cols, &blob)
+            .map_err(|m| self.bad(format!("keypoints of image {image_id}: {m}")))
     }
 
     /// Number of keypoints stored for an image (without reading them).
@@ -638,20 +590,8 @@ impl Database {
         let Some((rows, cols, blob)) = self.read_blob_row("descriptors", image_id)? else {
             return Ok(Vec::new());
         };
-        if cols != 128 || blob.len() != rows * 128 {
-            return Err(self.bad(format!(
-                "descriptors of image {image_id}: {rows} x {cols} does not fit a {}-byte blob of 128-byte rows",
-                blob.len()
-            )));
-        }
-        Ok(blob
-            .chunks_exact(128)
-            .map(|c| {
-                let mut d = [0u8; 128];
-                d.copy_from_slice(c);
-                d
-            })
-            .collect())
+        decode_descriptors(rows, cols, &blob)
+            .map_err(|m| self.bad(format!("descriptors of image {image_id}: {m}")))
     }
 
     // ---- matches and two-view geometries ----
@@ -708,7 +648,8 @@ impl Database {
         let Some((rows, cols, data)) = row else {
             return Ok(Vec::new());
         };
-        let matches = self.parse_matches(image1, image2, rows, cols, &data.unwrap_or_default())?;
+        let matches = decode_matches(rows, cols, &data.unwrap_or_default())
+            .map_err(|m| self.bad(format!("matches of pair ({image1}, {image2}): {m}")))?;
         Ok(if image1.0 > image2.0 {
             swap_matches(&matches)
         } else {
@@ -772,7 +713,7 @@ impl Database {
             )
             .map_err(|e| self.sql(e))?;
         let row = stmt
-            .query_row([id as i64], RawGeometry::from_row)
+            .query_row([id as i64], TwoViewGeometryRow::from_row)
             .optional()
             .map_err(|e| self.sql(e))?;
         let Some(raw) = row else { return Ok(None) };
@@ -791,7 +732,7 @@ impl Database {
             )
             .map_err(|e| self.sql(e))?;
         let raws = stmt
-            .query_map([], RawGeometry::from_row)
+            .query_map([], TwoViewGeometryRow::from_row)
             .and_then(|rows| rows.collect::<Result<Vec<_>, _>>())
             .map_err(|e| self.sql(e))?;
         raws.into_iter()
@@ -887,7 +828,7 @@ impl Database {
         &self,
         table: &str,
         image_id: ImageId,
-    ) -> Result<Option<(usize, usize, Vec<u8>)>, DatabaseError> {
+    ) -> Result<Option<(i64, i64, Vec<u8>)>, DatabaseError> {
         let row = self
             .conn
             .prepare_cached(&format!(
@@ -904,96 +845,38 @@ impl Database {
                 .optional()
             })
             .map_err(|e| self.sql(e))?;
-        match row {
-            None => Ok(None),
-            Some((rows, cols, data)) if rows >= 0 && cols >= 0 => Ok(Some((
-                rows as usize,
-                cols as usize,
-                data.unwrap_or_default(),
-            ))),
-            Some((rows, cols, _)) => Err(self.bad(format!(
-                "{table} of image {image_id}: negative size {rows} x {cols}"
-            ))),
-        }
+        Ok(row.map(|(rows, cols, data)| (rows, cols, data.unwrap_or_default())))
     }
 
-    fn parse_matches(
-        &self,
-        image1: ImageId,
-        image2: ImageId,
-        rows: i64,
-        cols: i64,
-        blob: &[u8],
-    ) -> Result<Vec<FeatureMatch>, DatabaseError> {
-        if rows < 0 || (rows > 0 && cols != 2) || blob.len() as i64 != rows * 8 {
-            return Err(self.bad(format!(
-                "matches of pair ({image1}, {image2}): {rows} x {cols} does not fit a {}-byte blob of u32 pairs",
-                blob.len()
-            )));
-        }
-        Ok(blob
-            .chunks_exact(8)
-            .map(|c| FeatureMatch {
-                idx1: u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
-                idx2: u32::from_le_bytes([c[4], c[5], c[6], c[7]]),
-            })
-            .collect())
-    }
-
-    fn parse_geometry(&self, raw: RawGeometry) -> Result<TwoViewGeometry, DatabaseError> {
+    fn parse_geometry(&self, raw: TwoViewGeometryRow) -> Result<TwoViewGeometry, DatabaseError> {
         let (a, b) = image_ids_of_pair(raw.pair_id);
-        let config = TwoViewConfig::from_code(raw.config).ok_or_else(|| {
-            self.bad(format!(
-                "two-view geometry of pair ({a}, {b}): unknown config {}",
-                raw.config
-            ))
-        })?;
-        let inlier_matches =
-            self.parse_matches(a, b, raw.rows, raw.cols, &raw.data.unwrap_or_default())?;
-        let matrix = |blob: Option<Vec<u8>>, what: &str| -> Result<Matrix3<f64>, DatabaseError> {
-            let blob = blob.unwrap_or_default();
-            if blob.is_empty() {
-                return Ok(Matrix3::zeros());
-            }
-            let v = blob_f64(&blob)
-                .filter(|v| v.len() == 9)
-                .ok_or_else(|| self.bad(format!("pair ({a}, {b}): {what} is not 9 f64s")))?;
-            Ok(Matrix3::from_row_slice(&v))
-        };
-        let q = blob_f64(&raw.qvec.unwrap_or_default()).unwrap_or_default();
-        let t = blob_f64(&raw.tvec.unwrap_or_default()).unwrap_or_default();
-        let cam2_from_cam1 = if q.len() == 4 && t.len() == 3 {
-            quaternion_from_wxyz(q[0], q[1], q[2], q[3])
-                .map(|r| Rigid3::new(r, Vector3::new(t[0], t[1], t[2])))
-        } else {
-            None
-        };
-        Ok(TwoViewGeometry {
-            config,
-            inlier_matches,
-            f: matrix(raw.f, "F")?,
-            e: matrix(raw.e, "E")?,
-            h: matrix(raw.h, "H")?,
-            cam2_from_cam1,
-        })
+        decode_two_view_geometry(&raw)
+            .map_err(|m| self.bad(format!("two-view geometry of pair ({a}, {b}): {m}")))
     }
 }
 
-/// One `two_view_geometries` row before decoding.
-struct RawGeometry {
-    pair_id: u64,
-    rows: i64,
-    cols: i64,
-    data: Option<Vec<u8>>,
-    config: i64,
-    f: Option<Vec<u8>>,
-    e: Option<Vec<u8>>,
-    h: Option<Vec<u8>>,
-    qvec: Option<Vec<u8>>,
-    tvec: Option<Vec<u8>>,
+/// One `two_view_geometries` row before decoding: the columns as SQLite stores them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TwoViewGeometryRow {
+    pub pair_id: u64,
+    /// Number of inlier matches.
+    pub rows: i64,
+    /// Columns of the inlier blob (2).
+    pub cols: i64,
+    /// Inlier matches, rows x 2 u32.
+    pub data: Option<Vec<u8>>,
+    /// `TwoViewConfig` code.
+    pub config: i64,
+    /// F, E, H: 9 f64 each, row-major (empty or NULL for zero).
+    pub f: Option<Vec<u8>>,
+    pub e: Option<Vec<u8>>,
+    pub h: Option<Vec<u8>>,
+    /// `cam2_from_cam1`: 4 f64 (w, x, y, z) and 3 f64.
+    pub qvec: Option<Vec<u8>>,
+    pub tvec: Option<Vec<u8>>,
 }
 
-impl RawGeometry {
+impl TwoViewGeometryRow {
     fn from_row(r: &rusqlite::Row) -> rusqlite::Result<Self> {
         Ok(Self {
             pair_id: r.get::<_, i64>(0)? as u64,
@@ -1008,6 +891,155 @@ impl RawGeometry {
             tvec: r.get(9)?,
         })
     }
+}
+
+/// `rows * cols * item` bytes, or an error naming the shape when it is negative or overflows.
+fn blob_len(rows: i64, cols: i64, item: usize) -> Result<usize, String> {
+    let (Ok(r), Ok(c)) = (usize::try_from(rows), usize::try_from(cols)) else {
+        return Err(format!("negative size {rows} x {cols}"));
+    };
+    r.checked_mul(c)
+        .and_then(|n| n.checked_mul(item))
+        .ok_or_else(|| format!("size {rows} x {cols} overflows"))
+}
+
+/// Decodes a `keypoints` row (rows x 2, 4 or 6 f32). 2-column rows (x, y) get an identity
+/// shape; 4-column rows (x, y, scale, orientation) are converted as COLMAP does. The error is a
+/// message without the database name.
+pub fn decode_keypoints(rows: i64, cols: i64, blob: &[u8]) -> Result<Vec<Keypoint>, String> {
+    let len = blob_len(rows, cols, 4)?;
+    if ![2, 4, 6].contains(&cols) || blob.len() != len {
+        return Err(format!(
+            "{rows} x {cols} does not fit a {}-byte f32 blob (2, 4 or 6 columns)",
+            blob.len()
+        ));
+    }
+    let v: Vec<f32> = blob
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    Ok(v.chunks_exact(cols as usize)
+        .map(|r| match r.len() {
+            2 => Keypoint {
+                x: r[0],
+                y: r[1],
+                a11: 1.0,
+                a12: 0.0,
+                a21: 0.0,
+                a22: 1.0,
+            },
+            4 => {
+                let (s, c) = r[3].sin_cos();
+                Keypoint {
+                    x: r[0],
+                    y: r[1],
+                    a11: r[2] * c,
+                    a12: -r[2] * s,
+                    a21: r[2] * s,
+                    a22: r[2] * c,
+                }
+            }
+            _ => Keypoint {
+                x: r[0],
+                y: r[1],
+                a11: r[2],
+                a12: r[3],
+                a21: r[4],
+                a22: r[5],
+            },
+        })
+        .collect())
+}
+
+/// Decodes a `descriptors` row (rows x 128 u8). The error is a message without the database
+/// name.
+pub fn decode_descriptors(rows: i64, cols: i64, blob: &[u8]) -> Result<Vec<Descriptor>, String> {
+    let len = blob_len(rows, cols, 1)?;
+    if cols != 128 || blob.len() != len {
+        return Err(format!(
+            "{rows} x {cols} does not fit a {}-byte blob of 128-byte rows",
+            blob.len()
+        ));
+    }
+    Ok(blob
+        .chunks_exact(128)
+        .map(|c| {
+            let mut d = [0u8; 128];
+            d.copy_from_slice(c);
+            d
+        })
+        .collect())
+}
+
+/// Decodes a `matches` blob or the inliers of a `two_view_geometries` row (rows x 2 u32; an
+/// empty row may have any column count). The error is a message without the database name.
+pub fn decode_matches(rows: i64, cols: i64, blob: &[u8]) -> Result<Vec<FeatureMatch>, String> {
+    let len = blob_len(rows, 2, 4);
+    if len.is_err() || (rows > 0 && cols != 2) || len != Ok(blob.len()) {
+        return Err(format!(
+            "{rows} x {cols} does not fit a {}-byte blob of u32 pairs",
+            blob.len()
+        ));
+    }
+    Ok(blob
+        .chunks_exact(8)
+        .map(|c| FeatureMatch {
+            idx1: u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+            idx2: u32::from_le_bytes([c[4], c[5], c[6], c[7]]),
+        })
+        .collect())
+}
+
+/// Decodes a `two_view_geometries` row (seen from the pair's smaller image id). A missing or
+/// zero quaternion gives no relative pose, as COLMAP 3.8 stores for uncalibrated pairs. The
+/// error is a message without the database name.
+pub fn decode_two_view_geometry(raw: &TwoViewGeometryRow) -> Result<TwoViewGeometry, String> {
+    let config = TwoViewConfig::from_code(raw.config)
+        .ok_or_else(|| format!("unknown config {}", raw.config))?;
+    let inlier_matches = decode_matches(raw.rows, raw.cols, raw.data.as_deref().unwrap_or(&[]))?;
+    let matrix = |blob: &Option<Vec<u8>>, what: &str| -> Result<Matrix3<f64>, String> {
+        let blob = blob.as_deref().unwrap_or(&[]);
+        if blob.is_empty() {
+            return Ok(Matrix3::zeros());
+        }
+        let v = blob_f64(blob)
+            .filter(|v| v.len() == 9)
+            .ok_or_else(|| format!("{what} is not 9 f64s"))?;
+        Ok(Matrix3::from_row_slice(&v))
+    };
+    let q = blob_f64(raw.qvec.as_deref().unwrap_or(&[])).unwrap_or_default();
+    let t = blob_f64(raw.tvec.as_deref().unwrap_or(&[])).unwrap_or_default();
+    let cam2_from_cam1 = if q.len() == 4 && t.len() == 3 {
+        quaternion_from_wxyz(q[0], q[1], q[2], q[3])
+            .map(|r| Rigid3::new(r, Vector3::new(t[0], t[1], t[2])))
+    } else {
+        None
+    };
+    Ok(TwoViewGeometry {
+        config,
+        inlier_matches,
+        f: matrix(&raw.f, "F")?,
+        e: matrix(&raw.e, "E")?,
+        h: matrix(&raw.h, "H")?,
+        cam2_from_cam1,
+    })
+}
+
+/// Decodes a camera `params` blob (f64s) for a model id; checks the id and the count. The
+/// error is a message without the database name.
+pub fn decode_camera_params(model: i64, blob: &[u8]) -> Result<(CameraModelId, Vec<f64>), String> {
+    let model_id = CameraModelId::from_id(i32::try_from(model).unwrap_or(-1))
+        .ok_or_else(|| format!("unknown model id {model}"))?;
+    let params = blob_f64(blob).ok_or("params blob is not f64s")?;
+    if params.len() != model_id.num_params() {
+        return Err(format!(
+            "{} needs {} params, blob has {}",
+            model_id.name(),
+            model_id.num_params(),
+            params.len()
+        ));
+    }
+    Ok((model_id, params))
 }
 
 fn sqlite(path: &Path, source: rusqlite::Error) -> DatabaseError {

@@ -5,6 +5,12 @@
 //! primitive (embedded or external), and custom vertex attributes `_NAME` as face attributes
 //! `name` (lower case; the value at a face's first corner), which is how `write_glb` stores
 //! per-face integers.
+//!
+//! The `gltf` crate trusts accessors once the JSON validates: a wrong component type reaches an
+//! `unreachable!()`, a zero count or a huge stride overflows, a buffer view past its buffer
+//! overflows, and an undecodable percent-escape in a URI unwraps. So every buffer view, every
+//! URI and each accessor we read is checked here first (`check_views`, `check_uris`,
+//! `check_accessor`), and sparse accessors are refused.
 
 use std::path::Path;
 
@@ -74,6 +80,108 @@ struct Reader<'d> {
     images: &'d [gltf::image::Data],
     parts: Vec<Part>,
     texture: Option<Texture>,
+    /// Nodes already visited: glTF nodes form trees, and a node reached twice (a shared child,
+    /// a cycle) would otherwise multiply the work exponentially with the depth.
+    visited: Vec<bool>,
+}
+
+use gltf::accessor::{DataType, Dimensions};
+
+/// Checks that every buffer view lies inside its buffer's data, so no slice bound overflows.
+fn check_views(doc: &gltf::Document, buffers: &[gltf::buffer::Data]) -> Result<(), String> {
+    for view in doc.views() {
+        let len = buffers.get(view.buffer().index()).map_or(0, |d| d.len());
+        let end = view.offset().checked_add(view.length());
+        if end.is_none_or(|e| e > len) {
+            return Err(format!(
+                "buffer view {} (offset {}, length {}) runs past its buffer ({len} bytes)",
+                view.index(),
+                view.offset(),
+                view.length()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `uri` percent-decodes to UTF-8 (the `gltf` crate unwraps that decoding for
+/// relative URIs).
+fn percent_decodes_to_utf8(uri: &str) -> bool {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    std::str::from_utf8(&out).is_ok()
+}
+
+/// Rejects buffer and image URIs that the `gltf` crate would panic on.
+fn check_uris(doc: &gltf::Document) -> Result<(), String> {
+    let json = doc.as_json();
+    let buffer_uris = json.buffers.iter().filter_map(|b| b.uri.as_deref());
+    let image_uris = json.images.iter().filter_map(|i| i.uri.as_deref());
+    for uri in buffer_uris.chain(image_uris) {
+        if !uri.contains(':') && !percent_decodes_to_utf8(uri) {
+            return Err(format!("URI '{uri}' does not percent-decode to UTF-8"));
+        }
+    }
+    Ok(())
+}
+
+/// Checks an accessor before the `gltf` crate reads it: a type glTF allows for `what`, not
+/// sparse, a buffer view, at least one element, and every element inside the view.
+fn check_accessor(
+    acc: &gltf::Accessor<'_>,
+    what: &str,
+    allowed: &[(DataType, Dimensions)],
+) -> Result<(), String> {
+    let i = acc.index();
+    let kind = (acc.data_type(), acc.dimensions());
+    if !allowed.contains(&kind) {
+        return Err(format!(
+            "{what} accessor {i} is {:?} {:?}, which glTF does not allow there",
+            kind.0, kind.1
+        ));
+    }
+    if acc.sparse().is_some() {
+        return Err(format!("{what} accessor {i} is sparse (not supported)"));
+    }
+    let view = acc
+        .view()
+        .ok_or_else(|| format!("{what} accessor {i} has no buffer view (not supported)"))?;
+    let count = acc.count();
+    if count == 0 {
+        return Err(format!("{what} accessor {i} has count 0"));
+    }
+    let elem = acc.size();
+    let stride = view.stride().unwrap_or(elem);
+    if stride < elem {
+        return Err(format!(
+            "{what} accessor {i}: stride {stride} is smaller than its {elem}-byte elements"
+        ));
+    }
+    let end = stride
+        .checked_mul(count - 1)
+        .and_then(|b| b.checked_add(elem))
+        .and_then(|b| b.checked_add(acc.offset()));
+    if end.is_none_or(|e| e > view.length()) {
+        return Err(format!(
+            "{what} accessor {i} ({count} elements, offset {}, stride {stride}) runs past its {}-byte buffer view",
+            acc.offset(),
+            view.length()
+        ));
+    }
+    Ok(())
 }
 
 impl Reader<'_> {
@@ -85,6 +193,15 @@ impl Reader<'_> {
     ) -> Result<(), String> {
         if depth > 64 {
             return Err("node hierarchy deeper than 64 (cycle?)".into());
+        }
+        match self.visited.get_mut(node.index()) {
+            Some(seen) if !*seen => *seen = true,
+            _ => {
+                return Err(format!(
+                    "node {} is reached twice (glTF nodes must form trees)",
+                    node.index()
+                ))
+            }
         }
         let local = node.transform().matrix();
         let world = parent * Matrix4::from_fn(|r, c| local[c][r]);
@@ -104,8 +221,30 @@ impl Reader<'_> {
         prim: &gltf::Primitive<'_>,
         world: &Matrix4<f32>,
     ) -> Result<(), String> {
+        use gltf::Semantic;
+        use DataType::{F32, U16, U32, U8};
+        use Dimensions::{Scalar, Vec2, Vec3, Vec4};
         let buffers = self.buffers;
         let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d.0[..]);
+        if let Some(acc) = prim.indices() {
+            check_accessor(&acc, "index", &[(U8, Scalar), (U16, Scalar), (U32, Scalar)])?;
+        }
+        for (semantic, acc) in prim.attributes() {
+            match semantic {
+                Semantic::Positions => check_accessor(&acc, "POSITION", &[(F32, Vec3)])?,
+                Semantic::Normals => check_accessor(&acc, "NORMAL", &[(F32, Vec3)])?,
+                Semantic::Colors(0) => {
+                    let ok = [U8, U16, F32].map(|t| [(t, Vec3), (t, Vec4)]).concat();
+                    check_accessor(&acc, "COLOR_0", &ok)?
+                }
+                Semantic::TexCoords(0) => {
+                    check_accessor(&acc, "TEXCOORD_0", &[(F32, Vec2), (U8, Vec2), (U16, Vec2)])?
+                }
+                // Read as floats below; `write_glb` stores them as FLOAT SCALAR.
+                Semantic::Extras(_) => check_accessor(&acc, "custom", &[(F32, Scalar)])?,
+                _ => {}
+            }
+        }
         let reader = prim.reader(get);
         let Some(pos) = reader.read_positions() else {
             return Ok(());
@@ -257,11 +396,41 @@ fn merge(parts: Vec<Part>) -> Mesh {
 pub fn read_gltf(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
     let path = path.as_ref();
     let bytes = super::read_file(path)?;
+    decode_gltf(&bytes, path, path.parent())
+}
+
+/// Decodes a `.gltf` or `.glb` held in memory; `path` names it in errors. Only embedded
+/// (GLB chunk or data-URI) buffers and images are read: external files are refused.
+pub fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Mesh, RasterError> {
+    decode_gltf(bytes, path, None)
+}
+
+/// `base`: the folder external URIs are resolved against (`None` refuses them).
+fn decode_gltf(bytes: &[u8], path: &Path, base: Option<&Path>) -> Result<Mesh, RasterError> {
     let invalid = |e: gltf::Error| file_error(path, format!("invalid glTF: {e}"));
-    let gltf::Gltf {
-        document: doc,
-        blob,
-    } = gltf::Gltf::from_slice(&bytes).map_err(invalid)?;
+    // gltf-json's validation indexes the POSITION accessor before checking the index, so
+    // parse unvalidated, check those indices, then validate.
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(invalid)?;
+    let json = document.into_json();
+    let num_accessors = json.accessors.len();
+    for (mi, mesh) in json.meshes.iter().enumerate() {
+        for (pi, prim) in mesh.primitives.iter().enumerate() {
+            let position = gltf::json::validation::Checked::Valid(gltf::Semantic::Positions);
+            if let Some(index) = prim.attributes.get(&position) {
+                if index.value() >= num_accessors {
+                    return Err(file_error(
+                        path,
+                        format!(
+                            "mesh {mi} primitive {pi}: POSITION accessor {} does not exist ({num_accessors} accessors)",
+                            index.value()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    let doc = gltf::Document::from_json(json).map_err(invalid)?;
     // gltf 1.4 panics on images that lack both a URI and a typed buffer view: reject them first.
     for (i, img) in doc.as_json().images.iter().enumerate() {
         let ok = match img.buffer_view {
@@ -275,8 +444,9 @@ pub fn read_gltf(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
             ));
         }
     }
-    let base = path.parent();
+    check_uris(&doc).map_err(|m| file_error(path, m))?;
     let buffers = gltf::import_buffers(&doc, base, blob).map_err(invalid)?;
+    check_views(&doc, &buffers).map_err(|m| file_error(path, m))?;
     let images = gltf::import_images(&doc, base, &buffers).map_err(invalid)?;
     let scene = doc
         .default_scene()
@@ -287,6 +457,7 @@ pub fn read_gltf(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
         images: &images,
         parts: Vec::new(),
         texture: None,
+        visited: vec![false; doc.nodes().len()],
     };
     for node in scene.nodes() {
         reader

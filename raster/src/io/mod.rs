@@ -19,10 +19,11 @@ pub use enriched_glb::{
     HsiOverlay, LayerSampling, Marker, MarkerGroup,
 };
 pub use glb::{write_glb, ExtraNode, GlbOptions, TextureEncoding};
-pub use gltf_read::read_gltf;
-pub use obj::{read_obj, write_obj};
+pub use gltf_read::{parse_gltf, read_gltf};
+pub use obj::{parse_obj, read_obj, write_obj};
 pub use ply::{
-    read_ply, read_point_cloud, write_ply, write_point_cloud_ply, PlyFormat, PointCloud, PointViews,
+    parse_ply, parse_point_cloud, read_ply, read_point_cloud, write_ply, write_point_cloud_ply,
+    PlyFormat, PointCloud, PointViews,
 };
 pub use texture::load_texture;
 

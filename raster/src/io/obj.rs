@@ -76,8 +76,19 @@ fn parse_mtl(path: &Path) -> Result<HashMap<String, PathBuf>, RasterError> {
 /// Reads an OBJ mesh with its first diffuse texture.
 pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
     let path = path.as_ref();
-    let bytes = read_file(path)?;
-    let text = String::from_utf8_lossy(&bytes);
+    decode_obj(&read_file(path)?, path, true)
+}
+
+/// Decodes an OBJ held in memory; `path` names it in errors. Material libraries are not
+/// opened (no file is read), so the mesh has no texture; `usemtl` still numbers the faces'
+/// materials.
+pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, RasterError> {
+    decode_obj(bytes, path, false)
+}
+
+/// `load_materials`: whether `mtllib` files (and the texture they name) are read.
+fn decode_obj(bytes: &[u8], path: &Path, load_materials: bool) -> Result<Mesh, RasterError> {
+    let text = String::from_utf8_lossy(bytes);
     let dir = path.parent().unwrap_or(Path::new("."));
 
     let mut positions: Vec<Point3<f32>> = Vec::new();
@@ -179,7 +190,7 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
                     face_material.push(current_material.map_or(-1, |m| m as i32));
                 }
             }
-            "mtllib" => {
+            "mtllib" if load_materials => {
                 for name in words {
                     materials.extend(parse_mtl(&dir.join(name)).map_err(|e| {
                         file_error(path, format!("line {line_no}: material library: {e}"))

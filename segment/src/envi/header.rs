@@ -206,8 +206,11 @@ impl EnviHeader {
                 Some(v) => split_list(v)
                     .iter()
                     .map(|s| {
+                        // NaN or infinite wavelengths would poison band selection downstream.
                         s.parse::<f64>()
-                            .map_err(|_| format!("`{key}` has a non-numeric entry `{s}`"))
+                            .ok()
+                            .filter(|v| v.is_finite())
+                            .ok_or_else(|| format!("`{key}` has a non-numeric entry `{s}`"))
                     })
                     .collect::<std::result::Result<Vec<_>, _>>()
                     .map(Some),
@@ -239,8 +242,11 @@ impl EnviHeader {
                     // Some writers store floats here ("70.0").
                     let b = s
                         .parse::<f64>()
-                        .map_err(|_| format!("`default bands` has a bad entry `{s}`"))?;
-                    if b < 1.0 || b as usize > bands {
+                        .ok()
+                        .filter(|b| b.fract() == 0.0)
+                        .ok_or_else(|| format!("`default bands` has a bad entry `{s}`"))?;
+                    // `b < 1.0` alone lets NaN through, and NaN as usize is band 0.
+                    if !(b >= 1.0 && b <= bands as f64) {
                         return Err(format!("`default bands` entry {s} is outside 1..={bands}"));
                     }
                     out.push(b as usize);

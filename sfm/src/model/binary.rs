@@ -23,10 +23,44 @@ use super::{
 
 /// Reads a COLMAP binary model from a folder.
 pub fn read_binary(dir: &Path) -> Result<Reconstruction, ModelError> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read(&path).map_err(|e| ModelError::io(&path, e))
+    };
+    let cameras = read("cameras.bin")?;
+    let images = read("images.bin")?;
+    let points3d = read("points3D.bin")?;
+    parse_binary(
+        &BinaryModelFiles {
+            cameras: &cameras,
+            images: &images,
+            points3d: &points3d,
+        },
+        dir,
+    )
+}
+
+/// The contents of the three files of a COLMAP binary model.
+#[derive(Debug, Clone, Copy)]
+pub struct BinaryModelFiles<'a> {
+    /// `cameras.bin`.
+    pub cameras: &'a [u8],
+    /// `images.bin`.
+    pub images: &'a [u8],
+    /// `points3D.bin`.
+    pub points3d: &'a [u8],
+}
+
+/// Decodes a COLMAP binary model held in memory; errors name the files as if they were in
+/// `dir`.
+pub fn parse_binary(
+    files: &BinaryModelFiles<'_>,
+    dir: &Path,
+) -> Result<Reconstruction, ModelError> {
     let mut rec = Reconstruction::new();
     let path = dir.join("cameras.bin");
-    let bytes = std::fs::read(&path).map_err(|e| ModelError::io(&path, e))?;
-    let mut r = Reader::new(&path, &bytes);
+    let bytes = files.cameras;
+    let mut r = Reader::new(&path, bytes);
     for _ in 0..r.count(24)? {
         let id = CameraId(r.u32()?);
         let model_id = r.i32()?;
@@ -44,8 +78,8 @@ pub fn read_binary(dir: &Path) -> Result<Reconstruction, ModelError> {
     r.finish()?;
 
     let path = dir.join("images.bin");
-    let bytes = std::fs::read(&path).map_err(|e| ModelError::io(&path, e))?;
-    let mut r = Reader::new(&path, &bytes);
+    let bytes = files.images;
+    let mut r = Reader::new(&path, bytes);
     for _ in 0..r.count(73)? {
         let id = ImageId(r.u32()?);
         let q = [r.f64()?, r.f64()?, r.f64()?, r.f64()?];
@@ -78,8 +112,8 @@ pub fn read_binary(dir: &Path) -> Result<Reconstruction, ModelError> {
     r.finish()?;
 
     let path = dir.join("points3D.bin");
-    let bytes = std::fs::read(&path).map_err(|e| ModelError::io(&path, e))?;
-    let mut r = Reader::new(&path, &bytes);
+    let bytes = files.points3d;
+    let mut r = Reader::new(&path, bytes);
     for _ in 0..r.count(43)? {
         let id = Point3dId(r.u64()?);
         let xyz = Point3::new(r.f64()?, r.f64()?, r.f64()?);

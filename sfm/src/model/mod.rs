@@ -34,14 +34,16 @@ use std::collections::BTreeMap;
 use nalgebra::{Point2, Point3};
 use sherd_raster::{Camera, Rigid3};
 
-pub use binary::{read_binary, write_binary};
+pub use binary::{parse_binary, read_binary, write_binary, BinaryModelFiles};
 pub use compare::{compare, CompareOptions, Comparison, ErrorSummary, ImageError};
 pub use error::ModelError;
 pub use ground_truth::{read_any, read_middlebury, read_strecha};
 pub use io::{detect_format, read_model, write_model, ModelFormat};
 pub use rig::{Frame, FrameId, Rig, RigId, RigSensor, SensorRef};
 pub use stats::{max_pairwise_distance, ReprojectionStats};
-pub use text::{read_text, write_text, write_text_dialect, TextDialect};
+pub use text::{
+    parse_text, read_text, write_text, write_text_dialect, TextDialect, TextModelFiles,
+};
 
 id_type!(
     /// A camera id (COLMAP `camera_t`).

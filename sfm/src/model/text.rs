@@ -19,28 +19,62 @@ use super::{
 
 /// Reads a COLMAP text model from a folder (3.x, or 4.x with `rigs.txt` and `frames.txt`).
 pub fn read_text(dir: &Path) -> Result<Reconstruction, ModelError> {
+    let cameras = read_to_string(&dir.join("cameras.txt"))?;
+    let images = read_to_string(&dir.join("images.txt"))?;
+    let points3d = read_to_string(&dir.join("points3D.txt"))?;
+    let optional = |name: &str| {
+        let path = dir.join(name);
+        path.is_file().then(|| read_to_string(&path)).transpose()
+    };
+    let rigs = optional("rigs.txt")?;
+    let frames = optional("frames.txt")?;
+    parse_text(
+        &TextModelFiles {
+            cameras: &cameras,
+            images: &images,
+            points3d: &points3d,
+            rigs: rigs.as_deref(),
+            frames: frames.as_deref(),
+        },
+        dir,
+    )
+}
+
+/// The contents of the files of a COLMAP text model.
+#[derive(Debug, Clone, Copy)]
+pub struct TextModelFiles<'a> {
+    /// `cameras.txt`.
+    pub cameras: &'a str,
+    /// `images.txt`.
+    pub images: &'a str,
+    /// `points3D.txt`.
+    pub points3d: &'a str,
+    /// `rigs.txt` (COLMAP 4.x), if present.
+    pub rigs: Option<&'a str>,
+    /// `frames.txt` (COLMAP 4.x), if present.
+    pub frames: Option<&'a str>,
+}
+
+/// Decodes a COLMAP text model held in memory; errors name the files as if they were in
+/// `dir`.
+pub fn parse_text(files: &TextModelFiles<'_>, dir: &Path) -> Result<Reconstruction, ModelError> {
     let mut rec = Reconstruction::new();
-    let path = dir.join("cameras.txt");
-    for camera in parse_cameras(&path, &read_to_string(&path)?)? {
+    for camera in parse_cameras(&dir.join("cameras.txt"), files.cameras)? {
         rec.cameras.insert(camera.id, camera);
     }
-    let path = dir.join("images.txt");
-    for image in parse_images(&path, &read_to_string(&path)?)? {
+    for image in parse_images(&dir.join("images.txt"), files.images)? {
         rec.images.insert(image.id, image);
     }
-    let path = dir.join("points3D.txt");
-    for (id, point) in parse_points(&path, &read_to_string(&path)?)? {
+    for (id, point) in parse_points(&dir.join("points3D.txt"), files.points3d)? {
         rec.points3d.insert(id, point);
     }
-    let rigs_path = dir.join("rigs.txt");
-    if rigs_path.is_file() {
-        for rig in parse_rigs(&rigs_path, &read_to_string(&rigs_path)?)? {
+    if let Some(text) = files.rigs {
+        for rig in parse_rigs(&dir.join("rigs.txt"), text)? {
             rec.rigs.insert(rig.id, rig);
         }
     }
-    let frames_path = dir.join("frames.txt");
-    if frames_path.is_file() {
-        for frame in parse_frames(&frames_path, &read_to_string(&frames_path)?)? {
+    if let Some(text) = files.frames {
+        for frame in parse_frames(&dir.join("frames.txt"), text)? {
             rec.frames.insert(frame.id, frame);
         }
     }
@@ -311,7 +345,9 @@ fn parse_rigs(path: &Path, text: &str) -> Result<Vec<Rig>, ModelError> {
             return Err(t.err("a rig needs at least its reference sensor"));
         }
         let ref_sensor = parse_sensor(&mut t)?;
-        let mut sensors = Vec::with_capacity(num_sensors - 1);
+        // The count comes from the file: cap the preallocation (each sensor takes tokens that
+        // the loop below checks exist).
+        let mut sensors = Vec::with_capacity((num_sensors - 1).min(1024));
         for _ in 1..num_sensors {
             let sensor = parse_sensor(&mut t)?;
             let has_pose: u8 = t.next("HAS_POSE")?;

@@ -118,6 +118,16 @@ fn decode_with<S: Source>(
     body_len: usize,
 ) -> Result<PlyData, String> {
     let mut out = PlyData::default();
+    if header
+        .elements
+        .iter()
+        .filter(|e| e.name == "vertex")
+        .count()
+        > 1
+    {
+        // A second vertex element would leave positions and attributes of different lengths.
+        return Err("more than one vertex element".into());
+    }
     for element in &header.elements {
         let result = match element.name.as_str() {
             "vertex" => decode_vertices(src, element, want, body_len, &mut out),
@@ -130,6 +140,11 @@ fn decode_with<S: Source>(
 }
 
 fn skip_element<S: Source>(src: &mut S, element: &Element) -> Result<(), String> {
+    // A record without properties takes no bytes: looping over a huge count of them would
+    // hang on a lying header while reading nothing.
+    if element.props.is_empty() {
+        return Ok(());
+    }
     for i in 0..element.count {
         for p in &element.props {
             skip_property(src, p.kind).map_err(|e| format!("record {i}: {e}"))?;

@@ -67,10 +67,13 @@ impl PointCloud {
     }
 }
 
-fn decode_file(path: &Path, want: Want) -> Result<(PlyData, Vec<String>), RasterError> {
-    let data = read_file(path)?;
-    let header = header::parse_header(&data).map_err(|m| file_error(path, m))?;
-    let ply = decode::decode(&data, &header, want).map_err(|m| file_error(path, m))?;
+fn decode_bytes(
+    path: &Path,
+    data: &[u8],
+    want: Want,
+) -> Result<(PlyData, Vec<String>), RasterError> {
+    let header = header::parse_header(data).map_err(|m| file_error(path, m))?;
+    let ply = decode::decode(data, &header, want).map_err(|m| file_error(path, m))?;
     if let Some(i) = ply
         .positions
         .iter()
@@ -87,8 +90,15 @@ fn decode_file(path: &Path, want: Want) -> Result<(PlyData, Vec<String>), Raster
 /// Reads the vertices of a PLY file as a point cloud (faces are skipped).
 pub fn read_point_cloud(path: impl AsRef<Path>) -> Result<PointCloud, RasterError> {
     let path = path.as_ref();
-    let (ply, _) = decode_file(
+    parse_point_cloud(&read_file(path)?, path)
+}
+
+/// Decodes the vertices of a PLY file held in memory as a point cloud; `path` names it in
+/// errors.
+pub fn parse_point_cloud(data: &[u8], path: &Path) -> Result<PointCloud, RasterError> {
+    let (ply, _) = decode_bytes(
         path,
+        data,
         Want {
             faces: false,
             views: true,
@@ -110,8 +120,29 @@ pub fn read_point_cloud(path: impl AsRef<Path>) -> Result<PointCloud, RasterErro
 /// Reads a PLY mesh (a file without faces gives a mesh with no faces).
 pub fn read_ply(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
     let path = path.as_ref();
-    let (ply, comments) = decode_file(
+    let (mut mesh, comments) = mesh_from_bytes(&read_file(path)?, path)?;
+    if let Some(name) = comments
+        .iter()
+        .find_map(|c| c.strip_prefix("TextureFile").map(str::trim))
+        .filter(|name| !name.is_empty())
+    {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        mesh.texture = Some(super::texture::load_texture(&dir.join(name))?);
+    }
+    Ok(mesh)
+}
+
+/// Decodes a PLY mesh held in memory; `path` names it in errors. A `TextureFile` comment is
+/// not followed (no file is opened): the mesh has no texture.
+pub fn parse_ply(data: &[u8], path: &Path) -> Result<Mesh, RasterError> {
+    mesh_from_bytes(data, path).map(|(mesh, _)| mesh)
+}
+
+/// The mesh of a PLY file and its header comments.
+fn mesh_from_bytes(data: &[u8], path: &Path) -> Result<(Mesh, Vec<String>), RasterError> {
+    let (ply, comments) = decode_bytes(
         path,
+        data,
         Want {
             faces: true,
             views: false,
@@ -129,16 +160,6 @@ pub fn read_ply(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
             format!("face {fi} refers to vertex out of range ({f:?}, {n} vertices)"),
         ));
     }
-    let texture = match comments
-        .iter()
-        .find_map(|c| c.strip_prefix("TextureFile").map(str::trim))
-    {
-        Some(name) if !name.is_empty() => {
-            let dir = path.parent().unwrap_or(Path::new("."));
-            Some(super::texture::load_texture(&dir.join(name))?)
-        }
-        _ => None,
-    };
     let mut mesh = Mesh {
         positions: ply.positions,
         faces: ply.triangles,
@@ -155,8 +176,7 @@ pub fn read_ply(path: impl AsRef<Path>) -> Result<Mesh, RasterError> {
     if !ply.corner_uvs.is_empty() {
         mesh = split_by_corner_uv(mesh, &ply.corner_uvs);
     }
-    mesh.texture = texture;
-    Ok(mesh)
+    Ok((mesh, comments))
 }
 
 /// Gives every distinct (vertex, corner UV) pair its own vertex, so that per-corner UVs become
