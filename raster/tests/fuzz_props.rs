@@ -253,7 +253,7 @@ fn format() -> impl Strategy<Value = PlyFormat> {
 /// GLB container of a JSON chunk and a BIN chunk (lengths made consistent).
 fn pack_glb(json: &[u8], bin: &[u8]) -> Vec<u8> {
     let mut j = json.to_vec();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let total = 12 + 8 + j.len() + 8 + bin.len();
@@ -441,13 +441,15 @@ fn gltf_uri_that_does_not_percent_decode_is_an_error() {
 fn gltf_shared_child_node_is_an_error() {
     // Node 1 is a child of node 0 twice: without the visited check, 64 levels of this would
     // take 2^64 visits.
-    let mut m = Mesh::default();
-    m.positions = vec![
-        Point3::origin(),
-        Point3::new(1.0, 0.0, 0.0),
-        Point3::new(0.0, 1.0, 0.0),
-    ];
-    m.faces = vec![[0, 1, 2]];
+    let m = Mesh {
+        positions: vec![
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ],
+        faces: vec![[0, 1, 2]],
+        ..Mesh::default()
+    };
     let glb = encode_glb(&m, &GlbOptions::default()).unwrap();
     let (json, bin) = unpack_glb(&glb);
     let mut doc: serde_json::Value = serde_json::from_slice(&json).unwrap();
@@ -459,4 +461,22 @@ fn gltf_shared_child_node_is_an_error() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("reached twice"), "{err}");
+}
+
+#[test]
+fn glb_header_with_a_length_under_12_is_an_error() {
+    // Found by the `glb` fuzz target: gltf computed `length - 12` unchecked.
+    for len in [0u32, 11] {
+        let mut glb = b"glTF".to_vec();
+        glb.extend_from_slice(&2u32.to_le_bytes());
+        glb.extend_from_slice(&len.to_le_bytes());
+        let err = parse_gltf(&glb, Path::new("short.glb"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("short.glb") && err.contains("12 bytes"),
+            "{err}"
+        );
+    }
+    assert!(parse_gltf(b"glTF\x02\0\0", Path::new("short.glb")).is_err());
 }

@@ -408,6 +408,19 @@ pub fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Mesh, RasterError> {
 /// `base`: the folder external URIs are resolved against (`None` refuses them).
 fn decode_gltf(bytes: &[u8], path: &Path, base: Option<&Path>) -> Result<Mesh, RasterError> {
     let invalid = |e: gltf::Error| file_error(path, format!("invalid glTF: {e}"));
+    // gltf 1.4 subtracts the 12-byte GLB header from the declared length unchecked (an
+    // overflow panic in debug builds).
+    if bytes.starts_with(b"glTF") {
+        let declared = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if declared.is_none_or(|n| n < 12) {
+            return Err(file_error(
+                path,
+                "GLB header is truncated or declares a length under its own 12 bytes",
+            ));
+        }
+    }
     // gltf-json's validation indexes the POSITION accessor before checking the index, so
     // parse unvalidated, check those indices, then validate.
     let gltf::Gltf { document, blob } =
