@@ -534,37 +534,6 @@ fn model_with_camera(dir: &Path, w: u64, h: u64) -> PathBuf {
     dir.to_path_buf()
 }
 
-/// A PNG that is valid up to its header and claims `w x h` (a few hundred bytes on disk).
-fn lying_png(path: &Path, w: u32, h: u32) {
-    let img = image::RgbImage::new(8, 8);
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .unwrap();
-    bytes[16..20].copy_from_slice(&w.to_be_bytes());
-    bytes[20..24].copy_from_slice(&h.to_be_bytes());
-    let crc = crc32(&bytes[12..29]);
-    bytes[29..33].copy_from_slice(&crc.to_be_bytes());
-    std::fs::write(path, bytes).unwrap();
-}
-
-fn crc32(data: &[u8]) -> u32 {
-    let mut crc = 0xffff_ffffu32;
-    for &b in data {
-        crc ^= b as u32;
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xedb8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
-}
-
 fn size_cases(f: &Fixture, work: &Path) -> Vec<SizeCase> {
     let mut cases = Vec::new();
     let out = work.join("out");
@@ -756,7 +725,7 @@ fn size_cases(f: &Fixture, work: &Path) -> Vec<SizeCase> {
             std::fs::copy(&p, photos.join(p.file_name().unwrap())).unwrap();
         }
         let liar = photos.join("el00_az000.png");
-        lying_png(&liar, w, h);
+        std::fs::write(&liar, sherd_io::fault::png_claiming(w, h)).unwrap();
         let db = work.join(format!("liar_{w}.db"));
         // features and sparse skip an unreadable photo, naming it, as COLMAP does; the others
         // need every photo of the model and refuse.

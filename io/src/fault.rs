@@ -1,4 +1,4 @@
-//! Fault injection for tests: with `SHERD_FAULT_DISK_FULL_AFTER=N` in the environment, the atomic
+//! Fault injection for tests: hostile inputs ([`png_claiming`]) and, with `SHERD_FAULT_DISK_FULL_AFTER=N` in the environment, the atomic
 //! writer fails with ENOSPC ("disk full") once the process has written N bytes through it. Used by
 //! the hostile-input suite where no small file system can be mounted; unset, it costs one relaxed
 //! atomic load per write.
@@ -30,4 +30,40 @@ pub(crate) fn charge(len: usize) -> std::io::Result<()> {
         return Err(std::io::Error::from_raw_os_error(28));
     }
     Ok(())
+}
+
+/// PNG's chunk CRC (ISO 3309).
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = 0xffff_ffffu32;
+    for &b in bytes {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xedb8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// A PNG of a few dozen bytes whose (valid) header claims `width x height` RGB pixels, with
+/// no image data: a lying file for tests of the size guard.
+pub fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+    let mut ihdr = b"IHDR".to_vec();
+    ihdr.extend_from_slice(&width.to_be_bytes());
+    ihdr.extend_from_slice(&height.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
+    let mut bytes = b"\x89PNG\r\n\x1a\n".to_vec();
+    bytes.extend_from_slice(&13u32.to_be_bytes());
+    bytes.extend_from_slice(&ihdr);
+    bytes.extend_from_slice(&crc32(&ihdr).to_be_bytes());
+    // An empty IDAT and IEND: decoders read the header up to the first IDAT.
+    for name in [b"IDAT", b"IEND"] {
+        bytes.extend_from_slice(&0u32.to_be_bytes());
+        bytes.extend_from_slice(name);
+        bytes.extend_from_slice(&crc32(name).to_be_bytes());
+    }
+    bytes
 }

@@ -30,11 +30,7 @@ fn decoding_checks_the_header_first() {
     assert_eq!(sherd_io::decode_image(&ok).unwrap().width(), 4);
 
     // A PNG header that claims 100000 x 100000 is refused before decoding.
-    let mut bytes = std::fs::read(&ok).unwrap();
-    bytes[16..20].copy_from_slice(&100_000u32.to_be_bytes());
-    bytes[20..24].copy_from_slice(&100_000u32.to_be_bytes());
-    let crc = crc32(&bytes[12..29]);
-    bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+    let bytes = sherd_io::fault::png_claiming(100_000, 100_000);
     let liar = dir.path().join("liar.png");
     std::fs::write(&liar, &bytes).unwrap();
     let err = sherd_io::decode_image(&liar).unwrap_err().to_string();
@@ -47,20 +43,4 @@ fn decoding_checks_the_header_first() {
     std::fs::write(&truncated, &std::fs::read(&ok).unwrap()[..30]).unwrap();
     let err = sherd_io::decode_image(&truncated).unwrap_err().to_string();
     assert!(err.contains("cut.png"), "{err}");
-}
-
-/// PNG's chunk CRC (ISO 3309), so the lying header is otherwise valid.
-fn crc32(data: &[u8]) -> u32 {
-    let mut crc = 0xffff_ffffu32;
-    for &b in data {
-        crc ^= b as u32;
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xedb8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
 }

@@ -5,39 +5,9 @@ use std::path::Path;
 
 use sherd_mvs::{densify, read_scene, undistort_folder, DensifyOptions, UndistortOptions};
 
-/// Crc-32 (IEEE) of PNG chunks.
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut crc = 0xffff_ffffu32;
-    for &b in bytes {
-        crc ^= b as u32;
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xedb8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
-}
-
 /// A PNG whose header claims `w` x `h` pixels (no image data: only the header is valid).
 fn fake_png_header(path: &Path, w: u32, h: u32) {
-    let mut ihdr = b"IHDR".to_vec();
-    ihdr.extend_from_slice(&w.to_be_bytes());
-    ihdr.extend_from_slice(&h.to_be_bytes());
-    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
-    let mut bytes = b"\x89PNG\r\n\x1a\n".to_vec();
-    bytes.extend_from_slice(&13u32.to_be_bytes());
-    bytes.extend_from_slice(&ihdr);
-    bytes.extend_from_slice(&crc32(&ihdr).to_be_bytes());
-    // An empty IDAT and IEND: decoders read the header up to the first IDAT.
-    for name in [b"IDAT", b"IEND"] {
-        bytes.extend_from_slice(&0u32.to_be_bytes());
-        bytes.extend_from_slice(name);
-        bytes.extend_from_slice(&crc32(name).to_be_bytes());
-    }
-    std::fs::write(path, bytes).unwrap();
+    std::fs::write(path, sherd_io::fault::png_claiming(w, h)).unwrap();
 }
 
 fn write_model(dir: &Path, model: &str, w: u32, h: u32) {
