@@ -17,6 +17,7 @@ pub mod error;
 pub mod fault;
 pub mod image_io;
 pub mod limits;
+pub mod read;
 
 pub use atomic::{
     copy_atomic, write_atomic, write_atomic_with, AtomicBatch, AtomicFile, StagedDir,
@@ -24,3 +25,4 @@ pub use atomic::{
 pub use error::{SizeError, WriteError};
 pub use image_io::{decode_image, encode_image, image_size, write_image, ImageFileError};
 pub use limits::{check_buffer, check_image_size, max_alloc_bytes, max_image_pixels};
+pub use read::read_input;

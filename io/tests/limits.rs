@@ -44,3 +44,14 @@ fn decoding_checks_the_header_first() {
     let err = sherd_io::decode_image(&truncated).unwrap_err().to_string();
     assert!(err.contains("cut.png"), "{err}");
 }
+
+#[test]
+fn inputs_must_be_regular_files() {
+    let err = sherd_io::read_input(std::path::Path::new("/dev/zero")).unwrap_err();
+    assert!(err.to_string().contains("not a regular file"), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    assert!(sherd_io::read_input(dir.path()).is_err());
+    let f = dir.path().join("a");
+    std::fs::write(&f, b"abc").unwrap();
+    assert_eq!(sherd_io::read_input(&f).unwrap(), b"abc");
+}

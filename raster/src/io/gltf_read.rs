@@ -107,6 +107,11 @@ fn check_views(doc: &gltf::Document, buffers: &[gltf::buffer::Data]) -> Result<(
 /// Whether `uri` percent-decodes to UTF-8 (the `gltf` crate unwraps that decoding for
 /// relative URIs).
 fn percent_decodes_to_utf8(uri: &str) -> bool {
+    percent_decoded(uri).is_some()
+}
+
+/// `uri` percent-decoded, when that gives UTF-8.
+fn percent_decoded(uri: &str) -> Option<String> {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
@@ -122,7 +127,40 @@ fn percent_decodes_to_utf8(uri: &str) -> bool {
         out.push(b[i]);
         i += 1;
     }
-    std::str::from_utf8(&out).is_ok()
+    String::from_utf8(out).ok()
+}
+
+/// The files that external URIs name must be regular files within the size guard's limit: the
+/// `gltf` crate reads them whole (a URI may name `/dev/zero`).
+fn check_external_files(doc: &gltf::Document, base: Option<&Path>) -> Result<(), String> {
+    // Without a base folder external URIs are refused by the import itself.
+    let Some(base) = base else {
+        return Ok(());
+    };
+    let json = doc.as_json();
+    let buffer_uris = json.buffers.iter().filter_map(|b| b.uri.as_deref());
+    let image_uris = json.images.iter().filter_map(|i| i.uri.as_deref());
+    for uri in buffer_uris.chain(image_uris) {
+        if uri.starts_with("data:") {
+            continue;
+        }
+        let Some(rel) = percent_decoded(uri.strip_prefix("file://").unwrap_or(uri)) else {
+            continue;
+        };
+        let file = base.join(&rel);
+        if let Ok(meta) = std::fs::metadata(&file) {
+            if !meta.is_file() {
+                return Err(format!("URI '{uri}' does not name a regular file"));
+            }
+            if meta.len() > sherd_io::max_alloc_bytes() {
+                return Err(format!(
+                    "URI '{uri}' names a file of {} bytes, over the buffer limit",
+                    meta.len()
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Rejects buffer and image URIs that the `gltf` crate would panic on.
@@ -458,6 +496,7 @@ fn decode_gltf(bytes: &[u8], path: &Path, base: Option<&Path>) -> Result<Mesh, R
         }
     }
     check_uris(&doc).map_err(|m| file_error(path, m))?;
+    check_external_files(&doc, base).map_err(|m| file_error(path, m))?;
     let buffers = gltf::import_buffers(&doc, base, blob).map_err(invalid)?;
     check_views(&doc, &buffers).map_err(|m| file_error(path, m))?;
     let images = gltf::import_images(&doc, base, &buffers).map_err(invalid)?;

@@ -44,7 +44,9 @@ pub(crate) fn io_error(path: &Path, source: std::io::Error) -> RasterError {
 }
 
 pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, RasterError> {
-    std::fs::read(path).map_err(|e| io_error(path, e))
+    // Regular files only, bounded: names inside meshes (textures, material libraries, glTF
+    // buffers) may point anywhere.
+    sherd_io::read_input(path).map_err(|e| io_error(path, e))
 }
 
 /// Writes `bytes` to `path` through the one atomic writer (`sherd_io`).
