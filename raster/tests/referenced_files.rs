@@ -11,14 +11,24 @@ fn a_gltf_buffer_naming_dev_zero_is_refused() {
     )
     .unwrap();
     let err = sherd_raster::io::read_mesh(&path).unwrap_err().to_string();
-    assert!(err.contains("m.gltf") && err.contains("regular file"), "{err}");
+    assert!(
+        err.contains("m.gltf") && err.contains("regular file"),
+        "{err}"
+    );
 }
 
 #[test]
 fn an_obj_material_library_naming_dev_zero_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.obj");
-    std::fs::write(&path, "mtllib /dev/zero\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    std::fs::write(
+        &path,
+        "mtllib /dev/zero\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
     let err = sherd_raster::io::read_mesh(&path).unwrap_err().to_string();
-    assert!(err.contains("m.obj") && err.contains("regular file"), "{err}");
+    assert!(
+        err.contains("m.obj") && err.contains("regular file"),
+        "{err}"
+    );
 }
