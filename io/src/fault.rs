@@ -67,3 +67,36 @@ pub fn png_claiming(width: u32, height: u32) -> Vec<u8> {
     }
     bytes
 }
+
+thread_local! {
+    static PEAK: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// A global allocator for tests that records the largest single allocation of each thread, so a
+/// test can check that a count read from a file did not drive a preallocation. Install with
+/// `#[global_allocator] static A: PeakAlloc = PeakAlloc;` and measure with [`peak_allocation`].
+pub struct PeakAlloc;
+
+// SAFETY: every call is forwarded unchanged to the system allocator; the thread-local record
+// allocates nothing (a const-initialised Cell) and is skipped while the thread shuts down.
+unsafe impl std::alloc::GlobalAlloc for PeakAlloc {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let _ = PEAK.try_with(|p| p.set(p.get().max(layout.size())));
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        let _ = PEAK.try_with(|p| p.set(p.get().max(new_size)));
+        unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// Runs `f` and returns its result with the largest single allocation it made on this thread
+/// (meaningful only where [`PeakAlloc`] is the global allocator).
+pub fn peak_allocation<T>(f: impl FnOnce() -> T) -> (T, usize) {
+    PEAK.with(|p| p.set(0));
+    let out = f();
+    (out, PEAK.with(|p| p.get()))
+}

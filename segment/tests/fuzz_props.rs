@@ -4,44 +4,19 @@
 //! sizes, huge numbers, NaN/Inf) give `Ok` or `Err`, never a panic, and never one allocation
 //! beyond a bound proportional to the input.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use proptest::prelude::*;
 use sherd_segment::envi::{
     write_envi, ByteOrder, DataType, EnviCube, EnviHeader, Interleave, OpenOptions,
 };
 
-/// Records the largest single allocation of the current thread.
-struct PeakAlloc;
-
-thread_local! {
-    static PEAK: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for PeakAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = PEAK.try_with(|p| p.set(p.get().max(layout.size())));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = PEAK.try_with(|p| p.set(p.get().max(new_size)));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+/// Records the largest single allocation (see `bounded`).
 #[global_allocator]
-static ALLOC: PeakAlloc = PeakAlloc;
+static ALLOC: sherd_io::fault::PeakAlloc = sherd_io::fault::PeakAlloc;
 
 /// Runs `f` and fails if one allocation exceeded 1 MiB + 64 bytes per input byte (a cube of
 /// u8 values decodes to 8-byte f64s).
 fn bounded<T>(input_len: usize, f: impl FnOnce() -> T) -> T {
-    PEAK.with(|p| p.set(0));
-    let out = f();
-    let peak = PEAK.with(|p| p.get());
+    let (out, peak) = sherd_io::fault::peak_allocation(f);
     let limit = (1 << 20) + 64 * input_len;
     assert!(
         peak <= limit,

@@ -4,8 +4,6 @@
 //! mutations (truncation, byte flips, lying counts, huge numbers, NaN/Inf) give `Ok` or `Err`,
 //! never a panic, and never one allocation beyond a bound proportional to the input.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::Path;
 
 use nalgebra::{Matrix3, Point2, Point3, UnitQuaternion, Vector3};
@@ -21,35 +19,13 @@ use sherd_sfm::model::{
 };
 use sherd_sift::{FeatureMatch, Keypoint};
 
-/// Records the largest single allocation of the current thread.
-struct PeakAlloc;
-
-thread_local! {
-    static PEAK: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for PeakAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = PEAK.try_with(|p| p.set(p.get().max(layout.size())));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = PEAK.try_with(|p| p.set(p.get().max(new_size)));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+/// Records the largest single allocation (see `bounded`).
 #[global_allocator]
-static ALLOC: PeakAlloc = PeakAlloc;
+static ALLOC: sherd_io::fault::PeakAlloc = sherd_io::fault::PeakAlloc;
 
 /// Runs `f` and fails if one allocation exceeded 1 MiB + 64 bytes per input byte.
 fn bounded<T>(input_len: usize, f: impl FnOnce() -> T) -> T {
-    PEAK.with(|p| p.set(0));
-    let out = f();
-    let peak = PEAK.with(|p| p.get());
+    let (out, peak) = sherd_io::fault::peak_allocation(f);
     let limit = (1 << 20) + 64 * input_len;
     assert!(
         peak <= limit,
