@@ -500,7 +500,9 @@ fn disk_full_on_every_writer() {
         failures.len()
     );
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
-    assert!(triggered >= 40, "only {triggered} faults triggered");
+    // Without root (no tmpfs) only the injected faults run.
+    let least = if mounted { 40 } else { 20 };
+    assert!(triggered >= least, "only {triggered} faults triggered");
 }
 
 /// A hostile input and the command that meets it.
