@@ -7,12 +7,14 @@
 //!   committed together with [`atomic::AtomicBatch`].
 //! - [`limits`]: the one size guard, called before any allocation whose size comes from a file
 //!   or an option (image and camera sizes, buffers), with documented limits that can be raised.
+//! - [`control`]: progress events and cancellation of long calls ([`Control`], [`Cancelled`]).
 //! - [`fault`]: fault injection for tests (a writer that reports "disk full" after N bytes).
 //!
 //! Errors name the user's path (never the temporary one) and say "disk full (ENOSPC)" when the
 //! file system is full.
 
 pub mod atomic;
+pub mod control;
 pub mod error;
 pub mod fault;
 pub mod image_io;
@@ -22,6 +24,7 @@ pub mod read;
 pub use atomic::{
     copy_atomic, write_atomic, write_atomic_with, AtomicBatch, AtomicFile, StagedDir,
 };
+pub use control::{is_cancelled_error, Cancelled, Control, Progress};
 pub use error::{SizeError, WriteError};
 pub use image_io::{decode_image, encode_image, image_size, write_image, ImageFileError};
 pub use limits::{check_buffer, check_image_size, max_alloc_bytes, max_image_pixels};

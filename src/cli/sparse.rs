@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use sherd::pipeline::sparse::{
-    default_camera, run_sparse, PairStrategy, SparseImage, SparseOptions,
+    default_camera, photos_from_folder, run_sparse, PairStrategy, SparseImage, SparseOptions,
 };
 use sherd_sfm::model::{write_model, ModelFormat, Reconstruction};
 
@@ -158,14 +158,6 @@ pub struct SfmArgs {
     pub output_type: FormatArg,
 }
 
-fn image_paths(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let paths = sherd::pipeline::images::list_photos(dir)?;
-    if paths.is_empty() {
-        anyhow::bail!("{}: no JPEG, PNG or TIFF images", dir.display());
-    }
-    Ok(paths)
-}
-
 fn write(rec: &Reconstruction, dir: &Path, format: FormatArg) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let format = match format {
@@ -247,25 +239,16 @@ fn file_name(path: &Path) -> String {
 }
 
 pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
-    let paths = image_paths(&args.images)?;
     // Only the headers are read here; each photo is decoded when its features are extracted.
-    let mut images = Vec::new();
-    let mut size = None;
-    for path in &paths {
-        // A photo whose header cannot be read is reported and skipped; the others go on. One
-        // that fails to decode later stops the run with its name.
-        match sherd_sift::grey::image_dimensions(path) {
-            Ok(s) => {
-                size.get_or_insert(s);
-                images.push(SparseImage::from_path(path));
-            }
-            Err(e) => eprintln!("warning: skipping {}: {e}", path.display()),
-        }
+    // A photo whose header cannot be read is reported and skipped; the others go on. One that
+    // fails to decode later stops the run with its name.
+    let folder = photos_from_folder(&args.images)?;
+    for (path, reason) in &folder.skipped {
+        eprintln!("warning: skipping {}: {reason}", path.display());
     }
-    let Some((w, h)) = size else {
-        anyhow::bail!("{}: no readable image", args.images.display());
-    };
-    let mut camera = default_camera(w, h);
+    let mut images = folder.images;
+    let mut camera = folder.camera;
+    let (w, h) = (camera.width, camera.height);
     if let (Some(name), Some(params)) = (&args.camera_model, &args.camera_params) {
         let model = sherd_raster::CameraModelId::from_name(name)
             .with_context(|| format!("unknown camera model {name}"))?;

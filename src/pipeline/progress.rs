@@ -51,6 +51,9 @@ pub fn format_seconds(s: f64) -> String {
 /// Counts the items of one step and prints progress lines; shareable across threads.
 pub struct StepLog {
     label: String,
+    stage: String,
+    step: String,
+    control: Option<sherd_io::Control>,
     total: usize,
     done: AtomicUsize,
     start: Instant,
@@ -60,8 +63,23 @@ pub struct StepLog {
 impl StepLog {
     /// Starts a step of `total` items and prints its first line.
     pub fn new(stage: &str, step: &str, total: usize) -> Self {
+        Self::start(stage, step, total, None)
+    }
+
+    /// As [`StepLog::new`], also reporting every tick to `control`'s observer.
+    pub fn controlled(stage: &str, step: &str, total: usize, control: &sherd_io::Control) -> Self {
+        Self::start(stage, step, total, Some(control.clone()))
+    }
+
+    fn start(stage: &str, step: &str, total: usize, control: Option<sherd_io::Control>) -> Self {
+        if let Some(c) = &control {
+            c.progress(stage, step, 0, total);
+        }
         let log = Self {
             label: format!("{stage}: {step}"),
+            stage: stage.to_string(),
+            step: step.to_string(),
+            control,
             total,
             done: AtomicUsize::new(0),
             start: Instant::now(),
@@ -75,6 +93,9 @@ impl StepLog {
     /// [`LINE_INTERVAL`] or the step is complete.
     pub fn tick(&self, n: usize) {
         let done = self.done.fetch_add(n, Ordering::Relaxed) + n;
+        if let Some(c) = &self.control {
+            c.progress(&self.stage, &self.step, done, self.total);
+        }
         let complete = done >= self.total;
         let Ok(mut last) = self.last_line.lock() else {
             return;

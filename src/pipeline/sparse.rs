@@ -25,9 +25,13 @@ use std::time::Instant;
 use anyhow::Context;
 use nalgebra::Vector2;
 use rayon::prelude::*;
+use sherd_io::Control;
 use sherd_raster::Camera;
+use sherd_sfm::ba::BaError;
 use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
-use sherd_sfm::mapper::{run_mapper_models, MapperImage, MapperInput, MapperOptions, MapperPair};
+use sherd_sfm::mapper::{
+    run_mapper_models_with, MapperImage, MapperInput, MapperOptions, MapperPair,
+};
 use sherd_sfm::model::{ImageId, Reconstruction};
 use sherd_sift::{FeatureMatch, Features, GreyImage, SiftExtractionOptions, SiftMatchingOptions};
 
@@ -326,8 +330,9 @@ fn extract_all(
     images: &[SparseImage],
     sizes: &[(u32, u32)],
     opts: &SiftExtractionOptions,
+    control: &Control,
 ) -> anyhow::Result<Vec<Features>> {
-    let log = StepLog::new("sparse", "features", images.len());
+    let log = StepLog::controlled("sparse", "features", images.len(), control);
     let batch = rayon::current_num_threads().max(1);
     let mut features = Vec::with_capacity(images.len());
     for (chunk, chunk_sizes) in images.chunks(batch).zip(sizes.chunks(batch)) {
@@ -335,6 +340,7 @@ fn extract_all(
             .par_iter()
             .zip(chunk_sizes)
             .map(|(img, &size)| {
+                control.check()?;
                 let (f, w, h) = img
                     .extract(opts)
                     .with_context(|| format!("features of {}", img.name))?;
@@ -380,6 +386,46 @@ pub struct SparseResult {
     pub timings: SparseTimings,
 }
 
+/// The photos of a folder as the chain's input, with the common camera's initial estimate.
+pub struct FolderPhotos {
+    /// One image per readable photo, in name order (decoded only when extracted).
+    pub images: Vec<SparseImage>,
+    /// COLMAP's initial camera for the first readable photo's size ([`default_camera`]).
+    pub camera: Camera,
+    /// Photos whose header could not be read (path and reason): skipped, the others go on.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+/// Lists the photos of `dir` ([`crate::pipeline::images::list_photos`]) and reads their
+/// headers only: `sherd sparse --images DIR` and the Python `reconstruct` start here. Errors
+/// when the folder has no photo or none is readable.
+pub fn photos_from_folder(dir: &Path) -> anyhow::Result<FolderPhotos> {
+    let paths = crate::pipeline::images::list_photos(dir)?;
+    if paths.is_empty() {
+        anyhow::bail!("{}: no JPEG, PNG or TIFF images", dir.display());
+    }
+    let mut images = Vec::new();
+    let mut skipped = Vec::new();
+    let mut size = None;
+    for path in &paths {
+        match sherd_sift::grey::image_dimensions(path) {
+            Ok(s) => {
+                size.get_or_insert(s);
+                images.push(SparseImage::from_path(path));
+            }
+            Err(e) => skipped.push((path.clone(), e.to_string())),
+        }
+    }
+    let Some((w, h)) = size else {
+        anyhow::bail!("{}: no readable image", dir.display());
+    };
+    Ok(FolderPhotos {
+        images,
+        camera: default_camera(w, h),
+        skipped,
+    })
+}
+
 /// COLMAP's initial camera when nothing is known ([`Camera::colmap_default`]).
 pub fn default_camera(width: u32, height: u32) -> Camera {
     Camera::colmap_default(width, height)
@@ -392,12 +438,26 @@ pub fn run_sparse(
     camera: &Camera,
     opts: &SparseOptions,
 ) -> anyhow::Result<SparseResult> {
+    run_sparse_with(images, camera, opts, &Control::default())
+}
+
+/// As [`run_sparse`], reporting progress events to `control` (features per image, pairs
+/// matched and verified per round, images registered) and checking it between images, pairs
+/// and registrations: once [`Control::cancel`] is called the chain returns an error whose
+/// source chain holds [`sherd_io::Cancelled`] ([`sherd_io::is_cancelled_error`]) within about
+/// one unit of work (one image's extraction at most).
+pub fn run_sparse_with(
+    images: &[SparseImage],
+    camera: &Camera,
+    opts: &SparseOptions,
+    control: &Control,
+) -> anyhow::Result<SparseResult> {
     let mut timings = SparseTimings::default();
     opts.validate()?;
     camera.validate().context("the photos' camera")?;
     let sizes = check_sizes(images, camera)?;
     let start = Instant::now();
-    let features = extract_all(images, &sizes, &opts.extraction)?;
+    let features = extract_all(images, &sizes, &opts.extraction, control)?;
     timings.extraction = start.elapsed().as_secs_f64();
 
     // Camera 0 is the common one; each image with its own camera adds one.
@@ -432,11 +492,17 @@ pub fn run_sparse(
 
     let match_pairs =
         |pairs: &[(usize, usize)], round: usize| -> anyhow::Result<Vec<Vec<FeatureMatch>>> {
-            let log = StepLog::new("sparse", &format!("matching, round {round}"), pairs.len());
+            let log = StepLog::controlled(
+                "sparse",
+                &format!("matching, round {round}"),
+                pairs.len(),
+                control,
+            );
             // Pairs in parallel too: each pair's packing and merges are serial.
             pairs
                 .par_iter()
                 .map(|&(a, b)| {
+                    control.check()?;
                     let m = sherd_sift::match_descriptors(
                         &features[a].descriptors,
                         &features[b].descriptors,
@@ -452,15 +518,17 @@ pub fn run_sparse(
                         matches: &[Vec<FeatureMatch>],
                         round: usize|
      -> anyhow::Result<Vec<MapperPair>> {
-        let log = StepLog::new(
+        let log = StepLog::controlled(
             "sparse",
             &format!("verification, round {round}"),
             pairs.len(),
+            control,
         );
         let verified: Vec<Option<MapperPair>> = pairs
             .par_iter()
             .zip(matches)
             .map(|(&(a, b), m)| {
+                control.check()?;
                 let v = verify_pair(
                     &cameras[camera_of_image[a]],
                     &mapper_images[a].keypoints,
@@ -541,7 +609,11 @@ pub fn run_sparse(
         "sparse: mapping {} images, {num_verified_pairs} verified pairs",
         input.images.len()
     ));
-    let models = run_mapper_models(&input, &opts.mapper).context("incremental mapping")?;
+    let models = match run_mapper_models_with(&input, &opts.mapper, control) {
+        Ok(models) => models,
+        Err(BaError::Cancelled(c)) => return Err(c.into()),
+        Err(e) => return Err(anyhow::Error::new(e).context("incremental mapping")),
+    };
     let mut models = models.into_iter().map(|m| m.reconstruction);
     let reconstruction = match models.next() {
         Some(first) => first,

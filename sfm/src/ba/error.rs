@@ -22,4 +22,8 @@ pub enum BaError {
     /// An output could not be written (disk full, permissions); names the final path.
     #[error(transparent)]
     Write(#[from] sherd_io::WriteError),
+    /// The call was stopped through its [`sherd_io::Control`] (the source chain holds
+    /// [`sherd_io::Cancelled`]).
+    #[error("mapping stopped")]
+    Cancelled(#[from] sherd_io::Cancelled),
 }

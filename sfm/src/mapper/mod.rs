@@ -33,6 +33,7 @@ use crate::model::{
     CameraId, CameraRecord, Image, Point2d, Point3d, Point3dId, Reconstruction, TrackElement,
 };
 use nalgebra::{Point2, Point3, Vector2, Vector3};
+use sherd_io::Control;
 use sherd_raster::Rigid3;
 use tracks::build_tracks;
 
@@ -619,6 +620,17 @@ pub fn run_mapper_models(
     input: &MapperInput,
     options: &MapperOptions,
 ) -> Result<Vec<MapperResult>, BaError> {
+    run_mapper_models_with(input, options, &Control::default())
+}
+
+/// As [`run_mapper_models`], reporting each registration to `control` ("sparse", "mapping",
+/// images registered of all) and returning [`BaError::Cancelled`] at the next registration or
+/// bundle adjustment once it is cancelled.
+pub fn run_mapper_models_with(
+    input: &MapperInput,
+    options: &MapperOptions,
+    control: &Control,
+) -> Result<Vec<MapperResult>, BaError> {
     input.validate()?;
     options.validate()?;
     let (tracks, feature_track) = build_tracks(input);
@@ -629,9 +641,10 @@ pub fn run_mapper_models(
         .max(2.0);
     loop {
         let mut state = State::new(input, tracks.clone(), feature_track.clone(), taken.clone());
-        let grown = grow_model(&mut state, options);
+        let grown = grow_model(&mut state, options, control);
         let order = match grown {
             Ok(order) => order,
+            Err(e @ BaError::Cancelled(_)) => return Err(e),
             // A failing BA in a later model leaves the earlier ones as they are.
             Err(_) if !models.is_empty() => break,
             Err(e) => return Err(e),
@@ -667,7 +680,11 @@ pub fn run_mapper_models(
 
 /// Grows one model from the best initial pair among the images not taken by earlier models.
 /// Returns the registration order (empty: no initial pair).
-fn grow_model(state: &mut State, options: &MapperOptions) -> Result<Vec<usize>, BaError> {
+fn grow_model(
+    state: &mut State,
+    options: &MapperOptions,
+    control: &Control,
+) -> Result<Vec<usize>, BaError> {
     let input = state.input;
     let mut order = Vec::new();
     if let Some((a, b, pose)) = initial_pair(state, options) {
@@ -703,6 +720,7 @@ fn grow_model(state: &mut State, options: &MapperOptions) -> Result<Vec<usize>, 
             candidates.sort_by(|x, y| y.0.cmp(&x.0).then(x.2.cmp(&y.2)));
             let mut registered_any = false;
             for &(_, _, image) in &candidates {
+                control.check()?;
                 if register(state, image, options, threshold)? {
                     order.push(image);
                     registered_any = true;
@@ -724,7 +742,9 @@ fn grow_model(state: &mut State, options: &MapperOptions) -> Result<Vec<usize>, 
                 }
             }
             threshold = strict;
+            control.progress("sparse", "mapping", order.len(), input.images.len());
             state.triangulate(options);
+            control.check()?;
             // COLMAP's schedule: global BA once the model has grown by 10% in images or
             // points since the last one, local BA around the new image otherwise.
             let num_images = order.len();
@@ -738,6 +758,7 @@ fn grow_model(state: &mut State, options: &MapperOptions) -> Result<Vec<usize>, 
                 state.local_refinement(options, order[order.len() - 1])?;
             }
         }
+        control.check()?;
         state.global_refinement(options, 100)?;
         if options.ba_refine_principal_point == PrincipalPointRefinement::Final {
             let before = (
