@@ -174,6 +174,59 @@ pub trait Progress: Sync {
     fn begin(&self, _step: &str, _total: usize) {}
     /// One item of the step is done.
     fn tick(&self, _step: &str) {}
+    /// True when the caller wants the densification stopped: checked before each view's work,
+    /// which then returns [`MvsError::Cancelled`].
+    fn should_stop(&self) -> bool {
+        false
+    }
+}
+
+/// The library-wide control ([`sherd_io::Control`]): events as ("densify", step, done, total),
+/// stopped by [`sherd_io::Control::cancel`].
+pub struct ControlProgress {
+    control: sherd_io::Control,
+    done: std::sync::Mutex<(String, usize, usize)>,
+}
+
+impl ControlProgress {
+    /// Reports to `control`.
+    pub fn new(control: &sherd_io::Control) -> Self {
+        Self {
+            control: control.clone(),
+            done: std::sync::Mutex::new((String::new(), 0, 0)),
+        }
+    }
+}
+
+impl Progress for ControlProgress {
+    fn begin(&self, step: &str, total: usize) {
+        if let Ok(mut d) = self.done.lock() {
+            *d = (step.to_string(), 0, total);
+        }
+        self.control.progress("densify", step, 0, total);
+    }
+    fn tick(&self, step: &str) {
+        let Ok(mut d) = self.done.lock() else {
+            return;
+        };
+        if d.0 == step {
+            d.1 += 1;
+            let (done, total) = (d.1, d.2);
+            drop(d);
+            self.control.progress("densify", step, done, total);
+        }
+    }
+    fn should_stop(&self) -> bool {
+        self.control.is_cancelled()
+    }
+}
+
+/// `Err(Cancelled)` when `progress` asks to stop.
+fn check_stop(progress: &dyn Progress) -> Result<(), MvsError> {
+    if progress.should_stop() {
+        return Err(sherd_io::Cancelled.into());
+    }
+    Ok(())
 }
 
 /// Progress that reports nothing.
@@ -517,6 +570,7 @@ pub fn densify_from(
     // Each image decoded once, at the working size, into the scratch folder.
     progress.begin("images", n);
     (0..n).into_par_iter().try_for_each(|v| {
+        check_stop(progress)?;
         let size = (views[v].camera.width, views[v].camera.height);
         let img = source.load(v, size)?;
         if (img.width, img.height) != size
@@ -584,6 +638,7 @@ pub fn densify_from(
     // Coarse level and photometric pass per reference: the coarse map only seeds its own view.
     progress.begin("depth maps", n);
     (0..n).into_par_iter().try_for_each(|r| {
+        check_stop(progress)?;
         let coarse = if options.coarse_iterations > 0 {
             Some(run(r, true, None, None, options.coarse_iterations)?)
         } else {
@@ -598,6 +653,7 @@ pub fn densify_from(
     let final_pass = if pm.geometric_iterations > 0 {
         progress.begin("geometric", n);
         (0..n).into_par_iter().try_for_each(|r| {
+            check_stop(progress)?;
             let prior = store.map(Pass::Photometric, r)?;
             let map = run(
                 r,
@@ -617,6 +673,7 @@ pub fn densify_from(
     };
     store.forget(|k| matches!(k, Key::Map(..)));
 
+    check_stop(progress)?;
     let neighbours = fusion_neighbours(scene, options.max_fusion_neighbors);
     progress.begin("fusion", n);
     let cloud = fuse_views(

@@ -28,6 +28,10 @@ pub enum MvsError {
     /// An option is out of its documented range.
     #[error("invalid option: {0}")]
     InvalidOption(String),
+    /// The call was stopped through its control (the source chain holds
+    /// [`sherd_io::Cancelled`]).
+    #[error("densification stopped")]
+    Cancelled(#[from] sherd_io::Cancelled),
     /// The work cannot fit in the memory the system has left (checked before it starts).
     #[error("not enough memory: {0}")]
     InsufficientMemory(String),

@@ -22,8 +22,8 @@ pub mod undistort;
 
 pub use camera::{Pinhole, View};
 pub use dense::{
-    densify, densify_from, densify_images, load_images, DenseResult, DensifyOptions, DepthMaps,
-    FolderImages, ImageSource, MemoryImages, NoProgress, Progress,
+    densify, densify_from, densify_images, load_images, ControlProgress, DenseResult,
+    DensifyOptions, DepthMaps, FolderImages, ImageSource, MemoryImages, NoProgress, Progress,
 };
 pub use error::MvsError;
 pub use eval::{evaluate_clouds, nearest_distances, CloudScore};

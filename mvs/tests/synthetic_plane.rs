@@ -2,7 +2,14 @@
 //! PatchMatch depths and the fused cloud must match the true plane.
 
 use nalgebra::{Matrix3, Vector3};
-use sherd_mvs::{densify_images, DensifyOptions, Pinhole, Scene, SparsePoint, View, ViewImage};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use sherd_io::Control;
+use sherd_mvs::{
+    densify_from, densify_images, ControlProgress, DensifyOptions, MemoryImages, MvsError, Pinhole,
+    Scene, SparsePoint, View, ViewImage,
+};
 use sherd_raster::io::ply::{read_point_cloud, write_point_cloud_ply, PlyFormat};
 
 const W: u32 = 160;
@@ -108,8 +115,9 @@ fn render(view: &View, plane: &Plane) -> ViewImage {
     ViewImage::from_rgb(W, H, rgb)
 }
 
-#[test]
-fn plane_depths_and_fused_points_match_truth() {
+/// The five views, their rendered images and sparse plane points seen by every view (as SfM
+/// would give).
+fn scene_and_images() -> (Scene, Vec<ViewImage>) {
     let plane = plane();
     let views = views();
     let images: Vec<ViewImage> = views.iter().map(|v| render(v, &plane)).collect();
@@ -129,6 +137,59 @@ fn plane_depths_and_fused_points_match_truth() {
         views: views.clone(),
         points,
     };
+    (scene, images)
+}
+
+/// Densification stopped through its control during the depth maps returns `Cancelled` at once
+/// and leaves nothing in its scratch folder's place.
+#[test]
+fn densify_stops_when_cancelled() {
+    let (scene, images) = scene_and_images();
+    let stopper: Arc<Mutex<Option<(Control, Instant)>>> = Arc::default();
+    let handle = stopper.clone();
+    let control = Control::with_observer(move |p| {
+        if p.step == "depth maps" && p.done >= 1 {
+            if let Some((c, at)) = handle.lock().unwrap().as_mut() {
+                if !c.is_cancelled() {
+                    *at = Instant::now();
+                    c.cancel();
+                }
+            }
+        }
+    });
+    *stopper.lock().unwrap() = Some((control.clone(), Instant::now()));
+    let scratch = tempfile::tempdir().unwrap();
+    let options = DensifyOptions {
+        resolution_level: 0,
+        ..Default::default()
+    };
+    let result = densify_from(
+        &scene,
+        &MemoryImages(&images),
+        &options,
+        &scratch.path().join("work"),
+        &ControlProgress::new(&control),
+    );
+    let returned = Instant::now();
+    assert!(
+        matches!(result, Err(MvsError::Cancelled(_))),
+        "not cancelled: {:?}",
+        result.err()
+    );
+    let at = stopper.lock().unwrap().as_ref().unwrap().1;
+    assert!(
+        returned - at < Duration::from_millis(500),
+        "{:?}",
+        returned - at
+    );
+    assert!(!scratch.path().join("work").exists());
+}
+
+#[test]
+fn plane_depths_and_fused_points_match_truth() {
+    let plane = plane();
+    let (scene, images) = scene_and_images();
+    let views = scene.views.clone();
     let mut options = DensifyOptions {
         resolution_level: 0,
         coarse_iterations: 3,
