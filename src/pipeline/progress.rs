@@ -134,6 +134,7 @@ impl StepLog {
 pub struct StageProgress {
     stage: String,
     step: Mutex<Option<(String, StepLog)>>,
+    control: Option<sherd_io::Control>,
 }
 
 impl StageProgress {
@@ -142,12 +143,23 @@ impl StageProgress {
         Self {
             stage: stage.to_string(),
             step: Mutex::new(None),
+            control: None,
+        }
+    }
+
+    /// As [`StageProgress::new`], also reporting to `control` and stopping when it is
+    /// cancelled.
+    pub fn controlled(stage: &str, control: &sherd_io::Control) -> Self {
+        Self {
+            control: Some(control.clone()),
+            ..Self::new(stage)
         }
     }
 
     fn begin_step(&self, step: &str, total: usize) {
         if let Ok(mut current) = self.step.lock() {
-            *current = Some((step.to_string(), StepLog::new(&self.stage, step, total)));
+            let log = StepLog::start(&self.stage, step, total, self.control.clone());
+            *current = Some((step.to_string(), log));
         }
     }
 
@@ -168,6 +180,9 @@ impl sherd_mvs::Progress for StageProgress {
     }
     fn tick(&self, step: &str) {
         self.tick_step(step);
+    }
+    fn should_stop(&self) -> bool {
+        self.control.as_ref().is_some_and(|c| c.is_cancelled())
     }
 }
 

@@ -40,6 +40,7 @@ pub use artefact::{Artefact, BoundingBox, HsiInput};
 pub use batch::{run_batch, BatchItem};
 pub use config::RunConfig;
 pub use hsi_stages::{open_cube, Cube};
+pub use sfm_stages::{initial_camera_for, sparse_options};
 pub use stage::{StageReport, StageStatus};
 
 use stage::StageRunner;
@@ -110,6 +111,12 @@ impl RunSummary {
 pub trait Progress: Sync {
     fn stage_started(&self, _artefact: &str, _stage: &str) {}
     fn stage_finished(&self, _artefact: &str, _report: &StageReport) {}
+    /// The control the stages report their steps to and stop through (the sparse chain and
+    /// densification check it between units of work, the runner before each stage); a
+    /// cancelled run fails as any failed stage does, its stage retired.
+    fn control(&self) -> Option<sherd_io::Control> {
+        None
+    }
 }
 
 /// No progress output.
@@ -151,30 +158,36 @@ pub fn run_artefact_with(
         let ctx = Ctx {
             artefact: &artefact,
             runner: &runner,
+            control: progress.control().unwrap_or_default(),
         };
         for (i, name) in STAGES.iter().enumerate() {
             progress.stage_started(&artefact.name, name);
-            let report = ctx.run_stage(name, summary).map_err(|e| {
-                // The failed stage's and later stages' folders are from an earlier run: move
-                // them aside so nothing in OUT looks current that this run did not make.
-                let retired = match runner.retire(&STAGES[i..]) {
-                    Ok(moved) if !moved.is_empty() => format!(
-                        "; the earlier outputs of {} were moved to {}",
-                        moved.join(", "),
-                        out_dir.join(stage::RETIRED_DIR).display()
-                    ),
-                    Ok(_) => String::new(),
-                    Err(r) => format!("; moving the later stages aside also failed: {r:#}"),
-                };
-                e.context(format!(
-                    "stage {name} of {} failed; the stages before it are kept in {}{retired}. \
+            let report = ctx
+                .control
+                .check()
+                .map_err(anyhow::Error::from)
+                .and_then(|()| ctx.run_stage(name, summary))
+                .map_err(|e| {
+                    // The failed stage's and later stages' folders are from an earlier run: move
+                    // them aside so nothing in OUT looks current that this run did not make.
+                    let retired = match runner.retire(&STAGES[i..]) {
+                        Ok(moved) if !moved.is_empty() => format!(
+                            "; the earlier outputs of {} were moved to {}",
+                            moved.join(", "),
+                            out_dir.join(stage::RETIRED_DIR).display()
+                        ),
+                        Ok(_) => String::new(),
+                        Err(r) => format!("; moving the later stages aside also failed: {r:#}"),
+                    };
+                    e.context(format!(
+                        "stage {name} of {} failed; the stages before it are kept in {}{retired}. \
                      Fix the problem and run `sherd run {} -o {}` again to resume from {name}",
-                    artefact.name,
-                    out_dir.display(),
-                    artefact_dir.display(),
-                    out_dir.display()
-                ))
-            })?;
+                        artefact.name,
+                        out_dir.display(),
+                        artefact_dir.display(),
+                        out_dir.display()
+                    ))
+                })?;
             progress.stage_finished(&artefact.name, &report);
             summary.stages.push(report);
             summary.seconds = start.elapsed().as_secs_f64();
@@ -198,6 +211,8 @@ pub fn run_artefact_with(
 pub(crate) struct Ctx<'a> {
     pub artefact: &'a Artefact,
     pub runner: &'a StageRunner,
+    /// Progress events and cancellation ([`Progress::control`]).
+    pub control: sherd_io::Control,
 }
 
 impl Ctx<'_> {

@@ -139,7 +139,7 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
             &source,
             &options,
             &dir.join("scratch"),
-            &StageProgress::new("densify"),
+            &StageProgress::controlled("densify", &ctx.control),
         )?;
         if dense.cloud.is_empty() {
             anyhow::bail!("fusion kept no points from {} views", dense.views.len());

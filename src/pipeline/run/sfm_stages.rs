@@ -1,7 +1,7 @@
 //! Stages 02 (sparse: features, matching, SfM) and 03 (undistortion).
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use sherd_raster::{Camera, CameraModelId};
@@ -12,7 +12,7 @@ use super::artefact::exif_focal_px;
 use super::stage::{hash_file, Plan, StageOutput, StageReport};
 use super::Ctx;
 use crate::pipeline::sparse::{
-    default_camera, run_sparse, PairStrategy, SparseImage, SparseOptions,
+    default_camera, run_sparse_with, PairStrategy, SparseImage, SparseOptions,
 };
 
 /// Name of the HSI pseudo-RGB image inside the sparse model.
@@ -62,7 +62,7 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 images.push(hsi);
             }
             let opts = sparse_options(cfg, known);
-            let result = run_sparse(&images, &camera, &opts)?;
+            let result = run_sparse_with(&images, &camera, &opts, &ctx.control)?;
             let rec = &result.reconstruction;
             if rec.num_registered_images() < 2 {
                 anyhow::bail!(
@@ -161,7 +161,19 @@ pub fn sparse_options(cfg: &super::RunConfig, known: bool) -> SparseOptions {
 /// The photos' initial camera: from sherd.toml, else EXIF focal, else COLMAP's guess. Returns
 /// whether the intrinsics count as known, and where the focal length came from.
 fn initial_camera(ctx: &Ctx, w: u32, h: u32) -> anyhow::Result<(Camera, bool, &'static str)> {
-    let cfg = &ctx.config().camera;
+    initial_camera_for(&ctx.config().camera, &ctx.artefact.photos[0], w, h)
+}
+
+/// The initial camera of photos of `w` x `h` pixels from a `[camera]` section: its model and
+/// parameters when given (known intrinsics), else COLMAP's guess with the focal length of
+/// `first_photo`'s EXIF when `exif_focal` is set and the file has one (a prior, not known).
+/// Returns the camera, whether its intrinsics count as known, and where the focal came from.
+pub fn initial_camera_for(
+    cfg: &super::config::CameraSection,
+    first_photo: &Path,
+    w: u32,
+    h: u32,
+) -> anyhow::Result<(Camera, bool, &'static str)> {
     if !cfg.model.is_empty() {
         let model = CameraModelId::from_name(&cfg.model)
             .with_context(|| format!("unknown camera model {}", cfg.model))?;
@@ -171,7 +183,7 @@ fn initial_camera(ctx: &Ctx, w: u32, h: u32) -> anyhow::Result<(Camera, bool, &'
     }
     let mut camera = default_camera(w, h);
     if cfg.exif_focal {
-        if let Some(f) = exif_focal_px(&ctx.artefact.photos[0], w, h) {
+        if let Some(f) = exif_focal_px(first_photo, w, h) {
             camera.params[0] = f;
             // COLMAP keeps an EXIF focal as a prior, not as known intrinsics.
             return Ok((camera, false, "exif"));
