@@ -114,27 +114,6 @@ impl Progress for Bars {
     }
 }
 
-fn summary_json(s: &RunSummary) -> serde_json::Value {
-    let p = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string());
-    serde_json::json!({
-        "artefact": s.artefact,
-        "output": s.out_dir.display().to_string(),
-        "seconds": s.seconds,
-        "stages": s.stages.iter().map(|st| serde_json::json!({
-            "stage": st.name, "status": st.status.label(), "seconds": st.seconds,
-            "work_seconds": st.work_seconds, "notes": st.notes,
-        })).collect::<Vec<_>>(),
-        "model": p(&s.model_dir),
-        "hsi_camera": p(&s.hsi_camera_dir),
-        "fused_cloud": p(&s.fused_cloud),
-        "mesh": p(&s.mesh),
-        "textured_glb": p(&s.textured_glb),
-        "labels": p(&s.label_image),
-        "targets": s.target_jsons.iter().map(|t| t.display().to_string()).collect::<Vec<_>>(),
-        "report": p(&s.report_html),
-    })
-}
-
 fn print_summary(s: &RunSummary) {
     println!("{} -> {}", s.artefact, s.out_dir.display());
     print!("{}", s.table());
@@ -169,7 +148,7 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
         bars.finish();
         let summary = result?;
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&summary_json(&summary))?);
+            println!("{}", serde_json::to_string_pretty(&summary.to_json())?);
         } else {
             print_summary(&summary);
         }
@@ -185,7 +164,7 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
         match &item.result {
             Ok(s) => {
                 if args.json {
-                    json.push(summary_json(s));
+                    json.push(s.to_json());
                 } else {
                     print_summary(s);
                     println!();

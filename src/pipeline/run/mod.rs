@@ -84,6 +84,30 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
+    /// The summary as `sherd run --json` prints it (stages with status, seconds and notes;
+    /// the output paths).
+    pub fn to_json(&self) -> serde_json::Value {
+        let s = self;
+        let p = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string());
+        serde_json::json!({
+            "artefact": s.artefact,
+            "output": s.out_dir.display().to_string(),
+            "seconds": s.seconds,
+            "stages": s.stages.iter().map(|st| serde_json::json!({
+                "stage": st.name, "status": st.status.label(), "seconds": st.seconds,
+                "work_seconds": st.work_seconds, "notes": st.notes,
+            })).collect::<Vec<_>>(),
+            "model": p(&s.model_dir),
+            "hsi_camera": p(&s.hsi_camera_dir),
+            "fused_cloud": p(&s.fused_cloud),
+            "mesh": p(&s.mesh),
+            "textured_glb": p(&s.textured_glb),
+            "labels": p(&s.label_image),
+            "targets": s.target_jsons.iter().map(|t| t.display().to_string()).collect::<Vec<_>>(),
+            "report": p(&s.report_html),
+        })
+    }
+
     /// The stage timing table printed at the end of `sherd run`.
     pub fn table(&self) -> String {
         let mut s = format!("{:<15} {:>9} {:>9}  status\n", "stage", "this run", "work");
