@@ -30,7 +30,7 @@ pub enum MvsError {
     InvalidOption(String),
     /// The call was stopped through its control (the source chain holds
     /// [`sherd_io::Cancelled`]).
-    #[error("densification stopped")]
+    #[error("stopped")]
     Cancelled(#[from] sherd_io::Cancelled),
     /// The work cannot fit in the memory the system has left (checked before it starts).
     #[error("not enough memory: {0}")]

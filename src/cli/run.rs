@@ -241,7 +241,13 @@ pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let t = Instant::now();
-    let (textured, notes) = mvs_stages::texture_with(&mesh, &scene, &args.images, &config.texture)?;
+    let (textured, notes) = mvs_stages::texture_with(
+        &mesh,
+        &scene,
+        &args.images,
+        &config.texture,
+        &sherd_io::Control::default(),
+    )?;
     let glb = args.output.join("textured.glb");
     sherd_raster::io::write_glb(&glb, &textured, &sherd_raster::io::GlbOptions::default())?;
     println!(

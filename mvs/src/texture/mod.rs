@@ -30,6 +30,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
+use sherd_io::Control;
 use sherd_raster::raycast::RayCaster;
 use sherd_raster::Mesh;
 
@@ -200,6 +201,8 @@ pub fn load_texture_images(
 pub(crate) struct ViewImages<'a> {
     source: &'a dyn ImageSource,
     sizes: Vec<(u32, u32)>,
+    /// Checked before each view's image is loaded (every phase loads the views it uses).
+    control: &'a Control,
 }
 
 impl ViewImages<'_> {
@@ -250,6 +253,7 @@ impl ViewImages<'_> {
                 if needed.is_some_and(|n| !n[v]) {
                     return Ok(T::default());
                 }
+                self.control.check()?;
                 let image = self.source.load(v, self.sizes[v])?;
                 if (image.width, image.height) != self.sizes[v]
                     || image.rgb.len() != image.width as usize * image.height as usize
@@ -300,6 +304,19 @@ pub fn texture_mesh_from(
     source: &dyn ImageSource,
     options: &TextureOptions,
 ) -> Result<(Mesh, TextureReport), MvsError> {
+    texture_mesh_controlled(mesh, scene, source, options, &Control::default())
+}
+
+/// As [`texture_mesh_from`], stopping with [`MvsError::Cancelled`] once `control` is cancelled
+/// (checked before each view's image is loaded, in every phase) and reporting the phases to it
+/// ("texture", "visibility" / "labeling" / "levelling" / "bake", phase, 4).
+pub fn texture_mesh_controlled(
+    mesh: &Mesh,
+    scene: &Scene,
+    source: &dyn ImageSource,
+    options: &TextureOptions,
+    control: &Control,
+) -> Result<(Mesh, TextureReport), MvsError> {
     options.validate()?;
     mesh.validate()
         .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
@@ -321,9 +338,15 @@ pub fn texture_mesh_from(
         .zip(&sizes)
         .map(|(v, &(w, h))| v.resized(w, h))
         .collect();
-    let images = ViewImages { source, sizes };
+    let images = ViewImages {
+        source,
+        sizes,
+        control,
+    };
+    let phase = |name: &str, k: usize| control.progress("texture", name, k, 4);
     let mut report = TextureReport::default();
 
+    phase("visibility", 0);
     let start = Instant::now();
     let caster = RayCaster::new(mesh)
         .map_err(|e| MvsError::InvalidScene(format!("mesh to texture: {e}")))?;
@@ -334,12 +357,16 @@ pub fn texture_mesh_from(
         .collect();
     report.face_rejected = face_views.rejected.clone();
 
+    control.check()?;
+    phase("labeling", 1);
     let start = Instant::now();
     let adjacency = labeling::face_adjacency(&mesh.faces);
     let labels = labeling::select_views(&face_views, &adjacency, options);
     let charts = charts::build_charts(mesh, &views, &labels, &adjacency, options.padding);
     report.labeling_time = start.elapsed();
 
+    control.check()?;
+    phase("levelling", 2);
     let start = Instant::now();
     let corrections = if options.seam_levelling {
         levelling::level_seams(&charts, &images, options.levelling_smoothness)?
@@ -350,9 +377,11 @@ pub fn texture_mesh_from(
     report.seam_rms_after = corrections.seam_rms_after;
     report.levelling_time = start.elapsed();
 
+    phase("bake", 3);
     let start = Instant::now();
     let baked = bake::bake(mesh, &charts, &images, &corrections, options)?;
     report.bake_time = start.elapsed();
+    phase("bake", 4);
 
     report.face_view = labels.iter().map(|l| l.map_or(-1, |v| v as i32)).collect();
     report.face_chart = charts.face_chart.clone();

@@ -244,18 +244,20 @@ pub fn mesh_cloud(
     Ok((mesh, notes))
 }
 
-/// Textures a mesh from the scene's images with the `[texture]` section's options.
+/// Textures a mesh from the scene's images with the `[texture]` section's options, reporting
+/// to and stopping through `control`.
 pub fn texture_with(
     mesh: &sherd_raster::Mesh,
     scene: &sherd_mvs::Scene,
     image_dir: &std::path::Path,
     cfg: &TextureSection,
+    control: &sherd_io::Control,
 ) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
-    use sherd_mvs::texture::texture_mesh_from;
+    use sherd_mvs::texture::texture_mesh_controlled;
     let options = texture_options(cfg);
     // One view per thread at a time: texturing from full-size photos stays in bounded memory.
     let source = sherd_mvs::FolderImages::for_texture(scene, image_dir, &options);
-    let (textured, report) = texture_mesh_from(mesh, scene, &source, &options)?;
+    let (textured, report) = texture_mesh_controlled(mesh, scene, &source, &options, control)?;
     let notes = serde_json::json!({
         "charts": report.num_charts,
         "unseen_faces": report.unseen_faces,
@@ -317,7 +319,7 @@ pub(crate) fn texture(ctx: &Ctx) -> anyhow::Result<StageReport> {
         .run("07_texture", &cfg, inputs, Plan::Run, |dir| {
             let mesh = sherd_raster::io::read_mesh(&mesh_path)?;
             let scene = dense_scene(&model)?;
-            let (textured, notes) = texture_with(&mesh, &scene, &images, &cfg)?;
+            let (textured, notes) = texture_with(&mesh, &scene, &images, &cfg, &ctx.control)?;
             sherd_raster::io::write_glb(
                 dir.join("textured.glb"),
                 &textured,
