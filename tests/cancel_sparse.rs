@@ -34,29 +34,14 @@ fn cancel_during(step: &'static str, after: usize) -> (Vec<String>, Duration) {
         ..SparseOptions::default()
     };
     let seen: Arc<Mutex<Vec<String>>> = Arc::default();
-    let cancelled_at: Arc<Mutex<Option<Instant>>> = Arc::default();
-    let control = {
-        let (seen, cancelled_at) = (seen.clone(), cancelled_at.clone());
-        let stopper: Arc<Mutex<Option<Control>>> = Arc::default();
-        let handle = stopper.clone();
-        let control = Control::with_observer(move |p| {
-            let mut seen = seen.lock().unwrap();
-            if seen.last().map(String::as_str) != Some(p.step) {
-                seen.push(p.step.to_string());
-            }
-            if p.step.starts_with(step) && p.done >= after {
-                let mut at = cancelled_at.lock().unwrap();
-                if at.is_none() {
-                    *at = Some(Instant::now());
-                    if let Some(c) = handle.lock().unwrap().as_ref() {
-                        c.cancel();
-                    }
-                }
-            }
-        });
-        *stopper.lock().unwrap() = Some(control.clone());
-        control
-    };
+    let log = seen.clone();
+    let (control, cancelled_at) = Control::cancel_when(move |p| {
+        let mut seen = log.lock().unwrap();
+        if seen.last().map(String::as_str) != Some(p.step) {
+            seen.push(p.step.to_string());
+        }
+        p.step.starts_with(step) && p.done >= after
+    });
     let result = run_sparse_with(&images, &camera, &opts, &control);
     let returned = Instant::now();
     let err = match result {
@@ -70,7 +55,7 @@ fn cancel_during(step: &'static str, after: usize) -> (Vec<String>, Duration) {
         err.chain().any(|c| c.is::<Cancelled>()),
         "during {step}: not a Cancelled error: {err:#}"
     );
-    let at = cancelled_at.lock().unwrap().expect("cancelled");
+    let at = *cancelled_at.get().expect("cancelled");
     let steps = seen.lock().unwrap().clone();
     (steps, returned - at)
 }

@@ -9,7 +9,8 @@
 
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
+use std::time::Instant;
 
 /// One progress event: `done` of `total` units of `step` in `stage` (e.g. "sparse",
 /// "verification, round 0", 120 of 5945 pairs).
@@ -57,6 +58,28 @@ impl Control {
             stop: Arc::default(),
             observer: Some(Arc::new(observer)),
         }
+    }
+
+    /// A control that cancels itself at the first event for which `stop_at` is true (a
+    /// budget such as "stop after 10 images", and the cancellation tests); the returned cell
+    /// holds the moment it did.
+    pub fn cancel_when(
+        stop_at: impl Fn(&Progress<'_>) -> bool + Send + Sync + 'static,
+    ) -> (Self, Arc<OnceLock<Instant>>) {
+        let stop = Arc::new(AtomicBool::new(false));
+        let at = Arc::new(OnceLock::new());
+        let (flag, moment) = (stop.clone(), at.clone());
+        let observer = move |p: &Progress<'_>| {
+            if !flag.load(Ordering::Relaxed) && stop_at(p) {
+                let _ = moment.set(Instant::now());
+                flag.store(true, Ordering::Relaxed);
+            }
+        };
+        let control = Self {
+            stop,
+            observer: Some(Arc::new(observer)),
+        };
+        (control, at)
     }
 
     /// Asks every call running under this control (and its clones) to stop at its next check.
@@ -123,6 +146,15 @@ mod tests {
         clone.cancel();
         assert_eq!(control.check(), Err(Cancelled));
         assert_eq!(*seen.lock().unwrap(), vec![("matching".to_string(), 3, 10)]);
+    }
+
+    #[test]
+    fn cancel_when_stops_at_the_first_matching_event() {
+        let (control, at) = Control::cancel_when(|p| p.done >= 2);
+        control.progress("s", "x", 1, 5);
+        assert!(!control.is_cancelled() && at.get().is_none());
+        control.progress("s", "x", 2, 5);
+        assert!(control.is_cancelled() && at.get().is_some());
     }
 
     #[test]

@@ -2,7 +2,6 @@
 //! PatchMatch depths and the fused cloud must match the true plane.
 
 use nalgebra::{Matrix3, Vector3};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use sherd_io::Control;
@@ -145,19 +144,7 @@ fn scene_and_images() -> (Scene, Vec<ViewImage>) {
 #[test]
 fn densify_stops_when_cancelled() {
     let (scene, images) = scene_and_images();
-    let stopper: Arc<Mutex<Option<(Control, Instant)>>> = Arc::default();
-    let handle = stopper.clone();
-    let control = Control::with_observer(move |p| {
-        if p.step == "depth maps" && p.done >= 1 {
-            if let Some((c, at)) = handle.lock().unwrap().as_mut() {
-                if !c.is_cancelled() {
-                    *at = Instant::now();
-                    c.cancel();
-                }
-            }
-        }
-    });
-    *stopper.lock().unwrap() = Some((control.clone(), Instant::now()));
+    let (control, at) = Control::cancel_when(|p| p.step == "depth maps" && p.done >= 1);
     let scratch = tempfile::tempdir().unwrap();
     let options = DensifyOptions {
         resolution_level: 0,
@@ -176,7 +163,7 @@ fn densify_stops_when_cancelled() {
         "not cancelled: {:?}",
         result.err()
     );
-    let at = stopper.lock().unwrap().as_ref().unwrap().1;
+    let at = *at.get().expect("cancelled");
     assert!(
         returned - at < Duration::from_millis(500),
         "{:?}",

@@ -318,26 +318,13 @@ fn texturing_stops_when_cancelled_in_each_phase() {
     use sherd_io::Control;
     use sherd_mvs::texture::texture_mesh_controlled;
     use sherd_mvs::{MemoryImages, MvsError};
-    use std::sync::{Arc, Mutex};
     use std::time::{Duration, Instant};
 
     let spec = spec();
     let scene = SyntheticScene::generate(&spec).unwrap();
     let (mvs_scene, images) = inputs(&scene, &vec![1.0; scene.views.len()]);
     for phase in ["visibility", "levelling", "bake"] {
-        let cell: Arc<Mutex<Option<(Control, Option<Instant>)>>> = Arc::default();
-        let handle = cell.clone();
-        let control = Control::with_observer(move |p| {
-            if p.step == phase {
-                if let Some((c, at)) = handle.lock().unwrap().as_mut() {
-                    if at.is_none() {
-                        *at = Some(Instant::now());
-                        c.cancel();
-                    }
-                }
-            }
-        });
-        *cell.lock().unwrap() = Some((control.clone(), None));
+        let (control, at) = Control::cancel_when(move |p| p.step == phase);
         let result = texture_mesh_controlled(
             &scene.mesh,
             &mvs_scene,
@@ -350,7 +337,7 @@ fn texturing_stops_when_cancelled_in_each_phase() {
             matches!(result, Err(MvsError::Cancelled(_))),
             "{phase}: not cancelled"
         );
-        let at = cell.lock().unwrap().as_ref().unwrap().1.unwrap();
+        let at = *at.get().expect("cancelled");
         assert!(
             returned - at < Duration::from_millis(500),
             "{phase}: {:?}",
