@@ -269,6 +269,11 @@ fn cube_input(
         |v| v as f32,
     )?;
     let (lines, samples, bands) = (a.shape[0], a.shape[1], a.shape[2]);
+    if bands == 0 {
+        return Err(value_error(format!(
+            "cube has no bands (shape ({lines}, {samples}, 0))"
+        )));
+    }
     let from_header = |key: &str| -> PyResult<Option<Bound<'_, PyAny>>> {
         match header {
             Some(h) => Ok(h.get_item(key)?.filter(|v| !v.is_none())),

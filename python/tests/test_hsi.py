@@ -154,6 +154,8 @@ def test_cluster_hsi_bad_inputs(tmp_path):
     cube = np.random.default_rng(1).uniform(size=(20, 20, 5)).astype(np.float32)
     with pytest.raises(sherd.SherdValueError, match=r"cube must be 3-D \(lines, samples, bands\), got a 2-D array"):
         sherd.cluster_hsi(cube[:, :, 0])
+    with pytest.raises(ValueError, match=r"cube has no bands \(shape \(20, 20, 0\)\)"):
+        sherd.cluster_hsi(np.zeros((20, 20, 0)))
     with pytest.raises(TypeError, match="cube must be a numeric"):
         sherd.cluster_hsi(cube.astype(np.complex64))
     with pytest.raises(ValueError, match=r"mask must have shape \(lines, samples\) of the cube, got \(20, 19\)"):
