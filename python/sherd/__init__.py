@@ -7,7 +7,10 @@ The Python bindings of the sherd Rust libraries:
 - COLMAP models: :class:`Reconstruction` (read, write, compare), :class:`Camera`,
   :class:`Image`, :class:`Point3D`, :func:`read_model`;
 - ray casting: :class:`RayCaster`, :func:`raycast`, :func:`read_mesh`;
-- pXRF and Raman targets: :func:`select_targets` (``sherd targets``).
+- pXRF and Raman targets: :func:`select_targets` (``sherd targets``);
+- photos to models: :func:`extract_features`, :func:`match`, :func:`reconstruct` (``sherd
+  sparse``), :func:`densify`, :func:`mesh`, :func:`texture` and :func:`run` (``sherd run``),
+  with progress callbacks; Ctrl-C stops them with ``KeyboardInterrupt``.
 
 Every error derives from :class:`SherdError` and carries sherd's message, which names the file
 or argument and the problem; missing files are also ``FileNotFoundError``, bad values and
@@ -33,12 +36,19 @@ from ._sherd import (
     SherdValueError,
     __version__,
     cluster_hsi,
+    densify,
+    extract_features,
     hdbscan,
+    match,
+    mesh,
     raycast,
     read_envi,
     read_mesh,
     read_model,
+    reconstruct,
+    run,
     select_targets,
+    texture,
 )
 
 
@@ -90,4 +100,11 @@ __all__ = [
     "raycast",
     "read_mesh",
     "select_targets",
+    "extract_features",
+    "match",
+    "reconstruct",
+    "densify",
+    "mesh",
+    "texture",
+    "run",
 ]

@@ -1,7 +1,7 @@
 """Type stubs of sherd's native module (see the docstrings for the details)."""
 
 import os
-from typing import Any, Dict, List, Literal, Optional, Sequence, Tuple, Union, overload
+from typing import Any, Callable, Dict, List, Literal, Optional, Sequence, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -263,3 +263,76 @@ def select_targets(
     threads: Optional[int] = None,
 ) -> Dict[str, Any]:
     """pXRF and Raman targets: ``{"xrf_report", "raman_report", "hsi_camera"}`` as the CLI's JSON."""
+
+# Photos to models: the sparse chain and the dense stages (options: sherd.toml sections as a
+# dict, or the path of a sherd.toml; progress: called as progress(stage, step, done, total)).
+Options = Union[Dict[str, Dict[str, Any]], PathLike, None]
+Progress = Optional[Callable[[str, str, int, int], Any]]
+
+def extract_features(
+    image: Union[PathLike, np.ndarray], *, max_image_size: int = 3200, max_num_features: int = 8192
+) -> Tuple[np.ndarray, np.ndarray]:
+    """SIFT keypoints (N, 4) float32 ``x, y, scale, orientation`` and descriptors (N, 128) uint8."""
+
+def match(
+    descriptors1: np.ndarray,
+    descriptors2: np.ndarray,
+    *,
+    max_ratio: float = 0.8,
+    max_distance: float = 0.7,
+    cross_check: bool = True,
+) -> np.ndarray:
+    """Matches (M, 2) uint32: index in descriptors1, index in descriptors2."""
+
+def reconstruct(
+    images_dir: PathLike,
+    *,
+    options: Options = None,
+    output: Optional[PathLike] = None,
+    threads: Optional[int] = None,
+    progress: Progress = None,
+) -> Reconstruction:
+    """Photos of a folder to a reconstruction, as ``sherd run``'s sparse stage."""
+
+def densify(
+    model: PathLike,
+    images_dir: PathLike,
+    *,
+    output: Optional[PathLike] = None,
+    masks: Optional[PathLike] = None,
+    options: Options = None,
+    threads: Optional[int] = None,
+    progress: Progress = None,
+) -> Dict[str, np.ndarray]:
+    """An undistorted model to a fused cloud: ``xyz``, ``normals``, ``colors``."""
+
+def mesh(
+    cloud: PathLike,
+    *,
+    output: Optional[PathLike] = None,
+    model: Optional[PathLike] = None,
+    options: Options = None,
+    threads: Optional[int] = None,
+) -> Dict[str, np.ndarray]:
+    """A cloud (PLY) to a mesh: ``xyz``, ``normals``, ``faces``."""
+
+def texture(
+    mesh: PathLike,
+    model: PathLike,
+    images_dir: PathLike,
+    output: PathLike,
+    *,
+    options: Options = None,
+    threads: Optional[int] = None,
+) -> Dict[str, Any]:
+    """Textures a mesh into ``output`` (.glb or .obj); returns the texturing's facts."""
+
+def run(
+    artefact: PathLike,
+    out: PathLike,
+    *,
+    options: Options = None,
+    threads: Optional[int] = None,
+    progress: Progress = None,
+) -> Dict[str, Any]:
+    """The whole pipeline (``sherd run ARTEFACT -o OUT``); returns its JSON summary."""

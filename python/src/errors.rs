@@ -212,6 +212,18 @@ impl Classify for sherd_sfm::model::ModelError {
     }
 }
 
+impl Classify for sherd_sift::SiftError {
+    fn kind(&self) -> Kind {
+        use sherd_sift::SiftError as E;
+        match self {
+            E::Write(_) => Kind::Os,
+            E::Size(_) => Kind::Memory,
+            E::Io { source, .. } => io_kind(source),
+            _ => Kind::Value,
+        }
+    }
+}
+
 impl Classify for sherd_raster::RasterError {
     fn kind(&self) -> Kind {
         use sherd_raster::RasterError as E;

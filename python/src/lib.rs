@@ -7,11 +7,15 @@
 //! sherd's errors become the exceptions of `errors`, with sherd's messages.
 
 mod arrays;
+mod cancel;
 mod common;
+mod dense;
 mod errors;
 mod hsi;
 mod model;
+mod options;
 mod raycast;
+mod sparse;
 mod targets;
 
 use pyo3::prelude::*;
@@ -25,5 +29,7 @@ fn _sherd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     model::register(m)?;
     raycast::register(m)?;
     targets::register(m)?;
+    sparse::register(m)?;
+    dense::register(m)?;
     Ok(())
 }
