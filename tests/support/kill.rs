@@ -30,8 +30,14 @@ pub fn run_to_end(sherd: &Path, artefact: &Path, out: &Path) -> Duration {
     t0.elapsed()
 }
 
-/// Starts the same run and SIGKILLs it after `after`; true when it was killed (not finished).
-pub fn run_and_kill(sherd: &Path, artefact: &Path, out: &Path, after: Duration) -> bool {
+/// Starts the same run and SIGKILLs it after `after`: `Ok(())` when it was killed, `Err(t)` when it
+/// had finished by itself after `t` (the kill did not land).
+pub fn run_and_kill(
+    sherd: &Path,
+    artefact: &Path,
+    out: &Path,
+    after: Duration,
+) -> Result<(), Duration> {
     let mut child = Command::new(sherd)
         .args(["--threads", "2", "run"])
         .arg(artefact)
@@ -44,13 +50,38 @@ pub fn run_and_kill(sherd: &Path, artefact: &Path, out: &Path, after: Duration) 
     let t0 = Instant::now();
     while t0.elapsed() < after {
         if child.try_wait().unwrap().is_some() {
-            return false;
+            return Err(t0.elapsed());
         }
         std::thread::sleep(Duration::from_millis(5));
     }
     child.kill().unwrap(); // SIGKILL on Unix
     child.wait().unwrap();
-    true
+    Ok(())
+}
+
+/// Kills a fresh run in `out` at `moment` of its length, first guessed as `reference_time`: a run
+/// that finishes before the kill (the machine ran faster than for the reference) is thrown away
+/// and tried again at the same fraction of the length it just took, so every moment lands.
+/// Returns when it killed.
+fn kill_at(
+    sherd: &Path,
+    artefact: &Path,
+    out: &Path,
+    reference_time: Duration,
+    moment: f64,
+) -> Duration {
+    let mut length = reference_time;
+    for _ in 0..4 {
+        let after = length.mul_f64(moment);
+        match run_and_kill(sherd, artefact, out, after) {
+            Ok(()) => return after,
+            Err(took) => {
+                std::fs::remove_dir_all(out).unwrap();
+                length = took.mul_f64(0.97);
+            }
+        }
+    }
+    panic!("the run finished before the kill at {moment:.3} of its length four times");
 }
 
 /// Every file under `dir` (relative path -> SHA-256 of its timing-free content).
@@ -143,8 +174,7 @@ pub fn kill_and_resume(
     let mut lines = Vec::new();
     for (k, &m) in moments.iter().enumerate() {
         let out = work.join(format!("kill_{k:02}"));
-        let after = reference_time.mul_f64(m);
-        let killed = run_and_kill(sherd, artefact, &out, after);
+        let after = kill_at(sherd, artefact, &out, reference_time, m);
         let resumed = run_to_end(sherd, artefact, &out);
         let got = digest_tree(&out);
         let differing: Vec<&String> = expected
@@ -161,10 +191,9 @@ pub fn kill_and_resume(
         let left = leftovers(&out);
         assert!(left.is_empty(), "leftovers after the resume: {left:?}");
         lines.push(format!(
-            "moment {k:2}: kill at {:6.2} s ({:4.1} %){}, resume {:6.2} s, {} files identical",
+            "moment {k:2}: killed at {:6.2} s ({:4.1} %), resume {:6.2} s, {} files identical",
             after.as_secs_f64(),
             100.0 * m,
-            if killed { "" } else { " (had finished)" },
             resumed.as_secs_f64(),
             got.len()
         ));
