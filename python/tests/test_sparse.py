@@ -94,8 +94,11 @@ def test_reconstruct_gives_the_cli_model(shared, sherd_cli, tmp_path):
 
 SIGINT_CHILD = textwrap.dedent(
     """
-    import sys, time
+    import signal, sys, time
     import sherd
+    # As in a terminal: a runner started in the background (nohup, `&`) ignores SIGINT, and
+    # Python then keeps ignoring it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     started = False
     def progress(stage, step, done, total):
         global started
