@@ -7,13 +7,7 @@ use std::process::Command;
 mod support;
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 fn sherd(args: &[&std::ffi::OsStr]) -> serde_json::Value {

@@ -8,13 +8,7 @@ use sherd::raster::raycast::{PerspectiveView, RayCaster};
 use sherd::sfm::model::read_model;
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 #[test]

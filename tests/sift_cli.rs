@@ -14,19 +14,11 @@ const IMAGES: [&str; 4] = [
 ];
 
 fn sceaux_images() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/sceaux_castle/images"
-    ));
-    if IMAGES.iter().all(|n| p.join(n).is_file()) {
-        Some(p)
-    } else {
-        eprintln!(
-            "skipping: {} (or its first four images) is absent",
-            p.display()
-        );
-        None
+    let images = "data/sceaux_castle/images";
+    for name in IMAGES {
+        sherd_testkit::shared(&format!("{images}/{name}"))?;
     }
+    sherd_testkit::shared(images).map(|s| s.join(images))
 }
 
 /// Runs the binary; returns (stdout, stderr) and asserts success.

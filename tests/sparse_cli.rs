@@ -8,13 +8,7 @@ use std::process::{Command, Output};
 use sherd_sfm::model::read_model;
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 fn sherd(args: &[&std::ffi::OsStr]) -> Output {

@@ -8,13 +8,7 @@ use sherd_sfm::mapper::PrincipalPointRefinement;
 use sherd_sfm::model::{compare, read_middlebury, read_model, CompareOptions, Reconstruction};
 
 fn shared() -> Option<PathBuf> {
-    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
-    if p.exists() {
-        Some(p.to_path_buf())
-    } else {
-        eprintln!("skipping: ../shared not found");
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 fn sparse(dir: &Path, ext: &str) -> Reconstruction {

@@ -9,13 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: /work/shared is absent");
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 fn schema_file() -> serde_json::Value {

@@ -15,13 +15,7 @@ mod port_io;
 use port_io::{python_ok, write_f8, write_i8, write_mesh};
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared"));
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: /work/shared is absent");
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 /// A minimal .npy reader for the little-endian f8 / i8 arrays the port writes.

@@ -1,8 +1,6 @@
 //! Coarse-mesh masks: against an analytic box seen by synthetic cameras, the bounding-box crop,
 //! the file layout `densify --masks` reads, and the Sceaux castle model.
 
-use std::path::Path;
-
 use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
 use sherd_mvs::masks::{
     coarse_masks, coarse_masks_of_model, mask_path, write_masks, CoarseSurface, MaskInput,
@@ -224,12 +222,11 @@ fn no_points_or_flat_points_are_clear_errors() {
 
 #[test]
 fn sceaux_masks_cover_the_observations() {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"))
-        .join("oracles/sceaux_castle/colmap-3.8");
-    if !dir.is_dir() {
-        eprintln!("skipping: ../shared with the Sceaux COLMAP model is absent");
+    let rel = "oracles/sceaux_castle/colmap-3.8";
+    let Some(shared) = sherd_testkit::shared(rel) else {
         return;
-    }
+    };
+    let dir = shared.join(rel);
     let mut rec = sherd_sfm::model::read_model(&dir).unwrap();
     // Three images keep the test fast; the others stay in the model, unregistered.
     for image in rec.images.values_mut().skip(3) {

@@ -34,14 +34,11 @@ fn sample_surface(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f
 
 #[test]
 fn sceaux_mesh_matches_openmvs() {
-    let dir = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/oracles/sceaux_castle/openmvs-2.3.0"
-    );
-    if !std::path::Path::new(dir).exists() {
-        eprintln!("skipping: {dir} is absent");
+    let rel = "oracles/sceaux_castle/openmvs-2.3.0";
+    let Some(shared) = sherd_testkit::shared(rel) else {
         return;
-    }
+    };
+    let dir = shared.join(rel).display().to_string();
     let full = sherd_raster::io::ply::read_point_cloud(format!("{dir}/scene_dense.ply")).unwrap();
     assert_eq!(
         full.normals.len(),

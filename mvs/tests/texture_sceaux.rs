@@ -5,8 +5,6 @@
 //! are closer, so they win faces by projected area alone: without photo-consistency and the
 //! frontal preference the error is much larger.
 
-use std::path::Path;
-
 use nalgebra::{Rotation3, UnitQuaternion};
 use sherd_mvs::texture::{load_texture_images, texture_mesh, DataTerm, TextureOptions};
 use sherd_mvs::{Scene, View, ViewImage};
@@ -89,13 +87,13 @@ fn render_error(mesh: &Mesh, view: &SynthView, photo: &ViewImage) -> (f64, usize
 
 #[test]
 fn sceaux_facade_rerenders_close_to_the_photo() {
-    let shared = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
+    let Some(shared) =
+        sherd_testkit::shared("oracles/sceaux_castle/openmvs-2.3.0/scene_dense_mesh.ply")
+    else {
+        return;
+    };
     let base = shared.join("oracles/sceaux_castle");
     let mesh_path = base.join("openmvs-2.3.0/scene_dense_mesh.ply");
-    if !mesh_path.is_file() {
-        eprintln!("skipped: {} is absent", mesh_path.display());
-        return;
-    }
     let mesh = sherd_raster::io::read_mesh(&mesh_path).unwrap();
     let scene: Scene = sherd_mvs::read_scene(&base.join("colmap-3.8-undistorted/sparse")).unwrap();
     let images = load_texture_images(

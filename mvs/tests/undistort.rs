@@ -1,25 +1,14 @@
 //! Undistortion against COLMAP 3.8's `image_undistorter` output for Sceaux castle, and
 //! synthetic checks of the camera and the remap.
 
-use std::path::Path;
-
 use nalgebra::Point2;
 use sherd_mvs::{
     undistort_camera, undistort_folder, undistort_model, UndistortMap, UndistortOptions,
 };
 use sherd_raster::{Camera, CameraModelId};
 
-fn shared() -> Option<&'static Path> {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if dir
-        .join("oracles/sceaux_castle/colmap-3.8-undistorted")
-        .is_dir()
-    {
-        Some(dir)
-    } else {
-        eprintln!("skipping: ../shared with the Sceaux oracles is absent");
-        None
-    }
+fn shared() -> Option<std::path::PathBuf> {
+    sherd_testkit::shared("oracles/sceaux_castle/colmap-3.8-undistorted")
 }
 
 #[test]

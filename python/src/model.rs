@@ -8,15 +8,15 @@
 // pycolmap's method names (`points3D`, `num_points3D`, `point3D_ids`) are kept as they are.
 #![allow(non_snake_case)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use nalgebra::{Matrix3, Matrix3x4};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use sherd_raster::{Camera as RasterCamera, CameraModelId, Rigid3};
 use sherd_sfm::model::{
-    compare, read_any, write_model, CompareOptions, Comparison, ErrorSummary, ImageId, ModelFormat,
-    Point3d, Reconstruction as SfmReconstruction,
+    compare, read_any, write_model, CompareOptions, ImageId, ModelFormat, Point3d,
+    Reconstruction as SfmReconstruction,
 };
 
 use crate::arrays::{self, Shape};
@@ -565,7 +565,11 @@ impl Reconstruction {
         let c = detached(py, None, || compare(&self.inner, &other.inner, &options))?;
         json_to_py(
             py,
-            &comparison_json(self.path.as_deref(), other.path.as_deref(), &c),
+            &sherd::report::compare_json::comparison_json(
+                self.path.as_deref(),
+                other.path.as_deref(),
+                &c,
+            ),
         )
     }
 
@@ -584,55 +588,6 @@ impl Reconstruction {
 #[pyfunction]
 fn read_model(py: Python<'_>, path: PathBuf) -> PyResult<Reconstruction> {
     Reconstruction::load(py, path)
-}
-
-fn summary_json(s: &ErrorSummary) -> serde_json::Value {
-    serde_json::json!({ "mean": s.mean, "median": s.median, "max": s.max })
-}
-
-/// The report of `sherd model compare --json`, key for key.
-fn comparison_json(a: Option<&Path>, b: Option<&Path>, c: &Comparison) -> serde_json::Value {
-    let al = &c.alignment;
-    let r = al.rotation.to_rotation_matrix();
-    let rows: Vec<Vec<f64>> = (0..3)
-        .map(|i| (0..3).map(|j| r[(i, j)]).collect())
-        .collect();
-    let path = |p: Option<&Path>| p.map(|p| p.display().to_string());
-    serde_json::json!({
-        "reference": path(a),
-        "other": path(b),
-        "num_images_reference": c.num_images_reference,
-        "num_images_other": c.num_images_other,
-        "registered_reference": c.registered_reference,
-        "registered_other": c.registered_other,
-        "common": c.common,
-        "missing": c.missing,
-        "extra": c.extra,
-        "reference_extent": c.reference_extent,
-        "reference_radius": c.reference_radius,
-        "alignment": {
-            "scale": al.scale, "R": rows,
-            "t": [al.translation.x, al.translation.y, al.translation.z],
-            "residual_rms": c.residual_rms,
-        },
-        "centre_error": summary_json(&c.centre_error),
-        "centre_error_rel_extent": summary_json(&c.centre_error_rel_extent),
-        "centre_error_rel_radius": summary_json(&c.centre_error_rel_radius),
-        "rotation_error_deg": summary_json(&c.rotation_error_deg),
-        "reprojection_error_px": {
-            "reference_stored": c.mean_stored_reprojection_error_reference,
-            "other_stored": c.mean_stored_reprojection_error_other,
-            "reference_recomputed": c.reprojection_reference.mean,
-            "other_recomputed": c.reprojection_other.mean,
-        },
-        "per_image": c.per_image.iter().map(|e| serde_json::json!({
-            "name": e.name,
-            "centre_error": e.centre_error,
-            "centre_error_rel_extent": e.centre_error_rel_extent,
-            "rotation_error_deg": e.rotation_error_deg,
-            "inlier": e.inlier,
-        })).collect::<Vec<_>>(),
-    })
 }
 
 /// A `cam_from_world` pose from Python: an `Image` (its pose), or a 3x4 ``[R | t]`` or 4x4

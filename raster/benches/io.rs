@@ -9,8 +9,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use sherd_raster::io::{read_ply, read_point_cloud, write_ply, PlyFormat};
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    p.exists().then_some(p)
+    sherd_testkit::shared("")
 }
 
 fn bench_io(c: &mut Criterion) {

@@ -10,13 +10,7 @@ use sherd_raster::io::{read_mesh, read_obj, read_ply, read_point_cloud, write_pl
 use sherd_raster::{Mesh, RasterError};
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 /// Element counts from the header text, by a naive parse independent of the reader.

@@ -333,13 +333,7 @@ fn raycast_orthographic_matches_brute_force() {
 }
 
 fn shared() -> Option<std::path::PathBuf> {
-    let p = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 /// Brute force for pinhole cameras: each triangle only tests the pixels inside its projected

@@ -7,13 +7,7 @@ use std::process::Command;
 use sherd_segment::envi::{EnviCube, OpenOptions};
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.join("data/hsi").is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} not found", p.display());
-        None
-    }
+    sherd_testkit::shared("data/hsi")
 }
 
 fn python_has(module: &str) -> bool {

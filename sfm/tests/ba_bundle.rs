@@ -268,15 +268,12 @@ fn bal_round_trip_preserves_reprojection() {
 
 #[test]
 fn sceaux_colmap_model_is_a_bundle_optimum() {
-    let dir = std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/oracles/sceaux_castle/colmap-3.8"
-    ));
-    if !dir.join("images.txt").exists() {
-        eprintln!("skipping: {} not found", dir.display());
+    let rel = "oracles/sceaux_castle/colmap-3.8/images.txt";
+    let Some(shared) = sherd_testkit::shared(rel) else {
         return;
-    }
-    let mut model = sherd_sfm::model::read_model(dir).unwrap();
+    };
+    let dir = shared.join("oracles/sceaux_castle/colmap-3.8");
+    let mut model = sherd_sfm::model::read_model(&dir).unwrap();
     let original = model.clone();
     let bundle = sherd_sfm::ba::ReconstructionBundle::new(&model).unwrap();
     let before = bundle.problem.mean_reprojection_error();

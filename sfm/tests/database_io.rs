@@ -10,13 +10,7 @@ use sherd_sfm::model::{CameraId, ImageId};
 use sherd_sift::{FeatureMatch, Keypoint};
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 fn oracle_db(shared: &Path) -> Database {

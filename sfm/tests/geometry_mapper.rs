@@ -4,7 +4,6 @@
 use sherd_sfm::database::Database;
 use sherd_sfm::mapper::{input_from_database, run_mapper, MapperOptions};
 use sherd_sfm::model::{compare, read_model, CompareOptions};
-use std::path::Path;
 
 fn run(
     dataset: &str,
@@ -13,12 +12,9 @@ fn run(
     sherd_sfm::model::Reconstruction,
     sherd_sfm::model::Reconstruction,
 )> {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/oracles")).join(dataset);
+    let rel = format!("oracles/{dataset}/colmap-3.8/database.db");
+    let dir = sherd_testkit::shared(&rel)?.join("oracles").join(dataset);
     let db_path = dir.join("colmap-3.8/database.db");
-    if !db_path.exists() {
-        eprintln!("skipping: {} not found", db_path.display());
-        return None;
-    }
     let db = Database::open_read_only(&db_path).unwrap();
     let input = input_from_database(&db).unwrap();
     let result = run_mapper(&input, options).unwrap();
@@ -68,18 +64,15 @@ fn sceaux_registers_all_images_like_colmap() {
 fn temple_full_chain_registers_all_images() {
     use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
     use sherd_sfm::mapper::{MapperImage, MapperInput, MapperPair};
-    let data = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/temple_sparse_ring"
-    ));
-    let oracle = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/oracles/temple_sparse_ring/colmap-3.8-abs_pose_min_num_inliers15"
-    ));
-    if !data.exists() || !oracle.exists() {
-        eprintln!("skipping: temple data or oracle not found");
+    let oracle_rel = "oracles/temple_sparse_ring/colmap-3.8-abs_pose_min_num_inliers15";
+    let (Some(shared), Some(_)) = (
+        sherd_testkit::shared("data/temple_sparse_ring"),
+        sherd_testkit::shared(oracle_rel),
+    ) else {
         return;
-    }
+    };
+    let data = &shared.join("data/temple_sparse_ring");
+    let oracle = &shared.join(oracle_rel);
     let mut names: Vec<_> = std::fs::read_dir(data)
         .unwrap()
         .filter_map(|e| e.ok())

@@ -5,13 +5,7 @@ use std::path::PathBuf;
 use sherd_sfm::model::{compare, read_any, read_middlebury, read_strecha, CompareOptions};
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 /// Reads `accuracy_vs_gt.<group>.<key>` from a metrics.json without a JSON dependency: the

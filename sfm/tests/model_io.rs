@@ -8,13 +8,7 @@ use sherd_sfm::model::{
 };
 
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("")
 }
 
 /// Data lines of a COLMAP text file as records (an image record is its two lines), sorted, so

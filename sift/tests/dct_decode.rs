@@ -10,16 +10,8 @@ use sherd_sift::grey::{dct_reduction, image_dimensions, read_grey, read_grey_for
 use sherd_sift::{extract_file_sized, extract_grey, SiftExtractionOptions};
 
 fn sceaux_photo() -> Option<PathBuf> {
-    let p = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/sceaux_castle/images/100_7100.JPG"
-    ));
-    if p.exists() {
-        Some(p.to_path_buf())
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    let rel = "data/sceaux_castle/images/100_7100.JPG";
+    sherd_testkit::shared(rel).map(|s| s.join(rel))
 }
 
 fn write_jpeg(img: &image::RgbImage, path: &Path) {

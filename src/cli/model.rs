@@ -5,8 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
 use sherd_sfm::model::{
-    compare, read_any, write_model, CompareOptions, Comparison, ErrorSummary, ModelFormat,
-    Reconstruction,
+    compare, read_any, write_model, CompareOptions, ErrorSummary, ModelFormat, Reconstruction,
 };
 
 #[derive(Subcommand)]
@@ -155,53 +154,6 @@ fn convert(args: &ConvertArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn summary_json(s: &ErrorSummary) -> serde_json::Value {
-    serde_json::json!({ "mean": s.mean, "median": s.median, "max": s.max })
-}
-
-fn comparison_json(a: &Path, b: &Path, c: &Comparison) -> serde_json::Value {
-    let al = &c.alignment;
-    let r = al.rotation.to_rotation_matrix();
-    let rows: Vec<Vec<f64>> = (0..3)
-        .map(|i| (0..3).map(|j| r[(i, j)]).collect())
-        .collect();
-    serde_json::json!({
-        "reference": a.display().to_string(),
-        "other": b.display().to_string(),
-        "num_images_reference": c.num_images_reference,
-        "num_images_other": c.num_images_other,
-        "registered_reference": c.registered_reference,
-        "registered_other": c.registered_other,
-        "common": c.common,
-        "missing": c.missing,
-        "extra": c.extra,
-        "reference_extent": c.reference_extent,
-        "reference_radius": c.reference_radius,
-        "alignment": {
-            "scale": al.scale, "R": rows,
-            "t": [al.translation.x, al.translation.y, al.translation.z],
-            "residual_rms": c.residual_rms,
-        },
-        "centre_error": summary_json(&c.centre_error),
-        "centre_error_rel_extent": summary_json(&c.centre_error_rel_extent),
-        "centre_error_rel_radius": summary_json(&c.centre_error_rel_radius),
-        "rotation_error_deg": summary_json(&c.rotation_error_deg),
-        "reprojection_error_px": {
-            "reference_stored": c.mean_stored_reprojection_error_reference,
-            "other_stored": c.mean_stored_reprojection_error_other,
-            "reference_recomputed": c.reprojection_reference.mean,
-            "other_recomputed": c.reprojection_other.mean,
-        },
-        "per_image": c.per_image.iter().map(|e| serde_json::json!({
-            "name": e.name,
-            "centre_error": e.centre_error,
-            "centre_error_rel_extent": e.centre_error_rel_extent,
-            "rotation_error_deg": e.rotation_error_deg,
-            "inlier": e.inlier,
-        })).collect::<Vec<_>>(),
-    })
-}
-
 fn run_compare(args: &CompareArgs) -> anyhow::Result<()> {
     let a = load(&args.a)?;
     let b = load(&args.b)?;
@@ -214,7 +166,11 @@ fn run_compare(args: &CompareArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&comparison_json(&args.a, &args.b, &c))?
+            serde_json::to_string_pretty(&sherd::report::compare_json::comparison_json(
+                Some(&args.a),
+                Some(&args.b),
+                &c
+            ))?
         );
         return Ok(());
     }

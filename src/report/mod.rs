@@ -8,6 +8,7 @@
 //! bytes is embedded as a data URI; a larger one is copied beside the report and needs the
 //! folder served over HTTP (`python3 -m http.server -d OUT/12_report`).
 
+pub mod compare_json;
 pub mod html;
 pub mod render;
 pub mod viewer;

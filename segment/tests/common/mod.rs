@@ -5,13 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 pub fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.join("data/hsi").is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} not found", p.display());
-        None
-    }
+    sherd_testkit::shared("data/hsi")
 }
 
 pub fn python_has(module: &str) -> bool {

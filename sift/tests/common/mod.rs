@@ -7,13 +7,7 @@ use std::path::PathBuf;
 use sherd_sift::{Descriptor, FeatureMatch, Keypoint};
 
 pub fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared"));
-    if p.join("data/sceaux_castle/images").is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    sherd_testkit::shared("data/sceaux_castle/images")
 }
 
 pub fn colmap_db(shared: &std::path::Path) -> rusqlite::Connection {
