@@ -10,9 +10,8 @@ use sherd_io::Control;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let (photos, out) = match &args[..] {
-        [photos, out] => (photos, out),
-        _ => anyhow::bail!("usage: reconstruct PHOTO_FOLDER MODEL_FOLDER"),
+    let [photos, out] = &args[..] else {
+        anyhow::bail!("usage: reconstruct PHOTO_FOLDER MODEL_FOLDER");
     };
     let folder = photos_from_folder(photos.as_ref())?;
     let bar = ProgressBar::new(0).with_style(ProgressStyle::with_template(
@@ -36,10 +35,9 @@ fn main() -> anyhow::Result<()> {
     write_model(&result.reconstruction, out.as_ref(), ModelFormat::Binary)?;
     let rec = &result.reconstruction;
     println!(
-        "{}/{} images registered, {} points -> {out}",
+        "{} of {} registered -> {out}",
         rec.num_registered_images(),
-        rec.images.len(),
-        rec.points3d.len()
+        rec.images.len()
     );
     Ok(())
 }
