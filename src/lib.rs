@@ -1,6 +1,8 @@
 //! sherd: the pipeline from an artefact folder to the enriched model, and re-exports of the
 //! library crates.
 
+#![forbid(unsafe_code)]
+
 pub use sherd_mvs as mvs;
 pub use sherd_raster as raster;
 pub use sherd_segment as segment;

@@ -1,6 +1,8 @@
 //! sherd-raster: image formation. Camera models (COLMAP conventions), poses and similarity
 //! transforms, triangle meshes and their I/O, BVH ray casting into per-pixel buffers.
 
+#![forbid(unsafe_code)]
+
 pub mod camera;
 pub mod io;
 pub mod mesh;

@@ -11,6 +11,8 @@
 //! 45 MP) go through [`SyntheticArtefact`], which renders and writes the photos one by one in
 //! bounded memory ([`capture`]).
 
+#![forbid(unsafe_code)]
+
 pub mod artefact;
 pub mod cameras;
 pub mod capture;

@@ -5,6 +5,8 @@
 //! silhouettes) → [`facebuffer::face_buffer`] (shared BVH ray caster) → [`RimMap`] → [`xrf::select_xrf`] →
 //! [`raman::RamanContext::select`] → [`report`] / [`export`]. [`select_targets`] runs it all.
 
+#![forbid(unsafe_code)]
+
 pub mod camera;
 pub mod descriptors;
 mod error;
