@@ -519,24 +519,7 @@ impl Reconstruction {
     /// Counts and errors as ``sherd model info --json`` prints them (without ``model``).
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let rec = &self.inner;
-        let reproj = py.detach(|| rec.reprojection_stats());
-        let v = serde_json::json!({
-            "cameras": rec.cameras.len(),
-            "images": rec.images.len(),
-            "registered_images": rec.num_registered_images(),
-            "points3d": rec.points3d.len(),
-            "observations": rec.num_observations(),
-            "mean_track_length": rec.mean_track_length(),
-            "mean_observations_per_image": rec.mean_observations_per_registered_image(),
-            "mean_reprojection_error_stored_px": rec.mean_stored_reprojection_error(),
-            "reprojection_error_recomputed_px": {
-                "mean": reproj.mean, "rms": reproj.rms, "max": reproj.max,
-                "num_observations": reproj.num_observations,
-            },
-            "camera_extent": rec.camera_extent(),
-            "rigs": rec.rigs.len(),
-            "frames": rec.frames.len(),
-        });
+        let v = py.detach(|| sherd::report::model_json::info_json(rec));
         json_to_py(py, &v)
     }
 
@@ -565,7 +548,7 @@ impl Reconstruction {
         let c = detached(py, None, || compare(&self.inner, &other.inner, &options))?;
         json_to_py(
             py,
-            &sherd::report::compare_json::comparison_json(
+            &sherd::report::model_json::comparison_json(
                 self.path.as_deref(),
                 other.path.as_deref(),
                 &c,

@@ -76,33 +76,24 @@ fn load(path: &Path) -> anyhow::Result<Reconstruction> {
 
 fn info(args: &InfoArgs) -> anyhow::Result<()> {
     let rec = load(&args.model)?;
-    let reproj = rec.reprojection_stats();
-    let summary = serde_json::json!({
-        "model": args.model.display().to_string(),
-        "cameras": rec.cameras.len(),
-        "images": rec.images.len(),
-        "registered_images": rec.num_registered_images(),
-        "points3d": rec.points3d.len(),
-        "observations": rec.num_observations(),
-        "mean_track_length": rec.mean_track_length(),
-        "mean_observations_per_image": rec.mean_observations_per_registered_image(),
-        "mean_reprojection_error_stored_px": rec.mean_stored_reprojection_error(),
-        "reprojection_error_recomputed_px": {
-            "mean": reproj.mean, "rms": reproj.rms, "max": reproj.max,
-            "num_observations": reproj.num_observations,
-        },
-        "camera_extent": rec.camera_extent(),
-        "rigs": rec.rigs.len(),
-        "frames": rec.frames.len(),
-        "camera_models": rec.cameras.values().map(|c| serde_json::json!({
-            "id": c.id.0, "model": c.camera.model.name(),
-            "width": c.camera.width, "height": c.camera.height, "params": c.camera.params,
-        })).collect::<Vec<_>>(),
-    });
+    let mut summary = sherd::report::model_json::info_json(&rec);
+    summary["model"] = args.model.display().to_string().into();
+    summary["camera_models"] = rec
+        .cameras
+        .values()
+        .map(|c| {
+            serde_json::json!({
+                "id": c.id.0, "model": c.camera.model.name(),
+                "width": c.camera.width, "height": c.camera.height, "params": c.camera.params,
+            })
+        })
+        .collect::<Vec<_>>()
+        .into();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());
     }
+    let reproj = rec.reprojection_stats();
     println!("Model: {}", args.model.display());
     println!("Cameras: {}", rec.cameras.len());
     for c in rec.cameras.values().take(5) {
@@ -166,7 +157,7 @@ fn run_compare(args: &CompareArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&sherd::report::compare_json::comparison_json(
+            serde_json::to_string_pretty(&sherd::report::model_json::comparison_json(
                 Some(&args.a),
                 Some(&args.b),
                 &c

@@ -8,8 +8,8 @@
 //! bytes is embedded as a data URI; a larger one is copied beside the report and needs the
 //! folder served over HTTP (`python3 -m http.server -d OUT/12_report`).
 
-pub mod compare_json;
 pub mod html;
+pub mod model_json;
 pub mod render;
 pub mod viewer;
 

@@ -1,9 +1,32 @@
-//! The JSON report of a model comparison (`sherd model compare --json`, the Python
-//! `Reconstruction.compare`): one layout, key for key.
+//! The JSON reports of a model (`sherd model info --json`, the Python `Reconstruction.summary`)
+//! and of a model comparison (`sherd model compare --json`, `Reconstruction.compare`): one
+//! layout each, key for key.
 
 use std::path::Path;
 
-use sherd_sfm::model::{Comparison, ErrorSummary};
+use sherd_sfm::model::{Comparison, ErrorSummary, Reconstruction};
+
+/// Counts and errors of a model (reprojection errors recomputed from its poses and points).
+pub fn info_json(rec: &Reconstruction) -> serde_json::Value {
+    let reproj = rec.reprojection_stats();
+    serde_json::json!({
+        "cameras": rec.cameras.len(),
+        "images": rec.images.len(),
+        "registered_images": rec.num_registered_images(),
+        "points3d": rec.points3d.len(),
+        "observations": rec.num_observations(),
+        "mean_track_length": rec.mean_track_length(),
+        "mean_observations_per_image": rec.mean_observations_per_registered_image(),
+        "mean_reprojection_error_stored_px": rec.mean_stored_reprojection_error(),
+        "reprojection_error_recomputed_px": {
+            "mean": reproj.mean, "rms": reproj.rms, "max": reproj.max,
+            "num_observations": reproj.num_observations,
+        },
+        "camera_extent": rec.camera_extent(),
+        "rigs": rec.rigs.len(),
+        "frames": rec.frames.len(),
+    })
+}
 
 fn summary_json(s: &ErrorSummary) -> serde_json::Value {
     serde_json::json!({ "mean": s.mean, "median": s.median, "max": s.max })
