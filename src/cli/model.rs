@@ -93,7 +93,8 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());
     }
-    let reproj = rec.reprojection_stats();
+    // The summary has them already: recomputing would traverse every observation again.
+    let reproj = &summary["reprojection_error_recomputed_px"];
     println!("Model: {}", args.model.display());
     println!("Cameras: {}", rec.cameras.len());
     for c in rec.cameras.values().take(5) {
@@ -118,8 +119,8 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
     println!(
         "Mean reprojection error: {:.6}px (stored), {:.6}px (recomputed over {} observations)",
         rec.mean_stored_reprojection_error(),
-        reproj.mean,
-        reproj.num_observations
+        reproj["mean"].as_f64().unwrap_or(f64::NAN),
+        reproj["num_observations"].as_u64().unwrap_or(0)
     );
     println!("Camera extent: {:.6}", rec.camera_extent());
     if !rec.rigs.is_empty() {
