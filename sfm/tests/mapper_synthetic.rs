@@ -404,3 +404,119 @@ fn principal_point_refined_last_recovers_an_off_centre_one() {
         "{centre_last} vs {centre_held}"
     );
 }
+
+/// The first `k` images of `input` and the pairs among them (photos that have arrived).
+fn arrived(input: &MapperInput, k: usize) -> MapperInput {
+    MapperInput {
+        cameras: input.cameras.clone(),
+        images: input.images[..k].to_vec(),
+        pairs: input
+            .pairs
+            .iter()
+            .filter(|p| p.image1 < k && p.image2 < k)
+            .cloned()
+            .collect(),
+        prior_focal_length: input.prior_focal_length.clone(),
+    }
+}
+
+#[test]
+fn a_model_grown_image_by_image_matches_the_batch_model() {
+    use sherd_sfm::mapper::{continue_model, ModelGrowth};
+    use sherd_sfm::model::{read_model, write_model, ModelFormat};
+    let scene = scene(14, 250, 11);
+    let input = input_from_scene(&scene, "w");
+    let options = MapperOptions::default();
+    let control = sherd_io::Control::default();
+    let mut model = Reconstruction::new();
+    let mut growth = ModelGrowth::default();
+    let mut registered_at = Vec::new();
+    for k in 1..=input.images.len() {
+        let step = continue_model(
+            &arrived(&input, k),
+            &model,
+            &growth,
+            &options,
+            &control,
+            false,
+        )
+        .unwrap();
+        // Every image the previous call registered stays registered.
+        for id in &growth.order {
+            assert!(
+                step.reconstruction.images[id].registered,
+                "{id:?} lost at {k}"
+            );
+        }
+        registered_at.push(step.reconstruction.num_registered_images());
+        (model, growth) = (step.reconstruction, step.growth);
+        // A restart reads the model back from disk and goes on without the growth record.
+        if k == 8 {
+            let dir = tempfile::tempdir().unwrap();
+            write_model(&model, dir.path(), ModelFormat::Binary).unwrap();
+            model = read_model(dir.path()).unwrap();
+            growth = ModelGrowth::default();
+        }
+    }
+    // Images register as soon as they arrive once a model exists (the first initial pair
+    // may wait for a wide enough angle).
+    assert_eq!(*registered_at.last().unwrap(), 14, "{registered_at:?}");
+    let first = registered_at.iter().position(|&n| n >= 2).unwrap();
+    for (k, &n) in registered_at.iter().enumerate().skip(first) {
+        assert_eq!(n, k + 1, "after {} images: {registered_at:?}", k + 1);
+    }
+    let finished = continue_model(&input, &model, &growth, &options, &control, true).unwrap();
+    let batch = run_mapper(&input, &options).unwrap();
+    let t = truth(&scene, "w");
+    let (rot_grown, centre_grown) = errors(&t, &finished.reconstruction);
+    let (rot_batch, centre_batch) = errors(&t, &batch.reconstruction);
+    eprintln!(
+        "grown: {rot_grown:.4} deg, {centre_grown:.2e}; batch: {rot_batch:.4} deg, {centre_batch:.2e}"
+    );
+    assert!(rot_grown < 0.1 && centre_grown < 2e-3);
+    let cmp = compare(
+        &batch.reconstruction,
+        &finished.reconstruction,
+        &CompareOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        cmp.rotation_error_deg.mean < 0.05,
+        "{:?}",
+        cmp.rotation_error_deg
+    );
+    assert_eq!(finished.growth.order.len(), 14);
+}
+
+#[test]
+fn growing_waits_for_an_initial_pair_and_takes_images_that_arrive_later() {
+    use sherd_sfm::mapper::{continue_model, ModelGrowth};
+    let scene = scene(6, 250, 12);
+    let input = input_from_scene(&scene, "v");
+    let control = sherd_io::Control::default();
+    // One image: nothing to start from, a valid empty model.
+    let one = continue_model(
+        &arrived(&input, 1),
+        &Reconstruction::new(),
+        &ModelGrowth::default(),
+        &MapperOptions::default(),
+        &control,
+        false,
+    )
+    .unwrap();
+    assert_eq!(one.reconstruction.num_registered_images(), 0);
+    assert_eq!(one.reconstruction.images.len(), 1);
+    assert_eq!(one.growth, ModelGrowth::default());
+    // A cancelled control stops the growth with the typed error.
+    control.cancel();
+    let err = continue_model(
+        &input,
+        &Reconstruction::new(),
+        &ModelGrowth::default(),
+        &MapperOptions::default(),
+        &control,
+        true,
+    )
+    .unwrap_err();
+    assert!(matches!(err, sherd_sfm::ba::BaError::Cancelled(_)), "{err}");
+}

@@ -13,9 +13,11 @@
 //! image belongs to at most one model; no image filtering by bogus camera parameters.
 
 mod input;
+mod resume;
 mod tracks;
 
 pub use input::{input_from_database, MapperImage, MapperInput, MapperPair};
+pub use resume::{continue_model, ContinuedModel, ModelGrowth};
 
 use crate::ba::camera_model::unproject;
 use crate::ba::{
@@ -685,104 +687,148 @@ fn grow_model(
     options: &MapperOptions,
     control: &Control,
 ) -> Result<Vec<usize>, BaError> {
+    let Some(mut growth) = initialise(state, options, true)? else {
+        return Ok(Vec::new());
+    };
+    extend(state, &mut growth, options, control)?;
+    control.check()?;
+    finish(state, options)?;
+    Ok(growth.order)
+}
+
+/// How far a model has grown: its registration order and its size at the last global BA
+/// (COLMAP's growth schedule).
+#[derive(Debug, Clone)]
+struct Growth {
+    order: Vec<usize>,
+    last_global: (usize, usize),
+}
+
+/// Starts a model from the best initial pair: both poses, the first points, one global BA.
+/// `None` when no pair qualifies; `allow_fallback`: accept a pair below the triangulation
+/// angle (COLMAP's relaxation) when none reaches it.
+fn initialise(
+    state: &mut State,
+    options: &MapperOptions,
+    allow_fallback: bool,
+) -> Result<Option<Growth>, BaError> {
+    let Some((a, b, pose)) = initial_pair(state, options, allow_fallback) else {
+        return Ok(None);
+    };
+    state.poses[a] = Some(Rigid3::identity());
+    state.poses[b] = Some(pose);
+    state.gauge = (a, b);
+    state.triangulate(options);
+    state.bundle_adjust(options, options.ba_max_iterations)?;
+    state.filter(options);
+    Ok(Some(Growth {
+        order: vec![a, b],
+        last_global: (2, state.points.iter().flatten().count()),
+    }))
+}
+
+/// Registers every image it can, next-best-view first, each followed by triangulation and
+/// the local or global refinement COLMAP's schedule asks for.
+fn extend(
+    state: &mut State,
+    growth: &mut Growth,
+    options: &MapperOptions,
+    control: &Control,
+) -> Result<(), BaError> {
     let input = state.input;
-    let mut order = Vec::new();
-    if let Some((a, b, pose)) = initial_pair(state, options) {
-        state.poses[a] = Some(Rigid3::identity());
-        state.poses[b] = Some(pose);
-        state.gauge = (a, b);
-        order.extend([a, b]);
-        state.triangulate(options);
-        state.bundle_adjust(options, options.ba_max_iterations)?;
-        state.filter(options);
-        let mut failed = vec![false; input.images.len()];
-        let mut last_global = (2usize, state.points.iter().flatten().count());
-        let strict = Threshold {
-            min_num_inliers: options.abs_pose_min_num_inliers,
-            min_inlier_ratio: 0.0,
-        };
-        let relaxed = (options.abs_pose_relaxed_min_num_inliers > 0
-            && options.abs_pose_relaxed_min_num_inliers < options.abs_pose_min_num_inliers)
-            .then_some(Threshold {
-                min_num_inliers: options.abs_pose_relaxed_min_num_inliers,
-                min_inlier_ratio: options.relaxed_min_inlier_ratio,
-            });
-        let mut threshold = strict;
-        loop {
-            let mut candidates: Vec<(usize, usize, usize)> = (0..input.images.len())
-                .filter(|&i| state.poses[i].is_none() && !state.taken[i] && !failed[i])
-                .map(|i| {
-                    let (score, count) = state.visibility_score(i);
-                    (score, count, i)
-                })
-                .filter(|(_, count, _)| *count >= threshold.min_num_inliers)
-                .collect();
-            candidates.sort_by(|x, y| y.0.cmp(&x.0).then(x.2.cmp(&y.2)));
-            let mut registered_any = false;
-            for &(_, _, image) in &candidates {
-                control.check()?;
-                if register(state, image, options, threshold)? {
-                    order.push(image);
-                    registered_any = true;
-                    // A new view may make failed images registrable again.
-                    failed.iter_mut().for_each(|f| *f = false);
-                    break;
-                }
-                failed[image] = true;
-            }
-            if !registered_any {
-                match relaxed {
-                    // Nothing reaches the strict count: one more round at the relaxed one.
-                    Some(r) if threshold == strict => {
-                        threshold = r;
-                        failed.iter_mut().for_each(|f| *f = false);
-                        continue;
-                    }
-                    _ => break,
-                }
-            }
-            threshold = strict;
-            control.progress("sparse", "mapping", order.len(), input.images.len());
-            state.triangulate(options);
+    let order = &mut growth.order;
+    let mut failed = vec![false; input.images.len()];
+    let strict = Threshold {
+        min_num_inliers: options.abs_pose_min_num_inliers,
+        min_inlier_ratio: 0.0,
+    };
+    let relaxed = (options.abs_pose_relaxed_min_num_inliers > 0
+        && options.abs_pose_relaxed_min_num_inliers < options.abs_pose_min_num_inliers)
+        .then_some(Threshold {
+            min_num_inliers: options.abs_pose_relaxed_min_num_inliers,
+            min_inlier_ratio: options.relaxed_min_inlier_ratio,
+        });
+    let mut threshold = strict;
+    loop {
+        let mut candidates: Vec<(usize, usize, usize)> = (0..input.images.len())
+            .filter(|&i| state.poses[i].is_none() && !state.taken[i] && !failed[i])
+            .map(|i| {
+                let (score, count) = state.visibility_score(i);
+                (score, count, i)
+            })
+            .filter(|(_, count, _)| *count >= threshold.min_num_inliers)
+            .collect();
+        candidates.sort_by(|x, y| y.0.cmp(&x.0).then(x.2.cmp(&y.2)));
+        let mut registered_any = false;
+        for &(_, _, image) in &candidates {
             control.check()?;
-            // COLMAP's schedule: global BA once the model has grown by 10% in images or
-            // points since the last one, local BA around the new image otherwise.
-            let num_images = order.len();
-            let num_points = state.points.iter().flatten().count();
-            if num_images as f64 >= options.ba_global_images_ratio * last_global.0 as f64
-                || num_points as f64 >= options.ba_global_points_ratio * last_global.1 as f64
-            {
-                state.global_refinement(options, options.ba_max_iterations)?;
-                last_global = (num_images, state.points.iter().flatten().count());
-            } else {
-                state.local_refinement(options, order[order.len() - 1])?;
+            if register(state, image, options, threshold)? {
+                order.push(image);
+                registered_any = true;
+                // A new view may make failed images registrable again.
+                failed.iter_mut().for_each(|f| *f = false);
+                break;
+            }
+            failed[image] = true;
+        }
+        if !registered_any {
+            match relaxed {
+                // Nothing reaches the strict count: one more round at the relaxed one.
+                Some(r) if threshold == strict => {
+                    threshold = r;
+                    failed.iter_mut().for_each(|f| *f = false);
+                    continue;
+                }
+                _ => break,
             }
         }
+        threshold = strict;
+        control.progress("sparse", "mapping", order.len(), input.images.len());
+        state.triangulate(options);
         control.check()?;
-        state.global_refinement(options, 100)?;
-        if options.ba_refine_principal_point == PrincipalPointRefinement::Final {
-            let before = (
-                state.cameras.clone(),
-                state.poses.clone(),
-                state.points.clone(),
-                state.attempted_views.clone(),
-            );
-            state.refine_pp_now = true;
-            state.global_refinement(options, 100)?;
-            state.refine_pp_now = false;
-            // A principal point driven off the image is not constrained by these views: the
-            // model as it was with the point held is the better answer.
-            if state.cameras.iter().any(|c| !principal_point_inside(c)) {
-                (
-                    state.cameras,
-                    state.poses,
-                    state.points,
-                    state.attempted_views,
-                ) = before;
-            }
+        // COLMAP's schedule: global BA once the model has grown by 10% in images or
+        // points since the last one, local BA around the new image otherwise.
+        let num_images = order.len();
+        let num_points = state.points.iter().flatten().count();
+        let last_global = growth.last_global;
+        if num_images as f64 >= options.ba_global_images_ratio * last_global.0 as f64
+            || num_points as f64 >= options.ba_global_points_ratio * last_global.1 as f64
+        {
+            state.global_refinement(options, options.ba_max_iterations)?;
+            growth.last_global = (num_images, state.points.iter().flatten().count());
+        } else {
+            state.local_refinement(options, order[order.len() - 1])?;
         }
     }
-    Ok(order)
+    Ok(())
+}
+
+/// The last global refinement once every image is in, and the principal point's when the
+/// options ask for it (reverted when it leaves the image).
+fn finish(state: &mut State, options: &MapperOptions) -> Result<(), BaError> {
+    state.global_refinement(options, 100)?;
+    if options.ba_refine_principal_point == PrincipalPointRefinement::Final {
+        let before = (
+            state.cameras.clone(),
+            state.poses.clone(),
+            state.points.clone(),
+            state.attempted_views.clone(),
+        );
+        state.refine_pp_now = true;
+        state.global_refinement(options, 100)?;
+        state.refine_pp_now = false;
+        // A principal point driven off the image is not constrained by these views: the
+        // model as it was with the point held is the better answer.
+        if state.cameras.iter().any(|c| !principal_point_inside(c)) {
+            (
+                state.cameras,
+                state.poses,
+                state.points,
+                state.attempted_views,
+            ) = before;
+        }
+    }
+    Ok(())
 }
 
 /// Whether the camera's principal point (if its model has one) lies inside the image.
@@ -871,7 +917,11 @@ fn register(
     Ok(true)
 }
 
-fn initial_pair(state: &State, options: &MapperOptions) -> Option<(usize, usize, Rigid3)> {
+fn initial_pair(
+    state: &State,
+    options: &MapperOptions,
+    allow_fallback: bool,
+) -> Option<(usize, usize, Rigid3)> {
     let input = state.input;
     let mut pairs: Vec<&MapperPair> = input
         .pairs
@@ -963,7 +1013,9 @@ fn initial_pair(state: &State, options: &MapperOptions) -> Option<(usize, usize,
             fallback = Some((median, i1, i2, pose.cam2_from_cam1));
         }
     }
-    fallback.map(|(_, a, b, p)| (a, b, p))
+    fallback
+        .filter(|_| allow_fallback)
+        .map(|(_, a, b, p)| (a, b, p))
 }
 
 fn to_reconstruction(state: &State) -> Reconstruction {
