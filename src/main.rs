@@ -58,6 +58,8 @@ enum Command {
     Dense(cli::run::DenseArgs),
     /// An artefact folder (photos, HSI capture) to the enriched model, with resume.
     Run(cli::run::RunArgs),
+    /// Grow the sparse model while the photos arrive, then run the other stages.
+    Watch(cli::watch::WatchArgs),
     /// Pipeline options (sherd.toml).
     #[command(subcommand)]
     Config(cli::run::ConfigCommand),
@@ -108,6 +110,7 @@ fn main() -> std::process::ExitCode {
         Command::Texture(a) => cli::texture::run_texture(a),
         Command::Dense(a) => cli::run::run_dense(a),
         Command::Run(a) => cli::run::run_run(a),
+        Command::Watch(a) => cli::watch::run_watch(a),
         Command::Config(c) => cli::run::run_config(c),
         Command::Eval(c) => cli::mvs::run_eval(c),
         Command::Targets(a) => cli::targets::run(a),

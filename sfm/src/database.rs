@@ -775,6 +775,27 @@ impl Database {
             .map_err(|e| self.sql(e))
     }
 
+    /// Deletes an image's keypoints, descriptors, matches and two-view geometries, keeping its
+    /// row (a photo replaced by new content is extracted and matched again under its id).
+    pub fn clear_image_data(&self, image_id: ImageId) -> Result<(), DatabaseError> {
+        let id = i64::from(image_id.0);
+        let m = MAX_NUM_IMAGES as i64;
+        for sql in [
+            "DELETE FROM keypoints WHERE image_id = ?1",
+            "DELETE FROM descriptors WHERE image_id = ?1",
+            "DELETE FROM matches WHERE pair_id % ?2 = ?1 OR pair_id / ?2 = ?1",
+            "DELETE FROM two_view_geometries WHERE pair_id % ?2 = ?1 OR pair_id / ?2 = ?1",
+        ] {
+            let params: &[&dyn rusqlite::ToSql] = if sql.contains("?2") {
+                &[&id, &m]
+            } else {
+                &[&id]
+            };
+            self.conn.execute(sql, params).map_err(|e| self.sql(e))?;
+        }
+        Ok(())
+    }
+
     // ---- helpers ----
 
     fn rowid_u32(&self) -> Result<u32, DatabaseError> {

@@ -13,6 +13,7 @@ pub mod run;
 pub mod sparse;
 pub mod targets;
 pub mod texture;
+pub mod watch;
 
 /// Sets up `tracing` to stderr; `RUST_LOG` overrides the level chosen by `-v`.
 pub fn init_logging(verbose: u8) {

@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use sherd::pipeline::progress;
 use sherd::pipeline::run::{
-    batch::batch_plan, mvs_stages, run_artefact_with, run_batch, Progress, RunConfig, RunSummary,
+    batch::batch_plan, mvs_stages, run_artefact_using, run_batch, Progress, RunConfig, RunSummary,
     StageReport, STAGES,
 };
 
@@ -48,6 +48,9 @@ pub struct RunArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Stop after this stage (a stage folder name, e.g. 02_sparse); a later run resumes.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(STAGES))]
+    pub last_stage: Option<String>,
     /// Make the named stage fail after its work (for resume tests; also SHERD_FAIL_STAGE).
     #[arg(long, hide = true)]
     pub fail_stage: Option<String>,
@@ -64,13 +67,13 @@ pub enum ConfigCommand {
 
 /// One bar per artefact, advancing a step per stage; and a progress line per stage start and
 /// end (above the bars on a terminal, plain stderr lines when piped).
-struct Bars {
+pub(crate) struct Bars {
     bars: Mutex<HashMap<String, indicatif::ProgressBar>>,
     multi: indicatif::MultiProgress,
 }
 
 impl Bars {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         let multi = indicatif::MultiProgress::new();
         super::install_progress_sink(&multi);
         Self {
@@ -89,7 +92,7 @@ impl Bars {
         }
     }
 
-    fn finish(&self) {
+    pub(crate) fn finish(&self) {
         if let Ok(bars) = self.bars.lock() {
             for bar in bars.values() {
                 bar.finish_and_clear();
@@ -114,7 +117,7 @@ impl Progress for Bars {
     }
 }
 
-fn print_summary(s: &RunSummary) {
+pub(crate) fn print_summary(s: &RunSummary) {
     println!("{} -> {}", s.artefact, s.out_dir.display());
     print!("{}", s.table());
     if let Some(r) = &s.report_html {
@@ -144,7 +147,14 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
     if args.artefacts.len() == 1 {
         let dir = &args.artefacts[0];
         let out = args.output.clone().unwrap_or_else(|| dir.join("sherd_out"));
-        let result = run_artefact_with(dir, &out, config.as_ref(), &bars);
+        let result = run_artefact_using(
+            dir,
+            &out,
+            config.as_ref(),
+            &bars,
+            None,
+            args.last_stage.as_deref(),
+        );
         bars.finish();
         let summary = result?;
         if args.json {
@@ -153,6 +163,9 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
             print_summary(&summary);
         }
         return Ok(());
+    }
+    if args.last_stage.is_some() {
+        anyhow::bail!("--last-stage takes one artefact");
     }
     let threads = rayon::current_num_threads();
     let pairs = batch_plan(&args.artefacts, args.output.as_deref())?;

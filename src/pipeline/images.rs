@@ -35,15 +35,22 @@ pub enum ListError {
     NotAFile { path: String, what: String },
 }
 
-/// Whether a file name has a photo extension (case-insensitive).
+/// Whether a file name has a photo extension (case-insensitive) and is not hidden: a name
+/// starting with `.` is a file being written (`sherd watch`'s rename-into-place convention) or
+/// another tool's side file (macOS's `._IMG_0001.JPG`), not a photo.
 pub fn is_photo_name(name: &Path) -> bool {
-    name.extension()
-        .map(|x| x.to_string_lossy().to_ascii_lowercase())
-        .is_some_and(|x| PHOTO_EXTENSIONS.contains(&x.as_str()))
+    let hidden = name
+        .file_name()
+        .is_some_and(|n| n.to_string_lossy().starts_with('.'));
+    !hidden
+        && name
+            .extension()
+            .map(|x| x.to_string_lossy().to_ascii_lowercase())
+            .is_some_and(|x| PHOTO_EXTENSIONS.contains(&x.as_str()))
 }
 
-/// The photos (*.jpg, *.jpeg, *.png, *.tif, *.tiff) directly in `dir`, sorted by name; other
-/// files and folders are left alone. Empty when there are none (callers say what they expected).
+/// The photos (*.jpg, *.jpeg, *.png, *.tif, *.tiff, not hidden) directly in `dir`, sorted by
+/// name; other files and folders are left alone. Empty when there are none (callers say what they expected).
 pub fn list_photos(dir: &Path) -> Result<Vec<PathBuf>, ListError> {
     let folder_err = |source| ListError::Folder {
         path: dir.display().to_string(),

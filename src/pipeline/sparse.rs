@@ -270,7 +270,10 @@ impl SparseImage {
     }
 
     /// Features, keypoints in the full-size pixel frame.
-    fn extract(&self, opts: &SiftExtractionOptions) -> anyhow::Result<(Features, u32, u32)> {
+    pub(crate) fn extract(
+        &self,
+        opts: &SiftExtractionOptions,
+    ) -> anyhow::Result<(Features, u32, u32)> {
         match &self.source {
             ImageSource::Path(p) => Ok(sherd_sift::extract_file_sized(p, None, opts)?),
             ImageSource::Grey(g) => Ok((
@@ -644,10 +647,27 @@ fn verify_pair(
     keypoints1: &[Vector2<f64>],
     camera2: &Camera,
     keypoints2: &[Vector2<f64>],
-    (image1, image2): (usize, usize),
+    images: (usize, usize),
     matches: &[FeatureMatch],
     opts: &SparseOptions,
 ) -> anyhow::Result<Option<MapperPair>> {
+    Ok(verify_pair_config(
+        camera1, keypoints1, camera2, keypoints2, images, matches, opts,
+    )?
+    .map(|(_, pair)| pair))
+}
+
+/// As [`verify_pair`], with the configuration of the verified geometry (what a COLMAP database
+/// stores beside the inliers).
+pub(crate) fn verify_pair_config(
+    camera1: &Camera,
+    keypoints1: &[Vector2<f64>],
+    camera2: &Camera,
+    keypoints2: &[Vector2<f64>],
+    (image1, image2): (usize, usize),
+    matches: &[FeatureMatch],
+    opts: &SparseOptions,
+) -> anyhow::Result<Option<(TwoViewConfig, MapperPair)>> {
     if matches.len() < opts.two_view.min_num_inliers {
         return Ok(None);
     }
@@ -667,7 +687,7 @@ fn verify_pair(
     ) {
         return Ok(None);
     }
-    Ok(Some(MapperPair {
+    let pair = MapperPair {
         image1,
         image2,
         matches: matches
@@ -676,5 +696,6 @@ fn verify_pair(
             .filter(|(_, keep)| **keep)
             .map(|(x, _)| (x.idx1, x.idx2))
             .collect(),
-    }))
+    };
+    Ok(Some((g.config, pair)))
 }

@@ -40,7 +40,7 @@ pub use artefact::{Artefact, BoundingBox, HsiInput};
 pub use batch::{run_batch, BatchItem};
 pub use config::RunConfig;
 pub use hsi_stages::{open_cube, Cube};
-pub use sfm_stages::{initial_camera_for, sparse_options};
+pub use sfm_stages::{hsi_sparse_image, initial_camera_for, sparse_options, HSI_IMAGE_NAME};
 pub use stage::{StageReport, StageStatus};
 
 use stage::StageRunner;
@@ -143,6 +143,21 @@ pub trait Progress: Sync {
     }
 }
 
+/// Where the sparse stage's model comes from when it is not computed from scratch: `sherd
+/// watch` hands over the model it grew while the photos arrived. Called with what the batch
+/// chain would get (the photos by name and the HSI image with its own camera, the initial
+/// camera, the options from sherd.toml).
+pub trait SparseSource: Sync {
+    /// The sparse chain's result for these images.
+    fn sparse(
+        &self,
+        images: &[crate::pipeline::sparse::SparseImage],
+        camera: &sherd_raster::Camera,
+        opts: &crate::pipeline::sparse::SparseOptions,
+        control: &sherd_io::Control,
+    ) -> anyhow::Result<crate::pipeline::sparse::SparseResult>;
+}
+
 /// No progress output.
 pub struct Quiet;
 impl Progress for Quiet {}
@@ -163,6 +178,26 @@ pub fn run_artefact_with(
     config: Option<&RunConfig>,
     progress: &dyn Progress,
 ) -> anyhow::Result<RunSummary> {
+    run_artefact_using(artefact_dir, out_dir, config, progress, None, None)
+}
+
+/// As [`run_artefact_with`], with the sparse stage's model from `sparse` (when given) and
+/// stopping after the stage `last_stage` (a folder name of [`STAGES`]; `None`: all stages).
+pub fn run_artefact_using(
+    artefact_dir: &Path,
+    out_dir: &Path,
+    config: Option<&RunConfig>,
+    progress: &dyn Progress,
+    sparse: Option<&dyn SparseSource>,
+    last_stage: Option<&str>,
+) -> anyhow::Result<RunSummary> {
+    let stages = match last_stage {
+        None => &STAGES[..],
+        Some(last) => match STAGES.iter().position(|s| *s == last) {
+            Some(i) => &STAGES[..=i],
+            None => anyhow::bail!("unknown stage {last}; the stages are {}", STAGES.join(", ")),
+        },
+    };
     let start = Instant::now();
     let artefact = Artefact::discover(artefact_dir, config)?;
     artefact.config.validate()?;
@@ -183,8 +218,9 @@ pub fn run_artefact_with(
             artefact: &artefact,
             runner: &runner,
             control: progress.control().unwrap_or_default(),
+            sparse_source: sparse,
         };
-        for (i, name) in STAGES.iter().enumerate() {
+        for (i, name) in stages.iter().enumerate() {
             progress.stage_started(&artefact.name, name);
             let report = ctx
                 .control
@@ -237,6 +273,8 @@ pub(crate) struct Ctx<'a> {
     pub runner: &'a StageRunner,
     /// Progress events and cancellation ([`Progress::control`]).
     pub control: sherd_io::Control,
+    /// The sparse model's source instead of the sparse chain ([`SparseSource`]).
+    pub sparse_source: Option<&'a dyn SparseSource>,
 }
 
 impl Ctx<'_> {

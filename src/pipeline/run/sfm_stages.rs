@@ -49,20 +49,13 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 .with_context(|| format!("cannot read {}", first.display()))?;
             let (camera, known, focal_source) = initial_camera(ctx, w, h)?;
             if let Some(path) = &hsi_rgb {
-                let (hw, hh) = sherd_sift::grey::image_dimensions(path)
-                    .with_context(|| format!("cannot read {}", path.display()))?;
-                let mut own = default_camera(hw, hh);
-                // Known HSI optics give its focal length; the photos' fixed intrinsics would
-                // otherwise hold the HSI camera at the default guess too.
-                if cfg.targets.hsi_focal_px > 0.0 {
-                    own.params[0] = cfg.targets.hsi_focal_px;
-                }
-                let mut hsi = SparseImage::from_path(path).with_camera(own);
-                hsi.name = HSI_IMAGE_NAME.into();
-                images.push(hsi);
+                images.push(hsi_sparse_image(cfg, path)?);
             }
             let opts = sparse_options(cfg, known);
-            let result = run_sparse_with(&images, &camera, &opts, &ctx.control)?;
+            let result = match ctx.sparse_source {
+                Some(source) => source.sparse(&images, &camera, &opts, &ctx.control)?,
+                None => run_sparse_with(&images, &camera, &opts, &ctx.control)?,
+            };
             let rec = &result.reconstruction;
             if rec.num_registered_images() < 2 {
                 anyhow::bail!(
@@ -107,6 +100,23 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
                 }),
             })
         })
+}
+
+/// The HSI pseudo-RGB image (stage 01's output) as an input of the sparse chain: named
+/// [`HSI_IMAGE_NAME`], with its own camera (COLMAP's initial guess for its size, or the focal
+/// length `[targets] hsi_focal_px` when given).
+pub fn hsi_sparse_image(cfg: &super::RunConfig, path: &Path) -> anyhow::Result<SparseImage> {
+    let (hw, hh) = sherd_sift::grey::image_dimensions(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mut own = default_camera(hw, hh);
+    // Known HSI optics give its focal length; the photos' fixed intrinsics would otherwise
+    // hold the HSI camera at the default guess too.
+    if cfg.targets.hsi_focal_px > 0.0 {
+        own.params[0] = cfg.targets.hsi_focal_px;
+    }
+    let mut hsi = SparseImage::from_path(path).with_camera(own);
+    hsi.name = HSI_IMAGE_NAME.into();
+    Ok(hsi)
 }
 
 /// SparseOptions from sherd.toml's `[camera]` and `[sparse]` sections (what the sparse stage
