@@ -16,20 +16,33 @@ pub use ortho::OrthoCamera;
 /// COLMAP's camera model ids (the numbers stored in `cameras.bin`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum CameraModelId {
+    /// `SIMPLE_PINHOLE`: `f, cx, cy`.
     SimplePinhole = 0,
+    /// `PINHOLE`: `fx, fy, cx, cy`.
     Pinhole = 1,
+    /// `SIMPLE_RADIAL`: `f, cx, cy, k`.
     SimpleRadial = 2,
+    /// `RADIAL`: `f, cx, cy, k1, k2`.
     Radial = 3,
+    /// `OPENCV`: `fx, fy, cx, cy, k1, k2, p1, p2`.
     OpenCv = 4,
+    /// `OPENCV_FISHEYE`: `fx, fy, cx, cy, k1, k2, k3, k4`.
     OpenCvFisheye = 5,
+    /// `FULL_OPENCV`: `fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6`.
     FullOpenCv = 6,
+    /// `FOV`: `fx, fy, cx, cy, omega` (projection not implemented here).
     Fov = 7,
+    /// `SIMPLE_RADIAL_FISHEYE`: `f, cx, cy, k`.
     SimpleRadialFisheye = 8,
+    /// `RADIAL_FISHEYE`: `f, cx, cy, k1, k2`.
     RadialFisheye = 9,
+    /// `THIN_PRISM_FISHEYE`: `fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, sx1, sy1` (projection not
+    /// implemented here).
     ThinPrismFisheye = 10,
 }
 
 impl CameraModelId {
+    /// Every COLMAP model, in id order (supported or not).
     pub const ALL: [CameraModelId; 11] = [
         Self::SimplePinhole,
         Self::Pinhole,
@@ -74,10 +87,12 @@ impl CameraModelId {
         }
     }
 
+    /// The model with COLMAP name `name` (as in `cameras.txt`, e.g. `"SIMPLE_RADIAL"`).
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.iter().copied().find(|m| m.name() == name)
     }
 
+    /// The model with COLMAP's numeric id `id` (as in `cameras.bin`).
     pub fn from_id(id: i32) -> Option<Self> {
         Self::ALL.iter().copied().find(|m| *m as i32 == id)
     }
@@ -170,6 +185,7 @@ const UNDISTORT_TOLERANCE_PX: f64 = 1e-11;
 /// A projection with its analytic Jacobians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProjectionJacobians {
+    /// The projected pixel (COLMAP convention: top-left pixel centre at (0.5, 0.5)).
     pub pixel: Point2<f64>,
     /// d pixel / d point_in_cam.
     pub d_pixel_d_point: Matrix2x3<f64>,
@@ -181,9 +197,14 @@ pub struct ProjectionJacobians {
 /// A camera: model, image size in pixels and COLMAP-ordered parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Camera {
+    /// The camera model, which fixes the layout of `params`.
     pub model: CameraModelId,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Parameters in COLMAP's order for `model` (see [`CameraModelId::params_info`]); focal
+    /// lengths and principal point in pixels.
     pub params: Vec<f64>,
 }
 

@@ -7,7 +7,9 @@ use crate::RasterError;
 /// An RGB(A) texture image, row-major, 8 bits per channel, top row first.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Texture {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
     /// `width * height * 4` bytes, RGBA.
     pub rgba: Vec<u8>,
@@ -19,22 +21,29 @@ pub struct Texture {
 /// the top-left corner of the texture.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions (model frame).
     pub positions: Vec<Point3<f32>>,
+    /// Triangles as three indices into `positions`.
     pub faces: Vec<[u32; 3]>,
+    /// Per-vertex normals (or empty).
     pub normals: Vec<Vector3<f32>>,
     /// RGBA vertex colours.
     pub colors: Vec<[u8; 4]>,
+    /// Per-vertex texture coordinates (or empty).
     pub uvs: Vec<Vector2<f32>>,
+    /// The texture the UVs index, if any.
     pub texture: Option<Texture>,
     /// Extra per-face integer attributes (for example a face id or a cluster label), by name.
     pub face_attributes: Vec<(String, Vec<i32>)>,
 }
 
 impl Mesh {
+    /// Number of vertices.
     pub fn num_vertices(&self) -> usize {
         self.positions.len()
     }
 
+    /// Number of faces.
     pub fn num_faces(&self) -> usize {
         self.faces.len()
     }

@@ -61,7 +61,9 @@ pub fn rotation_from_matrix(m: &Matrix3<f64>) -> Option<UnitQuaternion<f64>> {
 /// A rigid transform `b_from_a`: `x_b = rotation * x_a + translation`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rigid3 {
+    /// Rotation from frame a to frame b.
     pub rotation: UnitQuaternion<f64>,
+    /// Translation, in frame b.
     pub translation: Vector3<f64>,
 }
 
@@ -72,6 +74,7 @@ impl Default for Rigid3 {
 }
 
 impl Rigid3 {
+    /// The identity transform.
     pub fn identity() -> Self {
         Self {
             rotation: UnitQuaternion::identity(),
@@ -79,6 +82,7 @@ impl Rigid3 {
         }
     }
 
+    /// The transform `x_b = rotation * x_a + translation`.
     pub fn new(rotation: UnitQuaternion<f64>, translation: Vector3<f64>) -> Self {
         Self {
             rotation,
@@ -86,6 +90,7 @@ impl Rigid3 {
         }
     }
 
+    /// Maps a point from frame a to frame b.
     pub fn transform_point(&self, p: &Point3<f64>) -> Point3<f64> {
         self.rotation * p + self.translation
     }
@@ -95,6 +100,7 @@ impl Rigid3 {
         self.rotation * v
     }
 
+    /// The inverse transform, `a_from_b`.
     pub fn inverse(&self) -> Self {
         let rotation = self.rotation.inverse();
         Self {
@@ -155,8 +161,11 @@ impl Mul<Point3<f64>> for Rigid3 {
 /// A similarity transform `b_from_a`: `x_b = scale * rotation * x_a + translation`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sim3 {
+    /// Scale factor.
     pub scale: f64,
+    /// Rotation from frame a to frame b.
     pub rotation: UnitQuaternion<f64>,
+    /// Translation, in frame b.
     pub translation: Vector3<f64>,
 }
 
@@ -167,6 +176,7 @@ impl Default for Sim3 {
 }
 
 impl Sim3 {
+    /// The identity transform (scale 1).
     pub fn identity() -> Self {
         Self {
             scale: 1.0,
@@ -175,6 +185,7 @@ impl Sim3 {
         }
     }
 
+    /// The transform `x_b = scale * rotation * x_a + translation`.
     pub fn new(scale: f64, rotation: UnitQuaternion<f64>, translation: Vector3<f64>) -> Self {
         Self {
             scale,
@@ -183,6 +194,7 @@ impl Sim3 {
         }
     }
 
+    /// The rigid transform as a similarity with scale 1.
     pub fn from_rigid(rigid: &Rigid3) -> Self {
         Self {
             scale: 1.0,
@@ -191,6 +203,7 @@ impl Sim3 {
         }
     }
 
+    /// Maps a point from frame a to frame b.
     pub fn transform_point(&self, p: &Point3<f64>) -> Point3<f64> {
         (self.rotation * p) * self.scale + self.translation
     }

@@ -10,13 +10,16 @@ use crate::{RasterError, Rigid3};
 /// camera in front of the object.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OrthoCamera {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
     /// Size of one pixel in world units.
     pub pixel_size: f64,
     /// Pixel where the camera's z axis pierces the image (COLMAP convention: (w/2, h/2) is the
     /// image centre).
     pub principal_point: Point2<f64>,
+    /// The pose: maps world points into the camera frame.
     pub cam_from_world: Rigid3,
 }
 
@@ -39,6 +42,7 @@ impl OrthoCamera {
         Ok(camera)
     }
 
+    /// Checks that the pixel size is positive and finite and the principal point finite.
     pub fn validate(&self) -> Result<(), RasterError> {
         if !(self.pixel_size > 0.0 && self.pixel_size.is_finite()) {
             return Err(RasterError::InvalidCamera(format!(

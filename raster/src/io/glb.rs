@@ -23,6 +23,7 @@ use crate::{Mesh, RasterError, Texture};
 /// How the texture is embedded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TextureEncoding {
+    /// Lossless PNG (the default).
     #[default]
     Png,
     /// JPEG with the given quality (1-100); alpha is dropped.
@@ -33,8 +34,11 @@ pub enum TextureEncoding {
 /// model frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExtraNode {
+    /// The node's glTF `name`.
     pub name: String,
+    /// The node's glTF `translation` (model frame); must be finite.
     pub translation: [f64; 3],
+    /// JSON stored as the node's glTF `extras`.
     pub extras: Option<Value>,
 }
 
@@ -43,7 +47,9 @@ pub struct ExtraNode {
 pub struct GlbOptions {
     /// JSON attached as `extras` of the mesh node (node 0).
     pub extras: Option<Value>,
+    /// Nodes without geometry added after the mesh node (node 1 onwards).
     pub extra_nodes: Vec<ExtraNode>,
+    /// How the mesh texture, if any, is embedded.
     pub texture_encoding: TextureEncoding,
 }
 

@@ -9,42 +9,58 @@ use super::{caster::Hit, dilate::dilate_disk, view::View, RayCaster};
 /// no hit), row-major, top row first.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FaceBuffer {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// Hit face index per pixel, -1 where no hit.
     pub face: Vec<i32>,
+    /// Barycentrics (u, v) of the hit per pixel (see [`Hit`](crate::raycast::Hit)).
     pub barycentric: Vec<[f32; 2]>,
+    /// Camera-frame depth (z) of the hit per pixel, 0 where no hit.
     pub depth: Vec<f32>,
 }
 
 /// Camera-frame depth (z) per pixel, 0 where no hit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthBuffer {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// Depth per pixel, row-major, top row first.
     pub depth: Vec<f32>,
 }
 
 /// A binary mask: 255 inside, 0 outside.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MaskBuffer {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// One byte per pixel, row-major, top row first.
     pub data: Vec<u8>,
 }
 
 /// Unit normals per pixel, zero where no hit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NormalBuffer {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// Normal per pixel, row-major, top row first.
     pub normals: Vec<[f32; 3]>,
 }
 
 /// The frame normals are expressed in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum NormalFrame {
+    /// The world (model) frame.
     #[default]
     World,
+    /// The camera frame of the view (`cam_from_world` applied).
     Camera,
 }
 
@@ -64,6 +80,7 @@ impl MaskBuffer {
         self.data.iter().filter(|&&m| m != 0).count()
     }
 
+    /// Whether pixel (col, row) is set; false outside the image.
     pub fn get(&self, col: u32, row: u32) -> bool {
         col < self.width
             && row < self.height
@@ -132,6 +149,7 @@ impl FaceBuffer {
         }
     }
 
+    /// The depth channel as a [`DepthBuffer`].
     pub fn depth_buffer(&self) -> DepthBuffer {
         DepthBuffer {
             width: self.width,

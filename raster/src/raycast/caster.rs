@@ -23,18 +23,25 @@ use crate::{Mesh, RasterError};
 /// length) and barycentrics: the point is `(1 - u - v) p0 + u p1 + v p2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
+    /// Index of the hit face in the mesh.
     pub face: u32,
+    /// Ray parameter of the hit.
     pub t: f64,
+    /// Barycentric weight of the face's second vertex.
     pub u: f64,
+    /// Barycentric weight of the face's third vertex.
     pub v: f64,
 }
 
 /// How much effort goes into the BVH (obvhs presets): faster builds traverse a little slower.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BvhQuality {
+    /// obvhs `fast_build`.
     Fast,
+    /// obvhs `medium_build` (the default).
     #[default]
     Medium,
+    /// obvhs `slow_build` without spatial pre-splits (one leaf entry per face).
     High,
 }
 
@@ -111,6 +118,7 @@ impl RayCaster {
         Self::with_quality(mesh, BvhQuality::default())
     }
 
+    /// As [`new`](Self::new), with the given BVH build effort.
     pub fn with_quality(mesh: &Mesh, quality: BvhQuality) -> Result<Self, RasterError> {
         mesh.validate()?;
         let start = Instant::now();
@@ -176,6 +184,7 @@ impl RayCaster {
         self.build_time
     }
 
+    /// Number of faces of the mesh (degenerate ones included).
     pub fn num_faces(&self) -> usize {
         self.faces.len()
     }

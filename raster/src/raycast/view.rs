@@ -7,7 +7,9 @@ use crate::{Camera, OrthoCamera, RasterError, Rigid3};
 /// A source of one ray per pixel centre. Directions are scaled so that their camera-frame z
 /// component is 1: the ray parameter of a hit is then its camera-frame depth.
 pub trait View: Sync {
+    /// Image width in pixels.
     fn width(&self) -> u32;
+    /// Image height in pixels.
     fn height(&self) -> u32;
     /// Ray (origin, direction) in world coordinates through the centre of pixel (col, row),
     /// i.e. through the COLMAP pixel coordinate (col + 0.5, row + 0.5).
@@ -48,6 +50,7 @@ impl<'a> PerspectiveView<'a> {
         })
     }
 
+    /// The camera this view casts through.
     pub fn camera(&self) -> &Camera {
         self.camera
     }

@@ -78,8 +78,11 @@ impl Element {
 /// Body encodings PLY defines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlyFormat {
+    /// `format ascii 1.0`: whitespace-separated text.
     Ascii,
+    /// `format binary_little_endian 1.0`.
     BinaryLittleEndian,
+    /// `format binary_big_endian 1.0`.
     BinaryBigEndian,
 }
 

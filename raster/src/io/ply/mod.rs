@@ -32,6 +32,7 @@ use decode::{PlyData, Want};
 pub struct PointViews {
     /// `offsets.len() == num_points + 1`; point i sees `indices[offsets[i]..offsets[i + 1]]`.
     pub offsets: Vec<u32>,
+    /// View indices of all points, concatenated (CSR values).
     pub indices: Vec<u32>,
     /// Same length as `indices`, or empty when the file has no weights.
     pub weights: Vec<f32>,
@@ -50,18 +51,23 @@ impl PointViews {
 /// A point cloud. Optional attributes are empty or have one entry per point.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PointCloud {
+    /// Point positions (model frame).
     pub positions: Vec<Point3<f32>>,
+    /// Per-point normals (or empty).
     pub normals: Vec<Vector3<f32>>,
     /// RGBA colours.
     pub colors: Vec<[u8; 4]>,
+    /// Per-point view lists, when the file has them.
     pub views: Option<PointViews>,
 }
 
 impl PointCloud {
+    /// Number of points.
     pub fn len(&self) -> usize {
         self.positions.len()
     }
 
+    /// True when the cloud has no points.
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
     }
