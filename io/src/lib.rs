@@ -12,6 +12,28 @@
 //!
 //! Errors name the user's path (never the temporary one) and say "disk full (ENOSPC)" when the
 //! file system is full.
+//!
+//! [`write_atomic`] leaves either the complete file or nothing, and no temporary file behind:
+//!
+//! ```
+//! use sherd_io::{atomic::is_temporary_name, write_atomic};
+//!
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("points.txt");
+//! write_atomic(&path, b"1 2 3\n")?;
+//! assert_eq!(std::fs::read(&path)?, b"1 2 3\n");
+//!
+//! // A failed write (here: the folder does not exist) names the final path.
+//! let err = write_atomic(&dir.path().join("missing/points.txt"), b"").unwrap_err();
+//! assert!(err.path.ends_with("missing/points.txt"));
+//!
+//! let names: Vec<_> = std::fs::read_dir(dir.path())?.map(|e| e.unwrap().file_name()).collect();
+//! assert_eq!(names.len(), 1);
+//! assert!(!is_temporary_name(&names[0]));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+#![warn(missing_docs)]
 
 pub mod atomic;
 pub mod control;
