@@ -437,6 +437,7 @@ pub fn iou(a: &Mask, b: &Mask) -> f64 {
 /// What [`auto_mask`] found.
 #[derive(Debug, Clone)]
 pub struct AutoMask {
+    /// The artefact mask found (rows x cols of the cube).
     pub mask: Mask,
     /// Background classes of the model.
     pub classes: usize,
@@ -511,9 +512,11 @@ fn invert_and(a: &Mask, b: &Mask) -> Mask {
 /// What [`refine_silhouette`] did.
 #[derive(Debug, Clone)]
 pub struct RefinedSilhouette {
+    /// The refined silhouette.
     pub mask: Mask,
     /// Silhouette pixels removed as background seen in front of or around the artefact.
     pub removed: usize,
+    /// Background classes of the model.
     pub classes: usize,
 }
 

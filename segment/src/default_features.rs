@@ -87,7 +87,9 @@ pub const MNF_MIN_KEEP: usize = 2;
 /// Which features [`default_features`] computed (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NoiseRegime {
+    /// Neighbouring pixels differ by sensor noise: MNF shape components and log contrast.
     Noise,
+    /// Neighbouring pixels differ by real spectral changes: shape PCA and log mean brightness.
     Texture,
 }
 
@@ -98,6 +100,7 @@ pub struct PixelGrid<'a> {
     pub raster: &'a [usize],
     /// Image size.
     pub rows: usize,
+    /// Image width.
     pub cols: usize,
 }
 
@@ -120,7 +123,9 @@ pub struct DefaultFeatures {
     /// Noise regime (empty otherwise): the MNF scores in noise units (n x components,
     /// undamped), every pixel's noise std in those units, and its log brightness.
     pub noise_scores: Vec<f64>,
+    /// Noise regime: each pixel's noise std in those units.
     pub pixel_noise: Vec<f64>,
+    /// Noise regime: each pixel's log brightness.
     pub brightness: Vec<f64>,
     /// Per-band noise std of the spectra (shift differences).
     pub band_noise: Vec<f64>,

@@ -12,13 +12,20 @@ pub enum SegmentError {
     /// An I/O error on a named file.
     #[error("{path}: {source}")]
     Io {
+        /// The file concerned.
         path: String,
+        /// The underlying error.
         #[source]
         source: std::io::Error,
     },
     /// A file exists but its content is wrong (bad header, truncated data, ...).
     #[error("{path}: {message}")]
-    File { path: String, message: String },
+    File {
+        /// The file concerned.
+        path: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// Input data that cannot be processed (NaN features, too few pixels, ...).
     #[error("invalid input: {0}")]
     InvalidInput(String),
@@ -30,7 +37,12 @@ pub enum SegmentError {
     InvalidOptions(String),
     /// A PNG could not be read or written.
     #[error("{path}: {message}")]
-    Image { path: String, message: String },
+    Image {
+        /// The image file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
 }
 
 impl SegmentError {
@@ -48,4 +60,5 @@ impl SegmentError {
     }
 }
 
+/// Result with a [`SegmentError`].
 pub type Result<T> = std::result::Result<T, SegmentError>;

@@ -128,7 +128,9 @@ pub fn gaussian_smooth(
 pub struct Pca {
     /// Explained variance ratio of every component (relative to the total variance).
     pub ratio: Vec<f64>,
+    /// Scores, n x `kept`, row-major.
     pub scores: Vec<f64>,
+    /// Number of components kept.
     pub kept: usize,
 }
 

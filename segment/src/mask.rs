@@ -8,12 +8,16 @@ use crate::error::{Result, SegmentError};
 /// A boolean image, row-major (rows = cube lines, cols = cube samples).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mask {
+    /// Number of rows.
     pub rows: usize,
+    /// Number of columns.
     pub cols: usize,
+    /// `rows * cols` values, row-major.
     pub data: Vec<bool>,
 }
 
 impl Mask {
+    /// A mask with every pixel set.
     pub fn full(rows: usize, cols: usize) -> Self {
         Mask {
             rows,
@@ -21,9 +25,11 @@ impl Mask {
             data: vec![true; rows * cols],
         }
     }
+    /// Number of pixels set.
     pub fn count(&self) -> usize {
         self.data.iter().filter(|&&b| b).count()
     }
+    /// The value at row `r`, column `c` (panics out of range).
     #[inline]
     pub fn get(&self, r: usize, c: usize) -> bool {
         self.data[r * self.cols + c]

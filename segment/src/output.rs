@@ -99,37 +99,57 @@ pub fn write_colour_png(path: &Path, post: &PostResult, rows: usize, cols: usize
     crate::io_util::write_atomic(path, &colour_png_bytes(path, post, rows, cols)?)
 }
 
+/// One cluster's entry in the summary JSON.
 #[derive(Debug, Serialize)]
 pub struct ClusterSummary {
     /// 1-based id as written in the label image.
     pub id: usize,
+    /// Colour in the colour PNG (RGB).
     pub colour: [u8; 3],
+    /// Number of pixels.
     pub size: usize,
     /// (x = sample, y = line) mean pixel position, pixel-centre convention (+0.5).
     pub centroid_xy: [f64; 2],
     /// [x_min, y_min, x_max, y_max], inclusive pixel indices.
     pub bbox: [usize; 4],
+    /// Per-band mean of the cluster's spectra.
     pub mean_spectrum: Vec<f64>,
+    /// Per-band standard deviation of the cluster's spectra.
     pub std_spectrum: Vec<f64>,
 }
 
+/// The summary JSON of a clustering.
 #[derive(Debug, Serialize)]
 pub struct Summary {
+    /// The cube's header path.
     pub cube: String,
+    /// What kind of cube it is (as the caller names it).
     pub cube_kind: String,
+    /// The recipe used.
     pub recipe: String,
+    /// Cube lines.
     pub lines: usize,
+    /// Cube samples.
     pub samples: usize,
+    /// Cube bands.
     pub bands: usize,
+    /// The header's wavelengths, if any.
     pub wavelengths: Option<Vec<f64>>,
+    /// Pixels in the eroded mask.
     pub masked_pixels: usize,
+    /// Pixels the specular rule flags.
     pub specular_pixels: usize,
+    /// Shape components used.
     pub pca_components: usize,
+    /// Features per pixel.
     pub feature_dim: usize,
+    /// Clusters HDBSCAN found (before post-processing).
     pub hdbscan_clusters: usize,
     /// Points HDBSCAN ran on and its spanning tree ("prim": the Python package's labels).
     pub hdbscan_points: usize,
+    /// The spanning tree's name.
     pub hdbscan_tree: String,
+    /// Per-cluster statistics.
     pub clusters: Vec<ClusterSummary>,
 }
 

@@ -29,7 +29,9 @@ impl Default for PostOptions {
 /// Per-pixel result: `None` outside the clustering mask, `Some(-1)` unclustered (noise
 /// grey), `Some(k)` cluster k (0-based, consecutive).
 pub struct PostResult {
+    /// One label per image pixel, row-major.
     pub labels: Vec<Option<i32>>,
+    /// Number of clusters.
     pub n_clusters: usize,
 }
 

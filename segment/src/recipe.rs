@@ -53,9 +53,12 @@ use crate::noise::{shift_difference_noise, signal_ratio};
 use crate::noise_merge::{merge_equal_within_noise, MERGE_NOISE_UNITS};
 use crate::postprocess::{postprocess, PostOptions, PostResult};
 
+/// Which clustering recipe to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Recipe {
+    /// The reference's recipe, kept exact.
     Reference,
+    /// Our default recipe (noise-aware features).
     Default,
 }
 
@@ -69,6 +72,7 @@ pub const DEFAULT_MAX_CLUSTER_POINTS: usize = 40_000;
 /// Options; `for_recipe` gives each recipe's documented values.
 #[derive(Debug, Clone)]
 pub struct ClusterOptions {
+    /// The recipe these options are for.
     pub recipe: Recipe,
     /// Cross-erosion iterations applied to the mask before clustering (reference 5).
     pub mask_erosion: usize,
@@ -90,10 +94,12 @@ pub struct ClusterOptions {
     /// order included, up to `hdbscan::PRIM_MAX_POINTS` pixels); default recipe: `Boruvka`
     /// (its own recipe has no package result to match, so the faster tree).
     pub hdbscan_mst: MstAlgorithm,
+    /// Cluster post-processing.
     pub post: PostOptions,
 }
 
 impl ClusterOptions {
+    /// The documented option values of `recipe`.
     pub fn for_recipe(recipe: Recipe) -> Self {
         match recipe {
             Recipe::Reference => ClusterOptions {
@@ -120,6 +126,7 @@ impl ClusterOptions {
             },
         }
     }
+    /// Checks `pca_variance` in (0, 1], `pca_max_components >= 1`, `smoothing_sigma >= 0`.
     pub fn validate(&self) -> Result<()> {
         if self.pca_variance.is_nan() || self.pca_variance <= 0.0 || self.pca_variance > 1.0 {
             return Err(SegmentError::InvalidOptions(
@@ -142,9 +149,13 @@ impl ClusterOptions {
 
 /// A cube in memory: (line, sample, band) f32.
 pub struct CubeData<'a> {
+    /// Values, `lines * samples * bands`, band fastest.
     pub bip: &'a [f32],
+    /// Number of lines.
     pub lines: usize,
+    /// Pixels per line.
     pub samples: usize,
+    /// Number of bands.
     pub bands: usize,
     /// Header `bbl` (1 good, 0 bad), if any.
     pub bbl: Option<&'a [f64]>,
@@ -159,33 +170,43 @@ pub struct StepTimings {
     pub select: f64,
     /// Smoothing, normalisation, PCA, scaling.
     pub features: f64,
+    /// HDBSCAN.
     pub hdbscan: f64,
     /// Default recipe: assignment of the unclustered pixels and cluster merging.
     pub merge: f64,
+    /// Post-processing.
     pub post: f64,
 }
 
 /// What came out, with the intermediate facts worth reporting.
 pub struct ClusterOutcome {
+    /// Per-pixel labels after post-processing.
     pub post: PostResult,
     /// Mask after erosion (the clustered pixels).
     pub mask: Mask,
+    /// Pixels in the eroded mask.
     pub n_masked: usize,
     /// Pixels the specular rule flags (`features::specular_valid`): left unclustered by the
     /// reference and the default's texture regime, labelled by their nearest clustered
     /// pixel in the noise regime.
     pub n_specular: usize,
+    /// Shape components used.
     pub pca_components: usize,
+    /// Features per row.
     pub feature_dim: usize,
+    /// Clusters HDBSCAN found (before post-processing).
     pub hdbscan_clusters: usize,
     /// Points HDBSCAN ran on (the default recipe's subsample) and the tree it used.
     pub hdbscan_points: usize,
+    /// The spanning tree HDBSCAN used.
     pub hdbscan_tree: MstAlgorithm,
     /// Feature rows (n_rows x feature_dim) and their mask-pixel indices: the non-specular
     /// pixels, or, in the default recipe's noise regime, every mask pixel (its specular
     /// pixels then take the label of their nearest clustered pixel in feature space).
     pub features: Vec<f64>,
+    /// Mask-pixel index of every feature row.
     pub valid_index: Vec<usize>,
+    /// Seconds per step.
     pub timings: StepTimings,
     /// Default recipe: which features it used (see `default_features`); `None` for the
     /// reference.

@@ -11,11 +11,14 @@ use crate::features::percentile;
 /// Target wavelengths (nm) for R, G, B.
 pub const DEFAULT_RGB_NM: [f64; 3] = [598.60, 548.55, 449.35];
 
+/// Options of the pseudo-RGB image.
 #[derive(Debug, Clone)]
 pub struct RgbOptions {
+    /// Target wavelengths (nm) for R, G, B.
     pub wavelengths_nm: [f64; 3],
     /// Lower and upper stretch percentiles per channel.
     pub low_pct: f64,
+    /// Upper stretch percentile.
     pub high_pct: f64,
     /// Each channel averages the bands within this many nm of its wavelength (always at least
     /// the nearest band). 0: the nearest band alone, as the reference.

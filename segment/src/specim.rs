@@ -11,11 +11,17 @@ use crate::error::{Result, SegmentError};
 /// What was found in a capture folder.
 #[derive(Debug, Clone, Default)]
 pub struct CaptureFiles {
+    /// The raw capture header (`capture/<name>.hdr`).
     pub raw: Option<PathBuf>,
+    /// The dark reference header (`capture/DARKREF_*.hdr`).
     pub dark: Option<PathBuf>,
+    /// The white reference header (`capture/WHITEREF_*.hdr`).
     pub white: Option<PathBuf>,
+    /// The reflectance header (`results/REFLECTANCE_*.hdr`).
     pub reflectance: Option<PathBuf>,
+    /// The viewfinder image (`results/RGBVIEWFINDER_*.png`).
     pub viewfinder: Option<PathBuf>,
+    /// The metadata XML (`metadata/*.xml`).
     pub metadata_xml: Option<PathBuf>,
 }
 

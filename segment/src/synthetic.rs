@@ -5,9 +5,13 @@
 /// Parameters of the generator.
 #[derive(Debug, Clone)]
 pub struct SyntheticSpec {
+    /// Number of lines.
     pub lines: usize,
+    /// Pixels per line.
     pub samples: usize,
+    /// Number of bands (397-1004 nm).
     pub bands: usize,
+    /// Seed of the noise.
     pub seed: u64,
     /// Peak-to-peak relative illumination variation over the frame.
     pub illumination: f64,
@@ -31,11 +35,17 @@ impl Default for SyntheticSpec {
 /// The cube (line, sample, band) as f32 DN, its wavelengths, the artefact mask and the
 /// painted region per pixel (0 = background, 1.. = regions).
 pub struct SyntheticCube {
+    /// The parameters it was made with.
     pub spec: SyntheticSpec,
+    /// Values, `lines * samples * bands`, band fastest.
     pub bip: Vec<f32>,
+    /// Band wavelengths in nm.
     pub wavelengths: Vec<f64>,
+    /// The artefact mask, one per pixel.
     pub mask: Vec<bool>,
+    /// The painted region per pixel (0 = background).
     pub truth: Vec<u8>,
+    /// Number of painted regions.
     pub n_regions: usize,
 }
 
@@ -76,6 +86,7 @@ fn reflectance(r: usize, nm: f64) -> f64 {
     }
 }
 
+/// Generates the cube of `spec` (deterministic for a seed).
 pub fn generate(spec: &SyntheticSpec) -> SyntheticCube {
     let (ls, ss, bs) = (spec.lines, spec.samples, spec.bands);
     let wavelengths: Vec<f64> = (0..bs)

@@ -31,7 +31,9 @@ pub const MATERIAL_NAMES: [&str; 5] = [
 pub struct MaterialCubeSpec {
     /// Image size (rows, columns) and bands (evenly over 397-1004 nm).
     pub lines: usize,
+    /// Columns.
     pub samples: usize,
+    /// Bands.
     pub bands: usize,
     /// Materials painted on the sherd, 1..=5 (the first is the body, the others regions).
     pub materials: usize,
@@ -41,6 +43,7 @@ pub struct MaterialCubeSpec {
     pub noise_dn: f64,
     /// The first and/or last band have `noisy_band_factor` x `noise_dn` noise.
     pub noisy_first_band: bool,
+    /// As `noisy_first_band`, for the last band.
     pub noisy_last_band: bool,
     /// How much noisier the noisy bands are (8).
     pub noisy_band_factor: f64,

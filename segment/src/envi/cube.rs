@@ -17,8 +17,11 @@ pub struct OpenOptions {
 
 /// An opened cube. Values are decoded on access; the file stays memory-mapped.
 pub struct EnviCube {
+    /// The parsed header.
     pub header: EnviHeader,
+    /// The `.hdr` file.
     pub header_path: PathBuf,
+    /// The data file (memory-mapped).
     pub data_path: PathBuf,
     /// The byte order in use (the header's, the override, or little-endian when missing).
     pub byte_order: ByteOrder,
@@ -88,12 +91,15 @@ impl EnviCube {
         })
     }
 
+    /// Pixels per line (the header's `samples`).
     pub fn samples(&self) -> usize {
         self.header.samples
     }
+    /// Number of lines (the header's `lines`).
     pub fn lines(&self) -> usize {
         self.header.lines
     }
+    /// Number of bands (the header's `bands`).
     pub fn bands(&self) -> usize {
         self.header.bands
     }

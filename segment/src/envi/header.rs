@@ -8,18 +8,28 @@ use crate::error::{Result, SegmentError};
 /// ENVI `data type` codes that we read and write (complex types 6 and 9 are refused).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DataType {
+    /// Code 1: unsigned 8-bit.
     U8,
+    /// Code 2: signed 16-bit.
     I16,
+    /// Code 3: signed 32-bit.
     I32,
+    /// Code 4: 32-bit float.
     F32,
+    /// Code 5: 64-bit float.
     F64,
+    /// Code 12: unsigned 16-bit.
     U16,
+    /// Code 13: unsigned 32-bit.
     U32,
+    /// Code 14: signed 64-bit.
     I64,
+    /// Code 15: unsigned 64-bit.
     U64,
 }
 
 impl DataType {
+    /// The type of an ENVI `data type` code; `None` for codes not read (complex, unknown).
     pub fn from_code(code: u32) -> Option<Self> {
         Some(match code {
             1 => DataType::U8,
@@ -34,6 +44,7 @@ impl DataType {
             _ => return None,
         })
     }
+    /// The ENVI `data type` code.
     pub fn code(self) -> u32 {
         match self {
             DataType::U8 => 1,
@@ -47,6 +58,7 @@ impl DataType {
             DataType::U64 => 15,
         }
     }
+    /// Bytes per value.
     pub fn size(self) -> usize {
         match self {
             DataType::U8 => 1,
@@ -69,6 +81,7 @@ pub enum Interleave {
 }
 
 impl Interleave {
+    /// The header's `interleave` value (`bsq`, `bil`, `bip`).
     pub fn name(self) -> &'static str {
         match self {
             Interleave::Bsq => "bsq",
@@ -81,7 +94,9 @@ impl Interleave {
 /// `byte order = 0` is little-endian, `1` big-endian.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ByteOrder {
+    /// `byte order = 0`.
     Little,
+    /// `byte order = 1`.
     Big,
 }
 
@@ -89,23 +104,35 @@ pub enum ByteOrder {
 /// so that keys we do not interpret survive a round trip.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnviHeader {
+    /// Pixels per line.
     pub samples: usize,
+    /// Number of lines.
     pub lines: usize,
+    /// Number of bands.
     pub bands: usize,
+    /// Bytes to skip at the start of the data file.
     pub header_offset: u64,
+    /// Type of the stored values.
     pub data_type: DataType,
+    /// Sample layout of the data file.
     pub interleave: Interleave,
     /// `None` when the header has no `byte order` key (readers assume little-endian).
     pub byte_order: Option<ByteOrder>,
+    /// Centre wavelength of every band, in `wavelength_units`.
     pub wavelength: Option<Vec<f64>>,
+    /// The header's `wavelength units` (e.g. `Nanometers`).
     pub wavelength_units: Option<String>,
+    /// Full width at half maximum of every band, in `wavelength_units`.
     pub fwhm: Option<Vec<f64>>,
     /// Bad-band list: 1 = good, 0 = bad.
     pub bbl: Option<Vec<f64>>,
+    /// `data ignore value`: the value that marks missing pixels.
     pub data_ignore_value: Option<f64>,
     /// 1-based band numbers, as written in the file.
     pub default_bands: Option<Vec<usize>>,
+    /// The header's `description`.
     pub description: Option<String>,
+    /// Every key (lower-case) and raw value, in file order.
     pub fields: Vec<(String, String)>,
 }
 

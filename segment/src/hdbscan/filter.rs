@@ -37,6 +37,8 @@ pub struct QueryBound {
 }
 
 impl QueryBound {
+    /// The query part of the threshold for squared-distance bound `w`, the query's f32
+    /// squared norm `na2` and dimension `dim`.
     #[inline]
     pub fn new(w: f64, na2: f64, dim: usize) -> Self {
         let d = 2.02 * U32;

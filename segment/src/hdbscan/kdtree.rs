@@ -7,26 +7,33 @@ use super::filter::Points32;
 /// One node: the points `start..end` (tree order) and, for inner nodes, two children.
 #[derive(Debug, Clone, Copy)]
 pub struct Node {
+    /// First point of the node (tree order).
     pub start: u32,
+    /// One past the last point of the node.
     pub end: u32,
     /// Child node ids; `u32::MAX` for leaves.
     pub left: u32,
+    /// Right child node id; `u32::MAX` for leaves.
     pub right: u32,
 }
 
 impl Node {
+    /// True for a leaf (no children).
     #[inline]
     pub fn is_leaf(&self) -> bool {
         self.left == u32::MAX
     }
 }
 
+/// The k-d tree: reordered points, nodes and their bounding boxes.
 pub struct KdTree {
+    /// Dimension of the points.
     pub dim: usize,
     /// Points in tree order, row-major.
     pub points: Vec<f64>,
     /// `order[t]` is the input index of tree point t.
     pub order: Vec<u32>,
+    /// Nodes; node 0 is the root.
     pub nodes: Vec<Node>,
     /// Per node: lower corner then upper corner (2 * dim values).
     pub bbox: Vec<f64>,
@@ -157,6 +164,7 @@ impl KdTree {
         s
     }
 
+    /// Coordinates of tree point `t`.
     #[inline]
     pub fn point(&self, t: usize) -> &[f64] {
         &self.points[t * self.dim..(t + 1) * self.dim]

@@ -37,12 +37,17 @@ use crate::error::{Result, SegmentError};
 /// Parameters, named as in `hdbscan.HDBSCAN`.
 #[derive(Debug, Clone)]
 pub struct HdbscanParams {
+    /// Smallest cluster size (at least 2).
     pub min_cluster_size: usize,
     /// `None`: equal to `min_cluster_size` (as the package).
     pub min_samples: Option<usize>,
+    /// Cluster selection from the condensed tree.
     pub selection: Selection,
+    /// Distance threshold: clusters that split below it are kept whole (0: off).
     pub cluster_selection_epsilon: f64,
+    /// Whether the root may be selected as the only cluster.
     pub allow_single_cluster: bool,
+    /// Which spanning tree to build.
     pub algorithm: MstAlgorithm,
 }
 
@@ -68,6 +73,7 @@ impl MstAlgorithm {
         }
     }
 
+    /// Lower-case name (`auto`, `prim`, `boruvka`).
     pub fn name(self) -> &'static str {
         match self {
             MstAlgorithm::Auto => "auto",
@@ -96,6 +102,7 @@ impl Default for HdbscanParams {
 }
 
 impl HdbscanParams {
+    /// Checks `min_cluster_size >= 2`, `min_samples >= 1` and a finite, non-negative epsilon.
     pub fn validate(&self) -> Result<()> {
         if self.min_cluster_size < 2 {
             return Err(SegmentError::InvalidOptions(
@@ -122,9 +129,13 @@ impl HdbscanParams {
 /// Timings of the phases (seconds), for benchmarks.
 #[derive(Debug, Clone, Default)]
 pub struct HdbscanTimings {
+    /// k-d tree build.
     pub tree: f64,
+    /// Core distances.
     pub core: f64,
+    /// Spanning tree.
     pub mst: f64,
+    /// Linkage, condensed tree and labelling.
     pub hierarchy: f64,
 }
 

@@ -19,8 +19,11 @@ use super::knn::all_knn;
 /// An MST edge between input indices `a` and `b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MstEdge {
+    /// Input index of one end.
     pub a: u32,
+    /// Input index of the other end.
     pub b: u32,
+    /// Mutual-reachability distance.
     pub weight: f64,
 }
 
@@ -29,15 +32,21 @@ pub struct MstEdge {
 /// included), a few more than the core distance needs, so that the lightest listed edge
 /// is often provably the lightest of all (see [`mutual_reachability_mst`]).
 pub struct CoreDistances {
+    /// Core distance of every tree point.
     pub core: Vec<f64>,
+    /// `k` nearest tree points of every tree point (itself included), ascending.
     pub knn: Vec<u32>,
+    /// Their squared distances.
     pub knn_d2: Vec<f64>,
+    /// Neighbours listed per point.
     pub k: usize,
 }
 
 /// Extra neighbours listed beyond the `min_samples + 1` the core distance needs.
 const EXTRA_NEIGHBOURS: usize = 2;
 
+/// Core distances and k-NN lists of every tree point for `min_samples` (excluding the point
+/// itself).
 pub fn core_distances(tree: &KdTree, min_samples: usize) -> CoreDistances {
     let n = tree.order.len();
     let k_core = (min_samples + 1).min(n);

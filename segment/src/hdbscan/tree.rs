@@ -9,9 +9,13 @@ use super::pyset::python_set_order;
 /// Single-linkage merge: clusters `left` and `right` (ids < n are points) at `distance`.
 #[derive(Debug, Clone, Copy)]
 pub struct Merge {
+    /// One merged cluster.
     pub left: u32,
+    /// The other merged cluster.
     pub right: u32,
+    /// Merge distance.
     pub distance: f64,
+    /// Points in the merged cluster.
     pub size: u32,
 }
 
@@ -54,9 +58,13 @@ pub fn single_linkage(n: usize, sorted: &[MstEdge]) -> Vec<Merge> {
 /// A condensed-tree row: `child` (point < n, or cluster >= n) leaves `parent` at `lambda`.
 #[derive(Debug, Clone, Copy)]
 pub struct Row {
+    /// Parent cluster id (>= n).
     pub parent: u32,
+    /// Child point (< n) or cluster (>= n).
     pub child: u32,
+    /// `1 / distance` at which the child leaves.
     pub lambda: f64,
+    /// Points in the child.
     pub size: u32,
 }
 
@@ -160,7 +168,9 @@ pub fn condense(hier: &[Merge], n: usize, min_cluster_size: usize) -> Vec<Row> {
 /// Cluster selection method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Selection {
+    /// Excess of mass (the package's default).
     Eom,
+    /// Leaves of the condensed tree.
     Leaf,
 }
 
