@@ -58,10 +58,12 @@ impl HsiCamera {
         Ok(c)
     }
 
+    /// Image width in pixels.
     pub fn width(&self) -> u32 {
         self.camera.width
     }
 
+    /// Image height in pixels.
     pub fn height(&self) -> u32 {
         self.camera.height
     }
@@ -82,6 +84,7 @@ impl HsiCamera {
         self.camera.project(&p.coords).map(|px| (px.x, px.y))
     }
 
+    /// World-frame (mesh, cm) point to pixel; `None` behind the camera.
     pub fn project(&self, point_in_world: &Point3<f64>) -> Option<(f64, f64)> {
         self.project_in_cam(&self.cam_from_world.transform_point(point_in_world))
     }
@@ -129,22 +132,32 @@ impl HsiCamera {
 /// Parameters in COLMAP order; translation in model units.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CameraJson {
+    /// COLMAP model name (`PINHOLE`, `SIMPLE_RADIAL`, ...).
     pub model: String,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Parameters in COLMAP order (focal lengths and principal point in pixels).
     pub params: Vec<f64>,
+    /// The camera pose, translation in model units.
     pub cam_from_world: PoseJson,
+    /// The capture's Specim `datacube_angle` in degrees, when recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub datacube_angle: Option<i64>,
 }
 
+/// A pose in a camera JSON: `cam_from_world`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PoseJson {
+    /// Rotation as a quaternion (w, x, y, z).
     pub rotation_wxyz: [f64; 4],
+    /// Translation (model units).
     pub translation: [f64; 3],
 }
 
 impl CameraJson {
+    /// Reads a camera JSON file.
     pub fn read(path: &Path) -> Result<Self, TargetsError> {
         let text = std::fs::read_to_string(path).map_err(|e| TargetsError::io(path, e))?;
         serde_json::from_str(&text)

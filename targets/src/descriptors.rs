@@ -8,10 +8,13 @@ use sherd_raster::Mesh;
 
 use crate::TargetsError;
 
-/// Smoothing iterations of the reference: coarse curvature, local curvature, concavity, normals.
+/// Smoothing iterations of the reference for the coarse curvature.
 pub const SMOOTH_COARSE: usize = 10;
+/// Smoothing iterations of the reference for the local curvature.
 pub const SMOOTH_LOCAL: usize = 2;
+/// Smoothing iterations of the reference for the concavity.
 pub const SMOOTH_CONCAVITY: usize = 20;
+/// Smoothing iterations of the reference for the normals of the rim map.
 pub const SMOOTH_NORMALS: usize = 5;
 /// Smallest depth range (cm) used to normalise concavity.
 pub const CONCAVITY_FLOOR_CM: f64 = 0.05;
@@ -20,12 +23,16 @@ pub const CONCAVITY_FLOOR_CM: f64 = 0.05;
 /// This is the weight matrix of the reference smoothing operator.
 #[derive(Debug, Clone)]
 pub struct Adjacency {
+    /// `offsets.len() == num_vertices + 1`; vertex v's row is `offsets[v]..offsets[v + 1]`.
     pub offsets: Vec<u32>,
+    /// Neighbouring vertex ids, per row ascending.
     pub neighbours: Vec<u32>,
+    /// Number of faces sharing each edge.
     pub weights: Vec<f32>,
 }
 
 impl Adjacency {
+    /// The adjacency of a mesh with `num_vertices` vertices and `faces`.
     pub fn build(num_vertices: usize, faces: &[[u32; 3]]) -> Self {
         // Directed edges packed as (from << 32 | to); sorting groups duplicates, which become weights.
         let mut edges: Vec<u64> = Vec::with_capacity(faces.len() * 6);
@@ -113,8 +120,11 @@ impl Adjacency {
 /// Descriptors of every vertex. Positions are in centimetres in the model's axes.
 #[derive(Debug, Clone)]
 pub struct MeshDescriptors {
+    /// Vertex positions in centimetres.
     pub positions_cm: Vec<Point3<f64>>,
+    /// The mesh's triangles (vertex indices).
     pub faces: Vec<[u32; 3]>,
+    /// Vertex adjacency (the smoothing operator's weights).
     pub adjacency: Adjacency,
     /// Barycentric vertex area (cm²): a third of each incident face.
     pub vertex_area: Vec<f64>,
@@ -226,6 +236,7 @@ impl MeshDescriptors {
         })
     }
 
+    /// Number of vertices.
     pub fn num_vertices(&self) -> usize {
         self.positions_cm.len()
     }

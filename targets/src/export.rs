@@ -11,6 +11,7 @@ use crate::report::write_atomic;
 use crate::xrf::tangent_frame;
 use crate::{Selection, TargetsError};
 
+/// RGB colours of the pXRF squares by rank: red, orange, yellow (rank 3 and after).
 pub const XRF_COLOURS: [[u8; 3]; 3] = [[255, 0, 0], [255, 165, 0], [255, 255, 0]];
 
 /// Binary little-endian PLY with per-vertex RGBA.

@@ -13,7 +13,9 @@ use crate::TargetsError;
 /// A surface point seen through a pixel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
+    /// Index of the face hit.
     pub face: u32,
+    /// The surface point (mesh frame, cm).
     pub point_in_world: Point3<f64>,
     /// Barycentric weights of the face's three vertices.
     pub bary: [f64; 3],

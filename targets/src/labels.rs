@@ -9,12 +9,16 @@ use crate::TargetsError;
 /// A label image in the orientation of the HSI camera. Row-major, top row first.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LabelImage {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// Cluster id per pixel (0 = none), row-major.
     pub labels: Vec<u16>,
 }
 
 impl LabelImage {
+    /// A label image; refuses an empty size or a label count other than `width * height`.
     pub fn new(width: u32, height: u32, labels: Vec<u16>) -> Result<Self, TargetsError> {
         if labels.len() != width as usize * height as usize || width == 0 || height == 0 {
             return Err(TargetsError::InvalidLabels(format!(
@@ -74,6 +78,7 @@ impl LabelImage {
         cur
     }
 
+    /// The label at column `col`, row `row` (panics out of range).
     pub fn get(&self, col: u32, row: u32) -> u16 {
         self.labels[(row * self.width + col) as usize]
     }
@@ -89,12 +94,16 @@ pub fn cube_to_viewfinder_turns(datacube_angle_deg: i64) -> i64 {
 /// A binary image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mask {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// `width * height` values, row-major.
     pub data: Vec<bool>,
 }
 
 impl Mask {
+    /// An empty mask (nothing set).
     pub fn new(width: usize, height: usize) -> Self {
         Self {
             width,
@@ -102,12 +111,15 @@ impl Mask {
             data: vec![false; width * height],
         }
     }
+    /// True when any pixel is set.
     pub fn any(&self) -> bool {
         self.data.iter().any(|&b| b)
     }
+    /// Number of pixels set.
     pub fn count(&self) -> usize {
         self.data.iter().filter(|&&b| b).count()
     }
+    /// The value at column `col`, row `row` (panics out of range).
     pub fn at(&self, col: usize, row: usize) -> bool {
         self.data[row * self.width + col]
     }
@@ -217,7 +229,9 @@ pub fn chamfer_distance(source: &Mask) -> Vec<f32> {
 /// An 8-connected component: pixel list (row, col) in row-major order, centroid (row, col).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Component {
+    /// Its pixels (row, col), row-major order.
     pub pixels: Vec<(u32, u32)>,
+    /// Mean (row, col) of its pixels.
     pub centroid: (f64, f64),
 }
 

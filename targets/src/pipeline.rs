@@ -13,8 +13,11 @@ use crate::TargetsError;
 /// All options of the selection.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TargetOptions {
+    /// Rim map options.
     pub rim: RimOptions,
+    /// pXRF selection options.
     pub xrf: XrfOptions,
+    /// Raman selection options.
     pub raman: RamanOptions,
 }
 
@@ -28,6 +31,8 @@ impl TargetOptions {
         }
     }
 
+    /// Checks positive pXRF scales and rim distances, a rim angle in (0, 180) degrees, a finite
+    /// non-negative Raman margin and candidate limits of at least 2.
     pub fn validate(&self) -> Result<(), TargetsError> {
         let bad = |m: &str| Err(TargetsError::InvalidOptions(m.to_string()));
         if self.xrf.scales.is_empty() || self.xrf.scales.iter().any(|s| s.is_nan() || *s <= 0.0) {
@@ -52,11 +57,17 @@ impl TargetOptions {
 
 /// Result of a selection.
 pub struct Selection {
+    /// Per-vertex descriptors (cm) the selection ran on.
     pub descriptors: MeshDescriptors,
+    /// The HSI camera's face buffer.
     pub buffer: FaceBuffer,
+    /// Per face: seen in the face buffer.
     pub visible_face: Vec<bool>,
+    /// Number of faces seen.
     pub num_visible_faces: usize,
+    /// The rim map.
     pub rim: RimMap,
+    /// The pXRF squares, best first.
     pub xrf: Vec<XrfTarget>,
     /// Empty when no label image was given.
     pub raman: Vec<RamanCluster>,

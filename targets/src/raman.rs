@@ -14,20 +14,40 @@ use crate::xrf::XrfTarget;
 /// Raman options; pixel values are for a 512-px image and are scaled with the label image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RamanOptions {
+    /// Targets per cluster at most, reused pXRF targets included. Default 3.
     pub max_per_cluster: usize,
+    /// A cluster with fewer targets found is skipped. Default 2.
     pub min_per_cluster: usize,
+    /// Connected parts of a cluster with fewer pixels are dropped (not scaled). Default 10.
     pub min_blob_px: usize,
+    /// Half the side of a Raman spot (cm): targets stay at least `2.1 * half_size_cm` apart.
+    /// Default 0.35.
     pub half_size_cm: f64,
+    /// Smallest distance between targets (cm), also to earlier clusters' and reused pXRF
+    /// targets. Default 0.8.
     pub gap_cm: f64,
+    /// Distance to the rim (cm) below which the graded rim deficit penalises a pixel. Default 1.
     pub min_rim_dist_cm: f64,
+    /// Weight of the rim deficit in the score. Default 2.
     pub weight_rim: f64,
+    /// Weight of the closeness to other clusters in the score. Default 1.
     pub weight_other: f64,
+    /// Distance to another cluster (pixels, scaled) below which a pixel is penalised. Default 16.
     pub other_gap_px: f64,
+    /// Score added per pixel of distance from the blob's centroid (scaled). Default 0.03.
     pub centre_pull_per_px: f64,
+    /// Interior pixels scored per blob at most (evenly subsampled; not scaled). Default 80.
     pub max_pixels_per_blob: usize,
+    /// Interior pixels are those at least this fraction of the blob's largest inside depth (and
+    /// at least 1 pixel) inside it. Default 0.4.
     pub interior_fraction: f64,
+    /// Closing size (pixels, scaled to odd) of a cluster when pXRF targets are assigned to it.
+    /// Default 15.
     pub xrf_close_px: usize,
+    /// Closing size (pixels, scaled to odd) of the other clusters before their distance is taken.
+    /// Default 7.
     pub other_close_px: usize,
+    /// Closing size (pixels, scaled to odd) of a blob before its inside depth is taken. Default 5.
     pub blob_close_px: usize,
     /// Every target (and every pXRF target a cluster claims) lies at least this many pixels of
     /// the label image inside its cluster (the closed blob), so that an error of the HSI pose
@@ -79,30 +99,42 @@ impl RamanOptions {
     }
 }
 
+/// Where a Raman target comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RamanSource {
+    /// A pXRF target that projects into the cluster, reused.
     Xrf,
+    /// Found by the cluster's own search.
     Auto,
 }
 
 /// One Raman target.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RamanTarget {
+    /// 1-based rank in its cluster.
     pub rank: usize,
+    /// Where it comes from.
     pub source: RamanSource,
+    /// The pXRF target's rank, for a reused one.
     pub xrf_rank: Option<usize>,
+    /// Surface point (mesh frame, cm).
     pub point_cm: Point3<f64>,
+    /// Unit surface normal there.
     pub normal: Vector3<f64>,
     /// Pixel (x = column, y = row, continuous) in the label image.
     pub pixel: Option<[f64; 2]>,
     /// Pixel count of the blob or sub-blob it came from.
     pub n_px: Option<usize>,
+    /// Face hit (searched targets).
     pub face: Option<u32>,
+    /// Distance to the rim (cm); `None` when there is no rim.
     pub rim_dist_cm: Option<f64>,
+    /// Score of the pick (lower is better); `None` for fallbacks and reused targets.
     pub score: Option<f64>,
 }
 
 impl RamanTarget {
+    /// `Rank N (XRF)` or `Rank N (auto)`.
     pub fn label(&self) -> String {
         match self.source {
             RamanSource::Xrf => format!("Rank {} (XRF)", self.rank),
@@ -118,16 +150,25 @@ pub struct RamanCluster {
     pub cluster: usize,
     /// The id in the label image.
     pub label_id: u16,
+    /// Its colour in the cluster image (the `sherd_segment` palette).
     pub color: [u8; 3],
+    /// Pixels of the cluster (small parts dropped).
     pub n_px: usize,
+    /// True when the cluster got no targets (see `reason`).
     pub skipped: bool,
+    /// Why it was skipped, short.
     pub reason: Option<String>,
+    /// Why it was skipped, in a sentence.
     pub detail: Option<String>,
+    /// Faces its pixels see.
     pub n_faces: Option<usize>,
+    /// Vertices of those faces.
     pub n_verts: Option<usize>,
+    /// Its targets, by rank.
     pub targets: Vec<RamanTarget>,
     /// Faces mapped by the cluster's pixels (for PLY painting).
     pub faces: Vec<u32>,
+    /// Its pixels in the label image.
     pub mask: Mask,
 }
 
@@ -181,11 +222,17 @@ fn scaled_odd(k: usize, f: f64) -> usize {
 
 /// Everything the per-cluster search needs.
 pub struct RamanContext<'a> {
+    /// Mesh descriptors (cm).
     pub desc: &'a MeshDescriptors,
+    /// The HSI camera.
     pub camera: &'a HsiCamera,
+    /// The camera's face buffer (the label image's size).
     pub buffer: &'a FaceBuffer,
+    /// The cluster label image.
     pub labels: &'a LabelImage,
+    /// The rim map.
     pub rim: &'a RimMap,
+    /// Raman options.
     pub options: &'a RamanOptions,
 }
 

@@ -56,27 +56,42 @@ impl Default for RegistrationOptions {
 /// The registered camera and how it was found.
 #[derive(Debug, Clone)]
 pub struct Registration {
+    /// The registered camera (mesh frame, cm).
     pub camera: HsiCamera,
+    /// IoU of its silhouette with the target, over every pixel.
     pub iou: f64,
     /// Unit direction from the mesh centre to the camera (mesh frame).
     pub view_dir: Vector3<f64>,
+    /// Distance from the mesh centre along `view_dir`, in units of the mesh's half extent
+    /// (before the final pose search).
     pub distance_norm: f64,
+    /// In-plane rotation of the similarity fit (degrees).
     pub rotation_deg: f64,
+    /// Scale of the similarity fit.
     pub scale: f64,
+    /// Whether the fit is mirrored.
     pub mirrored: bool,
+    /// Index of the coarse viewpoint chosen.
     pub coarse_view: usize,
+    /// IoU of the coarse fit (strided).
     pub coarse_iou: f64,
 }
 
+/// Image moments of a mask.
 #[derive(Debug, Clone, Copy)]
 #[allow(dead_code)]
 pub struct Moments {
+    /// Area: number of pixels set.
     pub m00: f64,
+    /// Centroid column (pixel centres at +0.5).
     pub cx: f64,
+    /// Centroid row (pixel centres at +0.5).
     pub cy: f64,
+    /// Orientation of the major axis in radians (0 for a round blob).
     pub angle: f64,
 }
 
+/// The moments of `m`; `None` when it is empty.
 pub fn moments(m: &Mask) -> Option<Moments> {
     let (mut n, mut sx, mut sy) = (0.0, 0.0, 0.0);
     for r in 0..m.height {
@@ -193,8 +208,11 @@ fn render_camera(frame: &Frame, dir: &Vector3<f64>, dist: f64, w: u32, h: u32) -
 
 /// The mesh and its BVH, for silhouettes from any camera.
 pub struct Renderer<'a> {
+    /// The BVH ray caster of the mesh.
     pub caster: RayCaster,
+    /// Vertex positions (cm).
     pub positions: &'a [Point3<f64>],
+    /// Triangles (vertex indices).
     pub faces: &'a [[u32; 3]],
 }
 
@@ -266,8 +284,10 @@ fn pca_viewpoints(positions: &[Point3<f64>]) -> Vec<Vector3<f64>> {
         .collect()
 }
 
+/// A similarity fit of a render to the target silhouette.
 #[derive(Debug, Clone, Copy)]
 pub struct Fit {
+    /// Its IoU.
     pub iou: f64,
     sim: Sim2,
 }

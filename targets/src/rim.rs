@@ -57,6 +57,7 @@ impl RimOptions {
 
 /// Steep vertices and their k-d tree.
 pub struct RimMap {
+    /// Ids of the steep (rim) vertices.
     pub steep_vertices: Vec<u32>,
     tree: Option<ImmutableKdTree<f64, 3>>,
 }

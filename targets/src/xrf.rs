@@ -35,21 +35,29 @@ pub enum CandidateSampling {
 /// pXRF options; defaults are the reference's except where noted.
 #[derive(Debug, Clone, PartialEq)]
 pub struct XrfOptions {
+    /// Squares selected at most. Default 3.
     pub n_points: usize,
     /// Footprint sides tried in turn (cm).
     pub scales: Vec<f64>,
     /// Minimum agreement of every footprint normal with the centre normal (cos 18.19°).
     pub min_normal_dot: f64,
+    /// Distance to the rim (cm) below which the graded rim deficit applies. Default 1.
     pub min_rim_dist_cm: f64,
+    /// Weight of the footprint's normal spread (1 - mean normal agreement) in the roughness.
+    /// Default 100.
     pub weight_normal: f64,
+    /// Weight of the centre vertex's concavity in the roughness. Default 50.
     pub weight_concavity: f64,
+    /// Weight of the rim deficit in the score. Default 2.
     pub weight_rim: f64,
     /// Candidate subsample target (voxel grid over the visible vertices).
     pub max_candidates: usize,
     /// Footprint vertices must lie within this multiple of the half-size from the tangent plane
     /// (spec §11.13; the reference has no limit, `None`). Keeps the back of a thin sherd out.
     pub max_height_factor: Option<f64>,
+    /// How the rim penalty enters the ranking. Default [`RimPolicy::SafeFirst`].
     pub rim_policy: RimPolicy,
+    /// How visible vertices are thinned to candidates. Default [`CandidateSampling::Voxel`].
     pub sampling: CandidateSampling,
 }
 
@@ -88,25 +96,32 @@ impl XrfOptions {
 pub struct XrfTarget {
     /// 1-based rank.
     pub rank: usize,
+    /// Centre vertex id.
     pub vertex: u32,
+    /// Centre point (mesh frame, cm).
     pub point_cm: Point3<f64>,
+    /// Unit normal at the centre.
     pub normal: Vector3<f64>,
     /// Half the side of the square (cm).
     pub half_size: f64,
     /// Raw roughness score of the reference (lower is flatter).
     pub h: f64,
+    /// Distance to the rim (cm); `None` when there is no rim.
     pub rim_dist_cm: Option<f64>,
     /// Normalised score used for ranking (lower is better).
     pub score: f64,
     /// Smallest footprint-normal agreement with the centre normal.
     pub min_normal_dot: f64,
+    /// Mesh vertices inside the square.
     pub footprint_vertices: usize,
     /// In-plane axes of the square.
     pub tangent_x: Vector3<f64>,
+    /// Second in-plane axis of the square (see `tangent_x`).
     pub tangent_y: Vector3<f64>,
 }
 
 impl XrfTarget {
+    /// `Rank 1 (Best)` for the first, else `Rank N`.
     pub fn label(&self) -> String {
         if self.rank == 1 {
             "Rank 1 (Best)".into()
