@@ -42,7 +42,9 @@ use crate::SynthError;
 pub struct ArtefactSpec {
     /// The folder and capture name.
     pub name: String,
+    /// The scene: shape, texture, turntable cameras, rendering.
     pub scene: SceneSpec,
+    /// The HSI camera and sensor.
     pub hsi: HsiSpec,
     /// How the photos are rendered and encoded.
     pub photos: PhotoOptions,
@@ -69,6 +71,7 @@ impl ArtefactSpec {
 /// renders and writes one by one.
 #[derive(Debug, Clone)]
 pub struct SyntheticArtefact {
+    /// The spec it was generated from.
     pub spec: ArtefactSpec,
     /// The textured mesh (the truth).
     pub mesh: Mesh,
@@ -76,6 +79,7 @@ pub struct SyntheticArtefact {
     pub region_labels: RegionMap,
     /// The photo cameras; `views[i].name` is the photo's file name (`.png` or `.jpg`).
     pub views: Vec<SynthView>,
+    /// The rendered HSI capture (cubes, labels, viewfinder).
     pub hsi: HsiCapture,
     /// Face ranges of the shell's outer face, inner face and rim (`None` for other shapes).
     pub parts: Option<ShellParts>,
@@ -93,6 +97,8 @@ fn shell_spec(spec: &SceneSpec) -> Option<ShellSpec> {
 }
 
 impl SyntheticArtefact {
+    /// Builds the mesh, the views and the HSI capture of `spec` (no photos yet); refuses a name
+    /// that is not a plain file name and bad photo options.
     pub fn generate(spec: &ArtefactSpec) -> Result<Self, SynthError> {
         if spec.name.is_empty() || spec.name.contains(['/', '\\']) {
             return Err(SynthError::InvalidSpec(format!(
@@ -290,6 +296,7 @@ impl SyntheticArtefact {
 /// What [`SyntheticArtefact::write_artefact`] wrote.
 #[derive(Debug, Clone)]
 pub struct WrittenArtefact {
+    /// The artefact's folder.
     pub dir: PathBuf,
     /// The photo files, in view order.
     pub photos: Vec<PathBuf>,

@@ -11,10 +11,15 @@ use crate::SynthError;
 /// for OPENCV); missing ones are zero.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraSpec {
+    /// The COLMAP camera model.
     pub model: CameraModelId,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Focal length in pixels (both axes).
     pub focal_px: f64,
+    /// Distortion parameters, in COLMAP order.
     pub distortion: Vec<f64>,
 }
 
@@ -61,13 +66,19 @@ impl CameraSpec {
 /// 0.3 (units of the mesh), the default camera.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TurntableSpec {
+    /// Number of rings (elevations).
     pub elevations: u32,
+    /// Views per ring (azimuths).
     pub azimuths: u32,
+    /// Elevation of the lowest ring, degrees.
     pub min_elevation_deg: f64,
+    /// Elevation of the highest ring, degrees.
     pub max_elevation_deg: f64,
+    /// Distance of the cameras from the object centre (mesh units).
     pub radius: f64,
     /// Rotation of the first azimuth, degrees.
     pub azimuth_offset_deg: f64,
+    /// The camera of every view.
     pub camera: CameraSpec,
 }
 
@@ -90,7 +101,9 @@ impl Default for TurntableSpec {
 pub struct SynthView {
     /// `el{e}_az{a}.png`, zero-padded, so names sort in capture order.
     pub name: String,
+    /// Intrinsics.
     pub camera: Camera,
+    /// The pose: world to camera.
     pub cam_from_world: Rigid3,
 }
 

@@ -43,7 +43,10 @@ pub enum PhotoFormat {
     /// Baseline JPEG of this quality (1-100) with an EXIF segment giving the focal length
     /// (FocalLength, FocalPlaneX/YResolution in pixels per cm, PixelX/YDimension), as a camera
     /// writes it.
-    Jpeg { quality: u8 },
+    Jpeg {
+        /// JPEG quality, 1-100.
+        quality: u8,
+    },
 }
 
 impl PhotoFormat {
@@ -60,6 +63,7 @@ impl PhotoFormat {
 /// a 35.9 mm wide sensor (the Nikon Z7 II of D5.3) for the EXIF focal length in millimetres.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhotoOptions {
+    /// How photos are encoded.
     pub format: PhotoFormat,
     /// Photo pixels per rendered pixel (1: render at the photo size; see the module docs).
     pub render_scale: u32,
@@ -82,6 +86,7 @@ impl Default for PhotoOptions {
 }
 
 impl PhotoOptions {
+    /// Checks a JPEG quality in 1..=100, `render_scale` in 1..=8 and a positive sensor width.
     pub fn validate(&self) -> Result<(), SynthError> {
         let quality_ok = match self.format {
             PhotoFormat::Jpeg { quality } => (1..=100).contains(&quality),

@@ -80,15 +80,21 @@ pub enum TwoViewScene {
 /// Options of [`two_view`].
 #[derive(Debug, Clone)]
 pub struct TwoViewOptions {
+    /// Number of correspondences.
     pub num_points: usize,
     /// Standard deviation of the pixel noise.
     pub noise_px: f64,
     /// Fraction of correspondences replaced by uniformly random pixels in image 2.
     pub outlier_ratio: f64,
+    /// The kind of scene.
     pub scene: TwoViewScene,
+    /// Focal length in pixels (SIMPLE_PINHOLE).
     pub focal: f64,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Seed of the generator.
     pub seed: u64,
 }
 
@@ -110,16 +116,21 @@ impl Default for TwoViewOptions {
 /// A two-view problem with its truth.
 #[derive(Debug, Clone)]
 pub struct TwoViewSample {
+    /// The camera shared by both views (SIMPLE_PINHOLE).
     pub camera: Camera,
     /// Camera 1 is the world frame.
     pub cam2_from_cam1: Rigid3,
+    /// True points in camera 1's frame.
     pub points_in_cam1: Vec<Vector3<f64>>,
     /// Noisy pixels (outliers included).
     pub pixels1: Vec<Vector2<f64>>,
+    /// Noisy pixels in image 2 (outliers included).
     pub pixels2: Vec<Vector2<f64>>,
     /// The same observations in normalised camera coordinates.
     pub normalized1: Vec<Vector2<f64>>,
+    /// `pixels2` in normalised camera coordinates.
     pub normalized2: Vec<Vector2<f64>>,
+    /// Which correspondences are outliers.
     pub is_outlier: Vec<bool>,
 }
 
@@ -216,13 +227,19 @@ pub fn two_view(options: &TwoViewOptions) -> TwoViewSample {
 /// Options of [`absolute_pose`].
 #[derive(Debug, Clone)]
 pub struct AbsolutePoseOptions {
+    /// Number of 2D-3D correspondences.
     pub num_points: usize,
+    /// Standard deviation of the pixel noise.
     pub noise_px: f64,
     /// Fraction of observations replaced by uniformly random pixels.
     pub outlier_ratio: f64,
+    /// Focal length in pixels (SIMPLE_PINHOLE).
     pub focal: f64,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Seed of the generator.
     pub seed: u64,
 }
 
@@ -243,11 +260,17 @@ impl Default for AbsolutePoseOptions {
 /// A 2D-3D problem with its truth.
 #[derive(Debug, Clone)]
 pub struct AbsolutePoseSample {
+    /// The camera (SIMPLE_PINHOLE).
     pub camera: Camera,
+    /// The true pose.
     pub cam_from_world: Rigid3,
+    /// True points in the world frame.
     pub points_in_world: Vec<Vector3<f64>>,
+    /// Noisy observed pixels (outliers included).
     pub pixels: Vec<Vector2<f64>>,
+    /// The same observations in normalised camera coordinates.
     pub normalized: Vec<Vector2<f64>>,
+    /// Which observations are outliers.
     pub is_outlier: Vec<bool>,
 }
 
@@ -308,14 +331,17 @@ pub fn absolute_pose(options: &AbsolutePoseOptions) -> AbsolutePoseSample {
 /// (the sparsity pattern of real reconstructions).
 #[derive(Debug, Clone)]
 pub struct BundleSceneOptions {
+    /// Number of images.
     pub num_images: usize,
     /// Mean number of points per image.
     pub points_per_image: usize,
+    /// Standard deviation of the pixel noise.
     pub noise_px: f64,
     /// One camera (intrinsics) shared by all images, or one per image.
     pub shared_camera: bool,
     /// SIMPLE_RADIAL or PINHOLE or SIMPLE_PINHOLE or RADIAL.
     pub model: CameraModelId,
+    /// Seed of the generator.
     pub seed: u64,
 }
 
@@ -335,7 +361,9 @@ impl Default for BundleSceneOptions {
 /// One observation of a bundle scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SynthObservation {
+    /// Index of the image.
     pub image: usize,
+    /// Index of the point.
     pub point: usize,
     /// Noisy pixel.
     pub pixel: Vector2<f64>,
@@ -344,11 +372,15 @@ pub struct SynthObservation {
 /// A multi-view scene with its truth.
 #[derive(Debug, Clone)]
 pub struct BundleScene {
+    /// The cameras (intrinsics).
     pub cameras: Vec<Camera>,
     /// Index into `cameras` for each image.
     pub image_camera: Vec<usize>,
+    /// The true pose of each image.
     pub cam_from_world: Vec<Rigid3>,
+    /// The true points.
     pub points_in_world: Vec<Vector3<f64>>,
+    /// Every observation of every point.
     pub observations: Vec<SynthObservation>,
 }
 

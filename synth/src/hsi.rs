@@ -23,22 +23,29 @@ use crate::SynthError;
 pub struct HsiSpec {
     /// Image size: samples (columns) and lines (rows).
     pub samples: u32,
+    /// Image height in pixels (lines).
     pub lines: u32,
+    /// Number of bands, evenly over 397-1004 nm.
     pub bands: usize,
+    /// Horizontal field of view, degrees.
     pub fov_deg: f64,
     /// Camera position: distance from the object centre, elevation and azimuth (degrees).
     pub distance: f64,
+    /// Camera elevation, degrees.
     pub elevation_deg: f64,
+    /// Camera azimuth, degrees.
     pub azimuth_deg: f64,
     /// Lines of each reference cube (DARKREF_, WHITEREF_).
     pub reference_lines: u32,
     /// Dark level and read noise, DN.
     pub dark_dn: f64,
+    /// Read noise std, DN.
     pub read_noise_dn: f64,
     /// Electrons per DN (shot noise std is sqrt(signal * gain) / gain DN).
     pub electrons_per_dn: f64,
     /// Peak signal at reflectance 1 under full illumination, DN.
     pub peak_dn: f64,
+    /// Seed of the noise.
     pub seed: u64,
 }
 
@@ -118,9 +125,13 @@ pub fn specim_wavelengths(bands: usize) -> Vec<f64> {
 pub struct HsiCapture {
     /// The HSI camera (PINHOLE) and its pose; `name` is the capture name.
     pub view: SynthView,
+    /// Band centre wavelengths, nm.
     pub wavelengths: Vec<f64>,
+    /// The raw cube in DN (BIP).
     pub raw: Vec<u16>,
+    /// The dark reference cube (`reference_lines` lines, BIP).
     pub dark: Vec<u16>,
+    /// The white reference cube (`reference_lines` lines, BIP).
     pub white: Vec<u16>,
     /// (raw - dark) / (white - dark) with line-averaged references, as the camera computes it.
     pub reflectance: Vec<f32>,
@@ -131,12 +142,15 @@ pub struct HsiCapture {
 }
 
 impl HsiCapture {
+    /// Pixels per line (image width).
     pub fn samples(&self) -> u32 {
         self.view.camera.width
     }
+    /// Number of lines (image height).
     pub fn lines(&self) -> u32 {
         self.view.camera.height
     }
+    /// Number of bands.
     pub fn bands(&self) -> usize {
         self.wavelengths.len()
     }
@@ -158,6 +172,7 @@ fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 impl HsiSpec {
+    /// Checks the sizes, field of view, distance, elevation, noise and signal levels.
     pub fn validate(&self) -> Result<(), SynthError> {
         let ok = self.samples >= 8
             && self.lines >= 8

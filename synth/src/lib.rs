@@ -1,8 +1,20 @@
 //! sherd-synth: deterministic synthetic scenes (textured meshes, turntable cameras, rendered images, ground truth).
 //!
-//! ```no_run
-//! let scene = sherd_synth::SyntheticScene::generate(&sherd_synth::SceneSpec::turntable_default())?;
+//! A small scene: a sherd seen by one ring of 3 cameras at 160 x 120
+//! (`SceneSpec::turntable_default()` gives D5.3's 192 views at 640 x 480):
+//!
+//! ```
+//! use sherd_synth::{SceneSpec, SyntheticScene};
+//!
+//! let mut spec = SceneSpec::tiny();
+//! spec.turntable.elevations = 1;
+//! spec.turntable.azimuths = 3;
+//! let scene = SyntheticScene::generate(&spec)?;
+//! assert_eq!(scene.views.len(), 3);
 //! assert_eq!(scene.images.len(), scene.views.len());
+//! assert_eq!(scene.images[0].dimensions(), (160, 120));
+//! // Every view sees the object: some pixels hit a face (u32::MAX is background).
+//! assert!(scene.face_buffers.iter().all(|faces| faces.iter().any(|&f| f != u32::MAX)));
 //! # Ok::<(), sherd_synth::SynthError>(())
 //! ```
 //!
@@ -11,6 +23,7 @@
 //! 45 MP) go through [`SyntheticArtefact`], which renders and writes the photos one by one in
 //! bounded memory ([`capture`]).
 
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod artefact;
@@ -39,8 +52,10 @@ pub use texture::{
 /// Errors of scene generation (bad specs, or a raster error from cameras / ray casting).
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
+    /// A spec with a value out of range (the message names it).
     #[error("invalid scene spec: {0}")]
     InvalidSpec(String),
+    /// A camera or ray casting error from `sherd_raster`.
     #[error(transparent)]
     Raster(#[from] sherd_raster::RasterError),
 }

@@ -20,6 +20,7 @@ pub enum Light {
     /// Fixed to the camera rig, in the camera frame: on a turntable the lamps stay with the
     /// camera while the object turns.
     CameraFixed(Vector3<f64>),
+    /// Fixed in the world frame.
     World(Vector3<f64>),
 }
 
@@ -28,9 +29,13 @@ pub enum Light {
 /// alias), no blur, no noise.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
+    /// The directional light.
     pub light: Light,
+    /// Ambient term of the Lambert shading.
     pub ambient: f64,
+    /// Weight of the diffuse term (times the cosine to the light).
     pub diffuse: f64,
+    /// RGB colour where the ray misses the object.
     pub background: [u8; 3],
     /// Samples per pixel side (1 = one ray through the pixel centre).
     pub supersampling: u32,
@@ -38,6 +43,7 @@ pub struct RenderOptions {
     pub blur_sigma: f64,
     /// Gaussian noise sigma in grey levels (0 = none); seeded by `seed` and the view index.
     pub noise_sigma: f64,
+    /// Seed of the noise.
     pub seed: u64,
 }
 
@@ -57,6 +63,8 @@ impl Default for RenderOptions {
 }
 
 impl RenderOptions {
+    /// Checks supersampling in 1..=8, a blur sigma in [0, 50), a non-negative noise sigma and
+    /// finite shading weights.
     pub fn validate(&self) -> Result<(), SynthError> {
         let ok = (1..=8).contains(&self.supersampling)
             && self.blur_sigma >= 0.0
@@ -77,6 +85,7 @@ impl RenderOptions {
 /// One rendered image and its per-pixel ground truth.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderedView {
+    /// The rendered colour image.
     pub image: RgbImage,
     /// Region label at the pixel centre (0 = unpainted surface), 255 where the ray misses.
     pub labels: GrayImage,
@@ -90,7 +99,9 @@ type LayerSample = ([f64; 3], f64, Hit, u8);
 /// Unshaded per-pixel layers of a view, row-major ([`Renderer::render_layers`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewLayers {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
     /// Surface albedo in [0, 1] per channel (the prefiltered texture); zero on background.
     pub albedo: Vec<[f32; 3]>,
@@ -115,9 +126,11 @@ pub const BACKGROUND_LABEL: u8 = 255;
 pub struct Silhouette {
     /// Size of the grid the runs are on (the render size).
     pub width: u32,
+    /// Height of the run grid.
     pub height: u32,
     /// Photo pixels per run-grid pixel.
     pub scale: u32,
+    /// Per row, the `[start, end)` column runs that see the object.
     pub rows: Vec<Vec<(u32, u32)>>,
 }
 

@@ -18,14 +18,20 @@ use crate::SynthError;
 /// The object on the turntable.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
+    /// A UV sphere centred at the origin.
     Sphere {
+        /// Radius (mesh units).
         radius: f64,
     },
+    /// A gently curved potsherd ([`ShellSpec::sherd`]).
     Sherd,
+    /// A deep, concave bowl fragment ([`ShellSpec::bowl_fragment`]).
     BowlFragment,
     /// A flat decorated slab ([`ShellSpec::flat_slab`]).
     FlatSlab,
+    /// An axis-aligned box centred at the origin.
     Box {
+        /// Side lengths (x, y, z).
         size: Vector3<f64>,
     },
     /// A custom shell piece.
@@ -36,14 +42,19 @@ pub enum Shape {
 /// regions and the noise (the seeds inside `texture` and `render` are ignored).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneSpec {
+    /// The object.
     pub shape: Shape,
+    /// Seed of the scene: shape, texture, regions and noise.
     pub seed: u64,
+    /// The procedural texture (its seed is ignored).
     pub texture: TextureSpec,
     /// Number of painted regions (labels 1..=n), 0 for none.
     pub num_regions: u8,
     /// Where on the texture the regions are painted.
     pub region_area: RegionArea,
+    /// The camera rings.
     pub turntable: TurntableSpec,
+    /// How the views are rendered (its seed is ignored).
     pub render: RenderOptions,
 }
 
@@ -115,8 +126,11 @@ impl SceneSpec {
 /// A generated scene. `images[i]`, `view_labels[i]` and `face_buffers[i]` belong to `views[i]`.
 #[derive(Debug, Clone)]
 pub struct SyntheticScene {
+    /// The textured mesh (the truth).
     pub mesh: Mesh,
+    /// The cameras, in turntable order.
     pub views: Vec<SynthView>,
+    /// The rendered images.
     pub images: Vec<RgbImage>,
     /// Region label per texel of `mesh.texture`.
     pub region_labels: RegionMap,
@@ -127,6 +141,7 @@ pub struct SyntheticScene {
 }
 
 impl SyntheticScene {
+    /// Builds the textured mesh and renders every view with its truth.
     pub fn generate(spec: &SceneSpec) -> Result<Self, SynthError> {
         let (mesh, region_labels) = spec.textured_mesh()?;
         let views = turntable_views(&spec.turntable)?;

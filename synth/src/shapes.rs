@@ -102,12 +102,15 @@ pub struct ShellSpec {
     pub cap_angle: f64,
     /// Relative irregularity of the outline (0 = circular cap).
     pub outline_irregularity: f64,
+    /// Thickness (mesh units).
     pub thickness: f64,
     /// Radial subdivisions of the cap and subdivisions around its outline.
     pub rings: u32,
+    /// Subdivisions around the outline (see `rings`).
     pub segments: u32,
     /// Low-amplitude surface relief, relative to the thickness.
     pub relief: f64,
+    /// Seed of the outline and relief.
     pub seed: u64,
 }
 
@@ -184,8 +187,11 @@ impl Harmonics {
 /// Face index ranges of a shell's parts (outer face, inner face, rim), in mesh face order.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ShellParts {
+    /// The outer face's faces.
     pub outer: std::ops::Range<usize>,
+    /// The inner face's faces.
     pub inner: std::ops::Range<usize>,
+    /// The rim's faces.
     pub rim: std::ops::Range<usize>,
 }
 

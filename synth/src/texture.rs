@@ -10,8 +10,11 @@ use sherd_raster::Texture;
 /// first, the same layout as the texture.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RegionMap {
+    /// Width in texels.
     pub width: u32,
+    /// Height in texels.
     pub height: u32,
+    /// Label per texel.
     pub labels: Vec<u8>,
     /// Number of painted regions (labels 1..=num_regions).
     pub num_regions: u8,
@@ -94,12 +97,19 @@ impl Fbm {
 /// 260 strokes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextureSpec {
+    /// Width in texels.
     pub width: u32,
+    /// Height in texels.
     pub height: u32,
+    /// Seed of the generator.
     pub seed: u64,
+    /// Octaves of the noise base.
     pub octaves: usize,
+    /// Cells of the coarsest noise octave.
     pub base_cells: usize,
+    /// Number of soft blobs.
     pub blobs: usize,
+    /// Number of hard strokes.
     pub strokes: usize,
 }
 
@@ -238,8 +248,11 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
 /// radii (UV units, before the warp); and their colours.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionArea {
+    /// Range of the disc centres' u.
     pub u: (f32, f32),
+    /// Range of the disc centres' v.
     pub v: (f32, f32),
+    /// Range of the disc radii (UV units, before the warp).
     pub radius: (f32, f32),
     /// Tint (RGB factors on the texture) of region `i + 1`; random tints where `None` or
     /// for regions past the end. Giving the pigments' colours keeps the photos consistent
