@@ -10,11 +10,17 @@ use crate::MvsError;
 /// Pinhole intrinsics with the image size they belong to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pinhole {
+    /// Focal length along x, pixels.
     pub fx: f64,
+    /// Focal length along y, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
 }
 
@@ -77,8 +83,11 @@ impl Pinhole {
 pub struct View {
     /// Image file name, relative to the image folder.
     pub name: String,
+    /// Intrinsics at this view's image size.
     pub camera: Pinhole,
+    /// Rotation of `cam_from_world`.
     pub rotation_cam_from_world: Matrix3<f64>,
+    /// Translation of `cam_from_world`.
     pub translation_cam_from_world: Vector3<f64>,
 }
 
@@ -88,10 +97,12 @@ impl View {
         -(self.rotation_cam_from_world.transpose() * self.translation_cam_from_world)
     }
 
+    /// Maps a world point into the camera frame.
     pub fn point_in_cam(&self, point_in_world: &Vector3<f64>) -> Vector3<f64> {
         self.rotation_cam_from_world * point_in_world + self.translation_cam_from_world
     }
 
+    /// Maps a camera-frame point into the world frame.
     pub fn point_in_world(&self, point_in_cam: &Vector3<f64>) -> Vector3<f64> {
         self.rotation_cam_from_world.transpose() * (point_in_cam - self.translation_cam_from_world)
     }

@@ -36,10 +36,13 @@ pub struct DensifyOptions {
     pub max_resolution: u32,
     /// ... and at least this, unless the image is smaller (OpenMVS `--min-resolution`, 640).
     pub min_resolution: u32,
+    /// Source-view selection.
     pub view_selection: ViewSelectionOptions,
+    /// PatchMatch (default: 2 iterations at the working size).
     pub patch_match: PatchMatchOptions,
     /// Photometric iterations at half the working size before the working size (0: none).
     pub coarse_iterations: u32,
+    /// Fusion of the depth maps.
     pub fusion: FusionOptions,
     /// Depth range for every view; otherwise taken from the sparse points each view sees.
     pub depth_range: Option<(f64, f64)>,
@@ -89,6 +92,7 @@ impl DensifyOptions {
         )
     }
 
+    /// Checks the options' ranges (depth range, limits, PatchMatch and fusion options).
     pub fn validate(&self) -> Result<(), MvsError> {
         if !(self.max_megapixels.is_finite() && self.max_megapixels >= 0.0) {
             return Err(MvsError::InvalidOption(format!(
@@ -128,9 +132,13 @@ impl DensifyOptions {
 /// cloud, and the final depth maps (kept on disk, read back one at a time).
 #[derive(Debug)]
 pub struct DenseResult {
+    /// The views at their working sizes.
     pub views: Vec<View>,
+    /// Source views of each view (indices into `views`).
     pub sources: Vec<Vec<usize>>,
+    /// The final depth maps.
     pub depth_maps: DepthMaps,
+    /// The fused cloud.
     pub cloud: PointCloud,
     /// Largest number of bytes the image and depth-map cache held at once.
     pub cache_peak_bytes: usize,
@@ -245,8 +253,11 @@ pub trait ImageSource: Sync {
 /// The images of a model's folder (and its masks, `mask_dir/<image name>.png`), resampled to
 /// the sizes a stage works at.
 pub struct FolderImages<'a> {
+    /// The views and sparse points.
     pub scene: &'a Scene,
+    /// Folder of the images (the views' names are relative to it).
     pub image_dir: &'a Path,
+    /// Folder of the masks, if any.
     pub mask_dir: Option<&'a Path>,
     /// Working size per view.
     pub sizes: Vec<(u32, u32)>,

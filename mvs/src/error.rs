@@ -12,13 +12,20 @@ pub enum MvsError {
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
+        /// The file concerned.
         path: String,
+        /// The underlying error.
         #[source]
         source: std::io::Error,
     },
     /// A file was read but its content is wrong (parse error, bad size, unsupported format).
     #[error("{path}: {message}")]
-    BadFile { path: String, message: String },
+    BadFile {
+        /// The file concerned.
+        path: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// The scene (cameras, poses, points) cannot be densified as given.
     #[error("invalid scene: {0}")]
     InvalidScene(String),

@@ -9,11 +9,13 @@ use crate::MvsError;
 /// Scores at one distance threshold.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CloudScore {
+    /// The distance threshold (scene units).
     pub tau: f64,
     /// Share of the evaluated cloud's points within `tau` of the reference.
     pub accuracy: f64,
     /// Share of the reference's points within `tau` of the evaluated cloud.
     pub completeness: f64,
+    /// Harmonic mean of accuracy and completeness.
     pub f_score: f64,
 }
 

@@ -38,6 +38,7 @@ impl Default for FusionOptions {
 }
 
 impl FusionOptions {
+    /// Checks positive thresholds and `min_views >= 1`.
     pub fn validate(&self) -> Result<(), MvsError> {
         if !(self.max_reprojection_error > 0.0
             && self.max_depth_error > 0.0

@@ -9,10 +9,13 @@ use crate::MvsError;
 /// One view's image resampled to the working size.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewImage {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
     /// Grey levels in 0..255, row-major.
     pub gray: Vec<f32>,
+    /// Colours, row-major.
     pub rgb: Vec<[u8; 3]>,
     /// `true` where pixels take part; `None` means every pixel does.
     pub mask: Option<Vec<bool>>,

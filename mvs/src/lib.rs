@@ -2,6 +2,66 @@
 //! (bilateral NCC, red-black propagation, random refinement, top-k view aggregation,
 //! geometric consistency), fusion of depth maps into a cloud with normals, colours and
 //! visibility, and cloud-to-cloud evaluation (accuracy, completeness, F-score).
+//!
+//! [`densify_images`] on three small views of a textured plane at depth 5 gives a cloud on
+//! the plane:
+//!
+//! ```
+//! use nalgebra::{Matrix3, Vector3};
+//! use sherd_mvs::{densify_images, DensifyOptions, Pinhole, Scene, SparsePoint, View, ViewImage};
+//!
+//! let (w, h) = (48, 36);
+//! let camera = Pinhole { fx: 50.0, fy: 50.0, cx: 24.0, cy: 18.0, width: w, height: h };
+//! // Cameras side by side looking along +z (identity rotation); `cam_from_world` translations.
+//! let views: Vec<View> = [-0.3, 0.0, 0.3]
+//!     .iter()
+//!     .enumerate()
+//!     .map(|(i, &x)| View {
+//!         name: format!("v{i}.png"),
+//!         camera,
+//!         rotation_cam_from_world: Matrix3::identity(),
+//!         translation_cam_from_world: Vector3::new(-x, 0.0, 0.0),
+//!     })
+//!     .collect();
+//! // The plane z = 5 carries a smooth pattern; render each pixel centre exactly.
+//! let pattern = |x: f64, y: f64| {
+//!     let a = (9.0 * x + 2.0 * (5.0 * y).sin()).sin();
+//!     let b = (11.0 * y + 2.0 * (4.0 * x).sin()).sin();
+//!     0.5 + 0.25 * a + 0.25 * b
+//! };
+//! let images: Vec<ViewImage> = views
+//!     .iter()
+//!     .map(|view| {
+//!         let rgb = (0..w * h)
+//!             .map(|i| {
+//!                 let (u, v) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+//!                 let p = view.unproject(u, v, 5.0); // the world point at depth 5
+//!                 let g = (255.0 * pattern(p.x, p.y)).round() as u8;
+//!                 [g, g, g]
+//!             })
+//!             .collect();
+//!         ViewImage::from_rgb(w, h, rgb)
+//!     })
+//!     .collect();
+//! // Sparse points on the plane, seen by every view (as SfM gives them).
+//! let points = (0..25)
+//!     .map(|k| {
+//!         let (x, y) = (0.3 * (k % 5) as f64 - 0.6, 0.2 * (k / 5) as f64 - 0.4);
+//!         SparsePoint { position_in_world: Vector3::new(x, y, 5.0), views: vec![0, 1, 2] }
+//!     })
+//!     .collect();
+//! let scene = Scene { views, points };
+//!
+//! let options = DensifyOptions { resolution_level: 0, ..DensifyOptions::default() };
+//! let dense = densify_images(&scene, &images, &options)?;
+//! assert!(!dense.cloud.is_empty());
+//! let positions = &dense.cloud.positions;
+//! let on_plane = positions.iter().filter(|p| (p.z - 5.0).abs() < 0.05).count();
+//! assert!(on_plane as f64 > 0.9 * dense.cloud.len() as f64);
+//! # Ok::<(), sherd_mvs::MvsError>(())
+//! ```
+
+#![warn(missing_docs)]
 
 pub mod camera;
 pub mod dense;

@@ -41,6 +41,7 @@ pub struct MaskOptions {
     pub bbox_quantile: f64,
     /// ... grown by this share of its size on every side. Default 0.05.
     pub bbox_margin: f64,
+    /// Coarse surface the masks are rendered from. Default the convex hull.
     pub surface: CoarseSurface,
     /// Poisson depth of the coarse mesh (2^depth cells across). Default 6.
     pub poisson_depth: u32,
@@ -64,6 +65,8 @@ impl Default for MaskOptions {
 }
 
 impl MaskOptions {
+    /// Checks a finite, non-empty box, the quantile in [0, 0.5), a non-negative margin and at
+    /// least 3 normal neighbours.
     pub fn validate(&self) -> Result<(), MvsError> {
         if let Some((lo, hi)) = &self.bbox {
             if !(0..3).all(|k| lo[k].is_finite() && hi[k].is_finite() && lo[k] < hi[k]) {
@@ -96,15 +99,20 @@ impl MaskOptions {
 /// One posed camera to render a mask for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MaskView {
+    /// Image name.
     pub name: String,
+    /// The camera (any COLMAP model).
     pub camera: Camera,
+    /// The pose.
     pub cam_from_world: Rigid3,
 }
 
 /// Sparse points with the views (indices into the view list) that see them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MaskInput {
+    /// The views.
     pub views: Vec<MaskView>,
+    /// Sparse points (world frame) with the views that see them.
     pub points: Vec<(Point3<f64>, Vec<u32>)>,
 }
 
@@ -169,10 +177,13 @@ impl MaskInput {
 /// Masks and what they were made from.
 #[derive(Debug, Clone)]
 pub struct CoarseMasks {
+    /// The box the points were kept in.
     pub bbox: Bbox,
     /// Sparse points kept by the box (and the track-length filter).
     pub points_kept: usize,
+    /// Sparse points in all.
     pub points_total: usize,
+    /// The coarse mesh the masks were rendered from.
     pub mesh: Mesh,
     /// Which surface was used in the end (Poisson may fall back to the hull).
     pub surface: CoarseSurface,

@@ -17,6 +17,7 @@ pub struct PatchMatchOptions {
     /// Bilateral weight: exp(-r / (2 sigma_spatial^2) - |dI| / (2 sigma_color^2)), grey 0..255
     /// (ACMH: 5 and 3).
     pub sigma_spatial: f32,
+    /// Colour sigma of the bilateral weight (see `sigma_spatial`).
     pub sigma_color: f32,
     /// Number of best source views whose costs are averaged per pixel.
     pub num_best_views: usize,
@@ -57,6 +58,7 @@ impl Default for PatchMatchOptions {
 }
 
 impl PatchMatchOptions {
+    /// Checks window sizes, positive sigmas, `num_best_views >= 1` and the geometric terms.
     pub fn validate(&self) -> Result<(), crate::MvsError> {
         let bad = |m: &str| Err(crate::MvsError::InvalidOption(m.to_string()));
         if self.window_radius == 0 || self.window_radius > 10 {
@@ -86,19 +88,27 @@ const MAX_SOURCES: usize = 16;
 /// Depth 0 marks pixels without an estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthMap {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// Depth (camera-frame z) per pixel, row-major; 0 = no estimate.
     pub depth: Vec<f32>,
+    /// Unit normal per pixel, reference camera frame.
     pub normal: Vec<[f32; 3]>,
+    /// Matching cost per pixel (lower is better).
     pub cost: Vec<f32>,
 }
 
 /// What one PatchMatch run needs; all views at the working size of their images.
 pub struct StereoInput<'a> {
+    /// The reference view.
     pub reference: &'a View,
+    /// Its image.
     pub reference_image: &'a ViewImage,
     /// Source views, their images and (for the geometric pass) their depth maps.
     pub sources: Vec<(&'a View, &'a ViewImage, Option<&'a DepthMap>)>,
+    /// Depth range searched, (min, max).
     pub depth_range: (f64, f64),
     /// A previous estimate (any size, e.g. a coarser level) to start from instead of random.
     pub init: Option<&'a DepthMap>,

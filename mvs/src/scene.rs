@@ -7,7 +7,9 @@ use crate::{MvsError, View};
 /// A sparse (SfM) point and the views that observe it (indices into `Scene::views`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SparsePoint {
+    /// Position in the world frame.
     pub position_in_world: Vector3<f64>,
+    /// Views that observe it.
     pub views: Vec<u32>,
 }
 
@@ -15,7 +17,9 @@ pub struct SparsePoint {
 /// without points needs explicit depth ranges (see `DensifyOptions::depth_range`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Scene {
+    /// The posed pinhole views.
     pub views: Vec<View>,
+    /// The sparse points.
     pub points: Vec<SparsePoint>,
 }
 

@@ -184,8 +184,11 @@ pub fn undistort_camera(camera: &Camera, options: &UndistortOptions) -> Result<C
 /// pixel centres at +0.5) per undistorted pixel, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UndistortMap {
+    /// The original camera.
     pub distorted: Camera,
+    /// The PINHOLE camera of the undistorted images.
     pub undistorted: Camera,
+    /// Distorted pixel per undistorted pixel.
     pub source_xy: Vec<[f32; 2]>,
 }
 
@@ -277,6 +280,7 @@ pub struct UndistortedModel {
     /// The same images, poses and 3D points, with PINHOLE cameras and undistorted 2D points.
     /// Only registered images (and the cameras they use) are kept.
     pub reconstruction: Reconstruction,
+    /// The original camera of each camera id.
     pub distorted_cameras: BTreeMap<CameraId, Camera>,
 }
 
@@ -358,9 +362,13 @@ pub fn undistort_model(
 /// What `undistort_folder` wrote.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UndistortSummary {
+    /// Images written.
     pub images: usize,
+    /// Cameras in the model.
     pub cameras: usize,
+    /// Folder of the undistorted images.
     pub images_dir: PathBuf,
+    /// Folder of the PINHOLE model.
     pub model_dir: PathBuf,
 }
 

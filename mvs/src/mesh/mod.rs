@@ -30,7 +30,10 @@ pub enum Trim {
     None,
     /// Drop faces with a vertex farther from its nearest sample than the larger of `max_cells`
     /// grid cells and [`MeshOptions::trim_spacings`] local sample spacings (see there).
-    Distance { max_cells: f64 },
+    Distance {
+        /// Distance limit in grid cells.
+        max_cells: f64,
+    },
 }
 
 /// The local sample spacing is the distance to the k-th nearest sample with this k.
@@ -71,6 +74,7 @@ pub struct MeshOptions {
     /// the relative residual that stops them. Defaults 30 and 1e-3 (on Sceaux, 1e-4 gives the
     /// same surface to 0.001 in F).
     pub max_cycles: usize,
+    /// See `max_cycles`.
     pub tolerance: f64,
     /// Refuse grids of more nodes than this (the solver needs about 40 bytes per node: 0.4 GB
     /// for Sceaux at depth 8, about 3.4 GB at depth 9). Default 100 M.
@@ -96,6 +100,7 @@ impl Default for MeshOptions {
 }
 
 impl MeshOptions {
+    /// Checks the ranges of the options (depth in 4..=11, padding in [0.05, 1], ...).
     pub fn validate(&self) -> Result<(), MvsError> {
         let bad = |m: String| Err(MvsError::InvalidOption(m));
         if !(4..=11).contains(&self.depth) {
@@ -136,14 +141,19 @@ impl MeshOptions {
 pub struct MeshReport {
     /// Node counts of the grid and its cell size (scene units).
     pub grid_dims: [usize; 3],
+    /// Grid cell size (scene units).
     pub cell_size: f64,
+    /// Samples with a positive weight.
     pub samples_used: usize,
     /// Conjugate-gradient iterations, each preconditioned by one multigrid V-cycle.
     pub cycles: usize,
+    /// Relative residual of the solve.
     pub relative_residual: f64,
+    /// The iso-value of the extracted surface.
     pub iso_value: f64,
     /// Faces of the raw iso-surface, and after trimming and component filtering.
     pub faces_extracted: usize,
+    /// Faces kept (see `faces_extracted`).
     pub faces_kept: usize,
     /// Seconds: system assembly, solve, extraction, clean-up.
     pub seconds: [f64; 4],

@@ -100,6 +100,7 @@ impl Default for TextureOptions {
 }
 
 impl TextureOptions {
+    /// Checks the ranges of the options (texture size, cosines, smoothness, padding, ...).
     pub fn validate(&self) -> Result<(), MvsError> {
         let bad = |m: String| Err(MvsError::InvalidOption(m));
         if !(64..=32768).contains(&self.max_texture_size) {
@@ -162,22 +163,31 @@ pub struct TextureReport {
     pub face_view: Vec<i32>,
     /// Chart per input face (faces no view sees share one chart, the last one).
     pub face_chart: Vec<u32>,
+    /// Number of charts.
     pub num_charts: usize,
+    /// Faces that no view sees.
     pub unseen_faces: usize,
     /// Candidate views per input face after the photo-consistency test.
     pub face_candidates: Vec<u8>,
     /// Views per input face dropped by the photo-consistency test.
     pub face_rejected: Vec<u8>,
+    /// Atlas width in texels.
     pub atlas_width: u32,
+    /// Atlas height in texels.
     pub atlas_height: u32,
     /// Texels per image pixel (1 unless the atlas had to be scaled down).
     pub texel_scale: f64,
     /// Root mean square colour difference across seams before and after levelling (grey levels).
     pub seam_rms_before: f64,
+    /// See `seam_rms_before`.
     pub seam_rms_after: f64,
+    /// Time of the visibility step.
     pub visibility_time: Duration,
+    /// Time of the view selection (labeling).
     pub labeling_time: Duration,
+    /// Time of the seam levelling.
     pub levelling_time: Duration,
+    /// Time of the baking.
     pub bake_time: Duration,
 }
 
