@@ -26,49 +26,74 @@ pub const COLMAP_38_USER_VERSION: i64 = 3800;
 /// Errors of database access. Each names the database file.
 #[derive(Debug, thiserror::Error)]
 pub enum DatabaseError {
+    /// An SQLite error.
     #[error("{path}: {source}")]
     Sqlite {
+        /// The database file.
         path: String,
+        /// The SQLite error.
         #[source]
         source: rusqlite::Error,
     },
     /// The file is not a COLMAP database, or holds data that breaks COLMAP's encodings.
     #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
+    Invalid {
+        /// The database file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 /// A camera row: the camera and whether its focal length is a prior from EXIF.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DbCamera {
+    /// Camera id.
     pub id: CameraId,
+    /// The camera.
     pub camera: Camera,
+    /// Whether the focal length is a prior (from EXIF) rather than a guess.
     pub prior_focal_length: bool,
 }
 
 /// An image row. COLMAP 3.8 stores an optional pose prior (`prior_q*`, `prior_t*`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DbImage {
+    /// Image id.
     pub id: ImageId,
+    /// File name relative to the image folder.
     pub name: String,
+    /// The camera it was taken with.
     pub camera_id: CameraId,
+    /// The pose prior, when stored.
     pub prior_cam_from_world: Option<Rigid3>,
 }
 
 /// COLMAP's two-view geometry configuration codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TwoViewConfig {
+    /// `UNDEFINED`: not verified.
     Undefined = 0,
+    /// `DEGENERATE`: too few inliers or no consistent model.
     Degenerate = 1,
+    /// `CALIBRATED`: an essential matrix explains the matches.
     Calibrated = 2,
+    /// `UNCALIBRATED`: a fundamental matrix explains the matches.
     Uncalibrated = 3,
+    /// `PLANAR`: a homography of a plane seen with a baseline.
     Planar = 4,
+    /// `PANORAMIC`: a homography of a pure rotation (no baseline).
     Panoramic = 5,
+    /// `PLANAR_OR_PANORAMIC`: a homography, not told apart.
     PlanarOrPanoramic = 6,
+    /// `WATERMARK`: a 2D translation in the image borders.
     Watermark = 7,
+    /// `MULTIPLE`: several models.
     Multiple = 8,
 }
 
 impl TwoViewConfig {
+    /// Every configuration, in code order.
     pub const ALL: [TwoViewConfig; 9] = [
         Self::Undefined,
         Self::Degenerate,
@@ -81,10 +106,12 @@ impl TwoViewConfig {
         Self::Multiple,
     ];
 
+    /// The configuration of a COLMAP code.
     pub fn from_code(code: i64) -> Option<Self> {
         Self::ALL.iter().copied().find(|c| *c as i64 == code)
     }
 
+    /// COLMAP's code.
     pub fn code(self) -> i64 {
         self as i64
     }
@@ -94,11 +121,17 @@ impl TwoViewConfig {
 /// `cam2_from_cam1` (None where COLMAP stored none: the zero quaternion of 3.8's matcher).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TwoViewGeometry {
+    /// The configuration.
     pub config: TwoViewConfig,
+    /// Inlier matches (feature indices in the first and second image).
     pub inlier_matches: Vec<FeatureMatch>,
+    /// Fundamental matrix (pixels; zero when none).
     pub f: Matrix3<f64>,
+    /// Essential matrix (zero when none).
     pub e: Matrix3<f64>,
+    /// Homography (pixels; zero when none).
     pub h: Matrix3<f64>,
+    /// Relative pose of image 2 from image 1.
     pub cam2_from_cam1: Option<Rigid3>,
 }
 
@@ -273,6 +306,7 @@ impl Database {
         }
     }
 
+    /// The database file.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -862,6 +896,7 @@ impl Database {
 /// One `two_view_geometries` row before decoding: the columns as SQLite stores them.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TwoViewGeometryRow {
+    /// COLMAP's pair id of the two images.
     pub pair_id: u64,
     /// Number of inlier matches.
     pub rows: i64,
@@ -873,10 +908,13 @@ pub struct TwoViewGeometryRow {
     pub config: i64,
     /// F, E, H: 9 f64 each, row-major (empty or NULL for zero).
     pub f: Option<Vec<u8>>,
+    /// E (see `f`).
     pub e: Option<Vec<u8>>,
+    /// H (see `f`).
     pub h: Option<Vec<u8>>,
     /// `cam2_from_cam1`: 4 f64 (w, x, y, z) and 3 f64.
     pub qvec: Option<Vec<u8>>,
+    /// `cam2_from_cam1` translation (see `qvec`).
     pub tvec: Option<Vec<u8>>,
 }
 

@@ -59,6 +59,7 @@ pub fn extra_indices(model: CameraModelId) -> &'static [usize] {
 /// A projection and its Jacobians.
 #[derive(Debug, Clone, Copy)]
 pub struct Projection {
+    /// The projected pixel.
     pub pixel: Vector2<f64>,
     /// d pixel / d point_in_cam.
     pub d_point: Matrix2x3<f64>,

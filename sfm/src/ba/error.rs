@@ -3,19 +3,32 @@
 /// Errors of the bundle adjuster and the BAL reader/writer.
 #[derive(Debug, thiserror::Error)]
 pub enum BaError {
+    /// The problem is inconsistent (indices out of range, non-finite values, bad models).
     #[error("invalid bundle problem: {0}")]
     InvalidProblem(String),
+    /// An option is out of range.
     #[error("invalid bundle options: {0}")]
     InvalidOptions(String),
+    /// The camera model (its COLMAP name) has no bundle-adjustment projection here.
     #[error("camera model {0} is not supported by the bundle adjuster")]
     UnsupportedModel(&'static str),
+    /// The linear solver failed (for example a matrix that is not positive definite).
     #[error("linear solver failed: {0}")]
     LinearSolver(String),
+    /// A BAL file is malformed.
     #[error("{path}: {message}")]
-    File { path: String, message: String },
+    File {
+        /// The file concerned.
+        path: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// An I/O error on `path`.
     #[error("{path}: {source}")]
     Io {
+        /// The file concerned.
         path: String,
+        /// The underlying error.
         #[source]
         source: std::io::Error,
     },

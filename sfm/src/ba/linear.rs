@@ -15,11 +15,15 @@ use nalgebra::DMatrix;
 /// Symmetric block matrix with a fixed pattern; block `(i, j)`, `i <= j`, stored row-major.
 #[derive(Debug, Clone)]
 pub struct BlockMatrix {
+    /// First scalar row of every block row.
     pub block_offset: Vec<usize>,
+    /// Size of every block.
     pub block_size: Vec<usize>,
     /// Per block row: `(column block, storage offset)`, sorted by column, columns `>= row`.
     pub row_cols: Vec<Vec<(usize, usize)>>,
+    /// The stored blocks' values.
     pub values: Vec<f64>,
+    /// Scalar dimension (sum of the block sizes).
     pub dim: usize,
 }
 
@@ -65,6 +69,7 @@ impl BlockMatrix {
             .map(|k| row[k].1)
     }
 
+    /// Number of block rows (and columns).
     pub fn num_blocks(&self) -> usize {
         self.block_size.len()
     }
@@ -144,6 +149,7 @@ pub struct SparseCholesky {
 }
 
 impl SparseCholesky {
+    /// Computes the scalar pattern and the symbolic factorisation of `matrix`'s pattern.
     pub fn new(matrix: &BlockMatrix) -> Result<Self, String> {
         let n = matrix.dim;
         // Column blocks' row blocks (transpose of the pattern).

@@ -9,18 +9,26 @@ use sherd_raster::{Camera, Rigid3};
 /// One observation: the pixel of point `point` seen in image pose `pose` through `camera`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BundleObservation {
+    /// Index into `BundleProblem::cameras`.
     pub camera: usize,
+    /// Index into `BundleProblem::poses`.
     pub pose: usize,
+    /// Index into `BundleProblem::points`.
     pub point: usize,
+    /// Observed pixel (COLMAP convention).
     pub pixel: Vector2<f64>,
 }
 
 /// Cameras (intrinsics), image poses `cam_from_world`, points and their observations.
 #[derive(Debug, Clone, Default)]
 pub struct BundleProblem {
+    /// Camera intrinsics.
     pub cameras: Vec<Camera>,
+    /// Image poses, `cam_from_world`.
     pub poses: Vec<Rigid3>,
+    /// 3D points in the world frame.
     pub points: Vec<Vector3<f64>>,
+    /// The observations.
     pub observations: Vec<BundleObservation>,
 }
 
@@ -111,7 +119,9 @@ impl BundleProblem {
 pub enum LinearSolverKind {
     /// Dense for <= 50 images (COLMAP's rule), sparse Cholesky for <= 5000, else PCG.
     Auto,
+    /// Dense Cholesky of the reduced system.
     DenseCholesky,
+    /// Sparse Cholesky of the reduced system.
     SparseCholesky,
     /// Conjugate gradients preconditioned by the block diagonal (block Jacobi).
     ConjugateGradients,
@@ -122,7 +132,9 @@ pub enum LinearSolverKind {
 /// the tolerances are Ceres' defaults, because COLMAP's zero tolerances always run 100 iterations.
 #[derive(Debug, Clone)]
 pub struct BundleOptions {
+    /// Robust loss on the squared residual norm. Default trivial (least squares).
     pub loss: LossFunction,
+    /// Levenberg-Marquardt iterations at most. Default 100.
     pub max_iterations: usize,
     /// Stop when the relative cost decrease of an accepted step is below this.
     pub function_tolerance: f64,
@@ -132,8 +144,11 @@ pub struct BundleOptions {
     pub parameter_tolerance: f64,
     /// Initial Levenberg-Marquardt damping (multiplies the Hessian diagonal).
     pub initial_damping: f64,
+    /// Refine focal lengths. Default true.
     pub refine_focal_length: bool,
+    /// Refine principal points. Default false.
     pub refine_principal_point: bool,
+    /// Refine the extra (distortion) parameters. Default true.
     pub refine_extra_params: bool,
     /// Cameras whose intrinsics are held fixed.
     pub constant_cameras: Vec<usize>,
@@ -143,7 +158,9 @@ pub struct BundleOptions {
     pub constant_pose_coordinates: Vec<(usize, usize)>,
     /// Points held fixed.
     pub constant_points: Vec<usize>,
+    /// Solver of the reduced camera system. Default `Auto`.
     pub linear_solver: LinearSolverKind,
+    /// Conjugate-gradient iterations at most per step. Default 500.
     pub pcg_max_iterations: usize,
     /// Relative residual at which conjugate gradients stop (an inexact LM step is enough;
     /// 1e-8 made the 2,000-camera benchmark 5x slower per iteration).
@@ -174,6 +191,8 @@ impl Default for BundleOptions {
 }
 
 impl BundleOptions {
+    /// Checks the loss, non-negative finite tolerances, a positive initial damping and
+    /// constant-coordinate indices in 0..3.
     pub fn validate(&self) -> Result<(), BaError> {
         self.loss.validate().map_err(BaError::InvalidOptions)?;
         for (name, v) in [

@@ -12,9 +12,13 @@ use std::collections::HashMap;
 /// A bundle problem built from a reconstruction, with the id of every index.
 #[derive(Debug, Clone)]
 pub struct ReconstructionBundle {
+    /// The bundle problem (registered images only).
     pub problem: BundleProblem,
+    /// Camera id of each problem camera.
     pub camera_ids: Vec<CameraId>,
+    /// Image id of each problem pose.
     pub image_ids: Vec<ImageId>,
+    /// Point id of each problem point.
     pub point_ids: Vec<Point3dId>,
 }
 
@@ -86,6 +90,7 @@ impl ReconstructionBundle {
         })
     }
 
+    /// The pose index of image `image`, if it is in the problem.
     pub fn pose_index(&self, image: ImageId) -> Option<usize> {
         self.image_ids.iter().position(|&i| i == image)
     }

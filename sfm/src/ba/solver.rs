@@ -38,21 +38,30 @@ pub struct PhaseTimes {
 /// One LM iteration (one linear solve).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IterationSummary {
+    /// Iteration number (1-based).
     pub iteration: usize,
     /// Cost after the iteration (unchanged if the step was rejected).
     pub cost: f64,
+    /// Levenberg-Marquardt damping after the iteration (for the next step).
     pub damping: f64,
+    /// Whether the step was accepted (it decreased the cost enough).
     pub step_accepted: bool,
+    /// Iterations of the linear solver (1 for Cholesky).
     pub linear_iterations: usize,
+    /// Time of the iteration.
     pub time: Duration,
 }
 
 /// Why the solver stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Termination {
+    /// The relative cost decrease fell below `function_tolerance`.
     FunctionTolerance,
+    /// The gradient fell below `gradient_tolerance`.
     GradientTolerance,
+    /// The step fell below `parameter_tolerance`.
     ParameterTolerance,
+    /// `max_iterations` reached.
     MaxIterations,
     /// The damping grew without bound: no step decreases the cost.
     NoProgress,
@@ -65,17 +74,25 @@ pub enum Termination {
 pub struct BundleSummary {
     /// `0.5 * sum rho(|r|^2)` before and after.
     pub initial_cost: f64,
+    /// Cost after the adjustment.
     pub final_cost: f64,
+    /// Residuals: two per observation.
     pub num_residuals: usize,
     /// Free scalar parameters (cameras, poses and points).
     pub num_parameters: usize,
     /// Dimension of the reduced camera system.
     pub reduced_size: usize,
+    /// The linear solver used (`Auto` resolved).
     pub linear_solver: LinearSolverKind,
+    /// Per-iteration details.
     pub iterations: Vec<IterationSummary>,
+    /// Iterations whose step was accepted.
     pub num_successful_steps: usize,
+    /// Why the solver stopped.
     pub termination: Termination,
+    /// Time per phase, summed over the iterations.
     pub times: PhaseTimes,
+    /// Total time.
     pub total_time: Duration,
 }
 

@@ -17,11 +17,15 @@ pub struct AbsolutePoseOptions {
     pub ransac: RansacOptions,
     /// Search the focal length (factors 0.1..10 of the given one, log-spaced).
     pub estimate_focal_length: bool,
+    /// Focal lengths tried when estimating it.
     pub num_focal_length_samples: usize,
+    /// Smallest focal length tried, relative to the given one.
     pub min_focal_length_ratio: f64,
+    /// Largest focal length tried, relative to the given one.
     pub max_focal_length_ratio: f64,
     /// Refine the pose after RANSAC (with the focal length if it was estimated).
     pub refine: bool,
+    /// Options of the refinement.
     pub refinement: PoseRefinementOptions,
 }
 
@@ -48,11 +52,15 @@ impl Default for AbsolutePoseOptions {
 /// An estimated pose.
 #[derive(Debug, Clone)]
 pub struct AbsolutePoseResult {
+    /// The estimated pose.
     pub cam_from_world: Rigid3,
     /// The camera, with the focal length updated if it was estimated.
     pub camera: Camera,
+    /// Number of inliers.
     pub num_inliers: usize,
+    /// Inlier flag per correspondence.
     pub inlier_mask: Vec<bool>,
+    /// RANSAC trials run.
     pub num_trials: usize,
 }
 

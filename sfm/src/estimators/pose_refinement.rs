@@ -14,8 +14,11 @@ use sherd_raster::{Camera, Rigid3};
 pub struct PoseRefinementOptions {
     /// Scale (pixels) of the Cauchy loss.
     pub loss_scale: f64,
+    /// Iterations at most.
     pub max_iterations: usize,
+    /// Refine the focal length too.
     pub refine_focal_length: bool,
+    /// Refine the extra (distortion) parameters too.
     pub refine_extra_params: bool,
 }
 
@@ -33,8 +36,11 @@ impl Default for PoseRefinementOptions {
 /// Refined pose and camera.
 #[derive(Debug, Clone)]
 pub struct PoseRefinementResult {
+    /// The refined pose.
     pub cam_from_world: Rigid3,
+    /// The camera (refined where asked).
     pub camera: Camera,
+    /// The solver's summary.
     pub summary: BundleSummary,
 }
 

@@ -6,8 +6,11 @@ use rand_chacha::ChaCha8Rng;
 
 /// A model estimator for robust estimation.
 pub trait Estimator {
+    /// One side of a correspondence (e.g. a normalised image point).
     type X: Copy;
+    /// The other side of a correspondence.
     type Y: Copy;
+    /// The model estimated.
     type Model: Clone;
     /// Minimal sample size.
     fn min_samples(&self) -> usize;
@@ -66,8 +69,11 @@ pub struct RansacOptions {
     pub confidence: f64,
     /// Multiplies the adaptive number of trials (COLMAP: 3).
     pub dyn_num_trials_multiplier: f64,
+    /// Trials at least.
     pub min_num_trials: usize,
+    /// Trials at most.
     pub max_num_trials: usize,
+    /// Seed of the sampling.
     pub seed: u64,
 }
 
@@ -118,11 +124,15 @@ impl RansacOptions {
 pub struct RansacReport<M> {
     /// A model with at least a minimal sample's worth of inliers was found.
     pub success: bool,
+    /// Trials run.
     pub num_trials: usize,
+    /// Inliers of the best model.
     pub num_inliers: usize,
     /// Sum of squared residuals of the inliers.
     pub residual_sum: f64,
+    /// Inlier flag per correspondence.
     pub inlier_mask: Vec<bool>,
+    /// The best model, if any.
     pub model: Option<M>,
 }
 

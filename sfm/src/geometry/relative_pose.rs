@@ -28,7 +28,9 @@ pub fn decompose_essential(e: &Matrix3<f64>) -> Option<(Matrix3<f64>, Matrix3<f6
 /// points (in camera 1) of the correspondences that passed the cheirality test.
 #[derive(Debug, Clone)]
 pub struct RelativePose {
+    /// The relative pose.
     pub cam2_from_cam1: Rigid3,
+    /// Triangulated points in camera 1's frame.
     pub points_in_cam1: Vec<Vector3<f64>>,
     /// Indices (into the input correspondences) of `points_in_cam1`.
     pub point_indices: Vec<usize>,

@@ -18,12 +18,18 @@ pub use crate::database::TwoViewConfig;
 /// COLMAP's `TwoViewGeometryOptions` (defaults are COLMAP's).
 #[derive(Debug, Clone)]
 pub struct TwoViewGeometryOptions {
+    /// Fewer matches or inliers than this: degenerate. Default 15.
     pub min_num_inliers: usize,
+    /// E/F inlier ratio above which the pair is calibrated. Default 0.95.
     pub min_e_f_inlier_ratio: f64,
+    /// H/E (or H/F) inlier ratio above which the pair is planar or panoramic. Default 0.8.
     pub max_h_inlier_ratio: f64,
+    /// Share of the inliers that a 2D translation in the borders must explain for a watermark.
+    /// Default 0.7.
     pub watermark_min_inlier_ratio: f64,
     /// Fraction of the image diagonal that counts as the border for the watermark test.
     pub watermark_border_size: f64,
+    /// Test for watermarks. Default true.
     pub detect_watermark: bool,
     /// Decompose E or H into a relative pose (refines PLANAR_OR_PANORAMIC into PLANAR or
     /// PANORAMIC).
@@ -58,7 +64,9 @@ impl Default for TwoViewGeometryOptions {
 /// The verified geometry of an image pair.
 #[derive(Debug, Clone)]
 pub struct TwoViewGeometry {
+    /// The configuration found.
     pub config: TwoViewConfig,
+    /// In normalised camera coordinates.
     pub essential: Option<Matrix3<f64>>,
     /// In pixel coordinates.
     pub fundamental: Option<Matrix3<f64>>,
@@ -66,6 +74,7 @@ pub struct TwoViewGeometry {
     pub homography: Option<Matrix3<f64>>,
     /// Inliers of the chosen model, one flag per input match.
     pub inlier_mask: Vec<bool>,
+    /// Number of inliers of the chosen model.
     pub num_inliers: usize,
     /// Set when `compute_relative_pose` is on (unit baseline; zero for PANORAMIC).
     pub cam2_from_cam1: Option<Rigid3>,

@@ -48,6 +48,7 @@ impl Default for CompareOptions {
 }
 
 impl CompareOptions {
+    /// Checks a positive inlier threshold and, for a robust fit, at least one iteration.
     pub fn validate(&self) -> Result<(), ModelError> {
         if !(self.inlier_threshold_rel > 0.0 && self.inlier_threshold_rel.is_finite()) {
             return Err(ModelError::Invalid(format!(
@@ -68,12 +69,16 @@ impl CompareOptions {
 /// the mean of the two middle values).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ErrorSummary {
+    /// Mean.
     pub mean: f64,
+    /// Median.
     pub median: f64,
+    /// Largest value.
     pub max: f64,
 }
 
 impl ErrorSummary {
+    /// The summary of `values` (zeros when empty).
     pub fn of(values: &[f64]) -> Self {
         if values.is_empty() {
             return Self::default();
@@ -97,6 +102,7 @@ impl ErrorSummary {
 /// Errors of one image common to both models.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImageError {
+    /// Image name.
     pub name: String,
     /// Distance between the reference centre and the aligned centre (reference units).
     pub centre_error: f64,
@@ -111,9 +117,13 @@ pub struct ImageError {
 /// The result of [`compare`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
+    /// Images in the reference.
     pub num_images_reference: usize,
+    /// Images in the other model.
     pub num_images_other: usize,
+    /// Registered images in the reference.
     pub registered_reference: usize,
+    /// Registered images in the other model.
     pub registered_other: usize,
     /// Names registered in both.
     pub common: usize,
@@ -129,16 +139,23 @@ pub struct Comparison {
     pub alignment: Sim3,
     /// RMS of the centre errors of the images used by the fit (reference units).
     pub residual_rms: f64,
+    /// Centre errors (reference units).
     pub centre_error: ErrorSummary,
+    /// Centre errors divided by `reference_extent`.
     pub centre_error_rel_extent: ErrorSummary,
     /// Centre errors divided by `reference_radius`.
     pub centre_error_rel_radius: ErrorSummary,
+    /// Rotation errors in degrees.
     pub rotation_error_deg: ErrorSummary,
     /// Per common image, sorted by name.
     pub per_image: Vec<ImageError>,
+    /// Mean of the reference's stored per-point reprojection errors (pixels).
     pub mean_stored_reprojection_error_reference: f64,
+    /// Mean of the other model's stored per-point reprojection errors (pixels).
     pub mean_stored_reprojection_error_other: f64,
+    /// Recomputed reprojection errors of the reference.
     pub reprojection_reference: ReprojectionStats,
+    /// Recomputed reprojection errors of the other model.
     pub reprojection_other: ReprojectionStats,
 }
 

@@ -11,22 +11,33 @@ pub enum ModelError {
     /// A size read from a file or an option is over the size guard's limit.
     #[error(transparent)]
     Size(#[from] sherd_io::SizeError),
+    /// An I/O error on `path`.
     #[error("{path}: {source}")]
     Io {
+        /// The file concerned.
         path: String,
+        /// The underlying error.
         #[source]
         source: std::io::Error,
     },
     /// A text file with a malformed line (1-based line number).
     #[error("{path}:{line}: {message}")]
     Parse {
+        /// The file.
         path: String,
+        /// 1-based line number.
         line: usize,
+        /// What is wrong.
         message: String,
     },
     /// A malformed binary file, a missing file or an inconsistent model.
     #[error("{path}: {message}")]
-    Format { path: String, message: String },
+    Format {
+        /// The file (or model folder) concerned.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A problem that concerns no single file (for example, too few common images to compare).
     #[error("{0}")]
     Invalid(String),

@@ -61,7 +61,9 @@ id_type!(
 /// A camera with its id. Any COLMAP model round-trips, even those `sherd_raster` cannot project.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraRecord {
+    /// Camera id.
     pub id: CameraId,
+    /// The camera.
     pub camera: Camera,
 }
 
@@ -70,20 +72,25 @@ pub struct CameraRecord {
 pub struct Point2d {
     /// Pixel position (COLMAP convention: centre of the top-left pixel at (0.5, 0.5)).
     pub xy: Point2<f64>,
+    /// The 3D point it observes, if any.
     pub point3d_id: Option<Point3dId>,
 }
 
 /// An image: its camera, pose and 2D points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Image {
+    /// Image id.
     pub id: ImageId,
     /// File name relative to the image folder; the key used to compare models.
     pub name: String,
+    /// The camera it was taken with.
     pub camera_id: CameraId,
+    /// The pose: world to camera.
     pub cam_from_world: Rigid3,
     /// Whether the image has a pose in the reconstruction. Only registered images are written
     /// to COLMAP models (as COLMAP does).
     pub registered: bool,
+    /// 2D features, in feature order.
     pub points2d: Vec<Point2d>,
 }
 
@@ -105,17 +112,22 @@ impl Image {
 /// One observation of a 3D point: the image and the index of the 2D point in it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct TrackElement {
+    /// The image.
     pub image_id: ImageId,
+    /// Index into the image's `points2d`.
     pub point2d_idx: u32,
 }
 
 /// A triangulated 3D point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Point3d {
+    /// Position in the world frame.
     pub xyz: Point3<f64>,
+    /// RGB colour.
     pub color: [u8; 3],
     /// Mean reprojection error in pixels, as stored by COLMAP.
     pub error: f64,
+    /// The observations of the point.
     pub track: Vec<TrackElement>,
 }
 
@@ -123,14 +135,20 @@ pub struct Point3d {
 /// models (empty for COLMAP 3.x models).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Reconstruction {
+    /// Cameras by id.
     pub cameras: BTreeMap<CameraId, CameraRecord>,
+    /// Images by id.
     pub images: BTreeMap<ImageId, Image>,
+    /// 3D points by id.
     pub points3d: BTreeMap<Point3dId, Point3d>,
+    /// Rigs by id (COLMAP 4.x).
     pub rigs: BTreeMap<RigId, Rig>,
+    /// Frames by id (COLMAP 4.x).
     pub frames: BTreeMap<FrameId, Frame>,
 }
 
 impl Reconstruction {
+    /// An empty reconstruction.
     pub fn new() -> Self {
         Self::default()
     }
@@ -140,6 +158,7 @@ impl Reconstruction {
         self.images.values().filter(|i| i.registered)
     }
 
+    /// Number of registered images.
     pub fn num_registered_images(&self) -> usize {
         self.registered_images().count()
     }

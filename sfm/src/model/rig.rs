@@ -17,11 +17,14 @@ id_type!(
 /// A sensor: its type as COLMAP writes it (`CAMERA`, `IMU`) and its id (a camera id for cameras).
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct SensorRef {
+    /// Sensor type (`CAMERA`, `IMU`).
     pub kind: String,
+    /// Sensor id (a camera id for cameras).
     pub id: u32,
 }
 
 impl SensorRef {
+    /// The camera sensor with camera id `id`.
     pub fn camera(id: u32) -> Self {
         Self {
             kind: "CAMERA".to_string(),
@@ -29,6 +32,7 @@ impl SensorRef {
         }
     }
 
+    /// True for a camera sensor.
     pub fn is_camera(&self) -> bool {
         self.kind == "CAMERA"
     }
@@ -37,15 +41,20 @@ impl SensorRef {
 /// A non-reference sensor of a rig, with its `sensor_from_rig` pose when known.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigSensor {
+    /// The sensor.
     pub sensor: SensorRef,
+    /// Its pose relative to the rig, when known.
     pub sensor_from_rig: Option<Rigid3>,
 }
 
 /// A rig: the reference sensor (whose frame is the rig frame) and the other sensors.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rig {
+    /// Rig id.
     pub id: RigId,
+    /// The reference sensor (its frame is the rig frame).
     pub ref_sensor: SensorRef,
+    /// The other sensors.
     pub sensors: Vec<RigSensor>,
 }
 
@@ -65,9 +74,13 @@ impl Rig {
 /// A frame: one capture of a rig, with the data ids (image ids for cameras) of its sensors.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
+    /// Frame id.
     pub id: FrameId,
+    /// The rig captured.
     pub rig_id: RigId,
+    /// The rig's pose: world to rig.
     pub rig_from_world: Rigid3,
+    /// Per sensor, its data id (an image id for cameras).
     pub data_ids: Vec<(SensorRef, u64)>,
 }
 

@@ -11,6 +11,7 @@ pub struct ReprojectionStats {
     pub mean: f64,
     /// Root mean square over observations, in pixels.
     pub rms: f64,
+    /// Largest error, in pixels.
     pub max: f64,
     /// Observations scored (those of registered images whose camera can project the point).
     pub num_observations: usize,

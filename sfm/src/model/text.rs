@@ -88,7 +88,9 @@ pub fn parse_text(files: &TextModelFiles<'_>, dir: &Path) -> Result<Reconstructi
 /// of `images.txt`: COLMAP 3.8 drops its trailing space, COLMAP 4.x keeps it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TextDialect {
+    /// COLMAP 3.8: no trailing space on `POINTS2D` lines.
     Colmap38,
+    /// COLMAP 4.x: a trailing space on `POINTS2D` lines.
     Colmap4,
 }
 
