@@ -28,8 +28,11 @@ use crate::SiftError;
 /// An 8-bit grey image, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GreyImage {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// `width * height` bytes, top row first.
     pub data: Vec<u8>,
 }
 
@@ -173,9 +176,11 @@ pub struct SiftGrey {
     pub grey: GreyImage,
     /// The file's full width and height: keypoints are scaled back to this frame.
     pub full_width: u32,
+    /// The file's full height in pixels.
     pub full_height: u32,
     /// `grey`'s size over the full size, per axis (1 when not downscaled), as [`downscale`].
     pub scale_x: f64,
+    /// As `scale_x`, for the vertical axis.
     pub scale_y: f64,
     /// The JPEG DCT reduction used when decoding: 1 (full decode), 2, 4 or 8.
     pub dct_reduction: u32,

@@ -128,6 +128,8 @@ impl Default for SiftMatchingOptions {
 }
 
 impl SiftMatchingOptions {
+    /// Checks the ranges: `max_ratio` in (0, 1], `max_distance` positive and finite,
+    /// `max_num_matches` positive.
     pub fn validate(&self) -> Result<(), SiftError> {
         if !(self.max_ratio > 0.0 && self.max_ratio <= 1.0) {
             return Err(SiftError::InvalidOptions(

@@ -6,7 +6,9 @@ use crate::{Descriptor, Keypoint};
 /// How well `ours` reproduces `reference`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KeypointAgreement {
+    /// Number of reference keypoints.
     pub num_reference: usize,
+    /// Number of our keypoints.
     pub num_ours: usize,
     /// Fraction of reference keypoints with one of ours within the radius and scale tolerance.
     pub repeated_fraction: f64,

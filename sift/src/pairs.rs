@@ -354,7 +354,10 @@ pub enum AutoChoice {
     /// Few photos: all pairs.
     Exhaustive,
     /// A turntable capture of this many rings, read from the names.
-    Turntable { rings: usize },
+    Turntable {
+        /// Number of rings.
+        rings: usize,
+    },
     /// Global-descriptor retrieval ([`RetrievalOptions`] defaults); track rounds find the rest.
     Retrieval,
 }
