@@ -56,7 +56,5 @@ pub mod ba;
 pub mod database;
 pub mod estimators;
 pub mod geometry;
-// documented separately
-#[allow(missing_docs)]
 pub mod mapper;
 pub mod model;

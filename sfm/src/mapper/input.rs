@@ -11,24 +11,35 @@ use std::collections::HashMap;
 /// An image: id, name, camera index and keypoint pixels.
 #[derive(Debug, Clone)]
 pub struct MapperImage {
+    /// The image's id in the model.
     pub id: ImageId,
+    /// Its name (file name).
     pub name: String,
+    /// Index into [`MapperInput::cameras`].
     pub camera: usize,
+    /// Keypoint positions, pixels.
     pub keypoints: Vec<Vector2<f64>>,
 }
 
 /// Verified inlier matches `(keypoint in image1, keypoint in image2)` of an image pair.
 #[derive(Debug, Clone)]
 pub struct MapperPair {
+    /// Index of the first image in [`MapperInput::images`].
     pub image1: usize,
+    /// Index of the second image.
     pub image2: usize,
+    /// Inlier matches (keypoint of image1, keypoint of image2).
     pub matches: Vec<(u32, u32)>,
 }
 
+/// What the mapper works on: initial cameras, images with keypoints, verified pairs.
 #[derive(Debug, Clone, Default)]
 pub struct MapperInput {
+    /// Initial camera estimates (refined in BA).
     pub cameras: Vec<Camera>,
+    /// The images.
     pub images: Vec<MapperImage>,
+    /// Verified image pairs.
     pub pairs: Vec<MapperPair>,
     /// Per camera: is its focal length known (COLMAP's `prior_focal_length`)? If not, the
     /// first image of that camera to register searches the focal length (the common camera's
@@ -44,6 +55,7 @@ impl MapperInput {
 }
 
 impl MapperInput {
+    /// Checks camera models and indices before any work.
     pub fn validate(&self) -> Result<(), BaError> {
         for (i, c) in self.cameras.iter().enumerate() {
             check_model(c.model, &c.params)

@@ -42,31 +42,45 @@ use tracks::build_tracks;
 /// Mapper options (COLMAP's `IncrementalMapperOptions` defaults where they exist).
 #[derive(Debug, Clone)]
 pub struct MapperOptions {
+    /// Verified matches an initial pair needs at least (COLMAP: 100).
     pub init_min_num_inliers: usize,
+    /// Median triangulation angle of the initial pair's points at least, degrees (COLMAP: 16;
+    /// relaxed to a quarter when no pair reaches it).
     pub init_min_tri_angle_deg: f64,
+    /// RANSAC threshold of the initial pair's essential matrix, pixels.
     pub init_max_error_px: f64,
+    /// 2D-3D inliers a new image needs to register (COLMAP: 30).
     pub abs_pose_min_num_inliers: usize,
     /// When no image reaches `abs_pose_min_num_inliers`, images are tried once more with this
     /// lower count (0 disables), provided that at least `relaxed_min_inlier_ratio` of their
     /// 2D-3D correspondences are inliers. This registers views that join only by weak links
     /// (COLMAP loses three of temple's 16 for lack of it).
     pub abs_pose_relaxed_min_num_inliers: usize,
+    /// Inlier share of a registration at the relaxed count (see above).
     pub relaxed_min_inlier_ratio: f64,
+    /// RANSAC's minimum inlier ratio of the absolute pose (COLMAP: 0.25).
     pub abs_pose_min_inlier_ratio: f64,
+    /// RANSAC threshold of the absolute pose, pixels (COLMAP: 12).
     pub abs_pose_max_error_px: f64,
+    /// A new point needs some pair of its views this far apart, degrees (COLMAP: 1.5).
     pub tri_min_angle_deg: f64,
     /// Do not triangulate tracks seen by only two images in the whole view graph, except those
     /// of the initial pair (COLMAP's `tri_ignore_two_view_tracks`: they add little and pull the
     /// shared intrinsics towards their noise).
     pub tri_ignore_two_view_tracks: bool,
+    /// Largest reprojection error of an observation a point is triangulated with, pixels.
     pub tri_max_error_px: f64,
+    /// Observations beyond this reprojection error are dropped after BA, pixels (COLMAP: 4).
     pub filter_max_reproj_error_px: f64,
+    /// Points whose views are all closer than this angle are dropped after BA, degrees.
     pub filter_min_tri_angle_deg: f64,
+    /// Refine focal lengths in BA (COLMAP: yes).
     pub ba_refine_focal_length: bool,
     /// Refine the principal point too (COLMAP's default: no; worth it only when the views
     /// constrain it, e.g. fountain_p11's true principal point is 15-18 px off the centre), and
     /// in which bundle adjustments (see [`PrincipalPointRefinement`]).
     pub ba_refine_principal_point: PrincipalPointRefinement,
+    /// Refine the distortion parameters in BA (COLMAP: yes).
     pub ba_refine_extra_params: bool,
     /// Iterations of each global BA.
     pub ba_max_iterations: usize,
@@ -78,21 +92,26 @@ pub struct MapperOptions {
     /// times while the fraction of changed observations exceeds `ba_global_max_refinement_change`
     /// (COLMAP: 5 and 0.0005).
     pub ba_global_max_refinements: usize,
+    /// See `ba_global_max_refinements`.
     pub ba_global_max_refinement_change: f64,
     /// The same for local BA (COLMAP: 2 and 0.001).
     pub ba_local_max_refinements: usize,
+    /// See `ba_local_max_refinements`.
     pub ba_local_max_refinement_change: f64,
     /// Images in a local BA window (the new image and its best-connected neighbours).
     pub ba_local_num_images: usize,
     /// Global BA when the images (or points) grew by this factor since the last one.
     pub ba_global_images_ratio: f64,
+    /// See `ba_global_images_ratio`.
     pub ba_global_points_ratio: f64,
     /// Start new models from the images left over when a model stops growing (COLMAP: true).
     pub multiple_models: bool,
+    /// Models at most (COLMAP: 50).
     pub max_num_models: usize,
     /// Models with fewer images (capped at 80% of the images) are dropped, except the largest
     /// (COLMAP: 10, and it keeps the first model whatever its size).
     pub min_model_size: usize,
+    /// Seed of every RANSAC (results are deterministic for a seed and thread count).
     pub seed: u64,
 }
 
@@ -134,6 +153,7 @@ impl Default for MapperOptions {
 }
 
 impl MapperOptions {
+    /// Checks every option (finite, in range) before any work.
     pub fn validate(&self) -> Result<(), BaError> {
         let positive = [
             ("init_max_error_px", self.init_max_error_px),
@@ -582,6 +602,7 @@ impl<'a> State<'a> {
 /// Result of the mapper.
 #[derive(Debug, Clone)]
 pub struct MapperResult {
+    /// The model (every input image listed, registered or not).
     pub reconstruction: Reconstruction,
     /// Input image indices in registration order.
     pub registration_order: Vec<usize>,
