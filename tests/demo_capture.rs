@@ -7,6 +7,8 @@ use std::process::Command;
 use sherd::pipeline::run::artefact::exif_focal_px;
 use sherd_synth::{PhotoFormat, PhotoOptions, SyntheticArtefact};
 
+mod support;
+
 #[test]
 fn demo_accepts_a_negative_elevation_range() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -93,17 +95,7 @@ fn jpeg_capture_gives_the_pipeline_its_focal_length() {
 #[test]
 fn eval_mesh_scores_a_mesh_against_the_truth() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
-        .args(["demo", "--small", "--capture-only", "-o"])
-        .arg(dir.path())
-        .env("SHERD_QUIET", "1")
-        .output()
-        .expect("sherd runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::small_demo_capture(dir.path());
     let truth = dir.path().join("artefact/truth");
     let true_mesh = sherd_raster::io::read_mesh(truth.join("mesh.ply")).expect("true mesh");
     let (lo, hi) = true_mesh.bounds().expect("extent");

@@ -12,22 +12,14 @@ use std::time::{Duration, Instant};
 
 use sherd::sfm::model::{compare, read_model, CompareOptions, Reconstruction};
 
+mod support;
+
 /// The small demo capture, written once per test binary.
 fn capture() -> &'static Path {
     static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tempfile::tempdir().expect("temp dir");
-        let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
-            .args(["demo", "--small", "--capture-only", "-o"])
-            .arg(dir.path())
-            .env("SHERD_QUIET", "1")
-            .output()
-            .expect("sherd runs");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        support::small_demo_capture(dir.path());
         dir
     })
     .path()

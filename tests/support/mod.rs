@@ -69,3 +69,19 @@ pub fn sherd_ok(args: &[&std::ffi::OsStr]) -> Output {
     );
     out
 }
+
+/// Writes `sherd demo --small --capture-only` into `dir` (photos, HSI capture and truth in
+/// `dir/artefact`), asserting that it succeeds.
+pub fn small_demo_capture(dir: &Path) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sherd"))
+        .args(["demo", "--small", "--capture-only", "-o"])
+        .arg(dir)
+        .env("SHERD_QUIET", "1")
+        .output()
+        .expect("sherd runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
