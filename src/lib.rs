@@ -2,6 +2,7 @@
 //! library crates.
 
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
 
 pub use sherd_mvs as mvs;
 pub use sherd_raster as raster;

@@ -54,7 +54,9 @@ pub enum CapturePreset {
 /// Options of the demo.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
+    /// The output folder: the artefact goes to `OUTPUT/artefact`, the checks and the run beside it.
     pub output: PathBuf,
+    /// Random seed of the synthetic scene.
     pub seed: u64,
     /// A capture preset instead of the demo's default scene (`small` is ignored with one).
     pub capture: Option<CapturePreset>,
@@ -64,6 +66,7 @@ pub struct DemoOptions {
     pub small: bool,
     /// Turntable rings and views per ring (`None`: the demo's default).
     pub elevations: Option<u32>,
+    /// Views per ring (`None`: the demo's default).
     pub azimuths: Option<u32>,
     /// Elevation range of the rings, degrees (`None`: the demo's default).
     pub elevation_range_deg: Option<(f64, f64)>,
@@ -111,14 +114,20 @@ impl DemoOptions {
 /// One measured figure against its bar.
 #[derive(Debug, Clone)]
 pub struct Check {
+    /// The stage that measured it.
     pub stage: &'static str,
+    /// What was measured.
     pub what: String,
+    /// The measured value.
     pub value: f64,
+    /// The bar it is held to, in words (`<= 0.5`, `>= 100`).
     pub bar: String,
+    /// Whether the value meets the bar.
     pub ok: bool,
 }
 
 impl Check {
+    /// A check that passes when `value <= max`.
     pub fn at_most(stage: &'static str, what: impl Into<String>, value: f64, max: f64) -> Self {
         Self {
             stage,
@@ -129,6 +138,7 @@ impl Check {
         }
     }
 
+    /// A check that passes when `value >= min`.
     pub fn at_least(stage: &'static str, what: impl Into<String>, value: f64, min: f64) -> Self {
         Self {
             stage,
@@ -143,7 +153,9 @@ impl Check {
 /// Timing and memory of one stage.
 #[derive(Debug, Clone)]
 pub struct StageTime {
+    /// The stage's name.
     pub stage: &'static str,
+    /// Wall-clock time of the stage, in seconds.
     pub seconds: f64,
     /// Resident memory after the stage, MiB (Linux; `None` elsewhere).
     pub rss_mib: Option<f64>,
@@ -167,13 +179,16 @@ fn proc_status_mib(key: &str) -> Option<f64> {
 /// Everything the demo measured.
 #[derive(Debug, Clone, Default)]
 pub struct DemoReport {
+    /// Every check, in the order measured.
     pub checks: Vec<Check>,
+    /// Timing and memory per stage, in the order run.
     pub times: Vec<StageTime>,
     /// The pipeline's stage table, when it ran.
     pub run_table: Option<String>,
 }
 
 impl DemoReport {
+    /// Whether every check passed.
     pub fn all_ok(&self) -> bool {
         self.checks.iter().all(|c| c.ok)
     }

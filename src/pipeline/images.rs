@@ -18,7 +18,9 @@ pub enum ListError {
     /// The folder cannot be read.
     #[error("cannot read the image folder {path}: {source}")]
     Folder {
+        /// The folder.
         path: String,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
@@ -26,13 +28,26 @@ pub enum ListError {
     #[error(
         "{path}: the file name is not UTF-8 (COLMAP stores image names as UTF-8); rename the file"
     )]
-    NotUtf8 { path: String },
+    NotUtf8 {
+        /// The photo's path.
+        path: String,
+    },
     /// A symbolic link with a photo's name points nowhere.
     #[error("{path}: a symbolic link to {target}, which does not exist")]
-    DanglingLink { path: String, target: String },
+    DanglingLink {
+        /// The link's path.
+        path: String,
+        /// Where it points.
+        target: String,
+    },
     /// An entry with a photo's name that is not a readable file.
     #[error("{path}: named like a photo but {what}")]
-    NotAFile { path: String, what: String },
+    NotAFile {
+        /// The entry's path.
+        path: String,
+        /// What it is instead (words for the message).
+        what: String,
+    },
 }
 
 /// Whether a file name has a photo extension (case-insensitive) and is not hidden: a name

@@ -46,14 +46,20 @@ pub enum PairStrategy {
     /// retrieval; [`SparseOptions::track_rounds`] then find the pairs these miss
     /// ([`sherd_sift::pairs::auto_pairs`]).
     Auto {
+        /// Images matched exhaustively up to this many.
         max_exhaustive: usize,
+        /// Turntable: neighbours per image in its ring.
         ring_overlap: usize,
+        /// Turntable: pairs per image by global image similarity.
         retrieval_neighbors: usize,
     },
     /// All pairs (COLMAP's exhaustive matcher).
     Exhaustive,
     /// Each image with the next `overlap` ones, closing the loop.
-    Sequential { overlap: usize },
+    Sequential {
+        /// Neighbours per image.
+        overlap: usize,
+    },
     /// Nearest neighbours by global descriptor similarity plus a sequential band.
     Retrieval(sherd_sift::pairs::RetrievalOptions),
     /// Given pairs of input indices.
@@ -64,8 +70,11 @@ pub enum PairStrategy {
     /// camera (the HSI image) are not part of the rings: they are paired with every photo.
     /// Falls back to exhaustive when the photos are not `rings` rings of equal size.
     Turntable {
+        /// Elevation rings, images stored ring by ring in azimuth order.
         rings: usize,
+        /// Neighbours per image in its ring.
         ring_overlap: usize,
+        /// Pairs per image by global image similarity.
         retrieval_neighbors: usize,
     },
 }
@@ -149,10 +158,15 @@ pub const TRACK_PAIRS_PER_IMAGE: usize = sherd_sift::track_pairs::DEFAULT_PAIRS_
 /// 3 track rounds of at least 15 shared tracks (as sherd.toml's defaults).
 #[derive(Debug, Clone)]
 pub struct SparseOptions {
+    /// Which image pairs are matched.
     pub pairs: PairStrategy,
+    /// SIFT feature extraction options.
     pub extraction: SiftExtractionOptions,
+    /// SIFT descriptor matching options.
     pub matching: SiftMatchingOptions,
+    /// Two-view geometric verification options.
     pub two_view: TwoViewGeometryOptions,
+    /// Incremental mapper options.
     pub mapper: MapperOptions,
     /// Treat the initial focal lengths as known (COLMAP: a prior focal length from EXIF). When
     /// false, an image with its own camera searches its focal length when it registers.
@@ -227,7 +241,9 @@ pub enum ImageSource {
 
 /// One input image.
 pub struct SparseImage {
+    /// The image's name in the model (for a file, its file name).
     pub name: String,
+    /// Where its pixels come from.
     pub source: ImageSource,
     /// `None`: the image shares the common camera. `Some`: it has its own camera (e.g. the HSI
     /// pseudo-RGB image), with this initial estimate; its intrinsics are refined like the common
@@ -368,9 +384,13 @@ fn extract_all(
 /// Seconds spent in each step.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SparseTimings {
+    /// Feature extraction, in seconds.
     pub extraction: f64,
+    /// Descriptor matching, in seconds.
     pub matching: f64,
+    /// Two-view verification, in seconds.
     pub verification: f64,
+    /// Incremental mapping, in seconds.
     pub mapping: f64,
 }
 
@@ -381,11 +401,15 @@ pub struct SparseResult {
     /// Further models, largest first, when the view graph falls apart (COLMAP's multiple
     /// models); empty when one model holds everything.
     pub other_models: Vec<Reconstruction>,
+    /// Every image's features, in input order (keypoints in full-size pixels).
     pub features: Vec<Features>,
+    /// Image pairs matched.
     pub num_matched_pairs: usize,
+    /// Matched pairs that passed two-view verification.
     pub num_verified_pairs: usize,
     /// The pair selection used, in words (what [`PairStrategy::Auto`] chose).
     pub pair_selection: String,
+    /// Seconds spent in each step.
     pub timings: SparseTimings,
 }
 

@@ -2,33 +2,53 @@
 
 use super::Hotspot;
 
+/// One row of the report's stage table.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct StageRow {
+    /// The stage folder name.
     pub name: String,
+    /// The status label ([`StageStatus::label`](crate::pipeline::run::StageStatus::label)).
     pub status: String,
+    /// Seconds spent in this run.
     pub seconds: f64,
+    /// Seconds the stage's work took when it was done.
     pub work_seconds: f64,
+    /// The stage's notes (its non-object values are shown as facts).
     pub notes: serde_json::Value,
 }
 
+/// A picture in the report.
 pub struct Figure {
+    /// The image file, relative to the report.
     pub src: String,
+    /// The caption (also the image's alt text).
     pub caption: String,
 }
 
+/// The report's 3D model section.
 pub enum Viewer {
     /// sherd's own WebGL viewer (no network, no npm) on this GLB: a relative path or a data URI.
-    Sherd { glb: String },
+    Sherd {
+        /// The GLB: a path relative to the report, or a data URI.
+        glb: String,
+    },
     /// No viewer, and why.
     Missing(String),
 }
 
+/// Everything the page shows.
 pub struct Page<'a> {
+    /// The artefact's name (title and heading).
     pub artefact: &'a str,
+    /// The stage table's rows.
     pub stages: &'a [StageRow],
+    /// Total seconds of the run (the table's last row).
     pub total_seconds: f64,
+    /// The pictures.
     pub figures: &'a [Figure],
+    /// The targets, listed in a table.
     pub hotspots: &'a [Hotspot],
+    /// The 3D viewer, or why there is none.
     pub viewer: &'a Viewer,
 }
 

@@ -117,9 +117,13 @@ fn first_view(ctx: &Ctx, centre: &Point3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 /// A target for the viewer and the report's list.
 #[derive(Debug, Clone)]
 pub struct Hotspot {
+    /// The target's label from its report.
     pub label: String,
+    /// The kind of target, as shown in the report (pXRF or Raman).
     pub kind: &'static str,
+    /// The target point in the model frame, model units.
     pub position_in_model: [f64; 3],
+    /// The surface normal at the target (model frame), as its report gives it.
     pub normal: [f64; 3],
 }
 

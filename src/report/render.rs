@@ -12,7 +12,9 @@ const FOV_DEG: f64 = 40.0;
 
 /// A pinhole camera of `size x size` pixels and its pose.
 pub struct OrbitView {
+    /// A pinhole camera of `size x size` pixels.
     pub camera: Camera,
+    /// The view's pose: `cam_from_world` maps model (world) points into the camera frame.
     pub cam_from_world: Rigid3,
 }
 

@@ -47,24 +47,34 @@ impl HsiInput {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoundingBox {
+    /// The lower corner (x, y, z), model units.
     pub min: [f64; 3],
+    /// The upper corner (x, y, z), model units; above `min` on every axis.
     pub max: [f64; 3],
 }
 
 /// Everything discovered in an artefact folder.
 #[derive(Debug, Clone)]
 pub struct Artefact {
+    /// The artefact folder.
     pub root: PathBuf,
     /// A name for reports and file names (the folder name).
     pub name: String,
+    /// The folder the photos are in (`images/`, else the artefact folder itself).
     pub image_dir: PathBuf,
     /// Photo paths, sorted by name.
     pub photos: Vec<PathBuf>,
+    /// The HSI capture in `hsi/` (or `HSI/`), if any.
     pub hsi: Option<HsiInput>,
+    /// The options: the given config, else `sherd.toml`, else the defaults.
     pub config: RunConfig,
+    /// The artefact's `sherd.toml`, when present.
     pub config_path: Option<PathBuf>,
+    /// The bounding box of `bbox.json` (model frame), when present.
     pub bbox: Option<BoundingBox>,
+    /// The artefact's `bbox.json`, when present.
     pub bbox_path: Option<PathBuf>,
+    /// The artefact's `robot.json` (robot_from_model), when present.
     pub robot_path: Option<PathBuf>,
 }
 

@@ -11,8 +11,11 @@ use super::{run_artefact_with, Progress, RunConfig, RunSummary};
 
 /// One artefact's result in a batch.
 pub struct BatchItem {
+    /// The artefact folder.
     pub artefact_dir: PathBuf,
+    /// Its output folder.
     pub out_dir: PathBuf,
+    /// The run's summary, or why it failed.
     pub result: anyhow::Result<RunSummary>,
 }
 

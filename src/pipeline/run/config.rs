@@ -9,14 +9,23 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
+    /// `[run]`: threads.
     pub run: RunSection,
+    /// `[camera]`: the photos' camera model and intrinsics.
     pub camera: CameraSection,
+    /// `[sparse]`: pair selection, matching and the mapper.
     pub sparse: SparseSection,
+    /// `[densify]`: PatchMatch depth maps and fusion.
     pub densify: DensifySection,
+    /// `[mesh]`: Poisson meshing and trimming.
     pub mesh: MeshSection,
+    /// `[texture]`: texturing.
     pub texture: TextureSection,
+    /// `[hsi]`: pseudo-RGB, projection, clustering and the HSI mask.
     pub hsi: HsiSection,
+    /// `[targets]`: pXRF and Raman targets.
     pub targets: TargetsSection,
+    /// `[report]`: the pictures of report.html.
     pub report: ReportSection,
     /// Test hook, never read from a file: the named stage fails after its work, before its
     /// output is committed (simulates a crash in the middle of that stage).
@@ -24,6 +33,7 @@ pub struct RunConfig {
     pub fail_stage: Option<String>,
 }
 
+/// `[run]` options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunSection {
@@ -31,6 +41,7 @@ pub struct RunSection {
     pub threads: usize,
 }
 
+/// `[camera]` options: the COLMAP camera model of the photos.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraSection {
@@ -44,6 +55,7 @@ pub struct CameraSection {
     pub fix_intrinsics: bool,
 }
 
+/// `[sparse]` options: features, pair selection, matching and the incremental mapper.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SparseSection {
@@ -77,6 +89,7 @@ pub struct SparseSection {
     pub principal_point: String,
 }
 
+/// `[densify]` options: PatchMatch depth maps and their fusion into a point cloud.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DensifySection {
@@ -108,6 +121,7 @@ pub struct DensifySection {
     pub max_megapixels: f64,
 }
 
+/// `[mesh]` options: screened Poisson surface reconstruction and trimming.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeshSection {
@@ -127,6 +141,7 @@ pub struct MeshSection {
     pub min_component_share: f64,
 }
 
+/// `[texture]` options: the texture atlas.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TextureSection {
@@ -164,6 +179,7 @@ impl Default for TextureSection {
     }
 }
 
+/// `[hsi]` options: the hyperspectral cube's pseudo-RGB, projection, clustering and mask.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HsiSection {
@@ -190,6 +206,7 @@ pub struct HsiSection {
     pub mask_erosion_px: usize,
 }
 
+/// `[targets]` options: pXRF and Raman targets on the mesh.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TargetsSection {
@@ -205,6 +222,7 @@ pub struct TargetsSection {
     pub raman_margin_px: f64,
 }
 
+/// `[report]` options: the pictures rendered for report.html.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReportSection {

@@ -43,7 +43,9 @@ impl MaskSource {
 /// The mask and how it was made.
 #[derive(Debug, Clone)]
 pub struct HsiMask {
+    /// The mask in cube orientation (`None`: every pixel is clustered).
     pub mask: Option<Mask>,
+    /// Where the mask came from.
     pub source: MaskSource,
     /// Silhouette pixels removed as background (mesh source).
     pub removed_as_background: usize,

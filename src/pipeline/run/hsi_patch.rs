@@ -68,8 +68,11 @@ impl Default for PatchOptions {
 /// A grey image as floats in 0..=1, sampled bilinearly in COLMAP's pixel frame (pixel centres
 /// at half-integers).
 pub struct GreyF {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Grey values in 0..=1, row-major, `width * height`.
     pub data: Vec<f32>,
 }
 
@@ -104,27 +107,37 @@ impl GreyF {
 
 /// A photo with a fixed pose and its grey image at `scale` (grey pixels per photo pixel).
 pub struct PatchPhoto<'a> {
+    /// The photo's camera (intrinsics, photo pixels).
     pub camera: &'a Camera,
+    /// The photo's pose: `cam_from_world` maps model (world) points into its camera frame.
     pub cam_from_world: Rigid3,
+    /// The photo's grey image, at `scale` of the photo's size.
     pub grey: GreyF,
+    /// Grey-image pixels per photo pixel, in x and y.
     pub scale: Vector2<f64>,
 }
 
 /// A model point and the photos (indices into the photo list) whose tracks include it.
 pub struct ModelPoint {
+    /// The point in the model (world) frame.
     pub xyz: Vector3<f64>,
+    /// Indices into the photo list of the photos whose tracks include it.
     pub photos: Vec<usize>,
 }
 
 /// What the alignment did.
 #[derive(Debug, Clone)]
 pub struct PatchAlignment {
+    /// The refined HSI camera pose, `cam_from_world` (model frame to HSI camera frame).
     pub cam_from_world: Rigid3,
     /// Model points seen by the HSI camera (one per cell), those whose patch correlated, the
     /// final inliers, and their RMS reprojection error (HSI px).
     pub candidates: usize,
+    /// Candidate points whose patch correlated (located in the HSI image).
     pub matched: usize,
+    /// Final inliers of the pose refinement.
     pub inliers: usize,
+    /// RMS reprojection error of the final inliers, in HSI pixels.
     pub rms_px: f64,
     /// The final inliers: HSI pixel and model point.
     pub correspondences: Vec<(Vector2<f64>, Vector3<f64>)>,

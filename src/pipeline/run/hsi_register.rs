@@ -99,26 +99,35 @@ impl Default for GuidedOptions {
 
 /// A photo with a fixed pose, its camera and its features.
 pub struct Photo<'a> {
+    /// The photo's camera (intrinsics, photo pixels).
     pub camera: &'a Camera,
+    /// The photo's pose: `cam_from_world` maps model (world) points into its camera frame.
     pub cam_from_world: Rigid3,
+    /// The photo's SIFT features (keypoints in full-size photo pixels).
     pub features: &'a Features,
 }
 
 /// What the registration did.
 #[derive(Debug, Clone)]
 pub struct GuidedRegistration {
+    /// The refined HSI camera pose, `cam_from_world` (model frame to HSI camera frame).
     pub cam_from_world: Rigid3,
     /// HSI keypoints (distinct positions), those whose ray hits the mesh, those matched and
     /// triangulated from the photos, and the final inliers.
     pub keypoints: usize,
+    /// HSI keypoints whose ray hits the mesh.
     pub on_mesh: usize,
+    /// Keypoints matched in the photos and triangulated from them.
     pub triangulated: usize,
+    /// Final inliers of the pose refinement.
     pub inliers: usize,
     /// RMS reprojection error of the inliers at the input and at the refined pose (HSI px).
     pub rms_px_before: f64,
+    /// RMS reprojection error of the inliers at the refined pose, in HSI pixels.
     pub rms_px_after: f64,
     /// Rotation and centre change from the input pose.
     pub rotation_change_deg: f64,
+    /// Distance the camera centre moved from the input pose, in model units.
     pub centre_change: f64,
     /// The final inliers: HSI pixel, photo-triangulated point, SIFT scale of the keypoint.
     pub correspondences: Vec<(Vector2<f64>, Vector3<f64>, f64)>,

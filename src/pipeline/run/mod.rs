@@ -64,22 +64,31 @@ pub const STAGES: [&str; 12] = [
 /// What a run produced: per-stage status and time, and the paths of the main outputs.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
+    /// The artefact's name.
     pub artefact: String,
+    /// The output folder the stage folders are in.
     pub out_dir: PathBuf,
+    /// One report per stage that ran, in stage order.
     pub stages: Vec<StageReport>,
+    /// Wall-clock time of the whole run, in seconds.
     pub seconds: f64,
     /// COLMAP model (binary) of the photos and the HSI image.
     pub model_dir: Option<PathBuf>,
     /// The HSI camera: a COLMAP text model folder (cameras.txt, images.txt, points3D.txt).
     pub hsi_camera_dir: Option<PathBuf>,
+    /// The fused dense point cloud (`fused.ply`).
     pub fused_cloud: Option<PathBuf>,
+    /// The mesh (`mesh.ply`).
     pub mesh: Option<PathBuf>,
+    /// The textured mesh (`textured.glb`).
     pub textured_glb: Option<PathBuf>,
     /// 16-bit cluster label image (cube orientation).
     pub label_image: Option<PathBuf>,
+    /// The pXRF and Raman target JSON files.
     pub target_jsons: Vec<PathBuf>,
     /// The enriched model: textured mesh, HSI layers and camera, targets.
     pub enriched_glb: Option<PathBuf>,
+    /// The HTML report (`report.html`).
     pub report_html: Option<PathBuf>,
 }
 
@@ -124,6 +133,7 @@ impl RunSummary {
         s
     }
 
+    /// The report of a stage, by folder name (`02_sparse`) or bare name (`sparse`).
     pub fn stage(&self, name: &str) -> Option<&StageReport> {
         self.stages
             .iter()
@@ -133,7 +143,9 @@ impl RunSummary {
 
 /// Reports progress of a run (the CLI draws bars; the library prints nothing).
 pub trait Progress: Sync {
+    /// Called when a stage (folder name) of the artefact starts.
     fn stage_started(&self, _artefact: &str, _stage: &str) {}
+    /// Called when a stage of the artefact has finished, with its report.
     fn stage_finished(&self, _artefact: &str, _report: &StageReport) {}
     /// The control the stages report their steps to and stop through (the sparse chain and
     /// densification check it between units of work, the runner before each stage); a

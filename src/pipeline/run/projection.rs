@@ -7,8 +7,11 @@ use sherd_raster::{Camera, Mesh, Rigid3};
 
 /// Per-vertex band-range values (NaN where the vertex is not seen by the HSI camera).
 pub struct Projection {
+    /// The cube band indices averaged.
     pub bands: Vec<usize>,
+    /// One value per mesh vertex: the mean of the finite band values at its pixel, NaN where unseen.
     pub values: Vec<f32>,
+    /// Vertices with a value (seen by the HSI camera, with a finite band value).
     pub seen: usize,
 }
 

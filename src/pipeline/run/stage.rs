@@ -18,10 +18,13 @@ pub const RETIRED_DIR: &str = ".stale";
 /// The record a finished stage leaves in its folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {
+    /// The stage folder name (`05_densify`).
     pub stage: String,
+    /// The sherd version that did the work.
     pub sherd_version: String,
     /// Hash of the stage name, options and input hashes: equal means "same work".
     pub fingerprint: String,
+    /// The stage's options, as JSON.
     pub options: serde_json::Value,
     /// Input name (a file, or an upstream stage output) -> SHA-256 of its content.
     pub inputs: BTreeMap<String, String>,
@@ -29,12 +32,16 @@ pub struct StageRecord {
     pub outputs: BTreeMap<String, OutputRecord>,
     /// Free-form facts about the result (counts, chosen fallbacks).
     pub notes: serde_json::Value,
+    /// Seconds the stage's work took, output hashing included.
     pub seconds: f64,
 }
 
+/// One output file of a stage, as its record lists it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OutputRecord {
+    /// SHA-256 of the file's content, lowercase hex.
     pub sha256: String,
+    /// The file's size in bytes.
     pub bytes: u64,
 }
 
@@ -52,6 +59,7 @@ pub enum StageStatus {
 }
 
 impl StageStatus {
+    /// The status as the summary prints it (`done`, `reused`, `skipped: REASON`, `not available: REASON`).
     pub fn label(&self) -> String {
         match self {
             Self::Done => "done".into(),
@@ -65,27 +73,36 @@ impl StageStatus {
 /// One stage's line in the summary.
 #[derive(Debug, Clone)]
 pub struct StageReport {
+    /// The stage folder name (`05_densify`).
     pub name: String,
+    /// The stage folder inside the output folder.
     pub folder: PathBuf,
+    /// How the stage ended.
     pub status: StageStatus,
     /// Seconds spent in this run (about 0 when reused).
     pub seconds: f64,
     /// Seconds the work took when it was done (the record's, for reused stages).
     pub work_seconds: f64,
+    /// The stage's notes (null when it did not run).
     pub notes: serde_json::Value,
 }
 
 /// What a stage body returns: the outputs it wrote (relative to its folder) and notes.
 #[derive(Debug, Default)]
 pub struct StageOutput {
+    /// Paths of the files written, relative to the stage folder.
     pub files: Vec<String>,
+    /// Free-form facts about the result, kept in the record.
     pub notes: serde_json::Value,
 }
 
 /// A stage body's verdict before doing any work.
 pub enum Plan {
+    /// Do the work (or reuse a matching earlier result).
     Run,
+    /// Skip the stage for the given reason.
     Skip(String),
+    /// The stage cannot run in this build, for the given reason.
     NotAvailable(String),
 }
 
@@ -108,6 +125,7 @@ pub fn hash_file(path: &Path) -> anyhow::Result<String> {
     Ok(hex(&hasher.finalize()))
 }
 
+/// SHA-256 of bytes, lowercase hex.
 pub fn hash_bytes(bytes: &[u8]) -> String {
     hex(&Sha256::digest(bytes))
 }
@@ -118,12 +136,14 @@ fn hex(bytes: &[u8]) -> String {
 
 /// Runs stages in one output folder.
 pub struct StageRunner {
+    /// The output folder the stage folders are in.
     pub out_dir: PathBuf,
     /// Name of a stage that must fail after its work (test hook, see `RunConfig::fail_stage`).
     pub fail_stage: Option<String>,
 }
 
 impl StageRunner {
+    /// The folder of a stage: `out_dir/folder_name`.
     pub fn folder(&self, folder_name: &str) -> PathBuf {
         self.out_dir.join(folder_name)
     }
