@@ -56,7 +56,7 @@ pub enum CapturePreset {
 pub struct DemoOptions {
     /// The output folder: the artefact goes to `OUTPUT/artefact`, the checks and the run beside it.
     pub output: PathBuf,
-    /// Random seed of the synthetic scene.
+    /// Random seed of the synthetic scene and of the HSI capture's noise.
     pub seed: u64,
     /// A capture preset instead of the demo's default scene (`small` is ignored with one).
     pub capture: Option<CapturePreset>,

@@ -103,7 +103,7 @@ pub struct Photo<'a> {
     pub camera: &'a Camera,
     /// The photo's pose: `cam_from_world` maps model (world) points into its camera frame.
     pub cam_from_world: Rigid3,
-    /// The photo's SIFT features (keypoints in full-size photo pixels).
+    /// The photo's SIFT features (keypoints in its camera's pixel frame).
     pub features: &'a Features,
 }
 

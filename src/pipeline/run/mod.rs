@@ -68,7 +68,7 @@ pub struct RunSummary {
     pub artefact: String,
     /// The output folder the stage folders are in.
     pub out_dir: PathBuf,
-    /// One report per stage that ran, in stage order.
+    /// One report per stage reached (done, reused or skipped), in stage order.
     pub stages: Vec<StageReport>,
     /// Wall-clock time of the whole run, in seconds.
     pub seconds: f64,
