@@ -309,3 +309,43 @@ fn bad_input_is_skipped_named_or_waited_for() {
     assert_eq!(m.images.len(), 14, "{stderr}");
     assert!(m.num_registered_images() >= 13, "{stderr}");
 }
+
+#[test]
+fn a_finished_session_reopens_with_every_pair_and_photo_it_stored() {
+    use sherd::pipeline::run::{sparse_options, RunConfig};
+    use sherd::pipeline::sparse::{default_camera, SparseImage};
+    use sherd::pipeline::watch::WatchSession;
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("watch");
+    let photos = photos();
+    let (w, h) = image::image_dimensions(&photos[0]).unwrap();
+    let camera = default_camera(w, h);
+    let opts = sparse_options(&RunConfig::default(), false);
+    let control = sherd_io::Control::default();
+    let mut session = WatchSession::open(&dir, &camera, &opts, &control).unwrap();
+    for p in &photos {
+        session
+            .add(&SparseImage::from_path(p), p, &control)
+            .unwrap();
+    }
+    let finished = session.finish(&control).unwrap();
+    let pairs = session.pair_counts();
+    assert_eq!(finished.num_registered_images(), 24);
+    drop(session);
+    // Reopened: the photos, every tested and verified pair (those the finish added too) and
+    // the model, from disk alone.
+    let reopened = WatchSession::open(&dir, &camera, &opts, &control).unwrap();
+    assert_eq!(reopened.photos().len(), 24);
+    assert_eq!(reopened.pair_counts(), pairs);
+    assert_eq!(reopened.model().num_registered_images(), 24);
+    for p in &photos {
+        let name = p.file_name().unwrap().to_string_lossy();
+        assert!(reopened.is_known(&name, p), "{name}");
+    }
+    // Another camera is refused, naming the session's database.
+    let other = default_camera(w / 2, h / 2);
+    let err = WatchSession::open(&dir, &other, &opts, &control)
+        .err()
+        .expect("refused");
+    assert!(format!("{err:#}").contains("database.db"), "{err:#}");
+}

@@ -791,26 +791,7 @@ impl WatchSession {
             })?;
             db.write_keypoints(id_of(i), &photo.features.keypoints)?;
             db.write_descriptors(id_of(i), &photo.features.descriptors)?;
-            for ((a, b), verified) in results {
-                let inliers: Vec<FeatureMatch> = verified
-                    .iter()
-                    .flatten()
-                    .map(|&(idx1, idx2)| FeatureMatch { idx1, idx2 })
-                    .collect();
-                // The raw matches are not kept: the row says the pair was tested.
-                db.write_matches(id_of(*a), id_of(*b), &inliers)?;
-                if verified.is_some() {
-                    let mut g = TwoViewGeometry::undefined();
-                    g.config = if self.opts.calibrated {
-                        TwoViewConfig::Calibrated
-                    } else {
-                        TwoViewConfig::Uncalibrated
-                    };
-                    g.inlier_matches = inliers;
-                    db.write_two_view_geometry(id_of(*a), id_of(*b), &g)?;
-                }
-            }
-            Ok(())
+            write_pairs(db, results, self.opts.calibrated)
         })?;
         self.fingerprints.insert(photo.name.clone(), fingerprint);
         write_json(&self.dir.join("photos.json"), &self.fingerprints)?;
@@ -850,17 +831,8 @@ impl WatchSession {
                 .collect();
             let results = self.match_and_verify(&pairs, control)?;
             self.record(&results);
-            for &w in &waiting {
-                let of_w: Vec<_> = results
-                    .iter()
-                    .filter(|((a, b), _)| *a == w || *b == w)
-                    .cloned()
-                    .collect();
-                let fingerprint = self.fingerprints.get(&self.photos[w].name).cloned();
-                if let Some(f) = fingerprint {
-                    self.save_photo(w, &of_w, f)?;
-                }
-            }
+            self.db
+                .transaction(|db| write_pairs(db, &results, self.opts.calibrated))?;
         }
         self.grow(control, true)?;
         self.save_model()?;
@@ -881,6 +853,30 @@ impl WatchSession {
     pub fn pair_counts(&self) -> (usize, usize) {
         (self.tested.len(), self.verified.len())
     }
+}
+
+/// Writes tested pairs: a matches row for each (its inliers; the raw matches are not kept, the
+/// row says the pair was tested) and a two-view geometry for each that verified.
+fn write_pairs(db: &Database, results: &[PairResult], calibrated: bool) -> anyhow::Result<()> {
+    for ((a, b), verified) in results {
+        let inliers: Vec<FeatureMatch> = verified
+            .iter()
+            .flatten()
+            .map(|&(idx1, idx2)| FeatureMatch { idx1, idx2 })
+            .collect();
+        db.write_matches(id_of(*a), id_of(*b), &inliers)?;
+        if verified.is_some() {
+            let mut g = TwoViewGeometry::undefined();
+            g.config = if calibrated {
+                TwoViewConfig::Calibrated
+            } else {
+                TwoViewConfig::Uncalibrated
+            };
+            g.inlier_matches = inliers;
+            db.write_two_view_geometry(id_of(*a), id_of(*b), &g)?;
+        }
+    }
+    Ok(())
 }
 
 fn usable(config: TwoViewConfig) -> bool {
