@@ -3,7 +3,7 @@
 //! arrive and ends as the batch run's (rotations compared after alignment); a kill -9 in the
 //! middle of the capture and a restart lose no photo and redo no photo's work; bad input (a
 //! half-written photo, files that are no photos, a corrupt JPEG, a photo of another size) is
-//! handled as the docs say.
+//! handled as the docs say, and a photo replaced by new content is taken again.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -285,8 +285,36 @@ fn bad_input_is_skipped_named_or_waited_for() {
         drop_photo(&live, p);
     }
     wait_for_photos(&out, 13);
+    // A photo replaced by new content under its name (one pixel changed): taken again.
+    let name3 = photos[3]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    let mut changed = image::open(&photos[3]).unwrap().to_rgb8();
+    let p = changed.get_pixel_mut(10, 10);
+    p.0[0] = p.0[0].wrapping_add(40);
+    changed.save(images.join(format!(".{name3}"))).unwrap();
+    std::fs::rename(images.join(format!(".{name3}")), images.join(&name3)).unwrap();
+    let start = Instant::now();
+    while status(&out).is_none_or(|s| s["last_photo"] != name3.as_str()) {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the replaced photo was not taken"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     std::fs::write(live.join("capture.done"), b"").unwrap();
     let (_, stderr) = finish(child);
+    assert_eq!(
+        stderr.matches(&format!("watch: {name3}: ")).count(),
+        2,
+        "taken once, then again after the replacement:\n{stderr}"
+    );
+    assert!(
+        stderr.contains(&format!("watch: {name3}: registered")),
+        "{stderr}"
+    );
     assert!(
         stderr.contains("el00_az500.jpg: skipped"),
         "the corrupt photo is named:\n{stderr}"
