@@ -20,6 +20,18 @@ pub struct RawKeypoint {
     pub x: f64,
     pub y: f64,
     pub sigma: f64,
+    /// |DoG| at the integer extremum the scan found (its pre-test compares this).
+    pub candidate_dog: f32,
+    /// |DoG| at the refined position (the peak test compares this).
+    pub peak: f64,
+}
+
+impl RawKeypoint {
+    /// Whether detection at `peak_threshold` finds this keypoint: the scan's pre-test and the
+    /// peak test, as [`detect`] applies them (its other tests do not depend on the threshold).
+    pub fn passes(&self, peak_threshold: f64) -> bool {
+        self.candidate_dog >= 0.8 * peak_threshold as f32 && self.peak > peak_threshold
+    }
 }
 
 /// DoG level `li` (s - s_min; level s is gauss(s+1) - gauss(s)) at pixel index `c`. DoG
@@ -150,14 +162,14 @@ fn block_candidates(g: Quad, w: usize, c0: usize, n: usize, tp: f32) -> u32 {
     block_candidates_generic(g, w, c0, n, tp)
 }
 
-/// Candidate extrema (x, y, s) in scan order (s, then y, then x), on the DoG of `gauss`.
+/// Candidate extrema (x, y, s, |DoG|) in scan order (s, then y, then x), on the DoG of `gauss`.
 fn scan(
     gauss: &[Vec<f32>],
     w: usize,
     h: usize,
     params: &ScaleSpaceParams,
     peak: f32,
-) -> Vec<(i32, i32, i32)> {
+) -> Vec<(i32, i32, i32, f32)> {
     let tp = 0.8 * peak;
     let levels: Vec<i32> = (params.s_min + 1..=params.s_max - 2).collect();
     let rows: Vec<(i32, usize)> = levels
@@ -201,7 +213,7 @@ fn scan(
                     }
                 }
                 if ok_max || ok_min {
-                    found.push((x as i32, y as i32, s));
+                    found.push((x as i32, y as i32, s, v.abs()));
                 }
             }
             found
@@ -272,7 +284,7 @@ pub fn detect(
     let edge_limit = (edge_threshold + 1.0) * (edge_threshold + 1.0) / edge_threshold;
     candidates
         .par_iter()
-        .filter_map(|&(x0, y0, s)| {
+        .filter_map(|&(x0, y0, s, candidate_dog)| {
             let li = (s - params.s_min) as usize;
             let at = |x: i32, y: i32, ds: i32| -> f64 {
                 dog_at(
@@ -349,6 +361,8 @@ pub fn detect(
                 x: xn * xper,
                 y: yn * xper,
                 sigma: params.sigma0 * 2f64.powf(sn / params.levels as f64) * xper,
+                candidate_dog,
+                peak: val.abs(),
             })
         })
         .collect()
@@ -409,7 +423,7 @@ mod tests {
                         min &= v < n;
                     }
                     if max || min {
-                        want.push((x as i32, y as i32, s));
+                        want.push((x as i32, y as i32, s, v.abs()));
                     }
                 }
             }

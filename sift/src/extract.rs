@@ -97,7 +97,6 @@ fn extract_rescaled(
 fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
     let params = ScaleSpaceParams::new(opts.octave_resolution, opts.first_octave);
     let (width, height) = (img.width, img.height);
-    let pixels: Vec<f32> = img.data.iter().map(|&v| v as f32 / 255.0).collect();
     let dsp_scales: Vec<f64> = if opts.domain_size_pooling {
         let n = opts.dsp_num_scales;
         (0..n)
@@ -121,23 +120,16 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
     if w0 < MIN_OCTAVE_SIDE || h0 < MIN_OCTAVE_SIDE {
         return Features::default();
     }
-    let mut detected: Vec<DetectedOctave> = Vec::new();
-    let mut octave = Some(first_octave(&params, &pixels, width, height));
-    drop(pixels);
-    while let Some(mut oct) = octave.take() {
-        let keypoints = detect(&oct, &params, opts.peak_threshold, opts.edge_threshold);
-        if detected.len() + 1 < opts.num_octaves {
-            octave = next_octave(&params, &oct, width, height, MIN_OCTAVE_SIDE);
+    let mut detected = detect_octaves(img, &params, opts, opts.peak_threshold);
+    let found: usize = detected.iter().map(|d| d.keypoints.len()).sum();
+    if found < opts.adaptive_min_num_features && opts.min_peak_threshold < opts.peak_threshold {
+        // Too few: detect once at the lowest threshold, then keep exactly what detection at
+        // the largest halved threshold reaching the count would have found.
+        detected = detect_octaves(img, &params, opts, opts.min_peak_threshold);
+        let threshold = adaptive_threshold(&detected, opts);
+        for d in &mut detected {
+            d.keypoints.retain(|k| k.passes(threshold));
         }
-        let lo = 1;
-        let hi = (params.s_max - 2 - params.s_min) as usize;
-        let levels: Vec<Vec<f32>> = oct.gauss.drain(lo..=hi).collect();
-        detected.push(DetectedOctave {
-            w: oct.w,
-            h: oct.h,
-            levels,
-            keypoints,
-        });
     }
 
     // Level budget: whole DoG levels (octave, s), coarsest first, until more than
@@ -220,6 +212,59 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
         }
     }
     out
+}
+
+/// Pass 1 at `peak_threshold`: every octave's keypoints and the Gaussian levels their
+/// gradients need.
+fn detect_octaves(
+    img: &GreyImage,
+    params: &ScaleSpaceParams,
+    opts: &SiftExtractionOptions,
+    peak_threshold: f64,
+) -> Vec<DetectedOctave> {
+    let (width, height) = (img.width, img.height);
+    let pixels: Vec<f32> = img.data.iter().map(|&v| v as f32 / 255.0).collect();
+    let mut detected: Vec<DetectedOctave> = Vec::new();
+    let mut octave = Some(first_octave(params, &pixels, width, height));
+    drop(pixels);
+    while let Some(mut oct) = octave.take() {
+        let keypoints = detect(&oct, params, peak_threshold, opts.edge_threshold);
+        if detected.len() + 1 < opts.num_octaves {
+            octave = next_octave(params, &oct, width, height, MIN_OCTAVE_SIDE);
+        }
+        let lo = 1;
+        let hi = (params.s_max - 2 - params.s_min) as usize;
+        let levels: Vec<Vec<f32>> = oct.gauss.drain(lo..=hi).collect();
+        detected.push(DetectedOctave {
+            w: oct.w,
+            h: oct.h,
+            levels,
+            keypoints,
+        });
+    }
+    detected
+}
+
+/// The largest of `peak_threshold` / 2, / 4, ... (not below `min_peak_threshold`, which ends
+/// the sequence) at which `detected` (found at `min_peak_threshold`) has at least
+/// `adaptive_min_num_features` keypoints.
+fn adaptive_threshold(detected: &[DetectedOctave], opts: &SiftExtractionOptions) -> f64 {
+    let count = |t: f64| {
+        detected
+            .iter()
+            .flat_map(|d| &d.keypoints)
+            .filter(|k| k.passes(t))
+            .count()
+    };
+    let mut threshold = opts.peak_threshold;
+    loop {
+        threshold = (threshold / 2.0).max(opts.min_peak_threshold);
+        if threshold <= opts.min_peak_threshold
+            || count(threshold) >= opts.adaptive_min_num_features
+        {
+            return threshold;
+        }
+    }
 }
 
 /// Keeps the features whose keypoint lies on a mask pixel > 0 (COLMAP's `MaskKeypoints`:

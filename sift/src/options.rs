@@ -2,7 +2,9 @@
 
 use crate::SiftError;
 
-/// SIFT extraction options; defaults are COLMAP 3.8's.
+/// SIFT extraction options; defaults are COLMAP 3.8's but for the adaptive peak threshold
+/// (`adaptive_min_num_features`), which changes only images with few keypoints;
+/// [`SiftExtractionOptions::colmap`] gives COLMAP's exactly.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SiftExtractionOptions {
     /// Images whose larger side exceeds this are downscaled (bilinear) before extraction and
@@ -41,6 +43,15 @@ pub struct SiftExtractionOptions {
     pub dsp_max_scale: f64,
     /// DSP number of scales. Default 10.
     pub dsp_num_scales: usize,
+    /// Adaptive peak threshold: an image with fewer keypoints than this at `peak_threshold`
+    /// (a plain, dark or low-contrast surface) is detected again at halved thresholds, down to
+    /// `min_peak_threshold`, keeping the largest threshold that reaches the count (what
+    /// COLMAP's users do by hand for texture-poor objects). 0 disables it (COLMAP). Images that
+    /// reach the count at `peak_threshold` are unchanged bit for bit. Default 1000.
+    pub adaptive_min_num_features: usize,
+    /// Lowest threshold the adaptive peak threshold goes to. Default 0.02 / 3 / 16 (below it,
+    /// on a surface seen with a grey level of sensor noise, the noise's extrema dominate).
+    pub min_peak_threshold: f64,
 }
 
 impl Default for SiftExtractionOptions {
@@ -60,11 +71,21 @@ impl Default for SiftExtractionOptions {
             dsp_min_scale: 1.0 / 6.0,
             dsp_max_scale: 3.0,
             dsp_num_scales: 10,
+            adaptive_min_num_features: 1000,
+            min_peak_threshold: 0.02 / 3.0 / 16.0,
         }
     }
 }
 
 impl SiftExtractionOptions {
+    /// COLMAP 3.8's options exactly: the defaults without the adaptive peak threshold.
+    pub fn colmap() -> Self {
+        Self {
+            adaptive_min_num_features: 0,
+            ..Self::default()
+        }
+    }
+
     /// Checks the ranges COLMAP checks.
     pub fn validate(&self) -> Result<(), SiftError> {
         let bad = |m: &str| Err(SiftError::InvalidOptions(m.to_string()));
@@ -85,6 +106,13 @@ impl SiftExtractionOptions {
         }
         if !(self.peak_threshold > 0.0) || !self.peak_threshold.is_finite() {
             return bad("peak_threshold must be > 0");
+        }
+        if self.adaptive_min_num_features > 0
+            && (!(self.min_peak_threshold > 0.0)
+                || !self.min_peak_threshold.is_finite()
+                || self.min_peak_threshold > self.peak_threshold)
+        {
+            return bad("min_peak_threshold must be in (0, peak_threshold]");
         }
         if !(self.edge_threshold > 0.0) || !self.edge_threshold.is_finite() {
             return bad("edge_threshold must be > 0");

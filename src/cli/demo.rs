@@ -17,6 +17,31 @@ pub enum Capture {
     Turntable12mp,
 }
 
+/// `--finish`: the synthetic artefact's surface.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum FinishArg {
+    /// Matte terracotta with a rich texture (the default).
+    Terracotta,
+    /// Pale plaster with a few faint marks, on black.
+    Plaster,
+    /// Black glaze with faint marks and sharp highlights, on black.
+    DarkGlaze,
+    /// Polished stone: half-contrast texture, strong sharp highlights.
+    Polished,
+}
+
+impl FinishArg {
+    fn finish(self) -> sherd_synth::Finish {
+        use sherd_synth::Finish;
+        match self {
+            Self::Terracotta => Finish::Terracotta,
+            Self::Plaster => Finish::Plaster,
+            Self::DarkGlaze => Finish::DarkGlaze,
+            Self::Polished => Finish::Polished,
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct DemoArgs {
     /// Output folder.
@@ -67,6 +92,10 @@ pub struct DemoArgs {
     /// Worker threads (0: all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Surface finish of the artefact: matte terracotta (default); plaster or dark glaze on a
+    /// black background (little texture); polished stone (strong moving highlights).
+    #[arg(long, value_enum, default_value_t = FinishArg::Terracotta)]
+    pub finish: FinishArg,
     /// Exit with an error when a check misses its bar.
     #[arg(long)]
     pub strict: bool,
@@ -91,6 +120,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         hsi_size: args.hsi_size,
         pipeline: !args.no_pipeline,
         threads: args.threads,
+        finish: args.finish.finish(),
         ..sherd::demo::DemoOptions::new(args.output.clone())
     })?;
     print!("{}", report.table());

@@ -86,6 +86,8 @@ pub struct DemoOptions {
     pub pipeline: bool,
     /// Worker threads of the pipeline (0: all cores).
     pub threads: usize,
+    /// The artefact's surface finish (texture contrast, highlights, background).
+    pub finish: sherd_synth::Finish,
 }
 
 impl DemoOptions {
@@ -107,6 +109,7 @@ impl DemoOptions {
             hsi_size: None,
             pipeline: true,
             threads: 0,
+            finish: sherd_synth::Finish::default(),
         }
     }
 }
@@ -316,6 +319,7 @@ pub fn demo_scene_spec(opts: &DemoOptions) -> SceneSpec {
         default_scene_spec()
     };
     spec.seed = opts.seed;
+    opts.finish.apply(&mut spec);
     if let Some(e) = opts.elevations {
         spec.turntable.elevations = e;
     }

@@ -30,6 +30,7 @@ pub mod artefact;
 pub mod cameras;
 pub mod capture;
 pub mod correspondences;
+pub mod finish;
 pub mod hsi;
 pub mod render;
 pub mod scene;
@@ -40,6 +41,7 @@ pub mod texture;
 pub use artefact::{ArtefactSpec, SyntheticArtefact, WrittenArtefact};
 pub use cameras::{turntable_views, CameraSpec, SynthView, TurntableSpec};
 pub use capture::{PhotoFormat, PhotoOptions};
+pub use finish::Finish;
 pub use hsi::{pigment_tints, render_hsi, HsiCapture, HsiSpec};
 pub use render::{
     render_view, Light, RenderOptions, RenderedView, Renderer, Silhouette, ViewLayers,

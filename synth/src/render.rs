@@ -25,8 +25,8 @@ pub enum Light {
 }
 
 /// Rendering options. Defaults: a lamp above-left of the camera, ambient 0.35, diffuse 0.75,
-/// dark grey background, one ray per pixel (the texture is mip-mapped, so only silhouettes
-/// alias), no blur, no noise.
+/// no highlight, dark grey background, one ray per pixel (the texture is mip-mapped, so only
+/// silhouettes alias), no blur, no noise.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
     /// The directional light.
@@ -45,6 +45,10 @@ pub struct RenderOptions {
     pub noise_sigma: f64,
     /// Seed of the noise.
     pub seed: u64,
+    /// Weight of a white Blinn-Phong highlight (0 = matte; 1 = up to 255 grey levels added).
+    pub specular: f64,
+    /// Blinn-Phong exponent of the highlight (larger: smaller, sharper highlights).
+    pub shininess: f64,
 }
 
 impl Default for RenderOptions {
@@ -58,6 +62,8 @@ impl Default for RenderOptions {
             blur_sigma: 0.0,
             noise_sigma: 0.0,
             seed: 0,
+            specular: 0.0,
+            shininess: 50.0,
         }
     }
 }
@@ -71,7 +77,11 @@ impl RenderOptions {
             && self.blur_sigma < 50.0
             && self.noise_sigma >= 0.0
             && self.ambient.is_finite()
-            && self.diffuse.is_finite();
+            && self.diffuse.is_finite()
+            && self.specular.is_finite()
+            && self.specular >= 0.0
+            && self.shininess.is_finite()
+            && self.shininess >= 1.0;
         if ok {
             Ok(())
         } else {
@@ -532,6 +542,12 @@ impl Scene<'_> {
 
     /// Albedo and shading factor along one ray, or `None` if it misses.
     fn surface(&self, dir: &Vector3<f64>) -> Option<([f64; 3], f64, Hit)> {
+        self.surface_lit(dir).map(|(a, s, _, hit)| (a, s, hit))
+    }
+
+    /// Albedo, shading factor and specular highlight (grey levels, added to the shaded colour)
+    /// along one ray, or `None` if it misses.
+    fn surface_lit(&self, dir: &Vector3<f64>) -> Option<([f64; 3], f64, f64, Hit)> {
         let hit = self
             .caster
             .closest_hit(&self.origin, dir, 0.0, f64::INFINITY)?;
@@ -541,7 +557,15 @@ impl Scene<'_> {
         }
         let lambert = n.dot(&self.light_in_world).max(0.0);
         let s = self.options.ambient + self.options.diffuse * lambert;
-        Some((self.albedo(&hit, dir, &n), s, hit))
+        let highlight = if self.options.specular > 0.0 && lambert > 0.0 {
+            // Blinn-Phong: the half vector between the light and the viewer, so a highlight
+            // moves over the surface as the object turns under a camera-fixed lamp.
+            let half = (self.light_in_world - dir.normalize()).normalize();
+            255.0 * self.options.specular * n.dot(&half).max(0.0).powf(self.options.shininess)
+        } else {
+            0.0
+        };
+        Some((self.albedo(&hit, dir, &n), s, highlight, hit))
     }
 
     /// Shaded colour along one ray, or `None` if it misses.
@@ -566,8 +590,8 @@ impl Scene<'_> {
     }
 
     fn shade(&self, dir: &Vector3<f64>) -> Option<([f64; 3], Hit)> {
-        let (a, s, hit) = self.surface(dir)?;
-        Some(([a[0] * s, a[1] * s, a[2] * s], hit))
+        let (a, s, spec, hit) = self.surface_lit(dir)?;
+        Some(([a[0] * s + spec, a[1] * s + spec, a[2] * s + spec], hit))
     }
 
     fn label(&self, hit: &Hit) -> u8 {

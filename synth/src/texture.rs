@@ -94,7 +94,7 @@ impl Fbm {
 }
 
 /// Options of the procedural texture. Defaults: 1024 x 1024, 5 octaves from 6 cells, 220 blobs,
-/// 260 strokes.
+/// 260 strokes, a terracotta base at full contrast.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextureSpec {
     /// Width in texels.
@@ -111,6 +111,12 @@ pub struct TextureSpec {
     pub blobs: usize,
     /// Number of hard strokes.
     pub strokes: usize,
+    /// Base colour (RGB, 0..255) the noise varies around (default terracotta).
+    pub base_colour: [f32; 3],
+    /// Scale of the noise base's amplitude (1: the rich default; 0.05: plain plaster).
+    pub contrast: f32,
+    /// Scale of the blobs' and strokes' opacity (1: the default; small: faint marks).
+    pub mark_contrast: f32,
 }
 
 impl Default for TextureSpec {
@@ -123,11 +129,15 @@ impl Default for TextureSpec {
             base_cells: 6,
             blobs: 220,
             strokes: 260,
+            base_colour: [165.0, 120.0, 85.0],
+            contrast: 1.0,
+            mark_contrast: 1.0,
         }
     }
 }
 
 fn blend(px: &mut [u8], colour: [f32; 3], alpha: f32) {
+    let alpha = alpha.clamp(0.0, 1.0);
     for k in 0..3 {
         px[k] = (px[k] as f32 * (1.0 - alpha) + colour[k] * alpha)
             .round()
@@ -144,7 +154,8 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
         .map(|_| Fbm::new(&mut rng, spec.base_cells, spec.octaves))
         .collect();
     let detail = Fbm::new(&mut rng, spec.base_cells * 8, 2);
-    let base = [165.0f32, 120.0, 85.0]; // terracotta
+    let base = spec.base_colour;
+    let c = spec.contrast;
     let mut rgba = vec![255u8; w as usize * h as usize * 4];
     for y in 0..h {
         let v = (y as f32 + 0.5) / h as f32;
@@ -155,7 +166,7 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
             for k in 0..3 {
                 let n = channels[k].at(u, v) - 0.5;
                 let shared = channels[0].at(u, v) - 0.5;
-                let val = base[k] + 150.0 * shared + 70.0 * n + 60.0 * d;
+                let val = base[k] + c * (150.0 * shared + 70.0 * n + 60.0 * d);
                 rgba[i + k] = val.round().clamp(0.0, 255.0) as u8;
             }
         }
@@ -185,7 +196,11 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
                 let d2 = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)) / (r * r);
                 if d2 < 1.0 {
                     let i = 4 * (y as usize * w as usize + x as usize);
-                    blend(&mut rgba[i..i + 4], colour, 0.85 * (1.0 - d2 * d2));
+                    blend(
+                        &mut rgba[i..i + 4],
+                        colour,
+                        spec.mark_contrast * 0.85 * (1.0 - d2 * d2),
+                    );
                 }
             }
         }
@@ -231,7 +246,7 @@ pub fn procedural_texture(spec: &TextureSpec) -> Texture {
                     let d2 = (x as f32 + 0.5 - px).powi(2) + (y as f32 + 0.5 - py).powi(2);
                     if d2 < r * r {
                         let i = 4 * (y as usize * w as usize + x as usize);
-                        blend(&mut rgba[i..i + 4], colour, 0.9);
+                        blend(&mut rgba[i..i + 4], colour, spec.mark_contrast * 0.9);
                     }
                 }
             }
