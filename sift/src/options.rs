@@ -49,8 +49,9 @@ pub struct SiftExtractionOptions {
     /// COLMAP's users do by hand for texture-poor objects). 0 disables it (COLMAP). Images that
     /// reach the count at `peak_threshold` are unchanged bit for bit. Default 1000.
     pub adaptive_min_num_features: usize,
-    /// Lowest threshold the adaptive peak threshold goes to. Default 0.02 / 3 / 16 (below it,
-    /// on a surface seen with a grey level of sensor noise, the noise's extrema dominate).
+    /// Lowest threshold the adaptive peak threshold goes to (none when `peak_threshold` is at
+    /// or below it). Default 0.02 / 3 / 16 (below it, on a surface seen with a grey level of
+    /// sensor noise, the noise's extrema dominate).
     pub min_peak_threshold: f64,
 }
 
@@ -108,11 +109,9 @@ impl SiftExtractionOptions {
             return bad("peak_threshold must be > 0");
         }
         if self.adaptive_min_num_features > 0
-            && (!(self.min_peak_threshold > 0.0)
-                || !self.min_peak_threshold.is_finite()
-                || self.min_peak_threshold > self.peak_threshold)
+            && (!(self.min_peak_threshold > 0.0) || !self.min_peak_threshold.is_finite())
         {
-            return bad("min_peak_threshold must be in (0, peak_threshold]");
+            return bad("min_peak_threshold must be > 0");
         }
         if !(self.edge_threshold > 0.0) || !self.edge_threshold.is_finite() {
             return bad("edge_threshold must be > 0");

@@ -114,9 +114,19 @@ fn a_textured_image_is_unchanged() {
 }
 
 #[test]
-fn a_floor_above_the_threshold_is_refused() {
+fn a_threshold_at_the_floor_is_not_adapted_and_a_bad_floor_is_refused() {
+    let img = blobs(360, 270, 600, 2.5, 1);
+    let low = SiftExtractionOptions {
+        peak_threshold: 0.0003,
+        ..SiftExtractionOptions::colmap()
+    };
+    let adaptive = SiftExtractionOptions {
+        adaptive_min_num_features: 1_000_000,
+        ..low.clone()
+    };
+    assert_eq!(extract(&img, &adaptive), extract(&img, &low));
     let opts = SiftExtractionOptions {
-        min_peak_threshold: 0.1,
+        min_peak_threshold: 0.0,
         ..SiftExtractionOptions::default()
     };
     assert!(opts.validate().is_err());

@@ -49,6 +49,11 @@ pub struct FeaturesArgs {
     /// DoG peak threshold.
     #[arg(long, default_value_t = 0.02 / 3.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub peak_threshold: f64,
+    /// An image with fewer keypoints is detected again at halved peak thresholds, down to a
+    /// sixteenth of the default (plain, dark or glossy surfaces); 0: the fixed threshold
+    /// (COLMAP).
+    #[arg(long, default_value_t = SiftExtractionOptions::default().adaptive_min_num_features)]
+    pub min_features: usize,
     /// Edge threshold.
     #[arg(long, default_value_t = 10.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub edge_threshold: f64,
@@ -145,6 +150,7 @@ pub fn run_features(args: FeaturesArgs) -> anyhow::Result<()> {
         first_octave: args.first_octave,
         max_doubled_size: args.max_doubled_size,
         peak_threshold: args.peak_threshold,
+        adaptive_min_num_features: args.min_features,
         edge_threshold: args.edge_threshold,
         domain_size_pooling: args.domain_size_pooling,
         ..Default::default()

@@ -109,6 +109,10 @@ pub struct SparseArgs {
     /// all, as COLMAP; 3200 halves sparse on 12 MP photos at some accuracy).
     #[arg(long, default_value_t = sherd_sift::SiftExtractionOptions::default().max_doubled_size)]
     pub max_doubled_size: u32,
+    /// SIFT: an image with fewer keypoints is detected again at halved peak thresholds, down
+    /// to a sixteenth (plain, dark or glossy surfaces); 0: COLMAP's fixed threshold.
+    #[arg(long, default_value_t = sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features)]
+    pub min_features: usize,
     /// Refine the principal point in every bundle adjustment (COLMAP's default: fixed at the
     /// centre); the same as `--principal-point always`.
     #[arg(long, conflicts_with = "principal_point")]
@@ -313,6 +317,7 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
         track_pairs_per_image: args.track_pairs_per_image,
         extraction: sherd_sift::SiftExtractionOptions {
             max_doubled_size: args.max_doubled_size,
+            adaptive_min_num_features: args.min_features,
             ..Default::default()
         },
         calibrated: known,

@@ -285,11 +285,23 @@ impl SparseImage {
         }
     }
 
-    /// Features, keypoints in the full-size pixel frame.
+    /// Features, keypoints in the full-size pixel frame. An image with its own camera (the
+    /// HSI pseudo-RGB image) keeps the fixed peak threshold: on the demo the adaptive one gave
+    /// its dim image noise keypoints and the HSI pose 0.023 deg instead of 0.014.
     pub(crate) fn extract(
         &self,
         opts: &SiftExtractionOptions,
     ) -> anyhow::Result<(Features, u32, u32)> {
+        let fixed;
+        let opts = if self.own_camera.is_some() && opts.adaptive_min_num_features > 0 {
+            fixed = SiftExtractionOptions {
+                adaptive_min_num_features: 0,
+                ..opts.clone()
+            };
+            &fixed
+        } else {
+            opts
+        };
         match &self.source {
             ImageSource::Path(p) => Ok(sherd_sift::extract_file_sized(p, None, opts)?),
             ImageSource::Grey(g) => Ok((

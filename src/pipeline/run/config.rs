@@ -84,6 +84,10 @@ pub struct SparseSection {
     /// SIFT doubles (first octave -1) only photos whose larger side is at most this many
     /// pixels (default 4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos).
     pub max_doubled_size: u32,
+    /// SIFT: a photo with fewer keypoints than this is detected again at halved peak
+    /// thresholds, down to a sixteenth (plain, dark or glossy surfaces); 0: COLMAP's fixed
+    /// threshold.
+    pub min_features: usize,
     /// Principal point: "fixed" (COLMAP's default), "final" (refined in a last global
     /// refinement once every image is registered) or "always" (in every bundle adjustment).
     pub principal_point: String,
@@ -257,6 +261,7 @@ impl Default for SparseSection {
             track_pairs_per_image: crate::pipeline::sparse::TRACK_PAIRS_PER_IMAGE,
             abs_pose_min_num_inliers: 30,
             max_doubled_size: sherd_sift::SiftExtractionOptions::default().max_doubled_size,
+            min_features: sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features,
             principal_point: "fixed".into(),
         }
     }
@@ -400,6 +405,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "sparse",
         "max_doubled_size",
         "SIFT doubles (first octave -1) only photos whose larger side is at most this many pixels (4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos at some accuracy). Range: 0..=4294967295.",
+    ),
+    (
+        "sparse",
+        "min_features",
+        "SIFT: a photo with fewer keypoints is detected again at halved peak thresholds, down to a sixteenth (plain, dark or glossy surfaces); 0: COLMAP's fixed threshold. Range: 0 or more.",
     ),
     (
         "sparse",

@@ -150,6 +150,7 @@ pub fn sparse_options(cfg: &super::RunConfig, known: bool) -> SparseOptions {
         track_pairs_per_image: cfg.sparse.track_pairs_per_image,
         extraction: sherd_sift::SiftExtractionOptions {
             max_doubled_size: cfg.sparse.max_doubled_size,
+            adaptive_min_num_features: cfg.sparse.min_features,
             ..Default::default()
         },
         calibrated: known,
