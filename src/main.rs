@@ -54,6 +54,8 @@ enum Command {
     Mesh(cli::mesh::MeshArgs),
     /// Texture a mesh from the model's photos into a textured GLB.
     Texture(cli::texture::TextureArgs),
+    /// Refine a mesh photometrically from the model's photos (vertices along their normals).
+    RefineMesh(cli::refine::RefineArgs),
     /// Densify, mesh and texture in one go.
     Dense(cli::run::DenseArgs),
     /// An artefact folder (photos, HSI capture) to the enriched model, with resume.
@@ -108,6 +110,7 @@ fn main() -> std::process::ExitCode {
         Command::Masks(a) => cli::prep::run_masks(a),
         Command::Mesh(a) => cli::mesh::run_mesh(a),
         Command::Texture(a) => cli::texture::run_texture(a),
+        Command::RefineMesh(a) => cli::refine::run_refine(a),
         Command::Dense(a) => cli::run::run_dense(a),
         Command::Run(a) => cli::run::run_run(a),
         Command::Watch(a) => cli::watch::run_watch(a),

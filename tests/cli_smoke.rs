@@ -83,6 +83,7 @@ const SUBCOMMANDS: &[&[&str]] = &[
     &["masks"],
     &["mesh"],
     &["texture"],
+    &["refine-mesh"],
     &["dense"],
     &["run"],
     &["config", "check"],
@@ -373,6 +374,29 @@ fn documented_commands_run_on_tiny_inputs() {
             "0"
         ],
         &[&obj],
+    );
+
+    // refine-mesh
+    let refined = o.join("refined.ply");
+    s.check(
+        "refine-mesh",
+        a![
+            "refine-mesh",
+            "--mesh",
+            &f.mesh,
+            "--model",
+            &f.model_txt,
+            "--images",
+            &f.images,
+            "-o",
+            &refined,
+            "--scales",
+            "1",
+            "--iterations",
+            "1",
+            "--json"
+        ],
+        &[&refined],
     );
 
     // config --print-defaults | check

@@ -23,8 +23,8 @@ use crate::patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput, M
 use crate::select::{depth_range_from_points, select_sources, ViewSelectionOptions};
 use crate::store::{Key, Pass, Store};
 use crate::{
-    capture_working_sizes, load_view_image, working_size, FusionOptions, MvsError, PointCloud,
-    Scene, View, ViewImage,
+    capture_working_sizes, working_size, FusionOptions, MvsError, PointCloud, Scene, View,
+    ViewImage,
 };
 
 /// Options of densification. Defaults mirror OpenMVS DensifyPointCloud's.
@@ -261,6 +261,9 @@ pub struct FolderImages<'a> {
     pub mask_dir: Option<&'a Path>,
     /// Working size per view.
     pub sizes: Vec<(u32, u32)>,
+    /// Accept masks of any size (resampled to the working size), not only of the image's full
+    /// or working size.
+    pub any_mask_size: bool,
 }
 
 impl<'a> FolderImages<'a> {
@@ -281,6 +284,7 @@ impl<'a> FolderImages<'a> {
             image_dir,
             mask_dir,
             sizes: options.working_sizes(&full),
+            any_mask_size: false,
         }
     }
 
@@ -303,6 +307,30 @@ impl<'a> FolderImages<'a> {
             image_dir,
             mask_dir: None,
             sizes,
+            any_mask_size: false,
+        }
+    }
+
+    /// The images (and masks) as mesh refinement with `options` reads them
+    /// ([`RefineOptions::working_sizes`](crate::refine::RefineOptions::working_sizes)); masks
+    /// of any size (those of the masks stage are at the densification size) are resampled.
+    pub fn for_refine(
+        scene: &'a Scene,
+        image_dir: &'a Path,
+        mask_dir: Option<&'a Path>,
+        options: &crate::refine::RefineOptions,
+    ) -> Self {
+        let full: Vec<(u32, u32)> = scene
+            .views
+            .iter()
+            .map(|v| (v.camera.width, v.camera.height))
+            .collect();
+        Self {
+            scene,
+            image_dir,
+            mask_dir,
+            sizes: options.working_sizes(&full),
+            any_mask_size: true,
         }
     }
 }
@@ -321,7 +349,13 @@ impl ImageSource for FolderImages<'_> {
                 return Err(MvsError::bad_file(m, "mask of the image is missing"));
             }
         }
-        load_view_image(&path, (c.width, c.height), size, mask.as_deref())
+        crate::images::load_view_image_with(
+            &path,
+            (c.width, c.height),
+            size,
+            mask.as_deref(),
+            self.any_mask_size,
+        )
     }
 
     fn size(&self, view: usize) -> (u32, u32) {

@@ -199,6 +199,18 @@ pub fn load_view_image(
     size: (u32, u32),
     mask_path: Option<&Path>,
 ) -> Result<ViewImage, MvsError> {
+    load_view_image_with(path, expected_size, size, mask_path, false)
+}
+
+/// [`load_view_image`]; with `any_mask_size`, a mask of any size is resampled to `size`
+/// (masks rendered at another stage's working size).
+pub(crate) fn load_view_image_with(
+    path: &Path,
+    expected_size: (u32, u32),
+    size: (u32, u32),
+    mask_path: Option<&Path>,
+    any_mask_size: bool,
+) -> Result<ViewImage, MvsError> {
     // The header first: a wrong or huge size is refused before anything is decoded.
     let header_size =
         crate::undistort::image_size(path, crate::undistort::default_max_input_pixels())?;
@@ -232,7 +244,7 @@ pub fn load_view_image(
         // them there).
         let mask_size =
             crate::undistort::image_size(mask_path, crate::undistort::default_max_input_pixels())?;
-        if mask_size != expected_size && mask_size != size {
+        if !any_mask_size && mask_size != expected_size && mask_size != size {
             return Err(MvsError::bad_file(
                 mask_path,
                 format!(

@@ -73,6 +73,7 @@ pub mod maps_io;
 pub mod masks;
 pub mod mesh;
 pub mod patchmatch;
+pub mod refine;
 pub mod scene;
 pub mod select;
 mod simd;

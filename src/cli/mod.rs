@@ -9,6 +9,7 @@ pub mod model;
 pub mod mvs;
 pub mod prep;
 pub mod raster;
+pub mod refine;
 pub mod run;
 pub mod sparse;
 pub mod targets;

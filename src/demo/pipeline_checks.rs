@@ -168,6 +168,19 @@ pub fn check_mesh(
         accuracy.within,
         0.95,
     ));
+    // Informative: the finer tolerances show what photometric refinement (`mesh.refine`) does.
+    for tolerance in [0.001, 0.002, 0.005] {
+        let finer = mesh_accuracy(&mesh, &artefact.mesh, tolerance)?;
+        checks.push(Check::at_least(
+            "run",
+            format!(
+                "mesh samples within {}% of size of the true surface",
+                100.0 * tolerance
+            ),
+            finer.within,
+            0.0,
+        ));
+    }
     if let Some(completeness) = accuracy.completeness {
         // Informative: the underside and the inside of the rim may not be seen by any photo.
         checks.push(Check::at_least(

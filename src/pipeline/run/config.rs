@@ -139,6 +139,14 @@ pub struct MeshSection {
     pub keep_largest_components: usize,
     /// Drop components with fewer faces than this share of the largest one's (0: keep all).
     pub min_component_share: f64,
+    /// Refine the mesh photometrically from the photos (and masks) after meshing.
+    pub refine: bool,
+    /// Refinement: image scales, coarse to fine (each half the next).
+    pub refine_scales: u32,
+    /// Refinement: iterations per scale.
+    pub refine_iterations: u32,
+    /// Refinement: Taubin smoothing weight after each iteration (0: none).
+    pub refine_smoothness: f64,
 }
 
 /// `[texture]` options: the texture atlas.
@@ -164,6 +172,13 @@ impl Default for MeshSection {
             trim_spacings: 2.0,
             keep_largest_components: 0,
             min_component_share: 0.05,
+            // sherd_mvs::refine::RefineOptions defaults.
+            // Off: on the demo it gains 0.6 points of samples within 0.1 % of the size for 15 s
+            // (see the README), not enough to make it the default.
+            refine: false,
+            refine_scales: 1,
+            refine_iterations: 2,
+            refine_smoothness: 0.3,
         }
     }
 }
@@ -509,6 +524,26 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "min_component_share",
         "Drop components with fewer faces than this share of the largest one's (0: keep all). Range: 0..=1.",
     ),
+    (
+        "mesh",
+        "refine",
+        "Refine the mesh photometrically from the photos (and masks): vertices move along their normals to the most photo-consistent position, coarse to fine.",
+    ),
+    (
+        "mesh",
+        "refine_scales",
+        "Refinement: image scales, coarse to fine (each half the next). Range: 1..=6.",
+    ),
+    (
+        "mesh",
+        "refine_iterations",
+        "Refinement: iterations per scale. Range: 1..=20.",
+    ),
+    (
+        "mesh",
+        "refine_smoothness",
+        "Refinement: Taubin smoothing weight after each iteration (0: none). Range: 0..=0.9.",
+    ),
     ("texture", "skip", "Skip texturing."),
     (
         "texture",
@@ -771,6 +806,9 @@ impl RunConfig {
         real("mesh.trim_cells", m.trim_cells, 0.0, 1e6)?;
         real("mesh.trim_spacings", m.trim_spacings, 0.0, 1e6)?;
         real("mesh.min_component_share", m.min_component_share, 0.0, 1.0)?;
+        int("mesh.refine_scales", m.refine_scales as u64, 1, 6)?;
+        int("mesh.refine_iterations", m.refine_iterations as u64, 1, 20)?;
+        real("mesh.refine_smoothness", m.refine_smoothness, 0.0, 0.9)?;
         int("texture.resolution_level", t.resolution_level as u64, 0, 8)?;
         int(
             "texture.max_texture_size",
@@ -819,6 +857,9 @@ impl RunConfig {
             .validate()
             .map_err(|e| anyhow::anyhow!("[densify]: {e}"))?;
         mvs_stages::mesh_options(&self.mesh)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("[mesh]: {e}"))?;
+        mvs_stages::refine_options(&self.mesh)
             .validate()
             .map_err(|e| anyhow::anyhow!("[mesh]: {e}"))?;
         mvs_stages::texture_options(&self.texture)

@@ -206,6 +206,44 @@ pub fn mesh_options(cfg: &MeshSection) -> sherd_mvs::mesh::MeshOptions {
     }
 }
 
+/// RefineOptions from the `[mesh]` section's `refine_*` keys (what `sherd run` refines with).
+pub fn refine_options(cfg: &MeshSection) -> sherd_mvs::refine::RefineOptions {
+    sherd_mvs::refine::RefineOptions {
+        scales: cfg.refine_scales,
+        iterations: cfg.refine_iterations,
+        smoothness: cfg.refine_smoothness,
+        ..Default::default()
+    }
+}
+
+/// Refines a mesh from the scene's images (and masks, when given) with the `[mesh]` section's
+/// refinement options, reporting to and stopping through `control`. Returns the mesh and
+/// facts about the refinement (its timings among them).
+pub fn refine_with(
+    mesh: &sherd_raster::Mesh,
+    scene: &sherd_mvs::Scene,
+    image_dir: &std::path::Path,
+    mask_dir: Option<&std::path::Path>,
+    cfg: &MeshSection,
+    control: &sherd_io::Control,
+) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
+    let start = std::time::Instant::now();
+    let options = refine_options(cfg);
+    let source = sherd_mvs::FolderImages::for_refine(scene, image_dir, mask_dir, &options);
+    let (refined, report) =
+        sherd_mvs::refine::refine_mesh_controlled(mesh, scene, &source, &options, control)?;
+    let score = |i: Option<&sherd_mvs::refine::IterationReport>| i.map(|i| i.mean_score);
+    let notes = serde_json::json!({
+        "seconds": start.elapsed().as_secs_f64(),
+        "iterations": report.iterations.len(),
+        "mean_ncc_first": score(report.iterations.first()),
+        "mean_ncc_last": score(report.iterations.last()),
+        "image_megabytes": report.image_bytes as f64 / 1e6,
+        "note": report.note,
+    });
+    Ok((refined, notes))
+}
+
 /// TextureOptions from the `[texture]` section (what `sherd run` textures with and what
 /// [`RunConfig::validate`](super::RunConfig::validate) checks).
 pub fn texture_options(cfg: &TextureSection) -> sherd_mvs::texture::TextureOptions {
@@ -285,14 +323,46 @@ pub(crate) fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
     };
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream("05_densify", &mut inputs)?;
-    let centres = dense_inputs(ctx).map(|(model, _, _)| model);
+    let dense = dense_inputs(ctx);
+    // Refinement reads the photos (and the masks densification used): they are inputs then.
+    let mut mask_dir = None;
+    if let (true, Some((_, _, from))) = (cfg.refine, &dense) {
+        ctx.runner.upstream(from, &mut inputs)?;
+        if *from == "02_sparse" {
+            inputs.retain(|k, _| !k.starts_with("02_sparse/") || k.starts_with("02_sparse/model/"));
+        }
+        mask_dir = ctx
+            .output("04_masks", "masks.json")
+            .filter(|_| ctx.config().densify.use_masks)
+            .map(|_| ctx.runner.folder("04_masks").join("masks"));
+        if mask_dir.is_some() {
+            ctx.runner.upstream("04_masks", &mut inputs)?;
+        }
+    }
     ctx.runner.run("06_mesh", &cfg, inputs, Plan::Run, |dir| {
         let mut cloud = sherd_raster::io::ply::read_point_cloud(&cloud_path)?;
-        let centres = match &centres {
-            Some(m) => camera_centres(&dense_scene(m)?),
-            None => Vec::new(),
+        let scene = match &dense {
+            Some((m, _, _)) => Some(dense_scene(m)?),
+            None => None,
         };
-        let (mesh, notes) = mesh_cloud(&mut cloud, &cfg, &centres)?;
+        let centres = scene.as_ref().map(camera_centres).unwrap_or_default();
+        let start = std::time::Instant::now();
+        let (mut mesh, mut notes) = mesh_cloud(&mut cloud, &cfg, &centres)?;
+        notes["seconds_mesh"] = serde_json::json!(start.elapsed().as_secs_f64());
+        if let (true, Some(scene), Some((_, images, _))) = (cfg.refine, &scene, &dense) {
+            let (refined, refine_notes) = refine_with(
+                &mesh,
+                scene,
+                images,
+                mask_dir.as_deref(),
+                &cfg,
+                &ctx.control,
+            )?;
+            mesh = refined;
+            // Flat, so that the report's stage table shows it beside the meshing time.
+            notes["seconds_refine"] = refine_notes["seconds"].clone();
+            notes["refine"] = refine_notes;
+        }
         sherd_raster::io::write_mesh(dir.join("mesh.ply"), &mesh)?;
         Ok(StageOutput {
             files: vec!["mesh.ply".into()],
