@@ -124,7 +124,7 @@ fn extract_unscaled(img: &GreyImage, opts: &SiftExtractionOptions) -> Features {
     let found: usize = detected.iter().map(|d| d.keypoints.len()).sum();
     if found < opts.adaptive_min_num_features && opts.min_peak_threshold < opts.peak_threshold {
         // Too few: detect once at the lowest threshold, then keep exactly what detection at
-        // the largest halved threshold reaching the count would have found.
+        // the largest halved threshold reaching the target count would have found.
         detected = detect_octaves(img, &params, opts, opts.min_peak_threshold);
         let threshold = adaptive_threshold(&detected, opts);
         for d in &mut detected {
@@ -247,7 +247,7 @@ fn detect_octaves(
 
 /// The largest of `peak_threshold` / 2, / 4, ... (not below `min_peak_threshold`, which ends
 /// the sequence) at which `detected` (found at `min_peak_threshold`) has at least
-/// `adaptive_min_num_features` keypoints.
+/// `adaptive_target_num_features` keypoints.
 fn adaptive_threshold(detected: &[DetectedOctave], opts: &SiftExtractionOptions) -> f64 {
     let count = |t: f64| {
         detected
@@ -260,7 +260,7 @@ fn adaptive_threshold(detected: &[DetectedOctave], opts: &SiftExtractionOptions)
     loop {
         threshold = (threshold / 2.0).max(opts.min_peak_threshold);
         if threshold <= opts.min_peak_threshold
-            || count(threshold) >= opts.adaptive_min_num_features
+            || count(threshold) >= opts.adaptive_target_num_features
         {
             return threshold;
         }

@@ -44,11 +44,16 @@ pub struct SiftExtractionOptions {
     /// DSP number of scales. Default 10.
     pub dsp_num_scales: usize,
     /// Adaptive peak threshold: an image with fewer keypoints than this at `peak_threshold`
-    /// (a plain, dark or low-contrast surface) is detected again at halved thresholds, down to
-    /// `min_peak_threshold`, keeping the largest threshold that reaches the count (what
-    /// COLMAP's users do by hand for texture-poor objects). 0 disables it (COLMAP). Images that
-    /// reach the count at `peak_threshold` are unchanged bit for bit. Default 1000.
+    /// (a plain, dark or low-contrast surface: tens of keypoints where a textured photo has
+    /// thousands) is detected again at halved thresholds, down to `min_peak_threshold`,
+    /// keeping the largest threshold that reaches `adaptive_target_num_features` (what
+    /// COLMAP's users do by hand for texture-poor objects). 0 disables it (COLMAP). Images
+    /// with at least this many keypoints are unchanged bit for bit. Default 250.
     pub adaptive_min_num_features: usize,
+    /// Keypoints the adaptive peak threshold aims for. Default 1000 (on a plaster ring of 16,
+    /// the threshold reaching about 400 per photo registered all 16 at 0.86 deg mean error,
+    /// the one reaching 1000 at 0.29).
+    pub adaptive_target_num_features: usize,
     /// Lowest threshold the adaptive peak threshold goes to (none when `peak_threshold` is at
     /// or below it). Default 0.02 / 3 / 16 (below it, on a surface seen with a grey level of
     /// sensor noise, the noise's extrema dominate).
@@ -72,7 +77,8 @@ impl Default for SiftExtractionOptions {
             dsp_min_scale: 1.0 / 6.0,
             dsp_max_scale: 3.0,
             dsp_num_scales: 10,
-            adaptive_min_num_features: 1000,
+            adaptive_min_num_features: 250,
+            adaptive_target_num_features: 1000,
             min_peak_threshold: 0.02 / 3.0 / 16.0,
         }
     }

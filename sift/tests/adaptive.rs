@@ -58,7 +58,7 @@ fn a_texture_poor_image_is_detected_at_the_largest_threshold_that_reaches_the_co
     };
     let few = at(colmap.peak_threshold);
     assert!(
-        few.keypoints.len() < adaptive.adaptive_min_num_features / 2,
+        few.keypoints.len() < adaptive.adaptive_min_num_features,
         "the case must be texture-poor: {} features",
         few.keypoints.len()
     );
@@ -78,7 +78,7 @@ fn a_texture_poor_image_is_detected_at_the_largest_threshold_that_reaches_the_co
         .expect("adaptive extraction equals extraction at one halved threshold");
     // ... the first that reaches the count (it counts keypoints before orientations, of
     // which each gets one or two: so a larger threshold had fewer than twice the count after).
-    let min = adaptive.adaptive_min_num_features;
+    let min = adaptive.adaptive_target_num_features;
     assert!(chosen + 1 == candidates.len() || got.keypoints.len() >= min);
     for f in &found[..chosen] {
         assert!(f.keypoints.len() < 2 * min, "{}", f.keypoints.len());
@@ -106,7 +106,7 @@ fn a_textured_image_is_unchanged() {
     };
     let colmap = extract(&img, &SiftExtractionOptions::colmap());
     assert!(
-        colmap.keypoints.len() >= SiftExtractionOptions::default().adaptive_min_num_features,
+        colmap.keypoints.len() >= SiftExtractionOptions::default().adaptive_target_num_features,
         "the case must be textured: {}",
         colmap.keypoints.len()
     );

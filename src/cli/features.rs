@@ -50,8 +50,8 @@ pub struct FeaturesArgs {
     #[arg(long, default_value_t = 0.02 / 3.0, value_parser = super::num::positive, allow_hyphen_values = true)]
     pub peak_threshold: f64,
     /// An image with fewer keypoints is detected again at halved peak thresholds, down to a
-    /// sixteenth of the default (plain, dark or glossy surfaces); 0: the fixed threshold
-    /// (COLMAP).
+    /// sixteenth of the default, until it has 1000 (plain, dark or glossy surfaces); 0: the
+    /// fixed threshold (COLMAP).
     #[arg(long, default_value_t = SiftExtractionOptions::default().adaptive_min_num_features)]
     pub min_features: usize,
     /// Edge threshold.

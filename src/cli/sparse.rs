@@ -110,7 +110,8 @@ pub struct SparseArgs {
     #[arg(long, default_value_t = sherd_sift::SiftExtractionOptions::default().max_doubled_size)]
     pub max_doubled_size: u32,
     /// SIFT: an image with fewer keypoints is detected again at halved peak thresholds, down
-    /// to a sixteenth (plain, dark or glossy surfaces); 0: COLMAP's fixed threshold.
+    /// to a sixteenth, until it has 1000 (plain, dark or glossy surfaces); 0: COLMAP's fixed
+    /// threshold.
     #[arg(long, default_value_t = sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features)]
     pub min_features: usize,
     /// Refine the principal point in every bundle adjustment (COLMAP's default: fixed at the

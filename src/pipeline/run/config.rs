@@ -85,8 +85,8 @@ pub struct SparseSection {
     /// pixels (default 4294967295: all, as COLMAP; 3200 halves sparse on 12 MP photos).
     pub max_doubled_size: u32,
     /// SIFT: a photo with fewer keypoints than this is detected again at halved peak
-    /// thresholds, down to a sixteenth (plain, dark or glossy surfaces); 0: COLMAP's fixed
-    /// threshold.
+    /// thresholds, down to a sixteenth, until it has 1000 (plain, dark or glossy surfaces);
+    /// 0: COLMAP's fixed threshold.
     pub min_features: usize,
     /// Principal point: "fixed" (COLMAP's default), "final" (refined in a last global
     /// refinement once every image is registered) or "always" (in every bundle adjustment).
@@ -424,7 +424,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "sparse",
         "min_features",
-        "SIFT: a photo with fewer keypoints is detected again at halved peak thresholds, down to a sixteenth (plain, dark or glossy surfaces); 0: COLMAP's fixed threshold. Range: 0 or more.",
+        "SIFT: a photo with fewer keypoints is detected again at halved peak thresholds, down to a sixteenth, until it has 1000 (plain, dark or glossy surfaces); 0: COLMAP's fixed threshold. Range: 0 or more.",
     ),
     (
         "sparse",
