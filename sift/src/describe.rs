@@ -1062,6 +1062,8 @@ mod tests {
                 x: 3.0 + (i as f64 * 13.37) % 90.0,
                 y: 2.0 + (i as f64 * 7.91) % 80.0,
                 sigma: 1.2 + (i as f64 * 0.37) % 4.0,
+                candidate_dog: 1.0,
+                peak: 1.0,
             };
             for angle in [0.0, 0.4 + i as f64 * 0.1, 6.2] {
                 accumulate_descriptor(
@@ -1220,6 +1222,8 @@ mod tests {
                 x: (i as f64 * 13.37) % 96.0,
                 y: (i as f64 * 7.91) % 82.0,
                 sigma: 1.2 + (i as f64 * 0.37) % 4.0,
+                candidate_dog: 1.0,
+                peak: 1.0,
             };
             let (mut got, mut want) = ([0f64; 4], [0f64; 4]);
             let n = orientations(&grad, &params, &expn, &k, &mut got);
