@@ -27,6 +27,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             options.view_selection.num_sources = *n as usize;
         }
     }
+    // SCEAUX_WINDOW=grid|sparse: the matching window (default: densify's).
+    if let Some(w) = std::env::var("SCEAUX_WINDOW")
+        .ok()
+        .and_then(|s| sherd_mvs::WindowPattern::from_name(&s))
+    {
+        options.patch_match.window_pattern = w;
+    }
+    if let Some(r) = std::env::var("SCEAUX_RADIUS")
+        .ok()
+        .and_then(|s| s.parse::<u32>().ok())
+    {
+        options.patch_match.window_radius = r;
+    }
     let mut scene = scene;
     // SCEAUX_MAX_VIEWS=k densifies only the first k views (for timing experiments).
     if let Some(k) = std::env::var("SCEAUX_MAX_VIEWS")

@@ -14,6 +14,8 @@ pub struct PatchMatchOptions {
     pub window_radius: u32,
     /// Sample every `window_step` pixels inside the window (OpenMVS / Gipuma: 2).
     pub window_step: u32,
+    /// Which of those grid samples the cost uses.
+    pub window_pattern: WindowPattern,
     /// Bilateral weight: exp(-r / (2 sigma_spatial^2) - |dI| / (2 sigma_color^2)), grey 0..255
     /// (ACMH: 5 and 3).
     pub sigma_spatial: f32,
@@ -43,6 +45,7 @@ impl Default for PatchMatchOptions {
         Self {
             window_radius: 4,
             window_step: 2,
+            window_pattern: WindowPattern::Grid,
             sigma_spatial: 5.0,
             sigma_color: 3.0,
             num_best_views: 3,
@@ -67,6 +70,9 @@ impl PatchMatchOptions {
         if self.window_step == 0 || self.window_step > self.window_radius {
             return bad("window_step must be in 1..=window_radius");
         }
+        if self.window_pattern == WindowPattern::Sparse && self.window_radius < 2 {
+            return bad("the sparse window needs window_radius >= 2");
+        }
         if self.sigma_spatial <= 0.0 || self.sigma_color <= 0.0 {
             return bad("bilateral sigmas must be positive");
         }
@@ -77,6 +83,32 @@ impl PatchMatchOptions {
             return bad("geometric weight must be >= 0 and its max error > 0");
         }
         Ok(())
+    }
+}
+
+/// The samples of the matching window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WindowPattern {
+    #[default]
+    /// Every `window_step`-th pixel in both axes, the centre included (OpenMVS, Gipuma):
+    /// (2 r / step + 1)^2 samples, 25 for a 9x9 window at step 2.
+    Grid,
+    /// Offsets -r, -1, 1 and r along each axis: 16 samples spanning the same window, one
+    /// 16-lane vector instead of two, about 0.8 of the grid's time. Of the 16-sample
+    /// patterns tried on Sceaux (F at 0.02 against OpenMVS's cloud: the grid 0.870; this
+    /// 0.864; -4, -2, 2, 4: 0.836; -3, -1, 1, 3: 0.858; -5, -1, 1, 5: 0.852) the closest to
+    /// the grid. The centre pixel still sets the bilateral weights. Needs r >= 2.
+    Sparse,
+}
+
+impl WindowPattern {
+    /// The pattern named `name` ("grid" or "sparse"), as settings spell it.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "grid" => Some(Self::Grid),
+            "sparse" => Some(Self::Sparse),
+            _ => None,
+        }
     }
 }
 
@@ -185,12 +217,10 @@ struct Matcher<'a> {
     sources: Vec<Source<'a>>,
     offsets: Vec<(i32, i32)>,
     radius: i32,
-    step: i32,
     /// Window offsets as f32 lanes, padded to a multiple of `simd::LANES`.
     lane_x: Vec<f32>,
     lane_y: Vec<f32>,
     kernel: crate::simd::Kernel,
-    n_side: usize,
     spatial_weight: Vec<f32>,
     inv_two_sigma_color_sq: f32,
     num_best: usize,
@@ -257,19 +287,19 @@ impl<'a> Matcher<'a> {
             .collect();
         let rad = options.window_radius as i32;
         let step = options.window_step as i32;
+        let axis: Vec<i32> = match options.window_pattern {
+            WindowPattern::Grid => (-rad..=rad).step_by(step as usize).collect(),
+            WindowPattern::Sparse => vec![-rad, -1, 1, rad],
+        };
         let mut offsets = Vec::new();
         let mut spatial_weight = Vec::new();
-        let mut dy = -rad;
-        while dy <= rad {
-            let mut dx = -rad;
-            while dx <= rad {
+        for &dy in &axis {
+            for &dx in &axis {
                 offsets.push((dx, dy));
                 let r = ((dx * dx + dy * dy) as f32).sqrt();
                 spatial_weight
                     .push((-r / (2.0 * options.sigma_spatial * options.sigma_spatial)).exp());
-                dx += step;
             }
-            dy += step;
         }
         let c = &rv.camera;
         Self {
@@ -279,9 +309,7 @@ impl<'a> Matcher<'a> {
             ref_gray: &input.reference_image.gray,
             mask: input.reference_image.mask.as_deref(),
             sources,
-            n_side: (2 * rad / step + 1) as usize,
             radius: rad,
-            step,
             lane_x: padded(offsets.iter().map(|o| o.0 as f32)),
             lane_y: padded(offsets.iter().map(|o| o.1 as f32)),
             kernel,
@@ -404,6 +432,7 @@ impl<'a> Matcher<'a> {
         patch: &RefPatch,
     ) -> Option<(f32, f32, f32)> {
         let lanes = crate::simd::WindowLanes {
+            active: self.offsets.len(),
             offset_x: &self.lane_x,
             offset_y: &self.lane_y,
             weight: &patch.weight,
@@ -429,46 +458,29 @@ impl<'a> Matcher<'a> {
                 return None;
             }
         }
-        let n = self.offsets.len();
-        let step = self.step as f32;
-        let (dxx, dxy, dxz) = (h[0] * step, h[3] * step, h[6] * step);
-        let n_side = self.n_side;
         let mut s1 = 0.0f32;
         let mut s2 = 0.0f32;
         let mut sc = 0.0f32;
-        let mut py = v - r;
-        let px0 = u - r;
         let gray = s.gray;
         let sw = s.width;
-        for (weights, centred) in patch.weight[..n]
-            .chunks_exact(n_side)
-            .zip(patch.centred[..n].chunks_exact(n_side))
-        {
-            let mut hx = h[0] * px0 + h[1] * py + h[2];
-            let mut hy = h[3] * px0 + h[4] * py + h[5];
-            let mut hz = h[6] * px0 + h[7] * py + h[8];
-            for (&w, &c) in weights.iter().zip(centred) {
-                let iz = 1.0 / hz;
-                let sx = (hx * iz - 0.5).max(0.0);
-                let sy = (hy * iz - 0.5).max(0.0);
-                let ix = sx as usize;
-                let iy = sy as usize;
-                let fx = sx - ix as f32;
-                let fy = sy - iy as f32;
-                let o = iy * sw + ix;
-                let row0 = &gray[o..o + 2];
-                let row1 = &gray[o + sw..o + sw + 2];
-                let top = row0[0] + fx * (row0[1] - row0[0]);
-                let bottom = row1[0] + fx * (row1[1] - row1[0]);
-                let g = top + fy * (bottom - top);
-                s1 += w * g;
-                s2 += w * g * g;
-                sc += c * g;
-                hx += dxx;
-                hy += dxy;
-                hz += dxz;
-            }
-            py += step;
+        for ((&(dx, dy), &w), &c) in self.offsets.iter().zip(&patch.weight).zip(&patch.centred) {
+            let (px, py) = (u + dx as f32, v + dy as f32);
+            let iz = 1.0 / (h[6] * px + h[7] * py + h[8]);
+            let sx = ((h[0] * px + h[1] * py + h[2]) * iz - 0.5).max(0.0);
+            let sy = ((h[3] * px + h[4] * py + h[5]) * iz - 0.5).max(0.0);
+            let ix = sx as usize;
+            let iy = sy as usize;
+            let fx = sx - ix as f32;
+            let fy = sy - iy as f32;
+            let o = iy * sw + ix;
+            let row0 = &gray[o..o + 2];
+            let row1 = &gray[o + sw..o + sw + 2];
+            let top = row0[0] + fx * (row0[1] - row0[0]);
+            let bottom = row1[0] + fx * (row1[1] - row1[0]);
+            let g = top + fy * (bottom - top);
+            s1 += w * g;
+            s2 += w * g * g;
+            sc += c * g;
         }
         Some((s1, s2, sc))
     }

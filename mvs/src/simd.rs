@@ -16,6 +16,8 @@ pub(crate) const LANES: usize = 16;
 /// Sample layout shared by all paths: offsets and weights padded to a multiple of [`LANES`];
 /// padding lanes have offset (0, 0) and weight 0, so they read a valid pixel and add nothing.
 pub(crate) struct WindowLanes<'a> {
+    /// Samples that are not padding (the first `active` lanes).
+    pub active: usize,
     pub offset_x: &'a [f32],
     pub offset_y: &'a [f32],
     pub weight: &'a [f32],
@@ -248,16 +250,32 @@ unsafe fn sample_window_avx512(
     let mut acc2 = _mm512_setzero_ps();
     let mut acc3 = _mm512_setzero_ps();
     let base = gray.as_ptr() as *const f64;
-    // One 64-bit gather per 8 samples reads both horizontal neighbours.
-    let pairs = |idx: __m512i| {
-        // SAFETY: every index + 1 < gray.len() (see the clamps below).
+    // One 64-bit gather per 8 samples reads both horizontal neighbours. Gathers bound this
+    // kernel, so padding lanes are masked off and a half with no sample is not gathered
+    // (25 samples: 25 of 32 elements read, not 32).
+    let pairs = |idx: __m512i, mask: u16| {
+        let (lo_mask, hi_mask) = (mask as u8, (mask >> 8) as u8);
+        let zero_pd = _mm512_setzero_pd();
+        // SAFETY: every index + 1 < gray.len() (see the clamps below); masked-off lanes are
+        // not read.
         let (a, b) = unsafe {
             (
-                _mm512_castpd_ps(_mm512_i32gather_pd::<4>(_mm512_castsi512_si256(idx), base)),
-                _mm512_castpd_ps(_mm512_i32gather_pd::<4>(
-                    _mm512_extracti64x4_epi64::<1>(idx),
+                _mm512_castpd_ps(_mm512_mask_i32gather_pd::<4>(
+                    zero_pd,
+                    lo_mask,
+                    _mm512_castsi512_si256(idx),
                     base,
                 )),
+                if hi_mask == 0 {
+                    _mm512_setzero_ps()
+                } else {
+                    _mm512_castpd_ps(_mm512_mask_i32gather_pd::<4>(
+                        zero_pd,
+                        hi_mask,
+                        _mm512_extracti64x4_epi64::<1>(idx),
+                        base,
+                    ))
+                },
             )
         };
         (
@@ -298,8 +316,10 @@ unsafe fn sample_window_avx512(
         let iy = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(fly), zero_i), y_max);
         let i00 = _mm512_add_epi32(_mm512_mullo_epi32(iy, w_i), ix);
         let i10 = _mm512_add_epi32(i00, w_i);
-        let (g00, g01) = pairs(i00);
-        let (g10, g11) = pairs(i10);
+        let remaining = lanes.active.saturating_sub(k).min(16);
+        let mask = ((1u32 << remaining) - 1) as u16;
+        let (g00, g01) = pairs(i00, mask);
+        let (g10, g11) = pairs(i10, mask);
         let top = _mm512_fmadd_ps(fx, _mm512_sub_ps(g01, g00), g00);
         let bottom = _mm512_fmadd_ps(fx, _mm512_sub_ps(g11, g10), g10);
         let g = _mm512_fmadd_ps(fy, _mm512_sub_ps(bottom, top), top);
@@ -412,6 +432,7 @@ mod tests {
         let h = [1.02f32, 0.03, 1.7, -0.02, 0.98, -0.6, 1e-4, -2e-4, 1.0];
         let (u, v) = (30.3f32, 21.8f32);
         let lanes = WindowLanes {
+            active: n,
             offset_x: &ox,
             offset_y: &oy,
             weight: &weight,

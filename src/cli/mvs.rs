@@ -64,6 +64,10 @@ pub struct DensifyArgs {
     /// working sizes scaled down by one factor.
     #[arg(long, default_value_t = 120.0, value_parser = super::num::non_negative, allow_hyphen_values = true)]
     pub max_megapixels: f64,
+    /// Matching window: `grid` (OpenMVS's 25 samples of a 9x9 window) or `sparse` (16 of
+    /// them, about 0.8 of the time, slightly less accurate).
+    #[arg(long, default_value = "grid", value_parser = ["grid", "sparse"])]
+    pub window: String,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -139,6 +143,8 @@ pub fn run_densify(args: DensifyArgs) -> anyhow::Result<()> {
     options.cache_mb = args.cache_mb;
     options.max_fusion_neighbors = args.max_fusion_neighbors;
     options.max_megapixels = args.max_megapixels;
+    options.patch_match.window_pattern = sherd_mvs::WindowPattern::from_name(&args.window)
+        .ok_or_else(|| anyhow::anyhow!("--window {:?} is not grid or sparse", args.window))?;
     options.validate()?;
     if let Some(dir) = &args.depth_maps {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -123,6 +123,8 @@ pub struct DensifySection {
     pub max_fusion_neighbors: usize,
     /// Megapixels of all depth maps together at most (0: no limit).
     pub max_megapixels: f64,
+    /// Matching window samples: "grid" (OpenMVS's 25 of a 9x9 window) or "sparse" (16).
+    pub window: String,
 }
 
 /// `[mesh]` options: screened Poisson surface reconstruction and trimming.
@@ -299,6 +301,7 @@ impl Default for DensifySection {
             cache_mb: 1024,
             max_fusion_neighbors: 24,
             max_megapixels: 120.0,
+            window: "grid".into(),
         }
     }
 }
@@ -498,6 +501,13 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "max_megapixels",
         "Megapixels of all depth maps together at most (0: no limit): a larger capture gets \
          its working sizes scaled down by one factor, as a larger resolution_level would. Range: 0..=1e6.",
+    ),
+    (
+        "densify",
+        "window",
+        "Matching window samples: \"grid\" (every second pixel of a 9x9 window, 25 samples, as \
+         OpenMVS) or \"sparse\" (offsets -4, -1, 1, 4 along each axis, 16 samples: about 0.8 \
+         of the time, slightly less accurate on Sceaux).",
     ),
     (
         "mesh",
@@ -811,6 +821,12 @@ impl RunConfig {
             big,
         )?;
         real("densify.max_megapixels", d.max_megapixels, 0.0, 1e6)?;
+        if sherd_mvs::WindowPattern::from_name(&d.window).is_none() {
+            anyhow::bail!(
+                "densify.window is {:?}; expected \"grid\" or \"sparse\"",
+                d.window
+            );
+        }
         int("mesh.depth", m.depth as u64, 4, 11)?;
         real("mesh.point_weight", m.point_weight, 0.0, 1e6)?;
         real("mesh.trim_cells", m.trim_cells, 0.0, 1e6)?;

@@ -181,6 +181,9 @@ pub fn densify_options(cfg: &DensifySection) -> sherd_mvs::DensifyOptions {
     options.cache_mb = cfg.cache_mb;
     options.max_fusion_neighbors = cfg.max_fusion_neighbors;
     options.max_megapixels = cfg.max_megapixels;
+    // Checked by `RunConfig::validate`; an unknown name keeps OpenMVS's grid.
+    options.patch_match.window_pattern =
+        sherd_mvs::WindowPattern::from_name(&cfg.window).unwrap_or_default();
     options
 }
 
