@@ -5,7 +5,8 @@
 //! (one bit per depth-map pixel) and the cloud itself. Each image is decoded once into the
 //! scratch folder at the working size (the `store` module); each reference view's run loads its
 //! own and its sources' grey images (and, in the geometric pass, their depths) through a cache
-//! bounded by [`DensifyOptions::cache_mb`], and writes its depth map to the scratch folder when
+//! bounded by [`DensifyOptions::cache_mb`] (on AVX-512 it packs each source's 2x2 pixel blocks
+//! for the run, 8 bytes a pixel), and writes its depth map to the scratch folder when
 //! it ends. The coarse level only seeds its own view, so it runs just before the view's
 //! photometric pass and is never stored. Fusion walks the references in order and holds the
 //! maps and colours of one reference and its [`DensifyOptions::max_fusion_neighbors`]
@@ -483,12 +484,13 @@ fn empty_map(w: u32, h: u32) -> DepthMap {
 }
 
 /// Bytes one PatchMatch run holds besides the cache, at `pixels` per view with `sources`
-/// sources: its reference and source grey images and half-size copies, the prior map, the
-/// sources' depths and its own output.
+/// sources: its reference and source grey images and half-size copies, the sources' packed
+/// 2x2 blocks (8 bytes a pixel, AVX-512 only), the prior map, the sources' depths and its
+/// own output.
 fn run_working_set(pixels: usize, sources: usize) -> usize {
     let grey = pixels * 5; // f32 grey + mask
     let map = pixels * 20; // depth, cost, 3 normal floats
-    (1 + sources) * grey * 5 / 4 + 2 * map + sources * pixels * 4
+    (1 + sources) * grey * 5 / 4 + 2 * map + sources * pixels * (4 + 8)
 }
 
 /// Bytes fusion holds besides the cache: the maps and colours of a reference and its

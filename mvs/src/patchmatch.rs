@@ -156,9 +156,7 @@ struct Source<'a> {
     r: [f32; 9],
     t: [f32; 3],
     k: [f32; 4],
-    gray: &'a [f32],
-    width: usize,
-    height: usize,
+    image: crate::simd::SourceGrey<'a>,
     x_limit: f32,
     y_limit: f32,
     depth: Option<&'a DepthMap>,
@@ -276,9 +274,20 @@ impl<'a> Matcher<'a> {
                         view.camera.cx as f32,
                         view.camera.cy as f32,
                     ],
-                    gray: &image.gray,
-                    width: image.width as usize,
-                    height: image.height as usize,
+                    image: crate::simd::SourceGrey {
+                        gray: &image.gray,
+                        quads: if kernel == crate::simd::Kernel::Avx512 {
+                            crate::simd::pack_quads(
+                                &image.gray,
+                                image.width as usize,
+                                image.height as usize,
+                            )
+                        } else {
+                            Vec::new()
+                        },
+                        width: image.width as usize,
+                        height: image.height as usize,
+                    },
                     x_limit: image.width as f32 - 1.0,
                     y_limit: image.height as f32 - 1.0,
                     depth: if geometric { *depth } else { None },
@@ -438,7 +447,7 @@ impl<'a> Matcher<'a> {
             weight: &patch.weight,
             centred: &patch.centred,
         };
-        match crate::simd::sample_window(self.kernel, h, u, v, &lanes, s.gray, s.width, s.height) {
+        match crate::simd::sample_window(self.kernel, h, u, v, &lanes, &s.image) {
             crate::simd::Sampled::Sums(s1, s2, sc) => return Some((s1, s2, sc)),
             crate::simd::Sampled::Outside => return None,
             crate::simd::Sampled::Unavailable => {}
@@ -461,8 +470,8 @@ impl<'a> Matcher<'a> {
         let mut s1 = 0.0f32;
         let mut s2 = 0.0f32;
         let mut sc = 0.0f32;
-        let gray = s.gray;
-        let sw = s.width;
+        let gray = s.image.gray;
+        let sw = s.image.width;
         for ((&(dx, dy), &w), &c) in self.offsets.iter().zip(&patch.weight).zip(&patch.centred) {
             let (px, py) = (u + dx as f32, v + dy as f32);
             let iz = 1.0 / (h[6] * px + h[7] * py + h[8]);

@@ -1,14 +1,17 @@
-//! Vector window sampling for PatchMatch, chosen at run time: AVX-512 (16 samples at a time),
-//! else AVX2 + FMA (8), else the scalar loop in `patchmatch` (the reference and the fallback).
-//! The homography, the bounds test, the bilinear weights and the corner gathers are all vector
-//! operations. The kernel is bound by its instruction count more than by memory: in development,
-//! replacing the AVX2 path's gathers by scalar loads, or the grey image by a packed
-//! four-neighbour layout (one gather per sample), left its speed unchanged, while the 16-lane path
-//! cut the densification of the 12 MP synthetic capture (66 views of 1651x1100) from 545 to 374
-//! CPU-seconds on a Zen 5 (README, "At the size of real captures").
-//! Measured with `examples/pm_bench` (one Sceaux view, 736x543, 5 sources, 1 iteration) on
-//! an earlier 2-core Xeon: 11.5 s scalar -> 2.15 s wall with the AVX2 path, same estimates.
-//! The scalar loop is latency bound on float-to-int conversions and scalar loads.
+//! Vector window sampling for PatchMatch, chosen at run time: AVX-512 (16 samples at a time,
+//! on packed 2x2 pixel blocks), else AVX2 + FMA (8), else the scalar loop in `patchmatch` (the
+//! reference and the fallback). The homography, the bounds test, the bilinear weights and the
+//! corner gathers are all vector operations. On AVX-512 (Zen 5) the gathers bound the kernel:
+//! a profile of the 12 MP synthetic capture's densification put 56 % of its time in this
+//! kernel and most of that on the gathers, so the AVX-512 path reads each sample's four corners
+//! with one 64-bit gather of 16-bit fixed-point grey levels ([`pack_quads`]) and masks off the
+//! padding lanes: `examples/pm_bench` (one Sceaux view, 736x543, 5 sources, 2 iterations, one
+//! thread) 4.15 -> 3.61 s, best of six alternating runs on the shared 2-core machine, with the
+//! same Sceaux F-scores. (On AVX2 and a Zen 3 the float pairs were as fast as a packed layout.)
+//! The 16-lane path had cut the 12 MP capture's densification from 545 to 374 CPU-seconds on a
+//! Zen 5 (README, "At the size of real captures"); on an earlier 2-core Xeon `pm_bench` ran
+//! 11.5 s scalar and 2.15 s with the AVX2 path, same estimates. The scalar loop is latency
+//! bound on float-to-int conversions and scalar loads.
 
 /// Lanes per vector iteration of the widest path: sample layouts are padded to a multiple.
 pub(crate) const LANES: usize = 16;
@@ -40,7 +43,7 @@ impl Kernel {
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::is_x86_feature_detected as has;
-            if has!("avx512f") {
+            if has!("avx512f") && has!("avx512bw") {
                 return Kernel::Avx512;
             }
             if has!("avx2") && has!("fma") {
@@ -68,6 +71,41 @@ pub(crate) enum Sampled {
     Unavailable,
 }
 
+/// A source image as the window sampler reads it: grey levels, and for the AVX-512 path each
+/// pixel's 2x2 block packed into one 64-bit word ([`pack_quads`]; empty when not built).
+pub(crate) struct SourceGrey<'a> {
+    pub gray: &'a [f32],
+    pub quads: Vec<u64>,
+    pub width: usize,
+    pub height: usize,
+}
+
+/// Fixed-point scale of the packed grey levels: 0..255 in 8.8 bits, 1/512 of a grey level
+/// at worst (the window sums are divided back exactly, by a power of two).
+pub(crate) const QUAD_SCALE: f32 = 256.0;
+
+/// Each pixel's bilinear block (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1) as four 16-bit
+/// fixed-point grey levels in one word (edges repeat the last row and column), so that one
+/// 64-bit gather reads all four corners of a sample: the window sampler is bound by its
+/// gathers, and this halves them.
+pub(crate) fn pack_quads(gray: &[f32], width: usize, height: usize) -> Vec<u64> {
+    let q = |g: f32| (g * QUAD_SCALE).round().clamp(0.0, 65535.0) as u64;
+    let mut out = vec![0u64; gray.len()];
+    if width == 0 || height == 0 || gray.len() != width * height {
+        return out;
+    }
+    for y in 0..height {
+        let row0 = &gray[y * width..(y + 1) * width];
+        let y1 = (y + 1).min(height - 1);
+        let row1 = &gray[y1 * width..(y1 + 1) * width];
+        for (x, o) in out[y * width..(y + 1) * width].iter_mut().enumerate() {
+            let x1 = (x + 1).min(width - 1);
+            *o = q(row0[x]) | q(row0[x1]) << 16 | q(row1[x]) << 32 | q(row1[x1]) << 48;
+        }
+    }
+    out
+}
+
 /// Samples closer than this to the border of the source image (pixels) leave the window
 /// unmatched, as in the scalar path's corner test.
 pub(crate) const MARGIN: f32 = 1e-2;
@@ -85,10 +123,9 @@ pub(crate) fn sample_window(
     u: f32,
     v: f32,
     lanes: &WindowLanes,
-    gray: &[f32],
-    width: usize,
-    height: usize,
+    image: &SourceGrey,
 ) -> Sampled {
+    let (gray, quads, width, height) = (image.gray, &image.quads, image.width, image.height);
     #[cfg(target_arch = "x86_64")]
     {
         let n = lanes.offset_x.len();
@@ -99,23 +136,25 @@ pub(crate) fn sample_window(
             && width >= 2
             && height >= 2
             && gray.len() == width * height
-            && gray.len() < i32::MAX as usize;
+            && gray.len() < i32::MAX as usize
+            && (quads.is_empty() || quads.len() == gray.len());
         if sizes_ok {
             // SAFETY: the CPU features were detected at run time (`kernel` comes from
             // `Kernel::detect`), and the slice lengths checked above are what the functions
             // rely on for in-bounds reads.
             match kernel {
-                Kernel::Avx512 => {
-                    return unsafe { sample_window_avx512(h, u, v, lanes, gray, width, height) }
+                Kernel::Avx512 if !quads.is_empty() => {
+                    return unsafe { sample_window_avx512(h, u, v, lanes, quads, width, height) }
                 }
-                Kernel::Avx2 => {
+                // Every AVX-512 CPU has AVX2 and FMA: without packed blocks, the float path.
+                Kernel::Avx512 | Kernel::Avx2 => {
                     return unsafe { sample_window_avx2(h, u, v, lanes, gray, width, height) }
                 }
                 Kernel::Scalar => {}
             }
         }
     }
-    let _ = (kernel, h, u, v, lanes, gray, width, height);
+    let _ = (kernel, h, u, v, lanes, gray, quads, width, height);
     Sampled::Unavailable
 }
 
@@ -214,15 +253,16 @@ unsafe fn sample_window_avx2(
     Sampled::Sums(sum(acc1), sum(acc2), sum(acc3))
 }
 
-/// The AVX2 path's computation, 16 samples at a time.
+/// The AVX2 path's computation, 16 samples at a time, on packed 2x2 blocks: two 64-bit
+/// gathers per 16 samples (the AVX2 path needs four).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,avx512bw")]
 unsafe fn sample_window_avx512(
     h: &[f32; 9],
     u: f32,
     v: f32,
     lanes: &WindowLanes,
-    gray: &[f32],
+    quads: &[u64],
     width: usize,
     height: usize,
 ) -> Sampled {
@@ -242,47 +282,37 @@ unsafe fn sample_window_avx512(
     let lo = set(MARGIN);
     let x_hi = set(width as f32 - 1.0 - MARGIN);
     let y_hi = set(height as f32 - 1.0 - MARGIN);
-    // Even (first of each pair) and odd (second) floats of two 8-pair registers, in lane order.
-    let firsts = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-    let seconds = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    // 16-bit word positions of corner c of sample s (0..16) in the two gathered registers
+    // (words 0..31 the first, 32..63 the second): corners (0, 1) into the low and high halves
+    // of one register, (2, 3) of another.
+    let word = |s: i16, c: i16| {
+        if s < 8 {
+            4 * s + c
+        } else {
+            32 + 4 * (s - 8) + c
+        }
+    };
+    let corners = |c0: i16, c1: i16| {
+        let mut w = [0i16; 32];
+        for (k, o) in w.iter_mut().enumerate() {
+            let k = k as i16;
+            *o = if k < 16 {
+                word(k, c0)
+            } else {
+                word(k - 16, c1)
+            };
+        }
+        // SAFETY: 32 i16 are 64 bytes.
+        unsafe { _mm512_loadu_si512(w.as_ptr() as *const _) }
+    };
+    let top_words = corners(0, 1);
+    let bottom_words = corners(2, 3);
     let mut inside: __mmask16 = 0xFFFF;
     let mut acc1 = _mm512_setzero_ps();
     let mut acc2 = _mm512_setzero_ps();
     let mut acc3 = _mm512_setzero_ps();
-    let base = gray.as_ptr() as *const f64;
-    // One 64-bit gather per 8 samples reads both horizontal neighbours. Gathers bound this
-    // kernel, so padding lanes are masked off and a half with no sample is not gathered
-    // (25 samples: 25 of 32 elements read, not 32).
-    let pairs = |idx: __m512i, mask: u16| {
-        let (lo_mask, hi_mask) = (mask as u8, (mask >> 8) as u8);
-        let zero_pd = _mm512_setzero_pd();
-        // SAFETY: every index + 1 < gray.len() (see the clamps below); masked-off lanes are
-        // not read.
-        let (a, b) = unsafe {
-            (
-                _mm512_castpd_ps(_mm512_mask_i32gather_pd::<4>(
-                    zero_pd,
-                    lo_mask,
-                    _mm512_castsi512_si256(idx),
-                    base,
-                )),
-                if hi_mask == 0 {
-                    _mm512_setzero_ps()
-                } else {
-                    _mm512_castpd_ps(_mm512_mask_i32gather_pd::<4>(
-                        zero_pd,
-                        hi_mask,
-                        _mm512_extracti64x4_epi64::<1>(idx),
-                        base,
-                    ))
-                },
-            )
-        };
-        (
-            _mm512_permutex2var_ps(a, firsts, b),
-            _mm512_permutex2var_ps(a, seconds, b),
-        )
-    };
+    let base = quads.as_ptr() as *const i64;
+    let to_float = |words: __m256i| _mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(words));
     let mut k = 0;
     while k < lanes.offset_x.len() {
         // SAFETY: k + 16 <= len for all four slices (len is a multiple of 16, checked by caller).
@@ -315,11 +345,38 @@ unsafe fn sample_window_avx512(
         let ix = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(flx), zero_i), x_max);
         let iy = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(fly), zero_i), y_max);
         let i00 = _mm512_add_epi32(_mm512_mullo_epi32(iy, w_i), ix);
-        let i10 = _mm512_add_epi32(i00, w_i);
+        // Padding lanes are masked off, and a half with no sample is not gathered.
         let remaining = lanes.active.saturating_sub(k).min(16);
         let mask = ((1u32 << remaining) - 1) as u16;
-        let (g00, g01) = pairs(i00, mask);
-        let (g10, g11) = pairs(i10, mask);
+        let (lo_mask, hi_mask) = (mask as u8, (mask >> 8) as u8);
+        // SAFETY: 0 <= ix <= width - 2 and 0 <= iy <= height - 2, so every index is below
+        // quads.len() = width * height; masked-off lanes are not read.
+        let (qa, qb) = unsafe {
+            (
+                _mm512_mask_i32gather_epi64::<8>(
+                    zero_i,
+                    lo_mask,
+                    _mm512_castsi512_si256(i00),
+                    base,
+                ),
+                if hi_mask == 0 {
+                    zero_i
+                } else {
+                    _mm512_mask_i32gather_epi64::<8>(
+                        zero_i,
+                        hi_mask,
+                        _mm512_extracti64x4_epi64::<1>(i00),
+                        base,
+                    )
+                },
+            )
+        };
+        let top_pair = _mm512_permutex2var_epi16(qa, top_words, qb);
+        let bottom_pair = _mm512_permutex2var_epi16(qa, bottom_words, qb);
+        let g00 = to_float(_mm512_castsi512_si256(top_pair));
+        let g01 = to_float(_mm512_extracti64x4_epi64::<1>(top_pair));
+        let g10 = to_float(_mm512_castsi512_si256(bottom_pair));
+        let g11 = to_float(_mm512_extracti64x4_epi64::<1>(bottom_pair));
         let top = _mm512_fmadd_ps(fx, _mm512_sub_ps(g01, g00), g00);
         let bottom = _mm512_fmadd_ps(fx, _mm512_sub_ps(g11, g10), g10);
         let g = _mm512_fmadd_ps(fy, _mm512_sub_ps(bottom, top), top);
@@ -332,10 +389,12 @@ unsafe fn sample_window_avx512(
     if inside != 0xFFFF {
         return Sampled::Outside;
     }
+    // Back to grey levels: dividing by powers of two is exact.
+    let inv = 1.0 / QUAD_SCALE;
     Sampled::Sums(
-        _mm512_reduce_add_ps(acc1),
-        _mm512_reduce_add_ps(acc2),
-        _mm512_reduce_add_ps(acc3),
+        _mm512_reduce_add_ps(acc1) * inv,
+        _mm512_reduce_add_ps(acc2) * (inv * inv),
+        _mm512_reduce_add_ps(acc3) * inv,
     )
 }
 
@@ -401,6 +460,114 @@ mod tests {
         }
     }
 
+    /// The packed AVX-512 path against the AVX2 path on many windows of a smooth image, with
+    /// 25 samples (one padding-masked vector) and 16: the same sums up to the 8.8 rounding.
+    #[test]
+    fn packed_path_agrees_with_the_float_path() {
+        if Kernel::detect() != Kernel::Avx512 {
+            eprintln!("skipped: no AVX-512 on this CPU");
+            return;
+        }
+        let (width, height) = (200usize, 150usize);
+        let gray: Vec<f32> = (0..width * height)
+            .map(|i| {
+                let (x, y) = ((i % width) as f32, (i / width) as f32);
+                127.5
+                    + 90.0 * (x * 0.21).sin() * (y * 0.17).cos()
+                    + 30.0 * (x * 0.05 + y * 0.09).sin()
+            })
+            .collect();
+        let float = SourceGrey {
+            gray: &gray,
+            quads: Vec::new(),
+            width,
+            height,
+        };
+        let packed = SourceGrey {
+            quads: pack_quads(&gray, width, height),
+            ..float
+        };
+        for n in [25usize, 16] {
+            let side = (n as f32).sqrt() as i32;
+            let mut ox = Vec::new();
+            let mut oy = Vec::new();
+            for y in 0..side {
+                for x in 0..side {
+                    ox.push((2 * x - side + 1) as f32);
+                    oy.push((2 * y - side + 1) as f32);
+                }
+            }
+            let weight: Vec<f32> = (0..32)
+                .map(|k| if k < n { 1.0 / n as f32 } else { 0.0 })
+                .collect();
+            let centred: Vec<f32> = (0..32)
+                .map(|k| if k < n { (k as f32 - 7.0) * 0.01 } else { 0.0 })
+                .collect();
+            ox.resize(32, 0.0);
+            oy.resize(32, 0.0);
+            let lanes = WindowLanes {
+                active: n,
+                offset_x: &ox,
+                offset_y: &oy,
+                weight: &weight,
+                centred: &centred,
+            };
+            let mut compared = 0;
+            for t in 0..400 {
+                let a = t as f32 * 0.37;
+                let h = [
+                    1.0 + 0.1 * a.sin(),
+                    0.05 * a.cos(),
+                    3.0 * (a * 1.3).sin(),
+                    -0.04 * a.sin(),
+                    0.95 + 0.1 * (a * 0.7).cos(),
+                    2.0 * a.cos(),
+                    1e-4 * a.sin(),
+                    -1e-4 * a.cos(),
+                    1.0,
+                ];
+                let (u, v) = (
+                    20.0 + (t * 37 % 160) as f32 + 0.3,
+                    15.0 + (t * 53 % 120) as f32 + 0.6,
+                );
+                let a = sample_window(Kernel::Avx2, &h, u, v, &lanes, &float);
+                let b = sample_window(Kernel::Avx512, &h, u, v, &lanes, &packed);
+                match (a, b) {
+                    (Sampled::Sums(a1, a2, a3), Sampled::Sums(b1, b2, b3)) => {
+                        compared += 1;
+                        assert!((a1 - b1).abs() < 0.01, "n {n} t {t}: {a1} vs {b1}");
+                        assert!(
+                            (a2 - b2).abs() < 1e-4 * a2.abs(),
+                            "n {n} t {t}: {a2} vs {b2}"
+                        );
+                        assert!((a3 - b3).abs() < 0.01, "n {n} t {t}: {a3} vs {b3}");
+                    }
+                    (a, b) => assert_eq!(a, b, "n {n} t {t}"),
+                }
+            }
+            assert!(compared > 300, "{compared} windows inside");
+        }
+    }
+
+    #[test]
+    fn packed_blocks_hold_the_four_corners() {
+        let (width, height) = (5usize, 3usize);
+        let gray: Vec<f32> = (0..15).map(|i| i as f32 * 17.25).collect();
+        let quads = pack_quads(&gray, width, height);
+        let q = |g: f32| (g * QUAD_SCALE).round() as u64;
+        for y in 0..height {
+            for x in 0..width {
+                let (x1, y1) = ((x + 1).min(width - 1), (y + 1).min(height - 1));
+                let word = quads[y * width + x];
+                let at = |x: usize, y: usize| q(gray[y * width + x]);
+                assert_eq!(word & 0xFFFF, at(x, y));
+                assert_eq!(word >> 16 & 0xFFFF, at(x1, y));
+                assert_eq!(word >> 32 & 0xFFFF, at(x, y1));
+                assert_eq!(word >> 48, at(x1, y1));
+            }
+        }
+    }
+
     #[test]
     fn vector_window_sums_equal_the_scalar_formula() {
         if !avx2_available() {
@@ -408,9 +575,20 @@ mod tests {
             return;
         }
         let (width, height) = (64usize, 48usize);
+        // Grey levels on the packed path's 1/256 grid, so that it samples the same image.
         let gray: Vec<f32> = (0..width * height)
-            .map(|i| ((i * 2654435761usize) % 251) as f32 / 251.0)
+            .map(|i| ((i * 2654435761usize) % 65281) as f32 / QUAD_SCALE)
             .collect();
+        let image = |kernel: Kernel| SourceGrey {
+            gray: &gray,
+            quads: if kernel == Kernel::Avx512 {
+                pack_quads(&gray, width, height)
+            } else {
+                Vec::new()
+            },
+            width,
+            height,
+        };
         // A 5x5 window, 24 + 1 samples padded to 32 lanes.
         let mut ox = Vec::new();
         let mut oy = Vec::new();
@@ -445,8 +623,7 @@ mod tests {
             eprintln!("AVX-512 path not tested: no AVX-512 on this CPU");
         }
         for kernel in kernels {
-            let Sampled::Sums(g1, g2, g3) =
-                sample_window(kernel, &h, u, v, &lanes, &gray, width, height)
+            let Sampled::Sums(g1, g2, g3) = sample_window(kernel, &h, u, v, &lanes, &image(kernel))
             else {
                 panic!("{kernel:?}: the window maps inside the image");
             };
@@ -460,9 +637,7 @@ mod tests {
                 u,
                 v,
                 &lanes,
-                &gray,
-                width,
-                height
+                &image(Kernel::detect())
             ),
             Sampled::Outside
         );
