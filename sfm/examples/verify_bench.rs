@@ -189,6 +189,7 @@ fn synthetic_pairs() -> Vec<PairInput> {
             height: 1064,
             focal_px: 1600.0,
             distortion: Vec::new(),
+            principal_point_offset: [0.0, 0.0],
         },
     };
     let views = sherd_synth::turntable_views(&spec).expect("turntable spec");

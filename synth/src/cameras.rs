@@ -21,6 +21,9 @@ pub struct CameraSpec {
     pub focal_px: f64,
     /// Distortion parameters, in COLMAP order.
     pub distortion: Vec<f64>,
+    /// Principal point minus the image centre, pixels (real lenses sit a few pixels to a
+    /// few percent off; the mapper starts from the centre, as COLMAP does).
+    pub principal_point_offset: [f64; 2],
 }
 
 impl Default for CameraSpec {
@@ -32,14 +35,21 @@ impl Default for CameraSpec {
             height: 480,
             focal_px: 320.0 / (25f64.to_radians()).tan(),
             distortion: Vec::new(),
+            principal_point_offset: [0.0, 0.0],
         }
     }
 }
 
 impl CameraSpec {
-    /// The COLMAP camera: principal point at the image centre.
+    /// The COLMAP camera: principal point at the image centre plus `principal_point_offset`.
     pub fn camera(&self) -> Result<Camera, SynthError> {
-        let (cx, cy) = (self.width as f64 / 2.0, self.height as f64 / 2.0);
+        let [dx, dy] = self.principal_point_offset;
+        if !(dx.is_finite() && dy.is_finite()) {
+            return Err(SynthError::InvalidSpec(format!(
+                "principal point offset ({dx}, {dy}) must be finite"
+            )));
+        }
+        let (cx, cy) = (self.width as f64 / 2.0 + dx, self.height as f64 / 2.0 + dy);
         let f = self.focal_px;
         let mut params = if self.model.has_single_focal() {
             vec![f, cx, cy]
@@ -222,6 +232,16 @@ mod tests {
             ..CameraSpec::default()
         };
         assert!(bad.camera().is_err());
+        let off = CameraSpec {
+            principal_point_offset: [12.0, -8.0],
+            ..CameraSpec::default()
+        };
+        assert_eq!(&off.camera().unwrap().params[2..4], &[332.0, 232.0]);
+        let nan = CameraSpec {
+            principal_point_offset: [f64::NAN, 0.0],
+            ..CameraSpec::default()
+        };
+        assert!(nan.camera().is_err());
         let ring = TurntableSpec {
             elevations: 0,
             ..TurntableSpec::default()

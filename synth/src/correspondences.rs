@@ -10,6 +10,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sherd_raster::{Camera, CameraModelId, Rigid3};
 
+use crate::cameras::{turntable_views, CameraSpec, TurntableSpec};
+use crate::SynthError;
+
 /// Standard normal sample (Box-Muller; `rand_distr` is not a dependency).
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.random::<f64>().max(1e-300);
@@ -498,9 +501,157 @@ pub fn bundle_scene(options: &BundleSceneOptions) -> BundleScene {
     }
 }
 
+/// Options of [`ring_scene`]: a turntable capture of a round object as the mapper sees it
+/// (exact correspondences with pixel noise; tracks as long as the views that see a point).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RingSceneOptions {
+    /// The views: rings, views per ring, their distance from the object centre, and the camera
+    /// (its field of view and principal point offset included).
+    pub turntable: TurntableSpec,
+    /// Radius of the object, a bumpy sphere at the origin (units of `turntable.radius`).
+    pub object_radius: f64,
+    /// Relief: each point lies at `object_radius * (1 + relief * u)`, `u` uniform in [-1, 1].
+    pub relief: f64,
+    /// Points on the object.
+    pub num_points: usize,
+    /// Standard deviation of the pixel noise.
+    pub noise_px: f64,
+    /// Seed of the generator.
+    pub seed: u64,
+}
+
+impl Default for RingSceneOptions {
+    /// Two rings of 12 views at +-15 degrees, 1 unit from an object of radius 0.3 that fills
+    /// most of a 1000 x 800 SIMPLE_RADIAL camera (50 degrees across, k = -0.05), principal
+    /// point at the centre; 1500 points, 0.5 px noise.
+    fn default() -> Self {
+        Self {
+            turntable: TurntableSpec {
+                elevations: 2,
+                azimuths: 12,
+                min_elevation_deg: -15.0,
+                max_elevation_deg: 15.0,
+                radius: 1.0,
+                azimuth_offset_deg: 0.0,
+                camera: CameraSpec {
+                    model: CameraModelId::SimpleRadial,
+                    width: 1000,
+                    height: 800,
+                    focal_px: 500.0 / 25f64.to_radians().tan(),
+                    distortion: vec![-0.05],
+                    principal_point_offset: [0.0, 0.0],
+                },
+            },
+            object_radius: 0.3,
+            relief: 0.1,
+            num_points: 1500,
+            noise_px: 0.5,
+            seed: 0,
+        }
+    }
+}
+
+/// Generates a ring scene: the views of [`turntable_views`] (one shared camera) and points on
+/// the object, each seen by the views in front of its side of the sphere (a convex object
+/// hides its far side) that it projects into. Points seen by fewer than two views are left out.
+pub fn ring_scene(options: &RingSceneOptions) -> Result<BundleScene, SynthError> {
+    let r = options.object_radius;
+    if !(r.is_finite() && r > 0.0 && r < options.turntable.radius) {
+        return Err(SynthError::InvalidSpec(format!(
+            "object radius {r} must be positive and inside the ring ({})",
+            options.turntable.radius
+        )));
+    }
+    if !(options.relief.is_finite() && (0.0..1.0).contains(&options.relief)) {
+        return Err(SynthError::InvalidSpec(format!(
+            "relief {} must be in [0, 1)",
+            options.relief
+        )));
+    }
+    if !(options.noise_px.is_finite() && options.noise_px >= 0.0) {
+        return Err(SynthError::InvalidSpec(format!(
+            "noise {} px must be finite and >= 0",
+            options.noise_px
+        )));
+    }
+    let views = turntable_views(&options.turntable)?;
+    let camera = options.turntable.camera.camera()?;
+    let centres: Vec<Vector3<f64>> = views.iter().map(|v| v.centre_in_world().coords).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let mut points_in_world = Vec::with_capacity(options.num_points);
+    let mut observations = Vec::new();
+    for _ in 0..options.num_points {
+        let Some(normal_dir) =
+            Vector3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng)).try_normalize(1e-12)
+        else {
+            continue;
+        };
+        let point = normal_dir * r * (1.0 + options.relief * rng.random_range(-1.0..=1.0));
+        let seen: Vec<(usize, Vector2<f64>)> = views
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| normal_dir.dot(&(centres[*i] - point)) > 0.0)
+            .filter_map(|(i, view)| {
+                let in_cam = view.cam_from_world.transform_point(&Point3::from(point));
+                let pixel = camera.project(&in_cam.coords)?.coords;
+                in_image(&camera, &pixel).then_some((i, pixel))
+            })
+            .collect();
+        if seen.len() < 2 {
+            continue;
+        }
+        let point_index = points_in_world.len();
+        points_in_world.push(point);
+        for (image, pixel) in seen {
+            let noise = Vector2::new(normal(&mut rng), normal(&mut rng)) * options.noise_px;
+            observations.push(SynthObservation {
+                image,
+                point: point_index,
+                pixel: pixel + noise,
+            });
+        }
+    }
+    Ok(BundleScene {
+        cameras: vec![camera],
+        image_camera: vec![0; views.len()],
+        cam_from_world: views.iter().map(|v| v.cam_from_world).collect(),
+        points_in_world,
+        observations,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ring_scene_sees_each_point_from_its_side_with_the_offset_camera() {
+        let mut options = RingSceneOptions {
+            num_points: 300,
+            noise_px: 0.0,
+            ..Default::default()
+        };
+        options.turntable.camera.principal_point_offset = [20.0, -15.0];
+        let scene = ring_scene(&options).unwrap();
+        assert_eq!(scene.cam_from_world.len(), 24);
+        assert_eq!(&scene.cameras[0].params[1..3], &[520.0, 385.0]);
+        assert!(scene.points_in_world.len() > 250);
+        let mut views = vec![0usize; scene.points_in_world.len()];
+        for obs in &scene.observations {
+            views[obs.point] += 1;
+            // Exact pixels: the point projects where it is observed.
+            let p = scene.cam_from_world[obs.image]
+                .transform_point(&Point3::from(scene.points_in_world[obs.point]));
+            let px = scene.cameras[0].project(&p.coords).unwrap();
+            assert!((px.coords - obs.pixel).norm() < 1e-9);
+        }
+        // Each point is seen from its side only: about a third of the 24 views, never all.
+        let mean = views.iter().sum::<usize>() as f64 / views.len() as f64;
+        assert!(views.iter().all(|&v| (2..24).contains(&v)), "{views:?}");
+        assert!((5.0..14.0).contains(&mean), "{mean}");
+        options.object_radius = 2.0;
+        assert!(ring_scene(&options).is_err());
+    }
 
     #[test]
     fn two_view_truth_satisfies_epipolar_constraint() {
