@@ -2,8 +2,9 @@
 //! cameras: a study of principal-point refinement schedules.
 //!
 //! `cargo run --release -p sherd-sfm --example pp_study -- DATABASE GROUND_TRUTH`
-//! Environment: `CAMERA=MODEL:p1,p2,..` (initial camera, focal treated as known), `PP=fixed|
-//! always|final`, `SEEDS=0,1,2,3`, `PER_IMAGE=1` (errors per image).
+//! Environment: `CAMERA=MODEL:p1,p2,..` (initial camera, focal treated as known), `PP=auto|
+//! fixed|always|final` (default auto, the mapper's), `SEEDS=0,1,2,3`, `PER_IMAGE=1` (errors
+//! per image).
 
 use std::path::Path;
 use std::time::Instant;
@@ -39,7 +40,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let pp = match std::env::var("PP").as_deref() {
         Ok("always") => PrincipalPointRefinement::Always,
         Ok("final") => PrincipalPointRefinement::Final,
-        _ => PrincipalPointRefinement::Fixed,
+        Ok("fixed") => PrincipalPointRefinement::Fixed,
+        _ => PrincipalPointRefinement::Auto,
     };
     let seeds: Vec<u64> = std::env::var("SEEDS")
         .unwrap_or_else(|_| "0".into())
@@ -74,6 +76,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             cams.join(" "),
             start.elapsed().as_secs_f64()
         );
+        if let Some(report) = &result.principal_point {
+            println!("  {report}");
+        }
         if per_image {
             let names: Vec<&str> = result
                 .registration_order

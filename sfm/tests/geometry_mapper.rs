@@ -1,5 +1,7 @@
 //! Incremental mapper on real data: COLMAP 3.8's own database (keypoints and verified matches)
-//! of Sceaux castle and temple, compared with COLMAP 3.8's reconstruction of the same input.
+//! of Sceaux castle and temple, compared with COLMAP 3.8's reconstruction of the same input
+//! (COLMAP's mapper options, [`MapperOptions::colmap`]), and the default (principal point refined
+//! last) with COLMAP's model refined with the point free.
 
 use sherd_sfm::database::Database;
 use sherd_sfm::mapper::{input_from_database, run_mapper, MapperOptions};
@@ -24,7 +26,7 @@ fn run(
 
 #[test]
 fn sceaux_registers_all_images_like_colmap() {
-    let Some((ours, reference)) = run("sceaux_castle", &MapperOptions::default()) else {
+    let Some((ours, reference)) = run("sceaux_castle", &MapperOptions::colmap()) else {
         return;
     };
     let bundle = sherd_sfm::ba::ReconstructionBundle::new(&ours).unwrap();
@@ -53,6 +55,46 @@ fn sceaux_registers_all_images_like_colmap() {
         "{:e}",
         cmp.centre_error_rel_extent.max
     );
+}
+
+/// The default refines Sceaux's principal point to about (744, 542) of the centre's (708, 532),
+/// turning every rotation by about atan(37 px / f) = 1.4 deg from COLMAP's model, whose point
+/// is held. Two checks against COLMAP instead: COLMAP's own model with the point freed (its
+/// tracks, our BA) puts it within a few pixels of ours, (741, 546) (the point is the least
+/// constrained parameter: each pixel of it turns the rotations by 0.04 deg); and with its point
+/// set to ours (and held), COLMAP's model matches ours within the bar above.
+#[test]
+fn sceaux_default_agrees_with_colmap_s_model_at_its_principal_point() {
+    use sherd_sfm::ba::{adjust_reconstruction, BundleOptions};
+    let Some((ours, reference)) = run("sceaux_castle", &MapperOptions::default()) else {
+        return;
+    };
+    let pp = |rec: &sherd_sfm::model::Reconstruction| {
+        let p = &rec.cameras.values().next().unwrap().camera.params;
+        [p[1], p[2]]
+    };
+    let mut freed = reference.clone();
+    let ba = BundleOptions {
+        refine_principal_point: true,
+        ..Default::default()
+    };
+    adjust_reconstruction(&mut freed, &ba).unwrap();
+    let mut at_ours = reference;
+    for record in at_ours.cameras.values_mut() {
+        record.camera.params[1..3].copy_from_slice(&pp(&ours));
+    }
+    adjust_reconstruction(&mut at_ours, &BundleOptions::default()).unwrap();
+    let (ours_pp, freed_pp) = (pp(&ours), pp(&freed));
+    let cmp = compare(&at_ours, &ours, &CompareOptions::default()).unwrap();
+    eprintln!(
+        "sceaux, default: principal point {ours_pp:.1?} (COLMAP's model freed: {freed_pp:.1?}); against COLMAP's model at ours: centre error max {:.2e} of extent, rotation max {:.3} deg",
+        cmp.centre_error_rel_extent.max, cmp.rotation_error_deg.max
+    );
+    assert_eq!(ours.num_registered_images(), 11);
+    assert!((ours_pp[0] - freed_pp[0]).hypot(ours_pp[1] - freed_pp[1]) < 8.0);
+    assert!(cmp.centre_error_rel_extent.max < 1e-3);
+    // Not a bar above (COLMAP's options: 0.11 deg against COLMAP's model); here 0.12 deg.
+    assert!(cmp.rotation_error_deg.max < 0.15);
 }
 
 /// The whole sparse chain on temple: our SIFT, exhaustive matching, our two-view verification
@@ -169,7 +211,7 @@ fn temple_full_chain_registers_all_images() {
     };
     let options = MapperOptions {
         abs_pose_min_num_inliers: 15,
-        ..Default::default()
+        ..MapperOptions::colmap()
     };
     let result = run_mapper(&input, &options).unwrap();
     let ours = result.reconstruction;

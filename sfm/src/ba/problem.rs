@@ -152,6 +152,10 @@ pub struct BundleOptions {
     pub refine_extra_params: bool,
     /// Cameras whose intrinsics are held fixed.
     pub constant_cameras: Vec<usize>,
+    /// Cameras whose principal point is held even with `refine_principal_point` (the mapper's
+    /// last refinement holds that of a camera with a single image: one view cannot tell it
+    /// from the pose).
+    pub constant_principal_points: Vec<usize>,
     /// Poses held fixed.
     pub constant_poses: Vec<usize>,
     /// `(pose, k)`: translation coordinate `k` (0..3) of `pose` held fixed.
@@ -180,6 +184,7 @@ impl Default for BundleOptions {
             refine_principal_point: false,
             refine_extra_params: true,
             constant_cameras: Vec::new(),
+            constant_principal_points: Vec::new(),
             constant_poses: Vec::new(),
             constant_pose_coordinates: Vec::new(),
             constant_points: Vec::new(),

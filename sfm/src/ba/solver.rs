@@ -190,7 +190,7 @@ fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
         if options.refine_focal_length {
             free.extend_from_slice(focal_indices(camera.model));
         }
-        if options.refine_principal_point {
+        if options.refine_principal_point && !options.constant_principal_points.contains(&c) {
             free.extend_from_slice(principal_point_indices(camera.model));
         }
         if options.refine_extra_params {

@@ -13,15 +13,18 @@
 //! image belongs to at most one model; no image filtering by bogus camera parameters.
 
 mod input;
+mod principal_point;
 mod resume;
 mod tracks;
 
 pub use input::{input_from_database, MapperImage, MapperInput, MapperPair};
+pub use principal_point::{PrincipalPointOutcome, PrincipalPointReport};
 pub use resume::{continue_model, ContinuedModel, ModelGrowth};
 
 use crate::ba::camera_model::unproject;
 use crate::ba::{
-    solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, LossFunction,
+    solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, BundleSummary,
+    LossFunction,
 };
 use crate::estimators::ransac::{lo_ransac, RansacOptions};
 use crate::estimators::two_view::EssentialFivePoint;
@@ -39,7 +42,9 @@ use sherd_io::Control;
 use sherd_raster::Rigid3;
 use tracks::build_tracks;
 
-/// Mapper options (COLMAP's `IncrementalMapperOptions` defaults where they exist).
+/// Mapper options: COLMAP's `IncrementalMapperOptions` defaults where they exist, plus two
+/// sherd-only extras that [`MapperOptions::colmap`] turns off (the relaxed registration round
+/// and the principal point's last refinement, [`PrincipalPointRefinement::Auto`]).
 #[derive(Debug, Clone)]
 pub struct MapperOptions {
     /// Verified matches an initial pair needs at least (COLMAP: 100).
@@ -76,10 +81,18 @@ pub struct MapperOptions {
     pub filter_min_tri_angle_deg: f64,
     /// Refine focal lengths in BA (COLMAP: yes).
     pub ba_refine_focal_length: bool,
-    /// Refine the principal point too (COLMAP's default: no; worth it only when the views
-    /// constrain it, e.g. fountain_p11's true principal point is 15-18 px off the centre), and
-    /// in which bundle adjustments (see [`PrincipalPointRefinement`]).
+    /// Refine the principal point too, and in which bundle adjustments (see
+    /// [`PrincipalPointRefinement`]; COLMAP: never; sherd: `Auto`, a last refinement kept only
+    /// when it pays: fountain_p11's and temple's true principal points are 15-19 px off the
+    /// centre, and holding them there costs 0.4-0.8 deg of rotation).
     pub ba_refine_principal_point: PrincipalPointRefinement,
+    /// `Auto`: the refined principal points are kept only if the sum of squared reprojection
+    /// errors drops by more than this many times the noise variance per freed parameter (two
+    /// per refined camera); see [`PrincipalPointReport`].
+    pub pp_min_drop_per_parameter: f64,
+    /// `Auto`: ... and if each moved at most this fraction of its image's diagonal from where
+    /// it started (and stayed inside the image).
+    pub pp_max_shift_rel_diagonal: f64,
     /// Refine the distortion parameters in BA (COLMAP: yes).
     pub ba_refine_extra_params: bool,
     /// Iterations of each global BA.
@@ -132,7 +145,9 @@ impl Default for MapperOptions {
             filter_max_reproj_error_px: 4.0,
             filter_min_tri_angle_deg: 1.5,
             ba_refine_focal_length: true,
-            ba_refine_principal_point: PrincipalPointRefinement::Fixed,
+            ba_refine_principal_point: PrincipalPointRefinement::Auto,
+            pp_min_drop_per_parameter: principal_point::MIN_DROP_PER_PARAMETER,
+            pp_max_shift_rel_diagonal: principal_point::MAX_SHIFT_REL_DIAGONAL,
             ba_refine_extra_params: true,
             ba_max_iterations: 50,
             ba_local_max_iterations: 25,
@@ -153,6 +168,17 @@ impl Default for MapperOptions {
 }
 
 impl MapperOptions {
+    /// COLMAP's mapper (`IncrementalMapperOptions` defaults): the principal point held at its
+    /// initial value and no relaxed registration round (COLMAP so loses three of temple's 16
+    /// images). For cross-validation against COLMAP; everything else is as the default.
+    pub fn colmap() -> Self {
+        Self {
+            ba_refine_principal_point: PrincipalPointRefinement::Fixed,
+            abs_pose_relaxed_min_num_inliers: 0,
+            ..Self::default()
+        }
+    }
+
     /// Checks every option (finite, in range) before any work.
     pub fn validate(&self) -> Result<(), BaError> {
         let positive = [
@@ -165,6 +191,7 @@ impl MapperOptions {
             ),
             ("ba_global_images_ratio", self.ba_global_images_ratio),
             ("ba_global_points_ratio", self.ba_global_points_ratio),
+            ("pp_max_shift_rel_diagonal", self.pp_max_shift_rel_diagonal),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -179,6 +206,7 @@ impl MapperOptions {
             ("filter_min_tri_angle_deg", self.filter_min_tri_angle_deg),
             ("relaxed_min_inlier_ratio", self.relaxed_min_inlier_ratio),
             ("abs_pose_min_inlier_ratio", self.abs_pose_min_inlier_ratio),
+            ("pp_min_drop_per_parameter", self.pp_min_drop_per_parameter),
             (
                 "ba_global_max_refinement_change",
                 self.ba_global_max_refinement_change,
@@ -208,8 +236,15 @@ impl MapperOptions {
 /// In which bundle adjustments the principal point is refined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PrincipalPointRefinement {
-    /// Held where the initial camera puts it (COLMAP's default).
+    /// `Final` with safeguards (the default): the last refinement frees the principal point of
+    /// every camera with two or more registered images whose intrinsics are refined at all,
+    /// and the whole refinement (poses, points, intrinsics) is reverted unless the cost drops
+    /// significantly and every point stays plausible ([`MapperOptions::pp_min_drop_per_parameter`],
+    /// [`MapperOptions::pp_max_shift_rel_diagonal`]; see [`PrincipalPointReport`]). Reverted,
+    /// the model is exactly that of `Fixed`.
     #[default]
+    Auto,
+    /// Held where the initial camera puts it (COLMAP's default).
     Fixed,
     /// Refined in every BA, local ones included (on temple_sparse_ring it runs off with the
     /// radial distortion while the ring is still open: (251, 252) for the true (302, 247)).
@@ -241,6 +276,8 @@ struct State<'a> {
     taken: Vec<bool>,
     /// Refine the principal point in the next BAs (local BAs still follow the options).
     refine_pp_now: bool,
+    /// Cameras whose principal point stays held when `refine_pp_now` is set.
+    pp_held: Vec<usize>,
 }
 
 impl<'a> State<'a> {
@@ -261,6 +298,7 @@ impl<'a> State<'a> {
             gauge: (0, 0),
             taken,
             refine_pp_now: false,
+            pp_held: Vec::new(),
         }
     }
 
@@ -461,7 +499,7 @@ impl<'a> State<'a> {
         &mut self,
         options: &MapperOptions,
         max_iterations: usize,
-    ) -> Result<(), BaError> {
+    ) -> Result<BundleSummary, BaError> {
         self.bundle_adjust_window(options, max_iterations, None)
     }
 
@@ -470,7 +508,7 @@ impl<'a> State<'a> {
         options: &MapperOptions,
         max_iterations: usize,
         local: Option<&[usize]>,
-    ) -> Result<(), BaError> {
+    ) -> Result<BundleSummary, BaError> {
         let mut pose_index = vec![None; self.poses.len()];
         let mut problem = BundleProblem {
             cameras: self.cameras.clone(),
@@ -512,8 +550,11 @@ impl<'a> State<'a> {
             refine_principal_point: match options.ba_refine_principal_point {
                 PrincipalPointRefinement::Fixed => false,
                 PrincipalPointRefinement::Always => true,
-                PrincipalPointRefinement::Final => local.is_none() && self.refine_pp_now,
+                PrincipalPointRefinement::Final | PrincipalPointRefinement::Auto => {
+                    local.is_none() && self.refine_pp_now
+                }
             },
+            constant_principal_points: self.pp_held.clone(),
             refine_extra_params: options.ba_refine_extra_params,
             ..Default::default()
         };
@@ -555,7 +596,7 @@ impl<'a> State<'a> {
                 }
             }
         }
-        solve_bundle(&mut problem, &ba_options)?;
+        let summary = solve_bundle(&mut problem, &ba_options)?;
         self.cameras = problem.cameras;
         for (p, &i) in image_of_pose.iter().enumerate() {
             self.poses[i] = Some(problem.poses[p]);
@@ -565,7 +606,7 @@ impl<'a> State<'a> {
                 *point = problem.points[k];
             }
         }
-        Ok(())
+        Ok(summary)
     }
 
     /// COLMAP's visibility pyramid score of the triangulated keypoints of an image (6 levels).
@@ -606,6 +647,8 @@ pub struct MapperResult {
     pub reconstruction: Reconstruction,
     /// Input image indices in registration order.
     pub registration_order: Vec<usize>,
+    /// What [`PrincipalPointRefinement::Auto`] decided (`None` for the other settings).
+    pub principal_point: Option<PrincipalPointReport>,
 }
 
 /// Runs incremental reconstruction and returns the largest model (see [`run_mapper_models`]).
@@ -617,6 +660,7 @@ pub fn run_mapper(input: &MapperInput, options: &MapperOptions) -> Result<Mapper
         return Ok(MapperResult {
             reconstruction: unregistered_reconstruction(input),
             registration_order: Vec::new(),
+            principal_point: None,
         });
     }
     Ok(models.swap_remove(0))
@@ -665,8 +709,8 @@ pub fn run_mapper_models_with(
     loop {
         let mut state = State::new(input, tracks.clone(), feature_track.clone(), taken.clone());
         let grown = grow_model(&mut state, options, control);
-        let order = match grown {
-            Ok(order) => order,
+        let (order, principal_point) = match grown {
+            Ok(grown) => grown,
             Err(e @ BaError::Cancelled(_)) => return Err(e),
             // A failing BA in a later model leaves the earlier ones as they are.
             Err(_) if !models.is_empty() => break,
@@ -681,6 +725,7 @@ pub fn run_mapper_models_with(
         models.push(MapperResult {
             reconstruction: to_reconstruction(&state),
             registration_order: order,
+            principal_point,
         });
         let kept = models
             .iter()
@@ -702,19 +747,20 @@ pub fn run_mapper_models_with(
 }
 
 /// Grows one model from the best initial pair among the images not taken by earlier models.
-/// Returns the registration order (empty: no initial pair).
+/// Returns the registration order (empty: no initial pair) and what the principal point's
+/// last refinement decided.
 fn grow_model(
     state: &mut State,
     options: &MapperOptions,
     control: &Control,
-) -> Result<Vec<usize>, BaError> {
+) -> Result<(Vec<usize>, Option<PrincipalPointReport>), BaError> {
     let Some(mut growth) = initialise(state, options, true)? else {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), None));
     };
     extend(state, &mut growth, options, control)?;
     control.check()?;
-    finish(state, options)?;
-    Ok(growth.order)
+    let report = finish(state, options)?;
+    Ok((growth.order, report))
 }
 
 /// How far a model has grown: its registration order and its size at the last global BA
@@ -824,47 +870,14 @@ fn extend(
     Ok(())
 }
 
-/// The last global refinement once every image is in, and the principal point's when the
-/// options ask for it (reverted when it leaves the image).
-fn finish(state: &mut State, options: &MapperOptions) -> Result<(), BaError> {
+/// The last global refinement once every image is in, then the principal point's when the
+/// options ask for it (see [`principal_point`]).
+fn finish(
+    state: &mut State,
+    options: &MapperOptions,
+) -> Result<Option<PrincipalPointReport>, BaError> {
     state.global_refinement(options, 100)?;
-    if options.ba_refine_principal_point == PrincipalPointRefinement::Final {
-        let before = (
-            state.cameras.clone(),
-            state.poses.clone(),
-            state.points.clone(),
-            state.attempted_views.clone(),
-        );
-        state.refine_pp_now = true;
-        state.global_refinement(options, 100)?;
-        state.refine_pp_now = false;
-        // A principal point driven off the image is not constrained by these views: the
-        // model as it was with the point held is the better answer.
-        if state.cameras.iter().any(|c| !principal_point_inside(c)) {
-            (
-                state.cameras,
-                state.poses,
-                state.points,
-                state.attempted_views,
-            ) = before;
-        }
-    }
-    Ok(())
-}
-
-/// Whether the camera's principal point (if its model has one) lies inside the image.
-fn principal_point_inside(camera: &sherd_raster::Camera) -> bool {
-    let pp = crate::ba::camera_model::principal_point_indices(camera.model);
-    match pp {
-        [x, y] => match (camera.params.get(*x), camera.params.get(*y)) {
-            (Some(cx), Some(cy)) => {
-                (0.0..=camera.width as f64).contains(cx)
-                    && (0.0..=camera.height as f64).contains(cy)
-            }
-            _ => false,
-        },
-        _ => true,
-    }
+    principal_point::refine_last(state, options)
 }
 
 /// The acceptance rule of an image registration.

@@ -37,6 +37,9 @@ pub struct ContinuedModel {
     pub reconstruction: Reconstruction,
     /// What the next call needs.
     pub growth: ModelGrowth,
+    /// What the principal point's last refinement decided (`finish` with
+    /// [`super::PrincipalPointRefinement::Auto`] only).
+    pub principal_point: Option<super::PrincipalPointReport>,
 }
 
 /// Grows `model` (the result of the previous call, or an empty reconstruction with a default
@@ -77,14 +80,16 @@ pub fn continue_model(
         return Ok(ContinuedModel {
             reconstruction: to_reconstruction(&state),
             growth: ModelGrowth::default(),
+            principal_point: None,
         });
     };
     // New matches may let points of the model take more views, and new tracks be triangulated.
     state.triangulate(options);
     extend(&mut state, &mut growth, options, control)?;
+    let mut principal_point = None;
     if finish_model {
         control.check()?;
-        finish(&mut state, options)?;
+        principal_point = finish(&mut state, options)?;
     }
     let id = |i: usize| input.images[i].id;
     Ok(ContinuedModel {
@@ -94,6 +99,7 @@ pub fn continue_model(
             initial_pair: Some((id(state.gauge.0), id(state.gauge.1))),
             last_global: growth.last_global,
         },
+        principal_point,
     })
 }
 
