@@ -9,8 +9,8 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use sherd::pipeline::progress;
 use sherd::pipeline::run::{
-    batch::batch_plan, mvs_stages, run_artefact_using, run_batch, Progress, RunConfig, RunSummary,
-    StageReport, STAGES,
+    batch::batch_plan, batch::run_batch_adjusted, mvs_stages, run_artefact_using, Progress,
+    RunConfig, RunSummary, StageReport, STAGES,
 };
 
 #[derive(Args)]
@@ -51,6 +51,11 @@ pub struct RunArgs {
     /// Stop after this stage (a stage folder name, e.g. 02_sparse); a later run resumes.
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(STAGES))]
     pub last_stage: Option<String>,
+    /// COLMAP's behaviour in the sparse stage, for cross-validation against COLMAP: sets
+    /// `[sparse] colmap_compatible = true` on every artefact's options (principal point fixed,
+    /// COLMAP's mapper thresholds and fixed SIFT threshold).
+    #[arg(long)]
+    pub colmap_compatible: bool,
     /// Make the named stage fail after its work (for resume tests; also SHERD_FAIL_STAGE).
     #[arg(long, hide = true)]
     pub fail_stage: Option<String>,
@@ -143,9 +148,23 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
         c.fail_stage = fail_stage;
         config = Some(c);
     }
+    // Command-line settings on top of each artefact's options.
+    let adjust = |c: &mut RunConfig| {
+        if args.colmap_compatible {
+            c.sparse.colmap_compatible = true;
+        }
+    };
+    if let Some(c) = &mut config {
+        adjust(c);
+    }
     let bars = Bars::new();
     if args.artefacts.len() == 1 {
         let dir = &args.artefacts[0];
+        if config.is_none() && args.colmap_compatible {
+            let mut c = sherd::pipeline::run::Artefact::discover(dir, None)?.config;
+            adjust(&mut c);
+            config = Some(c);
+        }
         let out = args.output.clone().unwrap_or_else(|| dir.join("sherd_out"));
         let result = run_artefact_using(
             dir,
@@ -169,7 +188,7 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
     }
     let threads = rayon::current_num_threads();
     let pairs = batch_plan(&args.artefacts, args.output.as_deref())?;
-    let items = run_batch(&pairs, config.as_ref(), args.jobs, threads, &bars);
+    let items = run_batch_adjusted(&pairs, config.as_ref(), &adjust, args.jobs, threads, &bars);
     bars.finish();
     let mut failed = 0;
     let mut json = Vec::new();

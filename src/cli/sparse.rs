@@ -25,6 +25,9 @@ pub enum PairsArg {
 /// In which bundle adjustments the principal point is refined.
 #[derive(Clone, Copy, ValueEnum)]
 pub enum PrincipalPointArg {
+    /// `final`, kept only when the cost drops significantly and the point stays within 5 % of
+    /// the image diagonal of where it started (the default; one-image cameras held).
+    Auto,
     /// Held at its initial value (COLMAP's default).
     Fixed,
     /// Every BA, local ones included.
@@ -34,18 +37,32 @@ pub enum PrincipalPointArg {
 }
 
 impl PrincipalPointArg {
+    /// The setting: `--principal-point`, else `--refine-principal-point` (always), else
+    /// `--colmap-compatible` (fixed), else auto.
     fn resolve(
         arg: Option<Self>,
         refine_flag: bool,
+        colmap_compatible: bool,
     ) -> sherd_sfm::mapper::PrincipalPointRefinement {
         use sherd_sfm::mapper::PrincipalPointRefinement as P;
         match arg {
+            Some(Self::Auto) => P::Auto,
             Some(Self::Fixed) => P::Fixed,
             Some(Self::Always) => P::Always,
             Some(Self::Final) => P::Final,
             None if refine_flag => P::Always,
-            None => P::default(),
+            None if colmap_compatible => P::Fixed,
+            None => P::Auto,
         }
+    }
+}
+
+/// The mapper options a command starts from: COLMAP's with `--colmap-compatible`, else sherd's.
+fn base_mapper(colmap_compatible: bool) -> sherd_sfm::mapper::MapperOptions {
+    if colmap_compatible {
+        sherd_sfm::mapper::MapperOptions::colmap()
+    } else {
+        sherd_sfm::mapper::MapperOptions::default()
     }
 }
 
@@ -111,16 +128,23 @@ pub struct SparseArgs {
     pub max_doubled_size: u32,
     /// SIFT: an image with fewer keypoints is detected again at halved peak thresholds, down
     /// to a sixteenth, until it has 1000 (plain, dark or glossy surfaces); 0: COLMAP's fixed
-    /// threshold.
-    #[arg(long, default_value_t = sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features)]
-    pub min_features: usize,
+    /// threshold. Default 250 (0 with --colmap-compatible).
+    #[arg(long)]
+    pub min_features: Option<usize>,
     /// Refine the principal point in every bundle adjustment (COLMAP's default: fixed at the
     /// centre); the same as `--principal-point always`.
     #[arg(long, conflicts_with = "principal_point")]
     pub refine_principal_point: bool,
-    /// In which bundle adjustments the principal point is refined.
+    /// In which bundle adjustments the principal point is refined (default auto; fixed with
+    /// --colmap-compatible).
     #[arg(long, value_enum)]
     pub principal_point: Option<PrincipalPointArg>,
+    /// COLMAP's behaviour, for cross-validation against COLMAP: the principal point fixed,
+    /// COLMAP's mapper thresholds (no relaxed registration round) and COLMAP's fixed SIFT
+    /// threshold. --principal-point, --refine-principal-point and --min-features given with it
+    /// still apply.
+    #[arg(long)]
+    pub colmap_compatible: bool,
     /// An image with its own camera (e.g. the HSI pseudo-RGB image), repeatable:
     /// `PATH` (initial camera as for unknown images) or `PATH:MODEL:p1,p2,...` (COLMAP model
     /// name and parameters as its initial estimate).
@@ -151,9 +175,15 @@ pub struct SfmArgs {
     /// Refine the principal point in every bundle adjustment (`--principal-point always`).
     #[arg(long, conflicts_with = "principal_point")]
     pub refine_principal_point: bool,
-    /// In which bundle adjustments the principal point is refined.
+    /// In which bundle adjustments the principal point is refined (default auto; fixed with
+    /// --colmap-compatible).
     #[arg(long, value_enum)]
     pub principal_point: Option<PrincipalPointArg>,
+    /// COLMAP's mapper, for cross-validation against COLMAP: the principal point fixed and no
+    /// relaxed registration round. --principal-point and --refine-principal-point given with it
+    /// still apply.
+    #[arg(long)]
+    pub colmap_compatible: bool,
     /// Further models with fewer images are dropped.
     #[arg(long, default_value_t = 10)]
     pub min_model_size: usize,
@@ -316,10 +346,19 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             }),
         track_min_shared: args.track_min_shared,
         track_pairs_per_image: args.track_pairs_per_image,
-        extraction: sherd_sift::SiftExtractionOptions {
-            max_doubled_size: args.max_doubled_size,
-            adaptive_min_num_features: args.min_features,
-            ..Default::default()
+        extraction: {
+            let base = if args.colmap_compatible {
+                sherd_sift::SiftExtractionOptions::colmap()
+            } else {
+                sherd_sift::SiftExtractionOptions::default()
+            };
+            sherd_sift::SiftExtractionOptions {
+                max_doubled_size: args.max_doubled_size,
+                adaptive_min_num_features: args
+                    .min_features
+                    .unwrap_or(base.adaptive_min_num_features),
+                ..base
+            }
         },
         calibrated: known,
         mapper: sherd_sfm::mapper::MapperOptions {
@@ -329,10 +368,11 @@ pub fn run_sparse_cmd(args: SparseArgs) -> anyhow::Result<()> {
             ba_refine_principal_point: PrincipalPointArg::resolve(
                 args.principal_point,
                 args.refine_principal_point,
+                args.colmap_compatible,
             ),
             min_model_size: args.min_model_size,
             seed: args.seed,
-            ..Default::default()
+            ..base_mapper(args.colmap_compatible)
         },
         ..Default::default()
     };
@@ -363,14 +403,17 @@ pub fn run_sfm_cmd(args: SfmArgs) -> anyhow::Result<()> {
         ba_refine_principal_point: PrincipalPointArg::resolve(
             args.principal_point,
             args.refine_principal_point,
+            args.colmap_compatible,
         ),
         min_model_size: args.min_model_size,
         seed: args.seed,
-        ..Default::default()
+        ..base_mapper(args.colmap_compatible)
     };
-    let mut models = sherd_sfm::mapper::run_mapper_models(&input, &options)?
-        .into_iter()
-        .map(|m| m.reconstruction);
+    let models = sherd_sfm::mapper::run_mapper_models(&input, &options)?;
+    if let Some(report) = models.first().and_then(|m| m.principal_point.as_ref()) {
+        println!("{report}");
+    }
+    let mut models = models.into_iter().map(|m| m.reconstruction);
     let first = models
         .next()
         .unwrap_or_else(|| sherd_sfm::mapper::unregistered_reconstruction(&input));

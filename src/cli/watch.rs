@@ -38,6 +38,11 @@ pub struct WatchArgs {
     /// Print the run's summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// COLMAP's behaviour in the sparse stage, for cross-validation against COLMAP: sets
+    /// `[sparse] colmap_compatible = true` on the options (principal point fixed, COLMAP's
+    /// mapper thresholds and fixed SIFT threshold).
+    #[arg(long)]
+    pub colmap_compatible: bool,
 }
 
 /// The run's bars plus the control a second Ctrl-C cancels.
@@ -59,7 +64,23 @@ impl Progress for WatchProgress {
 }
 
 pub fn run_watch(args: WatchArgs) -> anyhow::Result<()> {
-    let config = args.config.as_deref().map(RunConfig::read).transpose()?;
+    let mut config = args.config.as_deref().map(RunConfig::read).transpose()?;
+    if args.colmap_compatible {
+        // The options watch_artefact would read, with the preset on.
+        let mut c = match config.take() {
+            Some(c) => c,
+            None => {
+                let path = args.artefact.join("sherd.toml");
+                if path.exists() {
+                    RunConfig::read(&path)?
+                } else {
+                    RunConfig::default()
+                }
+            }
+        };
+        c.sparse.colmap_compatible = true;
+        config = Some(c);
+    }
     let out = args
         .output
         .clone()

@@ -653,6 +653,9 @@ pub fn run_sparse_with(
         Err(BaError::Cancelled(c)) => return Err(c.into()),
         Err(e) => return Err(anyhow::Error::new(e).context("incremental mapping")),
     };
+    if let Some(report) = models.first().and_then(|m| m.principal_point.as_ref()) {
+        line(&format!("sparse: {report}"));
+    }
     let mut models = models.into_iter().map(|m| m.reconstruction);
     let reconstruction = match models.next() {
         Some(first) => first,

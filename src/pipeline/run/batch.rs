@@ -74,6 +74,19 @@ pub fn run_batch(
     threads: usize,
     progress: &dyn Progress,
 ) -> Vec<BatchItem> {
+    run_batch_adjusted(artefacts, config, &|_| {}, jobs, threads, progress)
+}
+
+/// As [`run_batch`], with `adjust` applied to each artefact's options (its own sherd.toml or
+/// `config`) before it runs: command-line settings such as `sherd run --colmap-compatible`.
+pub fn run_batch_adjusted(
+    artefacts: &[(PathBuf, PathBuf)],
+    config: Option<&RunConfig>,
+    adjust: &(dyn Fn(&mut RunConfig) + Sync),
+    jobs: usize,
+    threads: usize,
+    progress: &dyn Progress,
+) -> Vec<BatchItem> {
     let total = if threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
@@ -96,6 +109,7 @@ pub fn run_batch(
                         Some(c) => c.clone(),
                         None => super::Artefact::discover(dir, None)?.config,
                     };
+                    adjust(&mut cfg);
                     cfg.run.threads = per_job;
                     run_artefact_with(dir, out_dir, Some(&cfg), progress)
                 })();

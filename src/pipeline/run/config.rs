@@ -88,9 +88,16 @@ pub struct SparseSection {
     /// thresholds, down to a sixteenth, until it has 1000 (plain, dark or glossy surfaces);
     /// 0: COLMAP's fixed threshold.
     pub min_features: usize,
-    /// Principal point: "fixed" (COLMAP's default), "final" (refined in a last global
-    /// refinement once every image is registered) or "always" (in every bundle adjustment).
+    /// Principal point: "auto" (the default: "final", kept only when the cost drops
+    /// significantly and the point stays within 5 % of the image diagonal of the centre),
+    /// "fixed" (COLMAP's default), "final" (refined in a last global refinement once every
+    /// image is registered) or "always" (in every bundle adjustment).
     pub principal_point: String,
+    /// COLMAP's behaviour, for cross-validation against COLMAP: the principal point fixed,
+    /// COLMAP's mapper thresholds (no relaxed registration round) and COLMAP's fixed SIFT
+    /// threshold. A `principal_point` other than "auto" or a `min_features` other than 250
+    /// set alongside still applies.
+    pub colmap_compatible: bool,
 }
 
 /// `[densify]` options: PatchMatch depth maps and their fusion into a point cloud.
@@ -277,7 +284,8 @@ impl Default for SparseSection {
             abs_pose_min_num_inliers: 30,
             max_doubled_size: sherd_sift::SiftExtractionOptions::default().max_doubled_size,
             min_features: sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features,
-            principal_point: "fixed".into(),
+            principal_point: "auto".into(),
+            colmap_compatible: false,
         }
     }
 }
@@ -429,7 +437,12 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "sparse",
         "principal_point",
-        "Principal point: \"fixed\" (COLMAP's default), \"final\" (refined once every image is registered) or \"always\".",
+        "Principal point: \"auto\" (refined once every image is registered, kept only when the cost drops significantly and it stays within 5 % of the image diagonal of the centre), \"fixed\" (COLMAP's default), \"final\" (refined once every image is registered) or \"always\".",
+    ),
+    (
+        "sparse",
+        "colmap_compatible",
+        "COLMAP's behaviour, for cross-validation against COLMAP: principal point fixed, COLMAP's mapper thresholds (no relaxed registration round), COLMAP's fixed SIFT threshold. A principal_point other than \"auto\" or a min_features other than 250 still applies.",
     ),
     (
         "densify",
@@ -654,10 +667,10 @@ impl RunConfig {
     pub fn validate(&self) -> anyhow::Result<()> {
         if !matches!(
             self.sparse.principal_point.as_str(),
-            "fixed" | "final" | "always"
+            "auto" | "fixed" | "final" | "always"
         ) {
             anyhow::bail!(
-                "sparse.principal_point is {:?}; expected \"fixed\", \"final\" or \"always\"",
+                "sparse.principal_point is {:?}; expected \"auto\", \"fixed\", \"final\" or \"always\"",
                 self.sparse.principal_point
             );
         }
@@ -950,5 +963,37 @@ mod tests {
         };
         let err = format!("{:#}", bad_pp.validate().unwrap_err());
         assert!(err.contains("sparse.principal_point"), "{err}");
+    }
+
+    #[test]
+    fn colmap_compatible_sets_colmap_s_defaults_and_explicit_keys_still_apply() {
+        use super::super::sfm_stages::sparse_options;
+        use sherd_sfm::mapper::PrincipalPointRefinement as P;
+        let mapper = |toml_text: &str| {
+            let c: RunConfig = toml::from_str(toml_text).unwrap();
+            c.validate().unwrap();
+            let o = sparse_options(&c, false);
+            (
+                o.mapper.ba_refine_principal_point,
+                o.mapper.abs_pose_relaxed_min_num_inliers,
+                o.extraction.adaptive_min_num_features,
+            )
+        };
+        let default_sift = sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features;
+        let relaxed = sherd_sfm::mapper::MapperOptions::default().abs_pose_relaxed_min_num_inliers;
+        assert_eq!(mapper(""), (P::Auto, relaxed, default_sift));
+        assert_eq!(
+            mapper("[sparse]\ncolmap_compatible = true\n"),
+            (P::Fixed, 0, 0)
+        );
+        assert_eq!(
+            mapper("[sparse]\ncolmap_compatible = true\nprincipal_point = \"final\"\nmin_features = 500\n"),
+            (P::Final, 0, 500)
+        );
+        // Held intrinsics hold the principal point whatever the setting.
+        assert_eq!(
+            mapper("[camera]\nfix_intrinsics = true\n[sparse]\nprincipal_point = \"always\"\n").0,
+            P::Fixed
+        );
     }
 }

@@ -150,7 +150,7 @@ pub fn sparse_options(cfg: &super::RunConfig, known: bool) -> SparseOptions {
         track_pairs_per_image: cfg.sparse.track_pairs_per_image,
         extraction: sherd_sift::SiftExtractionOptions {
             max_doubled_size: cfg.sparse.max_doubled_size,
-            adaptive_min_num_features: cfg.sparse.min_features,
+            adaptive_min_num_features: sift_min_features(&cfg.sparse),
             ..Default::default()
         },
         calibrated: known,
@@ -159,13 +159,31 @@ pub fn sparse_options(cfg: &super::RunConfig, known: bool) -> SparseOptions {
             ba_refine_focal_length: !cfg.camera.fix_intrinsics,
             ba_refine_extra_params: !cfg.camera.fix_intrinsics,
             ba_refine_principal_point: match cfg.sparse.principal_point.as_str() {
-                "final" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Final,
-                "always" if !cfg.camera.fix_intrinsics => PrincipalPointRefinement::Always,
+                _ if cfg.camera.fix_intrinsics => PrincipalPointRefinement::Fixed,
+                "auto" if cfg.sparse.colmap_compatible => PrincipalPointRefinement::Fixed,
+                "auto" => PrincipalPointRefinement::Auto,
+                "final" => PrincipalPointRefinement::Final,
+                "always" => PrincipalPointRefinement::Always,
                 _ => PrincipalPointRefinement::Fixed,
             },
-            ..Default::default()
+            ..if cfg.sparse.colmap_compatible {
+                sherd_sfm::mapper::MapperOptions::colmap()
+            } else {
+                sherd_sfm::mapper::MapperOptions::default()
+            }
         },
         ..Default::default()
+    }
+}
+
+/// `[sparse] min_features` as SIFT runs it: with `colmap_compatible`, COLMAP's fixed threshold
+/// (0) unless the key was set to something other than its default.
+fn sift_min_features(sparse: &super::config::SparseSection) -> usize {
+    let default = sherd_sift::SiftExtractionOptions::default().adaptive_min_num_features;
+    if sparse.colmap_compatible && sparse.min_features == default {
+        sherd_sift::SiftExtractionOptions::colmap().adaptive_min_num_features
+    } else {
+        sparse.min_features
     }
 }
 
