@@ -42,7 +42,9 @@ def timed(cmd):
     return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0, out.strip()
 
 py = timed([sys.executable, "-c", PYCOLMAP, work, images, str(threads)])
-ours = timed([sherd, "--threads", str(threads), "sparse", "--images", images, "-o", os.path.join(work, "sherd_model")])
+# COLMAP's behaviour (principal point held, COLMAP's thresholds) against COLMAP.
+ours = timed([sherd, "--threads", str(threads), "sparse", "--images", images, "-o", os.path.join(work, "sherd_model"),
+              "--colmap-compatible"])
 for name, (wall, cpu, rss, out) in (("pycolmap 4.2.1", py), ("sherd sparse", ours)):
     print(f"{name:15s} wall {wall:7.2f} s  cpu {cpu:7.2f} s  peak {rss:6.0f} MiB")
     for line in out.splitlines():

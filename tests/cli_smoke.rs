@@ -562,6 +562,10 @@ fn documented_commands_run_on_tiny_inputs() {
             ],
         ),
         (
+            "sparse --colmap-compatible",
+            a!["--colmap-compatible", "--min-features", "100"],
+        ),
+        (
             "sparse --pairs auto",
             a![
                 "--max-exhaustive",
@@ -587,6 +591,21 @@ fn documented_commands_run_on_tiny_inputs() {
         "sfm",
         a!["sfm", "--database", &db, "-o", &sfm],
         &[&sfm.join("cameras.bin")],
+    );
+    let sfm_colmap = o.join("sfm_colmap");
+    s.check(
+        "sfm --colmap-compatible",
+        a![
+            "sfm",
+            "--database",
+            &db,
+            "-o",
+            &sfm_colmap,
+            "--colmap-compatible",
+            "--principal-point",
+            "auto"
+        ],
+        &[&sfm_colmap.join("cameras.bin")],
     );
 
     assert!(

@@ -1,6 +1,6 @@
 //! `sherd sparse` and `sherd sfm` from the command line: an extra image with its own camera,
 //! bad input (a corrupt database, images that do not overlap) giving a clear message or a
-//! valid empty model, never a panic.
+//! valid empty model, never a panic; `sherd run --colmap-compatible` reaching the mapper.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -125,6 +125,9 @@ fn extra_image_registers_with_its_own_camera() {
     let (own, common) = (camera_of(extra_name), camera_of("templeSR0001.png"));
     assert_eq!((own.width, own.height), (480, 360));
     assert_eq!((common.width, common.height), (640, 480));
+    // The default refines the principal point of the 15 images' camera only: one image cannot
+    // tell its own from its pose.
+    assert_eq!(&own.params[1..3], &[240.0, 180.0]);
     let ratio = own.params[0] / common.params[0];
     eprintln!(
         "extra image: f = {:.1}, common f = {:.1}, ratio {ratio:.4} (truth 0.75)",
@@ -140,4 +143,36 @@ fn extra_image_registers_with_its_own_camera() {
     );
     assert!(cmp.rotation_error_deg.mean < 1.0);
     assert!(cmp.centre_error_rel_extent.mean < 3e-3);
+}
+
+/// `sherd run --colmap-compatible` reaches the sparse stage through the artefact's options:
+/// temple maps as COLMAP maps it (13 of 16, principal point held), where the defaults register
+/// all 16 and refine the point.
+#[test]
+fn run_colmap_compatible_maps_temple_as_colmap() {
+    let Some(shared) = shared() else { return };
+    let data = shared.join("data/temple_sparse_ring");
+    let dir = tempfile::tempdir().unwrap();
+    let images = dir.path().join("temple/images");
+    std::fs::create_dir_all(&images).unwrap();
+    for k in 1..=16 {
+        let name = format!("templeSR{k:04}.png");
+        std::fs::copy(data.join(&name), images.join(&name)).unwrap();
+    }
+    let out_dir = dir.path().join("out");
+    let out = sherd(&[
+        "run".as_ref(),
+        dir.path().join("temple").as_os_str(),
+        "-o".as_ref(),
+        out_dir.as_os_str(),
+        "--last-stage".as_ref(),
+        "02_sparse".as_ref(),
+        "--colmap-compatible".as_ref(),
+    ]);
+    let msg = text(&out);
+    assert!(out.status.success(), "{msg}");
+    let rec = read_model(&out_dir.join("02_sparse/model")).unwrap();
+    assert_eq!(rec.num_registered_images(), 13, "{msg}");
+    let camera = &rec.cameras.values().next().unwrap().camera;
+    assert_eq!(&camera.params[1..3], &[320.0, 240.0]);
 }
