@@ -6,7 +6,7 @@
 //! scratch folder at the working size (the `store` module); each reference view's run loads its
 //! own and its sources' grey images (and, in the geometric pass, their depths) through a cache
 //! bounded by [`DensifyOptions::cache_mb`] (on AVX-512 it packs each source's 2x2 pixel blocks
-//! for the run, 8 bytes a pixel), and writes its depth map to the scratch folder when
+//! for the run, 8 bytes a pixel, taken out of the cache's budget), and writes its depth map to the scratch folder when
 //! it ends. The coarse level only seeds its own view, so it runs just before the view's
 //! photometric pass and is never stored. Fusion walks the references in order and holds the
 //! maps and colours of one reference and its [`DensifyOptions::max_fusion_neighbors`]
@@ -484,13 +484,24 @@ fn empty_map(w: u32, h: u32) -> DepthMap {
 }
 
 /// Bytes one PatchMatch run holds besides the cache, at `pixels` per view with `sources`
-/// sources: its reference and source grey images and half-size copies, the sources' packed
-/// 2x2 blocks (8 bytes a pixel, AVX-512 only), the prior map, the sources' depths and its
-/// own output.
+/// sources: its reference and source grey images and half-size copies, the prior map, the
+/// sources' depths and its own output (the packed blocks count against the cache).
 fn run_working_set(pixels: usize, sources: usize) -> usize {
     let grey = pixels * 5; // f32 grey + mask
     let map = pixels * 20; // depth, cost, 3 normal floats
-    (1 + sources) * grey * 5 / 4 + 2 * map + sources * pixels * (4 + 8)
+    (1 + sources) * grey * 5 / 4 + 2 * map + sources * pixels * 4
+}
+
+/// Bytes of the sources' packed 2x2 blocks the concurrent PatchMatch runs hold (8 a pixel).
+fn packed_working_set(views: &[View], sources: &[Vec<usize>]) -> usize {
+    let pixels = views
+        .iter()
+        .map(|v| v.camera.width as usize * v.camera.height as usize)
+        .max()
+        .unwrap_or(0);
+    let max_sources = sources.iter().map(Vec::len).max().unwrap_or(0);
+    let threads = rayon::current_num_threads().min(views.len()).max(1);
+    threads * max_sources * pixels * 8
 }
 
 /// Bytes fusion holds besides the cache: the maps and colours of a reference and its
@@ -609,9 +620,14 @@ pub fn densify_from(
         })
         .collect();
     check_memory(&views, &sources, options)?;
+    // The runs' packed source blocks come out of the cache's budget, so that `cache_mb`
+    // still bounds what densification holds beyond its working images and maps.
     let store = Arc::new(Store::new(
         scratch.to_path_buf(),
-        options.cache_mb.saturating_mul(1 << 20),
+        options
+            .cache_mb
+            .saturating_mul(1 << 20)
+            .saturating_sub(packed_working_set(&views, &sources)),
     )?);
 
     // Each image decoded once, at the working size, into the scratch folder.
