@@ -492,16 +492,31 @@ fn run_working_set(pixels: usize, sources: usize) -> usize {
     (1 + sources) * grey * 5 / 4 + 2 * map + sources * pixels * 4
 }
 
-/// Bytes of the sources' packed 2x2 blocks the concurrent PatchMatch runs hold (8 a pixel).
-fn packed_working_set(views: &[View], sources: &[Vec<usize>]) -> usize {
-    let pixels = views
-        .iter()
-        .map(|v| v.camera.width as usize * v.camera.height as usize)
-        .max()
-        .unwrap_or(0);
-    let max_sources = sources.iter().map(Vec::len).max().unwrap_or(0);
-    let threads = rayon::current_num_threads().min(views.len()).max(1);
-    threads * max_sources * pixels * 8
+/// The sizes the working sets grow with: the largest view's pixels, the most sources of a
+/// view, and the PatchMatch runs at once.
+struct RunShape {
+    pixels: usize,
+    max_sources: usize,
+    threads: usize,
+}
+
+impl RunShape {
+    fn of(views: &[View], sources: &[Vec<usize>]) -> Self {
+        Self {
+            pixels: views
+                .iter()
+                .map(|v| v.camera.width as usize * v.camera.height as usize)
+                .max()
+                .unwrap_or(0),
+            max_sources: sources.iter().map(Vec::len).max().unwrap_or(0),
+            threads: rayon::current_num_threads().min(views.len()).max(1),
+        }
+    }
+
+    /// Bytes of the sources' packed 2x2 blocks the concurrent runs hold (8 a pixel).
+    fn packed_bytes(&self) -> usize {
+        self.threads * self.max_sources * self.pixels * 8
+    }
 }
 
 /// Bytes fusion holds besides the cache: the maps and colours of a reference and its
@@ -524,13 +539,11 @@ fn check_memory(
     sources: &[Vec<usize>],
     options: &DensifyOptions,
 ) -> Result<usize, MvsError> {
-    let pixels = views
-        .iter()
-        .map(|v| v.camera.width as usize * v.camera.height as usize)
-        .max()
-        .unwrap_or(0);
-    let max_sources = sources.iter().map(Vec::len).max().unwrap_or(0);
-    let threads = rayon::current_num_threads().min(views.len()).max(1);
+    let RunShape {
+        pixels,
+        max_sources,
+        threads,
+    } = RunShape::of(views, sources);
     let neighbours = options
         .max_fusion_neighbors
         .min(views.len().saturating_sub(1));
@@ -627,7 +640,7 @@ pub fn densify_from(
         options
             .cache_mb
             .saturating_mul(1 << 20)
-            .saturating_sub(packed_working_set(&views, &sources)),
+            .saturating_sub(RunShape::of(&views, &sources).packed_bytes()),
     )?);
 
     // Each image decoded once, at the working size, into the scratch folder.
