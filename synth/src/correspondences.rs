@@ -14,6 +14,28 @@ use crate::cameras::{turntable_views, CameraSpec, TurntableSpec};
 use crate::SynthError;
 
 /// Standard normal sample (Box-Muller; `rand_distr` is not a dependency).
+/// Adds `point` and its observations `seen` (image, exact pixel), each with Gaussian pixel
+/// noise of `noise_px`.
+fn add_observed_point(
+    point: Vector3<f64>,
+    seen: Vec<(usize, Vector2<f64>)>,
+    noise_px: f64,
+    rng: &mut ChaCha8Rng,
+    points_in_world: &mut Vec<Vector3<f64>>,
+    observations: &mut Vec<SynthObservation>,
+) {
+    let point_index = points_in_world.len();
+    points_in_world.push(point);
+    for (image, pixel) in seen {
+        let noise = Vector2::new(normal(rng), normal(rng)) * noise_px;
+        observations.push(SynthObservation {
+            image,
+            point: point_index,
+            pixel: pixel + noise,
+        });
+    }
+}
+
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.random::<f64>().max(1e-300);
     let u2: f64 = rng.random::<f64>();
@@ -481,16 +503,14 @@ pub fn bundle_scene(options: &BundleSceneOptions) -> BundleScene {
         if seen.len() < 2 {
             continue;
         }
-        let point_index = points_in_world.len();
-        points_in_world.push(point);
-        for (image, pixel) in seen {
-            let noise = Vector2::new(normal(&mut rng), normal(&mut rng)) * options.noise_px;
-            observations.push(SynthObservation {
-                image,
-                point: point_index,
-                pixel: pixel + noise,
-            });
-        }
+        add_observed_point(
+            point,
+            seen,
+            options.noise_px,
+            &mut rng,
+            &mut points_in_world,
+            &mut observations,
+        );
     }
     BundleScene {
         cameras,
@@ -600,16 +620,14 @@ pub fn ring_scene(options: &RingSceneOptions) -> Result<BundleScene, SynthError>
         if seen.len() < 2 {
             continue;
         }
-        let point_index = points_in_world.len();
-        points_in_world.push(point);
-        for (image, pixel) in seen {
-            let noise = Vector2::new(normal(&mut rng), normal(&mut rng)) * options.noise_px;
-            observations.push(SynthObservation {
-                image,
-                point: point_index,
-                pixel: pixel + noise,
-            });
-        }
+        add_observed_point(
+            point,
+            seen,
+            options.noise_px,
+            &mut rng,
+            &mut points_in_world,
+            &mut observations,
+        );
     }
     Ok(BundleScene {
         cameras: vec![camera],
