@@ -20,7 +20,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::fusion::fuse_views;
-use crate::patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput, MAX_COST};
+use crate::patchmatch::{patch_match_until, DepthMap, PatchMatchOptions, StereoInput, MAX_COST};
 use crate::select::{depth_range_from_points, select_sources, ViewSelectionOptions};
 use crate::store::{Key, Pass, Store};
 use crate::{
@@ -183,8 +183,8 @@ pub trait Progress: Sync {
     fn begin(&self, _step: &str, _total: usize) {}
     /// One item of the step is done.
     fn tick(&self, _step: &str) {}
-    /// True when the caller wants the densification stopped: checked before each view's work,
-    /// which then returns [`MvsError::Cancelled`].
+    /// True when the caller wants the densification stopped: checked before each view's work
+    /// and before each row of its PatchMatch sweeps, which then returns [`MvsError::Cancelled`].
     fn should_stop(&self) -> bool {
         false
     }
@@ -702,13 +702,15 @@ pub fn densify_from(
             depth_range: range,
             init,
         };
-        Ok(patch_match(
+        patch_match_until(
             &input,
             pm,
             iterations,
             geometric.is_some(),
             r as u64,
-        ))
+            &|| progress.should_stop(),
+        )
+        .ok_or_else(|| sherd_io::Cancelled.into())
     };
 
     // Coarse level and photometric pass per reference: the coarse map only seeds its own view.

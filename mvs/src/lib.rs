@@ -93,7 +93,9 @@ pub use images::{capture_working_sizes, load_view_image, working_size, ViewImage
 pub use maps_io::write_depth_map;
 // One cloud type for the workspace: read and write it with `sherd_raster::io::ply`
 // (`read_point_cloud`, `write_point_cloud_ply`).
-pub use patchmatch::{patch_match, DepthMap, PatchMatchOptions, StereoInput, WindowPattern};
+pub use patchmatch::{
+    patch_match, patch_match_until, DepthMap, PatchMatchOptions, StereoInput, WindowPattern,
+};
 pub use scene::{read_scene, Scene, SparsePoint};
 pub use select::{depth_range_from_points, select_sources, ViewSelectionOptions};
 pub use sherd_raster::io::ply::{PointCloud, PointViews};

@@ -569,11 +569,25 @@ pub fn patch_match(
     geometric: bool,
     seed: u64,
 ) -> DepthMap {
-    let kernel = crate::simd::Kernel::detect();
-    patch_match_with(kernel, input, options, iterations, geometric, seed)
+    patch_match_until(input, options, iterations, geometric, seed, &|| false)
+        .expect("a run that is never stopped returns its map")
 }
 
-/// [`patch_match`] with the window-sampling path given.
+/// [`patch_match`] that asks `stop` before each row of each sweep and returns `None` as soon as
+/// it answers true, so that a cancelled densification waits for one row, not for a whole view.
+pub fn patch_match_until(
+    input: &StereoInput,
+    options: &PatchMatchOptions,
+    iterations: u32,
+    geometric: bool,
+    seed: u64,
+    stop: &dyn Fn() -> bool,
+) -> Option<DepthMap> {
+    let kernel = crate::simd::Kernel::detect();
+    patch_match_with(kernel, input, options, iterations, geometric, seed, stop)
+}
+
+/// [`patch_match_until`] with the window-sampling path given.
 fn patch_match_with(
     kernel: crate::simd::Kernel,
     input: &StereoInput,
@@ -581,7 +595,8 @@ fn patch_match_with(
     iterations: u32,
     geometric: bool,
     seed: u64,
-) -> DepthMap {
+    stop: &dyn Fn() -> bool,
+) -> Option<DepthMap> {
     let m = Matcher::new(input, options, geometric, kernel);
     let (w, h) = (m.width, m.height);
     let mut rng = Rng(seed ^ options.seed.wrapping_mul(0x2545_F491_4F6C_DD1D));
@@ -594,6 +609,9 @@ fn patch_match_with(
         variance: 0.0,
     };
     for y in 0..h {
+        if stop() {
+            return None;
+        }
         for x in 0..w {
             let idx = y * w + x;
             if !m.active(idx) {
@@ -631,6 +649,9 @@ fn patch_match_with(
         let normal_sigma = 0.4 * scale;
         for parity in 0..2 {
             for y in 0..h {
+                if stop() {
+                    return None;
+                }
                 let mut x = (y + parity) % 2;
                 while x < w {
                     let idx = y * w + x;
@@ -736,13 +757,13 @@ fn patch_match_with(
             *d = 0.0;
         }
     }
-    DepthMap {
+    Some(DepthMap {
         width: w as u32,
         height: h as u32,
         depth,
         normal,
         cost,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -825,7 +846,8 @@ mod tests {
                 .count();
             good as f64 / map.depth.len() as f64
         };
-        let reference = patch_match_with(Kernel::Scalar, &input, &options, 3, false, 7);
+        let reference =
+            patch_match_with(Kernel::Scalar, &input, &options, 3, false, 7, &|| false).unwrap();
         let reference_accuracy = accuracy(&reference);
         assert!(
             reference_accuracy > 0.6,
@@ -838,7 +860,7 @@ mod tests {
             Kernel::Scalar => eprintln!("skipped: no vector path on this CPU"),
         }
         for kernel in kernels {
-            let map = patch_match_with(kernel, &input, &options, 3, false, 7);
+            let map = patch_match_with(kernel, &input, &options, 3, false, 7, &|| false).unwrap();
             // Rounding flips a few decisions, which propagate: most depths stay the same.
             let same = map
                 .depth

@@ -2,12 +2,11 @@
 //! PatchMatch depths and the fused cloud must match the true plane.
 
 use nalgebra::{Matrix3, Vector3};
-use std::time::{Duration, Instant};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use sherd_io::Control;
 use sherd_mvs::{
-    densify_from, densify_images, ControlProgress, DensifyOptions, MemoryImages, MvsError, Pinhole,
-    Scene, SparsePoint, View, ViewImage,
+    densify_from, densify_images, DensifyOptions, MemoryImages, MvsError, Pinhole, Progress, Scene,
+    SparsePoint, View, ViewImage,
 };
 use sherd_raster::io::ply::{read_point_cloud, write_point_cloud_ply, PlyFormat};
 
@@ -139,36 +138,62 @@ fn scene_and_images() -> (Scene, Vec<ViewImage>) {
     (scene, images)
 }
 
-/// Densification stopped through its control during the depth maps returns `Cancelled` at once
-/// and leaves nothing in its scratch folder's place.
+/// Stops once the depth maps have begun and `should_stop` was asked `after` more times; counts
+/// the depth maps finished.
+struct StopMidway {
+    after: usize,
+    began: AtomicBool,
+    asked: AtomicUsize,
+    maps_done: AtomicUsize,
+}
+
+impl Progress for StopMidway {
+    fn begin(&self, step: &str, _total: usize) {
+        if step == "depth maps" {
+            self.began.store(true, Ordering::SeqCst);
+        }
+    }
+    fn tick(&self, step: &str) {
+        if step == "depth maps" {
+            self.maps_done.fetch_add(1, Ordering::SeqCst);
+        }
+    }
+    fn should_stop(&self) -> bool {
+        self.began.load(Ordering::SeqCst) && self.asked.fetch_add(1, Ordering::SeqCst) >= self.after
+    }
+}
+
+/// Densification stopped during the depth maps returns `Cancelled` from inside the views'
+/// PatchMatch runs (no view runs on to its end) and leaves nothing in its scratch folder's place.
 #[test]
 fn densify_stops_when_cancelled() {
     let (scene, images) = scene_and_images();
-    let (control, at) = Control::cancel_when(|p| p.step == "depth maps" && p.done >= 1);
     let scratch = tempfile::tempdir().unwrap();
     let options = DensifyOptions {
         resolution_level: 0,
         ..Default::default()
+    };
+    // A few checks past the per-view ones, so the stop lands between rows of a sweep: each
+    // view's run asks once per row of each sweep, far more than this.
+    let progress = StopMidway {
+        after: scene.views.len() + 8,
+        began: AtomicBool::new(false),
+        asked: AtomicUsize::new(0),
+        maps_done: AtomicUsize::new(0),
     };
     let result = densify_from(
         &scene,
         &MemoryImages(&images),
         &options,
         &scratch.path().join("work"),
-        &ControlProgress::new(&control),
+        &progress,
     );
-    let returned = Instant::now();
     assert!(
         matches!(result, Err(MvsError::Cancelled(_))),
         "not cancelled: {:?}",
         result.err()
     );
-    let at = *at.get().expect("cancelled");
-    assert!(
-        returned - at < Duration::from_millis(500),
-        "{:?}",
-        returned - at
-    );
+    assert_eq!(progress.maps_done.load(Ordering::SeqCst), 0);
     assert!(!scratch.path().join("work").exists());
 }
 
