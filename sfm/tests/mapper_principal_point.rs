@@ -115,6 +115,16 @@ fn a_known_offset_is_recovered_and_an_implausible_shift_reverts() {
     let limited = map(&input, &tight);
     assert_eq!(report(&limited).outcome, PrincipalPointOutcome::Implausible);
     assert_same_model(&limited.reconstruction, &fixed.reconstruction);
+    // ... and with a least shift above its angle (atan(25 px / f), about 1.3 deg): reverted.
+    let shift_deg = r.cameras[0].shift_deg();
+    assert!((1.0..1.6).contains(&shift_deg), "{r}");
+    let demanding = MapperOptions {
+        pp_min_shift_deg: shift_deg + 0.5,
+        ..Default::default()
+    };
+    let small = map(&input, &demanding);
+    assert_eq!(report(&small).outcome, PrincipalPointOutcome::Negligible);
+    assert_same_model(&small.reconstruction, &fixed.reconstruction);
 }
 
 #[test]

@@ -93,6 +93,10 @@ pub struct MapperOptions {
     /// `Auto`: ... and if each moved at most this fraction of its image's diagonal from where
     /// it started (and stayed inside the image).
     pub pp_max_shift_rel_diagonal: f64,
+    /// `Auto`: ... and if at least one moved by more than this angle seen from its camera
+    /// centre, `atan(shift / focal)` in degrees (default 0.05: smaller shifts only trade off
+    /// against the rotations).
+    pub pp_min_shift_deg: f64,
     /// Refine the distortion parameters in BA (COLMAP: yes).
     pub ba_refine_extra_params: bool,
     /// Iterations of each global BA.
@@ -148,6 +152,7 @@ impl Default for MapperOptions {
             ba_refine_principal_point: PrincipalPointRefinement::Auto,
             pp_min_drop_per_parameter: principal_point::MIN_DROP_PER_PARAMETER,
             pp_max_shift_rel_diagonal: principal_point::MAX_SHIFT_REL_DIAGONAL,
+            pp_min_shift_deg: principal_point::MIN_SHIFT_DEG,
             ba_refine_extra_params: true,
             ba_max_iterations: 50,
             ba_local_max_iterations: 25,
@@ -207,6 +212,7 @@ impl MapperOptions {
             ("relaxed_min_inlier_ratio", self.relaxed_min_inlier_ratio),
             ("abs_pose_min_inlier_ratio", self.abs_pose_min_inlier_ratio),
             ("pp_min_drop_per_parameter", self.pp_min_drop_per_parameter),
+            ("pp_min_shift_deg", self.pp_min_shift_deg),
             (
                 "ba_global_max_refinement_change",
                 self.ba_global_max_refinement_change,
@@ -239,8 +245,9 @@ pub enum PrincipalPointRefinement {
     /// `Final` with safeguards (the default): the last refinement frees the principal point of
     /// every camera with two or more registered images whose intrinsics are refined at all,
     /// and the whole refinement (poses, points, intrinsics) is reverted unless the cost drops
-    /// significantly and every point stays plausible ([`MapperOptions::pp_min_drop_per_parameter`],
-    /// [`MapperOptions::pp_max_shift_rel_diagonal`]; see [`PrincipalPointReport`]). Reverted,
+    /// significantly and every point stays plausible and one moves enough to matter
+    /// ([`MapperOptions::pp_min_drop_per_parameter`], [`MapperOptions::pp_max_shift_rel_diagonal`],
+    /// [`MapperOptions::pp_min_shift_deg`]; see [`PrincipalPointReport`]). Reverted,
     /// the model is exactly that of `Fixed`.
     #[default]
     Auto,

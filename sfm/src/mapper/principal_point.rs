@@ -17,7 +17,17 @@
 //!    it started: real lenses sit within a few percent of the centre, and a point that runs
 //!    further is trading off against the poses and the distortion rather than being measured.
 //!    Checked on the probe and again after the refinement itself.
-//! 3. The refinement itself is then exactly `Final`'s: COLMAP's iterated global refinement
+//! 3. At least one freed principal point must move by more than
+//!    [`MapperOptions::pp_min_shift_deg`] (default 0.05 deg) seen from the camera centre,
+//!    `atan(shift / focal)`, also checked on both: a shift that small changes no ray by more
+//!    than the poses already absorb, while the systematic part of real residuals (resampling,
+//!    SIFT's own bias) can make it significant on thousands of observations and it then trades
+//!    off against the rotations. On the synthetic 12 MP turntable (true point centred) the
+//!    probe kept a 1.6 px (0.02 deg) move whose drop passed the first test, and the rotation
+//!    error against the truth went from 0.006 / 0.013 to 0.023 / 0.033 deg (mean / max).
+//!    Real principal points that matter sit 0.3-2 deg off the centre (temple 0.48, fountain
+//!    0.54 deg from the start).
+//! 4. The refinement itself is then exactly `Final`'s: COLMAP's iterated global refinement
 //!    (BA, filtering, retriangulation) with the freed principal points, from the model as it
 //!    was before the probe.
 //!
@@ -33,6 +43,8 @@ use sherd_raster::{Camera, Rigid3};
 pub(super) const MIN_DROP_PER_PARAMETER: f64 = 10.0;
 /// Default of [`MapperOptions::pp_max_shift_rel_diagonal`].
 pub(super) const MAX_SHIFT_REL_DIAGONAL: f64 = 0.05;
+/// Default of [`MapperOptions::pp_min_shift_deg`].
+pub(super) const MIN_SHIFT_DEG: f64 = 0.05;
 /// Iterations of each BA of the last refinement (as the mapper's last global refinement).
 const MAX_ITERATIONS: usize = 100;
 
@@ -45,6 +57,8 @@ pub enum PrincipalPointOutcome {
     NotSignificant,
     /// Reverted: a principal point left its image or moved further than allowed.
     Implausible,
+    /// Reverted: no principal point moved by more than [`MapperOptions::pp_min_shift_deg`].
+    Negligible,
     /// Reverted: a bundle adjustment of the refinement failed.
     Failed,
     /// Nothing to refine: no camera with two or more registered images whose intrinsics are
@@ -64,12 +78,19 @@ pub struct PrincipalPointShift {
     /// The largest shift allowed, pixels ([`MapperOptions::pp_max_shift_rel_diagonal`] times
     /// the image diagonal).
     pub max_shift: f64,
+    /// The camera's mean focal length at the start, pixels (for the shift's angle).
+    pub focal: f64,
 }
 
 impl PrincipalPointShift {
     /// Distance from `start` to `refined`, pixels.
     pub fn shift(&self) -> f64 {
         (self.refined[0] - self.start[0]).hypot(self.refined[1] - self.start[1])
+    }
+
+    /// The shift's angle seen from the camera centre, `atan(shift / focal)`, degrees.
+    pub fn shift_deg(&self) -> f64 {
+        (self.shift() / self.focal).atan().to_degrees()
     }
 }
 
@@ -101,6 +122,7 @@ impl std::fmt::Display for PrincipalPointReport {
                 PrincipalPointOutcome::Kept => "kept",
                 PrincipalPointOutcome::NotSignificant => "reverted (cost drop not significant)",
                 PrincipalPointOutcome::Implausible => "reverted (moved implausibly far)",
+                PrincipalPointOutcome::Negligible => "reverted (moved too little to matter)",
                 PrincipalPointOutcome::Failed => "reverted (bundle adjustment failed)",
                 PrincipalPointOutcome::NoCamera => return f.write_str(
                     "principal point held (no camera with two or more images and free intrinsics)",
@@ -115,12 +137,13 @@ impl std::fmt::Display for PrincipalPointReport {
         for s in &self.cameras {
             write!(
                 f,
-                "; camera {} ({:.1}, {:.1}) -> ({:.1}, {:.1})",
+                "; camera {} ({:.1}, {:.1}) -> ({:.1}, {:.1}), {:.3} deg",
                 s.camera + 1,
                 s.start[0],
                 s.start[1],
                 s.refined[0],
-                s.refined[1]
+                s.refined[1],
+                s.shift_deg()
             )?;
         }
         Ok(())
@@ -199,11 +222,13 @@ fn refine_auto(state: &mut State, options: &MapperOptions) -> PrincipalPointRepo
                 let camera = &state.cameras[c];
                 let start = principal_point(camera).unwrap_or_default();
                 let diagonal = (camera.width as f64).hypot(camera.height as f64);
+                let (fx, fy) = camera.focal_lengths();
                 PrincipalPointShift {
                     camera: c,
                     start,
                     refined: start,
                     max_shift: options.pp_max_shift_rel_diagonal * diagonal,
+                    focal: 0.5 * (fx + fy),
                 }
             })
             .collect(),
@@ -255,12 +280,18 @@ fn decide(
     if !plausible(state, report) {
         return Ok(PrincipalPointOutcome::Implausible);
     }
+    if negligible(report, options) {
+        return Ok(PrincipalPointOutcome::Negligible);
+    }
     // The refinement proper starts from the model before the probe, as `Final` does.
     restore(state, before);
     state.global_refinement(options, MAX_ITERATIONS)?;
     record_refined(state, report);
     if !plausible(state, report) {
         return Ok(PrincipalPointOutcome::Implausible);
+    }
+    if negligible(report, options) {
+        return Ok(PrincipalPointOutcome::Negligible);
     }
     Ok(PrincipalPointOutcome::Kept)
 }
@@ -299,6 +330,15 @@ fn plausible(state: &State, report: &PrincipalPointReport) -> bool {
         .cameras
         .iter()
         .all(|s| principal_point_inside(&state.cameras[s.camera]) && s.shift() <= s.max_shift)
+}
+
+/// No freed principal point moved by more than the least shift that matters. Written so that a
+/// NaN shift counts as negligible.
+fn negligible(report: &PrincipalPointReport, options: &MapperOptions) -> bool {
+    !report
+        .cameras
+        .iter()
+        .any(|s| s.shift_deg() > options.pp_min_shift_deg)
 }
 
 /// Cameras whose principal point `Auto` frees: a principal point in the model, two or more
