@@ -1,7 +1,7 @@
 //! Coarse-mesh masks: against an analytic box seen by synthetic cameras, the bounding-box crop,
 //! the file layout `densify --masks` reads, and the Sceaux castle model.
 
-use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
+use nalgebra::{Point2, Point3, Vector3};
 use sherd_mvs::masks::{
     coarse_masks, coarse_masks_of_model, mask_path, write_masks, CoarseSurface, MaskInput,
     MaskOptions, MaskView,
@@ -10,17 +10,14 @@ use sherd_raster::{Camera, CameraModelId, Rigid3};
 
 /// A camera at `centre` looking at the origin.
 fn look_at(centre: Vector3<f64>) -> Rigid3 {
-    let z = (-centre).normalize();
-    let up = if z.y.abs() > 0.9 {
+    let z = centre.normalize();
+    // Image down along world y (x for a view along y).
+    let down = if z.y.abs() > 0.9 {
         Vector3::x()
     } else {
         Vector3::y()
     };
-    let x = up.cross(&z).normalize();
-    let y = z.cross(&x);
-    let r = nalgebra::Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-    let rotation = UnitQuaternion::from_matrix(&r);
-    Rigid3::new(rotation, -(rotation * centre))
+    Rigid3::look_at(&centre.into(), &Point3::origin(), &-down).expect("not along down")
 }
 
 /// Points on the surface of the box [-1, 1]^3 (a grid on each face) seen by every view,

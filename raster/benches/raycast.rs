@@ -5,20 +5,12 @@
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, Vector3};
 use sherd_raster::raycast::{PerspectiveView, RayCaster};
 use sherd_raster::{Camera, CameraModelId, Mesh, Rigid3};
 
 fn look_at(centre: Point3<f64>, target: Point3<f64>, up: Vector3<f64>) -> Rigid3 {
-    let z = (target - centre).normalize();
-    let x = (-up).cross(&z).normalize();
-    let y = z.cross(&x);
-    let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Rigid3 {
-        rotation,
-        translation: -(rotation * centre.coords),
-    }
+    Rigid3::look_at(&centre, &target, &up).expect("a view that is not along up")
 }
 
 /// A bumpy UV sphere with `2 * rings * segments` triangles.

@@ -109,6 +109,24 @@ impl Rigid3 {
         }
     }
 
+    /// `cam_from_world` of a camera at `centre` looking at `target`, with `up` pointing up in
+    /// the image (COLMAP's camera frame: x right, y down, z forward). `None` when `target` is
+    /// `centre` or the view direction is parallel to `up`.
+    pub fn look_at(centre: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Option<Self> {
+        let z = (target - centre).try_normalize(1e-12)?;
+        // y (down) = -up made orthogonal to z, so x = y x z = z x up.
+        let x = z.cross(up).try_normalize(1e-12)?;
+        let y = z.cross(&x);
+        // Rows: the camera's axes in world coordinates.
+        let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+        let rotation =
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r));
+        Some(Self {
+            rotation,
+            translation: -(rotation * centre.coords),
+        })
+    }
+
     /// For a `cam_from_world` pose: the camera centre in the world frame (`-R^T t`).
     pub fn centre(&self) -> Point3<f64> {
         Point3::from(-(self.rotation.inverse() * self.translation))

@@ -1,21 +1,12 @@
 //! BVH ray casting against brute-force f64 Möller-Trumbore over all triangles, on procedural
 //! meshes (with distorted cameras) and on the Stanford bunny (pinhole cameras).
 
-use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use sherd_raster::raycast::{PerspectiveView, RayCaster, View};
 use sherd_raster::{Camera, CameraModelId, Mesh, OrthoCamera, Rigid3};
 
-/// cam_from_world of a camera at `centre` looking at `target`, image y pointing along -`up`.
 fn look_at(centre: Point3<f64>, target: Point3<f64>, up: Vector3<f64>) -> Rigid3 {
-    let z = (target - centre).normalize();
-    let x = (-up).cross(&z).normalize();
-    let y = z.cross(&x);
-    let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Rigid3 {
-        rotation,
-        translation: -(rotation * centre.coords),
-    }
+    Rigid3::look_at(&centre, &target, &up).expect("a view that is not along up")
 }
 
 /// f64 Möller-Trumbore: (t, u, v) of a hit with t > 0.

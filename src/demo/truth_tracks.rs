@@ -5,7 +5,8 @@
 
 use std::collections::HashMap;
 
-use nalgebra::{Matrix4, Point2, Vector2, Vector3, Vector4};
+use nalgebra::{Point2, Vector2};
+use sherd_sfm::geometry::triangulate_multi_view;
 use sherd_sfm::model::Reconstruction;
 use sherd_synth::{Silhouette, SynthView};
 
@@ -26,25 +27,6 @@ pub struct TrueTrackStats {
     pub mean_signed_px: Vector2<f64>,
 }
 
-/// Linear (DLT) triangulation from rays: `cam_from_world` rows and normalised image points.
-fn triangulate(obs: &[(nalgebra::Matrix3x4<f64>, Vector2<f64>)]) -> Option<Vector3<f64>> {
-    let mut ata = Matrix4::<f64>::zeros();
-    for (p, xy) in obs {
-        for row in [p.row(0) - p.row(2) * xy.x, p.row(1) - p.row(2) * xy.y] {
-            let r = Vector4::new(row[0], row[1], row[2], row[3]);
-            ata += r * r.transpose();
-        }
-    }
-    let eig = ata.symmetric_eigen();
-    let (k, _) = eig
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let h = eig.eigenvectors.column(k);
-    (h[3].abs() > 1e-12).then(|| Vector3::new(h[0], h[1], h[2]) / h[3])
-}
-
 /// `ours` moved into the truth's frame: every image of a scene view gets its true pose, every
 /// track is re-triangulated with the true cameras (tracks that cannot be are dropped).
 pub fn with_true_cameras(views: &[SynthView], ours: &Reconstruction) -> Reconstruction {
@@ -61,7 +43,7 @@ pub fn with_true_cameras(views: &[SynthView], ours: &Reconstruction) -> Reconstr
     }
     let mut drop = Vec::new();
     for (id, point) in out.points3d.iter_mut() {
-        let rays: Vec<_> = point
+        let (cams_from_world, points): (Vec<_>, Vec<_>) = point
             .track
             .iter()
             .filter_map(|e| {
@@ -73,10 +55,10 @@ pub fn with_true_cameras(views: &[SynthView], ours: &Reconstruction) -> Reconstr
                     view.camera.cam_from_img(xy).coords,
                 ))
             })
-            .collect();
-        match triangulate(&rays) {
-            Some(x) if rays.len() >= 2 => point.xyz = x.into(),
-            _ => drop.push(*id),
+            .unzip();
+        match triangulate_multi_view(&cams_from_world, &points) {
+            Some(x) => point.xyz = x.into(),
+            None => drop.push(*id),
         }
     }
     for id in drop {
@@ -121,7 +103,7 @@ pub fn true_track_stats(
         if observed.len() < 2 {
             continue;
         }
-        let rays: Vec<_> = observed
+        let (cams_from_world, points): (Vec<_>, Vec<_>) = observed
             .iter()
             .map(|&(v, xy)| {
                 let view = &views[v];
@@ -130,8 +112,8 @@ pub fn true_track_stats(
                     view.camera.cam_from_img(xy).coords,
                 )
             })
-            .collect();
-        let Some(x) = triangulate(&rays) else {
+            .unzip();
+        let Some(x) = triangulate_multi_view(&cams_from_world, &points) else {
             continue;
         };
         tracks += 1;

@@ -2,7 +2,7 @@
 //! from views on an orbit around the object.
 
 use image::RgbImage;
-use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use sherd_raster::raycast::RayCaster;
 use sherd_raster::{Camera, CameraModelId, Mesh, Rigid3};
@@ -51,22 +51,12 @@ pub fn orbit_views(
         .collect()
 }
 
-/// cam_from_world of a camera at `eye` looking at `target` (COLMAP: x right, y down, z ahead).
+/// cam_from_world of a camera at `eye` looking at `target`; a view along `up` takes the world x
+/// axis as its up instead, and a degenerate one (`eye` on `target`) the identity.
 fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Rigid3 {
-    let z = (target - eye)
-        .try_normalize(1e-12)
-        .unwrap_or_else(Vector3::z);
-    // Right-handed with y = down: x = y × z = z × up, then y = z × x.
-    let mut x = z.cross(up);
-    if x.norm() < 1e-9 {
-        x = z.cross(&Vector3::x());
-    }
-    let x = x.normalize();
-    let y = z.cross(&x);
-    // Rows are the camera axes in world coordinates.
-    let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-    let rotation = UnitQuaternion::from_matrix(&r);
-    Rigid3::new(rotation, -(rotation * eye.coords))
+    Rigid3::look_at(eye, target, up)
+        .or_else(|| Rigid3::look_at(eye, target, &Vector3::x()))
+        .unwrap_or_default()
 }
 
 /// Centre (median per axis) and radius (90th percentile distance) of points: robust to the

@@ -1,7 +1,7 @@
 //! Turntable camera rings (D5.3 §2: 8 elevations x 24 azimuths over +-45 degrees), every camera
 //! looking at the object centre (the world origin) with world +z up.
 
-use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, Vector3};
 use sherd_raster::{Camera, CameraModelId, Rigid3};
 
 use crate::SynthError;
@@ -124,20 +124,6 @@ impl SynthView {
     }
 }
 
-/// The pose of a camera at `centre` looking at `target`, with `up` pointing up in the image
-/// (COLMAP frame: x right, y down, z forward).
-pub fn look_at(centre: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Option<Rigid3> {
-    let z = (target - centre).try_normalize(1e-12)?;
-    let x = z.cross(up).try_normalize(1e-12)?;
-    let y = z.cross(&x);
-    let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Some(Rigid3 {
-        rotation,
-        translation: -(rotation * centre.coords),
-    })
-}
-
 /// Cameras on the turntable ring, elevation-major (all azimuths of the lowest ring first).
 pub fn turntable_views(spec: &TurntableSpec) -> Result<Vec<SynthView>, SynthError> {
     if spec.elevations == 0 || spec.azimuths == 0 {
@@ -171,7 +157,7 @@ pub fn turntable_views(spec: &TurntableSpec) -> Result<Vec<SynthView>, SynthErro
                 (spec.azimuth_offset_deg + 360.0 * a as f64 / spec.azimuths as f64).to_radians();
             let centre =
                 Point3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()) * spec.radius;
-            let cam_from_world = look_at(&centre, &Point3::origin(), &Vector3::z())
+            let cam_from_world = Rigid3::look_at(&centre, &Point3::origin(), &Vector3::z())
                 .ok_or_else(|| SynthError::InvalidSpec("degenerate camera orientation".into()))?;
             views.push(SynthView {
                 name: format!("el{e:02}_az{a:03}.png"),

@@ -10,9 +10,9 @@ use nalgebra::{Point3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sherd_raster::raycast::RayCaster;
-use sherd_raster::Mesh;
+use sherd_raster::{Mesh, Rigid3};
 
-use crate::cameras::{look_at, CameraSpec, SynthView};
+use crate::cameras::{CameraSpec, SynthView};
 use crate::render::{Light, RenderOptions, Renderer, BACKGROUND_LABEL};
 use crate::texture::RegionMap;
 use crate::SynthError;
@@ -208,7 +208,7 @@ impl HsiSpec {
         );
         let centre =
             Point3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()) * self.distance;
-        let cam_from_world = look_at(&centre, &Point3::origin(), &Vector3::z())
+        let cam_from_world = Rigid3::look_at(&centre, &Point3::origin(), &Vector3::z())
             .ok_or_else(|| SynthError::InvalidSpec("degenerate HSI camera orientation".into()))?;
         Ok(SynthView {
             name: name.to_string(),
