@@ -10,7 +10,7 @@ use clap::{Args, Subcommand};
 use sherd::pipeline::progress;
 use sherd::pipeline::run::{
     batch::batch_plan, batch::run_batch_adjusted, mvs_stages, run_artefact_using, Progress,
-    RunConfig, RunSummary, StageReport, STAGES,
+    RunConfig, RunSummary, Stage, StageReport, STAGES,
 };
 
 #[derive(Args)]
@@ -172,7 +172,8 @@ pub fn run_run(args: RunArgs) -> anyhow::Result<()> {
             config.as_ref(),
             &bars,
             None,
-            args.last_stage.as_deref(),
+            // The parser admits only the folder names of STAGES.
+            args.last_stage.as_deref().and_then(Stage::parse),
         );
         bars.finish();
         let summary = result?;

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use clap::Args;
 use sherd::pipeline::progress;
-use sherd::pipeline::run::{Progress, RunConfig, StageReport};
+use sherd::pipeline::run::{Progress, RunConfig, Stage, StageReport};
 use sherd::pipeline::watch::{watch_artefact, WatchOptions};
 
 #[derive(Args)]
@@ -106,7 +106,7 @@ pub fn run_watch(args: WatchArgs) -> anyhow::Result<()> {
         settle: Duration::from_secs_f64(args.settle),
         until: args.until,
         idle: args.idle.map(Duration::from_secs_f64),
-        last_stage: args.sparse_only.then(|| "02_sparse".to_string()),
+        last_stage: args.sparse_only.then_some(Stage::Sparse),
         end_capture,
     };
     let watch_progress = WatchProgress {

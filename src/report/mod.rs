@@ -19,7 +19,7 @@ use std::path::Path;
 use anyhow::Context;
 use nalgebra::{Point3, Vector3};
 
-use crate::pipeline::run::stage::{Plan, StageOutput, StageReport};
+use crate::pipeline::run::stage::{Plan, Stage, StageOutput, StageReport};
 use crate::pipeline::run::{Ctx, RunSummary};
 
 /// GLBs up to this size are embedded in report.html (base64) so the viewer works from a file.
@@ -56,8 +56,8 @@ enum Subject {
 
 fn subject(ctx: &Ctx) -> anyhow::Result<Option<Subject>> {
     for (stage, rel, what) in [
-        ("07_texture", "textured.glb", "textured mesh"),
-        ("06_mesh", "mesh.ply", "mesh"),
+        (Stage::Texture, "textured.glb", "textured mesh"),
+        (Stage::Mesh, "mesh.ply", "mesh"),
     ] {
         if let Some(p) = ctx.output(stage, rel) {
             let mesh = sherd_raster::io::read_mesh(&p)
@@ -65,7 +65,7 @@ fn subject(ctx: &Ctx) -> anyhow::Result<Option<Subject>> {
             return Ok(Some(Subject::Mesh(mesh, what)));
         }
     }
-    if let Some(p) = ctx.output("05_densify", "fused.ply") {
+    if let Some(p) = ctx.output(Stage::Densify, "fused.ply") {
         let cloud = sherd_raster::io::ply::read_point_cloud(&p)?;
         return Ok(Some(Subject::Points(
             cloud.positions,
@@ -130,11 +130,11 @@ pub struct Hotspot {
 /// Targets from the reports of stage 10 (points are in cm there; the model is in model units).
 fn hotspots(ctx: &Ctx) -> Vec<Hotspot> {
     let mut out = Vec::new();
-    let Some(record) = ctx.runner.record("10_targets") else {
+    let Some(record) = ctx.runner.record(Stage::Targets) else {
         return out;
     };
     let units = ctx.config().targets.units_per_cm;
-    let folder = ctx.runner.folder("10_targets");
+    let folder = ctx.runner.folder(Stage::Targets);
     let arr3 = |v: &serde_json::Value| -> Option<[f64; 3]> {
         let a = v.as_array()?;
         Some([
@@ -199,13 +199,13 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
         .collect();
     let mut inputs = BTreeMap::new();
     for s in &summary.stages {
-        if ctx.runner.record(&s.name).is_some() {
-            ctx.runner.upstream(&s.name, &mut inputs)?;
+        if ctx.runner.record(s.stage).is_some() {
+            ctx.runner.upstream(s.stage, &mut inputs)?;
         }
     }
     let options = serde_json::json!({"report": cfg, "table": table.iter().map(|r| (&r.name, &r.status)).collect::<Vec<_>>()});
     ctx.runner
-        .run("12_report", &options, inputs, Plan::Run, |dir| {
+        .run(Stage::Report, &options, inputs, Plan::Run, |dir| {
             let pictures = dir.join("pictures");
             std::fs::create_dir_all(&pictures)
                 .with_context(|| format!("cannot create {}", pictures.display()))?;
@@ -244,7 +244,7 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                     }
                 }
             }
-            let mut copy = |stage: &str, rel: &str, caption: String| -> anyhow::Result<()> {
+            let mut copy = |stage: Stage, rel: &str, caption: String| -> anyhow::Result<()> {
                 if let Some(src) = ctx.output(stage, rel) {
                     let name = format!("pictures/{}", rel.replace('/', "_"));
                     sherd_io::copy_atomic(&src, &dir.join(&name))?;
@@ -256,31 +256,31 @@ pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<St
                 }
                 Ok(())
             };
-            copy("01_pseudo_rgb", "hsi_rgb.png", "HSI pseudo-RGB".into())?;
+            copy(Stage::PseudoRgb, "hsi_rgb.png", "HSI pseudo-RGB".into())?;
             let mask = ctx
                 .runner
-                .record("09_clustering")
+                .record(Stage::Clustering)
                 .and_then(|r| r.notes["mask"].as_str().map(str::to_string))
                 .unwrap_or_else(|| "unknown".into());
             copy(
-                "09_clustering",
+                Stage::Clustering,
                 "clusters.png",
                 format!("HSI cluster map (mask: {mask})"),
             )?;
             copy(
-                "09_clustering",
+                Stage::Clustering,
                 "mask.png",
                 format!("HSI artefact mask ({mask})"),
             )?;
-            if let Some(record) = ctx.runner.record("10_targets") {
+            if let Some(record) = ctx.runner.record(Stage::Targets) {
                 for rel in record.outputs.keys().filter(|k| k.ends_with(".png")) {
-                    copy("10_targets", rel, format!("targets: {rel}"))?;
+                    copy(Stage::Targets, rel, format!("targets: {rel}"))?;
                 }
             }
             let spots = hotspots(ctx);
             let glb = ctx
-                .output("11_enriched", "enriched.glb")
-                .or_else(|| ctx.output("07_texture", "textured.glb"));
+                .output(Stage::Enriched, "enriched.glb")
+                .or_else(|| ctx.output(Stage::Texture, "textured.glb"));
             let viewer = match &glb {
                 Some(g) => {
                     let size = std::fs::metadata(g).map(|m| m.len()).unwrap_or(u64::MAX);

@@ -20,11 +20,11 @@ use sherd_targets::report::{RamanReport, XrfReport};
 use super::hsi_stages::single_camera;
 use super::projection::vertex_pixels;
 use super::sfm_stages::HSI_IMAGE_NAME;
-use super::stage::{Plan, StageOutput, StageReport};
+use super::stage::{Plan, Stage, StageOutput, StageReport};
 use super::Ctx;
 
 /// Folder name of the stage.
-pub const STAGE: &str = "11_enriched";
+pub const STAGE: Stage = Stage::Enriched;
 
 fn read_texture(path: &Path) -> anyhow::Result<Texture> {
     let img = image::open(path)
@@ -161,7 +161,7 @@ fn marker_groups(t: &Targets) -> Vec<MarkerGroup> {
 }
 
 pub(crate) fn enriched(ctx: &Ctx, target_jsons: &[PathBuf]) -> anyhow::Result<StageReport> {
-    let Some(glb) = ctx.output("07_texture", "textured.glb") else {
+    let Some(glb) = ctx.output(Stage::Texture, "textured.glb") else {
         return ctx.runner.run(
             STAGE,
             &(),
@@ -172,22 +172,22 @@ pub(crate) fn enriched(ctx: &Ctx, target_jsons: &[PathBuf]) -> anyhow::Result<St
     };
     let mut inputs = BTreeMap::new();
     for stage in [
-        "01_pseudo_rgb",
-        "07_texture",
-        "08_hsi_camera",
-        "09_clustering",
-        "10_targets",
+        Stage::PseudoRgb,
+        Stage::Texture,
+        Stage::HsiCamera,
+        Stage::Clustering,
+        Stage::Targets,
     ] {
         if ctx.runner.record(stage).is_some() {
             ctx.runner.upstream(stage, &mut inputs)?;
         }
     }
     let camera_dir = ctx
-        .output("08_hsi_camera", "colmap/cameras.txt")
+        .output(Stage::HsiCamera, "colmap/cameras.txt")
         .and_then(|p| p.parent().map(Path::to_path_buf));
-    let labels = ctx.output("09_clustering", "labels.png");
-    let clusters = ctx.output("09_clustering", "clusters.png");
-    let pseudo_rgb = ctx.output("01_pseudo_rgb", HSI_IMAGE_NAME);
+    let labels = ctx.output(Stage::Clustering, "labels.png");
+    let clusters = ctx.output(Stage::Clustering, "clusters.png");
+    let pseudo_rgb = ctx.output(Stage::PseudoRgb, HSI_IMAGE_NAME);
     let name = ctx.artefact.name.clone();
     ctx.runner.run(STAGE, &(), inputs, Plan::Run, |dir| {
         let mesh: Mesh = read_gltf(&glb).with_context(|| format!("reading {}", glb.display()))?;

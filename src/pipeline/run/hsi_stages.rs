@@ -11,10 +11,10 @@ use sherd_sfm::model::{read_model, write_model, CameraRecord, ModelFormat, Recon
 use super::artefact::HsiInput;
 use super::hsi_mask::{derived_mask, mesh_silhouette, supplied_mask, HsiMask, MaskSource};
 use super::sfm_stages::HSI_IMAGE_NAME;
-use super::stage::{hash_file, Plan, StageOutput, StageReport};
+use super::stage::{hash_file, Plan, Stage, StageOutput, StageReport};
 use super::Ctx;
 
-fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
+fn skip(ctx: &Ctx, stage: Stage, plan: Plan) -> anyhow::Result<StageReport> {
     ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
         Ok(StageOutput::default())
     })
@@ -102,7 +102,7 @@ pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(hsi) = &ctx.artefact.hsi else {
         return skip(
             ctx,
-            "01_pseudo_rgb",
+            Stage::PseudoRgb,
             Plan::Skip("no HSI capture in hsi/".into()),
         );
     };
@@ -112,7 +112,7 @@ pub fn pseudo_rgb(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let options =
         serde_json::json!({"wavelengths_nm": wavelengths, "band_halfwidth_nm": halfwidth});
     ctx.runner
-        .run("01_pseudo_rgb", &options, inputs, Plan::Run, |dir| {
+        .run(Stage::PseudoRgb, &options, inputs, Plan::Run, |dir| {
             let c = open_cube(hsi, &OpenOptions::default())?;
             let opts = sherd_segment::rgb::RgbOptions {
                 wavelengths_nm: wavelengths,
@@ -137,7 +137,7 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(hsi) = &ctx.artefact.hsi else {
         return skip(
             ctx,
-            "09_clustering",
+            Stage::Clustering,
             Plan::Skip("no HSI capture in hsi/".into()),
         );
     };
@@ -148,14 +148,14 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     }
     let hsi_cfg = ctx.config().hsi.clone();
     // Without a supplied mask, the mesh and the HSI camera give one (see `hsi_mask`).
-    let mesh_path = ctx.output("06_mesh", "mesh.ply");
+    let mesh_path = ctx.output(Stage::Mesh, "mesh.ply");
     let camera_dir = ctx
-        .output("08_hsi_camera", "colmap/cameras.txt")
+        .output(Stage::HsiCamera, "colmap/cameras.txt")
         .and_then(|p| p.parent().map(Path::to_path_buf));
     let geometry = match (&mask_path, &mesh_path, &camera_dir) {
         (None, Some(m), Some(c)) if matches!(hsi_cfg.mask.as_str(), "auto" | "mesh") => {
-            ctx.runner.upstream("06_mesh", &mut inputs)?;
-            ctx.runner.upstream("08_hsi_camera", &mut inputs)?;
+            ctx.runner.upstream(Stage::Mesh, &mut inputs)?;
+            ctx.runner.upstream(Stage::HsiCamera, &mut inputs)?;
             Some((m.clone(), c.clone()))
         }
         _ => None,
@@ -163,7 +163,7 @@ pub fn clustering(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let recipe = hsi_cfg.recipe.clone();
     let options = serde_json::json!({"recipe": recipe, "mask": hsi_cfg.mask, "mask_erosion_px": hsi_cfg.mask_erosion_px});
     ctx.runner
-        .run("09_clustering", &options, inputs, Plan::Run, |dir| {
+        .run(Stage::Clustering, &options, inputs, Plan::Run, |dir| {
             let c = open_cube(hsi, &OpenOptions::default())?;
             let opts = ClusterOptions::for_recipe(if recipe == "reference" {
                 Recipe::Reference
@@ -301,15 +301,15 @@ fn hsi_from_model(model: &Path) -> anyhow::Result<Option<Reconstruction>> {
 
 pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
     if ctx.artefact.hsi.is_none() {
-        return skip(ctx, "08_hsi_camera", Plan::Skip("no HSI capture".into()));
+        return skip(ctx, Stage::HsiCamera, Plan::Skip("no HSI capture".into()));
     }
     let Some(model) = ctx.model_dir() else {
-        return skip(ctx, "08_hsi_camera", Plan::Skip("no sparse model".into()));
+        return skip(ctx, Stage::HsiCamera, Plan::Skip("no sparse model".into()));
     };
     let Some(hsi_rec) = hsi_from_model(&model)? else {
         return skip(
             ctx,
-            "08_hsi_camera",
+            Stage::HsiCamera,
             Plan::Skip(
                 "SfM did not register the HSI image; 10_targets registers it from the cluster silhouette"
                     .into(),
@@ -317,23 +317,23 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
         );
     };
     let mut inputs = BTreeMap::new();
-    ctx.runner.upstream("02_sparse", &mut inputs)?;
+    ctx.runner.upstream(Stage::Sparse, &mut inputs)?;
     inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
     // With a mesh, a band range of the cube is projected onto it (D5.3 §3.5).
-    let mesh_path = ctx.output("06_mesh", "mesh.ply");
+    let mesh_path = ctx.output(Stage::Mesh, "mesh.ply");
     let hsi = ctx.artefact.hsi.clone();
     if mesh_path.is_some() {
-        ctx.runner.upstream("06_mesh", &mut inputs)?;
+        ctx.runner.upstream(Stage::Mesh, &mut inputs)?;
         if let Some(h) = &hsi {
             inputs.extend(hsi_inputs(h)?);
         }
     }
     let range = ctx.config().hsi.projection_range_nm;
     // Guided re-registration needs the mesh, the pseudo-RGB image and the photos.
-    let hsi_rgb = ctx.output("01_pseudo_rgb", HSI_IMAGE_NAME);
+    let hsi_rgb = ctx.output(Stage::PseudoRgb, HSI_IMAGE_NAME);
     let guided = match (&mesh_path, &hsi_rgb) {
         (Some(_), Some(_)) if ctx.config().hsi.guided_registration => {
-            ctx.runner.upstream("01_pseudo_rgb", &mut inputs)?;
+            ctx.runner.upstream(Stage::PseudoRgb, &mut inputs)?;
             ctx.runner.photo_inputs(&mut inputs);
             Some(super::hsi_register::GuidedOptions::default())
         }
@@ -341,7 +341,7 @@ pub fn hsi_camera(ctx: &Ctx) -> anyhow::Result<StageReport> {
     };
     let options = serde_json::json!({"projection_range_nm": range, "guided": guided.as_ref().map(|o| format!("{o:?}"))});
     let mut hsi_rec = hsi_rec;
-    ctx.runner.run("08_hsi_camera", &options, inputs, Plan::Run, |dir| {
+    ctx.runner.run(Stage::HsiCamera, &options, inputs, Plan::Run, |dir| {
         let mut guided_notes = serde_json::Value::Null;
         if let (Some(opts), Some(mesh_path), Some(rgb)) = (&guided, &mesh_path, &hsi_rgb) {
             let mesh = sherd_raster::io::read_mesh(mesh_path)?;
@@ -457,33 +457,33 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
     use sherd_targets::{select_targets, HsiCamera, LabelImage, MeshDescriptors, TargetOptions};
 
     if ctx.artefact.hsi.is_none() {
-        return skip(ctx, "10_targets", Plan::Skip("no HSI capture".into()));
+        return skip(ctx, Stage::Targets, Plan::Skip("no HSI capture".into()));
     }
-    let Some(mesh_path) = ctx.output("06_mesh", "mesh.ply") else {
-        return skip(ctx, "10_targets", Plan::Skip("no mesh".into()));
+    let Some(mesh_path) = ctx.output(Stage::Mesh, "mesh.ply") else {
+        return skip(ctx, Stage::Targets, Plan::Skip("no mesh".into()));
     };
     let cfg = ctx.config().targets.clone();
     if cfg.units_per_cm <= 0.0 {
         return skip(
             ctx,
-            "10_targets",
+            Stage::Targets,
             Plan::Skip("model scale unknown: set targets.units_per_cm in sherd.toml".into()),
         );
     }
     let camera_dir = ctx
-        .output("08_hsi_camera", "colmap/cameras.txt")
+        .output(Stage::HsiCamera, "colmap/cameras.txt")
         .and_then(|p| p.parent().map(Path::to_path_buf));
-    let labels_path = ctx.output("09_clustering", "labels.png");
+    let labels_path = ctx.output(Stage::Clustering, "labels.png");
     if camera_dir.is_none() && labels_path.is_none() {
         return skip(
             ctx,
-            "10_targets",
+            Stage::Targets,
             Plan::Skip("no HSI camera and no cluster labels to register it".into()),
         );
     }
     let mut inputs = BTreeMap::new();
-    ctx.runner.upstream("06_mesh", &mut inputs)?;
-    for stage in ["09_clustering", "08_hsi_camera"] {
+    ctx.runner.upstream(Stage::Mesh, &mut inputs)?;
+    for stage in [Stage::Clustering, Stage::HsiCamera] {
         if ctx.runner.record(stage).is_some() {
             ctx.runner.upstream(stage, &mut inputs)?;
         }
@@ -494,7 +494,7 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let name = ctx.artefact.name.clone();
     let robot_path = ctx.artefact.robot_path.clone();
     ctx.runner
-        .run("10_targets", &cfg, inputs, Plan::Run, |dir| {
+        .run(Stage::Targets, &cfg, inputs, Plan::Run, |dir| {
             let mesh = sherd_raster::io::read_mesh(&mesh_path)
                 .with_context(|| format!("reading {}", mesh_path.display()))?;
             let desc = MeshDescriptors::compute(&mesh, cfg.units_per_cm)?;
@@ -523,7 +523,7 @@ pub fn targets(ctx: &Ctx) -> anyhow::Result<StageReport> {
             let (margin, margin_source) = if cfg.raman_margin_px >= 0.0 {
                 (cfg.raman_margin_px, "targets.raman_margin_px".to_string())
             } else {
-                raman_margin(source, ctx.runner.record("08_hsi_camera").map(|r| r.notes))
+                raman_margin(source, ctx.runner.record(Stage::HsiCamera).map(|r| r.notes))
             };
             options.raman.margin_px = margin;
             let robot_from_model = robot_path

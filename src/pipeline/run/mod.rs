@@ -41,25 +41,20 @@ pub use batch::{run_batch, BatchItem};
 pub use config::RunConfig;
 pub use hsi_stages::{open_cube, Cube};
 pub use sfm_stages::{hsi_sparse_image, initial_camera_for, sparse_options, HSI_IMAGE_NAME};
-pub use stage::{StageReport, StageStatus};
+pub use stage::{Stage, StageReport, StageStatus};
 
 use stage::StageRunner;
 
-/// The stage folders in order.
-pub const STAGES: [&str; 12] = [
-    "01_pseudo_rgb",
-    "02_sparse",
-    "03_undistort",
-    "04_masks",
-    "05_densify",
-    "06_mesh",
-    "07_texture",
-    "08_hsi_camera",
-    "09_clustering",
-    "10_targets",
-    "11_enriched",
-    "12_report",
-];
+/// The stage folders in order ([`Stage::folder_name`] of [`Stage::ALL`]).
+pub const STAGES: [&str; 12] = {
+    let mut names = [""; 12];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = Stage::ALL[i].folder_name();
+        i += 1;
+    }
+    names
+};
 
 /// What a run produced: per-stage status and time, and the paths of the main outputs.
 #[derive(Debug, Clone, Default)]
@@ -194,21 +189,18 @@ pub fn run_artefact_with(
 }
 
 /// As [`run_artefact_with`], with the sparse stage's model from `sparse` (when given) and
-/// stopping after the stage `last_stage` (a folder name of [`STAGES`]; `None`: all stages).
+/// stopping after the stage `last_stage` (`None`: all stages).
 pub fn run_artefact_using(
     artefact_dir: &Path,
     out_dir: &Path,
     config: Option<&RunConfig>,
     progress: &dyn Progress,
     sparse: Option<&dyn SparseSource>,
-    last_stage: Option<&str>,
+    last_stage: Option<Stage>,
 ) -> anyhow::Result<RunSummary> {
     let stages = match last_stage {
-        None => &STAGES[..],
-        Some(last) => match STAGES.iter().position(|s| *s == last) {
-            Some(i) => &STAGES[..=i],
-            None => anyhow::bail!("unknown stage {last}; the stages are {}", STAGES.join(", ")),
-        },
+        None => &Stage::ALL[..],
+        Some(last) => &Stage::ALL[..=last as usize],
     };
     let start = Instant::now();
     let artefact = Artefact::discover(artefact_dir, config)?;
@@ -232,8 +224,8 @@ pub fn run_artefact_using(
             control: progress.control().unwrap_or_default(),
             sparse_source: sparse,
         };
-        for (i, name) in stages.iter().enumerate() {
-            progress.stage_started(&artefact.name, name);
+        for (i, &name) in stages.iter().enumerate() {
+            progress.stage_started(&artefact.name, name.folder_name());
             let report = ctx
                 .control
                 .check()
@@ -242,7 +234,7 @@ pub fn run_artefact_using(
                 .map_err(|e| {
                     // The failed stage's and later stages' folders are from an earlier run: move
                     // them aside so nothing in OUT looks current that this run did not make.
-                    let retired = match runner.retire(&STAGES[i..]) {
+                    let retired = match runner.retire(&Stage::ALL[i..]) {
                         Ok(moved) if !moved.is_empty() => format!(
                             "; the earlier outputs of {} were moved to {}",
                             moved.join(", "),
@@ -295,7 +287,7 @@ impl Ctx<'_> {
     }
 
     /// The committed folder of a stage when it produced `rel` (a done or reused stage).
-    pub fn output(&self, stage: &str, rel: &str) -> Option<PathBuf> {
+    pub fn output(&self, stage: Stage, rel: &str) -> Option<PathBuf> {
         let record = self.runner.record(stage)?;
         record
             .outputs
@@ -303,21 +295,20 @@ impl Ctx<'_> {
             .then(|| self.runner.folder(stage).join(rel))
     }
 
-    fn run_stage(&self, name: &str, summary: &mut RunSummary) -> anyhow::Result<StageReport> {
+    fn run_stage(&self, name: Stage, summary: &mut RunSummary) -> anyhow::Result<StageReport> {
         let report = match name {
-            "01_pseudo_rgb" => hsi_stages::pseudo_rgb(self)?,
-            "02_sparse" => sfm_stages::sparse(self)?,
-            "03_undistort" => sfm_stages::undistort(self)?,
-            "04_masks" => mvs_stages::masks(self)?,
-            "05_densify" => mvs_stages::densify(self)?,
-            "06_mesh" => mvs_stages::mesh(self)?,
-            "07_texture" => mvs_stages::texture(self)?,
-            "08_hsi_camera" => hsi_stages::hsi_camera(self)?,
-            "09_clustering" => hsi_stages::clustering(self)?,
-            "10_targets" => hsi_stages::targets(self)?,
-            "11_enriched" => enriched::enriched(self, &summary.target_jsons)?,
-            "12_report" => crate::report::report_stage(self, summary)?,
-            other => anyhow::bail!("unknown stage {other}"),
+            Stage::PseudoRgb => hsi_stages::pseudo_rgb(self)?,
+            Stage::Sparse => sfm_stages::sparse(self)?,
+            Stage::Undistort => sfm_stages::undistort(self)?,
+            Stage::Masks => mvs_stages::masks(self)?,
+            Stage::Densify => mvs_stages::densify(self)?,
+            Stage::Mesh => mvs_stages::mesh(self)?,
+            Stage::Texture => mvs_stages::texture(self)?,
+            Stage::HsiCamera => hsi_stages::hsi_camera(self)?,
+            Stage::Clustering => hsi_stages::clustering(self)?,
+            Stage::Targets => hsi_stages::targets(self)?,
+            Stage::Enriched => enriched::enriched(self, &summary.target_jsons)?,
+            Stage::Report => crate::report::report_stage(self, summary)?,
         };
         let done = matches!(report.status, StageStatus::Done | StageStatus::Reused);
         if done {
@@ -327,19 +318,19 @@ impl Ctx<'_> {
     }
 
     /// Fills the summary's output paths from a finished stage.
-    fn collect_outputs(&self, name: &str, summary: &mut RunSummary) {
+    fn collect_outputs(&self, name: Stage, summary: &mut RunSummary) {
         match name {
-            "02_sparse" => summary.model_dir = self.model_dir(),
-            "05_densify" => summary.fused_cloud = self.output(name, "fused.ply"),
-            "06_mesh" => summary.mesh = self.output(name, "mesh.ply"),
-            "07_texture" => summary.textured_glb = self.output(name, "textured.glb"),
-            "09_clustering" => summary.label_image = self.output(name, "labels.png"),
-            "08_hsi_camera" => {
+            Stage::Sparse => summary.model_dir = self.model_dir(),
+            Stage::Densify => summary.fused_cloud = self.output(name, "fused.ply"),
+            Stage::Mesh => summary.mesh = self.output(name, "mesh.ply"),
+            Stage::Texture => summary.textured_glb = self.output(name, "textured.glb"),
+            Stage::Clustering => summary.label_image = self.output(name, "labels.png"),
+            Stage::HsiCamera => {
                 summary.hsi_camera_dir = self
                     .output(name, "colmap/cameras.txt")
                     .and_then(|p| p.parent().map(Path::to_path_buf))
             }
-            "10_targets" => {
+            Stage::Targets => {
                 if let Some(record) = self.runner.record(name) {
                     summary.target_jsons = record
                         .outputs
@@ -349,15 +340,15 @@ impl Ctx<'_> {
                         .collect();
                 }
             }
-            "11_enriched" => summary.enriched_glb = self.output(name, "enriched.glb"),
-            "12_report" => summary.report_html = self.output(name, "report.html"),
-            _ => {}
+            Stage::Enriched => summary.enriched_glb = self.output(name, "enriched.glb"),
+            Stage::Report => summary.report_html = self.output(name, "report.html"),
+            Stage::PseudoRgb | Stage::Undistort | Stage::Masks => {}
         }
     }
 
     /// The sparse model folder (binary), when the sparse stage is done.
     pub fn model_dir(&self) -> Option<PathBuf> {
-        self.output("02_sparse", "model/images.bin")
+        self.output(Stage::Sparse, "model/images.bin")
             .and_then(|p| p.parent().map(Path::to_path_buf))
     }
 }

@@ -7,11 +7,11 @@ use sherd_sfm::model::read_model;
 
 use super::config::{DensifySection, MeshSection, TextureSection};
 use super::sfm_stages::{dense_inputs, HSI_IMAGE_NAME};
-use super::stage::{Plan, StageOutput, StageReport};
+use super::stage::{Plan, Stage, StageOutput, StageReport};
 use super::Ctx;
 use crate::pipeline::progress::{StageProgress, StepLog};
 
-fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
+fn skip(ctx: &Ctx, stage: Stage, plan: Plan) -> anyhow::Result<StageReport> {
     ctx.runner.run(stage, &(), BTreeMap::new(), plan, |_| {
         Ok(StageOutput::default())
     })
@@ -19,18 +19,18 @@ fn skip(ctx: &Ctx, stage: &str, plan: Plan) -> anyhow::Result<StageReport> {
 
 pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some((model, _, from)) = dense_inputs(ctx) else {
-        return skip(ctx, "04_masks", Plan::Skip("no undistorted model".into()));
+        return skip(ctx, Stage::Masks, Plan::Skip("no undistorted model".into()));
     };
     if !ctx.config().densify.use_masks {
         return skip(
             ctx,
-            "04_masks",
+            Stage::Masks,
             Plan::Skip("densify.use_masks is off".into()),
         );
     }
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream(from, &mut inputs)?;
-    if from == "02_sparse" {
+    if from == Stage::Sparse {
         inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
     }
     // The box (bbox.json, or estimated from the points) is the stage's option.
@@ -44,8 +44,12 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
         densify.min_resolution,
         densify.max_megapixels,
     );
-    ctx.runner
-        .run("04_masks", &(bbox, resolution), inputs, Plan::Run, |dir| {
+    ctx.runner.run(
+        Stage::Masks,
+        &(bbox, resolution),
+        inputs,
+        Plan::Run,
+        |dir| {
             let mut rec = read_model(&model)?;
             rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);
             let options = sherd_mvs::masks::MaskOptions {
@@ -95,7 +99,8 @@ pub(crate) fn masks(ctx: &Ctx) -> anyhow::Result<StageReport> {
             // Inside the stage's partial folder, renamed into place with it.
             sherd_io::write_atomic(&dir.join("masks.json"), &serde_json::to_vec_pretty(&notes)?)?;
             Ok(StageOutput { files, notes })
-        })
+        },
+    )
 }
 
 /// The photos' views of a model (the HSI image is left out: it is not densified).
@@ -109,58 +114,63 @@ pub(crate) fn densify(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some((model, images, from)) = dense_inputs(ctx) else {
         return skip(
             ctx,
-            "05_densify",
+            Stage::Densify,
             Plan::Skip("no undistorted (PINHOLE) model: see 03_undistort".into()),
         );
     };
     let cfg = &ctx.config().densify;
     let mut inputs = BTreeMap::new();
     ctx.runner.upstream(from, &mut inputs)?;
-    if from == "02_sparse" {
+    if from == Stage::Sparse {
         // The photos themselves are the images; the sparse stage hashed them.
         inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
     }
     let mask_dir = ctx
-        .output("04_masks", "masks.json")
+        .output(Stage::Masks, "masks.json")
         .filter(|_| cfg.use_masks)
-        .map(|_| ctx.runner.folder("04_masks").join("masks"));
+        .map(|_| ctx.runner.folder(Stage::Masks).join("masks"));
     if mask_dir.is_some() {
-        ctx.runner.upstream("04_masks", &mut inputs)?;
+        ctx.runner.upstream(Stage::Masks, &mut inputs)?;
     }
-    ctx.runner.run("05_densify", cfg, inputs, Plan::Run, |dir| {
-        let scene = dense_scene(&model)?;
-        let options = densify_options(cfg);
-        let source =
-            sherd_mvs::FolderImages::for_densify(&scene, &images, mask_dir.as_deref(), &options);
-        // Working images and depth maps spill into the stage's partial folder (removed with
-        // the result; a crashed run's leftovers go with the partial folder).
-        let dense = sherd_mvs::densify_from(
-            &scene,
-            &source,
-            &options,
-            &dir.join("scratch"),
-            &StageProgress::controlled("densify", &ctx.control),
-        )?;
-        if dense.cloud.is_empty() {
-            anyhow::bail!("fusion kept no points from {} views", dense.views.len());
-        }
-        write_point_cloud_ply(
-            dir.join("fused.ply"),
-            &dense.cloud,
-            PlyFormat::BinaryLittleEndian,
-        )?;
-        Ok(StageOutput {
-            files: vec!["fused.ply".into()],
-            notes: serde_json::json!({
-                "points": dense.cloud.len(),
-                "views": dense.views.len(),
-                "model": from,
-                "masks": mask_dir.is_some(),
-                "working_size": dense.views.first().map(|v| [v.camera.width, v.camera.height]),
-                "cache_peak_mb": dense.cache_peak_bytes as f64 / 1048576.0,
-            }),
+    ctx.runner
+        .run(Stage::Densify, cfg, inputs, Plan::Run, |dir| {
+            let scene = dense_scene(&model)?;
+            let options = densify_options(cfg);
+            let source = sherd_mvs::FolderImages::for_densify(
+                &scene,
+                &images,
+                mask_dir.as_deref(),
+                &options,
+            );
+            // Working images and depth maps spill into the stage's partial folder (removed with
+            // the result; a crashed run's leftovers go with the partial folder).
+            let dense = sherd_mvs::densify_from(
+                &scene,
+                &source,
+                &options,
+                &dir.join("scratch"),
+                &StageProgress::controlled("densify", &ctx.control),
+            )?;
+            if dense.cloud.is_empty() {
+                anyhow::bail!("fusion kept no points from {} views", dense.views.len());
+            }
+            write_point_cloud_ply(
+                dir.join("fused.ply"),
+                &dense.cloud,
+                PlyFormat::BinaryLittleEndian,
+            )?;
+            Ok(StageOutput {
+                files: vec!["fused.ply".into()],
+                notes: serde_json::json!({
+                    "points": dense.cloud.len(),
+                    "views": dense.views.len(),
+                    "model": from.folder_name(),
+                    "masks": mask_dir.is_some(),
+                    "working_size": dense.views.first().map(|v| [v.camera.width, v.camera.height]),
+                    "cache_peak_mb": dense.cache_peak_bytes as f64 / 1048576.0,
+                }),
+            })
         })
-    })
 }
 
 /// DensifyOptions from the `[densify]` section (what `sherd run` densifies with and what
@@ -319,30 +329,30 @@ pub fn camera_centres(scene: &sherd_mvs::Scene) -> Vec<nalgebra::Vector3<f64>> {
 pub(crate) fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let cfg = ctx.config().mesh.clone();
     if cfg.skip {
-        return skip(ctx, "06_mesh", Plan::Skip("mesh.skip = true".into()));
+        return skip(ctx, Stage::Mesh, Plan::Skip("mesh.skip = true".into()));
     }
-    let Some(cloud_path) = ctx.output("05_densify", "fused.ply") else {
-        return skip(ctx, "06_mesh", Plan::Skip("no dense cloud".into()));
+    let Some(cloud_path) = ctx.output(Stage::Densify, "fused.ply") else {
+        return skip(ctx, Stage::Mesh, Plan::Skip("no dense cloud".into()));
     };
     let mut inputs = BTreeMap::new();
-    ctx.runner.upstream("05_densify", &mut inputs)?;
+    ctx.runner.upstream(Stage::Densify, &mut inputs)?;
     let dense = dense_inputs(ctx);
     // Refinement reads the photos (and the masks densification used): they are inputs then.
     let mut mask_dir = None;
     if let (true, Some((_, _, from))) = (cfg.refine, &dense) {
-        ctx.runner.upstream(from, &mut inputs)?;
-        if *from == "02_sparse" {
+        ctx.runner.upstream(*from, &mut inputs)?;
+        if *from == Stage::Sparse {
             inputs.retain(|k, _| !k.starts_with("02_sparse/") || k.starts_with("02_sparse/model/"));
         }
         mask_dir = ctx
-            .output("04_masks", "masks.json")
+            .output(Stage::Masks, "masks.json")
             .filter(|_| ctx.config().densify.use_masks)
-            .map(|_| ctx.runner.folder("04_masks").join("masks"));
+            .map(|_| ctx.runner.folder(Stage::Masks).join("masks"));
         if mask_dir.is_some() {
-            ctx.runner.upstream("04_masks", &mut inputs)?;
+            ctx.runner.upstream(Stage::Masks, &mut inputs)?;
         }
     }
-    ctx.runner.run("06_mesh", &cfg, inputs, Plan::Run, |dir| {
+    ctx.runner.run(Stage::Mesh, &cfg, inputs, Plan::Run, |dir| {
         let mut cloud = sherd_raster::io::ply::read_point_cloud(&cloud_path)?;
         let scene = match &dense {
             Some((m, _, _)) => Some(dense_scene(m)?),
@@ -377,19 +387,27 @@ pub(crate) fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
 pub(crate) fn texture(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let cfg = ctx.config().texture.clone();
     if cfg.skip {
-        return skip(ctx, "07_texture", Plan::Skip("texture.skip = true".into()));
+        return skip(
+            ctx,
+            Stage::Texture,
+            Plan::Skip("texture.skip = true".into()),
+        );
     }
-    let Some(mesh_path) = ctx.output("06_mesh", "mesh.ply") else {
-        return skip(ctx, "07_texture", Plan::Skip("no mesh".into()));
+    let Some(mesh_path) = ctx.output(Stage::Mesh, "mesh.ply") else {
+        return skip(ctx, Stage::Texture, Plan::Skip("no mesh".into()));
     };
     let Some((model, images, from)) = dense_inputs(ctx) else {
-        return skip(ctx, "07_texture", Plan::Skip("no undistorted model".into()));
+        return skip(
+            ctx,
+            Stage::Texture,
+            Plan::Skip("no undistorted model".into()),
+        );
     };
     let mut inputs = BTreeMap::new();
-    ctx.runner.upstream("06_mesh", &mut inputs)?;
+    ctx.runner.upstream(Stage::Mesh, &mut inputs)?;
     ctx.runner.upstream(from, &mut inputs)?;
     ctx.runner
-        .run("07_texture", &cfg, inputs, Plan::Run, |dir| {
+        .run(Stage::Texture, &cfg, inputs, Plan::Run, |dir| {
             let mesh = sherd_raster::io::read_mesh(&mesh_path)?;
             let scene = dense_scene(&model)?;
             let (textured, notes) = texture_with(&mesh, &scene, &images, &cfg, &ctx.control)?;

@@ -9,7 +9,7 @@ use sherd_sfm::mapper::PrincipalPointRefinement;
 use sherd_sfm::model::{read_model, write_model, ModelFormat};
 
 use super::artefact::exif_focal_px;
-use super::stage::{hash_file, Plan, StageOutput, StageReport};
+use super::stage::{hash_file, Plan, Stage, StageOutput, StageReport};
 use super::Ctx;
 use crate::pipeline::sparse::{
     default_camera, run_sparse_with, PairStrategy, SparseImage, SparseOptions,
@@ -31,13 +31,13 @@ pub fn sparse(ctx: &Ctx) -> anyhow::Result<StageReport> {
     for p in &a.photos {
         inputs.insert(format!("images/{}", file_name(p)), hash_file(p)?);
     }
-    let hsi_rgb = ctx.output("01_pseudo_rgb", HSI_IMAGE_NAME);
+    let hsi_rgb = ctx.output(Stage::PseudoRgb, HSI_IMAGE_NAME);
     if hsi_rgb.is_some() {
-        ctx.runner.upstream("01_pseudo_rgb", &mut inputs)?;
+        ctx.runner.upstream(Stage::PseudoRgb, &mut inputs)?;
     }
     let options = (&cfg.camera, &cfg.sparse, cfg.targets.hsi_focal_px);
     ctx.runner
-        .run("02_sparse", &options, inputs, Plan::Run, |dir| {
+        .run(Stage::Sparse, &options, inputs, Plan::Run, |dir| {
             // Only the headers are read here: run_sparse checks every photo's size before it
             // extracts anything, then decodes each one at the size SIFT needs and drops it.
             let mut images: Vec<SparseImage> =
@@ -223,18 +223,18 @@ pub fn initial_camera_for(
 
 /// Where densification finds its model and images: the undistorted ones when stage 03 ran,
 /// else the sparse model itself (it must then be pinhole) and the artefact's photos.
-pub fn dense_inputs(ctx: &Ctx) -> Option<(PathBuf, PathBuf, &'static str)> {
+pub fn dense_inputs(ctx: &Ctx) -> Option<(PathBuf, PathBuf, Stage)> {
     if let Some(model) = ctx
-        .output("03_undistort", "sparse/images.bin")
+        .output(Stage::Undistort, "sparse/images.bin")
         .and_then(|p| p.parent().map(|d| d.to_path_buf()))
     {
-        let images = ctx.runner.folder("03_undistort").join("images");
-        return Some((model, images, "03_undistort"));
+        let images = ctx.runner.folder(Stage::Undistort).join("images");
+        return Some((model, images, Stage::Undistort));
     }
     let model = ctx.model_dir()?;
     pinhole_only(&model)
         .unwrap_or(false)
-        .then(|| (model, ctx.artefact.image_dir.clone(), "02_sparse"))
+        .then(|| (model, ctx.artefact.image_dir.clone(), Stage::Sparse))
 }
 
 /// The files of a stage's sub-folders, as `sub/name`, sorted.
@@ -268,7 +268,7 @@ fn pinhole_only(model: &std::path::Path) -> anyhow::Result<bool> {
 pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
     let Some(model) = ctx.model_dir() else {
         return ctx.runner.run(
-            "03_undistort",
+            Stage::Undistort,
             &(),
             BTreeMap::new(),
             Plan::Skip("no sparse model".into()),
@@ -277,7 +277,7 @@ pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
     };
     if pinhole_only(&model)? {
         return ctx.runner.run(
-            "03_undistort",
+            Stage::Undistort,
             &(),
             BTreeMap::new(),
             Plan::Skip("the model's cameras are already PINHOLE".into()),
@@ -285,12 +285,12 @@ pub fn undistort(ctx: &Ctx) -> anyhow::Result<StageReport> {
         );
     }
     let mut inputs = BTreeMap::new();
-    ctx.runner.upstream("02_sparse", &mut inputs)?;
+    ctx.runner.upstream(Stage::Sparse, &mut inputs)?;
     inputs.retain(|k, _| k.starts_with("02_sparse/model/"));
     ctx.runner.photo_inputs(&mut inputs);
     let image_dir = ctx.artefact.image_dir.clone();
     ctx.runner
-        .run("03_undistort", &(), inputs, Plan::Run, |dir| {
+        .run(Stage::Undistort, &(), inputs, Plan::Run, |dir| {
             let mut rec = read_model(&model)?;
             // The HSI image is not densified (and its pseudo-RGB file is not among the photos).
             rec.images.retain(|_, i| i.name != HSI_IMAGE_NAME);

@@ -15,6 +15,91 @@ use sha2::{Digest, Sha256};
 /// The folder (inside the output folder) that holds stage folders retired by a failed run.
 pub const RETIRED_DIR: &str = ".stale";
 
+/// A stage of `sherd run`, in the order they run; each owns the folder
+/// [`Stage::folder_name`] in the output folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Stage {
+    /// `01_pseudo_rgb`: the HSI cube's pseudo-RGB image.
+    PseudoRgb,
+    /// `02_sparse`: SIFT, matching, incremental SfM.
+    Sparse,
+    /// `03_undistort`: pinhole images and model.
+    Undistort,
+    /// `04_masks`: object masks from the sparse model.
+    Masks,
+    /// `05_densify`: depth maps and the fused cloud.
+    Densify,
+    /// `06_mesh`: the surface (and its optional refinement).
+    Mesh,
+    /// `07_texture`: the textured GLB.
+    Texture,
+    /// `08_hsi_camera`: the HSI camera registered to the model.
+    HsiCamera,
+    /// `09_clustering`: HSI clusters.
+    Clustering,
+    /// `10_targets`: pXRF / Raman targets.
+    Targets,
+    /// `11_enriched`: the enriched GLB.
+    Enriched,
+    /// `12_report`: the HTML report.
+    Report,
+}
+
+impl Stage {
+    /// Every stage, in order.
+    pub const ALL: [Stage; 12] = [
+        Stage::PseudoRgb,
+        Stage::Sparse,
+        Stage::Undistort,
+        Stage::Masks,
+        Stage::Densify,
+        Stage::Mesh,
+        Stage::Texture,
+        Stage::HsiCamera,
+        Stage::Clustering,
+        Stage::Targets,
+        Stage::Enriched,
+        Stage::Report,
+    ];
+
+    /// The stage's folder in the output folder (`05_densify`).
+    pub const fn folder_name(self) -> &'static str {
+        match self {
+            Stage::PseudoRgb => "01_pseudo_rgb",
+            Stage::Sparse => "02_sparse",
+            Stage::Undistort => "03_undistort",
+            Stage::Masks => "04_masks",
+            Stage::Densify => "05_densify",
+            Stage::Mesh => "06_mesh",
+            Stage::Texture => "07_texture",
+            Stage::HsiCamera => "08_hsi_camera",
+            Stage::Clustering => "09_clustering",
+            Stage::Targets => "10_targets",
+            Stage::Enriched => "11_enriched",
+            Stage::Report => "12_report",
+        }
+    }
+
+    /// The bare name (`densify`).
+    pub fn name(self) -> &'static str {
+        stage_name(self.folder_name())
+    }
+
+    /// The stage of a folder name (`05_densify`) or bare name (`densify`).
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|s| s.folder_name() == name || s.name() == name)
+    }
+}
+
+impl std::fmt::Display for Stage {
+    /// The folder name.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.folder_name())
+    }
+}
+
 /// The record a finished stage leaves in its folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {
@@ -73,6 +158,8 @@ impl StageStatus {
 /// One stage's line in the summary.
 #[derive(Debug, Clone)]
 pub struct StageReport {
+    /// The stage.
+    pub stage: Stage,
     /// The stage folder name (`05_densify`).
     pub name: String,
     /// The stage folder inside the output folder.
@@ -143,14 +230,14 @@ pub struct StageRunner {
 }
 
 impl StageRunner {
-    /// The folder of a stage: `out_dir/folder_name`.
-    pub fn folder(&self, folder_name: &str) -> PathBuf {
-        self.out_dir.join(folder_name)
+    /// The folder of a stage: `out_dir/NN_name`.
+    pub fn folder(&self, stage: Stage) -> PathBuf {
+        self.out_dir.join(stage.folder_name())
     }
 
     /// The committed record of a stage, if any.
-    pub fn record(&self, folder_name: &str) -> Option<StageRecord> {
-        let text = std::fs::read_to_string(self.folder(folder_name).join("stage.json")).ok()?;
+    pub fn record(&self, stage: Stage) -> Option<StageRecord> {
+        let text = std::fs::read_to_string(self.folder(stage).join("stage.json")).ok()?;
         serde_json::from_str(&text).ok()
     }
 
@@ -158,15 +245,17 @@ impl StageRunner {
     /// into the folder it is given (a temporary one) and lists them.
     pub fn run<O: Serialize>(
         &self,
-        folder_name: &str,
+        stage: Stage,
         options: &O,
         inputs: BTreeMap<String, String>,
         plan: Plan,
         body: impl FnOnce(&Path) -> anyhow::Result<StageOutput>,
     ) -> anyhow::Result<StageReport> {
         let start = Instant::now();
-        let folder = self.folder(folder_name);
+        let folder_name = stage.folder_name();
+        let folder = self.folder(stage);
         let report = |status, work_seconds, notes| StageReport {
+            stage,
             name: folder_name.to_string(),
             folder: folder.clone(),
             status,
@@ -190,8 +279,8 @@ impl StageRunner {
         }
         let options = serde_json::to_value(options).context("encoding stage options")?;
         let fingerprint = fingerprint(folder_name, &options, &inputs);
-        self.restore_retired(folder_name, &fingerprint)?;
-        if let Some(old) = self.record(folder_name) {
+        self.restore_retired(stage, &fingerprint)?;
+        if let Some(old) = self.record(stage) {
             if old.fingerprint == fingerprint && outputs_intact(&folder, &old) {
                 return Ok(report(StageStatus::Reused, old.seconds, old.notes));
             }
@@ -204,7 +293,7 @@ impl StageRunner {
         std::fs::create_dir_all(&partial)
             .with_context(|| format!("cannot create {}", partial.display()))?;
         let output = body(&partial)?;
-        if self.fail_stage.as_deref() == Some(stage_name(folder_name)) {
+        if self.fail_stage.as_deref() == Some(stage.name()) {
             anyhow::bail!("stage {folder_name} aborted on request (test hook)");
         }
         let mut outputs = BTreeMap::new();
@@ -252,7 +341,7 @@ impl StageRunner {
             std::fs::rename(&partial, &folder)
                 .with_context(|| format!("cannot rename {} into place", partial.display()))?;
         }
-        let retired = self.retired_folder(folder_name);
+        let retired = self.retired_folder(stage);
         if retired.exists() {
             std::fs::remove_dir_all(&retired)
                 .with_context(|| format!("cannot remove {}", retired.display()))?;
@@ -261,17 +350,17 @@ impl StageRunner {
     }
 
     /// Where a stage's folder goes when a run fails at or before it (see [`Self::retire`]).
-    fn retired_folder(&self, folder_name: &str) -> PathBuf {
-        self.out_dir.join(RETIRED_DIR).join(folder_name)
+    fn retired_folder(&self, stage: Stage) -> PathBuf {
+        self.out_dir.join(RETIRED_DIR).join(stage.folder_name())
     }
 
     /// Moves the folders of `stages` (a failed stage and those after it) out of the output
     /// folder, into `OUT/.stale/`: they came from an earlier run whose inputs or options may no
     /// longer hold, so they must not look current. A later run that matches one of them exactly
     /// brings it back instead of redoing the work.
-    pub fn retire(&self, stages: &[&str]) -> anyhow::Result<Vec<String>> {
+    pub fn retire(&self, stages: &[Stage]) -> anyhow::Result<Vec<String>> {
         let mut moved = Vec::new();
-        for name in stages {
+        for &name in stages {
             let folder = self.folder(name);
             if !folder.exists() {
                 continue;
@@ -292,8 +381,8 @@ impl StageRunner {
 
     /// Brings a retired folder back when it is exactly this run's work (same fingerprint,
     /// outputs intact) and the stage has no current folder.
-    fn restore_retired(&self, folder_name: &str, fingerprint: &str) -> anyhow::Result<()> {
-        let (folder, retired) = (self.folder(folder_name), self.retired_folder(folder_name));
+    fn restore_retired(&self, stage: Stage, fingerprint: &str) -> anyhow::Result<()> {
+        let (folder, retired) = (self.folder(stage), self.retired_folder(stage));
         if folder.exists() || !retired.exists() {
             return Ok(());
         }
@@ -312,7 +401,7 @@ impl StageRunner {
     /// Adds the photos' hashes as the sparse stage recorded them (`images/...`): the stages that
     /// read the photos depend on them as well as on the model.
     pub fn photo_inputs(&self, inputs: &mut BTreeMap<String, String>) {
-        if let Some(record) = self.record("02_sparse") {
+        if let Some(record) = self.record(Stage::Sparse) {
             inputs.extend(
                 record
                     .inputs
@@ -325,14 +414,14 @@ impl StageRunner {
     /// The input hashes a downstream stage takes from an upstream stage's outputs.
     pub fn upstream(
         &self,
-        folder_name: &str,
+        stage: Stage,
         inputs: &mut BTreeMap<String, String>,
     ) -> anyhow::Result<()> {
         let record = self
-            .record(folder_name)
-            .with_context(|| format!("stage {folder_name} has no stage.json; it must run first"))?;
+            .record(stage)
+            .with_context(|| format!("stage {stage} has no stage.json; it must run first"))?;
         for (rel, out) in record.outputs {
-            inputs.insert(format!("{folder_name}/{rel}"), out.sha256);
+            inputs.insert(format!("{stage}/{rel}"), out.sha256);
         }
         Ok(())
     }
@@ -395,33 +484,35 @@ mod tests {
         };
         let inputs = BTreeMap::from([("x".to_string(), hash_bytes(b"x"))]);
         let r = runner
-            .run("01_a", &1, inputs.clone(), Plan::Run, |d| {
+            .run(Stage::PseudoRgb, &1, inputs.clone(), Plan::Run, |d| {
                 write_stage(d, "one")
             })
             .unwrap();
         assert_eq!(r.status, StageStatus::Done);
-        let record = runner.record("01_a").unwrap();
+        let record = runner.record(Stage::PseudoRgb).unwrap();
         assert_eq!(record.outputs["a.txt"].sha256, hash_bytes(b"one"));
         // Same inputs and options: the body must not run.
         let r = runner
-            .run("01_a", &1, inputs.clone(), Plan::Run, |_| {
+            .run(Stage::PseudoRgb, &1, inputs.clone(), Plan::Run, |_| {
                 panic!("must not rerun")
             })
             .unwrap();
         assert_eq!(r.status, StageStatus::Reused);
         // Another option value reruns it and replaces the output.
         let r = runner
-            .run("01_a", &2, inputs.clone(), Plan::Run, |d| {
+            .run(Stage::PseudoRgb, &2, inputs.clone(), Plan::Run, |d| {
                 write_stage(d, "two")
             })
             .unwrap();
         assert_eq!(r.status, StageStatus::Done);
-        let text = std::fs::read_to_string(tmp.path().join("01_a/a.txt")).unwrap();
+        let text = std::fs::read_to_string(tmp.path().join("01_pseudo_rgb/a.txt")).unwrap();
         assert_eq!(text, "two");
         // A truncated output reruns it too.
-        std::fs::write(tmp.path().join("01_a/a.txt"), "t").unwrap();
+        std::fs::write(tmp.path().join("01_pseudo_rgb/a.txt"), "t").unwrap();
         let r = runner
-            .run("01_a", &2, inputs, Plan::Run, |d| write_stage(d, "two"))
+            .run(Stage::PseudoRgb, &2, inputs, Plan::Run, |d| {
+                write_stage(d, "two")
+            })
             .unwrap();
         assert_eq!(r.status, StageStatus::Done);
     }
@@ -434,22 +525,22 @@ mod tests {
             fail_stage: None,
         };
         runner
-            .run("01_a", &1, BTreeMap::new(), Plan::Run, |d| {
+            .run(Stage::PseudoRgb, &1, BTreeMap::new(), Plan::Run, |d| {
                 write_stage(d, "one")
             })
             .unwrap();
-        let before = std::fs::read(tmp.path().join("01_a/stage.json")).unwrap();
-        let err = runner.run("01_a", &2, BTreeMap::new(), Plan::Run, |d| {
+        let before = std::fs::read(tmp.path().join("01_pseudo_rgb/stage.json")).unwrap();
+        let err = runner.run(Stage::PseudoRgb, &2, BTreeMap::new(), Plan::Run, |d| {
             write_stage(d, "half")?;
             anyhow::bail!("boom")
         });
         assert!(err.is_err());
         assert_eq!(
-            std::fs::read(tmp.path().join("01_a/stage.json")).unwrap(),
+            std::fs::read(tmp.path().join("01_pseudo_rgb/stage.json")).unwrap(),
             before
         );
         assert_eq!(
-            std::fs::read_to_string(tmp.path().join("01_a/a.txt")).unwrap(),
+            std::fs::read_to_string(tmp.path().join("01_pseudo_rgb/a.txt")).unwrap(),
             "one"
         );
     }

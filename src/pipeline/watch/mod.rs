@@ -31,7 +31,7 @@ use sherd_sfm::model::{ImageId, Reconstruction};
 use crate::pipeline::progress::line;
 use crate::pipeline::run::{
     hsi_sparse_image, initial_camera_for, run_artefact_using, sparse_options, Progress, RunConfig,
-    RunSummary, SparseSource, HSI_IMAGE_NAME,
+    RunSummary, SparseSource, Stage, HSI_IMAGE_NAME,
 };
 use crate::pipeline::sparse::{
     run_sparse_with, ImageSource, SparseImage, SparseOptions, SparseResult, SparseTimings,
@@ -51,8 +51,8 @@ pub struct WatchOptions {
     pub until: Option<usize>,
     /// End the capture when no new photo came for this long.
     pub idle: Option<Duration>,
-    /// Stop after this stage (`Some("02_sparse")`: the sparse model only).
-    pub last_stage: Option<String>,
+    /// Stop after this stage (`Some(Stage::Sparse)`: the sparse model only).
+    pub last_stage: Option<Stage>,
     /// Set it to end the capture (the CLI's first Ctrl-C).
     pub end_capture: Arc<AtomicBool>,
 }
@@ -175,7 +175,7 @@ pub fn watch_artefact(
         Some(&cfg),
         progress,
         Some(&source),
-        options.last_stage.as_deref(),
+        options.last_stage,
     )?;
     let model_done = source
         .model_done
@@ -373,9 +373,11 @@ impl HsiArrival {
             Some(cfg),
             &crate::pipeline::run::Quiet,
             None,
-            Some("01_pseudo_rgb"),
+            Some(Stage::PseudoRgb),
         );
-        let path = out_dir.join("01_pseudo_rgb").join(HSI_IMAGE_NAME);
+        let path = out_dir
+            .join(Stage::PseudoRgb.folder_name())
+            .join(HSI_IMAGE_NAME);
         match made {
             Ok(_) if path.is_file() => {
                 let image = hsi_sparse_image(cfg, &path)?;
