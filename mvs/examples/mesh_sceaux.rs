@@ -7,36 +7,7 @@
 
 use std::time::Instant;
 
-use nalgebra::Point3;
 use sherd_mvs::mesh::{reconstruct_surface_with_report, MeshOptions, Trim};
-
-/// Samples on the faces, `per_unit_area` per unit of area (at least one per face), placed
-/// deterministically (a fixed low-discrepancy sequence in barycentric coordinates).
-fn sample_surface(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f32>> {
-    let mut out = Vec::new();
-    let mut carry = 0.0;
-    let mut seq = 0u64;
-    for f in &mesh.faces {
-        let [a, b, c] = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
-        let area = 0.5 * (b - a).cross(&(c - a)).norm();
-        carry += area * per_unit_area;
-        let n = carry.floor() as usize;
-        carry -= n as f64;
-        for _ in 0..n.max(1) {
-            seq += 1;
-            let (mut u, mut v) = (
-                (seq as f64 * 0.754_877_666).fract(),
-                (seq as f64 * 0.569_840_291).fract(),
-            );
-            if u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            let p = a + (b - a) * u + (c - a) * v;
-            out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
-        }
-    }
-    out
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -109,8 +80,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         reference.num_faces()
     );
     let density = 2000.0;
-    let ours = sample_surface(&mesh, density);
-    let theirs = sample_surface(&reference, density);
+    let ours = sherd_mvs::area_samples(&mesh, density);
+    let theirs = sherd_mvs::area_samples(&reference, density);
     let scores = sherd_mvs::evaluate_clouds(&ours, &theirs, &[0.02, 0.05])?;
     for s in &scores {
         println!(

@@ -11,36 +11,7 @@
 
 use std::time::Instant;
 
-use nalgebra::Point3;
 use sherd_mvs::refine::{refine_mesh_controlled, RefineOptions};
-
-/// Samples on the faces, `per_unit_area` per unit of area (at least one per face), placed
-/// deterministically (a fixed low-discrepancy sequence in barycentric coordinates).
-fn sample_surface(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f32>> {
-    let mut out = Vec::new();
-    let mut carry = 0.0;
-    let mut seq = 0u64;
-    for f in &mesh.faces {
-        let [a, b, c] = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
-        let area = 0.5 * (b - a).cross(&(c - a)).norm();
-        carry += area * per_unit_area;
-        let n = carry.floor() as usize;
-        carry -= n as f64;
-        for _ in 0..n.max(1) {
-            seq += 1;
-            let (mut u, mut v) = (
-                (seq as f64 * 0.754_877_666).fract(),
-                (seq as f64 * 0.569_840_291).fract(),
-            );
-            if u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            let p = a + (b - a) * u + (c - a) * v;
-            out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
-        }
-    }
-    out
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -110,9 +81,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         sherd_raster::io::write_mesh(out, &refined)?;
     }
     let density = 2000.0;
-    let theirs = sample_surface(&reference, density);
+    let theirs = sherd_mvs::area_samples(&reference, density);
     for (name, m) in [("before", &mesh), ("after", &refined)] {
-        let ours = sample_surface(m, density);
+        let ours = sherd_mvs::area_samples(m, density);
         let scores = sherd_mvs::evaluate_clouds(&ours, &theirs, &[0.01, 0.02, 0.05])?;
         for s in &scores {
             println!(

@@ -1,5 +1,6 @@
 //! Cloud-to-cloud evaluation: accuracy (share of A within tau of B), completeness (share of B
-//! within tau of A) and their harmonic mean, the F-score (as in Tanks and Temples / ETH3D).
+//! within tau of A) and their harmonic mean, the F-score (as in Tanks and Temples / ETH3D);
+//! and the points a mesh is scored by ([`area_samples`]).
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
@@ -17,6 +18,35 @@ pub struct CloudScore {
     pub completeness: f64,
     /// Harmonic mean of accuracy and completeness.
     pub f_score: f64,
+}
+
+/// Points spread evenly over a mesh's surface, `per_unit_area` of them per unit of area (each
+/// face gets its share, the fractions carried from face to face), placed inside each face by a
+/// low-discrepancy (R2) sequence: deterministic, so two meshes are scored alike.
+pub fn area_samples(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f32>> {
+    let mut out = Vec::new();
+    let mut carry = 0.0;
+    let mut seq = 0u64;
+    for f in &mesh.faces {
+        let [a, b, c] = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
+        carry += 0.5 * (b - a).cross(&(c - a)).norm() * per_unit_area;
+        let n = carry.floor() as usize;
+        carry -= n as f64;
+        for _ in 0..n {
+            seq += 1;
+            let (mut u, mut v) = (
+                (seq as f64 * 0.754_877_666).fract(),
+                (seq as f64 * 0.569_840_291).fract(),
+            );
+            // Folded into the triangle.
+            if u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            let p = a + (b - a) * u + (c - a) * v;
+            out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
+        }
+    }
+    out
 }
 
 /// Distance from each point of `queries` to its nearest neighbour in `reference`.

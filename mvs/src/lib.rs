@@ -87,7 +87,7 @@ pub use dense::{
     DensifyOptions, DepthMaps, FolderImages, ImageSource, MemoryImages, NoProgress, Progress,
 };
 pub use error::MvsError;
-pub use eval::{evaluate_clouds, nearest_distances, CloudScore};
+pub use eval::{area_samples, evaluate_clouds, nearest_distances, CloudScore};
 pub use fusion::{fuse, fuse_views, FusionOptions};
 pub use images::{capture_working_sizes, load_view_image, working_size, ViewImage};
 pub use maps_io::write_depth_map;

@@ -3,34 +3,8 @@
 //! subsampled and the grid coarse (depth 7, cell about 0.1) to keep the test fast; the full
 //! cloud at depth 8 is `cargo run --release -p sherd-mvs --example mesh_sceaux -- 8`.
 
-use nalgebra::Point3;
 use sherd_mvs::mesh::{reconstruct_surface_with_report, MeshOptions};
 use sherd_mvs::PointCloud;
-
-fn sample_surface(mesh: &sherd_raster::Mesh, per_unit_area: f64) -> Vec<Point3<f32>> {
-    let mut out = Vec::new();
-    let mut carry = 0.0;
-    let mut seq = 0u64;
-    for f in &mesh.faces {
-        let [a, b, c] = f.map(|v| mesh.positions[v as usize].coords.cast::<f64>());
-        carry += 0.5 * (b - a).cross(&(c - a)).norm() * per_unit_area;
-        let n = carry.floor() as usize;
-        carry -= n as f64;
-        for _ in 0..n {
-            seq += 1;
-            let (mut u, mut v) = (
-                (seq as f64 * 0.754_877_666).fract(),
-                (seq as f64 * 0.569_840_291).fract(),
-            );
-            if u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            let p = a + (b - a) * u + (c - a) * v;
-            out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
-        }
-    }
-    out
-}
 
 #[test]
 fn sceaux_mesh_matches_openmvs() {
@@ -71,8 +45,8 @@ fn sceaux_mesh_matches_openmvs() {
     assert_eq!(mesh.colors.len(), mesh.num_vertices());
     assert!(report.relative_residual < options.tolerance, "{report:?}");
     let reference = sherd_raster::io::read_mesh(format!("{dir}/scene_dense_mesh.ply")).unwrap();
-    let ours = sample_surface(&mesh, 500.0);
-    let theirs = sample_surface(&reference, 500.0);
+    let ours = sherd_mvs::area_samples(&mesh, 500.0);
+    let theirs = sherd_mvs::area_samples(&reference, 500.0);
     let scores = sherd_mvs::evaluate_clouds(&ours, &theirs, &[0.02, 0.05, 0.1]).unwrap();
     for s in &scores {
         eprintln!(
