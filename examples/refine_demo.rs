@@ -7,7 +7,8 @@
 //! `cargo run --release --example refine_demo -- DIR [OUT_REFINED.ply]`
 //! (environment: REFINE_SCALES, REFINE_ITERATIONS, REFINE_SMOOTHNESS, REFINE_DAMPING,
 //! REFINE_SEARCH_PIXELS, REFINE_MAX_MOVE_EDGES, REFINE_MIN_SCORE, REFINE_PATCH_RADIUS,
-//! REFINE_MAX_VIEWS, REFINE_NO_MASKS override those options)
+//! REFINE_MAX_VIEWS, REFINE_MIN_VIEW_COSINE, REFINE_NO_MASKS override those options; REFINE_TRUE_CAMERAS refines in the
+//! truth's frame with the true cameras)
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -59,7 +60,34 @@ fn main() -> anyhow::Result<()> {
         min_score: env("REFINE_MIN_SCORE").unwrap_or(d.min_score),
         patch_radius: env("REFINE_PATCH_RADIUS").map_or(d.patch_radius, |v| v as u32),
         max_views: env("REFINE_MAX_VIEWS").map_or(d.max_views, |v| v as u32),
+        min_view_cosine: env("REFINE_MIN_VIEW_COSINE").unwrap_or(d.min_view_cosine),
         ..d
+    };
+    let truth_mesh = sherd_raster::io::read_mesh(dir.join("checks/truth/mesh.ply"))?;
+    let mut truth_model = read_model(&dir.join("checks/truth/sparse"))?;
+    let ours = read_model(&run.join("02_sparse/model"))?;
+    let cmp = compare(&truth_model, &ours, &CompareOptions::default())?;
+    let aligned = |m: &sherd_raster::Mesh| {
+        let mut m = m.clone();
+        for p in &mut m.positions {
+            *p = cmp
+                .alignment
+                .transform_point(&p.cast::<f64>())
+                .cast::<f32>();
+        }
+        m
+    };
+    // REFINE_TRUE_CAMERAS: the mesh moved into the truth's frame and refined with the true
+    // cameras, which tells the refinement's own error from what the estimated cameras cost.
+    let true_cameras = std::env::var("REFINE_TRUE_CAMERAS").is_ok();
+    let (mesh, scene) = if true_cameras {
+        truth_model.images.retain(|_, i| i.name != "hsi_rgb.png");
+        (
+            aligned(&mesh),
+            sherd_mvs::Scene::from_reconstruction(&truth_model)?,
+        )
+    } else {
+        (mesh, scene)
     };
     let masks = run.join("04_masks/masks");
     let masks = (masks.is_dir() && std::env::var("REFINE_NO_MASKS").is_err()).then_some(masks);
@@ -87,21 +115,11 @@ fn main() -> anyhow::Result<()> {
         sherd_raster::io::write_mesh(&out, &refined)?;
     }
 
-    let truth_mesh = sherd_raster::io::read_mesh(dir.join("checks/truth/mesh.ply"))?;
-    let truth_model = read_model(&dir.join("checks/truth/sparse"))?;
-    let ours = read_model(&run.join("02_sparse/model"))?;
-    let cmp = compare(&truth_model, &ours, &CompareOptions::default())?;
-    let aligned = |m: &sherd_raster::Mesh| {
-        let mut m = m.clone();
-        for p in &mut m.positions {
-            *p = cmp
-                .alignment
-                .transform_point(&p.cast::<f64>())
-                .cast::<f32>();
-        }
-        m
+    let (before, after) = if true_cameras {
+        (mesh, refined)
+    } else {
+        (aligned(&mesh), aligned(&refined))
     };
-    let (before, after) = (aligned(&mesh), aligned(&refined));
     println!("| within | before | after |\n|---|---|---|");
     for tol in [0.001, 0.002, 0.005, 0.01] {
         let b = sherd::demo::mesh_accuracy(&before, &truth_mesh, tol)?;
