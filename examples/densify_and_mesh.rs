@@ -44,7 +44,12 @@ fn main() -> anyhow::Result<()> {
         &StageProgress::controlled("densify", &control),
     )?;
     bar.finish();
-    let (mesh, _) = mesh_cloud(&mut dense.cloud, &config.mesh, &camera_centres(&scene))?;
+    let (mesh, _) = mesh_cloud(
+        &mut dense.cloud,
+        &config.mesh,
+        &camera_centres(&scene),
+        &sherd_io::Control::default(),
+    )?;
     sherd_raster::io::write_mesh(out.join("mesh.ply"), &mesh)?;
     println!(
         "{} points, {} faces -> {}",

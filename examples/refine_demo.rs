@@ -46,7 +46,12 @@ fn main() -> anyhow::Result<()> {
     rec.images.retain(|_, i| i.name != "hsi_rgb.png");
     let scene = sherd_mvs::Scene::from_reconstruction(&rec)?;
     let mut cloud = sherd_raster::io::ply::read_point_cloud(run.join("05_densify/fused.ply"))?;
-    let (mesh, _) = mesh_cloud(&mut cloud, &cfg, &camera_centres(&scene))?;
+    let (mesh, _) = mesh_cloud(
+        &mut cloud,
+        &cfg,
+        &camera_centres(&scene),
+        &sherd_io::Control::default(),
+    )?;
 
     let env = |name: &str| std::env::var(name).ok().and_then(|s| s.parse::<f64>().ok());
     let d = RefineOptions::default();

@@ -471,3 +471,33 @@ fn adaptive_trim_keeps_a_sparsely_sampled_part() {
     assert!(lower_share > 0.97, "sparse half covered {lower_share}");
     assert!(worst < 1.0, "a surface sample {worst} cells off the sphere");
 }
+
+/// Meshing stopped through its control in the solve or before the extraction returns
+/// `Cancelled` and no mesh; uncancelled, the controlled call gives the plain call's mesh.
+#[test]
+fn meshing_stops_when_cancelled() {
+    use sherd_io::Control;
+    use sherd_mvs::mesh::reconstruct_surface_controlled;
+    use sherd_mvs::MvsError;
+
+    let cloud = cloud_of(&sphere(5_000, 1.0));
+    let options = MeshOptions {
+        depth: 5,
+        trim: Trim::None,
+        ..MeshOptions::default()
+    };
+    for (step, after) in [("solve", 2), ("extract", 0)] {
+        let (control, at) = Control::cancel_when(move |p| p.step == step && p.done >= after);
+        let result = reconstruct_surface_controlled(&cloud, &options, &control);
+        assert!(
+            matches!(result, Err(MvsError::Cancelled(_))),
+            "{step}: not cancelled"
+        );
+        assert!(at.get().is_some(), "{step}: never reached");
+    }
+    let plain = reconstruct_surface(&cloud, &options).unwrap();
+    let (controlled, _) =
+        reconstruct_surface_controlled(&cloud, &options, &Control::default()).unwrap();
+    assert_eq!(plain.faces, controlled.faces);
+    assert_eq!(plain.positions, controlled.positions);
+}

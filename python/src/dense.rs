@@ -140,13 +140,13 @@ fn mesh<'py>(
         require_exists(m, "model folder")?;
     }
     let config = run_config(py, options.as_ref())?;
-    let mesh = run_cancellable(py, threads, None, move |_| {
+    let mesh = run_cancellable(py, threads, None, move |control| {
         let mut points = sherd_raster::io::ply::read_point_cloud(&cloud)?;
         let centres = match &model {
             Some(dir) => camera_centres(&sherd_mvs::read_scene(dir)?),
             None => Vec::new(),
         };
-        let (mesh, _notes) = mesh_cloud(&mut points, &config.mesh, &centres)
+        let (mesh, _notes) = mesh_cloud(&mut points, &config.mesh, &centres, control)
             .with_context(|| format!("meshing {}", cloud.display()))?;
         if let Some(out) = &output {
             create_parent(out)?;

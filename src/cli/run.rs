@@ -262,6 +262,7 @@ pub fn run_dense(args: DenseArgs) -> anyhow::Result<()> {
         &mut cloud,
         &config.mesh,
         &mvs_stages::camera_centres(&scene),
+        &sherd_io::Control::default(),
     )?;
     let mesh_path = args.output.join("mesh.ply");
     sherd_raster::io::write_mesh(&mesh_path, &mesh)?;

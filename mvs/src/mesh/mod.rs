@@ -15,6 +15,7 @@ mod splat;
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
+use sherd_io::Control;
 use sherd_raster::Mesh;
 
 pub use normals::estimate_normals;
@@ -170,8 +171,22 @@ pub fn reconstruct_surface_with_report(
     cloud: &PointCloud,
     options: &MeshOptions,
 ) -> Result<(Mesh, MeshReport), MvsError> {
+    reconstruct_surface_controlled(cloud, options, &Control::default())
+}
+
+/// [`reconstruct_surface_with_report`] reporting ("mesh", step, done, total) to `control`
+/// (steps "assemble", "solve" per CG cycle, "extract", "clean") and stopping with
+/// [`MvsError::Cancelled`] once it is cancelled (checked between the steps and before each
+/// cycle of the solve).
+pub fn reconstruct_surface_controlled(
+    cloud: &PointCloud,
+    options: &MeshOptions,
+    control: &Control,
+) -> Result<(Mesh, MeshReport), MvsError> {
     options.validate()?;
     let (points, normals) = oriented_samples(cloud)?;
+    control.check()?;
+    control.progress("mesh", "assemble", 0, 1);
     let t0 = Instant::now();
     let (lo, hi) = points.iter().fold(
         (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN)),
@@ -187,6 +202,18 @@ pub fn reconstruct_surface_with_report(
     let system = splat::assemble(&grid, &points, &normals, options.point_weight);
     let t1 = Instant::now();
     let weights = system.weights;
+    let cycles = std::sync::atomic::AtomicUsize::new(0);
+    let stop = || {
+        let done = cycles.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        // The full-multigrid start's V-cycles count too: the count stops at the total.
+        control.progress(
+            "mesh",
+            "solve",
+            done.min(options.max_cycles),
+            options.max_cycles,
+        );
+        control.is_cancelled()
+    };
     let (chi, solved) = multigrid::solve(
         grid.dims,
         system.s,
@@ -196,7 +223,11 @@ pub fn reconstruct_surface_with_report(
             max_cycles: options.max_cycles,
             tolerance: options.tolerance,
         },
-    );
+        &stop,
+    )
+    .ok_or(sherd_io::Cancelled)?;
+    control.check()?;
+    control.progress("mesh", "extract", 0, 1);
     let t2 = Instant::now();
     // The iso-value: the weighted mean of the indicator at the samples.
     let (sum, total) = points
@@ -216,6 +247,8 @@ pub fn reconstruct_surface_with_report(
     let (mut positions, mut faces) = iso::extract(&grid, &values);
     drop(values);
     let faces_extracted = faces.len();
+    control.check()?;
+    control.progress("mesh", "clean", 0, 1);
     let t3 = Instant::now();
     let mut vertex_kept = vec![true; positions.len()];
 

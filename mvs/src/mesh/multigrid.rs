@@ -54,13 +54,15 @@ fn len(d: [usize; 3]) -> usize {
 }
 
 /// Solves `(lap * L + diag(s)) x = b` in place of `x` (its content is the initial guess).
+/// Asks `stop` before each V-cycle of the start and each CG cycle; `None` once it says true.
 pub(crate) fn solve(
     dims: [usize; 3],
     s: Vec<f32>,
     b: Vec<f32>,
     x: Vec<f32>,
     options: SolveOptions,
-) -> (Vec<f32>, SolveReport) {
+    stop: &dyn Fn() -> bool,
+) -> Option<(Vec<f32>, SolveReport)> {
     let mut levels = vec![Level {
         dims,
         lap: 1.0,
@@ -100,6 +102,9 @@ pub(crate) fn solve(
     // Coarse levels first; a V-cycle at level l only overwrites the right-hand sides of the
     // coarser levels, which are done by then.
     for l in (1..levels.len()).rev() {
+        if stop() {
+            return None;
+        }
         v_cycle(&mut levels, l);
         let (fine, coarse) = levels.split_at_mut(l);
         prolong_add(
@@ -131,6 +136,9 @@ pub(crate) fn solve(
     let mut ap = vec![0f32; n];
     let mut rz = dot(&r, &z);
     for cycle in 0..options.max_cycles {
+        if stop() {
+            return None;
+        }
         apply(&levels[0], &p, &mut ap);
         let pap = dot(&p, &ap);
         if pap.is_nan() || pap <= 0.0 {
@@ -156,7 +164,7 @@ pub(crate) fn solve(
             .zip(&z)
             .for_each(|(p, z)| *p = z + beta * *p);
     }
-    (x, report)
+    Some((x, report))
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f64 {
@@ -440,7 +448,9 @@ mod tests {
                 max_cycles: 40,
                 tolerance: 1e-5,
             },
-        );
+            &|| false,
+        )
+        .unwrap();
         assert!(report.relative_residual < 1e-5, "{report:?}");
         assert!(
             report.cycles < 25,

@@ -268,20 +268,24 @@ pub fn texture_options(cfg: &TextureSection) -> sherd_mvs::texture::TextureOptio
 }
 
 /// Meshes a fused cloud with the `[mesh]` section's options; normals are estimated (oriented
-/// towards `camera_centres`) when the cloud has none. Returns the mesh and facts about it.
+/// towards `camera_centres`) when the cloud has none. Returns the mesh and facts about it;
+/// reports to and stops through `control` (`Cancelled`).
 pub fn mesh_cloud(
     cloud: &mut sherd_mvs::PointCloud,
     cfg: &MeshSection,
     camera_centres: &[nalgebra::Vector3<f64>],
+    control: &sherd_io::Control,
 ) -> anyhow::Result<(sherd_raster::Mesh, serde_json::Value)> {
-    use sherd_mvs::mesh::{estimate_normals, reconstruct_surface_with_report};
+    use sherd_mvs::mesh::{estimate_normals, reconstruct_surface_controlled};
     let mut estimated = false;
     if cloud.normals.len() != cloud.positions.len() {
+        control.check()?;
+        control.progress("mesh", "normals", 0, 1);
         estimate_normals(cloud, 16, camera_centres)?;
         estimated = true;
     }
     let options = mesh_options(cfg);
-    let (mesh, report) = reconstruct_surface_with_report(cloud, &options)?;
+    let (mesh, report) = reconstruct_surface_controlled(cloud, &options, control)?;
     if mesh.faces.is_empty() {
         anyhow::bail!("surface reconstruction kept no faces");
     }
@@ -360,7 +364,7 @@ pub(crate) fn mesh(ctx: &Ctx) -> anyhow::Result<StageReport> {
         };
         let centres = scene.as_ref().map(camera_centres).unwrap_or_default();
         let start = std::time::Instant::now();
-        let (mut mesh, mut notes) = mesh_cloud(&mut cloud, &cfg, &centres)?;
+        let (mut mesh, mut notes) = mesh_cloud(&mut cloud, &cfg, &centres, &ctx.control)?;
         notes["seconds_mesh"] = serde_json::json!(start.elapsed().as_secs_f64());
         if let (true, Some(scene), Some((_, images, _))) = (cfg.refine, &scene, &dense) {
             let (refined, refine_notes) = refine_with(
