@@ -25,7 +25,7 @@
 //!    off against the rotations. On the synthetic 12 MP turntable (true point centred) the
 //!    probe kept a 1.6 px (0.02 deg) move whose drop passed the first test, and the rotation
 //!    error against the truth went from 0.006 / 0.013 to 0.023 / 0.033 deg (mean / max).
-//!    Real principal points that matter sit 0.3-2 deg off the centre (temple 0.48, fountain
+//!    Real principal points that matter sit 0.3-2 deg off the centre (temple 0.47, fountain
 //!    0.54 deg from the start).
 //! 4. The refinement itself is then exactly `Final`'s: COLMAP's iterated global refinement
 //!    (BA, filtering, retriangulation) with the freed principal points, from the model as it
