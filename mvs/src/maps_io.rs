@@ -10,27 +10,11 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MvsError> {
     Ok(sherd_io::write_atomic(path, bytes)?)
 }
 
-/// Encodes a little-endian float32 array of the given shape as NumPy `.npy` (format 1.0).
+/// Encodes a little-endian float32 array of the given shape as NumPy `.npy` (format 1.0),
+/// through raster's one NPY encoder.
 pub fn npy_bytes(shape: &[usize], data: &[f32]) -> Vec<u8> {
-    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_text = if dims.len() == 1 {
-        format!("({},)", dims[0])
-    } else {
-        format!("({})", dims.join(", "))
-    };
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_text}, }}");
-    // Magic (6) + version (2) + length (2) + header + newline, padded to a multiple of 64.
-    let unpadded = 10 + header.len() + 1;
-    header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
-    header.push('\n');
-    let mut out = Vec::with_capacity(10 + header.len() + data.len() * 4);
-    out.extend_from_slice(b"\x93NUMPY\x01\x00");
-    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    out.extend_from_slice(header.as_bytes());
-    for v in data {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
-    out
+    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    sherd_raster::raycast::npy_bytes("<f4", shape, &bytes)
 }
 
 /// Writes `<stem>.depth.npy`, `<stem>.normal.npy` (H x W x 3, reference camera frame),
