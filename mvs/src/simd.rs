@@ -434,6 +434,11 @@ unsafe fn gather_pairs(
 mod tests {
     use super::*;
 
+    /// 32 lanes of `f(k)` for the first `n`, zero padding after.
+    fn padded(n: usize, f: impl Fn(usize) -> f32) -> Vec<f32> {
+        (0..32).map(|k| if k < n { f(k) } else { 0.0 }).collect()
+    }
+
     #[test]
     fn paired_gathers_read_both_neighbours_in_lane_order() {
         if !avx2_available() {
@@ -497,12 +502,8 @@ mod tests {
                     oy.push((2 * y - side + 1) as f32);
                 }
             }
-            let weight: Vec<f32> = (0..32)
-                .map(|k| if k < n { 1.0 / n as f32 } else { 0.0 })
-                .collect();
-            let centred: Vec<f32> = (0..32)
-                .map(|k| if k < n { (k as f32 - 7.0) * 0.01 } else { 0.0 })
-                .collect();
+            let weight = padded(n, |_| 1.0 / n as f32);
+            let centred = padded(n, |k| (k as f32 - 7.0) * 0.01);
             ox.resize(32, 0.0);
             oy.resize(32, 0.0);
             let lanes = WindowLanes {
@@ -599,12 +600,8 @@ mod tests {
             }
         }
         let n = ox.len();
-        let weight: Vec<f32> = (0..32)
-            .map(|k| if k < n { 0.5 + k as f32 * 0.01 } else { 0.0 })
-            .collect();
-        let centred: Vec<f32> = (0..32)
-            .map(|k| if k < n { (k as f32 - 12.0) * 0.03 } else { 0.0 })
-            .collect();
+        let weight = padded(n, |k| 0.5 + k as f32 * 0.01);
+        let centred = padded(n, |k| (k as f32 - 12.0) * 0.03);
         ox.resize(32, 0.0);
         oy.resize(32, 0.0);
         let h = [1.02f32, 0.03, 1.7, -0.02, 0.98, -0.6, 1e-4, -2e-4, 1.0];

@@ -14,8 +14,7 @@ use rayon::prelude::*;
 use sherd_raster::raycast::{FaceBuffer, PerspectiveView, RayCaster};
 use sherd_raster::Mesh;
 use sherd_sfm::model::{
-    compare, read_model, write_model, CameraId, CameraRecord, CompareOptions, Image, ImageId,
-    ModelFormat, Reconstruction,
+    compare, read_model, write_model, CompareOptions, Image, ImageId, ModelFormat, Reconstruction,
 };
 use sherd_sift::{Features, SiftExtractionOptions, SiftMatchingOptions};
 use sherd_synth::{SynthView, SyntheticArtefact, WrittenArtefact};
@@ -32,17 +31,7 @@ pub fn ground_truth_model(views: &[SynthView]) -> Reconstruction {
             .values()
             .find(|c| c.camera == view.camera)
             .map(|c| c.id);
-        let camera_id = existing.unwrap_or_else(|| {
-            let id = CameraId(rec.cameras.len() as u32 + 1);
-            rec.cameras.insert(
-                id,
-                CameraRecord {
-                    id,
-                    camera: view.camera.clone(),
-                },
-            );
-            id
-        });
+        let camera_id = existing.unwrap_or_else(|| rec.add_camera(view.camera.clone()));
         let id = ImageId(i as u32 + 1);
         rec.images.insert(
             id,

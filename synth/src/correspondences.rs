@@ -13,9 +13,8 @@ use sherd_raster::{Camera, CameraModelId, Rigid3};
 use crate::cameras::{turntable_views, CameraSpec, TurntableSpec};
 use crate::SynthError;
 
-/// Standard normal sample (Box-Muller; `rand_distr` is not a dependency).
 /// Adds `point` and its observations `seen` (image, exact pixel), each with Gaussian pixel
-/// noise of `noise_px`.
+/// noise of `noise_px`; a point seen by fewer than two images is left out (and draws no noise).
 fn add_observed_point(
     point: Vector3<f64>,
     seen: Vec<(usize, Vector2<f64>)>,
@@ -24,6 +23,9 @@ fn add_observed_point(
     points_in_world: &mut Vec<Vector3<f64>>,
     observations: &mut Vec<SynthObservation>,
 ) {
+    if seen.len() < 2 {
+        return;
+    }
     let point_index = points_in_world.len();
     points_in_world.push(point);
     for (image, pixel) in seen {
@@ -36,6 +38,7 @@ fn add_observed_point(
     }
 }
 
+/// Standard normal sample (Box-Muller; `rand_distr` is not a dependency).
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.random::<f64>().max(1e-300);
     let u2: f64 = rng.random::<f64>();
@@ -500,9 +503,6 @@ pub fn bundle_scene(options: &BundleSceneOptions) -> BundleScene {
                 }
             }
         }
-        if seen.len() < 2 {
-            continue;
-        }
         add_observed_point(
             point,
             seen,
@@ -617,9 +617,6 @@ pub fn ring_scene(options: &RingSceneOptions) -> Result<BundleScene, SynthError>
                 in_image(&camera, &pixel).then_some((i, pixel))
             })
             .collect();
-        if seen.len() < 2 {
-            continue;
-        }
         add_observed_point(
             point,
             seen,

@@ -34,9 +34,7 @@ use crate::geometry::triangulation::{
     camera_center, projection_matrix, some_pair_at_least, triangulate_multi_view,
     triangulation_angle,
 };
-use crate::model::{
-    CameraId, CameraRecord, Image, Point2d, Point3d, Point3dId, Reconstruction, TrackElement,
-};
+use crate::model::{CameraId, Image, Point2d, Point3d, Point3dId, Reconstruction, TrackElement};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 use sherd_io::Control;
 use sherd_raster::Rigid3;
@@ -1062,15 +1060,9 @@ fn initial_pair(
 fn to_reconstruction(state: &State) -> Reconstruction {
     let input = state.input;
     let mut rec = Reconstruction::new();
-    for (c, camera) in state.cameras.iter().enumerate() {
-        let id = CameraId(c as u32 + 1);
-        rec.cameras.insert(
-            id,
-            CameraRecord {
-                id,
-                camera: camera.clone(),
-            },
-        );
+    // Ids 1, 2, ... in the order of the input's cameras.
+    for camera in &state.cameras {
+        rec.add_camera(camera.clone());
     }
     for (i, image) in input.images.iter().enumerate() {
         rec.images.insert(

@@ -172,4 +172,11 @@ impl Reconstruction {
     pub fn camera_of(&self, image: &Image) -> Option<&Camera> {
         self.cameras.get(&image.camera_id).map(|c| &c.camera)
     }
+
+    /// Adds `camera` under the next id (one past the largest; 1 in an empty model).
+    pub fn add_camera(&mut self, camera: Camera) -> CameraId {
+        let id = CameraId(self.cameras.keys().next_back().map_or(1, |c| c.0 + 1));
+        self.cameras.insert(id, CameraRecord { id, camera });
+        id
+    }
 }

@@ -4,7 +4,7 @@
 use nalgebra::Vector2;
 use sherd_sfm::mapper::{MapperImage, MapperInput, MapperPair};
 use sherd_sfm::model::{
-    compare, CameraId, CameraRecord, CompareOptions, Image, ImageId, Point2d, Reconstruction,
+    compare, CameraId, CompareOptions, Image, ImageId, Point2d, Reconstruction,
 };
 use sherd_synth::correspondences::BundleScene;
 
@@ -61,15 +61,8 @@ pub fn input_from_scene(scene: &BundleScene, prefix: &str) -> MapperInput {
 /// The true cameras as a reconstruction (names as in [`input_from_scene`]).
 pub fn truth(scene: &BundleScene, prefix: &str) -> Reconstruction {
     let mut rec = Reconstruction::new();
-    for (c, camera) in scene.cameras.iter().enumerate() {
-        let id = CameraId(c as u32 + 1);
-        rec.cameras.insert(
-            id,
-            CameraRecord {
-                id,
-                camera: camera.clone(),
-            },
-        );
+    for camera in &scene.cameras {
+        rec.add_camera(camera.clone());
     }
     for (i, pose) in scene.cam_from_world.iter().enumerate() {
         let id = ImageId(i as u32 + 1);
