@@ -202,9 +202,9 @@ pub fn reconstruct_surface_controlled(
     let system = splat::assemble(&grid, &points, &normals, options.point_weight);
     let t1 = Instant::now();
     let weights = system.weights;
-    let cycles = std::sync::atomic::AtomicUsize::new(0);
+    let cycles = std::cell::Cell::new(0);
     let stop = || {
-        let done = cycles.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let done = cycles.replace(cycles.get() + 1);
         // The full-multigrid start's V-cycles count too: the count stops at the total.
         control.progress(
             "mesh",
