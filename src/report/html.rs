@@ -7,7 +7,7 @@ use super::Hotspot;
 pub struct StageRow {
     /// The stage folder name.
     pub name: String,
-    /// The status label ([`StageStatus::label`](crate::pipeline::run::StageStatus::label)).
+    /// The status label, as the run reports it ("done", "reused", "skipped: ...").
     pub status: String,
     /// Seconds spent in this run.
     pub seconds: f64,

@@ -7,20 +7,19 @@
 //! script. Browsers refuse to fetch a GLB from `file://`, so a GLB up to [`MAX_INLINE_GLB`]
 //! bytes is embedded as a data URI; a larger one is copied beside the report and needs the
 //! folder served over HTTP (`python3 -m http.server -d OUT/12_report`).
+//!
+//! This module renders from files and plain values ([`ReportInput`]); it knows nothing of the
+//! runner, which gathers the paths (`pipeline::run::report_stage`).
 
 pub mod html;
 pub mod model_json;
 pub mod render;
 pub mod viewer;
 
-use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use nalgebra::{Point3, Vector3};
-
-use crate::pipeline::run::stage::{Plan, Stage, StageOutput, StageReport};
-use crate::pipeline::run::{Ctx, RunSummary};
 
 /// GLBs up to this size are embedded in report.html (base64) so the viewer works from a file.
 pub const MAX_INLINE_GLB: u64 = 16 << 20;
@@ -47,57 +46,107 @@ pub fn base64(bytes: &[u8]) -> String {
     out
 }
 
-/// What the pictures show, best first: the textured mesh, the mesh, the dense cloud, the
-/// sparse points.
+/// Where the pictures' subject comes from, best first: the textured mesh, the mesh, the dense
+/// cloud, the sparse points.
+#[derive(Debug, Clone)]
+pub enum SubjectSource {
+    /// A mesh file (PLY, OBJ or GLB) and what to call it in the captions.
+    Mesh(PathBuf, &'static str),
+    /// A dense cloud (PLY).
+    Cloud(PathBuf),
+    /// The sparse points of a COLMAP model folder.
+    SparseModel(PathBuf),
+}
+
+/// Everything report.html shows, as the runner found it.
+#[derive(Debug, Clone)]
+pub struct ReportInput {
+    /// The artefact's name (the page title).
+    pub artefact: String,
+    /// The stage table.
+    pub stages: Vec<html::StageRow>,
+    /// Wall time of the whole run, seconds.
+    pub total_seconds: f64,
+    /// What the rendered pictures show, if anything exists yet.
+    pub subject: Option<SubjectSource>,
+    /// The sparse model, whose first photo sets the first picture's viewpoint.
+    pub model_dir: Option<PathBuf>,
+    /// Files shown as they are, copied beside the page.
+    pub pictures: Vec<Picture>,
+    /// Targets for the list and the viewer.
+    pub hotspots: Vec<Hotspot>,
+    /// The GLB the viewer loads (the enriched model, else the textured one).
+    pub glb: Option<PathBuf>,
+    /// Pictures rendered around the model.
+    pub views: usize,
+    /// Larger side of each rendered picture, pixels.
+    pub picture_size: u32,
+}
+
+/// A file shown on the page as it is.
+#[derive(Debug, Clone)]
+pub struct Picture {
+    /// The file.
+    pub source: PathBuf,
+    /// Its name in the report's `pictures/` folder (unique within the report).
+    pub name: String,
+    /// Its caption.
+    pub caption: String,
+}
+
+/// What [`write_report`] wrote: files relative to its folder, and a summary for the stage notes.
+#[derive(Debug, Clone)]
+pub struct ReportOutput {
+    /// Files written, relative to the report's folder.
+    pub files: Vec<String>,
+    /// Pictures on the page.
+    pub pictures: usize,
+    /// Targets on the page.
+    pub hotspots: usize,
+    /// Whether the page has the 3D viewer.
+    pub viewer: bool,
+}
+
 enum Subject {
     Mesh(sherd_raster::Mesh, &'static str),
     Points(Vec<Point3<f32>>, Vec<[u8; 4]>, &'static str),
 }
 
-fn subject(ctx: &Ctx) -> anyhow::Result<Option<Subject>> {
-    for (stage, rel, what) in [
-        (Stage::Texture, "textured.glb", "textured mesh"),
-        (Stage::Mesh, "mesh.ply", "mesh"),
-    ] {
-        if let Some(p) = ctx.output(stage, rel) {
-            let mesh = sherd_raster::io::read_mesh(&p)
-                .with_context(|| format!("reading {}", p.display()))?;
-            return Ok(Some(Subject::Mesh(mesh, what)));
+fn load_subject(source: &SubjectSource) -> anyhow::Result<Subject> {
+    Ok(match source {
+        SubjectSource::Mesh(p, what) => Subject::Mesh(
+            sherd_raster::io::read_mesh(p).with_context(|| format!("reading {}", p.display()))?,
+            what,
+        ),
+        SubjectSource::Cloud(p) => {
+            let cloud = sherd_raster::io::ply::read_point_cloud(p)?;
+            Subject::Points(cloud.positions, cloud.colors, "dense cloud")
         }
-    }
-    if let Some(p) = ctx.output(Stage::Densify, "fused.ply") {
-        let cloud = sherd_raster::io::ply::read_point_cloud(&p)?;
-        return Ok(Some(Subject::Points(
-            cloud.positions,
-            cloud.colors,
-            "dense cloud",
-        )));
-    }
-    if let Some(dir) = ctx.model_dir() {
-        let rec = sherd_sfm::model::read_model(&dir)?;
-        let (pts, cols) = rec
-            .points3d
-            .values()
-            .map(|p| {
-                (
-                    p.xyz.cast::<f32>(),
-                    [p.color[0], p.color[1], p.color[2], 255],
-                )
-            })
-            .unzip();
-        return Ok(Some(Subject::Points(pts, cols, "sparse points")));
-    }
-    Ok(None)
+        SubjectSource::SparseModel(dir) => {
+            let rec = sherd_sfm::model::read_model(dir)?;
+            let (pts, cols) = rec
+                .points3d
+                .values()
+                .map(|p| {
+                    (
+                        p.xyz.cast::<f32>(),
+                        [p.color[0], p.color[1], p.color[2], 255],
+                    )
+                })
+                .unzip();
+            Subject::Points(pts, cols, "sparse points")
+        }
+    })
 }
 
 /// The first photo's viewing direction (centre to eye) and its up vector, so the first picture
 /// looks like the first photo; else a default.
-fn first_view(ctx: &Ctx, centre: &Point3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+fn first_view(model_dir: Option<&Path>, centre: &Point3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let fallback = (Vector3::new(0.0, -1.0, 0.5).normalize(), Vector3::z());
-    let Some(dir) = ctx.model_dir() else {
+    let Some(dir) = model_dir else {
         return fallback;
     };
-    let Ok(rec) = sherd_sfm::model::read_model(&dir) else {
+    let Ok(rec) = sherd_sfm::model::read_model(dir) else {
         return fallback;
     };
     let Some(image) = rec.registered_images().next() else {
@@ -127,14 +176,14 @@ pub struct Hotspot {
     pub normal: [f64; 3],
 }
 
-/// Targets from the reports of stage 10 (points are in cm there; the model is in model units).
-fn hotspots(ctx: &Ctx) -> Vec<Hotspot> {
+/// Targets from the target reports `files` (`*_xrf_report.json`, `*_raman_targets.json`;
+/// others are ignored, as are files that cannot be read): their points are in cm, the model
+/// is in model units, `units_per_cm` of them.
+pub fn hotspots_from_reports<'a>(
+    files: impl IntoIterator<Item = &'a Path>,
+    units_per_cm: f64,
+) -> Vec<Hotspot> {
     let mut out = Vec::new();
-    let Some(record) = ctx.runner.record(Stage::Targets) else {
-        return out;
-    };
-    let units = ctx.config().targets.units_per_cm;
-    let folder = ctx.runner.folder(Stage::Targets);
     let arr3 = |v: &serde_json::Value| -> Option<[f64; 3]> {
         let a = v.as_array()?;
         Some([
@@ -148,23 +197,24 @@ fn hotspots(ctx: &Ctx) -> Vec<Hotspot> {
             out.push(Hotspot {
                 label: t["label"].as_str().unwrap_or("").to_string(),
                 kind,
-                position_in_model: p.map(|x| x * units),
+                position_in_model: p.map(|x| x * units_per_cm),
                 normal: n,
             });
         }
     };
-    for rel in record.outputs.keys().filter(|k| k.ends_with(".json")) {
-        let Ok(text) = std::fs::read_to_string(folder.join(rel)) else {
+    for path in files {
+        let name = path.to_string_lossy();
+        let Ok(text) = std::fs::read_to_string(path) else {
             continue;
         };
         let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
             continue;
         };
-        if rel.ends_with("_xrf_report.json") {
+        if name.ends_with("_xrf_report.json") {
             for t in v["targets"].as_array().into_iter().flatten() {
                 push(t, "pXRF");
             }
-        } else if rel.ends_with("_raman_targets.json") {
+        } else if name.ends_with("_raman_targets.json") {
             for c in v["results"].as_array().into_iter().flatten() {
                 for t in c["targets"].as_array().into_iter().flatten() {
                     push(t, "Raman");
@@ -182,137 +232,89 @@ fn save_png(img: &image::RgbImage, path: &Path) -> anyhow::Result<()> {
     )?)
 }
 
-/// Stage 11: writes `report.html` and its pictures. It reruns whenever the run's stage table
-/// changes (it is the report of this run) and is cheap.
-pub(crate) fn report_stage(ctx: &Ctx, summary: &RunSummary) -> anyhow::Result<StageReport> {
-    let cfg = ctx.config().report.clone();
-    let table: Vec<html::StageRow> = summary
-        .stages
-        .iter()
-        .map(|s| html::StageRow {
-            name: s.name.clone(),
-            status: s.status.label(),
-            seconds: s.seconds,
-            work_seconds: s.work_seconds,
-            notes: s.notes.clone(),
-        })
-        .collect();
-    let mut inputs = BTreeMap::new();
-    for s in &summary.stages {
-        if ctx.runner.record(s.stage).is_some() {
-            ctx.runner.upstream(s.stage, &mut inputs)?;
+/// Renders the pictures of `input` into `dir/pictures`, copies its files there, and writes
+/// `dir/report.html` (every file through the atomic writer).
+pub fn write_report(dir: &Path, input: &ReportInput) -> anyhow::Result<ReportOutput> {
+    let pictures = dir.join("pictures");
+    std::fs::create_dir_all(&pictures)
+        .with_context(|| format!("cannot create {}", pictures.display()))?;
+    let mut files = Vec::new();
+    let mut figures = Vec::new();
+    if let Some(source) = &input.subject {
+        let subject = load_subject(source)?;
+        let (positions, what) = match &subject {
+            Subject::Mesh(m, what) => (&m.positions, *what),
+            Subject::Points(p, _, what) => (p, *what),
+        };
+        if let Some((centre, radius)) = render::extent(positions) {
+            let (first, up) = first_view(input.model_dir.as_deref(), &centre);
+            let views =
+                render::orbit_views(centre, radius, first, up, input.views, input.picture_size);
+            let caster = match &subject {
+                Subject::Mesh(m, _) => Some(sherd_raster::raycast::RayCaster::new(m)?),
+                Subject::Points(..) => None,
+            };
+            for (i, view) in views.iter().enumerate() {
+                let img = match (&subject, &caster) {
+                    (Subject::Mesh(m, _), Some(c)) => render::render_mesh(m, c, view),
+                    (Subject::Points(p, col, _), _) => render::render_points(p, col, view),
+                    _ => continue,
+                };
+                let rel = format!("pictures/model_{i}.png");
+                save_png(&img, &dir.join(&rel))?;
+                figures.push(html::Figure {
+                    src: rel.clone(),
+                    caption: format!(
+                        "{what}, view {} of {} (ray cast by sherd)",
+                        i + 1,
+                        views.len()
+                    ),
+                });
+                files.push(rel);
+            }
         }
     }
-    let options = serde_json::json!({"report": cfg, "table": table.iter().map(|r| (&r.name, &r.status)).collect::<Vec<_>>()});
-    ctx.runner
-        .run(Stage::Report, &options, inputs, Plan::Run, |dir| {
-            let pictures = dir.join("pictures");
-            std::fs::create_dir_all(&pictures)
-                .with_context(|| format!("cannot create {}", pictures.display()))?;
-            let mut files = Vec::new();
-            let mut figures = Vec::new();
-            if let Some(subject) = subject(ctx)? {
-                let (positions, what) = match &subject {
-                    Subject::Mesh(m, what) => (&m.positions, *what),
-                    Subject::Points(p, _, what) => (p, *what),
-                };
-                if let Some((centre, radius)) = render::extent(positions) {
-                    let (first, up) = first_view(ctx, &centre);
-                    let views =
-                        render::orbit_views(centre, radius, first, up, cfg.views, cfg.picture_size);
-                    let caster = match &subject {
-                        Subject::Mesh(m, _) => Some(sherd_raster::raycast::RayCaster::new(m)?),
-                        Subject::Points(..) => None,
-                    };
-                    for (i, view) in views.iter().enumerate() {
-                        let img = match (&subject, &caster) {
-                            (Subject::Mesh(m, _), Some(c)) => render::render_mesh(m, c, view),
-                            (Subject::Points(p, col, _), _) => render::render_points(p, col, view),
-                            _ => continue,
-                        };
-                        let rel = format!("pictures/model_{i}.png");
-                        save_png(&img, &dir.join(&rel))?;
-                        figures.push(html::Figure {
-                            src: rel.clone(),
-                            caption: format!(
-                                "{what}, view {} of {} (ray cast by sherd)",
-                                i + 1,
-                                views.len()
-                            ),
-                        });
-                        files.push(rel);
-                    }
-                }
-            }
-            let mut copy = |stage: Stage, rel: &str, caption: String| -> anyhow::Result<()> {
-                if let Some(src) = ctx.output(stage, rel) {
-                    let name = format!("pictures/{}", rel.replace('/', "_"));
-                    sherd_io::copy_atomic(&src, &dir.join(&name))?;
-                    figures.push(html::Figure {
-                        src: name.clone(),
-                        caption,
-                    });
-                    files.push(name);
-                }
-                Ok(())
+    for picture in &input.pictures {
+        let name = format!("pictures/{}", picture.name);
+        sherd_io::copy_atomic(&picture.source, &dir.join(&name))?;
+        figures.push(html::Figure {
+            src: name.clone(),
+            caption: picture.caption.clone(),
+        });
+        files.push(name);
+    }
+    let viewer = match &input.glb {
+        Some(g) => {
+            let size = std::fs::metadata(g).map(|m| m.len()).unwrap_or(u64::MAX);
+            let src = if size <= MAX_INLINE_GLB {
+                let bytes =
+                    std::fs::read(g).with_context(|| format!("cannot read {}", g.display()))?;
+                viewer::glb_data_uri(&bytes)
+            } else {
+                sherd_io::copy_atomic(g, &dir.join("model.glb"))?;
+                files.push("model.glb".into());
+                "model.glb".into()
             };
-            copy(Stage::PseudoRgb, "hsi_rgb.png", "HSI pseudo-RGB".into())?;
-            let mask = ctx
-                .runner
-                .record(Stage::Clustering)
-                .and_then(|r| r.notes["mask"].as_str().map(str::to_string))
-                .unwrap_or_else(|| "unknown".into());
-            copy(
-                Stage::Clustering,
-                "clusters.png",
-                format!("HSI cluster map (mask: {mask})"),
-            )?;
-            copy(
-                Stage::Clustering,
-                "mask.png",
-                format!("HSI artefact mask ({mask})"),
-            )?;
-            if let Some(record) = ctx.runner.record(Stage::Targets) {
-                for rel in record.outputs.keys().filter(|k| k.ends_with(".png")) {
-                    copy(Stage::Targets, rel, format!("targets: {rel}"))?;
-                }
-            }
-            let spots = hotspots(ctx);
-            let glb = ctx
-                .output(Stage::Enriched, "enriched.glb")
-                .or_else(|| ctx.output(Stage::Texture, "textured.glb"));
-            let viewer = match &glb {
-                Some(g) => {
-                    let size = std::fs::metadata(g).map(|m| m.len()).unwrap_or(u64::MAX);
-                    let src = if size <= MAX_INLINE_GLB {
-                        let bytes = std::fs::read(g)
-                            .with_context(|| format!("cannot read {}", g.display()))?;
-                        viewer::glb_data_uri(&bytes)
-                    } else {
-                        sherd_io::copy_atomic(g, &dir.join("model.glb"))?;
-                        files.push("model.glb".into());
-                        "model.glb".into()
-                    };
-                    html::Viewer::Sherd { glb: src }
-                }
-                None => html::Viewer::Missing("no textured GLB in this run".into()),
-            };
-            let page = html::page(&html::Page {
-                artefact: &summary.artefact,
-                stages: &table,
-                total_seconds: summary.seconds,
-                figures: &figures,
-                hotspots: &spots,
-                viewer: &viewer,
-            });
-            sherd_io::write_atomic(&dir.join("report.html"), page.as_bytes())?;
-            files.push("report.html".into());
-            Ok(StageOutput {
-                files,
-                notes: serde_json::json!({"pictures": figures.len(), "hotspots": spots.len(),
-                    "viewer": matches!(viewer, html::Viewer::Sherd { .. })}),
-            })
-        })
+            html::Viewer::Sherd { glb: src }
+        }
+        None => html::Viewer::Missing("no textured GLB in this run".into()),
+    };
+    let page = html::page(&html::Page {
+        artefact: &input.artefact,
+        stages: &input.stages,
+        total_seconds: input.total_seconds,
+        figures: &figures,
+        hotspots: &input.hotspots,
+        viewer: &viewer,
+    });
+    sherd_io::write_atomic(&dir.join("report.html"), page.as_bytes())?;
+    files.push("report.html".into());
+    Ok(ReportOutput {
+        files,
+        pictures: figures.len(),
+        hotspots: input.hotspots.len(),
+        viewer: matches!(viewer, html::Viewer::Sherd { .. }),
+    })
 }
 
 #[cfg(test)]

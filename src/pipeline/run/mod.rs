@@ -28,6 +28,7 @@ pub mod hsi_register;
 mod hsi_stages;
 pub mod mvs_stages;
 pub mod projection;
+mod report_stage;
 mod sfm_stages;
 pub mod stage;
 
@@ -308,7 +309,7 @@ impl Ctx<'_> {
             Stage::Clustering => hsi_stages::clustering(self)?,
             Stage::Targets => hsi_stages::targets(self)?,
             Stage::Enriched => enriched::enriched(self, &summary.target_jsons)?,
-            Stage::Report => crate::report::report_stage(self, summary)?,
+            Stage::Report => report_stage::report_stage(self, summary)?,
         };
         let done = matches!(report.status, StageStatus::Done | StageStatus::Reused);
         if done {
