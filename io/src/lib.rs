@@ -39,6 +39,7 @@ pub mod atomic;
 pub mod control;
 pub mod error;
 pub mod fault;
+#[cfg(feature = "image")]
 pub mod image_io;
 pub mod limits;
 pub mod read;
@@ -48,6 +49,7 @@ pub use atomic::{
 };
 pub use control::{is_cancelled_error, Cancelled, Control, Progress};
 pub use error::{SizeError, WriteError};
+#[cfg(feature = "image")]
 pub use image_io::{decode_image, encode_image, image_size, write_image, ImageFileError};
 pub use limits::{check_buffer, check_image_size, max_alloc_bytes, max_image_pixels};
 pub use read::read_input;

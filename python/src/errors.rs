@@ -231,7 +231,16 @@ impl Classify for sherd_raster::RasterError {
             E::Write(_) => Kind::Os,
             E::Size(_) => Kind::Memory,
             E::Io { source, .. } => io_kind(source),
+            E::Geometry(e) => e.kind(),
             E::InvalidCamera(_) | E::InvalidMesh(_) | E::File { .. } => Kind::Value,
+        }
+    }
+}
+
+impl Classify for sherd_raster::GeometryError {
+    fn kind(&self) -> Kind {
+        match self {
+            sherd_raster::GeometryError::InvalidCamera(_) => Kind::Value,
         }
     }
 }

@@ -1,5 +1,6 @@
-//! sherd-raster: image formation. Camera models (COLMAP conventions), poses and similarity
-//! transforms, triangle meshes and their I/O, BVH ray casting into per-pixel buffers.
+//! sherd-raster: image formation. Triangle meshes and their I/O, BVH ray casting into
+//! per-pixel buffers. The camera models and poses it renders with are sherd-geometry's,
+//! re-exported here ([`camera`], [`pose`]) for the crates that render.
 //!
 //! A camera 5 units in front of a square projects the square's centre to the image centre, and
 //! the depth buffer cast through it sees the square at depth 5:
@@ -37,15 +38,14 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
-pub mod camera;
 pub mod io;
 pub mod mesh;
-pub mod pose;
 pub mod raycast;
 
-pub use camera::{Camera, CameraModelId, OrthoCamera, ProjectionJacobians};
 pub use mesh::{Mesh, Texture};
 pub use pose::{Rigid3, Sim3};
+pub use sherd_geometry::{camera, pose, GeometryError};
+pub use sherd_geometry::{Camera, CameraModelId, OrthoCamera, ProjectionJacobians};
 
 /// Errors of the raster crate. I/O errors carry the path they concern.
 #[derive(Debug, thiserror::Error)]
@@ -60,6 +60,9 @@ pub enum RasterError {
     /// non-positive values, bad size or pose).
     #[error("invalid camera: {0}")]
     InvalidCamera(String),
+    /// A camera or pose was refused by sherd-geometry.
+    #[error(transparent)]
+    Geometry(#[from] GeometryError),
     /// A mesh is unusable (non-finite positions, face indices out of range, inconsistent
     /// attribute lengths, no faces).
     #[error("invalid mesh: {0}")]

@@ -57,7 +57,10 @@ pub enum SynthError {
     /// A spec with a value out of range (the message names it).
     #[error("invalid scene spec: {0}")]
     InvalidSpec(String),
-    /// A camera or ray casting error from `sherd_raster`.
+    /// A ray casting or mesh error from `sherd_raster`.
     #[error(transparent)]
     Raster(#[from] sherd_raster::RasterError),
+    /// A camera refused by `sherd_geometry`.
+    #[error(transparent)]
+    Geometry(#[from] sherd_raster::GeometryError),
 }

@@ -1,13 +1,13 @@
 //! The HSI camera: a COLMAP camera (pixel (c, r) spans [c, c+1) x [r, r+1)) and its pose
 //! `cam_from_world` in the mesh frame, in centimetres. The camera looks along +z. Projection and
-//! rays are those of [`sherd_raster::Camera`], so every COLMAP model (distortion included) works.
+//! rays are those of [`sherd_geometry::Camera`], so every COLMAP model (distortion included) works.
 
 use std::path::Path;
 
 use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 use sherd_raster::raycast::PerspectiveView;
-use sherd_raster::{Camera, CameraModelId, Rigid3};
 
 use crate::TargetsError;
 

@@ -126,7 +126,7 @@ pub fn interpolate_scalar(values: &[f64], face: &[u32; 3], bary: &[f64; 3]) -> f
 mod tests {
     use super::*;
     use nalgebra::UnitQuaternion;
-    use sherd_raster::{CameraModelId, Rigid3};
+    use sherd_geometry::{CameraModelId, Rigid3};
 
     /// A square and a nearer triangle seen through a distorted camera: the exact hit of every
     /// covered pixel projects back to its centre and its barycentrics rebuild the point.
@@ -147,7 +147,7 @@ mod tests {
             rotation: UnitQuaternion::from_euler_angles(0.05, 0.02, 0.3),
             translation: Vector3::new(0.1, 0.0, 0.0),
         };
-        let camera = sherd_raster::Camera::new(
+        let camera = sherd_geometry::Camera::new(
             CameraModelId::OpenCv,
             64,
             48,

@@ -10,7 +10,8 @@
 //!
 //! ```
 //! use nalgebra::{Point3, UnitQuaternion, Vector3};
-//! use sherd_raster::{Mesh, Rigid3};
+//! use sherd_geometry::Rigid3;
+//! use sherd_raster::Mesh;
 //! use sherd_targets::{select_targets, HsiCamera, MeshDescriptors, TargetOptions};
 //!
 //! // Top: a 21 x 21 grid over [-5, 5]² cm at z = 0; below it a 1 cm deep base.

@@ -8,8 +8,8 @@
 
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
+use sherd_geometry::Rigid3;
 use sherd_raster::raycast::RayCaster;
-use sherd_raster::Rigid3;
 
 use crate::camera::HsiCamera;
 use crate::descriptors::MeshDescriptors;

@@ -17,7 +17,7 @@ pub fn project_silhouette(
     faces: &[[u32; 3]],
     camera: &HsiCamera,
 ) -> Option<Mask> {
-    if camera.camera.model != sherd_raster::CameraModelId::Pinhole {
+    if camera.camera.model != sherd_geometry::CameraModelId::Pinhole {
         return None;
     }
     let (w, h) = (camera.width() as usize, camera.height() as usize);
@@ -130,7 +130,7 @@ mod tests {
     use super::*;
     use crate::facebuffer::ray_caster;
     use nalgebra::{UnitQuaternion, Vector3};
-    use sherd_raster::Rigid3;
+    use sherd_geometry::Rigid3;
 
     #[test]
     fn projected_coverage_matches_the_ray_caster() {

@@ -9,7 +9,7 @@
 mod support;
 
 use nalgebra::{UnitQuaternion, Vector3};
-use sherd_raster::Rigid3;
+use sherd_geometry::Rigid3;
 use sherd_targets::{select_targets, HsiCamera, MeshDescriptors, TargetOptions};
 
 /// The camera turned by `deg` about `axis` (camera frame) and shifted by `shift_cm` across

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use sherd_raster::{Camera, CameraModelId, Rigid3};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 use sherd_targets::{select_targets, HsiCamera, MeshDescriptors, TargetOptions};
 
 #[path = "reference/port_io.rs"]

@@ -4,7 +4,8 @@
 #![allow(dead_code)]
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
-use sherd_raster::{Mesh, Rigid3};
+use sherd_geometry::Rigid3;
+use sherd_raster::Mesh;
 use sherd_targets::facebuffer::{face_buffer, hit, ray_caster};
 use sherd_targets::{HsiCamera, LabelImage};
 

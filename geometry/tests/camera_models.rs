@@ -2,7 +2,7 @@
 //! iterative undistortion, and analytic Jacobians against central finite differences.
 
 use nalgebra::{Point2, Vector3};
-use sherd_raster::{Camera, CameraModelId};
+use sherd_geometry::{Camera, CameraModelId};
 
 /// One camera of each supported model with distortion strong enough to matter.
 fn cameras() -> Vec<Camera> {

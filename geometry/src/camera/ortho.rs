@@ -2,7 +2,7 @@
 
 use nalgebra::{Point2, Point3, Vector3};
 
-use crate::{RasterError, Rigid3};
+use crate::{GeometryError, Rigid3};
 
 /// An orthographic camera. Camera frame as for perspective cameras (x right, y down, z
 /// forward); the pixel of a camera-frame point is `(x / pixel_size + cx, y / pixel_size + cy)`,
@@ -30,7 +30,7 @@ impl OrthoCamera {
         height: u32,
         pixel_size: f64,
         cam_from_world: Rigid3,
-    ) -> Result<Self, RasterError> {
+    ) -> Result<Self, GeometryError> {
         let camera = Self {
             width,
             height,
@@ -43,15 +43,15 @@ impl OrthoCamera {
     }
 
     /// Checks that the pixel size is positive and finite and the principal point finite.
-    pub fn validate(&self) -> Result<(), RasterError> {
+    pub fn validate(&self) -> Result<(), GeometryError> {
         if !(self.pixel_size > 0.0 && self.pixel_size.is_finite()) {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "orthographic pixel size must be positive and finite, got {}",
                 self.pixel_size
             )));
         }
         if !(self.principal_point.x.is_finite() && self.principal_point.y.is_finite()) {
-            return Err(RasterError::InvalidCamera(
+            return Err(GeometryError::InvalidCamera(
                 "orthographic principal point is not finite".into(),
             ));
         }

@@ -9,7 +9,7 @@ mod ortho;
 
 use nalgebra::{Matrix2x3, Matrix3, Point2, SMatrix, Unit, Vector2, Vector3};
 
-use crate::RasterError;
+use crate::GeometryError;
 use distortion::Family;
 pub use ortho::OrthoCamera;
 
@@ -216,7 +216,7 @@ impl Camera {
         width: u32,
         height: u32,
         params: Vec<f64>,
-    ) -> Result<Self, RasterError> {
+    ) -> Result<Self, GeometryError> {
         let camera = Self {
             model,
             width,
@@ -228,17 +228,17 @@ impl Camera {
     }
 
     /// Checks a camera built field by field: what `new` checks.
-    pub fn validate(&self) -> Result<(), RasterError> {
+    pub fn validate(&self) -> Result<(), GeometryError> {
         let model = self.model;
         if !model.is_supported() {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "camera model {} is not supported (supported: {})",
                 model.name(),
                 CameraModelId::SUPPORTED.map(|m| m.name()).join(", ")
             )));
         }
         if self.params.len() != model.num_params() {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "{} needs {} parameters ({}), got {}",
                 model.name(),
                 model.num_params(),
@@ -247,7 +247,7 @@ impl Camera {
             )));
         }
         if let Some(i) = self.params.iter().position(|p| !p.is_finite()) {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "{} parameter {i} is not finite ({})",
                 model.name(),
                 self.params[i]
@@ -256,19 +256,19 @@ impl Camera {
         // The size guard: images and buffers of this size are allocated from this camera.
         if self.width > 0 && self.height > 0 {
             sherd_io::check_image_size(self.width.into(), self.height.into(), "camera")
-                .map_err(|e| RasterError::InvalidCamera(e.message))?;
+                .map_err(|e| GeometryError::InvalidCamera(e.message))?;
         }
         let (fx, fy) = self.focal_lengths();
         // A negative focal length mirrors the image: no lens gives one, and COLMAP's
         // bogus-parameter check refuses it too.
         if !(fx > 0.0 && fy > 0.0) {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "{} focal length ({fx}, {fy}) must be positive",
                 model.name()
             )));
         }
         if self.width == 0 || self.height == 0 {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "{} size {}x{} must be positive",
                 model.name(),
                 self.width,
@@ -300,7 +300,7 @@ impl Camera {
         width: u32,
         height: u32,
         k: &Matrix3<f64>,
-    ) -> Result<Self, RasterError> {
+    ) -> Result<Self, GeometryError> {
         let (fx, fy, cx, cy) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]);
         if fx == fy {
             Self::new(
@@ -441,9 +441,9 @@ impl Camera {
     /// `Camera::Rescale`: the new size is rounded, the principal point and focal lengths are
     /// scaled by the effective ratio new/old size (single focal lengths by the mean ratio);
     /// distortion parameters are unchanged.
-    pub fn rescaled(&self, scale_x: f64, scale_y: f64) -> Result<Self, RasterError> {
+    pub fn rescaled(&self, scale_x: f64, scale_y: f64) -> Result<Self, GeometryError> {
         if !(scale_x > 0.0 && scale_y > 0.0 && scale_x.is_finite() && scale_y.is_finite()) {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "rescale factors must be positive and finite, got ({scale_x}, {scale_y})"
             )));
         }
@@ -452,7 +452,7 @@ impl Camera {
         if !(1.0..=u32::MAX as f64).contains(&new_width)
             || !(1.0..=u32::MAX as f64).contains(&new_height)
         {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "rescaling {}x{} by ({scale_x}, {scale_y}) gives an empty or oversized image",
                 self.width, self.height
             )));
@@ -461,16 +461,16 @@ impl Camera {
     }
 
     /// Rescales the camera to a new image size (COLMAP's `Camera::Rescale(width, height)`).
-    pub fn rescaled_to(&self, new_width: u32, new_height: u32) -> Result<Self, RasterError> {
+    pub fn rescaled_to(&self, new_width: u32, new_height: u32) -> Result<Self, GeometryError> {
         self.validate()?;
         if new_width == 0 || new_height == 0 || self.width == 0 || self.height == 0 {
-            return Err(RasterError::InvalidCamera(format!(
+            return Err(GeometryError::InvalidCamera(format!(
                 "cannot rescale {}x{} to {new_width}x{new_height}",
                 self.width, self.height
             )));
         }
         sherd_io::check_image_size(new_width.into(), new_height.into(), "rescaled camera")
-            .map_err(|e| RasterError::InvalidCamera(e.message))?;
+            .map_err(|e| GeometryError::InvalidCamera(e.message))?;
         let sx = new_width as f64 / self.width as f64;
         let sy = new_height as f64 / self.height as f64;
         let mut params = self.params.clone();
