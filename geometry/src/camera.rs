@@ -131,6 +131,29 @@ impl CameraModelId {
         )
     }
 
+    /// Indices of the focal length parameters (`[0]` for `f`, `[0, 1]` for `fx, fy`).
+    pub fn focal_indices(self) -> &'static [usize] {
+        if self.has_single_focal() {
+            &[0]
+        } else {
+            &[0, 1]
+        }
+    }
+
+    /// Indices of the principal point parameters (`cx, cy`).
+    pub fn principal_point_indices(self) -> &'static [usize] {
+        if self.has_single_focal() {
+            &[1, 2]
+        } else {
+            &[2, 3]
+        }
+    }
+
+    /// Indices of the distortion parameters (everything after the principal point).
+    pub fn extra_indices(self) -> std::ops::Range<usize> {
+        self.extra_start()..self.num_params()
+    }
+
     /// COLMAP's parameter names, comma separated (as in its `params_info`).
     pub fn params_info(self) -> &'static str {
         match self {
@@ -149,7 +172,7 @@ impl CameraModelId {
     }
 
     /// Index of the first extra (distortion) parameter.
-    fn extra_start(self) -> usize {
+    pub(crate) fn extra_start(self) -> usize {
         if self.has_single_focal() {
             3
         } else {
@@ -192,6 +215,119 @@ pub struct ProjectionJacobians {
     /// d pixel / d params; only the first `model.num_params()` columns are meaningful (the
     /// others are zero).
     pub d_pixel_d_params: SMatrix<f64, 2, MAX_CAMERA_PARAMS>,
+}
+
+/// (fx, fy) of `params` laid out for `model`; both equal `f` for single-focal models.
+fn focal_of(model: CameraModelId, params: &[f64]) -> (f64, f64) {
+    if model.has_single_focal() {
+        (params[0], params[0])
+    } else {
+        (params[0], params[1])
+    }
+}
+
+/// Principal point of `params` laid out for `model`.
+fn principal_point_of(model: CameraModelId, params: &[f64]) -> Point2<f64> {
+    let i = model.extra_start() - 2;
+    Point2::new(params[i], params[i + 1])
+}
+
+/// Projection with analytic Jacobians of a camera-frame point by `model` with COLMAP-ordered
+/// `params` (a bundle adjuster's parameter block); `None` if the point is not in front of the
+/// camera. The one projection sherd has: [`Camera::project_with_jacobians`] is this with the
+/// camera's own parameters. `params` must have `model.num_params()` values (see
+/// [`check_params`]).
+pub fn project_params_with_jacobians(
+    model: CameraModelId,
+    params: &[f64],
+    point_in_cam: &Vector3<f64>,
+) -> Option<ProjectionJacobians> {
+    let p = point_in_cam;
+    if p.z.is_nan() || p.z <= 0.0 {
+        return None;
+    }
+    let inv_z = 1.0 / p.z;
+    let xy = Point2::new(p.x * inv_z, p.y * inv_z);
+    let family = model.family();
+    let start = model.extra_start();
+    let d = family.distort(&params[start..], xy);
+    let (fx, fy) = focal_of(model, params);
+    let c = principal_point_of(model, params);
+    let pixel = Point2::new(fx * d.point.x + c.x, fy * d.point.y + c.y);
+
+    // d xy / d point_in_cam for the perspective division.
+    let d_xy_d_point = Matrix2x3::new(
+        inv_z,
+        0.0,
+        -p.x * inv_z * inv_z,
+        0.0,
+        inv_z,
+        -p.y * inv_z * inv_z,
+    );
+    let focal = nalgebra::Matrix2::new(fx, 0.0, 0.0, fy);
+    let d_pixel_d_point = focal * d.d_point * d_xy_d_point;
+
+    let mut d_params = SMatrix::<f64, 2, MAX_CAMERA_PARAMS>::zeros();
+    if model.has_single_focal() {
+        d_params.set_column(0, &d.point.coords);
+    } else {
+        d_params.set_column(0, &Vector2::new(d.point.x, 0.0));
+        d_params.set_column(1, &Vector2::new(0.0, d.point.y));
+    }
+    d_params.set_column(start - 2, &Vector2::new(1.0, 0.0));
+    d_params.set_column(start - 1, &Vector2::new(0.0, 1.0));
+    for (i, &g) in family.map().iter().enumerate() {
+        let col = d.d_coeffs[g];
+        d_params.set_column(start + i, &Vector2::new(fx * col.x, fy * col.y));
+    }
+    Some(ProjectionJacobians {
+        pixel,
+        d_pixel_d_point,
+        d_pixel_d_params: d_params,
+    })
+}
+
+/// Normalised image point (z = 1 plane) of a pixel for `model` with COLMAP-ordered `params`,
+/// distortion removed by Newton iterations with the analytic Jacobian (residual below 1e-11 px
+/// where the distortion is invertible). [`Camera::cam_from_img`] is this with its parameters.
+pub fn cam_from_img_params(
+    model: CameraModelId,
+    params: &[f64],
+    pixel: Point2<f64>,
+) -> Point2<f64> {
+    let (fx, fy) = focal_of(model, params);
+    let c = principal_point_of(model, params);
+    let distorted = Point2::new((pixel.x - c.x) / fx, (pixel.y - c.y) / fy);
+    let tolerance = UNDISTORT_TOLERANCE_PX / fx.abs().max(fy.abs());
+    model
+        .family()
+        .undistort(&params[model.extra_start()..], distorted, tolerance)
+}
+
+/// Checks that sherd projects `model` and that `params` has its parameter count (the checks
+/// [`project_params_with_jacobians`] and [`cam_from_img_params`] rely on).
+pub fn check_params(model: CameraModelId, params: &[f64]) -> Result<(), GeometryError> {
+    if !model.is_supported() {
+        return Err(GeometryError::InvalidCamera(format!(
+            "camera model {} is not supported (supported: {})",
+            model.name(),
+            CameraModelId::SUPPORTED
+                .iter()
+                .map(|m| m.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    if params.len() != model.num_params() {
+        return Err(GeometryError::InvalidCamera(format!(
+            "{} needs {} parameters ({}), got {}",
+            model.name(),
+            model.num_params(),
+            model.params_info(),
+            params.len()
+        )));
+    }
+    Ok(())
 }
 
 /// A camera: model, image size in pixels and COLMAP-ordered parameters.
@@ -316,18 +452,12 @@ impl Camera {
 
     /// (fx, fy); both equal `f` for single-focal models.
     pub fn focal_lengths(&self) -> (f64, f64) {
-        let p = &self.params;
-        if self.model.has_single_focal() {
-            (p[0], p[0])
-        } else {
-            (p[0], p[1])
-        }
+        focal_of(self.model, &self.params)
     }
 
     /// Principal point (cx, cy) in pixels.
     pub fn principal_point(&self) -> Point2<f64> {
-        let i = self.model.extra_start() - 2;
-        Point2::new(self.params[i], self.params[i + 1])
+        principal_point_of(self.model, &self.params)
     }
 
     /// The distortion parameters (everything after the principal point).
@@ -358,13 +488,7 @@ impl Camera {
     /// Normalised image point (z = 1 plane) of a pixel, distortion removed by Newton iterations
     /// with the analytic Jacobian (residual below 1e-11 px where the distortion is invertible).
     pub fn cam_from_img(&self, pixel: Point2<f64>) -> Point2<f64> {
-        let (fx, fy) = self.focal_lengths();
-        let c = self.principal_point();
-        let distorted = Point2::new((pixel.x - c.x) / fx, (pixel.y - c.y) / fy);
-        let tolerance = UNDISTORT_TOLERANCE_PX / fx.abs().max(fy.abs());
-        self.model
-            .family()
-            .undistort(self.extra_params(), distorted, tolerance)
+        cam_from_img_params(self.model, &self.params, pixel)
     }
 
     /// Pixel of a camera-frame point; `None` if it is not in front of the camera.
@@ -392,49 +516,7 @@ impl Camera {
         &self,
         point_in_cam: &Vector3<f64>,
     ) -> Option<ProjectionJacobians> {
-        let p = point_in_cam;
-        if p.z.is_nan() || p.z <= 0.0 {
-            return None;
-        }
-        let inv_z = 1.0 / p.z;
-        let xy = Point2::new(p.x * inv_z, p.y * inv_z);
-        let family = self.model.family();
-        let d = family.distort(self.extra_params(), xy);
-        let (fx, fy) = self.focal_lengths();
-        let c = self.principal_point();
-        let pixel = Point2::new(fx * d.point.x + c.x, fy * d.point.y + c.y);
-
-        // d xy / d point_in_cam for the perspective division.
-        let d_xy_d_point = Matrix2x3::new(
-            inv_z,
-            0.0,
-            -p.x * inv_z * inv_z,
-            0.0,
-            inv_z,
-            -p.y * inv_z * inv_z,
-        );
-        let focal = nalgebra::Matrix2::new(fx, 0.0, 0.0, fy);
-        let d_pixel_d_point = focal * d.d_point * d_xy_d_point;
-
-        let mut d_params = SMatrix::<f64, 2, MAX_CAMERA_PARAMS>::zeros();
-        let start = self.model.extra_start();
-        if self.model.has_single_focal() {
-            d_params.set_column(0, &d.point.coords);
-        } else {
-            d_params.set_column(0, &Vector2::new(d.point.x, 0.0));
-            d_params.set_column(1, &Vector2::new(0.0, d.point.y));
-        }
-        d_params.set_column(start - 2, &Vector2::new(1.0, 0.0));
-        d_params.set_column(start - 1, &Vector2::new(0.0, 1.0));
-        for (i, &g) in family.map().iter().enumerate() {
-            let col = d.d_coeffs[g];
-            d_params.set_column(start + i, &Vector2::new(fx * col.x, fy * col.y));
-        }
-        Some(ProjectionJacobians {
-            pixel,
-            d_pixel_d_point,
-            d_pixel_d_params: d_params,
-        })
+        project_params_with_jacobians(self.model, &self.params, point_in_cam)
     }
 
     /// Rescales the camera for an image resized by (scale_x, scale_y), as COLMAP's

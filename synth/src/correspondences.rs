@@ -54,27 +54,13 @@ fn random_rotation(rng: &mut ChaCha8Rng, max_angle: f64) -> UnitQuaternion<f64> 
     }
 }
 
-/// Projects a point in the camera frame to pixels for the pinhole-family models used here
-/// (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL). `None` behind the camera or for other models.
+/// Pixel of a point in the camera frame through the camera's model (sherd-geometry's one
+/// projection, every model it supports); `None` behind the camera or within 1e-12 of its plane.
 pub fn project_to_pixel(camera: &Camera, point_in_cam: &Vector3<f64>) -> Option<Vector2<f64>> {
     if point_in_cam.z <= 1e-12 {
         return None;
     }
-    let x = point_in_cam.x / point_in_cam.z;
-    let y = point_in_cam.y / point_in_cam.z;
-    let p = &camera.params;
-    let r2 = x * x + y * y;
-    let (fx, fy, cx, cy, radial) = match camera.model {
-        CameraModelId::SimplePinhole => (p[0], p[0], p[1], p[2], 0.0),
-        CameraModelId::Pinhole => (p[0], p[1], p[2], p[3], 0.0),
-        CameraModelId::SimpleRadial => (p[0], p[0], p[1], p[2], p[3] * r2),
-        CameraModelId::Radial => (p[0], p[0], p[1], p[2], p[3] * r2 + p[4] * r2 * r2),
-        _ => return None,
-    };
-    Some(Vector2::new(
-        fx * x * (1.0 + radial) + cx,
-        fy * y * (1.0 + radial) + cy,
-    ))
+    camera.project(point_in_cam).map(|pixel| pixel.coords)
 }
 
 fn in_image(camera: &Camera, pixel: &Vector2<f64>) -> bool {
@@ -367,7 +353,7 @@ pub struct BundleSceneOptions {
     pub noise_px: f64,
     /// One camera (intrinsics) shared by all images, or one per image.
     pub shared_camera: bool,
-    /// SIMPLE_RADIAL or PINHOLE or SIMPLE_PINHOLE or RADIAL.
+    /// The camera model (any that sherd-geometry projects; others become SIMPLE_RADIAL).
     pub model: CameraModelId,
     /// Seed of the generator.
     pub seed: u64,
@@ -416,15 +402,35 @@ fn camera_for(model: CameraModelId, rng: &mut ChaCha8Rng) -> Camera {
     let (width, height) = (1000u32, 800u32);
     let f = 800.0 * (1.0 + 0.05 * normal(rng));
     let (cx, cy) = (500.0 + 5.0 * normal(rng), 400.0 + 5.0 * normal(rng));
+    // Mild distortion of each model's kind; models sherd cannot project become SIMPLE_RADIAL.
     let params = match model {
         CameraModelId::SimplePinhole => vec![f, cx, cy],
         CameraModelId::Pinhole => vec![f, f * 1.01, cx, cy],
         CameraModelId::Radial => vec![f, cx, cy, -0.05, 0.01],
+        CameraModelId::OpenCv => vec![f, f * 1.01, cx, cy, -0.05, 0.01, 1e-3, -1e-3],
+        CameraModelId::FullOpenCv => vec![
+            f,
+            f * 1.01,
+            cx,
+            cy,
+            -0.05,
+            0.01,
+            1e-3,
+            -1e-3,
+            1e-3,
+            0.01,
+            0.0,
+            0.0,
+        ],
+        CameraModelId::SimpleRadialFisheye => vec![f, cx, cy, 0.02],
+        CameraModelId::RadialFisheye => vec![f, cx, cy, 0.02, -0.005],
+        CameraModelId::OpenCvFisheye => vec![f, f * 1.01, cx, cy, 0.02, -0.005, 1e-3, 0.0],
         _ => vec![f, cx, cy, -0.05],
     };
-    let model = match model {
-        CameraModelId::SimplePinhole | CameraModelId::Pinhole | CameraModelId::Radial => model,
-        _ => CameraModelId::SimpleRadial,
+    let model = if model.is_supported() && model != CameraModelId::SimpleRadial {
+        model
+    } else {
+        CameraModelId::SimpleRadial
     };
     Camera {
         model,
