@@ -1,5 +1,7 @@
 //! Errors of bundle adjustment and its file formats.
 
+use crate::geometry::camera_model::CameraModelError;
+
 /// Errors of the bundle adjuster and the BAL reader/writer.
 #[derive(Debug, thiserror::Error)]
 pub enum BaError {
@@ -9,9 +11,15 @@ pub enum BaError {
     /// An option is out of range.
     #[error("invalid bundle options: {0}")]
     InvalidOptions(String),
-    /// The camera model (its COLMAP name) has no bundle-adjustment projection here.
-    #[error("camera model {0} is not supported by the bundle adjuster")]
-    UnsupportedModel(&'static str),
+    /// Camera `camera` (its index in the problem or the mapper input) cannot be projected.
+    #[error("camera {camera}: {source}")]
+    InvalidCamera {
+        /// The camera's index.
+        camera: usize,
+        /// What is wrong with it.
+        #[source]
+        source: CameraModelError,
+    },
     /// The linear solver failed (for example a matrix that is not positive definite).
     #[error("linear solver failed: {0}")]
     LinearSolver(String),

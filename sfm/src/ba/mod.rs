@@ -3,7 +3,6 @@
 //! Cholesky with a reused symbolic factorisation, or block-Jacobi PCG). BAL file I/O.
 
 pub mod bal;
-pub mod camera_model;
 pub mod error;
 pub mod linear;
 pub mod loss;

@@ -1,8 +1,8 @@
 //! The bundle adjustment problem (independent of the reconstruction type) and its options.
 
-use super::camera_model::{check_model, project};
 use super::error::BaError;
 use super::loss::LossFunction;
+use crate::geometry::camera_model::{check_model, project};
 use nalgebra::{Point3, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
 
@@ -37,7 +37,7 @@ impl BundleProblem {
     pub fn validate(&self) -> Result<(), BaError> {
         for (i, camera) in self.cameras.iter().enumerate() {
             check_model(camera.model, &camera.params)
-                .map_err(|e| BaError::InvalidProblem(format!("camera {i}: {e}")))?;
+                .map_err(|source| BaError::InvalidCamera { camera: i, source })?;
             if camera.params.iter().any(|p| !p.is_finite()) {
                 return Err(BaError::InvalidProblem(format!(
                     "camera {i} has non-finite parameters"

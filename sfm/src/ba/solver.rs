@@ -5,10 +5,12 @@
 // Index loops mirror the matrix algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
-use super::camera_model::{extra_indices, focal_indices, principal_point_indices, project};
 use super::error::BaError;
 use super::linear::{solve_dense, solve_pcg, BlockMatrix, SparseCholesky};
 use super::problem::{BundleOptions, BundleProblem, LinearSolverKind};
+use crate::geometry::camera_model::{
+    extra_indices, focal_indices, principal_point_indices, project,
+};
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};

@@ -5,8 +5,8 @@ use super::epnp::EpnpEstimator;
 use super::p3p::P3pEstimator;
 use super::pose_refinement::{refine_absolute_pose, PoseRefinementOptions};
 use super::ransac::{lo_ransac, RansacOptions};
-use crate::ba::camera_model::{check_model, focal_indices, unproject};
 use crate::ba::BaError;
+use crate::geometry::camera_model::{check_model, focal_indices, unproject};
 use nalgebra::{Matrix3x4, Rotation3, UnitQuaternion, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
 
@@ -80,7 +80,8 @@ pub fn estimate_absolute_pose(
     points_in_world: &[Vector3<f64>],
     options: &AbsolutePoseOptions,
 ) -> Result<Option<AbsolutePoseResult>, BaError> {
-    check_model(camera.model, &camera.params)?;
+    check_model(camera.model, &camera.params)
+        .map_err(|source| BaError::InvalidCamera { camera: 0, source })?;
     options.ransac.validate().map_err(BaError::InvalidOptions)?;
     if pixels.len() != points_in_world.len() {
         return Err(BaError::InvalidProblem(format!(

@@ -1,8 +1,9 @@
-//! Multi-view geometry: two-view relations (essential, fundamental, homography), relative pose,
-//! triangulation and COLMAP's two-view geometry classification.
+//! Multi-view geometry: camera models, two-view relations (essential, fundamental, homography),
+//! relative pose, triangulation and COLMAP's two-view geometry classification.
 //!
 //! Image points are normalised camera coordinates (`x / z`, `y / z`) unless a name says `pixel`.
 
+pub mod camera_model;
 mod elimination;
 pub mod essential;
 pub mod fundamental;

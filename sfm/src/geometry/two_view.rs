@@ -1,9 +1,9 @@
 //! Two-view geometry estimation with COLMAP's classification (`TwoViewGeometry` config codes)
 //! and decision rules.
 
+use super::camera_model::{check_model, focal_indices, principal_point_indices, unproject};
 use super::relative_pose::{pose_from_essential, pose_from_homography};
 use super::triangulation::triangulation_angle;
-use crate::ba::camera_model::{check_model, focal_indices, principal_point_indices, unproject};
 use crate::ba::BaError;
 use crate::estimators::ransac::{lo_ransac, RansacOptions, RansacReport};
 use crate::estimators::two_view::{
@@ -190,8 +190,10 @@ pub fn estimate_two_view_geometry(
     calibrated: bool,
     options: &TwoViewGeometryOptions,
 ) -> Result<TwoViewGeometry, BaError> {
-    check_model(camera1.model, &camera1.params)?;
-    check_model(camera2.model, &camera2.params)?;
+    check_model(camera1.model, &camera1.params)
+        .map_err(|source| BaError::InvalidCamera { camera: 0, source })?;
+    check_model(camera2.model, &camera2.params)
+        .map_err(|source| BaError::InvalidCamera { camera: 1, source })?;
     options.ransac.validate().map_err(BaError::InvalidOptions)?;
     if pixels1.len() != pixels2.len() {
         return Err(BaError::InvalidProblem(format!(

@@ -1,8 +1,8 @@
 //! Mapper input: cameras, images with keypoints, verified matches; read from a COLMAP database.
 
-use crate::ba::camera_model::check_model;
 use crate::ba::BaError;
 use crate::database::{Database, DatabaseError, TwoViewConfig};
+use crate::geometry::camera_model::check_model;
 use crate::model::ImageId;
 use nalgebra::Vector2;
 use sherd_raster::Camera;
@@ -59,7 +59,7 @@ impl MapperInput {
     pub fn validate(&self) -> Result<(), BaError> {
         for (i, c) in self.cameras.iter().enumerate() {
             check_model(c.model, &c.params)
-                .map_err(|e| BaError::InvalidProblem(format!("camera {i}: {e}")))?;
+                .map_err(|source| BaError::InvalidCamera { camera: i, source })?;
         }
         for image in &self.images {
             if image.camera >= self.cameras.len() {

@@ -21,7 +21,6 @@ pub use input::{input_from_database, MapperImage, MapperInput, MapperPair};
 pub use principal_point::{PrincipalPointOutcome, PrincipalPointReport};
 pub use resume::{continue_model, ContinuedModel, ModelGrowth};
 
-use crate::ba::camera_model::unproject;
 use crate::ba::{
     solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, BundleSummary,
     LossFunction,
@@ -29,6 +28,7 @@ use crate::ba::{
 use crate::estimators::ransac::{lo_ransac, RansacOptions};
 use crate::estimators::two_view::EssentialFivePoint;
 use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
+use crate::geometry::camera_model::unproject;
 use crate::geometry::relative_pose::pose_from_essential;
 use crate::geometry::triangulation::{
     camera_center, projection_matrix, some_pair_at_least, triangulate_multi_view,
@@ -320,7 +320,7 @@ impl<'a> State<'a> {
         if p.z <= 0.0 {
             return f64::INFINITY;
         }
-        match crate::ba::camera_model::project(camera.model, &camera.params, &p) {
+        match crate::geometry::camera_model::project(camera.model, &camera.params, &p) {
             Some(proj) => (proj.pixel - self.pixel(image, kp)).norm(),
             None => f64::INFINITY,
         }

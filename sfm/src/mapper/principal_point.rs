@@ -35,8 +35,8 @@
 //! probe, poses, points and intrinsics alike: exactly the model of `Fixed`.
 
 use super::{MapperOptions, PrincipalPointRefinement, State, TrackPoint};
-use crate::ba::camera_model::principal_point_indices;
 use crate::ba::{BaError, BundleSummary};
+use crate::geometry::camera_model::principal_point_indices;
 use sherd_raster::{Camera, Rigid3};
 
 /// Default of [`MapperOptions::pp_min_drop_per_parameter`].

@@ -1,9 +1,32 @@
-//! Projection with analytic Jacobians for the pinhole-family models the bundle adjuster
-//! refines (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL). Parameters in COLMAP's order.
+//! Projection with analytic Jacobians, and its inverse, for the pinhole-family models that
+//! estimation and bundle adjustment support (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL).
+//! Parameters in COLMAP's order.
+//!
+//! Layer: geometry, the lowest layer of the crate. It imports only nalgebra and
+//! `sherd_raster`'s camera types; the estimators, the bundle adjuster and the mapper import it.
 
-use super::error::BaError;
 use nalgebra::{Matrix2x3, SMatrix, Vector2, Vector3};
 use sherd_raster::CameraModelId;
+
+/// Why a camera cannot be used with the projections here.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CameraModelError {
+    /// The camera model (its COLMAP name) has no projection here.
+    #[error(
+        "camera model {0} is not supported (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL and RADIAL are)"
+    )]
+    UnsupportedModel(&'static str),
+    /// The parameter count does not match the model.
+    #[error("{model} needs {expected} parameters, got {got}")]
+    ParameterCount {
+        /// The model's COLMAP name.
+        model: &'static str,
+        /// The model's parameter count.
+        expected: usize,
+        /// The parameters given.
+        got: usize,
+    },
+}
 
 /// Largest parameter count among the supported models.
 pub const MAX_PARAMS: usize = 5;
@@ -12,21 +35,20 @@ pub const MAX_PARAMS: usize = 5;
 pub type ParamJacobian = SMatrix<f64, 2, MAX_PARAMS>;
 
 /// Checks that a model is supported and the parameter count matches.
-pub fn check_model(model: CameraModelId, params: &[f64]) -> Result<(), BaError> {
+pub fn check_model(model: CameraModelId, params: &[f64]) -> Result<(), CameraModelError> {
     match model {
         CameraModelId::SimplePinhole
         | CameraModelId::Pinhole
         | CameraModelId::SimpleRadial
         | CameraModelId::Radial => {}
-        other => return Err(BaError::UnsupportedModel(other.name())),
+        other => return Err(CameraModelError::UnsupportedModel(other.name())),
     }
     if params.len() != model.num_params() {
-        return Err(BaError::InvalidProblem(format!(
-            "{} needs {} parameters, got {}",
-            model.name(),
-            model.num_params(),
-            params.len()
-        )));
+        return Err(CameraModelError::ParameterCount {
+            model: model.name(),
+            expected: model.num_params(),
+            got: params.len(),
+        });
     }
     Ok(())
 }
