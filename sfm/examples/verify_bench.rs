@@ -29,7 +29,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use sherd_raster::{Camera, CameraModelId};
-use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewGeometry, TwoViewGeometryOptions};
+use sherd_sfm::estimators::{estimate_two_view_geometry, TwoViewGeometry, TwoViewGeometryOptions};
 
 struct PairInput {
     i: usize,
@@ -379,7 +379,7 @@ fn run_case(name: &str, pairs: &[PairInput], runs: usize) {
         let reference = reference.unwrap_or_default();
         let mut num_verified = 0;
         for (p, g) in pairs.iter().zip(&reference) {
-            use sherd_sfm::geometry::TwoViewConfig as C;
+            use sherd_sfm::estimators::TwoViewConfig as C;
             let ok = !matches!(g.config, C::Undefined | C::Degenerate | C::Watermark);
             num_verified += ok as usize;
             println!(

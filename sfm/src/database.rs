@@ -17,6 +17,8 @@ use sherd_sift::{Descriptor, FeatureMatch, Keypoint};
 
 use crate::model::{CameraId, ImageId};
 
+pub use crate::estimators::two_view_geometry::TwoViewConfig;
+
 /// COLMAP's largest image id + 1, the multiplier of pair ids.
 pub const MAX_NUM_IMAGES: u64 = 2_147_483_647;
 
@@ -67,54 +69,6 @@ pub struct DbImage {
     pub camera_id: CameraId,
     /// The pose prior, when stored.
     pub prior_cam_from_world: Option<Rigid3>,
-}
-
-/// COLMAP's two-view geometry configuration codes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum TwoViewConfig {
-    /// `UNDEFINED`: not verified.
-    Undefined = 0,
-    /// `DEGENERATE`: too few inliers or no consistent model.
-    Degenerate = 1,
-    /// `CALIBRATED`: an essential matrix explains the matches.
-    Calibrated = 2,
-    /// `UNCALIBRATED`: a fundamental matrix explains the matches.
-    Uncalibrated = 3,
-    /// `PLANAR`: a homography of a plane seen with a baseline.
-    Planar = 4,
-    /// `PANORAMIC`: a homography of a pure rotation (no baseline).
-    Panoramic = 5,
-    /// `PLANAR_OR_PANORAMIC`: a homography, not told apart.
-    PlanarOrPanoramic = 6,
-    /// `WATERMARK`: a 2D translation in the image borders.
-    Watermark = 7,
-    /// `MULTIPLE`: several models.
-    Multiple = 8,
-}
-
-impl TwoViewConfig {
-    /// Every configuration, in code order.
-    pub const ALL: [TwoViewConfig; 9] = [
-        Self::Undefined,
-        Self::Degenerate,
-        Self::Calibrated,
-        Self::Uncalibrated,
-        Self::Planar,
-        Self::Panoramic,
-        Self::PlanarOrPanoramic,
-        Self::Watermark,
-        Self::Multiple,
-    ];
-
-    /// The configuration of a COLMAP code.
-    pub fn from_code(code: i64) -> Option<Self> {
-        Self::ALL.iter().copied().find(|c| *c as i64 == code)
-    }
-
-    /// COLMAP's code.
-    pub fn code(self) -> i64 {
-        self as i64
-    }
 }
 
 /// A verified image pair: configuration, inlier matches, F, E, H and the relative pose

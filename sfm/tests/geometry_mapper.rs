@@ -104,7 +104,9 @@ fn sceaux_default_agrees_with_colmap_s_model_at_its_principal_point() {
 #[test]
 #[ignore]
 fn temple_full_chain_registers_all_images() {
-    use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
+    use sherd_sfm::estimators::{
+        estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions,
+    };
     use sherd_sfm::mapper::{MapperImage, MapperInput, MapperPair};
     let oracle_rel = "oracles/temple_sparse_ring/colmap-3.8-abs_pose_min_num_inliers15";
     let (Some(shared), Some(_)) = (

@@ -7,7 +7,10 @@ use sherd_sfm::estimators::epnp::epnp;
 use sherd_sfm::estimators::p3p::p3p;
 use sherd_sfm::estimators::ransac::{compute_num_trials, lo_ransac, RansacOptions};
 use sherd_sfm::estimators::two_view::{EssentialFivePoint, HomographyDlt};
-use sherd_sfm::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
+use sherd_sfm::estimators::{
+    estimate_absolute_pose, estimate_two_view_geometry, AbsolutePoseOptions, TwoViewConfig,
+    TwoViewGeometryOptions,
+};
 use sherd_sfm::geometry::essential::{essential_from_pose, sampson_error_squared};
 use sherd_sfm::geometry::homography::transfer_error_squared;
 use sherd_sfm::geometry::relative_pose::pose_from_essential;
@@ -15,9 +18,8 @@ use sherd_sfm::geometry::triangulation::{
     projection_matrix, refine_point, reprojection_error_squared,
 };
 use sherd_sfm::geometry::{
-    essential_five_point, estimate_two_view_geometry, fundamental_eight_point,
-    fundamental_seven_point, homography_dlt, triangulate_multi_view, triangulate_two_view,
-    TwoViewConfig, TwoViewGeometryOptions,
+    essential_five_point, fundamental_eight_point, fundamental_seven_point, homography_dlt,
+    triangulate_multi_view, triangulate_two_view,
 };
 use sherd_synth::correspondences::{
     absolute_pose, two_view, AbsolutePoseOptions as SynthPoseOptions, TwoViewOptions, TwoViewScene,

@@ -11,7 +11,7 @@ use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 use sherd::pipeline::sparse::default_camera;
 use sherd_sfm::database::{Database, DbCamera, TwoViewGeometry};
-use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewGeometryOptions};
+use sherd_sfm::estimators::{estimate_two_view_geometry, TwoViewGeometryOptions};
 use sherd_sfm::model::CameraId;
 use sherd_sift::pairs::{
     exhaustive_pairs, read_pair_list, retrieval_pairs, sequential_pairs, turntable_retrieval_pairs,

@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use sherd_io::Control;
 use sherd_raster::Camera;
 use sherd_sfm::ba::BaError;
-use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
+use sherd_sfm::estimators::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
 use sherd_sfm::mapper::{
     run_mapper_models_with, MapperImage, MapperInput, MapperOptions, MapperPair,
 };

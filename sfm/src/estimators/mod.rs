@@ -1,5 +1,6 @@
-//! Minimal solvers wrapped as RANSAC estimators, robust estimation (RANSAC, LO-RANSAC) and
-//! absolute pose (P3P, EPnP, non-linear refinement).
+//! Minimal solvers wrapped as RANSAC estimators, robust estimation (RANSAC, LO-RANSAC),
+//! two-view geometry estimation (COLMAP's classification) and absolute pose (P3P, EPnP,
+//! non-linear refinement).
 
 pub mod absolute_pose;
 pub mod epnp;
@@ -7,7 +8,11 @@ pub mod p3p;
 pub mod pose_refinement;
 pub mod ransac;
 pub mod two_view;
+pub mod two_view_geometry;
 
 pub use absolute_pose::{estimate_absolute_pose, AbsolutePoseOptions, AbsolutePoseResult};
 pub use pose_refinement::{refine_absolute_pose, PoseRefinementOptions, PoseRefinementResult};
 pub use ransac::{lo_ransac, ransac, Estimator, RansacOptions, RansacReport};
+pub use two_view_geometry::{
+    estimate_two_view_geometry, TwoViewConfig, TwoViewGeometry, TwoViewGeometryOptions,
+};

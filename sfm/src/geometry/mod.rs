@@ -1,5 +1,9 @@
 //! Multi-view geometry: camera models, two-view relations (essential, fundamental, homography),
-//! relative pose, triangulation and COLMAP's two-view geometry classification.
+//! relative pose and triangulation.
+//!
+//! Layer: geometry, the lowest layer of the crate (geometry -> estimators -> ba -> mapper). Its
+//! modules import nalgebra, `sherd_raster`'s camera and pose types and each other; never the
+//! estimators, the bundle adjuster, the mapper or the database.
 //!
 //! Image points are normalised camera coordinates (`x / z`, `y / z`) unless a name says `pixel`.
 
@@ -12,13 +16,9 @@ pub mod normalize;
 pub mod poly;
 pub mod relative_pose;
 pub mod triangulation;
-pub mod two_view;
 
 pub use essential::essential_five_point;
 pub use fundamental::{fundamental_eight_point, fundamental_seven_point};
 pub use homography::homography_dlt;
 pub use relative_pose::{decompose_essential, pose_from_essential};
 pub use triangulation::{triangulate_multi_view, triangulate_two_view, triangulation_angle};
-pub use two_view::{
-    estimate_two_view_geometry, TwoViewConfig, TwoViewGeometry, TwoViewGeometryOptions,
-};

@@ -1,19 +1,72 @@
-//! Two-view geometry estimation with COLMAP's classification (`TwoViewGeometry` config codes)
-//! and decision rules.
+//! Two-view geometry estimation: F, H and (for calibrated pairs) E by LO-RANSAC, classified
+//! with COLMAP's decision rules into a [`TwoViewConfig`], with the watermark test and an
+//! optional relative pose.
+//!
+//! Layer: estimators. It imports the geometry layer (camera models, relative pose,
+//! triangulation) and the estimators beside it (RANSAC, the minimal two-view solvers); never the
+//! bundle adjuster, the mapper or the database.
 
-use super::camera_model::{check_model, focal_indices, principal_point_indices, unproject};
-use super::relative_pose::{pose_from_essential, pose_from_homography};
-use super::triangulation::triangulation_angle;
-use crate::ba::BaError;
-use crate::estimators::ransac::{lo_ransac, RansacOptions, RansacReport};
-use crate::estimators::two_view::{
+use super::ransac::{lo_ransac, RansacOptions, RansacReport};
+use super::two_view::{
     EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt, Translation2d,
 };
+use crate::ba::BaError;
+use crate::geometry::camera_model::{
+    check_model, focal_indices, principal_point_indices, unproject,
+};
+use crate::geometry::relative_pose::{pose_from_essential, pose_from_homography};
+use crate::geometry::triangulation::{camera_center, triangulation_angle};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
 
-/// COLMAP's `TwoViewGeometry::ConfigurationType`, shared with the database module.
-pub use crate::database::TwoViewConfig;
+/// COLMAP's two-view geometry configuration codes (`TwoViewGeometry::ConfigurationType`),
+/// stored in the database's `two_view_geometries.config`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TwoViewConfig {
+    /// `UNDEFINED`: not verified.
+    Undefined = 0,
+    /// `DEGENERATE`: too few inliers or no consistent model.
+    Degenerate = 1,
+    /// `CALIBRATED`: an essential matrix explains the matches.
+    Calibrated = 2,
+    /// `UNCALIBRATED`: a fundamental matrix explains the matches.
+    Uncalibrated = 3,
+    /// `PLANAR`: a homography of a plane seen with a baseline.
+    Planar = 4,
+    /// `PANORAMIC`: a homography of a pure rotation (no baseline).
+    Panoramic = 5,
+    /// `PLANAR_OR_PANORAMIC`: a homography, not told apart.
+    PlanarOrPanoramic = 6,
+    /// `WATERMARK`: a 2D translation in the image borders.
+    Watermark = 7,
+    /// `MULTIPLE`: several models.
+    Multiple = 8,
+}
+
+impl TwoViewConfig {
+    /// Every configuration, in code order.
+    pub const ALL: [TwoViewConfig; 9] = [
+        Self::Undefined,
+        Self::Degenerate,
+        Self::Calibrated,
+        Self::Uncalibrated,
+        Self::Planar,
+        Self::Panoramic,
+        Self::PlanarOrPanoramic,
+        Self::Watermark,
+        Self::Multiple,
+    ];
+
+    /// The configuration of a COLMAP code.
+    pub fn from_code(code: i64) -> Option<Self> {
+        Self::ALL.iter().copied().find(|c| *c as i64 == code)
+    }
+
+    /// COLMAP's code.
+    pub fn code(self) -> i64 {
+        self as i64
+    }
+}
 
 /// COLMAP's `TwoViewGeometryOptions` (defaults are COLMAP's).
 #[derive(Debug, Clone)]
@@ -348,7 +401,7 @@ fn estimate_relative_pose(
     };
     if let Some(pose) = pose {
         let center1 = Vector3::zeros();
-        let center2 = super::triangulation::camera_center(&pose.cam2_from_cam1);
+        let center2 = camera_center(&pose.cam2_from_cam1);
         let mut angles: Vec<f64> = pose
             .points_in_cam1
             .iter()
