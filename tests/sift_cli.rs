@@ -109,7 +109,7 @@ fn features_match_sfm_register_all_images() {
             );
             let raw = db.read_matches(*a, *b).unwrap();
             assert!(g.inlier_matches.iter().all(|m| raw.contains(m)));
-            assert!(g.f.norm() > 0.0);
+            assert!(g.fundamental.is_some_and(|f| f.norm() > 0.0));
         }
         assert_eq!(
             summary["inlier_matches"].as_u64(),

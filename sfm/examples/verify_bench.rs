@@ -30,6 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use sherd_raster::{Camera, CameraModelId};
 use sherd_sfm::estimators::{estimate_two_view_geometry, TwoViewGeometry, TwoViewGeometryOptions};
+use sherd_sift::FeatureMatch;
 
 struct PairInput {
     i: usize,
@@ -276,19 +277,29 @@ fn synthetic_pairs() -> Vec<PairInput> {
     pairs
 }
 
+/// `matches[k]` pairs `pixels1[i]` with `pixels2[i]` of pair `k` (the identity).
 fn verify_all(
     pairs: &[PairInput],
+    matches: &[Vec<FeatureMatch>],
     calibrated: bool,
     options: &TwoViewGeometryOptions,
 ) -> Vec<TwoViewGeometry> {
     pairs
         .par_iter()
-        .map(|p| {
+        .zip(matches)
+        .map(|(p, m)| {
             estimate_two_view_geometry(
-                &p.camera1, &p.pixels1, &p.camera2, &p.pixels2, calibrated, options,
+                &p.camera1, &p.pixels1, &p.camera2, &p.pixels2, m, calibrated, options,
             )
             .expect("valid input")
         })
+        .collect()
+}
+
+/// One match per correspondence: `pixels1[i] <-> pixels2[i]`.
+fn identity_matches(pair: &PairInput) -> Vec<FeatureMatch> {
+    (0..pair.pixels1.len() as u32)
+        .map(|i| FeatureMatch { idx1: i, idx2: i })
         .collect()
 }
 
@@ -311,10 +322,10 @@ fn cpu_seconds() -> f64 {
 }
 
 /// FNV-1a over the inlier indices (to diff inlier sets, not just their sizes).
-fn mask_hash(mask: &[bool]) -> u64 {
+fn inliers_hash(inliers: &[FeatureMatch]) -> u64 {
     let mut h = 0xcbf29ce484222325u64;
-    for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-        for b in (i as u32).to_le_bytes() {
+    for m in inliers {
+        for b in m.idx1.to_le_bytes() {
             h = (h ^ b as u64).wrapping_mul(0x100000001b3);
         }
     }
@@ -329,6 +340,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn run_case(name: &str, pairs: &[PairInput], runs: usize) {
     let options = TwoViewGeometryOptions::default();
     let matches: Vec<usize> = pairs.iter().map(|p| p.pixels1.len()).collect();
+    let identity: Vec<Vec<FeatureMatch>> = pairs.iter().map(identity_matches).collect();
     println!(
         "case {name}: {} pairs, matches per pair min {} median {} max {}",
         pairs.len(),
@@ -353,16 +365,15 @@ fn run_case(name: &str, pairs: &[PairInput], runs: usize) {
             for _ in 0..runs {
                 let start = Instant::now();
                 let cpu_start = cpu_seconds();
-                let result = pool.install(|| verify_all(pairs, calibrated, &options));
+                let result = pool.install(|| verify_all(pairs, &identity, calibrated, &options));
                 times.push(start.elapsed().as_secs_f64());
                 cpu_times.push(cpu_seconds() - cpu_start);
                 match &reference {
                     None => reference = Some(result),
                     Some(r) => {
-                        let same = r
-                            .iter()
-                            .zip(&result)
-                            .all(|(a, b)| a.config == b.config && a.inlier_mask == b.inlier_mask);
+                        let same = r.iter().zip(&result).all(|(a, b)| {
+                            a.config == b.config && a.inlier_matches == b.inlier_matches
+                        });
                         assert!(same, "results differ between runs or thread counts");
                     }
                 }
@@ -387,9 +398,9 @@ fn run_case(name: &str, pairs: &[PairInput], runs: usize) {
                 p.i,
                 p.j,
                 g.config,
-                g.num_inliers,
+                g.inlier_matches.len(),
                 p.pixels1.len(),
-                mask_hash(&g.inlier_mask)
+                inliers_hash(&g.inlier_matches)
             );
         }
         println!(

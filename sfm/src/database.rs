@@ -17,7 +17,7 @@ use sherd_sift::{Descriptor, FeatureMatch, Keypoint};
 
 use crate::model::{CameraId, ImageId};
 
-pub use crate::estimators::two_view_geometry::TwoViewConfig;
+pub use crate::estimators::two_view_geometry::{TwoViewConfig, TwoViewGeometry};
 
 /// COLMAP's largest image id + 1, the multiplier of pair ids.
 pub const MAX_NUM_IMAGES: u64 = 2_147_483_647;
@@ -69,50 +69,6 @@ pub struct DbImage {
     pub camera_id: CameraId,
     /// The pose prior, when stored.
     pub prior_cam_from_world: Option<Rigid3>,
-}
-
-/// A verified image pair: configuration, inlier matches, F, E, H and the relative pose
-/// `cam2_from_cam1` (None where COLMAP stored none: the zero quaternion of 3.8's matcher).
-#[derive(Debug, Clone, PartialEq)]
-pub struct TwoViewGeometry {
-    /// The configuration.
-    pub config: TwoViewConfig,
-    /// Inlier matches (feature indices in the first and second image).
-    pub inlier_matches: Vec<FeatureMatch>,
-    /// Fundamental matrix (pixels; zero when none).
-    pub f: Matrix3<f64>,
-    /// Essential matrix (zero when none).
-    pub e: Matrix3<f64>,
-    /// Homography (pixels; zero when none).
-    pub h: Matrix3<f64>,
-    /// Relative pose of image 2 from image 1.
-    pub cam2_from_cam1: Option<Rigid3>,
-}
-
-impl TwoViewGeometry {
-    /// An unverified pair: undefined configuration, no inliers, zero matrices.
-    pub fn undefined() -> Self {
-        Self {
-            config: TwoViewConfig::Undefined,
-            inlier_matches: Vec::new(),
-            f: Matrix3::zeros(),
-            e: Matrix3::zeros(),
-            h: Matrix3::zeros(),
-            cam2_from_cam1: None,
-        }
-    }
-
-    /// The same geometry seen from the other image first (COLMAP's `Invert`).
-    pub fn inverted(&self) -> Self {
-        Self {
-            config: self.config,
-            inlier_matches: swap_matches(&self.inlier_matches),
-            f: self.f.transpose(),
-            e: self.e.transpose(),
-            h: self.h.try_inverse().unwrap_or_else(Matrix3::zeros),
-            cam2_from_cam1: self.cam2_from_cam1.map(|p| p.inverse()),
-        }
-    }
 }
 
 /// COLMAP's pair id of two images (order-independent).
@@ -680,9 +636,9 @@ impl Database {
                     g.inlier_matches.len() as i64,
                     matches_blob(&g.inlier_matches),
                     g.config.code(),
-                    matrix_blob(&g.f),
-                    matrix_blob(&g.e),
-                    matrix_blob(&g.h),
+                    matrix_blob(&g.fundamental.unwrap_or_else(Matrix3::zeros)),
+                    matrix_blob(&g.essential.unwrap_or_else(Matrix3::zeros)),
+                    matrix_blob(&g.homography.unwrap_or_else(Matrix3::zeros)),
                     f64_blob(&qvec),
                     f64_blob(&tvec)
                 ])
@@ -1014,15 +970,20 @@ pub fn decode_two_view_geometry(raw: &TwoViewGeometryRow) -> Result<TwoViewGeome
     let config = TwoViewConfig::from_code(raw.config)
         .ok_or_else(|| format!("unknown config {}", raw.config))?;
     let inlier_matches = decode_matches(raw.rows, raw.cols, raw.data.as_deref().unwrap_or(&[]))?;
-    let matrix = |blob: &Option<Vec<u8>>, what: &str| -> Result<Matrix3<f64>, String> {
+    // COLMAP stores zeros for a matrix it did not estimate: an empty blob or nine +0.0 give
+    // None (and are written back as nine +0.0).
+    let matrix = |blob: &Option<Vec<u8>>, what: &str| -> Result<Option<Matrix3<f64>>, String> {
         let blob = blob.as_deref().unwrap_or(&[]);
         if blob.is_empty() {
-            return Ok(Matrix3::zeros());
+            return Ok(None);
         }
         let v = blob_f64(blob)
             .filter(|v| v.len() == 9)
             .ok_or_else(|| format!("{what} is not 9 f64s"))?;
-        Ok(Matrix3::from_row_slice(&v))
+        if v.iter().all(|x| x.to_bits() == 0) {
+            return Ok(None);
+        }
+        Ok(Some(Matrix3::from_row_slice(&v)))
     };
     let q = blob_f64(raw.qvec.as_deref().unwrap_or(&[])).unwrap_or_default();
     let t = blob_f64(raw.tvec.as_deref().unwrap_or(&[])).unwrap_or_default();
@@ -1035,10 +996,11 @@ pub fn decode_two_view_geometry(raw: &TwoViewGeometryRow) -> Result<TwoViewGeome
     Ok(TwoViewGeometry {
         config,
         inlier_matches,
-        f: matrix(&raw.f, "F")?,
-        e: matrix(&raw.e, "E")?,
-        h: matrix(&raw.h, "H")?,
+        fundamental: matrix(&raw.f, "F")?,
+        essential: matrix(&raw.e, "E")?,
+        homography: matrix(&raw.h, "H")?,
         cam2_from_cam1,
+        tri_angle: None,
     })
 }
 

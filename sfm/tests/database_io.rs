@@ -86,7 +86,7 @@ fn oracle_geometries_satisfy_their_epipolar_constraint_in_both_orders() {
         .iter()
         .map(|m| {
             sampson(
-                &g.f,
+                &g.fundamental.unwrap(),
                 keypoint_xy1(&k1[m.idx1 as usize]),
                 keypoint_xy1(&k2[m.idx2 as usize]),
             )
@@ -101,7 +101,7 @@ fn oracle_geometries_satisfy_their_epipolar_constraint_in_both_orders() {
         .iter()
         .map(|m| {
             sampson(
-                &g21.f,
+                &g21.fundamental.unwrap(),
                 keypoint_xy1(&k2[m.idx1 as usize]),
                 keypoint_xy1(&k1[m.idx2 as usize]),
             )
@@ -193,10 +193,13 @@ fn write_then_read_round_trips_every_table() {
     let geometry = TwoViewGeometry {
         config: TwoViewConfig::Calibrated,
         inlier_matches: matches[..20].to_vec(),
-        f: Matrix3::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0),
-        e: Matrix3::new(0.0, -1.0, 0.5, 1.0, 0.0, -0.25, -0.5, 0.25, 0.0),
-        h: Matrix3::new(1.0, 0.1, 5.0, -0.1, 1.0, 3.0, 0.0, 0.0, 1.0),
+        fundamental: Some(Matrix3::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0)),
+        essential: Some(Matrix3::new(
+            0.0, -1.0, 0.5, 1.0, 0.0, -0.25, -0.5, 0.25, 0.0,
+        )),
+        homography: Some(Matrix3::new(1.0, 0.1, 5.0, -0.1, 1.0, 3.0, 0.0, 0.0, 1.0)),
         cam2_from_cam1: Some(pose),
+        tri_angle: None,
     };
     let (i1, i2) = db
         .transaction(|db| -> Result<_, sherd_sfm::database::DatabaseError> {
@@ -238,8 +241,12 @@ fn write_then_read_round_trips_every_table() {
         geometry
     );
     let back = db.read_two_view_geometry(i2, i1).unwrap().unwrap();
-    assert_eq!(back.f, geometry.f.transpose());
-    assert!((back.h * geometry.h - Matrix3::identity()).norm() < 1e-12);
+    assert_eq!(
+        back.fundamental,
+        geometry.fundamental.map(|f| f.transpose())
+    );
+    let (back_h, h) = (back.homography.unwrap(), geometry.homography.unwrap());
+    assert!((back_h * h - Matrix3::identity()).norm() < 1e-12);
     let p = back.cam2_from_cam1.unwrap() * pose;
     assert!(p.translation.norm() < 1e-12 && p.rotation.angle() < 1e-12);
     assert_eq!(db.match_pairs().unwrap(), vec![(i1, i2)]);

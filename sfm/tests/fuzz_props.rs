@@ -332,10 +332,11 @@ proptest! {
         let g = TwoViewGeometry {
             config: TwoViewConfig::Calibrated,
             inlier_matches: matches,
-            f: Matrix3::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0),
-            e: Matrix3::identity(),
-            h: Matrix3::identity() * 2.0,
+            fundamental: Some(Matrix3::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0)),
+            essential: Some(Matrix3::identity()),
+            homography: Some(Matrix3::identity() * 2.0),
             cam2_from_cam1: Some(Rigid3::new(UnitQuaternion::from_euler_angles(x, y, z), Vector3::new(x, y, 1.0))),
+            tri_angle: None,
         };
         db.write_two_view_geometry(a, b, &g).unwrap();
         prop_assert_eq!(db.read_two_view_geometry(a, b).unwrap(), Some(g));

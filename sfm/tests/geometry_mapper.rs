@@ -169,19 +169,12 @@ fn temple_full_chain_registers_all_images() {
                 &Default::default(),
             )
             .unwrap();
-            let p1: Vec<_> = matches
-                .iter()
-                .map(|m| images[a].keypoints[m.idx1 as usize])
-                .collect();
-            let p2: Vec<_> = matches
-                .iter()
-                .map(|m| images[b].keypoints[m.idx2 as usize])
-                .collect();
             let g = estimate_two_view_geometry(
                 &camera,
-                &p1,
+                &images[a].keypoints,
                 &camera,
-                &p2,
+                &images[b].keypoints,
+                &matches,
                 false,
                 &TwoViewGeometryOptions::default(),
             )
@@ -195,12 +188,7 @@ fn temple_full_chain_registers_all_images() {
             pairs.push(MapperPair {
                 image1: a,
                 image2: b,
-                matches: matches
-                    .iter()
-                    .zip(&g.inlier_mask)
-                    .filter(|(_, m)| **m)
-                    .map(|(m, _)| (m.idx1, m.idx2))
-                    .collect(),
+                matches: g.inlier_matches.iter().map(|m| (m.idx1, m.idx2)).collect(),
             });
         }
     }

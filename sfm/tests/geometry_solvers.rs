@@ -9,7 +9,7 @@ use sherd_sfm::estimators::ransac::{compute_num_trials, lo_ransac, RansacOptions
 use sherd_sfm::estimators::two_view::{EssentialFivePoint, HomographyDlt};
 use sherd_sfm::estimators::{
     estimate_absolute_pose, estimate_two_view_geometry, AbsolutePoseOptions, TwoViewConfig,
-    TwoViewGeometryOptions,
+    TwoViewGeometry, TwoViewGeometryOptions,
 };
 use sherd_sfm::geometry::essential::{essential_from_pose, sampson_error_squared};
 use sherd_sfm::geometry::homography::transfer_error_squared;
@@ -21,9 +21,28 @@ use sherd_sfm::geometry::{
     essential_five_point, fundamental_eight_point, fundamental_seven_point, homography_dlt,
     triangulate_multi_view, triangulate_two_view,
 };
+use sherd_sift::FeatureMatch;
 use sherd_synth::correspondences::{
     absolute_pose, two_view, AbsolutePoseOptions as SynthPoseOptions, TwoViewOptions, TwoViewScene,
 };
+
+/// Two-view geometry of correspondences `pixels1[i] <-> pixels2[i]` (one match each).
+fn verify_correspondences(
+    camera1: &sherd_raster::Camera,
+    pixels1: &[Vector2<f64>],
+    camera2: &sherd_raster::Camera,
+    pixels2: &[Vector2<f64>],
+    calibrated: bool,
+    options: &TwoViewGeometryOptions,
+) -> Result<TwoViewGeometry, sherd_sfm::ba::BaError> {
+    assert_eq!(pixels1.len(), pixels2.len());
+    let matches: Vec<FeatureMatch> = (0..pixels1.len() as u32)
+        .map(|i| FeatureMatch { idx1: i, idx2: i })
+        .collect();
+    estimate_two_view_geometry(
+        camera1, pixels1, camera2, pixels2, &matches, calibrated, options,
+    )
+}
 
 fn clean(options: TwoViewOptions) -> TwoViewOptions {
     TwoViewOptions {
@@ -269,16 +288,15 @@ fn two_view_classification_follows_colmap_rules() {
         ..Default::default()
     });
     let cam = &general.camera;
-    let g =
-        estimate_two_view_geometry(cam, &general.pixels1, cam, &general.pixels2, true, &options)
-            .unwrap();
+    let g = verify_correspondences(cam, &general.pixels1, cam, &general.pixels2, true, &options)
+        .unwrap();
     assert_eq!(g.config, TwoViewConfig::Calibrated);
     assert_eq!(g.config.code(), 2);
     let pose = g.cam2_from_cam1.unwrap();
     assert!(rotation_error_deg(&pose, &general.cam2_from_cam1) < 0.3);
     assert!(angle_deg(&pose.translation, &general.cam2_from_cam1.translation) < 3.0);
-    assert!(g.tri_angle > 0.01);
-    let u = estimate_two_view_geometry(
+    assert!(g.tri_angle.unwrap() > 0.01);
+    let u = verify_correspondences(
         cam,
         &general.pixels1,
         cam,
@@ -294,14 +312,14 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 12,
         ..Default::default()
     });
-    let p = estimate_two_view_geometry(cam, &planar.pixels1, cam, &planar.pixels2, true, &options)
-        .unwrap();
+    let p =
+        verify_correspondences(cam, &planar.pixels1, cam, &planar.pixels2, true, &options).unwrap();
     assert_eq!(p.config, TwoViewConfig::Planar);
     let pose = p.cam2_from_cam1.unwrap();
     assert!(rotation_error_deg(&pose, &planar.cam2_from_cam1) < 0.5);
     let no_pose = TwoViewGeometryOptions::default();
-    let p = estimate_two_view_geometry(cam, &planar.pixels1, cam, &planar.pixels2, true, &no_pose)
-        .unwrap();
+    let p =
+        verify_correspondences(cam, &planar.pixels1, cam, &planar.pixels2, true, &no_pose).unwrap();
     assert_eq!(p.config, TwoViewConfig::PlanarOrPanoramic);
 
     let rotation = two_view(&TwoViewOptions {
@@ -309,7 +327,7 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 13,
         ..Default::default()
     });
-    let r = estimate_two_view_geometry(
+    let r = verify_correspondences(
         cam,
         &rotation.pixels1,
         cam,
@@ -321,7 +339,7 @@ fn two_view_classification_follows_colmap_rules() {
     assert_eq!(r.config, TwoViewConfig::Panoramic);
     assert!(rotation_error_deg(&r.cam2_from_cam1.unwrap(), &rotation.cam2_from_cam1) < 0.3);
 
-    let few = estimate_two_view_geometry(
+    let few = verify_correspondences(
         cam,
         &general.pixels1[..10],
         cam,
@@ -339,8 +357,7 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 14,
         ..Default::default()
     });
-    let d =
-        estimate_two_view_geometry(cam, &junk.pixels1, cam, &junk.pixels2, true, &options).unwrap();
+    let d = verify_correspondences(cam, &junk.pixels1, cam, &junk.pixels2, true, &options).unwrap();
     assert_eq!(d.config, TwoViewConfig::Degenerate);
 }
 
@@ -355,9 +372,8 @@ fn watermark_translation_is_detected() {
         a.push(p);
         b.push(p + Vector2::new(3.0, -2.0));
     }
-    let g =
-        estimate_two_view_geometry(&cam, &a, &cam, &b, true, &TwoViewGeometryOptions::default())
-            .unwrap();
+    let g = verify_correspondences(&cam, &a, &cam, &b, true, &TwoViewGeometryOptions::default())
+        .unwrap();
     assert_eq!(g.config, TwoViewConfig::Watermark);
 }
 

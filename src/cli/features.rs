@@ -376,6 +376,20 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
         let mut geometries: Option<Vec<TwoViewGeometry>> = (!args.no_verify).then(Vec::new);
         let mut batch = pairs.clone();
         let num_features: Vec<usize> = features.iter().map(|f| f.keypoints.len()).collect();
+        // Keypoint positions as verification reads them, once per image.
+        let pixels: Vec<Vec<nalgebra::Vector2<f64>>> = if args.no_verify {
+            Vec::new()
+        } else {
+            features
+                .iter()
+                .map(|f| {
+                    f.keypoints
+                        .iter()
+                        .map(|k| nalgebra::Vector2::new(k.x as f64, k.y as f64))
+                        .collect()
+                })
+                .collect()
+        };
         for round in 0..=args.track_rounds {
             let t0 = Instant::now();
             let bar = super::progress(batch.len() as u64, "matching");
@@ -405,9 +419,9 @@ pub fn run_match(args: MatchArgs) -> anyhow::Result<()> {
                     .map(|(&(a, b), m)| {
                         let r = verify_pair(
                             camera_of(a)?,
-                            &features[a],
+                            &pixels[a],
                             camera_of(b)?,
-                            &features[b],
+                            &pixels[b],
                             m,
                             &two_view,
                         )
@@ -500,37 +514,23 @@ fn is_usable(g: &TwoViewGeometry) -> bool {
 /// which COLMAP stores too.
 fn verify_pair(
     camera1: &DbCamera,
-    features1: &Features,
+    keypoints1: &[nalgebra::Vector2<f64>],
     camera2: &DbCamera,
-    features2: &Features,
+    keypoints2: &[nalgebra::Vector2<f64>],
     matches: &[sherd_sift::FeatureMatch],
     options: &TwoViewGeometryOptions,
 ) -> anyhow::Result<TwoViewGeometry> {
     if matches.len() < options.min_num_inliers {
         return Ok(TwoViewGeometry::undefined());
     }
-    let pixel = |f: &Features, i: u32| {
-        f.keypoints
-            .get(i as usize)
-            .map(|k| nalgebra::Vector2::new(k.x as f64, k.y as f64))
-            .with_context(|| format!("match to keypoint {i} of {}", f.keypoints.len()))
-    };
-    let p1 = matches
-        .iter()
-        .map(|m| pixel(features1, m.idx1))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let p2 = matches
-        .iter()
-        .map(|m| pixel(features2, m.idx2))
-        .collect::<anyhow::Result<Vec<_>>>()?;
     let calibrated = camera1.prior_focal_length && camera2.prior_focal_length;
-    let g = estimate_two_view_geometry(
+    Ok(estimate_two_view_geometry(
         &camera1.camera,
-        &p1,
+        keypoints1,
         &camera2.camera,
-        &p2,
+        keypoints2,
+        matches,
         calibrated,
         options,
-    )?;
-    Ok(g.to_database(matches))
+    )?)
 }

@@ -710,16 +710,15 @@ pub(crate) fn verify_pair_config(
     if matches.len() < opts.two_view.min_num_inliers {
         return Ok(None);
     }
-    let p1: Vec<_> = matches
-        .iter()
-        .map(|x| keypoints1[x.idx1 as usize])
-        .collect();
-    let p2: Vec<_> = matches
-        .iter()
-        .map(|x| keypoints2[x.idx2 as usize])
-        .collect();
-    let g =
-        estimate_two_view_geometry(camera1, &p1, camera2, &p2, opts.calibrated, &opts.two_view)?;
+    let g = estimate_two_view_geometry(
+        camera1,
+        keypoints1,
+        camera2,
+        keypoints2,
+        matches,
+        opts.calibrated,
+        &opts.two_view,
+    )?;
     if matches!(
         g.config,
         TwoViewConfig::Undefined | TwoViewConfig::Degenerate | TwoViewConfig::Watermark
@@ -729,12 +728,7 @@ pub(crate) fn verify_pair_config(
     let pair = MapperPair {
         image1,
         image2,
-        matches: matches
-            .iter()
-            .zip(&g.inlier_mask)
-            .filter(|(_, keep)| **keep)
-            .map(|(x, _)| (x.idx1, x.idx2))
-            .collect(),
+        matches: g.inlier_matches.iter().map(|x| (x.idx1, x.idx2)).collect(),
     };
     Ok(Some((g.config, pair)))
 }

@@ -18,6 +18,7 @@ use crate::geometry::relative_pose::{pose_from_essential, pose_from_homography};
 use crate::geometry::triangulation::{camera_center, triangulation_angle};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
+use sherd_sift::FeatureMatch;
 
 /// COLMAP's two-view geometry configuration codes (`TwoViewGeometry::ConfigurationType`),
 /// stored in the database's `two_view_geometries.config`.
@@ -114,59 +115,70 @@ impl Default for TwoViewGeometryOptions {
     }
 }
 
-/// The verified geometry of an image pair.
-#[derive(Debug, Clone)]
+/// The verified geometry of an image pair (COLMAP's `TwoViewGeometry`): what
+/// [`estimate_two_view_geometry`] finds, and what the database stores in
+/// `two_view_geometries` (matrices that are `None` are stored as zeros, as COLMAP does).
+#[derive(Debug, Clone, PartialEq)]
 pub struct TwoViewGeometry {
-    /// The configuration found.
+    /// The configuration.
     pub config: TwoViewConfig,
-    /// In normalised camera coordinates.
+    /// Inlier matches of the chosen model (feature indices in the first and second image).
+    pub inlier_matches: Vec<FeatureMatch>,
+    /// Essential matrix, in normalised camera coordinates; `None` when not estimated.
     pub essential: Option<Matrix3<f64>>,
-    /// In pixel coordinates.
+    /// Fundamental matrix, in pixel coordinates; `None` when not estimated.
     pub fundamental: Option<Matrix3<f64>>,
-    /// In pixel coordinates.
+    /// Homography, in pixel coordinates; `None` when not estimated.
     pub homography: Option<Matrix3<f64>>,
-    /// Inliers of the chosen model, one flag per input match.
-    pub inlier_mask: Vec<bool>,
-    /// Number of inliers of the chosen model.
-    pub num_inliers: usize,
-    /// Set when `compute_relative_pose` is on (unit baseline; zero for PANORAMIC).
+    /// Relative pose of image 2 from image 1 (unit baseline; zero for PANORAMIC). Set by
+    /// estimation when `compute_relative_pose` is on; `None` where COLMAP stored none (the
+    /// zero quaternion of 3.8's matcher).
     pub cam2_from_cam1: Option<Rigid3>,
-    /// Median triangulation angle (radians) of the inliers, with the relative pose.
-    pub tri_angle: f64,
+    /// Median triangulation angle (radians) of the inliers, set with the relative pose by
+    /// estimation. Not stored in the database: `None` when read from it.
+    pub tri_angle: Option<f64>,
 }
 
 impl TwoViewGeometry {
-    /// The database record of this geometry for the matches it was estimated from (inliers
-    /// only; missing matrices stored as zeros, as COLMAP does).
-    pub fn to_database(
-        &self,
-        matches: &[sherd_sift::FeatureMatch],
-    ) -> crate::database::TwoViewGeometry {
-        crate::database::TwoViewGeometry {
-            config: self.config,
-            inlier_matches: matches
-                .iter()
-                .zip(&self.inlier_mask)
-                .filter(|(_, m)| **m)
-                .map(|(m, _)| *m)
-                .collect(),
-            f: self.fundamental.unwrap_or_else(Matrix3::zeros),
-            e: self.essential.unwrap_or_else(Matrix3::zeros),
-            h: self.homography.unwrap_or_else(Matrix3::zeros),
-            cam2_from_cam1: self.cam2_from_cam1,
-        }
-    }
-
-    fn degenerate(n: usize) -> Self {
+    /// An unverified pair: undefined configuration, no inliers, no matrices.
+    pub fn undefined() -> Self {
         Self {
-            config: TwoViewConfig::Degenerate,
+            config: TwoViewConfig::Undefined,
+            inlier_matches: Vec::new(),
             essential: None,
             fundamental: None,
             homography: None,
-            inlier_mask: vec![false; n],
-            num_inliers: 0,
             cam2_from_cam1: None,
-            tri_angle: 0.0,
+            tri_angle: None,
+        }
+    }
+
+    /// A pair with too few inliers or no consistent model.
+    fn degenerate() -> Self {
+        Self {
+            config: TwoViewConfig::Degenerate,
+            ..Self::undefined()
+        }
+    }
+
+    /// The same geometry seen from the other image first (COLMAP's `Invert`): matches
+    /// swapped, F and E transposed, H inverted (`None` if singular), the pose inverted.
+    pub fn inverted(&self) -> Self {
+        Self {
+            config: self.config,
+            inlier_matches: self
+                .inlier_matches
+                .iter()
+                .map(|m| FeatureMatch {
+                    idx1: m.idx2,
+                    idx2: m.idx1,
+                })
+                .collect(),
+            essential: self.essential.map(|e| e.transpose()),
+            fundamental: self.fundamental.map(|f| f.transpose()),
+            homography: self.homography.and_then(|h| h.try_inverse()),
+            cam2_from_cam1: self.cam2_from_cam1.map(|p| p.inverse()),
+            tri_angle: self.tri_angle,
         }
     }
 }
@@ -232,14 +244,17 @@ fn is_watermark(
     report.num_inliers as f64 / num_inliers as f64 >= options.watermark_min_inlier_ratio
 }
 
-/// Estimates and classifies the geometry of matched pixels `pixels1[i] <-> pixels2[i]`.
-/// `calibrated`: the focal lengths are known (COLMAP: both cameras have a prior focal length),
-/// so E is estimated besides F and H.
+/// Estimates and classifies the geometry of an image pair from its feature matches:
+/// `matches[i]` pairs `keypoints1[matches[i].idx1]` with `keypoints2[matches[i].idx2]` (pixel
+/// coordinates). `calibrated`: the focal lengths are known (COLMAP: both cameras have a prior
+/// focal length), so E is estimated besides F and H. Fewer matches than `min_num_inliers`, or
+/// no model with that many inliers, give a DEGENERATE geometry.
 pub fn estimate_two_view_geometry(
     camera1: &Camera,
-    pixels1: &[Vector2<f64>],
+    keypoints1: &[Vector2<f64>],
     camera2: &Camera,
-    pixels2: &[Vector2<f64>],
+    keypoints2: &[Vector2<f64>],
+    matches: &[FeatureMatch],
     calibrated: bool,
     options: &TwoViewGeometryOptions,
 ) -> Result<TwoViewGeometry, BaError> {
@@ -248,16 +263,32 @@ pub fn estimate_two_view_geometry(
     check_model(camera2.model, &camera2.params)
         .map_err(|source| BaError::InvalidCamera { camera: 1, source })?;
     options.ransac.validate().map_err(BaError::InvalidOptions)?;
-    if pixels1.len() != pixels2.len() {
-        return Err(BaError::InvalidProblem(format!(
-            "{} and {} matched points",
-            pixels1.len(),
-            pixels2.len()
-        )));
+    let mut pixels1 = Vec::with_capacity(matches.len());
+    let mut pixels2 = Vec::with_capacity(matches.len());
+    for m in matches {
+        match (
+            keypoints1.get(m.idx1 as usize),
+            keypoints2.get(m.idx2 as usize),
+        ) {
+            (Some(p1), Some(p2)) => {
+                pixels1.push(*p1);
+                pixels2.push(*p2);
+            }
+            _ => {
+                return Err(BaError::InvalidProblem(format!(
+                    "match ({}, {}) for {} and {} keypoints",
+                    m.idx1,
+                    m.idx2,
+                    keypoints1.len(),
+                    keypoints2.len()
+                )))
+            }
+        }
     }
+    let (pixels1, pixels2) = (&pixels1[..], &pixels2[..]);
     let n = pixels1.len();
     if n < options.min_num_inliers {
-        return Ok(TwoViewGeometry::degenerate(n));
+        return Ok(TwoViewGeometry::degenerate());
     }
     let normalized1: Vec<Vector2<f64>> = pixels1
         .iter()
@@ -296,7 +327,7 @@ pub fn estimate_two_view_geometry(
     });
     let f_inliers = f_report.num_inliers;
     let h_inliers = h_report.num_inliers;
-    let mut geometry = TwoViewGeometry::degenerate(n);
+    let mut geometry = TwoViewGeometry::degenerate();
     geometry.fundamental = f_report.model.filter(|_| f_report.success);
     geometry.homography = h_report.model.filter(|_| h_report.success);
     let min = options.min_num_inliers;
@@ -334,38 +365,44 @@ pub fn estimate_two_view_geometry(
         best_mask = &h_report.inlier_mask;
         geometry.config = TwoViewConfig::PlanarOrPanoramic;
     } else {
-        return Ok(TwoViewGeometry::degenerate(n));
+        return Ok(TwoViewGeometry::degenerate());
     }
-    geometry.inlier_mask = best_mask.to_vec();
-    geometry.num_inliers = count(&geometry.inlier_mask);
+    geometry.inlier_matches = matches
+        .iter()
+        .zip(best_mask)
+        .filter(|(_, inlier)| **inlier)
+        .map(|(m, _)| *m)
+        .collect();
     if options.detect_watermark
-        && is_watermark(
-            options,
-            camera1,
-            pixels1,
-            camera2,
-            pixels2,
-            &geometry.inlier_mask,
-        )
+        && is_watermark(options, camera1, pixels1, camera2, pixels2, best_mask)
     {
         geometry.config = TwoViewConfig::Watermark;
         return Ok(geometry);
     }
     if options.compute_relative_pose {
-        estimate_relative_pose(&mut geometry, camera1, camera2, &normalized1, &normalized2);
+        estimate_relative_pose(
+            &mut geometry,
+            best_mask,
+            camera1,
+            camera2,
+            &normalized1,
+            &normalized2,
+        );
     }
     Ok(geometry)
 }
 
+/// Sets the relative pose, the median triangulation angle and PLANAR or PANORAMIC from the
+/// inliers (`inlier_mask`, one flag per correspondence) of the chosen model.
 fn estimate_relative_pose(
     geometry: &mut TwoViewGeometry,
+    inlier_mask: &[bool],
     camera1: &Camera,
     camera2: &Camera,
     normalized1: &[Vector2<f64>],
     normalized2: &[Vector2<f64>],
 ) {
-    let (x1, x2): (Vec<_>, Vec<_>) = geometry
-        .inlier_mask
+    let (x1, x2): (Vec<_>, Vec<_>) = inlier_mask
         .iter()
         .enumerate()
         .filter(|(_, m)| **m)
@@ -408,7 +445,7 @@ fn estimate_relative_pose(
             .map(|p| triangulation_angle(&center1, &center2, p))
             .collect();
         angles.sort_by(|a, b| a.total_cmp(b));
-        geometry.tri_angle = angles.get(angles.len() / 2).copied().unwrap_or(0.0);
+        geometry.tri_angle = Some(angles.get(angles.len() / 2).copied().unwrap_or(0.0));
         geometry.cam2_from_cam1 = Some(pose.cam2_from_cam1);
     }
 }
