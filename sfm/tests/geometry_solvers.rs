@@ -34,7 +34,7 @@ fn verify_correspondences(
     pixels2: &[Vector2<f64>],
     calibrated: bool,
     options: &TwoViewGeometryOptions,
-) -> Result<TwoViewGeometry, sherd_sfm::ba::BaError> {
+) -> Result<TwoViewGeometry, sherd_sfm::estimators::EstimatorError> {
     assert_eq!(pixels1.len(), pixels2.len());
     let matches: Vec<FeatureMatch> = (0..pixels1.len() as u32)
         .map(|i| FeatureMatch { idx1: i, idx2: i })

@@ -4,6 +4,7 @@
 
 pub mod absolute_pose;
 pub mod epnp;
+pub mod error;
 pub mod p3p;
 pub mod pose_refinement;
 pub mod ransac;
@@ -11,6 +12,7 @@ pub mod two_view;
 pub mod two_view_geometry;
 
 pub use absolute_pose::{estimate_absolute_pose, AbsolutePoseOptions, AbsolutePoseResult};
+pub use error::{Estimation, EstimatorError};
 pub use pose_refinement::{refine_absolute_pose, PoseRefinementOptions, PoseRefinementResult};
 pub use ransac::{lo_ransac, ransac, Estimator, RansacOptions, RansacReport};
 pub use two_view_geometry::{

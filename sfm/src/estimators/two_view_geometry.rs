@@ -6,11 +6,11 @@
 //! triangulation) and the estimators beside it (RANSAC, the minimal two-view solvers); never the
 //! bundle adjuster, the mapper or the database.
 
+use super::error::{Estimation, EstimatorError};
 use super::ransac::{lo_ransac, RansacOptions, RansacReport};
 use super::two_view::{
     EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt, Translation2d,
 };
-use crate::ba::BaError;
 use crate::geometry::camera_model::{
     check_model, focal_indices, principal_point_indices, unproject,
 };
@@ -257,12 +257,24 @@ pub fn estimate_two_view_geometry(
     matches: &[FeatureMatch],
     calibrated: bool,
     options: &TwoViewGeometryOptions,
-) -> Result<TwoViewGeometry, BaError> {
-    check_model(camera1.model, &camera1.params)
-        .map_err(|source| BaError::InvalidCamera { camera: 0, source })?;
-    check_model(camera2.model, &camera2.params)
-        .map_err(|source| BaError::InvalidCamera { camera: 1, source })?;
-    options.ransac.validate().map_err(BaError::InvalidOptions)?;
+) -> Result<TwoViewGeometry, EstimatorError> {
+    const ESTIMATION: Estimation = Estimation::TwoViewGeometry;
+    for (camera, name) in [(camera1, "camera1"), (camera2, "camera2")] {
+        check_model(camera.model, &camera.params).map_err(|source| {
+            EstimatorError::UnsupportedCamera {
+                estimation: ESTIMATION,
+                camera: name,
+                source,
+            }
+        })?;
+    }
+    options
+        .ransac
+        .validate()
+        .map_err(|message| EstimatorError::InvalidRansacOptions {
+            estimation: ESTIMATION,
+            message,
+        })?;
     let mut pixels1 = Vec::with_capacity(matches.len());
     let mut pixels2 = Vec::with_capacity(matches.len());
     for m in matches {
@@ -275,13 +287,13 @@ pub fn estimate_two_view_geometry(
                 pixels2.push(*p2);
             }
             _ => {
-                return Err(BaError::InvalidProblem(format!(
-                    "match ({}, {}) for {} and {} keypoints",
-                    m.idx1,
-                    m.idx2,
-                    keypoints1.len(),
-                    keypoints2.len()
-                )))
+                return Err(EstimatorError::MatchOutOfRange {
+                    estimation: ESTIMATION,
+                    idx1: m.idx1,
+                    idx2: m.idx2,
+                    num_keypoints1: keypoints1.len(),
+                    num_keypoints2: keypoints2.len(),
+                })
             }
         }
     }
