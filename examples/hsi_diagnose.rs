@@ -16,7 +16,8 @@ use nalgebra::{Point2, Point3, Vector2, Vector3};
 use sherd::demo::{demo_artefact_spec, CapturePreset, DemoOptions};
 use sherd::pipeline::run::hsi_register::{refine_in_model, GuidedOptions};
 use sherd::raster::{Camera, Rigid3, Sim3};
-use sherd::sfm::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
+use sherd::sfm::ba::{estimate_and_refine_absolute_pose, PoseRefinementOptions};
+use sherd::sfm::estimators::AbsolutePoseOptions;
 use sherd::sfm::geometry::triangulation::{refine_point, triangulate_multi_view};
 use sherd::sfm::model::read_model;
 use sherd::synthetic::turntable_views;
@@ -290,9 +291,15 @@ fn main() -> anyhow::Result<()> {
     );
     let pixels: Vec<Vector2<f64>> = obs.iter().map(|o| o.0).collect();
     let pnp = |points: &[Vector3<f64>], camera: &Camera| {
-        estimate_absolute_pose(camera, &pixels, points, &AbsolutePoseOptions::default())
-            .ok()
-            .flatten()
+        estimate_and_refine_absolute_pose(
+            camera,
+            &pixels,
+            points,
+            &AbsolutePoseOptions::default(),
+            &PoseRefinementOptions::default(),
+        )
+        .ok()
+        .flatten()
     };
     // In the truth frame directly.
     let true_pts: Vec<Vector3<f64>> = obs.iter().map(|o| o.3).collect();

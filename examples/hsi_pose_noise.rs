@@ -14,7 +14,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sherd::demo::{demo_artefact_spec, DemoOptions};
 use sherd::raster::raycast::RayCaster;
-use sherd::sfm::estimators::absolute_pose::{estimate_absolute_pose, AbsolutePoseOptions};
+use sherd::sfm::ba::{estimate_and_refine_absolute_pose, PoseRefinementOptions};
+use sherd::sfm::estimators::absolute_pose::AbsolutePoseOptions;
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.random::<f64>().max(1e-300);
@@ -94,7 +95,13 @@ fn main() -> anyhow::Result<()> {
                     pixels.push(true_px + Vector2::new(normal(&mut rng), normal(&mut rng)) * s);
                     points.push(x);
                 }
-                let Some(est) = estimate_absolute_pose(&view.camera, &pixels, &points, &options)?
+                let Some(est) = estimate_and_refine_absolute_pose(
+                    &view.camera,
+                    &pixels,
+                    &points,
+                    &options,
+                    &PoseRefinementOptions::default(),
+                )?
                 else {
                     continue;
                 };

@@ -3,13 +3,14 @@
 
 use nalgebra::{Matrix3, Matrix3x4, Point3, Vector2, Vector3};
 use sherd_raster::Rigid3;
+use sherd_sfm::ba::{estimate_and_refine_absolute_pose, PoseRefinementOptions};
 use sherd_sfm::estimators::epnp::epnp;
 use sherd_sfm::estimators::p3p::p3p;
 use sherd_sfm::estimators::ransac::{compute_num_trials, lo_ransac, RansacOptions};
 use sherd_sfm::estimators::two_view::{EssentialFivePoint, HomographyDlt};
 use sherd_sfm::estimators::{
-    estimate_absolute_pose, estimate_two_view_geometry, AbsolutePoseOptions, TwoViewConfig,
-    TwoViewGeometry, TwoViewGeometryOptions,
+    estimate_two_view_geometry, AbsolutePoseOptions, TwoViewConfig, TwoViewGeometry,
+    TwoViewGeometryOptions,
 };
 use sherd_sfm::geometry::essential::{essential_from_pose, sampson_error_squared};
 use sherd_sfm::geometry::homography::transfer_error_squared;
@@ -429,11 +430,12 @@ fn absolute_pose_ransac_with_outliers_and_unknown_focal() {
         seed: 21,
         ..Default::default()
     });
-    let result = estimate_absolute_pose(
+    let result = estimate_and_refine_absolute_pose(
         &sample.camera,
         &sample.pixels,
         &sample.points_in_world,
         &AbsolutePoseOptions::default(),
+        &PoseRefinementOptions::default(),
     )
     .unwrap()
     .unwrap();
@@ -452,9 +454,15 @@ fn absolute_pose_ransac_with_outliers_and_unknown_focal() {
         estimate_focal_length: true,
         ..Default::default()
     };
-    let result = estimate_absolute_pose(&camera, &sample.pixels, &sample.points_in_world, &options)
-        .unwrap()
-        .unwrap();
+    let result = estimate_and_refine_absolute_pose(
+        &camera,
+        &sample.pixels,
+        &sample.points_in_world,
+        &options,
+        &PoseRefinementOptions::default(),
+    )
+    .unwrap()
+    .unwrap();
     let focal_error = (result.camera.params[0] - 1000.0).abs() / 1000.0;
     assert!(focal_error < 0.01, "focal error {focal_error}");
     let rot = rotation_error_deg(&result.cam_from_world, &sample.cam_from_world);

@@ -1,5 +1,6 @@
 //! Errors of bundle adjustment and its file formats.
 
+use crate::estimators::EstimatorError;
 use crate::geometry::camera_model::CameraModelError;
 
 /// Errors of the bundle adjuster and the BAL reader/writer.
@@ -20,6 +21,9 @@ pub enum BaError {
         #[source]
         source: CameraModelError,
     },
+    /// An estimation on the way (absolute pose before its refinement) could not run.
+    #[error(transparent)]
+    Estimator(#[from] EstimatorError),
     /// The linear solver failed (for example a matrix that is not positive definite).
     #[error("linear solver failed: {0}")]
     LinearSolver(String),

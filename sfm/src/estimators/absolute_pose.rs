@@ -1,11 +1,14 @@
 //! Absolute pose: LO-RANSAC over P3P with EPnP as the local estimator, optional focal length
-//! search (COLMAP's sampled focal factors), followed by non-linear refinement.
+//! search (COLMAP's sampled focal factors). The non-linear refinement that usually follows is
+//! `ba::pose_refinement` (`estimate_and_refine_absolute_pose` does both).
+//!
+//! Layer: estimators. It imports the geometry layer (camera models) and the estimators beside
+//! it; never the bundle adjuster, the mapper or the database.
 
 use super::epnp::EpnpEstimator;
+use super::error::{Estimation, EstimatorError};
 use super::p3p::P3pEstimator;
-use super::pose_refinement::{refine_absolute_pose, PoseRefinementOptions};
 use super::ransac::{lo_ransac, RansacOptions};
-use crate::ba::BaError;
 use crate::geometry::camera_model::{check_model, focal_indices, unproject};
 use nalgebra::{Matrix3x4, Rotation3, UnitQuaternion, Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
@@ -23,10 +26,6 @@ pub struct AbsolutePoseOptions {
     pub min_focal_length_ratio: f64,
     /// Largest focal length tried, relative to the given one.
     pub max_focal_length_ratio: f64,
-    /// Refine the pose after RANSAC (with the focal length if it was estimated).
-    pub refine: bool,
-    /// Options of the refinement.
-    pub refinement: PoseRefinementOptions,
 }
 
 impl Default for AbsolutePoseOptions {
@@ -43,8 +42,6 @@ impl Default for AbsolutePoseOptions {
             num_focal_length_samples: 30,
             min_focal_length_ratio: 0.1,
             max_focal_length_ratio: 10.0,
-            refine: true,
-            refinement: PoseRefinementOptions::default(),
         }
     }
 }
@@ -79,16 +76,28 @@ pub fn estimate_absolute_pose(
     pixels: &[Vector2<f64>],
     points_in_world: &[Vector3<f64>],
     options: &AbsolutePoseOptions,
-) -> Result<Option<AbsolutePoseResult>, BaError> {
-    check_model(camera.model, &camera.params)
-        .map_err(|source| BaError::InvalidCamera { camera: 0, source })?;
-    options.ransac.validate().map_err(BaError::InvalidOptions)?;
+) -> Result<Option<AbsolutePoseResult>, EstimatorError> {
+    const ESTIMATION: Estimation = Estimation::AbsolutePose;
+    check_model(camera.model, &camera.params).map_err(|source| {
+        EstimatorError::UnsupportedCamera {
+            estimation: ESTIMATION,
+            camera: "camera",
+            source,
+        }
+    })?;
+    options
+        .ransac
+        .validate()
+        .map_err(|message| EstimatorError::InvalidRansacOptions {
+            estimation: ESTIMATION,
+            message,
+        })?;
     if pixels.len() != points_in_world.len() {
-        return Err(BaError::InvalidProblem(format!(
-            "{} pixels for {} points",
-            pixels.len(),
-            points_in_world.len()
-        )));
+        return Err(EstimatorError::CorrespondenceCount {
+            estimation: ESTIMATION,
+            first: pixels.len(),
+            second: points_in_world.len(),
+        });
     }
     let focal_ids = focal_indices(camera.model);
     let focal = focal_ids.iter().map(|&i| camera.params[i]).sum::<f64>() / focal_ids.len() as f64;
@@ -132,27 +141,13 @@ pub fn estimate_absolute_pose(
             best = Some((report.num_inliers, scaled, report));
         }
     }
-    let Some((_, mut camera_out, report)) = best else {
+    let Some((_, camera_out, report)) = best else {
         return Ok(None);
     };
     let Some(model) = report.model.as_ref() else {
         return Ok(None);
     };
-    let mut cam_from_world = rigid_from_matrix(model);
-    if options.refine {
-        let mut refinement = options.refinement.clone();
-        refinement.refine_focal_length |= options.estimate_focal_length;
-        let refined = refine_absolute_pose(
-            &camera_out,
-            &cam_from_world,
-            pixels,
-            points_in_world,
-            &report.inlier_mask,
-            &refinement,
-        )?;
-        cam_from_world = refined.cam_from_world;
-        camera_out = refined.camera;
-    }
+    let cam_from_world = rigid_from_matrix(model);
     Ok(Some(AbsolutePoseResult {
         cam_from_world,
         camera: camera_out,

@@ -22,12 +22,12 @@ pub use principal_point::{PrincipalPointOutcome, PrincipalPointReport};
 pub use resume::{continue_model, ContinuedModel, ModelGrowth};
 
 use crate::ba::{
-    solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, BundleSummary,
-    LossFunction,
+    estimate_and_refine_absolute_pose, solve_bundle, BaError, BundleObservation, BundleOptions,
+    BundleProblem, BundleSummary, LossFunction, PoseRefinementOptions,
 };
 use crate::estimators::ransac::{lo_ransac, RansacOptions};
 use crate::estimators::two_view::EssentialFivePoint;
-use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
+use crate::estimators::AbsolutePoseOptions;
 use crate::geometry::camera_model::unproject;
 use crate::geometry::relative_pose::pose_from_essential;
 use crate::geometry::triangulation::{
@@ -919,7 +919,7 @@ fn register(
         .enumerate()
         .any(|(i, p)| p.is_some() && state.input.images[i].camera == camera_index);
     let new_camera = first_of_camera && !state.input.has_prior_focal_length(camera_index);
-    let mut abs_options = AbsolutePoseOptions {
+    let abs_options = AbsolutePoseOptions {
         ransac: RansacOptions {
             max_error: options.abs_pose_max_error_px,
             min_inlier_ratio: options.abs_pose_min_inlier_ratio,
@@ -930,11 +930,14 @@ fn register(
         estimate_focal_length: new_camera,
         ..Default::default()
     };
+    let mut refinement = PoseRefinementOptions::default();
     if first_of_camera {
-        abs_options.refinement.refine_focal_length = new_camera && options.ba_refine_focal_length;
-        abs_options.refinement.refine_extra_params = options.ba_refine_extra_params;
+        refinement.refine_focal_length = new_camera && options.ba_refine_focal_length;
+        refinement.refine_extra_params = options.ba_refine_extra_params;
     }
-    let Some(result) = estimate_absolute_pose(camera, &pixels, &points, &abs_options)? else {
+    let Some(result) =
+        estimate_and_refine_absolute_pose(camera, &pixels, &points, &abs_options, &refinement)?
+    else {
         return Ok(false);
     };
     if result.num_inliers < threshold.min_num_inliers

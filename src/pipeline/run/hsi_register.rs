@@ -25,7 +25,7 @@ use nalgebra::{Matrix3x4, Point2, Point3, Vector2, Vector3};
 use rayon::prelude::*;
 use sherd_raster::raycast::RayCaster;
 use sherd_raster::{Camera, Rigid3};
-use sherd_sfm::estimators::{refine_absolute_pose, PoseRefinementOptions};
+use sherd_sfm::ba::{refine_absolute_pose, PoseRefinementOptions};
 use sherd_sfm::geometry::triangulation::{refine_point, triangulate_multi_view};
 use sherd_sift::{Descriptor, Features};
 

@@ -1,11 +1,15 @@
 //! Non-linear refinement of an absolute pose (and optionally the focal length and distortion)
 //! on pixel reprojection errors, with COLMAP's Cauchy loss; a one-image bundle adjustment with
-//! the points held fixed.
+//! the points held fixed. Also absolute pose estimation followed by that refinement.
+//!
+//! Layer: ba. It imports the bundle adjuster beside it and the estimators layer (RANSAC
+//! absolute pose); never the mapper or the database.
 
-use crate::ba::{
+use super::{
     solve_bundle, BaError, BundleObservation, BundleOptions, BundleProblem, BundleSummary,
     LossFunction,
 };
+use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions, AbsolutePoseResult};
 use nalgebra::{Vector2, Vector3};
 use sherd_raster::{Camera, Rigid3};
 
@@ -93,4 +97,35 @@ pub fn refine_absolute_pose(
         camera: problem.cameras.swap_remove(0),
         summary,
     })
+}
+
+/// [`estimate_absolute_pose`] (LO-RANSAC, with the focal length search if asked), then
+/// [`refine_absolute_pose`] of its pose on its inliers, as COLMAP registers an image. The focal
+/// length is refined too when it was searched (`options.estimate_focal_length`), whatever
+/// `refinement.refine_focal_length` says. `Ok(None)` if RANSAC finds no model.
+pub fn estimate_and_refine_absolute_pose(
+    camera: &Camera,
+    pixels: &[Vector2<f64>],
+    points_in_world: &[Vector3<f64>],
+    options: &AbsolutePoseOptions,
+    refinement: &PoseRefinementOptions,
+) -> Result<Option<AbsolutePoseResult>, BaError> {
+    let Some(estimate) = estimate_absolute_pose(camera, pixels, points_in_world, options)? else {
+        return Ok(None);
+    };
+    let mut refinement = refinement.clone();
+    refinement.refine_focal_length |= options.estimate_focal_length;
+    let refined = refine_absolute_pose(
+        &estimate.camera,
+        &estimate.cam_from_world,
+        pixels,
+        points_in_world,
+        &estimate.inlier_mask,
+        &refinement,
+    )?;
+    Ok(Some(AbsolutePoseResult {
+        cam_from_world: refined.cam_from_world,
+        camera: refined.camera,
+        ..estimate
+    }))
 }
