@@ -104,7 +104,9 @@ fn sceaux_default_agrees_with_colmap_s_model_at_its_principal_point() {
 #[test]
 #[ignore]
 fn temple_full_chain_registers_all_images() {
-    use sherd_sfm::geometry::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
+    use sherd_sfm::estimators::{
+        estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions,
+    };
     use sherd_sfm::mapper::{MapperImage, MapperInput, MapperPair};
     let oracle_rel = "oracles/temple_sparse_ring/colmap-3.8-abs_pose_min_num_inliers15";
     let (Some(shared), Some(_)) = (
@@ -167,19 +169,12 @@ fn temple_full_chain_registers_all_images() {
                 &Default::default(),
             )
             .unwrap();
-            let p1: Vec<_> = matches
-                .iter()
-                .map(|m| images[a].keypoints[m.idx1 as usize])
-                .collect();
-            let p2: Vec<_> = matches
-                .iter()
-                .map(|m| images[b].keypoints[m.idx2 as usize])
-                .collect();
             let g = estimate_two_view_geometry(
                 &camera,
-                &p1,
+                &images[a].keypoints,
                 &camera,
-                &p2,
+                &images[b].keypoints,
+                &matches,
                 false,
                 &TwoViewGeometryOptions::default(),
             )
@@ -193,12 +188,7 @@ fn temple_full_chain_registers_all_images() {
             pairs.push(MapperPair {
                 image1: a,
                 image2: b,
-                matches: matches
-                    .iter()
-                    .zip(&g.inlier_mask)
-                    .filter(|(_, m)| **m)
-                    .map(|(m, _)| (m.idx1, m.idx2))
-                    .collect(),
+                matches: g.inlier_matches.iter().map(|m| (m.idx1, m.idx2)).collect(),
             });
         }
     }

@@ -3,11 +3,15 @@
 
 use nalgebra::{Matrix3, Matrix3x4, Point3, Vector2, Vector3};
 use sherd_raster::Rigid3;
+use sherd_sfm::ba::{estimate_and_refine_absolute_pose, PoseRefinementOptions};
 use sherd_sfm::estimators::epnp::epnp;
 use sherd_sfm::estimators::p3p::p3p;
 use sherd_sfm::estimators::ransac::{compute_num_trials, lo_ransac, RansacOptions};
 use sherd_sfm::estimators::two_view::{EssentialFivePoint, HomographyDlt};
-use sherd_sfm::estimators::{estimate_absolute_pose, AbsolutePoseOptions};
+use sherd_sfm::estimators::{
+    estimate_two_view_geometry, AbsolutePoseOptions, TwoViewConfig, TwoViewGeometry,
+    TwoViewGeometryOptions,
+};
 use sherd_sfm::geometry::essential::{essential_from_pose, sampson_error_squared};
 use sherd_sfm::geometry::homography::transfer_error_squared;
 use sherd_sfm::geometry::relative_pose::pose_from_essential;
@@ -15,13 +19,31 @@ use sherd_sfm::geometry::triangulation::{
     projection_matrix, refine_point, reprojection_error_squared,
 };
 use sherd_sfm::geometry::{
-    essential_five_point, estimate_two_view_geometry, fundamental_eight_point,
-    fundamental_seven_point, homography_dlt, triangulate_multi_view, triangulate_two_view,
-    TwoViewConfig, TwoViewGeometryOptions,
+    essential_five_point, fundamental_eight_point, fundamental_seven_point, homography_dlt,
+    triangulate_multi_view, triangulate_two_view,
 };
+use sherd_sift::FeatureMatch;
 use sherd_synth::correspondences::{
     absolute_pose, two_view, AbsolutePoseOptions as SynthPoseOptions, TwoViewOptions, TwoViewScene,
 };
+
+/// Two-view geometry of correspondences `pixels1[i] <-> pixels2[i]` (one match each).
+fn verify_correspondences(
+    camera1: &sherd_raster::Camera,
+    pixels1: &[Vector2<f64>],
+    camera2: &sherd_raster::Camera,
+    pixels2: &[Vector2<f64>],
+    calibrated: bool,
+    options: &TwoViewGeometryOptions,
+) -> Result<TwoViewGeometry, sherd_sfm::estimators::EstimatorError> {
+    assert_eq!(pixels1.len(), pixels2.len());
+    let matches: Vec<FeatureMatch> = (0..pixels1.len() as u32)
+        .map(|i| FeatureMatch { idx1: i, idx2: i })
+        .collect();
+    estimate_two_view_geometry(
+        camera1, pixels1, camera2, pixels2, &matches, calibrated, options,
+    )
+}
 
 fn clean(options: TwoViewOptions) -> TwoViewOptions {
     TwoViewOptions {
@@ -267,16 +289,15 @@ fn two_view_classification_follows_colmap_rules() {
         ..Default::default()
     });
     let cam = &general.camera;
-    let g =
-        estimate_two_view_geometry(cam, &general.pixels1, cam, &general.pixels2, true, &options)
-            .unwrap();
+    let g = verify_correspondences(cam, &general.pixels1, cam, &general.pixels2, true, &options)
+        .unwrap();
     assert_eq!(g.config, TwoViewConfig::Calibrated);
     assert_eq!(g.config.code(), 2);
     let pose = g.cam2_from_cam1.unwrap();
     assert!(rotation_error_deg(&pose, &general.cam2_from_cam1) < 0.3);
     assert!(angle_deg(&pose.translation, &general.cam2_from_cam1.translation) < 3.0);
-    assert!(g.tri_angle > 0.01);
-    let u = estimate_two_view_geometry(
+    assert!(g.tri_angle.unwrap() > 0.01);
+    let u = verify_correspondences(
         cam,
         &general.pixels1,
         cam,
@@ -292,14 +313,14 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 12,
         ..Default::default()
     });
-    let p = estimate_two_view_geometry(cam, &planar.pixels1, cam, &planar.pixels2, true, &options)
-        .unwrap();
+    let p =
+        verify_correspondences(cam, &planar.pixels1, cam, &planar.pixels2, true, &options).unwrap();
     assert_eq!(p.config, TwoViewConfig::Planar);
     let pose = p.cam2_from_cam1.unwrap();
     assert!(rotation_error_deg(&pose, &planar.cam2_from_cam1) < 0.5);
     let no_pose = TwoViewGeometryOptions::default();
-    let p = estimate_two_view_geometry(cam, &planar.pixels1, cam, &planar.pixels2, true, &no_pose)
-        .unwrap();
+    let p =
+        verify_correspondences(cam, &planar.pixels1, cam, &planar.pixels2, true, &no_pose).unwrap();
     assert_eq!(p.config, TwoViewConfig::PlanarOrPanoramic);
 
     let rotation = two_view(&TwoViewOptions {
@@ -307,7 +328,7 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 13,
         ..Default::default()
     });
-    let r = estimate_two_view_geometry(
+    let r = verify_correspondences(
         cam,
         &rotation.pixels1,
         cam,
@@ -319,7 +340,7 @@ fn two_view_classification_follows_colmap_rules() {
     assert_eq!(r.config, TwoViewConfig::Panoramic);
     assert!(rotation_error_deg(&r.cam2_from_cam1.unwrap(), &rotation.cam2_from_cam1) < 0.3);
 
-    let few = estimate_two_view_geometry(
+    let few = verify_correspondences(
         cam,
         &general.pixels1[..10],
         cam,
@@ -337,8 +358,7 @@ fn two_view_classification_follows_colmap_rules() {
         seed: 14,
         ..Default::default()
     });
-    let d =
-        estimate_two_view_geometry(cam, &junk.pixels1, cam, &junk.pixels2, true, &options).unwrap();
+    let d = verify_correspondences(cam, &junk.pixels1, cam, &junk.pixels2, true, &options).unwrap();
     assert_eq!(d.config, TwoViewConfig::Degenerate);
 }
 
@@ -353,9 +373,8 @@ fn watermark_translation_is_detected() {
         a.push(p);
         b.push(p + Vector2::new(3.0, -2.0));
     }
-    let g =
-        estimate_two_view_geometry(&cam, &a, &cam, &b, true, &TwoViewGeometryOptions::default())
-            .unwrap();
+    let g = verify_correspondences(&cam, &a, &cam, &b, true, &TwoViewGeometryOptions::default())
+        .unwrap();
     assert_eq!(g.config, TwoViewConfig::Watermark);
 }
 
@@ -411,11 +430,12 @@ fn absolute_pose_ransac_with_outliers_and_unknown_focal() {
         seed: 21,
         ..Default::default()
     });
-    let result = estimate_absolute_pose(
+    let result = estimate_and_refine_absolute_pose(
         &sample.camera,
         &sample.pixels,
         &sample.points_in_world,
         &AbsolutePoseOptions::default(),
+        &PoseRefinementOptions::default(),
     )
     .unwrap()
     .unwrap();
@@ -434,9 +454,15 @@ fn absolute_pose_ransac_with_outliers_and_unknown_focal() {
         estimate_focal_length: true,
         ..Default::default()
     };
-    let result = estimate_absolute_pose(&camera, &sample.pixels, &sample.points_in_world, &options)
-        .unwrap()
-        .unwrap();
+    let result = estimate_and_refine_absolute_pose(
+        &camera,
+        &sample.pixels,
+        &sample.points_in_world,
+        &options,
+        &PoseRefinementOptions::default(),
+    )
+    .unwrap()
+    .unwrap();
     let focal_error = (result.camera.params[0] - 1000.0).abs() / 1000.0;
     assert!(focal_error < 0.01, "focal error {focal_error}");
     let rot = rotation_error_deg(&result.cam_from_world, &sample.cam_from_world);
