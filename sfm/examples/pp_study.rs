@@ -23,7 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let gt = read_any(Path::new(&args[2]))?;
     if let Ok(spec) = std::env::var("CAMERA") {
         let (model, params) = spec.split_once(':').ok_or("CAMERA=MODEL:p1,p2,..")?;
-        let model = sherd_raster::CameraModelId::from_name(model).ok_or("unknown camera model")?;
+        let model =
+            sherd_geometry::CameraModelId::from_name(model).ok_or("unknown camera model")?;
         let params: Vec<f64> = params
             .split(',')
             .map(|p| p.parse::<f64>())
@@ -33,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter_mut()
             .zip(input.prior_focal_length.iter_mut())
         {
-            *c = sherd_raster::Camera::new(model, c.width, c.height, params.clone())?;
+            *c = sherd_geometry::Camera::new(model, c.width, c.height, params.clone())?;
             *prior = true;
         }
     }

@@ -28,7 +28,7 @@ use nalgebra::{Point3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use sherd_raster::{Camera, CameraModelId};
+use sherd_geometry::{Camera, CameraModelId};
 use sherd_sfm::estimators::{estimate_two_view_geometry, TwoViewGeometry, TwoViewGeometryOptions};
 use sherd_sift::FeatureMatch;
 

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Vector3};
 use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
-use sherd_raster::pose::{quaternion_from_wxyz, quaternion_to_wxyz};
-use sherd_raster::{Camera, CameraModelId, Rigid3};
+use sherd_geometry::pose::{quaternion_from_wxyz, quaternion_to_wxyz};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 use sherd_sift::{Descriptor, FeatureMatch, Keypoint};
 
 use crate::model::{CameraId, ImageId};

@@ -6,7 +6,7 @@
 //!
 //! ```
 //! use nalgebra::{Point3, UnitQuaternion, Vector3};
-//! use sherd_raster::{Camera, CameraModelId, Rigid3};
+//! use sherd_geometry::{Camera, CameraModelId, Rigid3};
 //! use sherd_sfm::ba::{solve_bundle, BundleObservation, BundleOptions, BundleProblem};
 //!
 //! // SIMPLE_PINHOLE: f, cx, cy in pixels.

@@ -4,7 +4,7 @@
 use nalgebra::{Point3, UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sherd_raster::CameraModelId;
+use sherd_geometry::CameraModelId;
 use sherd_sfm::ba::bal::{read_bal, write_bal};
 use sherd_sfm::ba::{
     solve_bundle, BundleObservation, BundleOptions, BundleProblem, LinearSolverKind, LossFunction,
@@ -49,7 +49,7 @@ fn perturb(problem: &mut BundleProblem, seed: u64, skip_poses: &[usize]) {
     }
 }
 
-fn centre(pose: &sherd_raster::Rigid3) -> Vector3<f64> {
+fn centre(pose: &sherd_geometry::Rigid3) -> Vector3<f64> {
     pose.inverse().transform_point(&Point3::origin()).coords
 }
 
@@ -111,6 +111,39 @@ fn converges_to_noise_level_and_truth() {
     );
     // Per-phase timers are filled in.
     assert!(summary.times.jacobian.as_nanos() > 0 && summary.times.solve.as_nanos() > 0);
+}
+
+/// The bundle adjuster refines every model sherd-geometry projects (one projection for both):
+/// from perturbed poses, points and focal lengths it comes back to the noise level, with the
+/// distortion parameters free.
+#[test]
+fn every_supported_camera_model_converges() {
+    for &model in CameraModelId::SUPPORTED.iter() {
+        let scene = bundle_scene(&BundleSceneOptions {
+            num_images: 12,
+            points_per_image: 100,
+            noise_px: 0.5,
+            shared_camera: true,
+            model,
+            seed: 11,
+        });
+        assert_eq!(scene.cameras[0].model, model);
+        let truth = problem_from(&scene);
+        let mut problem = truth.clone();
+        let mut options = BundleOptions::default();
+        options.fix_gauge(&truth, 0, 1);
+        perturb(&mut problem, 12, &[0]);
+        problem.poses[1] = truth.poses[1];
+        let before = problem.mean_reprojection_error();
+        solve_bundle(&mut problem, &options).unwrap();
+        let after = problem.mean_reprojection_error();
+        let at_truth = truth.mean_reprojection_error();
+        assert!(before > 5.0, "{model:?}: perturbation too small: {before}");
+        assert!(
+            after <= at_truth + 1e-6 && after < 0.7,
+            "{model:?}: mean reprojection {after} (truth {at_truth})"
+        );
+    }
 }
 
 #[test]
@@ -226,8 +259,13 @@ fn invalid_problems_are_rejected() {
     let err = solve_bundle(&mut problem, &BundleOptions::default()).unwrap_err();
     assert!(err.to_string().contains("out of range"), "{err}");
     let mut problem = problem_from(&scene);
-    problem.cameras[0].model = CameraModelId::OpenCvFisheye;
-    problem.cameras[0].params = vec![1.0; 8];
+    // FOV has no projection in sherd-geometry.
+    problem.cameras[0].model = CameraModelId::Fov;
+    problem.cameras[0].params = vec![1.0; 5];
+    let err = solve_bundle(&mut problem, &BundleOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("FOV"), "{err}");
+    let mut problem = problem_from(&scene);
+    problem.cameras[0].params.push(0.0);
     assert!(solve_bundle(&mut problem, &BundleOptions::default()).is_err());
     let options = BundleOptions {
         loss: LossFunction::Huber(-1.0),

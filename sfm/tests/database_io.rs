@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use sherd_raster::{Camera, CameraModelId, Rigid3};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 use sherd_sfm::database::{Database, DbImage, TwoViewConfig, TwoViewGeometry};
 use sherd_sfm::model::{CameraId, ImageId};
 use sherd_sift::{FeatureMatch, Keypoint};

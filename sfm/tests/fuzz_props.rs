@@ -8,7 +8,7 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Point2, Point3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use sherd_raster::{Camera, CameraModelId, Rigid3};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 use sherd_sfm::database::{
     decode_camera_params, decode_descriptors, decode_keypoints, decode_matches,
     decode_two_view_geometry, Database, TwoViewConfig, TwoViewGeometry, TwoViewGeometryRow,

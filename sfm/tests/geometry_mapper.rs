@@ -134,8 +134,8 @@ fn temple_full_chain_registers_all_images() {
     }
     let t_extract = start.elapsed();
     // COLMAP without EXIF: SIMPLE_RADIAL, f = 1.2 max(w, h), principal point at the centre.
-    let camera = sherd_raster::Camera {
-        model: sherd_raster::CameraModelId::SimpleRadial,
+    let camera = sherd_geometry::Camera {
+        model: sherd_geometry::CameraModelId::SimpleRadial,
         width: size.0,
         height: size.1,
         params: vec![

@@ -2,7 +2,7 @@
 //! known truth (noise and outliers from sherd_synth::correspondences).
 
 use nalgebra::{Matrix3, Matrix3x4, Point3, Vector2, Vector3};
-use sherd_raster::Rigid3;
+use sherd_geometry::Rigid3;
 use sherd_sfm::ba::{estimate_and_refine_absolute_pose, PoseRefinementOptions};
 use sherd_sfm::estimators::epnp::epnp;
 use sherd_sfm::estimators::p3p::p3p;
@@ -29,9 +29,9 @@ use sherd_synth::correspondences::{
 
 /// Two-view geometry of correspondences `pixels1[i] <-> pixels2[i]` (one match each).
 fn verify_correspondences(
-    camera1: &sherd_raster::Camera,
+    camera1: &sherd_geometry::Camera,
     pixels1: &[Vector2<f64>],
-    camera2: &sherd_raster::Camera,
+    camera2: &sherd_geometry::Camera,
     pixels2: &[Vector2<f64>],
     calibrated: bool,
     options: &TwoViewGeometryOptions,

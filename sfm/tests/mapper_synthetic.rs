@@ -5,7 +5,7 @@
 mod support;
 
 use nalgebra::Vector2;
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 use sherd_sfm::mapper::{run_mapper, run_mapper_models, MapperInput, MapperPair};
 use sherd_sfm::mapper::{MapperOptions, MapperResult, PrincipalPointRefinement};
 use sherd_sfm::model::{compare, CompareOptions, Image, ImageId, Reconstruction};

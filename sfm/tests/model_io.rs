@@ -235,7 +235,7 @@ fn corrupt_models_give_errors_naming_the_file() {
 /// A small model with every kind of entry, including a camera model we cannot project.
 fn synthetic_model() -> Reconstruction {
     use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
-    use sherd_raster::{Camera, CameraModelId, Rigid3};
+    use sherd_geometry::{Camera, CameraModelId, Rigid3};
     use sherd_sfm::model::*;
     let mut rec = Reconstruction::new();
     rec.cameras.insert(
@@ -394,7 +394,7 @@ fn split_records(b: &[u8], id_size: usize, len: impl Fn(&[u8]) -> usize) -> Vec<
 fn split_cameras(b: &[u8]) -> Vec<(u64, Vec<u8>)> {
     split_records(b, 4, |r| {
         let model = i32::from_le_bytes(r[4..8].try_into().unwrap());
-        let num_params = sherd_raster::CameraModelId::from_id(model)
+        let num_params = sherd_geometry::CameraModelId::from_id(model)
             .unwrap()
             .num_params();
         24 + 8 * num_params

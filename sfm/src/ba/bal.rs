@@ -8,7 +8,7 @@
 use super::error::BaError;
 use super::problem::{BundleObservation, BundleProblem};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
-use sherd_raster::{Camera, CameraModelId, Rigid3};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 use std::path::Path;
 
 fn flip() -> Matrix3<f64> {

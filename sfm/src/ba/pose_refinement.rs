@@ -11,7 +11,7 @@ use super::{
 };
 use crate::estimators::{estimate_absolute_pose, AbsolutePoseOptions, AbsolutePoseResult};
 use nalgebra::{Vector2, Vector3};
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 
 /// Options of [`refine_absolute_pose`] (COLMAP's `AbsolutePoseRefinementOptions` defaults).
 #[derive(Debug, Clone)]

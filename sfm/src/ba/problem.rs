@@ -4,7 +4,7 @@ use super::error::BaError;
 use super::loss::LossFunction;
 use crate::geometry::camera_model::{check_model, project};
 use nalgebra::{Point3, Vector2, Vector3};
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 
 /// One observation: the pixel of point `point` seen in image pose `pose` through `camera`.
 #[derive(Debug, Clone, Copy, PartialEq)]

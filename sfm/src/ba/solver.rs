@@ -9,7 +9,7 @@ use super::error::BaError;
 use super::linear::{solve_dense, solve_pcg, BlockMatrix, SparseCholesky};
 use super::problem::{BundleOptions, BundleProblem, LinearSolverKind};
 use crate::geometry::camera_model::{
-    extra_indices, focal_indices, principal_point_indices, project,
+    extra_indices, focal_indices, principal_point_indices, project, MAX_PARAMS,
 };
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 use rayon::prelude::*;
@@ -196,7 +196,7 @@ fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
             free.extend_from_slice(principal_point_indices(camera.model));
         }
         if options.refine_extra_params {
-            free.extend_from_slice(extra_indices(camera.model));
+            free.extend(extra_indices(camera.model));
         }
         free.sort_unstable();
         if !free.is_empty() {
@@ -226,16 +226,17 @@ fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
     }
 }
 
-/// Weighted residual and Jacobians of one observation.
+/// Weighted residual and Jacobians of one observation; the camera block has `NC` columns, at
+/// least the most free parameters of any camera (unused columns are zero).
 #[derive(Clone, Copy)]
-struct ObsJacobian {
+struct ObsJacobian<const NC: usize> {
     residual: Vector2<f64>,
     pose: SMatrix<f64, 2, 6>,
-    camera: SMatrix<f64, 2, 5>,
+    camera: SMatrix<f64, 2, NC>,
     point: SMatrix<f64, 2, 3>,
 }
 
-impl Default for ObsJacobian {
+impl<const NC: usize> Default for ObsJacobian<NC> {
     fn default() -> Self {
         Self {
             residual: Vector2::zeros(),
@@ -269,12 +270,12 @@ fn cost(problem: &BundleProblem, options: &BundleOptions) -> f64 {
     0.5 * chunk_sums.iter().sum::<f64>()
 }
 
-struct Normal {
+struct Normal<const NC: usize> {
     u: BlockMatrix,
     g_c: Vec<f64>,
     v: Vec<Matrix3<f64>>,
     g_p: Vec<Vector3<f64>>,
-    jac: Vec<ObsJacobian>,
+    jac: Vec<ObsJacobian<NC>>,
 }
 
 fn block_sizes(layout: &Layout) -> Vec<usize> {
@@ -344,24 +345,24 @@ fn add_block<const R: usize, const C: usize>(
 }
 
 /// Residual and Jacobians of one observation, weighted by the robust loss.
-fn obs_jacobian(
+fn obs_jacobian<const NC: usize>(
     problem: &BundleProblem,
     options: &BundleOptions,
     layout: &Layout,
     obs: &super::problem::BundleObservation,
-) -> ObsJacobian {
+) -> ObsJacobian<NC> {
     let camera = &problem.cameras[obs.camera];
     let pose = &problem.poses[obs.pose];
     let rotated = pose.rotation * problem.points[obs.point];
     let p = rotated + pose.translation;
     let Some(proj) = project(camera.model, &camera.params, &p) else {
-        return ObsJacobian::default();
+        return ObsJacobian::<NC>::default();
     };
     let r = proj.pixel - obs.pixel;
     let (_, d_rho) = options.loss.evaluate(r.norm_squared());
     let w = d_rho.max(0.0).sqrt();
     let d_point = proj.d_point * w;
-    let mut jac = ObsJacobian {
+    let mut jac = ObsJacobian::<NC> {
         residual: r * w,
         ..Default::default()
     };
@@ -390,27 +391,27 @@ fn obs_jacobian(
 }
 
 /// `(camera, J_pose^T J_cam, J_cam^T J_cam, J_cam^T r)` of one camera seen from a pose.
-type CameraSums = (
+type CameraSums<const NC: usize> = (
     usize,
-    SMatrix<f64, 6, 5>,
-    SMatrix<f64, 5, 5>,
-    SVector<f64, 5>,
+    SMatrix<f64, 6, NC>,
+    SMatrix<f64, NC, NC>,
+    SVector<f64, NC>,
 );
 
 /// One pose's share of the camera normal equations, summed over its observations in order.
-struct PoseSums {
+struct PoseSums<const NC: usize> {
     jtj: SMatrix<f64, 6, 6>,
     g: SVector<f64, 6>,
     /// Per camera seen from this pose.
-    cameras: Vec<CameraSums>,
+    cameras: Vec<CameraSums<NC>>,
 }
 
-fn pose_sums(
+fn pose_sums<const NC: usize>(
     problem: &BundleProblem,
     layout: &Layout,
-    jac: &[ObsJacobian],
+    jac: &[ObsJacobian<NC>],
     pose: usize,
-) -> PoseSums {
+) -> PoseSums<NC> {
     let mut sums = PoseSums {
         jtj: SMatrix::zeros(),
         g: SVector::zeros(),
@@ -448,11 +449,11 @@ fn pose_sums(
     sums
 }
 
-fn linearize(
+fn linearize<const NC: usize>(
     problem: &BundleProblem,
     options: &BundleOptions,
     layout: &Layout,
-    normal: &mut Normal,
+    normal: &mut Normal<NC>,
 ) {
     let Normal {
         u,
@@ -468,7 +469,7 @@ fn linearize(
                 *j = obs_jacobian(problem, options, layout, obs);
             }
         });
-    let jac: &[ObsJacobian] = jac;
+    let jac: &[ObsJacobian<NC>] = jac;
     v.par_iter_mut()
         .zip(g_p.par_iter_mut())
         .enumerate()
@@ -484,7 +485,7 @@ fn linearize(
                 *g += jac[k].point.transpose() * jac[k].residual;
             }
         });
-    let per_pose: Vec<PoseSums> = (0..problem.poses.len())
+    let per_pose: Vec<PoseSums<NC>> = (0..problem.poses.len())
         .into_par_iter()
         .map(|pose| pose_sums(problem, layout, jac, pose))
         .collect();
@@ -517,11 +518,12 @@ fn linearize(
 }
 
 /// One point's contribution to the Schur complement: `(block, W^T rows)` per observation part.
-struct Part {
+struct Part<const W: usize> {
     block: usize,
     size: usize,
-    /// `W_x = J_x^T J_point` (size x 3), stored column-major in a 6x3 matrix.
-    w: SMatrix<f64, 6, 3>,
+    /// `W_x = J_x^T J_point` (size x 3) in the leading rows of a W x 3 matrix (W: the widest
+    /// block, 6 for a pose).
+    w: SMatrix<f64, W, 3>,
 }
 
 struct Step {
@@ -541,15 +543,15 @@ enum Solver {
 /// Eliminates one point: stores V^-1 and adds W_x V^-1 W_z^T to `values` (the pattern's
 /// layout) and W_x V^-1 g_p to `rhs`.
 #[allow(clippy::too_many_arguments)]
-fn eliminate_point(
+fn eliminate_point<const NC: usize, const W: usize>(
     problem: &BundleProblem,
     layout: &Layout,
-    normal: &Normal,
+    normal: &Normal<NC>,
     lambda: f64,
     pattern: &BlockMatrix,
     point: usize,
     v_inv: &mut Matrix3<f64>,
-    parts: &mut Vec<Part>,
+    parts: &mut Vec<Part<W>>,
     values: &mut [f64],
     rhs: &mut [f64],
 ) {
@@ -570,15 +572,18 @@ fn eliminate_point(
         let obs = &problem.observations[k];
         let jac = &normal.jac[k];
         if let Some(b) = layout.pose_block[obs.pose] {
+            let mut w = SMatrix::<f64, W, 3>::zeros();
+            w.rows_mut(0, 6)
+                .copy_from(&(jac.pose.transpose() * jac.point));
             parts.push(Part {
                 block: b,
                 size: 6,
-                w: jac.pose.transpose() * jac.point,
+                w,
             });
         }
         if let Some(c) = layout.camera_block[obs.camera] {
             let nc = layout.camera_free[obs.camera].len();
-            let mut w = SMatrix::<f64, 6, 3>::zeros();
+            let mut w = SMatrix::<f64, W, 3>::zeros();
             let wc = jac.camera.transpose() * jac.point;
             w.rows_mut(0, nc).copy_from(&wc.rows(0, nc));
             parts.push(Part {
@@ -603,7 +608,7 @@ fn eliminate_point(
             let Some(slot) = pattern.slot(x.block, z.block) else {
                 continue;
             };
-            let prod = y * z.w.transpose(); // 6 x 6, valid (x.size x z.size)
+            let prod = y * z.w.transpose(); // W x W, valid (x.size x z.size)
             let sz = pattern.block_size[z.block];
             for a in 0..x.size {
                 for b in 0..z.size {
@@ -615,11 +620,11 @@ fn eliminate_point(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn compute_step(
+fn compute_step<const NC: usize, const W: usize>(
     problem: &BundleProblem,
     options: &BundleOptions,
     layout: &Layout,
-    normal: &Normal,
+    normal: &Normal<NC>,
     lambda: f64,
     s: &mut BlockMatrix,
     solver: &mut Solver,
@@ -661,7 +666,7 @@ fn compute_step(
         .map(|(part, v_inv)| {
             let mut values = vec![0.0; pattern.values.len()];
             let mut rhs_part = vec![0.0; n];
-            let mut parts: Vec<Part> = Vec::new();
+            let mut parts: Vec<Part<W>> = Vec::new();
             for (i, v_inv) in v_inv.iter_mut().enumerate() {
                 let point = part * part_len + i;
                 eliminate_point(
@@ -738,7 +743,7 @@ fn compute_step(
                     if let Some(blk) = layout.camera_block[obs.camera] {
                         let nc = layout.camera_free[obs.camera].len();
                         let o = s.block_offset[blk];
-                        let mut d = SMatrix::<f64, 5, 1>::zeros();
+                        let mut d = SMatrix::<f64, NC, 1>::zeros();
                         for a in 0..nc {
                             d[a] = delta_c[o + a];
                         }
@@ -801,9 +806,35 @@ pub fn solve_bundle(
     let total_start = Instant::now();
     problem.validate()?;
     options.validate()?;
-    let mut times = PhaseTimes::default();
+    let times = PhaseTimes::default();
     let start = Instant::now();
     let layout = build_layout(problem, options);
+    // The per-observation camera Jacobian is as wide as the widest free parameter block:
+    // 5 for the pinhole and radial models (the common case, kept compact), 12 for the rest.
+    let widest = layout.camera_free.iter().map(Vec::len).max().unwrap_or(0);
+    if widest <= 5 {
+        solve_with::<5, 6>(problem, options, layout, times, start, total_start)
+    } else {
+        solve_with::<{ MAX_PARAMS }, { MAX_PARAMS }>(
+            problem,
+            options,
+            layout,
+            times,
+            start,
+            total_start,
+        )
+    }
+}
+
+/// [`solve_bundle`] with the camera Jacobians `NC` columns wide and the Schur parts `W` rows.
+fn solve_with<const NC: usize, const W: usize>(
+    problem: &mut BundleProblem,
+    options: &BundleOptions,
+    layout: Layout,
+    mut times: PhaseTimes,
+    start: Instant,
+    total_start: Instant,
+) -> Result<BundleSummary, BaError> {
     let sizes = block_sizes(&layout);
     let pairs = block_pattern(problem, &layout);
     let u = BlockMatrix::new(sizes, pairs);
@@ -839,7 +870,7 @@ pub fn solve_bundle(
         g_c: vec![0.0; n],
         v: vec![Matrix3::zeros(); problem.points.len()],
         g_p: vec![Vector3::zeros(); problem.points.len()],
-        jac: vec![ObsJacobian::default(); problem.observations.len()],
+        jac: vec![ObsJacobian::<NC>::default(); problem.observations.len()],
     };
     let initial_cost = cost(problem, options);
     times.jacobian += start.elapsed();
@@ -884,7 +915,7 @@ pub fn solve_bundle(
             }
             need_linearize = false;
         }
-        let step = compute_step(
+        let step = compute_step::<NC, W>(
             problem,
             options,
             &layout,

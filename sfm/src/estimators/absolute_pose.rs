@@ -11,7 +11,7 @@ use super::p3p::P3pEstimator;
 use super::ransac::{lo_ransac, RansacOptions};
 use crate::geometry::camera_model::{check_model, focal_indices, unproject};
 use nalgebra::{Matrix3x4, Rotation3, UnitQuaternion, Vector2, Vector3};
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 
 /// Options (COLMAP's `AbsolutePoseEstimationOptions` defaults: 12 px, confidence 0.99999).
 #[derive(Debug, Clone)]

@@ -17,7 +17,7 @@ use crate::geometry::camera_model::{
 use crate::geometry::relative_pose::{pose_from_essential, pose_from_homography};
 use crate::geometry::triangulation::{camera_center, triangulation_angle};
 use nalgebra::{Matrix3, Vector2, Vector3};
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 use sherd_sift::FeatureMatch;
 
 /// COLMAP's two-view geometry configuration codes (`TwoViewGeometry::ConfigurationType`),

@@ -1,20 +1,20 @@
-//! Projection with analytic Jacobians, and its inverse, for the pinhole-family models that
-//! estimation and bundle adjustment support (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL).
-//! Parameters in COLMAP's order.
+//! The camera projections of estimation and bundle adjustment, on COLMAP-ordered parameter
+//! blocks: a thin layer over sherd-geometry's one projection
+//! ([`sherd_geometry::camera::project_params_with_jacobians`]), so every model the camera crate
+//! projects (the pinhole, Brown-Conrady and Kannala-Brandt families) is refined here too.
 //!
 //! Layer: geometry, the lowest layer of the crate. It imports only nalgebra and
-//! `sherd_raster`'s camera types; the estimators, the bundle adjuster and the mapper import it.
+//! `sherd_geometry`; the estimators, the bundle adjuster and the mapper import it.
 
-use nalgebra::{Matrix2x3, SMatrix, Vector2, Vector3};
-use sherd_raster::CameraModelId;
+use nalgebra::{Matrix2x3, Point2, SMatrix, Vector2, Vector3};
+use sherd_geometry::camera::{cam_from_img_params, project_params_with_jacobians};
+use sherd_geometry::CameraModelId;
 
 /// Why a camera cannot be used with the projections here.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum CameraModelError {
-    /// The camera model (its COLMAP name) has no projection here.
-    #[error(
-        "camera model {0} is not supported (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL and RADIAL are)"
-    )]
+    /// The camera model (its COLMAP name) has no projection in sherd-geometry.
+    #[error("camera model {0} is not supported (sherd projects {supported})", supported = supported_names())]
     UnsupportedModel(&'static str),
     /// The parameter count does not match the model.
     #[error("{model} needs {expected} parameters, got {got}")]
@@ -28,20 +28,24 @@ pub enum CameraModelError {
     },
 }
 
+fn supported_names() -> String {
+    CameraModelId::SUPPORTED
+        .iter()
+        .map(|m| m.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Largest parameter count among the supported models.
-pub const MAX_PARAMS: usize = 5;
+pub const MAX_PARAMS: usize = sherd_geometry::camera::MAX_CAMERA_PARAMS;
 
 /// Jacobian of the pixel w.r.t. the camera parameters (unused columns are zero).
 pub type ParamJacobian = SMatrix<f64, 2, MAX_PARAMS>;
 
 /// Checks that a model is supported and the parameter count matches.
 pub fn check_model(model: CameraModelId, params: &[f64]) -> Result<(), CameraModelError> {
-    match model {
-        CameraModelId::SimplePinhole
-        | CameraModelId::Pinhole
-        | CameraModelId::SimpleRadial
-        | CameraModelId::Radial => {}
-        other => return Err(CameraModelError::UnsupportedModel(other.name())),
+    if !model.is_supported() {
+        return Err(CameraModelError::UnsupportedModel(model.name()));
     }
     if params.len() != model.num_params() {
         return Err(CameraModelError::ParameterCount {
@@ -55,27 +59,17 @@ pub fn check_model(model: CameraModelId, params: &[f64]) -> Result<(), CameraMod
 
 /// Indices of the focal length parameters.
 pub fn focal_indices(model: CameraModelId) -> &'static [usize] {
-    match model {
-        CameraModelId::Pinhole => &[0, 1],
-        _ => &[0],
-    }
+    model.focal_indices()
 }
 
 /// Indices of the principal point parameters.
 pub fn principal_point_indices(model: CameraModelId) -> &'static [usize] {
-    match model {
-        CameraModelId::Pinhole => &[2, 3],
-        _ => &[1, 2],
-    }
+    model.principal_point_indices()
 }
 
 /// Indices of the distortion parameters.
-pub fn extra_indices(model: CameraModelId) -> &'static [usize] {
-    match model {
-        CameraModelId::SimpleRadial => &[3],
-        CameraModelId::Radial => &[3, 4],
-        _ => &[],
-    }
+pub fn extra_indices(model: CameraModelId) -> std::ops::Range<usize> {
+    model.extra_indices()
 }
 
 /// A projection and its Jacobians.
@@ -96,109 +90,20 @@ pub fn project(
     params: &[f64],
     point_in_cam: &Vector3<f64>,
 ) -> Option<Projection> {
-    let z = point_in_cam.z;
-    if z <= f64::EPSILON {
+    if point_in_cam.z <= f64::EPSILON {
         return None;
     }
-    let inv_z = 1.0 / z;
-    let x = point_in_cam.x * inv_z;
-    let y = point_in_cam.y * inv_z;
-    let r2 = x * x + y * y;
-    // Radial factor, its derivative w.r.t. r^2, and the model's focal lengths.
-    let (fx, fy, radial, d_radial) = match model {
-        CameraModelId::SimplePinhole => (params[0], params[0], 0.0, 0.0),
-        CameraModelId::Pinhole => (params[0], params[1], 0.0, 0.0),
-        CameraModelId::SimpleRadial => (params[0], params[0], params[3] * r2, params[3]),
-        CameraModelId::Radial => (
-            params[0],
-            params[0],
-            params[3] * r2 + params[4] * r2 * r2,
-            params[3] + 2.0 * params[4] * r2,
-        ),
-        _ => return None,
-    };
-    let xd = x * (1.0 + radial);
-    let yd = y * (1.0 + radial);
-    let (cx, cy) = match model {
-        CameraModelId::Pinhole => (params[2], params[3]),
-        _ => (params[1], params[2]),
-    };
-    let pixel = Vector2::new(fx * xd + cx, fy * yd + cy);
-    // d(xd, yd) / d(x, y).
-    let dxd_dx = 1.0 + radial + 2.0 * d_radial * x * x;
-    let dxd_dy = 2.0 * d_radial * x * y;
-    let dyd_dy = 1.0 + radial + 2.0 * d_radial * y * y;
-    let a = Matrix2x3::new(inv_z, 0.0, -x * inv_z, 0.0, inv_z, -y * inv_z);
-    let distortion = nalgebra::Matrix2::new(fx * dxd_dx, fx * dxd_dy, fy * dxd_dy, fy * dyd_dy);
-    let d_point = distortion * a;
-    let mut d_params = ParamJacobian::zeros();
-    match model {
-        CameraModelId::SimplePinhole => {
-            d_params[(0, 0)] = xd;
-            d_params[(1, 0)] = yd;
-            d_params[(0, 1)] = 1.0;
-            d_params[(1, 2)] = 1.0;
-        }
-        CameraModelId::Pinhole => {
-            d_params[(0, 0)] = xd;
-            d_params[(1, 1)] = yd;
-            d_params[(0, 2)] = 1.0;
-            d_params[(1, 3)] = 1.0;
-        }
-        CameraModelId::SimpleRadial | CameraModelId::Radial => {
-            d_params[(0, 0)] = xd;
-            d_params[(1, 0)] = yd;
-            d_params[(0, 1)] = 1.0;
-            d_params[(1, 2)] = 1.0;
-            d_params[(0, 3)] = fx * x * r2;
-            d_params[(1, 3)] = fy * y * r2;
-            if model == CameraModelId::Radial {
-                d_params[(0, 4)] = fx * x * r2 * r2;
-                d_params[(1, 4)] = fy * y * r2 * r2;
-            }
-        }
-        _ => {}
-    }
+    let p = project_params_with_jacobians(model, params, point_in_cam)?;
     Some(Projection {
-        pixel,
-        d_point,
-        d_params,
+        pixel: p.pixel.coords,
+        d_point: p.d_pixel_d_point,
+        d_params: p.d_pixel_d_params,
     })
 }
 
-/// Inverse of the projection to normalised coordinates (Newton on the radial factor).
+/// Inverse of the projection to normalised coordinates (the z = 1 plane).
 pub fn unproject(model: CameraModelId, params: &[f64], pixel: &Vector2<f64>) -> Vector2<f64> {
-    let (fx, fy, cx, cy) = match model {
-        CameraModelId::Pinhole => (params[0], params[1], params[2], params[3]),
-        _ => (params[0], params[0], params[1], params[2]),
-    };
-    let xd = (pixel.x - cx) / fx;
-    let yd = (pixel.y - cy) / fy;
-    let (k1, k2) = match model {
-        CameraModelId::SimpleRadial => (params[3], 0.0),
-        CameraModelId::Radial => (params[3], params[4]),
-        _ => return Vector2::new(xd, yd),
-    };
-    // Solve rd = r (1 + k1 r^2 + k2 r^4) for r.
-    let rd = (xd * xd + yd * yd).sqrt();
-    if rd < 1e-15 {
-        return Vector2::new(xd, yd);
-    }
-    let mut r = rd;
-    for _ in 0..20 {
-        let r2 = r * r;
-        let f = r * (1.0 + k1 * r2 + k2 * r2 * r2) - rd;
-        let df = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2;
-        if df.abs() < 1e-12 {
-            break;
-        }
-        let step = f / df;
-        r -= step;
-        if step.abs() < 1e-15 {
-            break;
-        }
-    }
-    Vector2::new(xd, yd) * (r / rd)
+    cam_from_img_params(model, params, Point2::from(*pixel)).coords
 }
 
 #[cfg(test)]
@@ -213,6 +118,18 @@ mod tests {
             (CameraModelId::Pinhole, vec![800.0, 810.0, 320.0, 240.0]),
             (CameraModelId::SimpleRadial, vec![800.0, 320.0, 240.0, -0.1]),
             (CameraModelId::Radial, vec![800.0, 320.0, 240.0, -0.1, 0.02]),
+            (
+                CameraModelId::OpenCv,
+                vec![800.0, 810.0, 320.0, 240.0, -0.1, 0.02, 1e-3, -2e-3],
+            ),
+            (
+                CameraModelId::OpenCvFisheye,
+                vec![800.0, 810.0, 320.0, 240.0, 0.02, -0.01, 1e-3, 0.0],
+            ),
+            (
+                CameraModelId::RadialFisheye,
+                vec![800.0, 320.0, 240.0, 0.02, -0.01],
+            ),
         ] {
             let p = project(model, &params, &point).unwrap();
             for k in 0..3 {

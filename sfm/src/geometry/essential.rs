@@ -7,7 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, Vector2, Vector3};
-use sherd_raster::Rigid3;
+use sherd_geometry::Rigid3;
 use std::sync::OnceLock;
 
 /// Monomials of degree <= 3 in (x, y, z), in the solver's order: the ten cubics (eliminated),

@@ -2,7 +2,7 @@
 //! relative pose and triangulation.
 //!
 //! Layer: geometry, the lowest layer of the crate (geometry -> estimators -> ba -> mapper). Its
-//! modules import nalgebra, `sherd_raster`'s camera and pose types and each other; never the
+//! modules import nalgebra, `sherd_geometry`'s camera and pose types and each other; never the
 //! estimators, the bundle adjuster, the mapper or the database.
 //!
 //! Image points are normalised camera coordinates (`x / z`, `y / z`) unless a name says `pixel`.

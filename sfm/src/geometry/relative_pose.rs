@@ -3,7 +3,7 @@
 use super::essential::cross_matrix;
 use super::triangulation::{depth, projection_matrix, triangulate_two_view};
 use nalgebra::{Matrix3, Matrix3x4, Rotation3, UnitQuaternion, Vector2, Vector3};
-use sherd_raster::Rigid3;
+use sherd_geometry::Rigid3;
 
 /// The four pose candidates of an essential matrix: rotations `R1`, `R2` and the unit baseline
 /// `t` (candidates are `(R1, t), (R2, t), (R1, -t), (R2, -t)`).

@@ -2,7 +2,7 @@
 //! refinement of the reprojection error, triangulation angle and cheirality.
 
 use nalgebra::{DMatrix, Matrix3, Matrix3x4, Matrix4, Point3, Vector2, Vector3};
-use sherd_raster::Rigid3;
+use sherd_geometry::Rigid3;
 
 /// `[R | t]` of a pose (a projection matrix in normalised coordinates).
 pub fn projection_matrix(cam_from_world: &Rigid3) -> Matrix3x4<f64> {

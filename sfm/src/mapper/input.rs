@@ -5,7 +5,7 @@ use crate::database::{Database, DatabaseError, TwoViewConfig};
 use crate::geometry::camera_model::check_model;
 use crate::model::ImageId;
 use nalgebra::Vector2;
-use sherd_raster::Camera;
+use sherd_geometry::Camera;
 use std::collections::HashMap;
 
 /// An image: id, name, camera index and keypoint pixels.

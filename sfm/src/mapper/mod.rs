@@ -36,8 +36,8 @@ use crate::geometry::triangulation::{
 };
 use crate::model::{CameraId, Image, Point2d, Point3d, Point3dId, Reconstruction, TrackElement};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
+use sherd_geometry::Rigid3;
 use sherd_io::Control;
-use sherd_raster::Rigid3;
 use tracks::build_tracks;
 
 /// Mapper options: COLMAP's `IncrementalMapperOptions` defaults where they exist, plus two
@@ -265,7 +265,7 @@ type TrackPoint = (Vector3<f64>, Vec<(usize, u32)>);
 
 struct State<'a> {
     input: &'a MapperInput,
-    cameras: Vec<sherd_raster::Camera>,
+    cameras: Vec<sherd_geometry::Camera>,
     poses: Vec<Option<Rigid3>>,
     /// Per track: observations `(image, keypoint)`.
     tracks: Vec<Vec<(usize, u32)>>,

@@ -37,7 +37,7 @@
 use super::{MapperOptions, PrincipalPointRefinement, State, TrackPoint};
 use crate::ba::{BaError, BundleSummary};
 use crate::geometry::camera_model::principal_point_indices;
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 
 /// Default of [`MapperOptions::pp_min_drop_per_parameter`].
 pub(super) const MIN_DROP_PER_PARAMETER: f64 = 10.0;

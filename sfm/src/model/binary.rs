@@ -11,8 +11,8 @@
 use std::path::Path;
 
 use nalgebra::{Point2, Point3, Vector3};
-use sherd_raster::pose::quaternion_to_wxyz;
-use sherd_raster::{CameraModelId, Rigid3};
+use sherd_geometry::pose::quaternion_to_wxyz;
+use sherd_geometry::{CameraModelId, Rigid3};
 
 use super::text::{make_camera, pose_from_parts};
 use super::{

@@ -16,8 +16,8 @@ use nalgebra::Point3;
 use rand::seq::index::sample;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sherd_raster::pose::rotation_angle;
-use sherd_raster::Sim3;
+use sherd_geometry::pose::rotation_angle;
+use sherd_geometry::Sim3;
 
 use super::stats::{max_pairwise_distance, ReprojectionStats};
 use super::{ModelError, Reconstruction};

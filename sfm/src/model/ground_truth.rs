@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use nalgebra::{Matrix3, Matrix3x4, Vector3};
-use sherd_raster::pose::rotation_from_matrix;
-use sherd_raster::{CameraModelId, Rigid3};
+use sherd_geometry::pose::rotation_from_matrix;
+use sherd_geometry::{CameraModelId, Rigid3};
 
 use super::io::read_to_string;
 use super::text::make_camera;

@@ -32,7 +32,7 @@ mod text;
 use std::collections::BTreeMap;
 
 use nalgebra::{Point2, Point3};
-use sherd_raster::{Camera, Rigid3};
+use sherd_geometry::{Camera, Rigid3};
 
 pub use binary::{parse_binary, read_binary, write_binary, BinaryModelFiles};
 pub use compare::{compare, CompareOptions, Comparison, ErrorSummary, ImageError};
@@ -58,7 +58,7 @@ id_type!(
     Point3dId(u64)
 );
 
-/// A camera with its id. Any COLMAP model round-trips, even those `sherd_raster` cannot project.
+/// A camera with its id. Any COLMAP model round-trips, even those `sherd_geometry` cannot project.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraRecord {
     /// Camera id.

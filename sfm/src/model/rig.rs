@@ -3,7 +3,7 @@
 //! A rig groups sensors with fixed `sensor_from_rig` poses; a frame is one capture of a rig with
 //! a `rig_from_world` pose, listing the data (images) it holds. COLMAP 3.x models have neither.
 
-use sherd_raster::Rigid3;
+use sherd_geometry::Rigid3;
 
 id_type!(
     /// A rig id (COLMAP 4.x `rig_t`).

@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use nalgebra::{Point2, Point3, Vector3};
-use sherd_raster::pose::{quaternion_from_wxyz, quaternion_to_wxyz};
-use sherd_raster::{Camera, CameraModelId, Rigid3};
+use sherd_geometry::pose::{quaternion_from_wxyz, quaternion_to_wxyz};
+use sherd_geometry::{Camera, CameraModelId, Rigid3};
 
 use super::format::format_g17;
 use super::io::read_to_string;
@@ -195,7 +195,7 @@ pub(crate) fn pose_from_parts(q: [f64; 4], t: Vector3<f64>) -> Option<Rigid3> {
 }
 
 /// Builds a camera of any COLMAP model, checking only the parameter count (models that
-/// `sherd_raster` cannot project still round-trip).
+/// `sherd_geometry` cannot project still round-trip).
 pub(crate) fn make_camera(
     model: CameraModelId,
     width: u32,
