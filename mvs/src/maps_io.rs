@@ -4,11 +4,8 @@
 use std::io::Write;
 use std::path::Path;
 
+use crate::undistort::write_atomic;
 use crate::{DepthMap, MvsError};
-
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MvsError> {
-    Ok(sherd_io::write_atomic(path, bytes)?)
-}
 
 /// Encodes a little-endian float32 array of the given shape as NumPy `.npy` (format 1.0),
 /// through raster's one NPY encoder.
