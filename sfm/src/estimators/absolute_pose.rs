@@ -9,7 +9,7 @@ use super::epnp::EpnpEstimator;
 use super::error::{Estimation, EstimatorError};
 use super::p3p::P3pEstimator;
 use super::ransac::{lo_ransac, RansacOptions};
-use crate::geometry::camera_model::{check_model, focal_indices, unproject};
+use crate::geometry::camera_model::{focal_indices, unproject};
 use nalgebra::{Matrix3x4, Rotation3, UnitQuaternion, Vector2, Vector3};
 use sherd_geometry::{Camera, Rigid3};
 
@@ -78,20 +78,8 @@ pub fn estimate_absolute_pose(
     options: &AbsolutePoseOptions,
 ) -> Result<Option<AbsolutePoseResult>, EstimatorError> {
     const ESTIMATION: Estimation = Estimation::AbsolutePose;
-    check_model(camera.model, &camera.params).map_err(|source| {
-        EstimatorError::UnsupportedCamera {
-            estimation: ESTIMATION,
-            camera: "camera",
-            source,
-        }
-    })?;
-    options
-        .ransac
-        .validate()
-        .map_err(|message| EstimatorError::InvalidRansacOptions {
-            estimation: ESTIMATION,
-            message,
-        })?;
+    ESTIMATION.check_camera(camera, "camera")?;
+    ESTIMATION.check_ransac(&options.ransac)?;
     if pixels.len() != points_in_world.len() {
         return Err(EstimatorError::CorrespondenceCount {
             estimation: ESTIMATION,

@@ -3,7 +3,9 @@
 //! Layer: estimators. It imports the geometry layer's [`CameraModelError`] (kept as a source);
 //! the layers above wrap [`EstimatorError`] the same way.
 
-use crate::geometry::camera_model::CameraModelError;
+use super::ransac::RansacOptions;
+use crate::geometry::camera_model::{check_model, CameraModelError};
+use sherd_geometry::Camera;
 
 /// Which estimation an [`EstimatorError`] comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,4 +75,31 @@ pub enum EstimatorError {
         /// Length of the second side (pixels or points).
         second: usize,
     },
+}
+
+impl Estimation {
+    /// `camera` (named `name` in the error) is one this estimation can use.
+    pub(crate) fn check_camera(
+        self,
+        camera: &Camera,
+        name: &'static str,
+    ) -> Result<(), EstimatorError> {
+        check_model(camera.model, &camera.params).map_err(|source| {
+            EstimatorError::UnsupportedCamera {
+                estimation: self,
+                camera: name,
+                source,
+            }
+        })
+    }
+
+    /// The RANSAC options are in range.
+    pub(crate) fn check_ransac(self, ransac: &RansacOptions) -> Result<(), EstimatorError> {
+        ransac
+            .validate()
+            .map_err(|message| EstimatorError::InvalidRansacOptions {
+                estimation: self,
+                message,
+            })
+    }
 }

@@ -11,9 +11,7 @@ use super::ransac::{lo_ransac, RansacOptions, RansacReport};
 use super::two_view::{
     EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt, Translation2d,
 };
-use crate::geometry::camera_model::{
-    check_model, focal_indices, principal_point_indices, unproject,
-};
+use crate::geometry::camera_model::{focal_indices, principal_point_indices, unproject};
 use crate::geometry::relative_pose::{pose_from_essential, pose_from_homography};
 use crate::geometry::triangulation::{camera_center, triangulation_angle};
 use nalgebra::{Matrix3, Vector2, Vector3};
@@ -259,22 +257,9 @@ pub fn estimate_two_view_geometry(
     options: &TwoViewGeometryOptions,
 ) -> Result<TwoViewGeometry, EstimatorError> {
     const ESTIMATION: Estimation = Estimation::TwoViewGeometry;
-    for (camera, name) in [(camera1, "camera1"), (camera2, "camera2")] {
-        check_model(camera.model, &camera.params).map_err(|source| {
-            EstimatorError::UnsupportedCamera {
-                estimation: ESTIMATION,
-                camera: name,
-                source,
-            }
-        })?;
-    }
-    options
-        .ransac
-        .validate()
-        .map_err(|message| EstimatorError::InvalidRansacOptions {
-            estimation: ESTIMATION,
-            message,
-        })?;
+    ESTIMATION.check_camera(camera1, "camera1")?;
+    ESTIMATION.check_camera(camera2, "camera2")?;
+    ESTIMATION.check_ransac(&options.ransac)?;
     let mut pixels1 = Vec::with_capacity(matches.len());
     let mut pixels2 = Vec::with_capacity(matches.len());
     for m in matches {
