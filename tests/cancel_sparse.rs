@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use sherd::pipeline::sparse::{run_sparse_with, SparseImage, SparseOptions};
-use sherd_io::{Cancelled, Control};
+use sherd_io::Control;
 use sherd_sift::grey::to_grey;
 
 mod support;
@@ -51,9 +51,11 @@ fn cancel_during(step: &'static str, after: usize) -> (Vec<String>, Duration) {
         ),
         Err(e) => e,
     };
+    // The typed variant, and the source chain a caller holding it as `dyn Error` walks.
     assert!(
-        err.chain().any(|c| c.is::<Cancelled>()),
-        "during {step}: not a Cancelled error: {err:#}"
+        matches!(err, sherd::pipeline::sparse::SparseError::Cancelled(_))
+            && sherd_io::is_cancelled_error(&err),
+        "during {step}: not a Cancelled error: {err}"
     );
     let at = *cancelled_at.get().expect("cancelled");
     let steps = seen.lock().unwrap().clone();

@@ -61,7 +61,7 @@ fn a_photo_of_another_size_fails_before_extraction() {
     let camera = default_camera(320, 240);
     let e = match run_sparse(&images, &camera, &SparseOptions::default()) {
         Ok(_) => panic!("a photo of another size was accepted"),
-        Err(e) => format!("{e:#}"),
+        Err(e) => format!("{:#}", anyhow::Error::from(e)),
     };
     assert!(
         e.contains("photo_02.jpg") && e.contains("300x240") && e.contains("320x240"),
@@ -85,7 +85,7 @@ fn a_truncated_photo_is_named() {
         &SparseOptions::default(),
     ) {
         Ok(_) => panic!("a truncated photo was accepted"),
-        Err(e) => format!("{e:#}"),
+        Err(e) => format!("{:#}", anyhow::Error::from(e)),
     };
     assert!(e.contains("photo_03.jpg") && e.contains("truncated"), "{e}");
 }

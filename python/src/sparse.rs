@@ -160,7 +160,7 @@ fn reconstruct(
 ) -> PyResult<Reconstruction> {
     require_exists(&images_dir, "photo folder")?;
     let config = run_config(py, options.as_ref())?;
-    let folder = photos_from_folder(&images_dir).map_err(|e| raise_anyhow(&e))?;
+    let folder = photos_from_folder(&images_dir).map_err(|e| raise_anyhow(&e.into()))?;
     for (path, reason) in &folder.skipped {
         warn(py, &format!("skipping {}: {reason}", path.display()))?;
     }

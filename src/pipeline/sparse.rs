@@ -22,18 +22,21 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use nalgebra::Vector2;
 use rayon::prelude::*;
-use sherd_io::Control;
-use sherd_raster::Camera;
+use sherd_io::{Cancelled, Control};
+use sherd_raster::{Camera, GeometryError};
 use sherd_sfm::ba::BaError;
-use sherd_sfm::estimators::{estimate_two_view_geometry, TwoViewConfig, TwoViewGeometryOptions};
+use sherd_sfm::estimators::{
+    estimate_two_view_geometry, EstimatorError, TwoViewConfig, TwoViewGeometryOptions,
+};
 use sherd_sfm::mapper::{
     run_mapper_models_with, MapperImage, MapperInput, MapperOptions, MapperPair,
 };
 use sherd_sfm::model::{ImageId, Reconstruction};
-use sherd_sift::{FeatureMatch, Features, GreyImage, SiftExtractionOptions, SiftMatchingOptions};
+use sherd_sift::{
+    FeatureMatch, Features, GreyImage, SiftError, SiftExtractionOptions, SiftMatchingOptions,
+};
 
 use crate::pipeline::progress::{line, StepLog};
 
@@ -197,34 +200,119 @@ impl Default for SparseOptions {
     }
 }
 
+/// Why the sparse chain (photos in, model out) stopped. Each variant keeps its cause as
+/// [`std::error::Error::source`], and the message does not repeat it (print the chain, as
+/// `{:#}` of an `anyhow::Error` does); a cancellation is [`SparseError::Cancelled`], also found
+/// by [`sherd_io::is_cancelled_error`].
+#[derive(Debug, thiserror::Error)]
+pub enum SparseError {
+    /// An option of the chain itself is out of range (the message names it).
+    #[error("invalid sparse options: {0}")]
+    InvalidOptions(String),
+    /// SIFT extraction or matching options are out of range.
+    #[error("{what} options")]
+    SiftOptions {
+        /// "SIFT extraction" or "matching".
+        what: &'static str,
+        /// What is wrong.
+        #[source]
+        source: SiftError,
+    },
+    /// Mapper options are out of range.
+    #[error("mapper options")]
+    MapperOptions(#[source] BaError),
+    /// A camera is unusable (the common one or an image's own).
+    #[error("{what}")]
+    Camera {
+        /// Which camera.
+        what: String,
+        /// What is wrong with it.
+        #[source]
+        source: GeometryError,
+    },
+    /// An image's size does not fit its camera, or changed between its header and its pixels.
+    #[error("{image}: {message}")]
+    ImageSize {
+        /// The image's name.
+        image: String,
+        /// Both sizes.
+        message: String,
+    },
+    /// Reading an image or extracting or matching its features failed.
+    #[error("{what}")]
+    Sift {
+        /// The step and the image (or pair), e.g. "features of a.jpg".
+        what: String,
+        /// The cause.
+        #[source]
+        source: SiftError,
+    },
+    /// Two-view verification of a pair could not run.
+    #[error("verifying {pair}")]
+    Verification {
+        /// The pair, "a.jpg - b.jpg".
+        pair: String,
+        /// The cause.
+        #[source]
+        source: EstimatorError,
+    },
+    /// Incremental mapping failed.
+    #[error("incremental mapping")]
+    Mapping(#[source] BaError),
+    /// The photo folder could not be listed.
+    #[error(transparent)]
+    Folder(#[from] crate::pipeline::images::ListError),
+    /// The photo folder has no photo, or none whose header can be read.
+    #[error("{folder}: {message}")]
+    NoPhotos {
+        /// The folder.
+        folder: String,
+        /// What was found.
+        message: String,
+    },
+    /// Stopped through the control ([`Control::cancel`]). Not transparent: the [`Cancelled`]
+    /// stays a source, so [`sherd_io::is_cancelled_error`] finds it behind `dyn Error`.
+    #[error("the sparse chain stopped")]
+    Cancelled(#[from] Cancelled),
+}
+
 impl SparseOptions {
     /// Checks every option before any work (the SIFT, matching, two-view and mapper options
     /// included): `sherd sparse` and `sherd run` call it, and `sherd config check` through
     /// [`RunConfig::validate`](crate::pipeline::run::RunConfig::validate).
-    pub fn validate(&self) -> anyhow::Result<()> {
-        self.extraction.validate().context("SIFT extraction")?;
-        self.matching.validate().context("matching")?;
-        self.mapper.validate().context("mapper")?;
+    pub fn validate(&self) -> Result<(), SparseError> {
+        let bad = |m: &str| Err(SparseError::InvalidOptions(m.to_string()));
+        self.extraction
+            .validate()
+            .map_err(|source| SparseError::SiftOptions {
+                what: "SIFT extraction",
+                source,
+            })?;
+        self.matching
+            .validate()
+            .map_err(|source| SparseError::SiftOptions {
+                what: "matching",
+                source,
+            })?;
+        self.mapper.validate().map_err(SparseError::MapperOptions)?;
         match &self.pairs {
             PairStrategy::Sequential { overlap } if *overlap == 0 => {
-                anyhow::bail!("sequential pairs need an overlap of at least 1")
+                return bad("sequential pairs need an overlap of at least 1")
             }
             PairStrategy::Turntable {
                 rings,
                 ring_overlap,
                 ..
             } if *rings == 0 || *ring_overlap == 0 => {
-                anyhow::bail!(
-                    "turntable pairs need at least 1 ring and a ring overlap of at least 1"
-                )
+                return bad("turntable pairs need at least 1 ring and a ring overlap of at least 1")
             }
             PairStrategy::Auto { ring_overlap, .. } if *ring_overlap == 0 => {
-                anyhow::bail!("auto pairs need a ring overlap of at least 1")
+                return bad("auto pairs need a ring overlap of at least 1")
             }
             _ => {}
         }
         if self.track_rounds > 0 && self.track_min_shared == 0 {
-            anyhow::bail!("track_min_shared must be at least 1 when track rounds are run");
+            return bad("track_min_shared must be at least 1 when track rounds are run");
         }
         Ok(())
     }
@@ -278,7 +366,7 @@ impl SparseImage {
     }
 
     /// Width and height; for a file, from its header only.
-    pub fn dimensions(&self) -> anyhow::Result<(u32, u32)> {
+    pub fn dimensions(&self) -> Result<(u32, u32), SiftError> {
         match &self.source {
             ImageSource::Path(p) => Ok(sherd_sift::grey::image_dimensions(p)?),
             ImageSource::Grey(g) => Ok((g.width as u32, g.height as u32)),
@@ -291,7 +379,7 @@ impl SparseImage {
     pub(crate) fn extract(
         &self,
         opts: &SiftExtractionOptions,
-    ) -> anyhow::Result<(Features, u32, u32)> {
+    ) -> Result<(Features, u32, u32), SiftError> {
         let fixed;
         let opts = if self.own_camera.is_some() && opts.adaptive_min_num_features > 0 {
             fixed = SiftExtractionOptions {
@@ -321,14 +409,16 @@ fn file_name(p: &Path) -> String {
 
 /// Checks that the images sharing the common camera have its size, and the others their own
 /// camera's, before anything is decoded; the error names the image and both sizes.
-fn check_sizes(images: &[SparseImage], camera: &Camera) -> anyhow::Result<Vec<(u32, u32)>> {
+fn check_sizes(images: &[SparseImage], camera: &Camera) -> Result<Vec<(u32, u32)>, SparseError> {
     let sizes: Vec<(u32, u32)> = images
         .par_iter()
         .map(|img| {
-            img.dimensions()
-                .with_context(|| format!("cannot read the size of {}", img.name))
+            img.dimensions().map_err(|source| SparseError::Sift {
+                what: format!("cannot read the size of {}", img.name),
+                source,
+            })
         })
-        .collect::<anyhow::Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     let reference = images
         .iter()
         .zip(&sizes)
@@ -337,19 +427,25 @@ fn check_sizes(images: &[SparseImage], camera: &Camera) -> anyhow::Result<Vec<(u
         .unwrap_or("the initial camera");
     for (img, &(w, h)) in images.iter().zip(&sizes) {
         match &img.own_camera {
-            None if (w, h) != (camera.width, camera.height) => anyhow::bail!(
-                "{}: size {w}x{h} differs from {}x{} ({reference}); the photos of an artefact \
-                 share one camera",
-                img.name,
-                camera.width,
-                camera.height
-            ),
-            Some(own) if (w, h) != (own.width, own.height) => anyhow::bail!(
-                "{}: size {w}x{h} differs from its camera's {}x{}",
-                img.name,
-                own.width,
-                own.height
-            ),
+            None if (w, h) != (camera.width, camera.height) => {
+                return Err(SparseError::ImageSize {
+                    image: img.name.clone(),
+                    message: format!(
+                        "size {w}x{h} differs from {}x{} ({reference}); the photos of an \
+                         artefact share one camera",
+                        camera.width, camera.height
+                    ),
+                })
+            }
+            Some(own) if (w, h) != (own.width, own.height) => {
+                return Err(SparseError::ImageSize {
+                    image: img.name.clone(),
+                    message: format!(
+                        "size {w}x{h} differs from its camera's {}x{}",
+                        own.width, own.height
+                    ),
+                })
+            }
             _ => {}
         }
     }
@@ -362,7 +458,7 @@ fn extract_all(
     sizes: &[(u32, u32)],
     opts: &SiftExtractionOptions,
     control: &Control,
-) -> anyhow::Result<Vec<Features>> {
+) -> Result<Vec<Features>, SparseError> {
     let log = StepLog::controlled("sparse", "features", images.len(), control);
     let batch = rayon::current_num_threads().max(1);
     let mut features = Vec::with_capacity(images.len());
@@ -372,22 +468,24 @@ fn extract_all(
             .zip(chunk_sizes)
             .map(|(img, &size)| {
                 control.check()?;
-                let (f, w, h) = img
-                    .extract(opts)
-                    .with_context(|| format!("features of {}", img.name))?;
+                let (f, w, h) = img.extract(opts).map_err(|source| SparseError::Sift {
+                    what: format!("features of {}", img.name),
+                    source,
+                })?;
                 // The header said otherwise (a file that changed under us).
                 if (w, h) != size {
-                    anyhow::bail!(
-                        "{}: decoded to {w}x{h}, its header says {}x{}",
-                        img.name,
-                        size.0,
-                        size.1
-                    );
+                    return Err(SparseError::ImageSize {
+                        image: img.name.clone(),
+                        message: format!(
+                            "decoded to {w}x{h}, its header says {}x{}",
+                            size.0, size.1
+                        ),
+                    });
                 }
                 log.tick(1);
                 Ok(f)
             })
-            .collect::<anyhow::Result<_>>()?;
+            .collect::<Result<_, SparseError>>()?;
         features.extend(done);
     }
     Ok(features)
@@ -438,10 +536,14 @@ pub struct FolderPhotos {
 /// Lists the photos of `dir` ([`crate::pipeline::images::list_photos`]) and reads their
 /// headers only: `sherd sparse --images DIR` and the Python `reconstruct` start here. Errors
 /// when the folder has no photo or none is readable.
-pub fn photos_from_folder(dir: &Path) -> anyhow::Result<FolderPhotos> {
+pub fn photos_from_folder(dir: &Path) -> Result<FolderPhotos, SparseError> {
     let paths = crate::pipeline::images::list_photos(dir)?;
+    let no_photos = |message: &str| SparseError::NoPhotos {
+        folder: dir.display().to_string(),
+        message: message.to_string(),
+    };
     if paths.is_empty() {
-        anyhow::bail!("{}: no JPEG, PNG or TIFF images", dir.display());
+        return Err(no_photos("no JPEG, PNG or TIFF images"));
     }
     let mut images = Vec::new();
     let mut skipped = Vec::new();
@@ -456,7 +558,7 @@ pub fn photos_from_folder(dir: &Path) -> anyhow::Result<FolderPhotos> {
         }
     }
     let Some((w, h)) = size else {
-        anyhow::bail!("{}: no readable image", dir.display());
+        return Err(no_photos("no readable image"));
     };
     Ok(FolderPhotos {
         images,
@@ -476,24 +578,26 @@ pub fn run_sparse(
     images: &[SparseImage],
     camera: &Camera,
     opts: &SparseOptions,
-) -> anyhow::Result<SparseResult> {
+) -> Result<SparseResult, SparseError> {
     run_sparse_with(images, camera, opts, &Control::default())
 }
 
 /// As [`run_sparse`], reporting progress events to `control` (features per image, pairs
 /// matched and verified per round, images registered) and checking it between images, pairs
-/// and registrations: once [`Control::cancel`] is called the chain returns an error whose
-/// source chain holds [`sherd_io::Cancelled`] ([`sherd_io::is_cancelled_error`]) within about
-/// one unit of work (one image's extraction at most).
+/// and registrations: once [`Control::cancel`] is called the chain returns
+/// [`SparseError::Cancelled`] within about one unit of work (one image's extraction at most).
 pub fn run_sparse_with(
     images: &[SparseImage],
     camera: &Camera,
     opts: &SparseOptions,
     control: &Control,
-) -> anyhow::Result<SparseResult> {
+) -> Result<SparseResult, SparseError> {
     let mut timings = SparseTimings::default();
     opts.validate()?;
-    camera.validate().context("the photos' camera")?;
+    camera.validate().map_err(|source| SparseError::Camera {
+        what: "the photos' camera".into(),
+        source,
+    })?;
     let sizes = check_sizes(images, camera)?;
     let start = Instant::now();
     let features = extract_all(images, &sizes, &opts.extraction, control)?;
@@ -505,8 +609,10 @@ pub fn run_sparse_with(
     for img in images {
         match &img.own_camera {
             Some(own) => {
-                own.validate()
-                    .with_context(|| format!("camera of {}", img.name))?;
+                own.validate().map_err(|source| SparseError::Camera {
+                    what: format!("camera of {}", img.name),
+                    source,
+                })?;
                 camera_of_image.push(cameras.len());
                 cameras.push(own.clone());
             }
@@ -530,7 +636,7 @@ pub fn run_sparse_with(
         .collect();
 
     let match_pairs =
-        |pairs: &[(usize, usize)], round: usize| -> anyhow::Result<Vec<Vec<FeatureMatch>>> {
+        |pairs: &[(usize, usize)], round: usize| -> Result<Vec<Vec<FeatureMatch>>, SparseError> {
             let log = StepLog::controlled(
                 "sparse",
                 &format!("matching, round {round}"),
@@ -547,7 +653,10 @@ pub fn run_sparse_with(
                         &features[b].descriptors,
                         &opts.matching,
                     )
-                    .with_context(|| format!("matching {} - {}", images[a].name, images[b].name));
+                    .map_err(|source| SparseError::Sift {
+                        what: format!("matching {} - {}", images[a].name, images[b].name),
+                        source,
+                    });
                     log.tick(1);
                     m
                 })
@@ -556,7 +665,7 @@ pub fn run_sparse_with(
     let verify_pairs = |pairs: &[(usize, usize)],
                         matches: &[Vec<FeatureMatch>],
                         round: usize|
-     -> anyhow::Result<Vec<MapperPair>> {
+     -> Result<Vec<MapperPair>, SparseError> {
         let log = StepLog::controlled(
             "sparse",
             &format!("verification, round {round}"),
@@ -577,11 +686,14 @@ pub fn run_sparse_with(
                     m,
                     opts,
                 )
-                .with_context(|| format!("verifying {} - {}", images[a].name, images[b].name));
+                .map_err(|source| SparseError::Verification {
+                    pair: format!("{} - {}", images[a].name, images[b].name),
+                    source,
+                });
                 log.tick(1);
                 v
             })
-            .collect::<anyhow::Result<_>>()?;
+            .collect::<Result<_, SparseError>>()?;
         Ok(verified.into_iter().flatten().collect())
     };
 
@@ -651,7 +763,7 @@ pub fn run_sparse_with(
     let models = match run_mapper_models_with(&input, &opts.mapper, control) {
         Ok(models) => models,
         Err(BaError::Cancelled(c)) => return Err(c.into()),
-        Err(e) => return Err(anyhow::Error::new(e).context("incremental mapping")),
+        Err(e) => return Err(SparseError::Mapping(e)),
     };
     if let Some(report) = models.first().and_then(|m| m.principal_point.as_ref()) {
         line(&format!("sparse: {report}"));
@@ -689,7 +801,7 @@ fn verify_pair(
     images: (usize, usize),
     matches: &[FeatureMatch],
     opts: &SparseOptions,
-) -> anyhow::Result<Option<MapperPair>> {
+) -> Result<Option<MapperPair>, EstimatorError> {
     Ok(verify_pair_config(
         camera1, keypoints1, camera2, keypoints2, images, matches, opts,
     )?
@@ -706,7 +818,7 @@ pub(crate) fn verify_pair_config(
     (image1, image2): (usize, usize),
     matches: &[FeatureMatch],
     opts: &SparseOptions,
-) -> anyhow::Result<Option<(TwoViewConfig, MapperPair)>> {
+) -> Result<Option<(TwoViewConfig, MapperPair)>, EstimatorError> {
     if matches.len() < opts.two_view.min_num_inliers {
         return Ok(None);
     }

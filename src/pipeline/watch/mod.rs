@@ -568,7 +568,7 @@ impl SparseSource for WatchSource {
             .map_err(|_| anyhow::anyhow!("the watch session was poisoned by a panic"))?;
         if session.common_camera() != camera || session.options_text() != format!("{opts:?}") {
             line("watch: the run's camera or options differ from the watch's; the sparse model is computed from scratch");
-            return run_sparse_with(images, camera, opts, control);
+            return Ok(run_sparse_with(images, camera, opts, control)?);
         }
         let start = Instant::now();
         for image in images {
