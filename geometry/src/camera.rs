@@ -235,8 +235,8 @@ fn principal_point_of(model: CameraModelId, params: &[f64]) -> Point2<f64> {
 /// Projection with analytic Jacobians of a camera-frame point by `model` with COLMAP-ordered
 /// `params` (a bundle adjuster's parameter block); `None` if the point is not in front of the
 /// camera. The one projection sherd has: [`Camera::project_with_jacobians`] is this with the
-/// camera's own parameters. `params` must have `model.num_params()` values (see
-/// [`check_params`]).
+/// camera's own parameters. `model` must be supported and `params` must have
+/// `model.num_params()` values ([`Camera::validate`] checks both).
 pub fn project_params_with_jacobians(
     model: CameraModelId,
     params: &[f64],
@@ -302,32 +302,6 @@ pub fn cam_from_img_params(
     model
         .family()
         .undistort(&params[model.extra_start()..], distorted, tolerance)
-}
-
-/// Checks that sherd projects `model` and that `params` has its parameter count (the checks
-/// [`project_params_with_jacobians`] and [`cam_from_img_params`] rely on).
-pub fn check_params(model: CameraModelId, params: &[f64]) -> Result<(), GeometryError> {
-    if !model.is_supported() {
-        return Err(GeometryError::InvalidCamera(format!(
-            "camera model {} is not supported (supported: {})",
-            model.name(),
-            CameraModelId::SUPPORTED
-                .iter()
-                .map(|m| m.name())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    if params.len() != model.num_params() {
-        return Err(GeometryError::InvalidCamera(format!(
-            "{} needs {} parameters ({}), got {}",
-            model.name(),
-            model.num_params(),
-            model.params_info(),
-            params.len()
-        )));
-    }
-    Ok(())
 }
 
 /// A camera: model, image size in pixels and COLMAP-ordered parameters.

@@ -8,9 +8,7 @@
 use super::error::BaError;
 use super::linear::{solve_dense, solve_pcg, BlockMatrix, SparseCholesky};
 use super::problem::{BundleOptions, BundleProblem, LinearSolverKind};
-use crate::geometry::camera_model::{
-    extra_indices, focal_indices, principal_point_indices, project, MAX_PARAMS,
-};
+use crate::geometry::camera_model::{project, MAX_PARAMS};
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -190,13 +188,13 @@ fn build_layout(problem: &BundleProblem, options: &BundleOptions) -> Layout {
         }
         let mut free = Vec::new();
         if options.refine_focal_length {
-            free.extend_from_slice(focal_indices(camera.model));
+            free.extend_from_slice(camera.model.focal_indices());
         }
         if options.refine_principal_point && !options.constant_principal_points.contains(&c) {
-            free.extend_from_slice(principal_point_indices(camera.model));
+            free.extend_from_slice(camera.model.principal_point_indices());
         }
         if options.refine_extra_params {
-            free.extend(extra_indices(camera.model));
+            free.extend(camera.model.extra_indices());
         }
         free.sort_unstable();
         if !free.is_empty() {

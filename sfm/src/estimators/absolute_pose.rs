@@ -9,7 +9,7 @@ use super::epnp::EpnpEstimator;
 use super::error::{Estimation, EstimatorError};
 use super::p3p::P3pEstimator;
 use super::ransac::{lo_ransac, RansacOptions};
-use crate::geometry::camera_model::{focal_indices, unproject};
+use crate::geometry::camera_model::unproject;
 use nalgebra::{Matrix3x4, Rotation3, UnitQuaternion, Vector2, Vector3};
 use sherd_geometry::{Camera, Rigid3};
 
@@ -87,7 +87,7 @@ pub fn estimate_absolute_pose(
             second: points_in_world.len(),
         });
     }
-    let focal_ids = focal_indices(camera.model);
+    let focal_ids = camera.model.focal_indices();
     let focal = focal_ids.iter().map(|&i| camera.params[i]).sum::<f64>() / focal_ids.len() as f64;
     let factors: Vec<f64> = if options.estimate_focal_length && options.num_focal_length_samples > 1
     {

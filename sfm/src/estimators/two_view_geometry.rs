@@ -11,7 +11,7 @@ use super::ransac::{lo_ransac, RansacOptions, RansacReport};
 use super::two_view::{
     EssentialFivePoint, FundamentalEightPoint, FundamentalSevenPoint, HomographyDlt, Translation2d,
 };
-use crate::geometry::camera_model::{focal_indices, principal_point_indices, unproject};
+use crate::geometry::camera_model::unproject;
 use crate::geometry::relative_pose::{pose_from_essential, pose_from_homography};
 use crate::geometry::triangulation::{camera_center, triangulation_angle};
 use nalgebra::{Matrix3, Vector2, Vector3};
@@ -182,13 +182,13 @@ impl TwoViewGeometry {
 }
 
 fn mean_focal(camera: &Camera) -> f64 {
-    let ids = focal_indices(camera.model);
+    let ids = camera.model.focal_indices();
     ids.iter().map(|&i| camera.params[i]).sum::<f64>() / ids.len() as f64
 }
 
 fn calibration(camera: &Camera) -> Matrix3<f64> {
-    let f = focal_indices(camera.model);
-    let c = principal_point_indices(camera.model);
+    let f = camera.model.focal_indices();
+    let c = camera.model.principal_point_indices();
     let fx = camera.params[f[0]];
     let fy = camera.params[*f.last().unwrap_or(&f[0])];
     Matrix3::new(

@@ -57,21 +57,6 @@ pub fn check_model(model: CameraModelId, params: &[f64]) -> Result<(), CameraMod
     Ok(())
 }
 
-/// Indices of the focal length parameters.
-pub fn focal_indices(model: CameraModelId) -> &'static [usize] {
-    model.focal_indices()
-}
-
-/// Indices of the principal point parameters.
-pub fn principal_point_indices(model: CameraModelId) -> &'static [usize] {
-    model.principal_point_indices()
-}
-
-/// Indices of the distortion parameters.
-pub fn extra_indices(model: CameraModelId) -> std::ops::Range<usize> {
-    model.extra_indices()
-}
-
 /// A projection and its Jacobians.
 #[derive(Debug, Clone, Copy)]
 pub struct Projection {

@@ -36,7 +36,6 @@
 
 use super::{MapperOptions, PrincipalPointRefinement, State, TrackPoint};
 use crate::ba::{BaError, BundleSummary};
-use crate::geometry::camera_model::principal_point_indices;
 use sherd_geometry::{Camera, Rigid3};
 
 /// Default of [`MapperOptions::pp_min_drop_per_parameter`].
@@ -268,7 +267,12 @@ fn decide(
     let freed_parameters: usize = report
         .cameras
         .iter()
-        .map(|s| principal_point_indices(state.cameras[s.camera].model).len())
+        .map(|s| {
+            state.cameras[s.camera]
+                .model
+                .principal_point_indices()
+                .len()
+        })
         .sum();
     fill_costs(report, &held, &freed, freed_parameters, options);
     record_refined(state, report);
@@ -363,7 +367,7 @@ fn freeable_cameras(state: &State, options: &MapperOptions) -> Vec<usize> {
 
 /// The camera's principal point, `None` for a model without one.
 fn principal_point(camera: &Camera) -> Option<[f64; 2]> {
-    match principal_point_indices(camera.model) {
+    match camera.model.principal_point_indices() {
         [x, y] => Some([*camera.params.get(*x)?, *camera.params.get(*y)?]),
         _ => None,
     }
@@ -371,7 +375,7 @@ fn principal_point(camera: &Camera) -> Option<[f64; 2]> {
 
 /// Whether the camera's principal point (if its model has one) lies inside the image.
 fn principal_point_inside(camera: &Camera) -> bool {
-    match principal_point_indices(camera.model) {
+    match camera.model.principal_point_indices() {
         [_, _] => principal_point(camera).is_some_and(|[cx, cy]| {
             (0.0..=camera.width as f64).contains(&cx) && (0.0..=camera.height as f64).contains(&cy)
         }),
